@@ -1,0 +1,2 @@
+"""reefscout."""
+__version__ = "0.1.0"

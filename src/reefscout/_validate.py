@@ -1,0 +1,82 @@
+"""Small validation helpers used at public boundaries (constructors, loaders).
+
+They raise :mod:`reefscout.errors` types with messages naming the argument, what it was, and what
+was expected, so no bare numpy traceback ever reaches a user.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+
+from .errors import ConfigError, DTypeError, ShapeError, ValueRangeError
+
+
+def as_array(x: Any, name: str) -> np.ndarray:
+    """``np.asarray`` that turns ragged/odd input into an :class:`InputError`."""
+    if isinstance(x, np.ndarray):
+        arr = x
+    else:
+        try:
+            arr = np.asarray(x)
+        except (ValueError, TypeError) as exc:
+            raise ShapeError(f"{name} could not be read as an array ({exc}); expected a "
+                             "rectangular numeric array") from None
+    if arr.dtype == object:
+        raise DTypeError(f"{name} has dtype object (ragged or mixed input); expected a "
+                         "rectangular numeric array")
+    return arr
+
+
+def check_numeric(arr: np.ndarray, name: str, *, allow_bool: bool = False) -> None:
+    kind = arr.dtype.kind
+    ok = "iuf" + ("b" if allow_bool else "")
+    if kind not in ok:
+        raise DTypeError(f"{name} has dtype {arr.dtype}; expected a real numeric dtype "
+                         "(unsigned/signed integer or float)")
+
+
+def check_ndim(arr: np.ndarray, name: str, ndims: Sequence[int], what: str) -> None:
+    if arr.ndim not in ndims:
+        raise ShapeError(f"{name} has shape {arr.shape} ({arr.ndim}-D); expected {what}")
+
+
+def check_finite(arr: np.ndarray, name: str) -> None:
+    if arr.dtype.kind == "f" and not np.all(np.isfinite(arr)):
+        n = int(np.size(arr) - np.count_nonzero(np.isfinite(arr)))
+        raise ValueRangeError(f"{name} contains {n} NaN/inf value(s); expected finite numbers")
+
+
+def positive_float(value: Any, name: str, *, allow_zero: bool = False) -> float:
+    """Return ``value`` as a finite float > 0 (or >= 0), else raise :class:`ConfigError`."""
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        raise ConfigError(f"{name}={value!r} is not a number; expected a positive real") from None
+    if not math.isfinite(v) or v < 0 or (v == 0 and not allow_zero):
+        bound = ">= 0" if allow_zero else "> 0"
+        raise ConfigError(f"{name}={value!r}; expected a finite number {bound}")
+    return v
+
+
+def positive_int(value: Any, name: str, *, allow_zero: bool = False) -> int:
+    if isinstance(value, bool) or not isinstance(value, int | np.integer):
+        if isinstance(value, float) and value.is_integer():
+            value = int(value)
+        else:
+            raise ConfigError(f"{name}={value!r} is not an integer; expected an integer "
+                              f"{'>= 0' if allow_zero else '>= 1'}")
+    v = int(value)
+    if v < 0 or (v == 0 and not allow_zero):
+        raise ConfigError(f"{name}={v}; expected an integer {'>= 0' if allow_zero else '>= 1'}")
+    return v
+
+
+def probability(value: Any, name: str) -> float:
+    v = positive_float(value, name, allow_zero=True)
+    if v > 1:
+        raise ConfigError(f"{name}={value!r}; expected a probability in [0, 1]")
+    return v

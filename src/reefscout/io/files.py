@@ -1,0 +1,109 @@
+"""File-level helpers shared by the loaders: existence/emptiness checks and JSON sidecars."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ..errors import CorruptFileError, EmptyFileError, MissingFileError
+
+__all__ = ["check_file", "load_npz", "read_json", "save_npz", "write_json"]
+
+FORMAT_VERSION = 1
+
+
+def check_file(path: str | Path, what: str) -> Path:
+    """Return ``Path(path)`` if it names a non-empty file, else raise a clear InputError."""
+    p = Path(path)
+    if not p.exists():
+        raise MissingFileError(f"{what} file {p} does not exist")
+    if p.is_dir():
+        raise MissingFileError(f"{what} path {p} is a directory; expected a file")
+    if p.stat().st_size == 0:
+        raise EmptyFileError(f"{what} file {p} is empty (0 bytes)")
+    return p
+
+
+def write_json(path: str | Path, data: dict[str, Any]) -> Path:
+    p = Path(path)
+    p.parent.mkdir(parents=True, exist_ok=True)
+    tmp = p.with_suffix(p.suffix + ".tmp")
+    tmp.write_text(json.dumps(data, indent=2, default=_jsonable) + "\n")
+    tmp.replace(p)  # atomic: a crash never leaves a half-written sidecar
+    return p
+
+
+def read_json(path: str | Path, what: str) -> dict[str, Any]:
+    p = check_file(path, what)
+    try:
+        data = json.loads(p.read_text())
+    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+        raise CorruptFileError(f"{what} file {p} is not valid JSON ({exc})") from None
+    if not isinstance(data, dict):
+        raise CorruptFileError(f"{what} file {p} holds a {type(data).__name__}; expected a JSON "
+                               "object")
+    return data
+
+
+def save_npz(path: str | Path, arrays: dict[str, np.ndarray], meta: dict[str, Any],
+             kind: str) -> tuple[Path, Path]:
+    """Write ``path.npz`` (compressed arrays) and ``path.json`` (metadata incl. ``kind``,
+    format version and the shape/dtype of every array, checked on load)."""
+    p = Path(path)
+    if p.suffix in (".npz", ".json"):
+        p = p.with_suffix("")
+    p.parent.mkdir(parents=True, exist_ok=True)
+    npz = p.with_suffix(".npz")
+    tmp = p.with_suffix(".tmp.npz")
+    np.savez_compressed(tmp, **arrays)
+    tmp.replace(npz)
+    sidecar = dict(meta)
+    sidecar.update(kind=kind, format_version=FORMAT_VERSION,
+                   arrays={k: {"shape": list(v.shape), "dtype": str(v.dtype)}
+                           for k, v in arrays.items()})
+    js = write_json(p.with_suffix(".json"), sidecar)
+    return npz, js
+
+
+def load_npz(path: str | Path, kind: str) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
+    """Read a pair written by :func:`save_npz`, checking kind, version and array shapes."""
+    p = Path(path)
+    if p.suffix in (".npz", ".json"):
+        p = p.with_suffix("")
+    meta = read_json(p.with_suffix(".json"), f"{kind} sidecar")
+    if meta.get("kind") != kind:
+        raise CorruptFileError(f"{p.with_suffix('.json')} describes a {meta.get('kind')!r}; "
+                               f"expected a {kind!r}")
+    if meta.get("format_version", 0) > FORMAT_VERSION:
+        raise CorruptFileError(f"{p} has format version {meta.get('format_version')}; this "
+                               f"reefscout reads up to {FORMAT_VERSION} (upgrade reefscout)")
+    npz = check_file(p.with_suffix(".npz"), f"{kind} arrays")
+    try:
+        with np.load(npz, allow_pickle=False) as z:
+            arrays = {k: z[k] for k in z.files}
+    except Exception as exc:
+        raise CorruptFileError(f"{npz} could not be read as NPZ ({type(exc).__name__}: {exc})"
+                               ) from None
+    for name, spec in meta.get("arrays", {}).items():
+        if name not in arrays:
+            raise CorruptFileError(f"{npz} lacks array {name!r} listed in its sidecar")
+        if list(arrays[name].shape) != spec["shape"] or str(arrays[name].dtype) != spec["dtype"]:
+            raise CorruptFileError(f"{npz}: array {name!r} is {arrays[name].shape} "
+                                   f"{arrays[name].dtype} but the sidecar says {spec['shape']} "
+                                   f"{spec['dtype']}")
+    return arrays, meta
+
+
+def _jsonable(o: Any) -> Any:
+    if isinstance(o, np.integer):
+        return int(o)
+    if isinstance(o, np.floating):
+        return float(o)
+    if isinstance(o, np.ndarray):
+        return o.tolist()
+    if isinstance(o, Path):
+        return str(o)
+    raise TypeError(f"{type(o).__name__} is not JSON serialisable")

@@ -1,0 +1,48 @@
+"""Saving and loading worlds: ``DIR/world.npz`` (arrays) + ``DIR/world.json`` (config, seed)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from .. import __version__
+from ..errors import CorruptFileError
+from ..io.files import load_npz, save_npz
+from .reef import ReefWorld, WorldConfig
+
+__all__ = ["load_world", "save_world"]
+
+_ARRAYS = ("fine_labels", "elevation_m", "fractions", "concentration", "target_prob",
+           "targets", "fan_xy", "fan_phase", "tint")
+
+
+def save_world(world: ReefWorld, folder: str | Path) -> Path:
+    """Write the world into ``folder`` (created if needed); returns the sidecar path."""
+    folder = Path(folder)
+    arrays = {k: np.asarray(getattr(world, k)) for k in _ARRAYS}
+    meta = {"config": world.config.to_dict(), "seed": world.seed,
+            "origin_xy": list(world.origin_xy), "reefscout_version": __version__,
+            "grid": world.grid.to_dict(), "n_targets": int(world.targets.sum()),
+            **({"meta": world.meta} if world.meta else {})}
+    _, js = save_npz(folder / "world", arrays, meta, "world")
+    return js
+
+
+def load_world(folder: str | Path) -> ReefWorld:
+    """Read a world written by :func:`save_world` (or ``reefscout world generate``)."""
+    folder = Path(folder)
+    base = folder / "world" if folder.is_dir() else folder
+    arrays, meta = load_npz(base, "world")
+    try:
+        config = WorldConfig.from_dict(meta["config"])
+        world = ReefWorld(config=config, seed=meta.get("seed"),
+                          origin_xy=tuple(meta.get("origin_xy", (0.0, 0.0))),
+                          meta=meta.get("meta", {}), **{k: arrays[k] for k in _ARRAYS})
+    except KeyError as exc:
+        raise CorruptFileError(f"world in {folder} lacks {exc}") from None
+    f = config.fine_factor
+    if world.fine_labels.shape != (world.grid.rows * f, world.grid.cols * f):
+        raise CorruptFileError(f"world in {folder}: fine raster {world.fine_labels.shape} does "
+                               f"not match the {world.grid.shape} cell grid at factor {f}")
+    return world

@@ -1,0 +1,197 @@
+"""Render camera frames of a :class:`~reefscout.world.reef.ReefWorld` through water.
+
+For every pixel the renderer casts the camera ray onto the sea-floor height field, looks up the
+habitat class, texture, shading and targets there to get the true colour ``J``, then applies the
+underwater image formation model ``I = J A(z) + B(z)`` (Eqs. 4.1.1, 4.1.4, 4.1.5, 4.2.1, 4.2.6;
+:class:`~reefscout.world.water.WaterType`) with ``z`` the range along the ray, adds sensor noise
+(Gaussian read noise and signal-dependent shot noise) and quantises to 8 (or 16) bits.
+
+Rays that do not hit the sea floor (pointing up or beyond ``max_range_m``) see open water: their
+intensity is the veiling light ``gamma_inf`` (Eq. 4.1.5 at infinite range), ``valid`` is False
+and their truth label is -1.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+from .._validate import positive_float, positive_int
+from ..camera import CameraIntrinsics, Pose
+from ..errors import ConfigError
+from ..frame import Frame, FrameTruth
+from .reef import ReefWorld
+from ._kernels import cast_rays, fan_mask, form_and_sense, textured_albedo, wrap_coords
+from .textures import make_tile, texture_spec
+from .water import WaterType, water_type
+
+__all__ = ["Renderer", "SensorNoise"]
+
+
+@dataclass(frozen=True)
+class SensorNoise:
+    """Additive sensor noise: ``I + N(0, read_sigma^2 + shot_gain * I)``, then quantisation.
+
+    ``bits``: 8 or 16 (quantisation levels 2**bits - 1); ``bits=0`` disables quantisation.
+    """
+
+    read_sigma: float = 0.004
+    shot_gain: float = 0.0005
+    bits: int = 8
+
+    def __post_init__(self) -> None:
+        positive_float(self.read_sigma, "read_sigma", allow_zero=True)
+        positive_float(self.shot_gain, "shot_gain", allow_zero=True)
+        if self.bits not in (0, 8, 16):
+            raise ConfigError(f"bits={self.bits}; expected 8, 16 or 0 (no quantisation)")
+
+    @classmethod
+    def none(cls) -> SensorNoise:
+        """No noise and no quantisation: the exact model output (clipped to [0, 1])."""
+        return cls(0.0, 0.0, 0)
+
+
+class Renderer:
+    """Renders frames of one world for one camera and water type.
+
+    Parameters
+    ----------
+    world : the world to look at
+    water : a :class:`WaterType` or preset name (default ``"coastal"``)
+    intrinsics : camera model (default 640 x 480, 60 degree horizontal field of view)
+    noise : :class:`SensorNoise` (default: 8-bit with mild noise)
+    texture_m : size of one texture pixel in metres (default 5 mm)
+    max_range_m : rays longer than this see open water
+    rng : Generator for the texture tiles (default: derived from the world's seed)
+    """
+
+    def __init__(self, world: ReefWorld, water: WaterType | str = "coastal",
+                 intrinsics: CameraIntrinsics | None = None, noise: SensorNoise | None = None,
+                 *, texture_m: float = 0.005, tile_px: int = 512, max_range_m: float = 40.0,
+                 rng: np.random.Generator | None = None, height_iterations: int = 3) -> None:
+        self.world = world
+        self.water = water_type(water)
+        self.intrinsics = intrinsics or CameraIntrinsics.from_fov(640, 480, 60.0)
+        self.noise = noise if noise is not None else SensorNoise()
+        self.texture_m = positive_float(texture_m, "texture_m")
+        self.max_range_m = positive_float(max_range_m, "max_range_m")
+        self.height_iterations = positive_int(height_iterations, "height_iterations")
+        if rng is None:
+            rng = np.random.default_rng([world.seed or 0, 7])
+        specs = [texture_spec(c.texture) for c in world.config.classes] + [texture_spec("fan")]
+        self.tiles = [make_tile(s, g, tile_px=tile_px, pixel_m=self.texture_m)
+                      for s, g in zip(specs, rng.spawn(len(specs)), strict=True)]
+        self._tiles = np.stack(self.tiles)
+        self._rays = self.intrinsics.rays(np.float32)
+        self._shade = _hillshade(world.elevation_m, world.config.fine_m)
+        # domain warp of the label lookup: smooth noise of ~0.6 raster cells, 2 cm pixels
+        self._warp_m = 4 * self.texture_m
+        warp_rng = rng.spawn(1)[0]
+        self._warp = np.stack([_smooth_tile(warp_rng, 256, 2.5) for _ in range(2)], axis=-1
+                              ) * np.float32(0.6)
+        self._params = {k: np.asarray(v, np.float32) for k, v in self.water.to_dict().items()
+                        if k != "name"}
+
+    # ------------------------------------------------------------------------------------------
+    def render(self, pose: Pose, rng: np.random.Generator, timestamp_s: float = 0.0) -> Frame:
+        """Render one frame from camera ``pose``; ``rng`` draws the sensor noise."""
+        J, rng_m, valid, labels, fan = self.true_scene(pose)
+        nz = self.noise
+        seed = np.uint64(rng.integers(0, 2**63))
+        p = self._params
+        I = form_and_sense(J, rng_m, valid, p["gamma_inf"], p["beta"], p["eta"], p["alpha"],
+                           p["w"], p["v"], p["y"], p["x"], seed,
+                           np.float32(nz.read_sigma**2), np.float32(nz.shot_gain),
+                           np.float32(2**nz.bits - 1 if nz.bits else 0))
+        truth = FrameTruth(J=J, labels=labels, target_mask=fan, water=self.water.to_dict())
+        return Frame(I, rng_m, valid, pose, self.intrinsics, float(timestamp_s), truth)
+
+    def true_scene(self, pose: Pose) -> tuple[np.ndarray, ...]:
+        """``(J, range_m, valid, labels, target_mask)`` seen from ``pose`` before the water."""
+        w = self.world
+        fg = w.fine_grid
+        x0, y0 = fg.origin_xy
+        s = fg.cell_m
+        d = self._rays @ pose.rotation.T.astype(np.float32)  # (H, W, 3) world ray directions
+        cx, cy, cz = (float(v) for v in pose.translation)
+        plane = cz - float(w.seafloor_z(np.array([cx, cy])))
+        t, px, py, valid = cast_rays(d, cx, cy, cz, w.elevation_m, x0, y0, s, plane,
+                                     self.height_iterations, self.max_range_m)
+        # habitat labels, with a sub-raster domain warp so that boundaries are not staircases
+        wu, wv = wrap_coords(px, py, self._warp_m, self._warp.shape[0])
+        warp = cv2.remap(self._warp, wu, wv, cv2.INTER_LINEAR, borderMode=cv2.BORDER_WRAP)
+        mx = (px - x0) / s - 0.5
+        my = (py - y0) / s - 0.5
+        lab = cv2.remap(w.fine_labels, mx + warp[..., 0], my + warp[..., 1], cv2.INTER_NEAREST,
+                        borderMode=cv2.BORDER_CONSTANT, borderValue=255)
+        shade = cv2.remap(self._shade, mx, my, cv2.INTER_LINEAR,
+                          borderMode=cv2.BORDER_REPLICATE)
+        cs = w.config.cell_m
+        tint = cv2.remap(w.tint, (px - x0) / cs - 0.5, (py - y0) / cs - 0.5, cv2.INTER_LINEAR,
+                         borderMode=cv2.BORDER_REPLICATE)
+        fan = fan_mask(px, py, valid, self._fans_near(px[valid], py[valid]))
+        outside = lab == 255
+        J = textured_albedo(self._tiles, np.where(outside, np.uint8(0), lab), fan, valid,
+                            px, py, self.texture_m, tint, shade)
+        labels = np.where(valid & ~outside, lab.astype(np.int16), np.int16(-1))
+        return J, t, valid, labels, fan
+
+    def _fans_near(self, px: np.ndarray, py: np.ndarray) -> np.ndarray:
+        """``(n, 4)`` rows ``(x, y, radius, phase)`` of the targets near the seen points."""
+        w = self.world
+        r = w.config.fan_radius_m
+        if px.size == 0 or len(w.fan_xy) == 0 or r <= 0:
+            return np.zeros((0, 4), np.float32)
+        xy = w.fan_xy
+        near = ((xy[:, 0] >= px.min() - r) & (xy[:, 0] <= px.max() + r)
+                & (xy[:, 1] >= py.min() - r) & (xy[:, 1] <= py.max() + r))
+        out = np.empty((int(near.sum()), 4), np.float32)
+        out[:, :2] = xy[near]
+        out[:, 2] = r
+        out[:, 3] = w.fan_phase[near]
+        return out
+
+    def form(self, J: np.ndarray, range_m: np.ndarray, valid: np.ndarray) -> np.ndarray:
+        """Noise-free sensor image ``I = J A + B`` (Eq. 4.1.1); open water where not ``valid``."""
+        p = self._params
+        z = range_m[..., None]
+        a = p["w"] * np.exp(-p["v"] * z) + p["y"] * np.exp(-p["x"] * z)  # Eq. (4.2.6)
+        A = np.exp(-a * z)  # Eq. (4.1.4)
+        B = p["gamma_inf"] * (1 - np.exp(-p["beta"] * z)) + p["eta"] * np.exp(-p["alpha"] * z)
+        I = J * A + B  # Eq. (4.1.1) with B from Eq. (4.2.1)
+        I[~valid] = p["gamma_inf"]
+        return I
+
+    def sense(self, I: np.ndarray, normals: np.ndarray | None) -> np.ndarray:
+        """Reference sensor model (numpy): noise from standard ``normals``, clip, quantise."""
+        nz = self.noise
+        if normals is not None and (nz.read_sigma > 0 or nz.shot_gain > 0):
+            sigma = np.sqrt(nz.read_sigma**2 + nz.shot_gain * np.maximum(I, 0))
+            I = I + sigma * normals
+        np.clip(I, 0.0, 1.0, out=I)
+        if nz.bits:
+            levels = float(2**nz.bits - 1)
+            I = np.round(I * levels) / levels
+        return I.astype(np.float32)
+
+
+def _smooth_tile(rng: np.random.Generator, n: int, feature_px: float) -> np.ndarray:
+    """Periodic unit-variance smooth noise tile (n, n) float32 with features of ``feature_px``."""
+    f = np.fft.fftfreq(n)
+    k2 = f[:, None] ** 2 + f[None, :] ** 2
+    gain = np.exp(-2 * (np.pi * feature_px) ** 2 * k2)
+    tile = np.fft.ifft2(np.fft.fft2(rng.standard_normal((n, n))) * gain).real
+    return (tile / (tile.std() + 1e-12)).astype(np.float32)
+
+
+def _hillshade(elevation: np.ndarray, spacing_m: float) -> np.ndarray:
+    """Lambertian shading in [0.35, 1] of the height field under light from a high sun."""
+    gy, gx = np.gradient(elevation.astype(np.float32), spacing_m)
+    n = np.stack([-gx, -gy, np.ones_like(gx)], axis=-1)
+    n /= np.linalg.norm(n, axis=-1, keepdims=True)
+    light = np.array([0.3, 0.4, 0.866], np.float32)
+    light /= np.linalg.norm(light)
+    return (0.35 + 0.65 * np.clip(n @ light, 0, 1) / float(light[2])).clip(0, 1).astype(
+        np.float32)
