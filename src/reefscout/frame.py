@@ -30,7 +30,8 @@ def range_validity(range_m: Any, name: str = "range_m") -> tuple[np.ndarray, np.
     r = as_array(range_m, name)
     check_numeric(r, name)
     check_ndim(r, name, (2,), "a 2-D (H, W) range map in metres")
-    r = r.astype(np.float32, copy=True)
+    with np.errstate(over="ignore"):  # ranges beyond float32 (> 3e38 m) become inf: invalid
+        r = r.astype(np.float32, copy=True)
     valid = np.isfinite(r) & (r > 0)
     r[~valid] = 0.0
     return r, valid

@@ -54,14 +54,13 @@ def to_float_image(image: Any, *, rgb: bool = True, name: str = "image") -> np.n
     elif arr.dtype == np.uint16:
         out = arr.astype(np.float32) / np.float32(65535)
     elif arr.dtype.kind == "f":
-        out = arr.astype(np.float32, copy=True)
-        if not np.all(np.isfinite(out)):
+        if not np.all(np.isfinite(arr)):
             raise ValueRangeError(f"{name} contains NaN or inf; expected finite intensities")
-        lo, hi = float(out.min()), float(out.max())
+        lo, hi = float(arr.min()), float(arr.max())
         if lo < -1e-6 or hi > 1 + 1e-6:
             raise ValueRangeError(f"{name} has float values in [{lo:.4g}, {hi:.4g}]; expected "
                                   "[0, 1] (scale it, or pass an integer image)")
-        np.clip(out, 0, 1, out=out)
+        out = np.clip(arr, 0, 1).astype(np.float32)
     else:
         raise DTypeError(f"{name} has dtype {arr.dtype}; expected uint8, uint16 or float in "
                          "[0, 1]")
@@ -135,6 +134,8 @@ def _read_tiff(p: Path) -> np.ndarray:
             raise CorruptFileError(f"{p} could not be read as TIFF ({type(exc).__name__}: "
                                    f"{exc})") from None
         return _bgr_to_rgb(cv)
+    if arr.size == 0:
+        raise CorruptFileError(f"{p} holds no image data; the TIFF is corrupt or empty")
     if arr.ndim == 3 and arr.shape[0] in (3, 4) and arr.shape[2] not in (3, 4):
         arr = np.moveaxis(arr, 0, -1)  # planar configuration
     return arr

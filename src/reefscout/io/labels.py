@@ -28,9 +28,14 @@ class LabelRaster:
         return int(self.labels.max()) + 1
 
 
-def load_label_raster(path: str | Path) -> LabelRaster:
-    """Read a label image: single-channel files give their values directly; RGB files are
-    mapped colour -> index in order of first appearance by colour value (black first)."""
+def load_label_raster(path: str | Path, *, min_fraction: float = 1e-4) -> LabelRaster:
+    """Read a label image.
+
+    Single-channel files give their values directly.  RGB files are mapped colour -> index in
+    order of colour value (the darkest, usually the background, is 0).  Colours covering less
+    than ``min_fraction`` of the pixels (anti-aliased edge pixels in exported maps) are merged
+    into the nearest frequent colour in RGB.
+    """
     p = check_file(path, "label raster")
     arr = cv2.imread(str(p), cv2.IMREAD_UNCHANGED)
     if arr is None:
@@ -44,9 +49,16 @@ def load_label_raster(path: str | Path) -> LabelRaster:
         raise ShapeError(f"{p} is a {rgb.dtype} colour image; expected 8-bit colour labels")
     code = (rgb[..., 0].astype(np.int32) << 16) | (rgb[..., 1].astype(np.int32) << 8) \
         | rgb[..., 2].astype(np.int32)
-    uniq, inv = np.unique(code, return_inverse=True)
-    if len(uniq) > 1000:
-        raise ShapeError(f"{p} has {len(uniq)} distinct colours; expected a label map with few "
-                         "classes (is this a photograph?)")
+    uniq, inv, counts = np.unique(code.ravel(), return_inverse=True, return_counts=True)
     colours = np.stack([(uniq >> 16) & 255, (uniq >> 8) & 255, uniq & 255], axis=1)
-    return LabelRaster(inv.reshape(code.shape).astype(np.int32), colours.astype(np.uint8))
+    keep = counts >= min_fraction * code.size
+    keep[np.argmax(counts)] = True
+    if keep.sum() > 250:
+        raise ShapeError(f"{p} has {int(keep.sum())} frequent colours; expected a label map "
+                         "with few classes (is this a photograph?)")
+    kept = np.flatnonzero(keep)
+    # nearest kept colour for every colour (kept ones map to themselves)
+    dist = ((colours[:, None, :].astype(np.int64) - colours[None, kept, :]) ** 2).sum(-1)
+    remap = np.argmin(dist, axis=1)
+    return LabelRaster(remap[inv].reshape(code.shape).astype(np.int32),
+                       colours[kept].astype(np.uint8))

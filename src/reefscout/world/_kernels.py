@@ -65,29 +65,59 @@ def hash_normals(seed, H, W):  # pragma: no cover - compiled
     return out
 
 
+LUT_SIZE = 2048
+
+
+@nb.njit(cache=True)
+def _formation_lut(z0, z1, gamma_inf, beta, eta, alpha, w, v, y, x):  # pragma: no cover
+    """A(z) and B(z) (Eqs. 4.1.4, 4.2.1, 4.2.6) tabulated at LUT_SIZE ranges in [z0, z1]."""
+    A = np.empty((LUT_SIZE, 3), np.float64)
+    B = np.empty((LUT_SIZE, 3), np.float64)
+    dz = (z1 - z0) / (LUT_SIZE - 1)
+    for k in range(LUT_SIZE):
+        zz = z0 + k * dz
+        for c in range(3):
+            a = w[c] * math.exp(-v[c] * zz) + y[c] * math.exp(-x[c] * zz)  # Eq. (4.2.6)
+            A[k, c] = math.exp(-a * zz)  # Eq. (4.1.4)
+            B[k, c] = (gamma_inf[c] * (1.0 - math.exp(-beta[c] * zz))
+                       + eta[c] * math.exp(-alpha[c] * zz))  # Eq. (4.2.1)
+    return A, B
+
+
 @nb.njit(parallel=True, fastmath=True, cache=True)
-def form_and_sense(J, z, valid, gamma_inf, beta, eta, alpha, w, v, y, x,
+def form_and_sense(J, z, valid, z0, z1, gamma_inf, beta, eta, alpha, w, v, y, x,
                    seed, read_var, shot_gain, levels):  # pragma: no cover - compiled
-    """``I = J A(z) + B(z)`` (Eqs. 4.1.1, 4.1.4, 4.2.1, 4.2.6), plus noise
-    ``sqrt(read_var + shot_gain * I) * n`` with ``n = hash_normals(seed, ...)``, clipped to
-    [0, 1] and quantised to ``levels`` (0: none).  J: (H, W, 3) f32, z: (H, W) f32,
-    valid: (H, W) bool, params (3,) f32; ``read_var = shot_gain = 0`` turns noise off."""
+    """``I = J A(z) + B(z)`` (Eq. 4.1.1) plus noise ``sqrt(read_var + shot_gain * I) * n``
+    with ``n = hash_normals(seed, ...)``, clipped to [0, 1] and quantised to ``levels``
+    (0: none).  J: (H, W, 3) f32, z: (H, W) f32 with valid ranges inside [z0, z1],
+    valid: (H, W) bool, params (3,) f32; ``read_var = shot_gain = 0`` turns noise off.
+
+    A and B are interpolated linearly from a table of LUT_SIZE ranges over [z0, z1]; the
+    interpolation error is below ``(z1 - z0)^2 / LUT_SIZE^2 / 8 * max|A''|`` (~1e-7 for a few
+    metres of range), far under one 16-bit quantisation step.
+    """
     H, W = z.shape
     out = np.empty((H, W, 3), np.float32)
     noisy = read_var > 0 or shot_gain > 0
+    if z1 <= z0:
+        z1 = z0 + 1e-3
+    A, B = _formation_lut(z0, z1, gamma_inf, beta, eta, alpha, w, v, y, x)
+    scale = (LUT_SIZE - 1) / (z1 - z0)
     for i in nb.prange(H):
         for j in range(W):
-            zz = z[i, j]
             if noisy:
                 nn = _hash_normal3(seed, i * W + j)
             else:
                 nn = (0.0, 0.0, 0.0)
+            f = (z[i, j] - z0) * scale
+            f = min(max(f, 0.0), LUT_SIZE - 1.000001)
+            k = int(f)
+            fr = f - k
             for c in range(3):
                 if valid[i, j]:
-                    a = w[c] * math.exp(-v[c] * zz) + y[c] * math.exp(-x[c] * zz)
-                    val = (J[i, j, c] * math.exp(-a * zz)
-                           + gamma_inf[c] * (1.0 - math.exp(-beta[c] * zz))
-                           + eta[c] * math.exp(-alpha[c] * zz))
+                    Ac = A[k, c] + fr * (A[k + 1, c] - A[k, c])
+                    Bc = B[k, c] + fr * (B[k + 1, c] - B[k, c])
+                    val = J[i, j, c] * Ac + Bc
                 else:
                     val = gamma_inf[c]
                 if noisy:
@@ -116,13 +146,16 @@ def _bilinear(img, fx, fy):  # pragma: no cover - compiled
 
 
 @nb.njit(parallel=True, fastmath=True, cache=True)
-def cast_rays(d, cx, cy, cz, elevation, x0, y0, spacing, t0, n_iter, max_range):
+def cast_rays(d, cx, cy, cz, elevation, x0, y0, spacing, z_top, slope_max, max_range, tol):
     # pragma: no cover - compiled
-    """Intersect unit world rays ``d (H, W, 3)`` from ``(cx, cy, cz)`` with the height field
-    ``elevation`` (sea-floor z on a raster with corner ``(x0, y0)`` and ``spacing`` m).
+    """First intersection of unit world rays ``d (H, W, 3)`` from ``(cx, cy, cz)`` with the
+    height field ``elevation`` (sea-floor z on a raster with corner ``(x0, y0)``, ``spacing`` m).
 
-    Fixed-point iteration ``t <- (cz - h(c + t d)) / -d_z`` from the plane guess ``t0 / -d_z``.
-    Returns ``t (H, W)`` (ray length = range in m), hit point ``px, py`` and ``valid``.
+    Conservative ("sphere tracing") steps for height fields: starting where the ray crosses
+    ``z_top`` (>= every elevation), advance by ``f / (|d_z| + L |d_xy|)`` where ``f`` is the
+    ray's height above the floor and ``L = slope_max`` bounds ``|grad h|``: a step never passes
+    the first hit.  Stops when ``f < tol`` metres.  Returns ``t (H, W)`` (ray length = range in
+    m), the hit point ``px, py`` and ``valid``.
     """
     H, W = d.shape[0], d.shape[1]
     t = np.zeros((H, W), np.float32)
@@ -131,19 +164,42 @@ def cast_rays(d, cx, cy, cz, elevation, x0, y0, spacing, t0, n_iter, max_range):
     valid = np.zeros((H, W), np.bool_)
     for i in nb.prange(H):
         for j in range(W):
+            dx = d[i, j, 0]
+            dy = d[i, j, 1]
             dz = d[i, j, 2]
             if dz > -1e-4:
                 continue
-            inv = -1.0 / dz
-            tt = t0 * inv
-            for _ in range(n_iter):
-                fx = (cx + tt * d[i, j, 0] - x0) / spacing - 0.5
-                fy = (cy + tt * d[i, j, 1] - y0) / spacing - 0.5
-                tt = (cz - _bilinear(elevation, fx, fy)) * inv
-            if tt > 0 and tt < max_range:
+            rate = -dz + slope_max * math.sqrt(dx * dx + dy * dy)
+            tt = max(0.0, (cz - z_top) / -dz)
+            hit = False
+            t_prev = -1.0
+            f_prev = 0.0
+            for _ in range(200):
+                f = cz + tt * dz - _bilinear(elevation, (cx + tt * dx - x0) / spacing - 0.5,
+                                             (cy + tt * dy - y0) / spacing - 0.5)
+                if f < tol:
+                    hit = f > -0.05  # else the camera is buried in the sea floor
+                    break
+                step = f / rate  # conservative: never passes the first hit
+                if t_prev >= 0.0 and f < 0.05 and f_prev > f:
+                    # near the floor: try a secant step, keep it only if it stays above
+                    ts = tt + f * (tt - t_prev) / (f_prev - f)
+                    fs = cz + ts * dz - _bilinear(elevation, (cx + ts * dx - x0) / spacing - 0.5,
+                                                  (cy + ts * dy - y0) / spacing - 0.5)
+                    if -tol < fs < f and ts > tt:
+                        t_prev, f_prev, tt = tt, f, ts
+                        if fs < tol:
+                            hit = True
+                            break
+                        continue
+                t_prev, f_prev = tt, f
+                tt += step
+                if tt > max_range:
+                    break
+            if hit and tt > 0:
                 t[i, j] = tt
-                px[i, j] = cx + tt * d[i, j, 0]
-                py[i, j] = cy + tt * d[i, j, 1]
+                px[i, j] = cx + tt * dx
+                py[i, j] = cy + tt * dy
                 valid[i, j] = True
     return t, px, py, valid
 

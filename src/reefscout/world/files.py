@@ -7,7 +7,7 @@ from pathlib import Path
 import numpy as np
 
 from .. import __version__
-from ..errors import CorruptFileError
+from ..errors import CorruptFileError, MissingFileError
 from ..io.files import load_npz, save_npz
 from .reef import ReefWorld, WorldConfig
 
@@ -32,6 +32,9 @@ def save_world(world: ReefWorld, folder: str | Path) -> Path:
 def load_world(folder: str | Path) -> ReefWorld:
     """Read a world written by :func:`save_world` (or ``reefscout world generate``)."""
     folder = Path(folder)
+    if not folder.exists() and not folder.with_suffix(".json").exists():
+        raise MissingFileError(f"world folder {folder} does not exist; expected a folder "
+                               "written by `reefscout world generate`")
     base = folder / "world" if folder.is_dir() else folder
     arrays, meta = load_npz(base, "world")
     try:

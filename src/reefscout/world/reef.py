@@ -50,7 +50,7 @@ class WorldConfig:
     concentration_variation: float = 0.0  # s in theta_k(c) = theta_k exp(s g - s^2/2)
     concentration_length_m: float = 10.0
     fan_radius_m: float = 0.12
-    tint_amplitude: float = 0.08  # within-class colour variation across the site
+    tint_amplitude: float = 0.08  # within-class brightness/colour variation (std of the gain)
     tint_length_m: float = 6.0
 
     def __post_init__(self) -> None:
@@ -276,9 +276,11 @@ def _complete_world(config: WorldConfig, fine_labels: np.ndarray, rng: np.random
     fan_xy[:, 1] = (rc[:, 0] + offsets[:, 1]) * config.cell_m
     fan_phase = g_targets.uniform(0, 2 * np.pi, len(rc))
 
-    tint = 1.0 + config.tint_amplitude * np.stack(
-        [smooth_field((rows, cols), config.cell_m, config.tint_length_m, g, config.cell_m)
-         for g in g_tint.spawn(3)], axis=-1)
+    # within-class variation: mostly brightness, a little chroma
+    g_lum, *g_rgb = (smooth_field((rows, cols), config.cell_m, config.tint_length_m, g,
+                                  config.cell_m) for g in g_tint.spawn(4))
+    tint = 1.0 + config.tint_amplitude * np.stack([0.8 * g_lum + 0.3 * g for g in g_rgb],
+                                                  axis=-1)
     return ReefWorld(config=config, seed=seed, fine_labels=fine_labels.astype(np.uint8),
                      elevation_m=elevation,
                      fractions=fractions, concentration=conc.astype(np.float32),

@@ -18,7 +18,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from .._validate import positive_float, positive_int
+from .._validate import positive_float
 from ..camera import CameraIntrinsics, Pose
 from ..errors import ConfigError
 from ..frame import Frame, FrameTruth
@@ -70,14 +70,15 @@ class Renderer:
     def __init__(self, world: ReefWorld, water: WaterType | str = "coastal",
                  intrinsics: CameraIntrinsics | None = None, noise: SensorNoise | None = None,
                  *, texture_m: float = 0.005, tile_px: int = 512, max_range_m: float = 40.0,
-                 rng: np.random.Generator | None = None, height_iterations: int = 3) -> None:
+                 rng: np.random.Generator | None = None, tolerance_m: float = 2e-4) -> None:
         self.world = world
         self.water = water_type(water)
         self.intrinsics = intrinsics or CameraIntrinsics.from_fov(640, 480, 60.0)
         self.noise = noise if noise is not None else SensorNoise()
         self.texture_m = positive_float(texture_m, "texture_m")
         self.max_range_m = positive_float(max_range_m, "max_range_m")
-        self.height_iterations = positive_int(height_iterations, "height_iterations")
+        self.tolerance_m = positive_float(tolerance_m, "tolerance_m")
+        self._slope = _slope_bound(world.elevation_m, world.config.fine_m)
         if rng is None:
             rng = np.random.default_rng([world.seed or 0, 7])
         specs = [texture_spec(c.texture) for c in world.config.classes] + [texture_spec("fan")]
@@ -101,7 +102,9 @@ class Renderer:
         nz = self.noise
         seed = np.uint64(rng.integers(0, 2**63))
         p = self._params
-        I = form_and_sense(J, rng_m, valid, p["gamma_inf"], p["beta"], p["eta"], p["alpha"],
+        zv = rng_m[valid]
+        z0, z1 = (float(zv.min()), float(zv.max())) if zv.size else (0.0, 1.0)
+        I = form_and_sense(J, rng_m, valid, z0, z1, p["gamma_inf"], p["beta"], p["eta"], p["alpha"],
                            p["w"], p["v"], p["y"], p["x"], seed,
                            np.float32(nz.read_sigma**2), np.float32(nz.shot_gain),
                            np.float32(2**nz.bits - 1 if nz.bits else 0))
@@ -116,9 +119,9 @@ class Renderer:
         s = fg.cell_m
         d = self._rays @ pose.rotation.T.astype(np.float32)  # (H, W, 3) world ray directions
         cx, cy, cz = (float(v) for v in pose.translation)
-        plane = cz - float(w.seafloor_z(np.array([cx, cy])))
-        t, px, py, valid = cast_rays(d, cx, cy, cz, w.elevation_m, x0, y0, s, plane,
-                                     self.height_iterations, self.max_range_m)
+        z_top, slope_max = self._local_bounds(d, cx, cy, cz)
+        t, px, py, valid = cast_rays(d, cx, cy, cz, w.elevation_m, x0, y0, s, z_top,
+                                     slope_max, self.max_range_m, self.tolerance_m)
         # habitat labels, with a sub-raster domain warp so that boundaries are not staircases
         wu, wv = wrap_coords(px, py, self._warp_m, self._warp.shape[0])
         warp = cv2.remap(self._warp, wu, wv, cv2.INTER_LINEAR, borderMode=cv2.BORDER_WRAP)
@@ -137,6 +140,28 @@ class Renderer:
                             px, py, self.texture_m, tint, shade)
         labels = np.where(valid & ~outside, lab.astype(np.int16), np.int16(-1))
         return J, t, valid, labels, fan
+
+    def _local_bounds(self, d: np.ndarray, cx: float, cy: float, cz: float
+                      ) -> tuple[float, float]:
+        """Highest sea floor and steepest slope within reach of this frame's rays."""
+        w = self.world
+        elev = w.elevation_m
+        dz = d[..., 2]
+        down = dz < -1e-4
+        if not down.any():
+            return float(elev.max()), 0.0
+        tan_max = float(np.max(np.hypot(d[..., 0], d[..., 1])[down] / -dz[down]))
+        reach = min(max(0.0, cz - float(elev.min())) * tan_max, self.max_range_m) + 1.0
+        g = w.fine_grid
+        (r0, c0), (r1, c1) = g.world_to_cell(np.array([[cx - reach, cy - reach],
+                                                       [cx + reach, cy + reach]]))
+        r0, c0 = max(0, r0 - 1), max(0, c0 - 1)
+        r1, c1 = min(g.rows, r1 + 2), min(g.cols, c1 + 2)
+        if r0 >= r1 or c0 >= c1:  # looking at the replicated border outside the world
+            return float(elev.max()), float(self._slope.max())
+        # outside the raster the floor is edge-replicated: include the edges that are reached
+        return (float(elev[r0:r1, c0:c1].max()) + 1e-3,
+                float(self._slope[r0:r1, c0:c1].max()) + 1e-6)
 
     def _fans_near(self, px: np.ndarray, py: np.ndarray) -> np.ndarray:
         """``(n, 4)`` rows ``(x, y, radius, phase)`` of the targets near the seen points."""
@@ -175,6 +200,24 @@ class Renderer:
             levels = float(2**nz.bits - 1)
             I = np.round(I * levels) / levels
         return I.astype(np.float32)
+
+
+def _slope_bound(elevation: np.ndarray, spacing_m: float) -> np.ndarray:
+    """Per-pixel bound on the gradient norm of the bilinear interpolant of ``elevation``
+    around each raster pixel: sqrt(max|dh/dx|^2 + max|dh/dy|^2) over the adjacent cells."""
+    e = elevation.astype(np.float64)
+    dx = np.abs(np.diff(e, axis=1)) / spacing_m
+    dy = np.abs(np.diff(e, axis=0)) / spacing_m
+    lx = np.zeros_like(e)
+    ly = np.zeros_like(e)
+    lx[:, :-1] = dx
+    lx[:, 1:] = np.maximum(lx[:, 1:], dx)
+    ly[:-1, :] = dy
+    ly[1:, :] = np.maximum(ly[1:, :], dy)
+    # a cell's interpolant uses both rows/columns of its corners: spread by one pixel
+    lx = np.maximum(lx, np.roll(lx, 1, axis=0))
+    ly = np.maximum(ly, np.roll(ly, 1, axis=1))
+    return np.sqrt(lx**2 + ly**2).astype(np.float32)
 
 
 def _smooth_tile(rng: np.random.Generator, n: int, feature_px: float) -> np.ndarray:

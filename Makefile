@@ -1,0 +1,42 @@
+# reefscout: `make demo` runs the main job, `make test` the tests; both set everything up first.
+PYTHON ?= python3
+VENV   := .venv
+BIN    := $(VENV)/bin
+STAMP  := $(VENV)/.installed-stamp
+DEMO   ?= demo-output
+
+.PHONY: all install demo test test-all bench lint clean
+
+all: test
+
+# torch: the CPU wheel on this machine's disk (a plain `torch` requirement pulls a multi-GB
+# CUDA build), installed before the project so nothing else can pull another build.
+$(STAMP): pyproject.toml
+	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
+	$(BIN)/python -m pip install -q --upgrade pip
+	$(BIN)/python -m pip install -q torch==2.13.0
+	$(BIN)/python -m pip install -q -e '.[dev,raw]'
+	touch $(STAMP)
+
+install: $(STAMP)
+
+demo: $(STAMP)
+	$(BIN)/reefscout info
+	$(BIN)/reefscout world generate --preset tektite --seed 1 --out $(DEMO)/world
+	$(BIN)/reefscout world render $(DEMO)/world --frames 40 --water coastal --out $(DEMO)/frames
+	@echo "demo outputs: $(DEMO)/world/previews/*.png, $(DEMO)/frames/preview.png"
+
+test: $(STAMP)
+	$(BIN)/python -m pytest -q
+
+test-all: $(STAMP)
+	$(BIN)/python -m pytest -q -m "slow or not slow"
+
+bench: $(STAMP)
+	$(BIN)/python benchmarks/run.py
+
+lint: $(STAMP)
+	$(BIN)/ruff check src tests benchmarks
+
+clean:
+	rm -rf $(DEMO) bench-results .pytest_cache .ruff_cache .hypothesis

@@ -1,0 +1,136 @@
+"""Run many independent, seeded jobs: serially, in local processes, or on a Dask cluster.
+
+Every job ``i`` gets ``rng_i = numpy.random.default_rng(SeedSequence(seed).spawn(n)[i])``, so
+results depend only on ``(seed, i, params_i)``: the same on every backend, any worker count and
+any completion order.  Results come back in input order.
+
+>>> def trial(p, rng):
+...     return p * rng.random()
+>>> run_jobs(trial, [1.0, 2.0], seed=0, backend="serial")  # doctest: +SKIP
+
+For a real cluster start ``dask scheduler`` and ``dask worker tcp://host:8786`` on the machines
+and pass ``cluster="tcp://host:8786"`` (the CLI's ``--cluster``); the function must be importable
+or picklable by cloudpickle on the workers, and reefscout installed there.
+"""
+
+from __future__ import annotations
+
+import logging
+import multiprocessing
+import os
+from collections.abc import Callable, Sequence
+from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+from typing import Any
+
+import numpy as np
+
+from .errors import ConfigError
+
+__all__ = ["BACKENDS", "job_rngs", "run_jobs"]
+
+log = logging.getLogger(__name__)
+
+BACKENDS = ("serial", "process", "dask")
+Progress = Callable[[int, int], None]
+
+
+def job_seeds(seed: int | np.random.SeedSequence, n: int) -> list[np.random.SeedSequence]:
+    """The ``n`` independent child seed sequences of ``seed`` (``SeedSequence.spawn``)."""
+    ss = seed if isinstance(seed, np.random.SeedSequence) else np.random.SeedSequence(seed)
+    return ss.spawn(n)
+
+
+def job_rngs(seed: int | np.random.SeedSequence, n: int) -> list[np.random.Generator]:
+    """The Generators jobs ``0..n-1`` receive."""
+    return [np.random.default_rng(s) for s in job_seeds(seed, n)]
+
+
+def _call(fn: Callable[[Any, np.random.Generator], Any], params: Any,
+          seed: np.random.SeedSequence) -> Any:
+    return fn(params, np.random.default_rng(seed))
+
+
+def run_jobs(fn: Callable[[Any, np.random.Generator], Any], params: Sequence[Any], *,
+             seed: int | np.random.SeedSequence, backend: str = "process",
+             n_workers: int | None = None, cluster: Any = None,
+             progress: Progress | None = None) -> list[Any]:
+    """Evaluate ``fn(params[i], rng_i)`` for every ``i``; return the results in order.
+
+    Parameters
+    ----------
+    fn : callable ``(params, rng) -> result``; must be picklable for the process/dask backends
+        (a module-level function)
+    params : one entry per job
+    seed : root seed; job seeds are ``SeedSequence(seed).spawn(len(params))``
+    backend : ``"serial"``, ``"process"`` (default; local processes, spawn start method) or
+        ``"dask"``; giving ``cluster`` implies ``"dask"``
+    n_workers : local processes (default: CPU count); ignored for dask
+    cluster : a ``distributed.Client`` or a scheduler address such as ``"tcp://host:8786"``
+    progress : called as ``progress(done, total)`` after each job completes
+    """
+    params = list(params)
+    if cluster is not None:
+        backend = "dask"
+    if backend not in BACKENDS:
+        raise ConfigError(f"backend={backend!r}; expected one of {BACKENDS}")
+    if backend == "dask" and cluster is None:
+        raise ConfigError("the dask backend needs cluster= (a distributed.Client or a "
+                          "scheduler address like 'tcp://127.0.0.1:8786')")
+    seeds = job_seeds(seed, len(params))
+    n = len(params)
+    if n == 0:
+        return []
+    if backend == "serial" or (backend == "process" and (n_workers == 1 or n == 1)):
+        out = []
+        for i, (p, s) in enumerate(zip(params, seeds, strict=True)):
+            out.append(_call(fn, p, s))
+            if progress:
+                progress(i + 1, n)
+        return out
+    if backend == "process":
+        return _run_processes(fn, params, seeds, n_workers, progress)
+    return _run_dask(fn, params, seeds, cluster, progress)
+
+
+def _run_processes(fn, params, seeds, n_workers, progress) -> list[Any]:
+    n = len(params)
+    workers = min(n, n_workers or os.cpu_count() or 1)
+    if workers < 1:
+        raise ConfigError(f"n_workers={n_workers}; expected at least 1")
+    results: list[Any] = [None] * n
+    # spawn: forking a process that already runs OpenMP/numba/OpenCV threads can deadlock.
+    ctx = multiprocessing.get_context("spawn")
+    with ProcessPoolExecutor(max_workers=workers, mp_context=ctx) as pool:
+        pending = {pool.submit(_call, fn, p, s): i
+                   for i, (p, s) in enumerate(zip(params, seeds, strict=True))}
+        done_count = 0
+        while pending:
+            done, _ = wait(pending, return_when=FIRST_COMPLETED)
+            for fut in done:
+                i = pending.pop(fut)
+                results[i] = fut.result()
+                done_count += 1
+                if progress:
+                    progress(done_count, n)
+    return results
+
+
+def _run_dask(fn, params, seeds, cluster, progress) -> list[Any]:
+    try:
+        from distributed import Client, as_completed
+    except ImportError:  # pragma: no cover - distributed is a dependency
+        raise ConfigError("the dask backend needs `pip install distributed`") from None
+    own = not isinstance(cluster, Client)
+    client = Client(cluster) if own else cluster
+    try:
+        futures = client.map(_call, [fn] * len(params), params, seeds, pure=False)
+        index = {f.key: i for i, f in enumerate(futures)}
+        results: list[Any] = [None] * len(params)
+        for k, fut in enumerate(as_completed(futures), 1):
+            results[index[fut.key]] = fut.result()
+            if progress:
+                progress(k, len(params))
+        return results
+    finally:
+        if own:
+            client.close()

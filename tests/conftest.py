@@ -1,0 +1,31 @@
+"""Shared fixtures: small seeded worlds and the optional real data in ../shared/data."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from reefscout.data import shared_data_dir
+
+
+@pytest.fixture(scope="session")
+def shared_data() -> Path:
+    """The real-data folder; tests that need it are skipped, with the reason, when absent."""
+    d = shared_data_dir()
+    if d is None:
+        pytest.skip("real data not found: ../shared/data is absent and REEFSCOUT_DATA is unset")
+    return d
+
+
+@pytest.fixture(scope="session")
+def small_world():
+    from reefscout.world import generate_world
+
+    return generate_world("small", 11)
+
+
+@pytest.fixture
+def rng() -> np.random.Generator:
+    return np.random.default_rng(12345)

@@ -1,0 +1,47 @@
+"""The real frames and label maps in ../shared/data load (skipped, with a reason, if absent)."""
+
+import numpy as np
+import pytest
+
+from reefscout.errors import ShapeError
+from reefscout.io import load_frame, load_image, load_label_raster, load_range
+
+SEATHRU = [("3374_bluegreen", "3374"), ("3374_red", "3374"), ("3390", "3390"),
+           ("4856_bluegreen", "4856"), ("4856_neutral", "4856"), ("3047", "3047")]
+
+
+@pytest.mark.parametrize("image,depth", SEATHRU)
+def test_seathru_frames_load(shared_data, image, depth):
+    img_path = shared_data / "seathru" / "images" / f"{image}.png"
+    rng_path = shared_data / "seathru" / "depth" / f"depth_{depth}.tif"
+    img = load_image(img_path)
+    r, valid = load_range(rng_path)
+    assert img.shape[2] == 3 and img.dtype == np.float32
+    assert 0 < valid.mean() <= 1 and np.all(r[~valid] == 0)
+    assert 0.1 < np.median(r[valid]) < 30  # metres
+    # sizes differ by ~2 px (3047 is half resolution): refuse, unless asked to resample
+    assert r.shape != img.shape[:2]
+    with pytest.raises(ShapeError, match="resample"):
+        load_frame(img_path, rng_path)
+    f = load_frame(img_path, rng_path, resample="nearest")
+    assert f.shape == img.shape[:2]
+    assert abs(f.valid.mean() - valid.mean()) < 0.02
+
+
+@pytest.mark.parametrize("n", ["0000", "0002", "0004", "0006", "0008", "0010"])
+def test_flsea_frames_load(shared_data, n):
+    f = load_frame(shared_data / "flsea" / "rgb" / f"{n}.tiff",
+                   shared_data / "flsea" / "depth" / f"{n}_depth.tif")
+    assert f.shape == (608, 968)
+    assert f.valid.any() and not f.valid.all()  # 0 = invalid in these files
+    assert np.all(f.range_m[f.valid] > 0)
+
+
+@pytest.mark.parametrize("name", ["VOS_label.png", "2013_label.png", "2014_label.png"])
+def test_taglab_label_maps_load(shared_data, name):
+    lab = load_label_raster(shared_data / "taglab" / name)
+    assert lab.labels.ndim == 2 and lab.labels.shape[0] >= 3000
+    assert 3 <= lab.n_classes <= 6  # background + a few coral classes, edge pixels merged
+    counts = np.bincount(lab.labels.ravel())
+    assert counts.argmax() == 0  # the darkest colour is the background, and the largest
+    assert counts.min() >= 1e-4 * lab.labels.size
