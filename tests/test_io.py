@@ -215,12 +215,12 @@ def test_frame_validates_its_arrays():
 def test_label_raster_merges_edge_colours(tmp_path):
     from reefscout.io import load_label_raster
 
-    lab = np.zeros((100, 100, 3), np.uint8)
-    lab[:, 50:] = (200, 30, 30)
-    lab[10, 50] = (190, 35, 32)  # an anti-aliased edge pixel
+    lab = np.zeros((200, 200, 3), np.uint8)
+    lab[:, 100:] = (200, 30, 30)
+    lab[10, 100] = (190, 35, 32)  # an anti-aliased edge pixel (1 in 40000)
     cv2.imwrite(str(tmp_path / "l.png"), lab[..., ::-1])
     r = load_label_raster(tmp_path / "l.png")
-    assert r.n_classes == 2 and r.labels[10, 50] == 1 and r.labels[0, 0] == 0
+    assert r.n_classes == 2 and r.labels[10, 100] == 1 and r.labels[0, 0] == 0
     np.testing.assert_array_equal(r.colours, [[0, 0, 0], [200, 30, 30]])
     cv2.imwrite(str(tmp_path / "g.png"), np.array([[0, 3], [2, 1]], np.uint8))
     np.testing.assert_array_equal(load_label_raster(tmp_path / "g.png").labels,
