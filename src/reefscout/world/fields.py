@@ -76,7 +76,9 @@ def indicator_correlation(rho: np.ndarray, p: float) -> np.ndarray:
     rho = np.atleast_1d(np.asarray(rho, dtype=np.float64))
     out = np.empty_like(rho)
     for i, r in enumerate(rho):
-        r = min(r, 1 - 1e-12)
+        if r >= 1 - 1e-9:
+            out[i] = 1.0  # identical indicators
+            continue
         # P(g1 > t, g2 > t) = P(-g1 < -t, -g2 < -t) = Phi2(-t, -t; r)
         joint = multivariate_normal(mean=[0, 0], cov=[[1, r], [r, 1]]).cdf([-t, -t])
         out[i] = (joint - p * p) / (p * (1 - p))
