@@ -4,7 +4,7 @@ import math
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 from scipy.spatial.transform import Rotation
 
@@ -36,6 +36,7 @@ def test_cell_centre_round_trip(grid, data):
 def test_points_fall_in_their_cell(grid, fx, fy):
     xmin, xmax, ymin, ymax = grid.extent_xy
     xy = np.array([xmin + fx * (xmax - xmin), ymin + fy * (ymax - ymin)])
+    assume(xy[0] < xmax and xy[1] < ymax)  # rounding can land exactly on the far edge
     rc = grid.world_to_cell(xy)
     assert grid.contains(rc)
     centre = grid.cell_to_world(rc)

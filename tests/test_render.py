@@ -84,7 +84,7 @@ def test_numba_formation_kernel_matches_numpy_reference(small_world, rng):
 
 
 def _hit_points(renderer, pose):
-    J, t, valid, labels, fan = renderer.true_scene(pose)
+    _J, t, valid, labels, fan = renderer.true_scene(pose)
     d = renderer._rays.astype(np.float64) @ pose.rotation.T
     p = pose.translation + t[..., None] * d
     return t, valid, labels, fan, d, p
@@ -133,7 +133,7 @@ def test_pixel_labels_are_the_world_class_at_the_hit_point(small_world):
     pose = _pose_over(small_world, 6.0, 5.0, altitude=4.0, tilt_deg=10)
     _, valid, labels, _, _, p = _hit_points(r, pose)
     g = small_world.fine_grid
-    reach = int(math.ceil(float(np.abs(r._warp).max()))) + 1
+    reach = math.ceil(float(np.abs(r._warp).max())) + 1
     rc = g.world_to_cell(p[..., :2])
     inside = valid & g.contains(rc)
     assert np.all(labels[valid & ~g.contains(rc)] == -1)
@@ -152,7 +152,7 @@ def test_targets_are_seen_where_the_fans_are(small_world):
     assert len(small_world.fan_xy) > 0
     fx, fy = small_world.fan_xy[0]
     r = Renderer(small_world, "clear", SMALL_CAM)
-    _, valid, _, fan, _, p = _hit_points(r, _pose_over(small_world, fx, fy, altitude=1.5))
+    _, _valid, _, fan, _, p = _hit_points(r, _pose_over(small_world, fx, fy, altitude=1.5))
     h, w = fan.shape
     assert fan[h // 2 - 3:h // 2 + 4, w // 2 - 3:w // 2 + 4].any()
     # every target pixel lies within the fan radius of some fan centre

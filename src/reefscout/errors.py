@@ -47,7 +47,7 @@ class ValueRangeError(InputError):
 
 
 class ConfigError(InputError):
-    """An impossible parameter or configuration (negative cell size, proportions not summing to 1)."""
+    """An impossible parameter or configuration (e.g. a negative cell size)."""
 
 
 class UnsupportedFormatError(InputError):

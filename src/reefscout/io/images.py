@@ -25,7 +25,7 @@ from ..errors import (
 )
 from .files import check_file
 
-__all__ = ["RAW_SUFFIXES", "IMAGE_SUFFIXES", "load_image", "save_image", "to_float_image"]
+__all__ = ["IMAGE_SUFFIXES", "RAW_SUFFIXES", "load_image", "save_image", "to_float_image"]
 
 IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".tif", ".tiff")
 RAW_SUFFIXES = (".dng", ".cr2", ".cr3", ".nef", ".arw", ".raf", ".orf", ".rw2", ".pef", ".srw")

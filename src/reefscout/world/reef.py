@@ -1,4 +1,4 @@
-"""Synthetic reef worlds: habitat layout, bathymetry, targets of interest (thesis Sec. 2.3.4, 6.5.1).
+"""Synthetic reef worlds: habitats, bathymetry, targets of interest (thesis Sec. 2.3.4, 6.5.1).
 
 A :class:`ReefWorld` holds two rasters over the same area:
 
@@ -285,4 +285,5 @@ def _complete_world(config: WorldConfig, fine_labels: np.ndarray, rng: np.random
                      elevation_m=elevation,
                      fractions=fractions, concentration=conc.astype(np.float32),
                      target_prob=target_prob.astype(np.float32), targets=targets,
-                     fan_xy=fan_xy, fan_phase=fan_phase, tint=np.clip(tint, 0.5, 1.5).astype(np.float32))
+                     fan_xy=fan_xy, fan_phase=fan_phase,
+                     tint=np.clip(tint, 0.5, 1.5).astype(np.float32))

@@ -22,8 +22,8 @@ from .._validate import positive_float
 from ..camera import CameraIntrinsics, Pose
 from ..errors import ConfigError
 from ..frame import Frame, FrameTruth
-from .reef import ReefWorld
 from ._kernels import cast_rays, fan_mask, form_and_sense, textured_albedo, wrap_coords
+from .reef import ReefWorld
 from .textures import make_tile, texture_spec
 from .water import WaterType, water_type
 

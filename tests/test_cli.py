@@ -1,0 +1,65 @@
+"""The `reefscout` command end to end on a small world."""
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+from typer.testing import CliRunner
+
+from reefscout.cli import app
+from reefscout.io import FrameFolder
+from reefscout.world import load_world
+
+runner = CliRunner()
+
+
+def test_generate_render_and_read_back(tmp_path):
+    res = runner.invoke(app, ["world", "generate", "--preset", "small", "--seed", "3",
+                              "--out", str(tmp_path / "w")])
+    assert res.exit_code == 0, res.output
+    w = load_world(tmp_path / "w")
+    assert w.seed == 3 and w.config.name == "small"
+    for png in ("classes", "targets", "bathymetry", "target_prob"):
+        assert (tmp_path / "w" / "previews" / f"{png}.png").stat().st_size > 1000
+    meta = json.loads((tmp_path / "w" / "meta.json").read_text())
+    assert meta["seed"] == 3 and meta["reefscout_version"] and meta["parameters"]["preset"]
+
+    res = runner.invoke(app, ["world", "render", str(tmp_path / "w"), "--frames", "5",
+                              "--width", "160", "--height", "120", "--water", "hard",
+                              "--out", str(tmp_path / "f")])
+    assert res.exit_code == 0, res.output
+    folder = FrameFolder(tmp_path / "f")
+    assert len(folder) == 5 and folder[0].image.shape == (120, 160, 3)
+    assert folder.meta["water"]["name"] == "hard"
+    assert (tmp_path / "f" / "preview.png").exists()
+    assert (tmp_path / "f" / "trajectory.csv").exists()
+    ts = [f.timestamp_s for f in folder]
+    assert np.all(np.diff(ts) > 0)
+
+
+def test_from_labels(tmp_path):
+    import cv2
+
+    lab = np.zeros((80, 100, 3), np.uint8)
+    lab[20:60, 30:70] = (240, 110, 170)
+    cv2.imwrite(str(tmp_path / "l.png"), lab)
+    res = runner.invoke(app, ["world", "from-labels", str(tmp_path / "l.png"), "--pixel-m",
+                              "0.1", "--concentrations", "0.0,0.5", "--out", str(tmp_path / "w")])
+    assert res.exit_code == 0, res.output
+    w = load_world(tmp_path / "w")
+    assert w.grid.shape == (16, 20)
+    assert w.fractions[..., 1].mean() == np.float32(40 * 40 / (80 * 100))
+
+
+def test_bad_input_gives_a_message_and_exit_code_2(tmp_path):
+    cmd = [sys.executable, "-m", "reefscout.cli"]
+    p = subprocess.run([*cmd, "world", "render", str(tmp_path / "missing"), "--out",
+                        str(tmp_path / "o")], capture_output=True, text=True)
+    assert p.returncode == 2
+    assert "does not exist" in p.stderr and "Traceback" not in p.stderr
+    p = subprocess.run([*cmd, "world", "generate", "--preset", "atlantis", "--out",
+                        str(tmp_path / "o")], capture_output=True, text=True)
+    assert p.returncode == 2 and "unknown world preset" in p.stderr
+    p = subprocess.run([*cmd, "info"], capture_output=True, text=True)
+    assert p.returncode == 0 and "reefscout" in p.stdout
