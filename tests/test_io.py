@@ -225,3 +225,10 @@ def test_label_raster_merges_edge_colours(tmp_path):
     cv2.imwrite(str(tmp_path / "g.png"), np.array([[0, 3], [2, 1]], np.uint8))
     np.testing.assert_array_equal(load_label_raster(tmp_path / "g.png").labels,
                                   [[0, 3], [2, 1]])
+
+
+def test_raw_files_are_decoded_or_refused_clearly(tmp_path):
+    pytest.importorskip("rawpy", reason="rawpy (the [raw] extra) is not installed")
+    (tmp_path / "x.dng").write_bytes(b"II*\x00" + b"\x00" * 64)
+    with pytest.raises(CorruptFileError, match="raw camera file"):
+        load_image(tmp_path / "x.dng")

@@ -45,3 +45,24 @@ def test_taglab_label_maps_load(shared_data, name):
     counts = np.bincount(lab.labels.ravel())
     assert counts.argmax() == 0  # the darkest colour is the background, and the largest
     assert counts.min() >= 1e-4 * lab.labels.size
+
+
+def test_world_from_a_real_taglab_layout(shared_data):
+    """A real coral-plot layout, rescaled from ~1 mm to 1 cm per pixel, becomes a 30 m site."""
+    from reefscout.world import HabitatClass, Renderer, world_from_labels
+    from reefscout.world.paths import survey_trajectory
+
+    lab = load_label_raster(shared_data / "taglab" / "VOS_label.png")
+    names = ["background"] + [f"coral{i}" for i in range(1, lab.n_classes)]
+    textures = ["sand", "reef", "rock", "seagrass", "anomaly"]
+    classes = [HabitatClass(n, 0, 1, 0.3 * (i > 0), 0.2 * (i == 1), textures[i % 5])
+               for i, n in enumerate(names)]
+    w = world_from_labels(lab.labels[::-1], 0.01, classes, 0)
+    # 3175 x 3176 px at 1 cm = 31.75 x 31.76 m, rounded up to 64 x 64 cells of 0.5 m
+    assert w.grid.shape == (64, 64) and w.config.width_m == 32.0
+    src = np.bincount(lab.labels.ravel(), minlength=lab.n_classes) / lab.labels.size
+    got = w.fractions.reshape(-1, lab.n_classes).mean(0)
+    # nearest resampling keeps the areas; the repeated edge strip is < 2 * 0.25 / 32 of the area
+    np.testing.assert_allclose(got, src, atol=2 * 0.25 / 32 + 0.002)
+    f = Renderer(w, "coastal").render(survey_trajectory(w, 5).pose(2), np.random.default_rng(0))
+    assert f.valid.all()

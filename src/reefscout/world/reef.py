@@ -215,7 +215,8 @@ def world_from_labels(labels: Any, pixel_m: float, classes: Sequence[HabitatClas
     ``pixel_m``: the size in metres each label pixel should represent in the world (choose it to
     rescale, e.g. a 3 m coral plot at 1 mm/px with ``pixel_m=0.01`` becomes a 30 m site);
     ``classes``: one :class:`HabitatClass` per label value (their ``proportion`` is ignored).
-    The raster is resampled to the fine raster by nearest neighbour.
+    The raster is resampled to the fine raster by nearest neighbour at exactly ``pixel_m``; the
+    world is rounded up to whole cells, the extra strip repeating the raster's edge.
     """
     lab = as_array(labels, "labels")
     check_ndim(lab, "labels", (2,), "a 2-D (H, W) label raster")
@@ -229,14 +230,20 @@ def world_from_labels(labels: Any, pixel_m: float, classes: Sequence[HabitatClas
                           f"{len(classes)} classes were given; expected one class per value")
     pixel_m = positive_float(pixel_m, "pixel_m")
     width, height = lab.shape[1] * pixel_m, lab.shape[0] * pixel_m
-    config = WorldConfig(name, width, height, classes, **config_fields)
-    grid = GridSpec.from_extent(width, height, config.cell_m)
-    fine_shape = (grid.rows * config.fine_factor, grid.cols * config.fine_factor)
-    fine = cv2.resize(lab.astype(np.uint8), (fine_shape[1], fine_shape[0]),
-                      interpolation=cv2.INTER_NEAREST)
+    cell_m = float(config_fields.get("cell_m", WorldConfig.cell_m))
+    # whole cells covering the raster; the last partial row/column repeats the raster's edge
+    width_c = np.ceil(width / cell_m - 1e-9) * cell_m
+    height_c = np.ceil(height / cell_m - 1e-9) * cell_m
+    config = WorldConfig(name, width_c, height_c, classes, **config_fields)
+    grid = GridSpec.from_extent(width_c, height_c, config.cell_m)
+    fine = grid.refined(config.fine_factor)
+    xy = fine.centres_xy()
+    col = np.clip(np.floor(xy[..., 0] / pixel_m).astype(np.int64), 0, lab.shape[1] - 1)
+    row = np.clip(np.floor(xy[..., 1] / pixel_m).astype(np.int64), 0, lab.shape[0] - 1)
+    fine_labels = lab[row, col].astype(np.uint8)  # nearest neighbour, exact scale
     seed = int(rng) if isinstance(rng, int | np.integer) else None
     rng = np.random.default_rng(rng) if seed is not None else rng
-    return _complete_world(config, fine, rng, seed=seed)
+    return _complete_world(config, fine_labels, rng, seed=seed)
 
 
 def _complete_world(config: WorldConfig, fine_labels: np.ndarray, rng: np.random.Generator,
