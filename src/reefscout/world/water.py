@@ -125,10 +125,9 @@ def _pair(img: Any, z: Any) -> tuple[np.ndarray, np.ndarray]:
     return img, z.astype(img.dtype, copy=False)
 
 
-# Presets.  Values are chosen to span the conditions of Sec. 4.3 (Sea-thru-like coastal water
-# with blue-green veiling light) up to "hard" water, where the red channel needs a ~15x gain at
-# 8 m range (a_red(8 m) ~ 0.34 /m).  Red attenuates most, blue least in oceanic water; green/blue
-# are closer in coastal water.
+# Presets spanning the conditions of Sec. 4.3: clear oceanic water, Sea-thru-like coastal water
+# with blue-green veiling light, "hard" water where the red channel needs a ~15x gain at 8 m
+# (a_red(8 m) = 0.343 /m), and turbid water with strong backscatter.  Red attenuates most.
 WATER_TYPES: dict[str, WaterType] = {
     "clear": WaterType(
         "clear", gamma_inf=(0.02, 0.18, 0.30), beta=(0.30, 0.12, 0.10),
@@ -137,9 +136,12 @@ WATER_TYPES: dict[str, WaterType] = {
         "coastal", gamma_inf=(0.05, 0.30, 0.32), beta=(0.80, 0.45, 0.40),
         w=(0.40, 0.12, 0.16), v=(0.30, 0.25, 0.25), y=(0.15, 0.05, 0.08), x=(0.03, 0.02, 0.02),
         eta=(0.01, 0.02, 0.02), alpha=(1.0, 1.0, 1.0)),
+    # The colour issue's hard-water scene: red beta_D(z) = 0.40 e^-0.02z + 0.15 e^-0.5z (gain
+    # ~15x at 8 m), green 0.12/0.06, blue 0.08/0.05, B_inf = [0.08, 0.32, 0.42],
+    # beta_B = [0.9, 0.5, 0.3].
     "hard": WaterType(
-        "hard", gamma_inf=(0.03, 0.25, 0.35), beta=(0.90, 0.50, 0.45),
-        w=(0.35, 0.10, 0.06), v=(0.03, 0.05, 0.05), y=(0.08, 0.04, 0.03), x=(0.0, 0.01, 0.01)),
+        "hard", gamma_inf=(0.08, 0.32, 0.42), beta=(0.90, 0.50, 0.30),
+        w=(0.40, 0.12, 0.08), v=(0.02, 0.02, 0.02), y=(0.15, 0.06, 0.05), x=(0.5, 0.5, 0.5)),
     "turbid": WaterType(
         "turbid", gamma_inf=(0.10, 0.40, 0.35), beta=(1.40, 1.10, 1.00),
         w=(0.60, 0.30, 0.35), v=(0.20, 0.20, 0.20), y=(0.20, 0.10, 0.12), x=(0.02, 0.02, 0.02),
