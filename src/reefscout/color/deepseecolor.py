@@ -1,0 +1,321 @@
+"""DeepSeeColor: real-time colour correction by gradient descent on the image formation model.
+
+>>> dsc = DeepSeeColor()
+>>> dsc.fit(image, range_m, iters=500)           # doctest: +SKIP
+>>> out = dsc.correct(image, range_m)            # doctest: +SKIP
+>>> for frame in stream:                         # doctest: +SKIP
+...     out = dsc.update(frame, iters=1)         # warm start: parameters and Adam state
+
+Training (thesis Sec. 4.2): each iteration takes one Adam step on the backscatter model with the
+loss of Eq. (4.2.4) and one on the attenuation model with the composite loss of Eq. (4.2.9) on
+the direct signal ``D = I - B`` (held fixed for that step).  Steps use a range-stratified
+subsample of valid pixels (:mod:`.sampling`), so an update costs the same at 0.7 and 2.4 MP;
+:meth:`correct` then applies ``J = D exp(a(z) z)`` (Eq. 4.2.8) to the whole frame.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+from collections.abc import Sequence
+from dataclasses import asdict, dataclass, replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+
+from .._validate import positive_float, positive_int
+from ..errors import ConfigError, CorruptFileError, ShapeError, ValueRangeError
+from ..frame import Frame, range_validity
+from ..io.files import read_json, write_json
+from ..io.images import to_float_image
+from ..world.water import WaterType
+from .losses import (
+    backscatter_loss,
+    intensity_loss,
+    range_chroma_loss,
+    saturation_loss,
+    variation_loss,
+)
+from .model import AttenuationModel, BackscatterModel
+from .sampling import stratified_sample
+
+__all__ = ["Correction", "DSCConfig", "DeepSeeColor", "PARAMETER_UNITS"]
+
+log = logging.getLogger(__name__)
+
+PARAMETER_UNITS = {
+    "gamma_inf": "image intensity [0, 1] (veiling light, Eq. 4.2.1)",
+    "beta": "1/m (backscatter coefficient, Eq. 4.2.1)",
+    "eta": "image intensity (residual backscatter, Eq. 4.2.1)",
+    "alpha": "1/m (residual decay, Eq. 4.2.1)",
+    "w": "1/m (attenuation coefficient a(z) = w exp(-v z) + y exp(-x z), Eq. 4.2.6)",
+    "v": "1/m (Eq. 4.2.6)",
+    "y": "1/m (Eq. 4.2.6)",
+    "x": "1/m (Eq. 4.2.6)",
+}
+
+
+@dataclass(frozen=True)
+class DSCConfig:
+    """Hyper-parameters; defaults follow the thesis where it gives them.
+
+    k : asymmetry of the backscatter loss, Eq. (4.2.4)
+    lr : Adam learning rate on the softplus-parametrised physical parameters
+    n_samples : pixels per update (range-stratified); 0 uses every valid pixel
+    n_range_bins : strata for sampling and for the range-chroma loss
+    w_saturation, w_intensity, w_variation : weights of the three terms of Eq. (4.2.9); the
+        thesis sums them with weight 1.  Our default down-weights the variation term to 0.3:
+        on the hard-water benchmark (red gain 15x at 8 m) weight 1 holds the red gain back
+        (MAE 0.065 vs 0.047); the price is a brighter output for scenes darker than gray
+        (see ``reefscout color reproduce quality``)
+    w_range_chroma : weight of the range-invariant colour-balance term (an addition, see
+        :func:`.losses.range_chroma_loss`; 0 = thesis losses only)
+    max_gain : cap on the attenuation gain exp(a z) applied by :meth:`DeepSeeColor.correct`;
+        pixels that hit it are flagged ``lost`` (the signal is gone, amplifying is noise)
+    intensity_target : mean corrected intensity per channel (0.5 in Eq. 4.2.9)
+    """
+
+    k: float = 1000.0  # Eq. (4.2.4)
+    lr: float = 0.05
+    n_samples: int = 16384
+    n_range_bins: int = 10  # Sea-thru's 10 range windows
+    w_saturation: float = 1.0  # Eq. (4.2.9)
+    w_intensity: float = 1.0  # Eq. (4.2.9)
+    w_variation: float = 0.3  # thesis: 1 (Eq. 4.2.9)
+    w_range_chroma: float = 1.0
+    max_gain: float = 100.0
+    intensity_target: float = 0.5
+
+    def __post_init__(self) -> None:
+        if self.k < 1:
+            raise ConfigError(f"k={self.k}; expected k >= 1 (Eq. 4.2.4 needs k > 1)")
+        positive_float(self.lr, "lr")
+        positive_int(self.n_samples, "n_samples", allow_zero=True)
+        positive_int(self.n_range_bins, "n_range_bins")
+        for n in ("w_saturation", "w_intensity", "w_variation", "w_range_chroma"):
+            positive_float(getattr(self, n), n, allow_zero=True)
+        if positive_float(self.max_gain, "max_gain") < 1:
+            raise ConfigError(f"max_gain={self.max_gain}; expected >= 1")
+
+    @classmethod
+    def thesis(cls, **changes: Any) -> DSCConfig:
+        """The losses exactly as in the thesis (unit weights, no range-chroma term)."""
+        return replace(cls(w_variation=1.0, w_range_chroma=0.0), **changes)
+
+
+@dataclass(frozen=True, eq=False)
+class Correction:
+    """Output of :meth:`DeepSeeColor.correct` (all float32 ``(H, W, 3)`` unless noted).
+
+    J : corrected image in [0, 1]; invalid-range pixels are passed through unchanged
+    direct : ``D = I - B`` (may be negative where the model overestimates backscatter)
+    backscatter : ``B(z)``
+    gain : ``exp(a(z) z)`` (capped at ``max_gain``)
+    valid : (H, W) bool, range was usable (False: J is the input pixel)
+    lost : (H, W, 3) bool, channel whose signal is gone (D <= 0 or gain capped)
+    """
+
+    J: np.ndarray
+    direct: np.ndarray
+    backscatter: np.ndarray
+    gain: np.ndarray
+    valid: np.ndarray
+    lost: np.ndarray
+
+
+def _prepare(image: Any, range_m: Any, valid: Any | None) -> tuple[np.ndarray, np.ndarray,
+                                                                    np.ndarray]:
+    img = to_float_image(image, rgb=True)
+    r, v = range_validity(range_m)
+    if r.shape != img.shape[:2]:
+        raise ShapeError(f"range map is {r.shape} but the image is {img.shape[:2]}; expected "
+                         "equal sizes (resample explicitly with reefscout.io.resample_range)")
+    if valid is not None:
+        vv = np.asarray(valid, dtype=bool)
+        if vv.shape != v.shape:
+            raise ShapeError(f"valid mask is {vv.shape}; expected {v.shape}")
+        v &= vv
+    if not v.any():
+        raise ValueRangeError("the range map has no valid pixel (all zero, negative, NaN or "
+                              "masked); expected some positive finite ranges in metres")
+    return img, r, v
+
+
+class DeepSeeColor:
+    """Online estimator of the underwater image formation parameters (18 scalars are learned:
+    gamma_inf, beta, w, v, y, x per channel, plus the residual eta, alpha).
+
+    Parameters
+    ----------
+    config : :class:`DSCConfig`
+    device : torch device for the parameter updates (``"cpu"``, ``"cuda"``)
+    rng : Generator for the pixel subsamples (default: seeded 0, so runs are reproducible)
+    init : optional :class:`~reefscout.world.water.WaterType` to start from
+    """
+
+    def __init__(self, config: DSCConfig | None = None, *, device: str | torch.device = "cpu",
+                 rng: np.random.Generator | None = None, init: WaterType | None = None) -> None:
+        self.config = config or DSCConfig()
+        self.device = torch.device(device)
+        self.rng = rng if rng is not None else np.random.default_rng(0)
+        self.bs = BackscatterModel().to(self.device)
+        self.ac = AttenuationModel().to(self.device)
+        if init is not None:
+            self.set_water(init)
+        self._reset_optimisers()
+        self.n_updates = 0
+        self.history: list[dict[str, float]] = []
+
+    def _reset_optimisers(self) -> None:
+        self.opt_bs = torch.optim.Adam(self.bs.parameters(), lr=self.config.lr)
+        self.opt_ac = torch.optim.Adam(self.ac.parameters(), lr=self.config.lr)
+
+    # -- parameters ---------------------------------------------------------------------------
+    def water(self) -> WaterType:
+        """The current parameters as a :class:`~reefscout.world.water.WaterType`."""
+        with torch.no_grad():
+            vals = {**self.bs.values(), **self.ac.values()}
+            return WaterType(name="deepseecolor",
+                             **{k: tuple(float(x) for x in v.cpu()) for k, v in vals.items()})
+
+    def set_water(self, water: WaterType) -> None:
+        """Set all parameters (e.g. the truth, or another robot's estimate)."""
+        self.bs.set_values(**{n: getattr(water, n) for n in self.bs.names})
+        self.ac.set_values(**{n: getattr(water, n) for n in self.ac.names})
+
+    def to_json(self, path: str | Path) -> Path:
+        """Write the parameters with physical names and units."""
+        w = self.water()
+        data = {"kind": "deepseecolor_parameters", "channels": ["R", "G", "B"],
+                "parameters": {n: {"value": list(getattr(w, n)), "unit": u}
+                               for n, u in PARAMETER_UNITS.items()},
+                "config": asdict(self.config), "n_updates": self.n_updates}
+        return write_json(path, data)
+
+    @classmethod
+    def from_json(cls, path: str | Path, **kwargs: Any) -> DeepSeeColor:
+        data = read_json(path, "DeepSeeColor parameters")
+        if data.get("kind") != "deepseecolor_parameters":
+            raise CorruptFileError(f"{path} is not a DeepSeeColor parameter file")
+        try:
+            params = {n: tuple(data["parameters"][n]["value"]) for n in PARAMETER_UNITS}
+            cfg = DSCConfig(**data.get("config", {}))
+        except (KeyError, TypeError) as exc:
+            raise CorruptFileError(f"{path}: missing or bad parameter ({exc})") from None
+        obj = cls(kwargs.pop("config", cfg), **kwargs)
+        obj.set_water(WaterType(name="deepseecolor", **params))
+        obj.n_updates = int(data.get("n_updates", 0))
+        return obj
+
+    # -- training -----------------------------------------------------------------------------
+    def _samples(self, frames: Sequence[tuple[np.ndarray, np.ndarray, np.ndarray]]
+                 ) -> tuple[torch.Tensor, ...]:
+        cfg = self.config
+        I_list, z_list, w_list, b_list = [], [], [], []
+        per_frame = cfg.n_samples // len(frames) if cfg.n_samples else 0
+        for img, r, v in frames:
+            s = stratified_sample(r, v, per_frame, cfg.n_range_bins, self.rng)
+            I_list.append(img.reshape(-1, 3)[s.index])
+            z_list.append(r.reshape(-1)[s.index])
+            w_list.append(s.weights)
+            b_list.append(s.bins)
+        dev = self.device
+        I = torch.as_tensor(np.concatenate(I_list), dtype=torch.float32, device=dev)
+        z = torch.as_tensor(np.concatenate(z_list), dtype=torch.float32, device=dev)[:, None]
+        w = torch.as_tensor(np.concatenate(w_list), dtype=torch.float32, device=dev)
+        b = torch.as_tensor(np.concatenate(b_list), dtype=torch.int64, device=dev)
+        return I, z, w, b
+
+    def _step(self, I: torch.Tensor, z: torch.Tensor, w: torch.Tensor, b: torch.Tensor
+              ) -> dict[str, float]:
+        cfg = self.config
+        # stage 1: backscatter, Eq. (4.2.4)
+        self.opt_bs.zero_grad(set_to_none=True)
+        D = I - self.bs(z)
+        l_bs = backscatter_loss(D, w, cfg.k)
+        l_bs.backward()
+        self.opt_bs.step()
+        # stage 2: attenuation, Eq. (4.2.9), on the direct signal of the updated backscatter
+        with torch.no_grad():
+            D = I - self.bs(z)
+        self.opt_ac.zero_grad(set_to_none=True)
+        J = D * torch.exp(self.ac.log_gain(z))  # Eq. (4.2.8)
+        terms = {
+            "saturation": saturation_loss(J, w),
+            "intensity": intensity_loss(J, w, cfg.intensity_target),
+            "variation": variation_loss(J, D, w),
+        }
+        l_ac = (cfg.w_saturation * terms["saturation"] + cfg.w_intensity * terms["intensity"]
+                + cfg.w_variation * terms["variation"])
+        if cfg.w_range_chroma > 0:
+            terms["range_chroma"] = range_chroma_loss(J, w, b, cfg.n_range_bins)
+            l_ac = l_ac + cfg.w_range_chroma * terms["range_chroma"]
+        l_ac.backward()
+        self.opt_ac.step()
+        self.n_updates += 1
+        return {"backscatter": float(l_bs.detach()), "attenuation": float(l_ac.detach()),
+                **{k: float(v.detach()) for k, v in terms.items()}}
+
+    def fit(self, image: Any, range_m: Any, iters: int = 500, *, valid: Any | None = None,
+            resample_every: int = 50, progress: Any | None = None) -> DeepSeeColor:
+        """Run ``iters`` updates on one frame, or on several: ``image`` and ``range_m`` may be
+        sequences, whose pixels are pooled (a batch of frames in the same water)."""
+        iters = positive_int(iters, "iters")
+        frames = self._frames(image, range_m, valid)
+        I, z, w, b = self._samples(frames)
+        for it in range(iters):
+            if resample_every and it and it % resample_every == 0:
+                I, z, w, b = self._samples(frames)
+            losses = self._step(I, z, w, b)
+            if progress is not None:
+                progress(it + 1, iters)
+        self.history.append({"iters": iters, **losses})
+        log.debug("DeepSeeColor fit: %d iterations, losses %s", iters, losses)
+        return self
+
+    def update(self, frame: Frame | tuple[Any, Any], iters: int = 1) -> Correction:
+        """Streaming use (Sec. 4.3.2): ``iters`` warm-started updates on a new frame (the
+        parameters and Adam moments carry over), then the corrected frame."""
+        if isinstance(frame, Frame):
+            img, r, valid = frame.image, frame.range_m, frame.valid
+        else:
+            img, r = frame
+            valid = None
+        self.fit(img, r, iters, valid=valid, resample_every=0)
+        return self.correct(img, r, valid=valid)
+
+    @staticmethod
+    def _frames(image: Any, range_m: Any, valid: Any | None) -> list[tuple[np.ndarray, ...]]:
+        single = not isinstance(image, list | tuple)
+        if single:
+            return [_prepare(image, range_m, valid)]
+        if not isinstance(range_m, list | tuple) or len(range_m) != len(image):
+            raise ShapeError("a batch of images needs a list of range maps of the same length")
+        if len(image) == 0:
+            raise ShapeError("empty batch of frames")
+        vs = valid if isinstance(valid, list | tuple) else [None] * len(image)
+        return [_prepare(i, r, v) for i, r, v in zip(image, range_m, vs, strict=True)]
+
+    # -- correction ---------------------------------------------------------------------------
+    @torch.no_grad()
+    def correct(self, image: Any, range_m: Any, *, valid: Any | None = None) -> Correction:
+        """Apply the current parameters to a whole frame: ``J = (I - B(z)) exp(a(z) z)``,
+        clipped to [0, 1]; see :class:`Correction`."""
+        img, r, v = _prepare(image, range_m, valid)
+        cfg = self.config
+        I = torch.from_numpy(img).to(self.device)
+        z = torch.from_numpy(r).to(self.device)[..., None]
+        B = self.bs(z)
+        D = I - B
+        log_gain = self.ac.log_gain(z)
+        cap = float(np.log(cfg.max_gain))
+        capped = log_gain >= cap
+        gain = torch.exp(torch.clamp(log_gain, max=cap))
+        J = torch.clamp(D * gain, 0.0, 1.0)
+        vt = torch.from_numpy(v).to(self.device)
+        J = torch.where(vt[..., None], J, I)
+        lost = ((D <= 0) | capped) & vt[..., None]
+        return Correction(J=J.cpu().numpy(), direct=D.cpu().numpy(), backscatter=B.cpu().numpy(),
+                          gain=gain.cpu().numpy(), valid=v, lost=lost.cpu().numpy())

@@ -1,0 +1,46 @@
+"""Colour-correction quality measures."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .._validate import as_array
+from ..errors import ShapeError
+
+__all__ = ["gray_angular_error_deg", "mae", "patch_angular_errors", "psnr"]
+
+
+def gray_angular_error_deg(rgb: np.ndarray) -> np.ndarray:
+    """Angle between colours and the gray axis, Eq. (4.3.1): ``acos(sum_c J_c / sqrt(3 sum_c
+    J_c^2))`` in degrees.  ``rgb``: (..., 3) -> (...); black gives 0."""
+    x = as_array(rgb, "rgb").astype(np.float64)
+    if x.shape[-1] != 3:
+        raise ShapeError(f"rgb has shape {x.shape}; expected (..., 3)")
+    num = x.sum(-1)
+    den = np.sqrt(3 * (x**2).sum(-1))
+    cos = np.where(den > 0, num / np.where(den > 0, den, 1), 1.0)
+    return np.degrees(np.arccos(np.clip(cos, -1, 1)))
+
+
+def patch_angular_errors(image: np.ndarray, patches: list[np.ndarray]) -> np.ndarray:
+    """Eq. (4.3.1) on the mean colour of each gray patch (as Sea-thru / Table 4.1 do)."""
+    img = as_array(image, "image")
+    out = []
+    for m in patches:
+        if m.shape != img.shape[:2]:
+            raise ShapeError(f"patch mask {m.shape} does not match the image {img.shape[:2]}")
+        out.append(float(gray_angular_error_deg(img[m].mean(0))))
+    return np.array(out)
+
+
+def mae(a: np.ndarray, b: np.ndarray, mask: np.ndarray | None = None) -> float:
+    """Mean absolute error over (masked) pixels and channels."""
+    d = np.abs(np.asarray(a, np.float64) - np.asarray(b, np.float64))
+    return float(d[mask].mean() if mask is not None else d.mean())
+
+
+def psnr(a: np.ndarray, b: np.ndarray, mask: np.ndarray | None = None) -> float:
+    """Peak signal-to-noise ratio in dB for images in [0, 1]."""
+    d = (np.asarray(a, np.float64) - np.asarray(b, np.float64)) ** 2
+    m = float(d[mask].mean() if mask is not None else d.mean())
+    return float("inf") if m == 0 else float(10 * np.log10(1.0 / m))
