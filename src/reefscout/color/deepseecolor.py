@@ -75,6 +75,10 @@ class DSCConfig:
     max_gain : cap on the attenuation gain exp(a z) applied by :meth:`DeepSeeColor.correct`;
         pixels that hit it are flagged ``lost`` (the signal is gone, amplifying is noise)
     intensity_target : mean corrected intensity per channel (0.5 in Eq. 4.2.9)
+    lr_final, anneal_min_iters : a :meth:`DeepSeeColor.fit` of at least ``anneal_min_iters``
+        iterations decays the learning rate geometrically to ``lr * lr_final`` (the losses are
+        piecewise linear: constant-step Adam hovers around the optimum); streaming
+        :meth:`DeepSeeColor.update` calls keep ``lr``
     """
 
     k: float = 1000.0  # Eq. (4.2.4)
@@ -87,6 +91,8 @@ class DSCConfig:
     w_range_chroma: float = 1.0
     max_gain: float = 100.0
     intensity_target: float = 0.5
+    lr_final: float = 0.05
+    anneal_min_iters: int = 100
 
     def __post_init__(self) -> None:
         if self.k < 1:
@@ -162,11 +168,17 @@ class DeepSeeColor:
         self.rng = rng if rng is not None else np.random.default_rng(0)
         self.bs = BackscatterModel().to(self.device)
         self.ac = AttenuationModel().to(self.device)
+        self._auto_init = init is None
         if init is not None:
             self.set_water(init)
         self._reset_optimisers()
         self.n_updates = 0
         self.history: list[dict[str, float]] = []
+
+    def _set_lr(self, lr: float) -> None:
+        for opt in (self.opt_bs, self.opt_ac):
+            for g in opt.param_groups:
+                g["lr"] = lr
 
     def _reset_optimisers(self) -> None:
         self.opt_bs = torch.optim.Adam(self.bs.parameters(), lr=self.config.lr)
@@ -228,6 +240,29 @@ class DeepSeeColor:
         b = torch.as_tensor(np.concatenate(b_list), dtype=torch.int64, device=dev)
         return I, z, w, b
 
+    @torch.no_grad()
+    def _init_backscatter(self, I: torch.Tensor, z: torch.Tensor, b: torch.Tensor) -> None:
+        """Start the backscatter near the dark-pixel envelope (O(samples)): per range bin the
+        1st percentile of each channel, fitted by ``gamma (1 - exp(-beta z))`` over a grid of
+        beta with gamma in closed form.  Gradient descent then refines it (Eq. 4.2.4)."""
+        zb, lows = [], []
+        for k in range(self.config.n_range_bins):
+            m = b == k
+            if int(m.sum()) < 5:
+                continue
+            zb.append(float(z[m].median()))
+            lows.append(torch.quantile(I[m], 0.01, dim=0).cpu().numpy())
+        if len(zb) < 2:
+            return
+        zb_a, low = np.array(zb), np.array(lows)  # (R,), (R, 3)
+        betas = np.logspace(-2, 1, 60)
+        basis = 1 - np.exp(-betas[:, None] * zb_a[None, :])  # (nb, R)
+        gam = np.clip((basis @ low) / (basis**2).sum(1, keepdims=True), 0, 1)  # (nb, 3)
+        err = ((gam[:, None, :] * basis[:, :, None] - low[None]) ** 2).sum(1)  # (nb, 3)
+        best = err.argmin(0)
+        self.bs.set_values(gamma_inf=gam[best, range(3)], beta=betas[best],
+                           eta=(1e-3,) * 3, alpha=(1.0,) * 3)
+
     def _step(self, I: torch.Tensor, z: torch.Tensor, w: torch.Tensor, b: torch.Tensor
               ) -> dict[str, float]:
         cfg = self.config
@@ -265,12 +300,20 @@ class DeepSeeColor:
         iters = positive_int(iters, "iters")
         frames = self._frames(image, range_m, valid)
         I, z, w, b = self._samples(frames)
+        if self.n_updates == 0 and self._auto_init:
+            self._init_backscatter(I, z, b)
+        cfg = self.config
+        anneal = iters >= cfg.anneal_min_iters and cfg.lr_final < 1
         for it in range(iters):
             if resample_every and it and it % resample_every == 0:
                 I, z, w, b = self._samples(frames)
+            if anneal:  # geometric decay lr -> lr * lr_final over this fit
+                self._set_lr(cfg.lr * cfg.lr_final ** (it / (iters - 1)))
             losses = self._step(I, z, w, b)
             if progress is not None:
                 progress(it + 1, iters)
+        if anneal:
+            self._set_lr(cfg.lr)
         self.history.append({"iters": iters, **losses})
         log.debug("DeepSeeColor fit: %d iterations, losses %s", iters, losses)
         return self

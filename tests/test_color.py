@@ -1,0 +1,251 @@
+"""DeepSeeColor, its losses and the baselines against closed forms, the renderer and each other."""
+
+import math
+
+import numpy as np
+import pytest
+import torch
+
+from reefscout.color import DeepSeeColor, DSCConfig
+from reefscout.color.baselines import SeaThru, contrast_stretch, gray_world
+from reefscout.color.losses import (
+    backscatter_loss,
+    intensity_loss,
+    range_chroma_loss,
+    saturation_loss,
+    variation_loss,
+)
+from reefscout.color.metrics import gray_angular_error_deg, mae, patch_angular_errors, psnr
+from reefscout.color.model import attenuation, backscatter, cged, ged
+from reefscout.color.sampling import stratified_sample
+from reefscout.color.scenes import make_scene, oblique_range
+from reefscout.errors import ConfigError, InputError, ShapeError, ValueRangeError
+from reefscout.world import WATER_TYPES, SensorNoise, generate_world
+from reefscout.world.fields import gaussian_random_field
+
+
+def smooth_colour_image(shape, rng, mean=0.5, amp=0.18):
+    """A 'natural-like' J: three correlated smooth random fields around a gray mean."""
+    g = [gaussian_random_field(shape, 1.0, 12.0, r) for r in rng.spawn(4)]
+    J = np.stack([mean + amp * (0.7 * g[0] + 0.5 * g[c + 1]) for c in range(3)], -1)
+    return np.clip(J, 0.02, 0.98).astype(np.float32)
+
+
+def test_ged_closed_form_and_gradients():
+    x = torch.tensor([-2.0, 0.0, 0.5, 3.0], dtype=torch.float64)
+    np.testing.assert_allclose(ged(x).numpy(), [1, 1, math.exp(-0.5), math.exp(-3)])
+    np.testing.assert_allclose(cged(x).numpy(), 1 - ged(x).numpy(), atol=1e-15)
+    xs = torch.tensor([-1.0, 0.3, 2.0], dtype=torch.float64, requires_grad=True)
+    assert torch.autograd.gradcheck(ged, (xs,))
+    assert torch.autograd.gradcheck(cged, (xs,))
+    p = [torch.rand(3, dtype=torch.float64, requires_grad=True) for _ in range(4)]
+    z = torch.rand(5, 1, dtype=torch.float64) * 8 + 0.1
+    assert torch.autograd.gradcheck(lambda *q: backscatter(z, *q), p)
+    assert torch.autograd.gradcheck(lambda *q: attenuation(z, *q), p)
+
+
+def test_model_with_true_parameters_reproduces_the_renderer(small_world, rng):
+    """B(z) + J A(z) from the torch model equals the renderer's noise-free image."""
+    from reefscout.world import Renderer
+    from reefscout.world.paths import survey_trajectory
+
+    for name, water in WATER_TYPES.items():
+        r = Renderer(small_world, water, noise=SensorNoise.none())
+        f = r.render(survey_trajectory(small_world, 3).pose(1), rng)
+        dsc = DeepSeeColor(init=water)
+        z = torch.from_numpy(f.range_m)[..., None]
+        with torch.no_grad():
+            I = dsc.bs(z) + torch.from_numpy(f.truth.J) * dsc.ac(z)
+        np.testing.assert_allclose(I.numpy()[f.valid], f.image[f.valid], atol=2e-6,
+                                   err_msg=name)
+        out = dsc.correct(f.image, f.range_m)
+        np.testing.assert_allclose(out.J[f.valid], f.truth.J[f.valid], atol=1e-4, err_msg=name)
+        got = dsc.water()
+        for p in ("gamma_inf", "beta", "w", "v", "y", "x"):
+            np.testing.assert_allclose(getattr(got, p), getattr(water, p), atol=1e-6)
+
+
+def test_losses_closed_forms():
+    w = torch.ones(2)
+    D = torch.tensor([[0.1, 0.2, 0.0], [-0.01, 0.0, 0.3]])
+    # per pixel sum_c max(D,0) - k min(D,0), averaged over the 2 pixels
+    assert float(backscatter_loss(D, w, k=1000)) == pytest.approx((0.3 + 10.0 + 0.3) / 2)
+    J = torch.tensor([[1.5, 0.5, 0.5], [0.5, 0.5, 0.5]])
+    assert float(saturation_loss(J, w)) == pytest.approx(0.25 / 2 / 3)
+    assert float(intensity_loss(J, w)) == pytest.approx((1.0 - 0.5) ** 2 / 3)  # R mean is 1
+    # a channel-wise gain of 2 doubles the spread: (2s - s)^2
+    Dv = torch.tensor([[0.1, 0.2, 0.3], [0.3, 0.4, 0.5]])
+    s = 0.1
+    assert float(variation_loss(2 * Dv, Dv, w)) == pytest.approx(s * s, rel=1e-4)
+    # chromaticity constant across range bins: zero; different: positive
+    Jc = torch.tensor([[0.2, 0.3, 0.4], [0.4, 0.6, 0.8]])
+    b = torch.tensor([0, 1])
+    assert float(range_chroma_loss(Jc, w, b, 2)) == pytest.approx(0, abs=1e-10)
+    Jd = torch.tensor([[0.2, 0.3, 0.4], [0.8, 0.6, 0.4]])
+    assert float(range_chroma_loss(Jd, w, b, 2)) > 0.01
+
+
+def test_stratified_sample_is_unbiased_and_cheap(rng):
+    z = oblique_range((300, 400), 1.0, 8.0)
+    valid = rng.random(z.shape) > 0.1
+    f = np.sin(z) + z**2  # any per-pixel statistic
+    full = f[valid].mean()
+    ests = []
+    for _ in range(200):
+        s = stratified_sample(z, valid, 2000, 10, rng)
+        assert s.index.size <= 2000 + 10 and np.all(valid.reshape(-1)[s.index])
+        ests.append(np.sum(f.reshape(-1)[s.index] * s.weights) / s.weights.sum())
+    ests = np.array(ests)
+    assert abs(ests.mean() - full) < 4 * ests.std() / math.sqrt(len(ests)) + 0.01 * abs(full)
+    s = stratified_sample(z, valid, 2000, 10, rng)
+    counts = np.bincount(s.bins, minlength=10)
+    assert counts.min() > 0  # every range window is represented, even the sparse far ones
+
+
+def test_backscatter_fit_recovers_truth_with_black_pixels(rng):
+    """With truly black pixels at every range and no noise, the k -> inf optimum of Eq. (4.2.4)
+    is the true B(z): the fit must find it to within the optimiser's tolerance."""
+    J = smooth_colour_image((240, 320), rng)
+    J[:, ::23] = 0.0  # black columns spanning every range
+    sc = make_scene(J, "hard", rng, read_sigma=0.0, bits=0)
+    for model in (DeepSeeColor(DSCConfig(lr=0.05)), SeaThru()):
+        if isinstance(model, DeepSeeColor):
+            model.fit(sc.image, sc.range_m, iters=1500)
+        else:
+            model.fit(sc.image, sc.range_m)
+        zz = np.linspace(1, 8, 50)
+        err = np.abs(model.water().backscatter(zz) - sc.water.backscatter(zz))
+        assert err.max() < 0.01, type(model).__name__
+
+
+def test_hard_water_is_corrected_with_strong_red_gain(rng):
+    """Red needs ~15x at 8 m: the fit must recover a strong gain (a 3x clamp cannot) and beat
+    the raw image, gray-world and contrast stretch on gray patches and MAE."""
+    sc = make_scene(smooth_colour_image((360, 480), rng), "hard", rng)
+    dsc = DeepSeeColor().fit(sc.image, sc.range_m, iters=800)
+    out = dsc.correct(sc.image, sc.range_m)
+    true_gain = 1 / sc.water.attenuation(np.array([8.0]))[0]
+    est_gain = 1 / dsc.water().attenuation(np.array([8.0]))[0]
+    assert true_gain[0] > 14 and est_gain[0] > 0.6 * true_gain[0]
+    errs = {k: patch_angular_errors(v, sc.patches).mean() for k, v in
+            {"dsc": out.J, "raw": sc.image, "gw": gray_world(sc.image),
+             "cs": contrast_stretch(sc.image)}.items()}
+    assert errs["dsc"] < min(errs["raw"], errs["gw"], errs["cs"]) / 2
+    assert mae(out.J, sc.J) < min(mae(sc.image, sc.J), mae(gray_world(sc.image), sc.J)) / 2
+    assert np.all(np.isfinite(out.J)) and out.J.min() >= 0 and out.J.max() <= 1
+
+
+def test_streaming_updates_warm_start(rng):
+    J = smooth_colour_image((120, 160), rng)
+    scenes = [make_scene(np.roll(J, 7 * i, axis=1), "coastal", rng) for i in range(30)]
+    dsc = DeepSeeColor()
+    first = dsc.update((scenes[0].image, scenes[0].range_m), iters=20)
+    for sc in scenes[1:]:
+        out = dsc.update((sc.image, sc.range_m), iters=20)
+    assert dsc.n_updates == 20 * 30
+    # Adam moments carried over: the step count equals every update made
+    state = dsc.opt_ac.state[next(iter(dsc.ac.parameters()))]
+    assert int(state["step"]) == dsc.n_updates
+    assert mae(out.J, scenes[-1].J) < mae(first.J, scenes[0].J)
+
+
+def test_parameters_json_round_trip(tmp_path):
+    dsc = DeepSeeColor(init=WATER_TYPES["turbid"])
+    dsc.to_json(tmp_path / "p.json")
+    back = DeepSeeColor.from_json(tmp_path / "p.json")
+    for p in ("gamma_inf", "beta", "eta", "alpha", "w", "v", "y", "x"):
+        np.testing.assert_allclose(getattr(back.water(), p), getattr(dsc.water(), p), rtol=1e-6)
+    import json
+
+    data = json.loads((tmp_path / "p.json").read_text())
+    assert data["parameters"]["beta"]["unit"].startswith("1/m")
+
+
+def test_bad_inputs_and_documented_behaviour(rng):
+    dsc = DeepSeeColor(init=WATER_TYPES["coastal"])
+    img = rng.random((20, 30, 3)).astype(np.float32) * 0.5
+    z = np.full((20, 30), 3.0, np.float32)
+    with pytest.raises(ValueRangeError, match="no valid pixel"):
+        dsc.correct(img, np.zeros_like(z))
+    with pytest.raises(ValueRangeError):
+        dsc.fit(img, np.full_like(z, np.nan), iters=1)
+    with pytest.raises(ShapeError, match="resample"):
+        dsc.correct(img, z[:, :29])
+    with pytest.raises(ValueRangeError):
+        dsc.correct(img - 1, z)
+    with pytest.raises(ConfigError):
+        DSCConfig(k=0.5)
+    # invalid-range pixels are passed through untouched and flagged; nothing is NaN
+    z2 = z.copy()
+    z2[0, :5] = np.nan
+    z2[1, :5] = -1
+    out = dsc.correct(img, z2)
+    assert not out.valid[0, :5].any() and not out.valid[1, :5].any()
+    np.testing.assert_array_equal(out.J[0, :5], img[0, :5])
+    assert np.all(np.isfinite(out.J)) and np.all(np.isfinite(out.direct))
+    # grey images are replicated to RGB, 16-bit images are scaled by 1/65535
+    grey = (img[..., 0] * 65535).astype(np.uint16)
+    g = dsc.correct(grey, z)
+    rgb = np.repeat((grey.astype(np.float32) / 65535)[..., None], 3, axis=2)
+    np.testing.assert_allclose(g.J, dsc.correct(rgb, z).J, atol=1e-6)
+    with pytest.raises(InputError):
+        dsc.correct(img.astype(np.complex64), z)
+
+
+def test_batch_fit_pools_frames(rng):
+    J = smooth_colour_image((100, 140), rng)
+    scs = [make_scene(np.roll(J, 13 * i, axis=0), "clear", rng) for i in range(3)]
+    dsc = DeepSeeColor().fit([s.image for s in scs], [s.range_m for s in scs], iters=300)
+    outs = [dsc.correct(s.image, s.range_m).J for s in scs]
+    assert all(mae(o, s.J) < mae(s.image, s.J) for o, s in zip(outs, scs, strict=True))
+    with pytest.raises(ShapeError):
+        dsc.fit([scs[0].image], [], iters=1)
+
+
+def test_metrics_closed_forms():
+    assert gray_angular_error_deg(np.array([0.4, 0.4, 0.4])) == pytest.approx(0, abs=1e-6)
+    assert gray_angular_error_deg(np.array([1.0, 0, 0])) == pytest.approx(
+        math.degrees(math.acos(1 / math.sqrt(3))))
+    a = np.zeros((4, 4, 3))
+    assert psnr(a, a) == float("inf") and mae(a, a + 0.1) == pytest.approx(0.1)
+    assert psnr(a, a + 0.1) == pytest.approx(20.0)
+    m = np.zeros((4, 4), bool)
+    m[:2, :2] = True
+    img = np.zeros((4, 4, 3))
+    img[m] = [0.5, 0.5, 0.5]
+    assert patch_angular_errors(img, [m])[0] == pytest.approx(0, abs=1e-6)
+
+
+def test_simple_baselines(rng):
+    img = rng.random((30, 40, 3)).astype(np.float32) * np.array([0.2, 0.5, 0.8], np.float32)
+    gw = gray_world(img)
+    m = gw.reshape(-1, 3).mean(0)
+    np.testing.assert_allclose(m, m.mean(), rtol=0.02)  # equal channel means (up to clipping)
+    cs = contrast_stretch(img, 0, 100)
+    np.testing.assert_allclose(cs.reshape(-1, 3).min(0), 0, atol=1e-6)
+    np.testing.assert_allclose(cs.reshape(-1, 3).max(0), 1, atol=1e-6)
+
+
+def test_rendered_world_frames_are_corrected(small_world, rng):
+    """Oblique rendered frames of a world in hard water: correction moves towards the truth."""
+    from reefscout.camera import Pose
+    from reefscout.world import Renderer
+
+    r = Renderer(small_world, "hard")
+    z0 = float(small_world.seafloor_z(np.array([6.0, 2.0]))) + 2.0
+    a = math.radians(50)
+    base = Pose.look_down(6.0, 2.0, z0, math.pi / 2)
+    Rx = np.array([[1, 0, 0], [0, math.cos(a), -math.sin(a)], [0, math.sin(a), math.cos(a)]])
+    f = r.render(Pose(base.rotation @ Rx, base.translation), rng)
+    assert f.range_m[f.valid].max() > 3 * f.range_m[f.valid].min()
+    dsc = DeepSeeColor().fit(f.image, f.range_m, valid=f.valid, iters=600)
+    out = dsc.correct(f.image, f.range_m, valid=f.valid)
+    assert out.J.shape == f.image.shape
+    # compare up to the per-channel gain that no self-supervised method can identify
+    Jt = f.truth.J[f.valid]
+    for est in (out.J[f.valid], f.image[f.valid]):
+        assert np.all(np.isfinite(est))
+    def shape_err(est):
+        s = (Jt * est).sum(0) / (est * est).sum(0)
+        return np.abs(est * s - Jt).mean()
+    assert shape_err(out.J[f.valid]) < 0.7 * shape_err(f.image[f.valid])
