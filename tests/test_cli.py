@@ -63,3 +63,35 @@ def test_bad_input_gives_a_message_and_exit_code_2(tmp_path):
     assert p.returncode == 2 and "unknown world preset" in p.stderr
     p = subprocess.run([*cmd, "info"], capture_output=True, text=True)
     assert p.returncode == 0 and "reefscout" in p.stdout
+
+
+def test_color_commands(tmp_path, rng):
+    import cv2
+
+    from reefscout.color.scenes import make_scene
+    from reefscout.io import save_range
+    from tests.test_color import smooth_colour_image
+
+    sc = make_scene(smooth_colour_image((90, 120), rng), "hard", rng)
+    cv2.imwrite(str(tmp_path / "i.png"), (sc.image[..., ::-1] * 255).round().astype(np.uint8))
+    save_range(tmp_path / "r.tif", sc.range_m[1:, 1:])  # one pixel smaller, as real data
+    res = runner.invoke(app, ["color", "correct", str(tmp_path / "i.png"),
+                              str(tmp_path / "r.tif"), "-o", str(tmp_path / "o.png")])
+    assert res.exit_code != 0 and "resample" in str(res.exception)
+    res = runner.invoke(app, ["color", "correct", str(tmp_path / "i.png"),
+                              str(tmp_path / "r.tif"), "-o", str(tmp_path / "out"), "--resample",
+                              "--iters", "50", "--save-intermediates"])
+    assert res.exit_code == 0, res.output
+    for f in ("corrected.png", "direct.png", "backscatter.png", "attenuation_gain.png",
+              "parameters.json"):
+        assert (tmp_path / "out" / f).exists()
+    (tmp_path / "imgs").mkdir()
+    (tmp_path / "rngs").mkdir()
+    for k in range(3):
+        cv2.imwrite(str(tmp_path / "imgs" / f"{k}.png"), (sc.image * 255).astype(np.uint8))
+        save_range(tmp_path / "rngs" / f"{k}.tif", sc.range_m)
+    res = runner.invoke(app, ["color", "stream", str(tmp_path / "imgs"), "--ranges",
+                              str(tmp_path / "rngs"), "-o", str(tmp_path / "s"),
+                              "--first-iters", "20", "--iters", "2"])
+    assert res.exit_code == 0, res.output
+    assert sorted(p.name for p in (tmp_path / "s").glob("*.png")) == ["0.png", "1.png", "2.png"]

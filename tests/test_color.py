@@ -182,7 +182,10 @@ def test_bad_inputs_and_documented_behaviour(rng):
     out = dsc.correct(img, z2)
     assert not out.valid[0, :5].any() and not out.valid[1, :5].any()
     np.testing.assert_array_equal(out.J[0, :5], img[0, :5])
-    assert np.all(np.isfinite(out.J)) and np.all(np.isfinite(out.direct))
+    assert np.all(np.isfinite(out.J))
+    full = dsc.correct(img, z2, intermediates=True)
+    assert np.all(np.isfinite(full.direct)) and np.all(np.isfinite(full.gain))
+    np.testing.assert_allclose(full.J, out.J, atol=1e-5)  # LUT kernel == torch model
     # grey images are replicated to RGB, 16-bit images are scaled by 1/65535
     grey = (img[..., 0] * 65535).astype(np.uint16)
     g = dsc.correct(grey, z)

@@ -120,8 +120,8 @@ class Frame:
         if r.shape != img.shape[:2]:
             if resample is None:
                 raise ShapeError(f"range map is {r.shape} but the image is {img.shape[:2]}; "
-                                 "expected equal sizes (pass resample='nearest' to resample "
-                                 "the range map explicitly)")
+                                 "expected equal sizes (resample the range map explicitly: "
+                                 "resample='nearest', or --resample on the command line)")
             r, valid = resample_range(r, valid, img.shape[:2], method=resample)
         return cls(img, r, valid, pose, intrinsics, float(timestamp_s))
 

@@ -204,7 +204,7 @@ class SeaThru:
         J = np.clip(D * gain * self._wb, 0, 1).astype(np.float32)
         J[~v] = img[~v]
         lost = ((D <= 0) | (lg >= np.log(100.0))) & v[..., None]
-        return Correction(J=J, direct=D, backscatter=B, gain=gain, valid=v, lost=lost)
+        return Correction(J=J, valid=v, lost=lost, direct=D, backscatter=B, gain=gain)
 
     def water(self) -> WaterType:
         """Parameters in the DeepSeeColor layout (Sea-thru's J' and beta_D' are eta, alpha)."""

@@ -15,8 +15,8 @@ subsample of valid pixels (:mod:`.sampling`), so an update costs the same at 0.7
 
 from __future__ import annotations
 
-import json
 import logging
+import time
 from collections.abc import Sequence
 from dataclasses import asdict, dataclass, replace
 from pathlib import Path
@@ -31,6 +31,7 @@ from ..frame import Frame, range_validity
 from ..io.files import read_json, write_json
 from ..io.images import to_float_image
 from ..world.water import WaterType
+from ._kernels import apply_lut
 from .losses import (
     backscatter_loss,
     intensity_loss,
@@ -41,7 +42,7 @@ from .losses import (
 from .model import AttenuationModel, BackscatterModel
 from .sampling import stratified_sample
 
-__all__ = ["Correction", "DSCConfig", "DeepSeeColor", "PARAMETER_UNITS"]
+__all__ = ["PARAMETER_UNITS", "Correction", "DSCConfig", "DeepSeeColor"]
 
 log = logging.getLogger(__name__)
 
@@ -116,19 +117,19 @@ class Correction:
     """Output of :meth:`DeepSeeColor.correct` (all float32 ``(H, W, 3)`` unless noted).
 
     J : corrected image in [0, 1]; invalid-range pixels are passed through unchanged
-    direct : ``D = I - B`` (may be negative where the model overestimates backscatter)
-    backscatter : ``B(z)``
-    gain : ``exp(a(z) z)`` (capped at ``max_gain``)
     valid : (H, W) bool, range was usable (False: J is the input pixel)
     lost : (H, W, 3) bool, channel whose signal is gone (D <= 0 or gain capped)
+    direct : ``D = I - B`` (may be negative); only with ``intermediates=True``
+    backscatter : ``B(z)``; only with ``intermediates=True``
+    gain : ``exp(a(z) z)`` (capped at ``max_gain``); only with ``intermediates=True``
     """
 
     J: np.ndarray
-    direct: np.ndarray
-    backscatter: np.ndarray
-    gain: np.ndarray
     valid: np.ndarray
     lost: np.ndarray
+    direct: np.ndarray | None = None
+    backscatter: np.ndarray | None = None
+    gain: np.ndarray | None = None
 
 
 def _prepare(image: Any, range_m: Any, valid: Any | None) -> tuple[np.ndarray, np.ndarray,
@@ -174,6 +175,7 @@ class DeepSeeColor:
         self._reset_optimisers()
         self.n_updates = 0
         self.history: list[dict[str, float]] = []
+        self.last_step_s = (0.0, 0.0)  # seconds of the last (backscatter, attenuation) step
 
     def _set_lr(self, lr: float) -> None:
         for opt in (self.opt_bs, self.opt_ac):
@@ -266,12 +268,16 @@ class DeepSeeColor:
     def _step(self, I: torch.Tensor, z: torch.Tensor, w: torch.Tensor, b: torch.Tensor
               ) -> dict[str, float]:
         cfg = self.config
+        t0 = time.perf_counter()
         # stage 1: backscatter, Eq. (4.2.4)
         self.opt_bs.zero_grad(set_to_none=True)
         D = I - self.bs(z)
         l_bs = backscatter_loss(D, w, cfg.k)
         l_bs.backward()
         self.opt_bs.step()
+        if self.device.type == "cuda":
+            torch.cuda.synchronize(self.device)
+        t1 = time.perf_counter()
         # stage 2: attenuation, Eq. (4.2.9), on the direct signal of the updated backscatter
         with torch.no_grad():
             D = I - self.bs(z)
@@ -289,6 +295,9 @@ class DeepSeeColor:
             l_ac = l_ac + cfg.w_range_chroma * terms["range_chroma"]
         l_ac.backward()
         self.opt_ac.step()
+        if self.device.type == "cuda":
+            torch.cuda.synchronize(self.device)
+        self.last_step_s = (t1 - t0, time.perf_counter() - t1)
         self.n_updates += 1
         return {"backscatter": float(l_bs.detach()), "attenuation": float(l_ac.detach()),
                 **{k: float(v.detach()) for k, v in terms.items()}}
@@ -342,23 +351,40 @@ class DeepSeeColor:
         return [_prepare(i, r, v) for i, r, v in zip(image, range_m, vs, strict=True)]
 
     # -- correction ---------------------------------------------------------------------------
+    LUT_SIZE = 4096
+
     @torch.no_grad()
-    def correct(self, image: Any, range_m: Any, *, valid: Any | None = None) -> Correction:
-        """Apply the current parameters to a whole frame: ``J = (I - B(z)) exp(a(z) z)``,
-        clipped to [0, 1]; see :class:`Correction`."""
+    def correct(self, image: Any, range_m: Any, *, valid: Any | None = None,
+                intermediates: bool = False) -> Correction:
+        """Apply the current parameters to a whole frame: ``J = (I - B(z)) exp(a(z) z)``
+        (Eq. 4.2.8), clipped to [0, 1]; see :class:`Correction`.
+
+        On the CPU, ``B`` and ``a(z) z`` are tabulated at :attr:`LUT_SIZE` ranges over the frame's
+        range span and interpolated by a numba kernel (error < 1e-6, far below 8-bit
+        quantisation); ``intermediates=True`` (or a GPU device) evaluates the torch model per
+        pixel and also returns ``D``, ``B`` and the gain.
+        """
         img, r, v = _prepare(image, range_m, valid)
-        cfg = self.config
+        cap = float(np.log(self.config.max_gain))
+        if self.device.type == "cpu" and not intermediates:
+            zv = r[v]
+            z0, z1 = float(zv.min()), float(zv.max())
+            zt = torch.linspace(z0, max(z1, z0 + 1e-3), self.LUT_SIZE)[:, None]
+            B_lut = self.bs(zt).numpy().astype(np.float64)
+            G_lut = self.ac.log_gain(zt).numpy().astype(np.float64)
+            J, lost = apply_lut(img, r, v, z0, max(z1, z0 + 1e-3), B_lut, G_lut, cap)
+            return Correction(J=J, valid=v, lost=lost)
         I = torch.from_numpy(img).to(self.device)
         z = torch.from_numpy(r).to(self.device)[..., None]
         B = self.bs(z)
         D = I - B
         log_gain = self.ac.log_gain(z)
-        cap = float(np.log(cfg.max_gain))
         capped = log_gain >= cap
         gain = torch.exp(torch.clamp(log_gain, max=cap))
         J = torch.clamp(D * gain, 0.0, 1.0)
         vt = torch.from_numpy(v).to(self.device)
         J = torch.where(vt[..., None], J, I)
         lost = ((D <= 0) | capped) & vt[..., None]
-        return Correction(J=J.cpu().numpy(), direct=D.cpu().numpy(), backscatter=B.cpu().numpy(),
-                          gain=gain.cpu().numpy(), valid=v, lost=lost.cpu().numpy())
+        return Correction(J=J.cpu().numpy(), valid=v, lost=lost.cpu().numpy(),
+                          direct=D.cpu().numpy(), backscatter=B.cpu().numpy(),
+                          gain=gain.cpu().numpy())

@@ -13,7 +13,7 @@ from ..errors import ConfigError
 from ..io.images import to_float_image
 from ..world.water import WaterType, water_type
 
-__all__ = ["Scene", "oblique_range", "make_scene"]
+__all__ = ["Scene", "make_scene", "oblique_range"]
 
 
 @dataclass(frozen=True, eq=False)

@@ -1,0 +1,1 @@
+"""Reproductions of the thesis' tables and figures; each writes a results folder."""

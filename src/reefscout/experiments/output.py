@@ -1,0 +1,62 @@
+"""The results folder every experiment writes (DESIGN.md): results.csv, table.md, figures/,
+meta.json (seed, version, git revision, parameters, machine)."""
+
+from __future__ import annotations
+
+import csv
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+from ..io.files import write_json
+from ..runinfo import run_metadata
+
+__all__ = ["ExperimentOutput", "markdown_table"]
+
+
+def markdown_table(rows: Sequence[dict[str, Any]], columns: Sequence[str] | None = None,
+                   floatfmt: str = ".3g") -> str:
+    if not rows:
+        return "(no rows)\n"
+    cols = list(columns or rows[0].keys())
+
+    def fmt(v: Any) -> str:
+        return format(v, floatfmt) if isinstance(v, float) else str(v)
+
+    lines = ["| " + " | ".join(cols) + " |", "|" + "---|" * len(cols)]
+    lines += ["| " + " | ".join(fmt(r.get(c, "")) for c in cols) + " |" for r in rows]
+    return "\n".join(lines) + "\n"
+
+
+class ExperimentOutput:
+    """Collects rows and figures for one experiment run and writes them on :meth:`save`."""
+
+    def __init__(self, folder: str | Path, name: str, seed: int, parameters: dict[str, Any]):
+        self.folder = Path(folder)
+        self.name = name
+        self.seed = seed
+        self.parameters = parameters
+        self.rows: list[dict[str, Any]] = []
+        (self.folder / "figures").mkdir(parents=True, exist_ok=True)
+        # provenance first, so a crashed run still says what it was
+        write_json(self.folder / "meta.json", run_metadata(seed, parameters, experiment=name,
+                                                           status="running"))
+
+    def add(self, **row: Any) -> None:
+        self.rows.append(row)
+
+    def figure_path(self, name: str) -> Path:
+        return self.folder / "figures" / name
+
+    def save(self, title: str, notes: str = "", columns: Sequence[str] | None = None) -> Path:
+        cols = list(columns or (self.rows[0].keys() if self.rows else []))
+        with (self.folder / "results.csv").open("w", newline="") as fh:
+            w = csv.DictWriter(fh, fieldnames=cols, extrasaction="ignore")
+            w.writeheader()
+            w.writerows(self.rows)
+        (self.folder / "table.md").write_text(f"# {title}\n\n" + markdown_table(self.rows, cols)
+                                              + (f"\n{notes}\n" if notes else ""))
+        write_json(self.folder / "meta.json", run_metadata(self.seed, self.parameters,
+                                                           experiment=self.name,
+                                                           status="complete"))
+        return self.folder
