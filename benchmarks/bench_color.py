@@ -16,9 +16,9 @@ from pathlib import Path
 import cv2
 import numpy as np
 import torch
-from bench_foundation import report, timeit
 from rich.console import Console
 
+from bench_foundation import report, timeit
 from reefscout.color import DeepSeeColor, DSCConfig
 from reefscout.color.baselines import SeaThru
 from reefscout.color.metrics import mae, patch_angular_errors

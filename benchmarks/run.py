@@ -5,8 +5,8 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-import bench_color  # noqa: E402
-import bench_foundation  # noqa: E402
+import bench_color
+import bench_foundation
 
 if __name__ == "__main__":
     rc = bench_foundation.main()

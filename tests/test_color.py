@@ -20,7 +20,7 @@ from reefscout.color.model import attenuation, backscatter, cged, ged
 from reefscout.color.sampling import stratified_sample
 from reefscout.color.scenes import make_scene, oblique_range
 from reefscout.errors import ConfigError, InputError, ShapeError, ValueRangeError
-from reefscout.world import WATER_TYPES, SensorNoise, generate_world
+from reefscout.world import WATER_TYPES, SensorNoise
 from reefscout.world.fields import gaussian_random_field
 
 

@@ -333,7 +333,8 @@ def color_reproduce(
                              "or all")
         with console.status(f"color {n}") as status:
             folder = EXPERIMENTS[n](out / n, seed=seed, quick=quick,
-                                    progress=lambda msg: status.update(f"color {n}: {msg}"))
+                                    progress=lambda msg, n=n, s=status: s.update(
+                                        f"color {n}: {msg}"))
         console.print((folder / "table.md").read_text())
 
 

@@ -82,24 +82,28 @@ def run_timing(out: Path, *, seed: int = 0, quick: bool = False,
         for dev in devices:
             dsc = DeepSeeColor(device=dev)
             dsc.fit(sc.image, sc.range_m, iters=3)  # warm up
+
+            def update(d=dsc, s=sc):
+                d.fit(s.image, s.range_m, iters=1)
+
+            t_update = _time(update, iters)
             bs, ac = [], []
-            t_update = _time(lambda d=dsc: d.fit(sc.image, sc.range_m, iters=1), iters)
             for _ in range(iters):
-                dsc.fit(sc.image, sc.range_m, iters=1)
+                update()
                 bs.append(dsc.last_step_s[0])
                 ac.append(dsc.last_step_s[1])
-            t_apply = _time(lambda d=dsc: d.correct(sc.image, sc.range_m), max(3, iters // 3))
+            t_apply = _time(lambda d=dsc, s=sc: d.correct(s.image, s.range_m), max(3, iters // 3))
             exp.add(pixels_mp=round(mp, 2), method="DeepSeeColor", device=dev,
                     update_s=t_update, backscatter_ms=1e3 * float(np.median(bs)),
                     attenuation_ms=1e3 * float(np.median(ac)),
                     iteration_ms=1e3 * float(np.median(bs) + np.median(ac)),
                     apply_ms=1e3 * t_apply, max_hz=1.0 / (t_update + t_apply))
         st = SeaThru()
-        t_st = _time(lambda: st.fit(sc.image, sc.range_m), 1 if not quick else 1)
+        t_st = _time(lambda st=st, s=sc: st.fit(s.image, s.range_m), 1)
         exp.add(pixels_mp=round(mp, 2), method="Sea-thru (ours)", device="cpu", update_s=t_st,
                 backscatter_ms=1e3 * st.timings["backscatter_s"],
                 attenuation_ms=1e3 * st.timings["attenuation_s"], iteration_ms="",
-                apply_ms=1e3 * _time(lambda: st.correct(sc.image, sc.range_m), 1),
+                apply_ms=1e3 * _time(lambda st=st, s=sc: st.correct(s.image, s.range_m), 1),
                 max_hz=1.0 / t_st)
     _plot_timing(exp)
     return exp.save("Parameter-update time per image (Tables 4.2-4.3 style)",
