@@ -1,0 +1,8 @@
+"""Unsupervised online semantic mapping: visual words, cells, a spatiotemporal topic model."""
+
+from .model import FrameReport, TopicModel, TopicModelConfig
+from .vocabulary import BinaryVocabulary, build_vocabulary, default_vocabulary
+from .words import WordExtractor, Words
+
+__all__ = ["BinaryVocabulary", "FrameReport", "TopicModel", "TopicModelConfig",
+           "WordExtractor", "Words", "build_vocabulary", "default_vocabulary"]

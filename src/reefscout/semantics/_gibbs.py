@@ -1,0 +1,130 @@
+"""The collapsed Gibbs sampler of the spatiotemporal topic model, in numba.
+
+State (all int32 unless noted), for ``N`` words, ``C`` cells, ``K`` = K_max topics, ``V`` words:
+
+    word[N], cell[N], z[N]      word id, cell and topic of each word
+    nxt[N], head[C]             per-cell linked lists of words (-1 terminated)
+    nkw[K, V], nk[K], nck[C, K] topic-word, topic and cell-topic counts
+    nbr[C, M]                   the neighbourhood G(c) of each cell (itself included), -1 padded
+
+For word ``i`` in cell ``c`` (its own assignment removed, superscript -i):
+
+    P(z_i = k) ~ (nkw[k, w] + beta) / (nk[k] + V beta) * (n_G(c),k + alpha)   for used topics
+    P(z_i = new) ~ alpha * gamma / V                                       first unused topic
+
+(the new-topic weight is what an empty topic would get, times gamma: a Dirichlet-process-like
+birth of topics, capped at K; with gamma = 0 the first word still founds one topic).  Uniform random numbers ``u`` are consumed one per word, in the
+order the words are visited, so the numpy reference in :mod:`._gibbs_reference` reproduces the
+same counts from the same stream.
+"""
+
+from __future__ import annotations
+
+import numba as nb
+import numpy as np
+
+
+@nb.njit(cache=True)
+def _neigh_counts(c, nbr, nck, out):  # pragma: no cover - compiled
+    out[:] = 0
+    for m in range(nbr.shape[1]):
+        cc = nbr[c, m]
+        if cc < 0:
+            break
+        for k in range(nck.shape[1]):
+            out[k] += nck[cc, k]
+
+
+@nb.njit(cache=True)
+def _sample(w, nG, nkw, nk, alpha, beta, gamma, V, u, p):  # pragma: no cover - compiled
+    K = nk.shape[0]
+    vb = V * beta
+    total = 0.0
+    new_k = -1
+    for k in range(K):
+        if nk[k] > 0:
+            val = (nkw[k, w] + beta) / (nk[k] + vb) * (nG[k] + alpha)
+        elif new_k < 0:
+            new_k = k
+            val = alpha * gamma / V
+        else:
+            val = 0.0
+        total += val
+        p[k] = total
+    if total <= 0.0:  # no topic yet and gamma = 0: the first word founds topic 0
+        return new_k if new_k >= 0 else 0
+    x = u * total
+    for k in range(K):
+        if x < p[k]:
+            return k
+    # numerical edge: last topic with mass
+    for k in range(K - 1, -1, -1):
+        if p[k] > (p[k - 1] if k > 0 else 0.0):
+            return k
+    return 0
+
+
+@nb.njit(cache=True)
+def add_words(first, last, word, cell, z, nxt, head, nkw, nk, nck, nbr, alpha, beta, gamma,
+              V, u):  # pragma: no cover - compiled
+    """Give words ``first..last-1`` (already in ``word``/``cell``) an initial topic drawn from
+    the conditional, and link them into their cells.  Consumes ``u[0:last-first]``."""
+    K = nk.shape[0]
+    nG = np.zeros(K, np.int64)
+    p = np.zeros(K, np.float64)
+    prev_c = -1
+    for i in range(first, last):
+        c = cell[i]
+        if c != prev_c:
+            _neigh_counts(c, nbr, nck, nG)
+            prev_c = c
+        w = word[i]
+        k = _sample(w, nG, nkw, nk, alpha, beta, gamma, V, u[i - first], p)
+        z[i] = k
+        nkw[k, w] += 1
+        nk[k] += 1
+        nck[c, k] += 1
+        nG[k] += 1
+        nxt[i] = head[c]
+        head[c] = i
+    return last - first
+
+
+@nb.njit(cache=True)
+def resample_cells(cells, word, z, nxt, head, nkw, nk, nck, nbr, alpha, beta, gamma, V, u):
+    # pragma: no cover - compiled
+    """One Gibbs sweep over every word of each cell in ``cells`` (in list order, words in
+    linked-list order).  Consumes one ``u`` per word; returns the number of words resampled
+    (stops early, at a cell boundary, if ``u`` runs out)."""
+    K = nk.shape[0]
+    nG = np.zeros(K, np.int64)
+    p = np.zeros(K, np.float64)
+    j = 0
+    for ci in range(cells.shape[0]):
+        c = cells[ci]
+        # count the words first so that a cell is never half done
+        n = 0
+        i = head[c]
+        while i >= 0:
+            n += 1
+            i = nxt[i]
+        if j + n > u.shape[0]:
+            break
+        _neigh_counts(c, nbr, nck, nG)
+        i = head[c]
+        while i >= 0:
+            w = word[i]
+            old = z[i]
+            nkw[old, w] -= 1
+            nk[old] -= 1
+            nck[c, old] -= 1
+            nG[old] -= 1
+            k = _sample(w, nG, nkw, nk, alpha, beta, gamma, V, u[j], p)
+            j += 1
+            z[i] = k
+            nkw[k, w] += 1
+            nk[k] += 1
+            nck[c, k] += 1
+            nG[k] += 1
+            i = nxt[i]
+    return j

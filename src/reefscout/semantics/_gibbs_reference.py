@@ -1,0 +1,67 @@
+"""Slow, plain-Python reference of :mod:`._gibbs` (same arithmetic, same random stream), used by
+the tests to check the numba sampler."""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+def _sample_ref(w, nG, nkw, nk, alpha, beta, gamma, V, u):
+    p = np.zeros(len(nk))
+    new_seen = False
+    for k in range(len(nk)):
+        if nk[k] > 0:
+            p[k] = (nkw[k, w] + beta) / (nk[k] + V * beta) * (nG[k] + alpha)
+        elif not new_seen:
+            new_seen = True
+            p[k] = alpha * gamma / V
+    c = np.cumsum(p)
+    if c[-1] <= 0:
+        empty = np.flatnonzero(nk == 0)
+        return int(empty[0]) if empty.size else 0
+    return int(np.searchsorted(c, u * c[-1], side="right"))
+
+
+def neigh_counts_ref(c, nbr, nck):
+    members = nbr[c][nbr[c] >= 0]
+    return nck[members].sum(0).astype(np.int64)
+
+
+def add_words_ref(first, last, word, cell, z, nxt, head, nkw, nk, nck, nbr, alpha, beta, gamma,
+                  V, u):
+    for i in range(first, last):
+        c = cell[i]
+        nG = neigh_counts_ref(c, nbr, nck)
+        k = _sample_ref(word[i], nG, nkw, nk, alpha, beta, gamma, V, u[i - first])
+        z[i] = k
+        nkw[k, word[i]] += 1
+        nk[k] += 1
+        nck[c, k] += 1
+        nxt[i] = head[c]
+        head[c] = i
+    return last - first
+
+
+def resample_cells_ref(cells, word, z, nxt, head, nkw, nk, nck, nbr, alpha, beta, gamma, V, u):
+    j = 0
+    for c in cells:
+        members = []
+        i = head[c]
+        while i >= 0:
+            members.append(i)
+            i = nxt[i]
+        if j + len(members) > len(u):
+            break
+        for i in members:
+            w, old = word[i], z[i]
+            nkw[old, w] -= 1
+            nk[old] -= 1
+            nck[c, old] -= 1
+            nG = neigh_counts_ref(c, nbr, nck)
+            k = _sample_ref(w, nG, nkw, nk, alpha, beta, gamma, V, u[j])
+            j += 1
+            z[i] = k
+            nkw[k, w] += 1
+            nk[k] += 1
+            nck[c, k] += 1
+    return j

@@ -1,0 +1,444 @@
+"""An online spatiotemporal topic model (ROST / BNP-ROST style; thesis Sec. 2.2, 3.3.1).
+
+>>> model = TopicModel(grid)                    # doctest: +SKIP
+>>> for frame in frames:                        # doctest: +SKIP
+...     model.observe(frame)                    # words -> world cells -> initial topics
+...     model.refine(budget_s=0.05)             # Gibbs sweeps, newest cells first
+>>> smap = model.semantic_map()                 # doctest: +SKIP
+
+Each visual word of a frame is projected into the world with the range map, intrinsics and pose
+and falls into a cell of the :class:`~reefscout.grid.GridSpec` (optionally also a time bin).  A
+cell's topic mixture is smoothed over its neighbourhood ``G(c)`` (the surrounding 3 x 3 cells);
+topics are distributions over the ``V`` words; the number of topics grows as new phenomena are
+seen, up to ``k_max``.  Sampling is in :mod:`._gibbs`.
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .._validate import positive_float, positive_int
+from ..errors import ConfigError, CorruptFileError, ShapeError, ValueRangeError
+from ..frame import Frame
+from ..grid import GridSpec
+from ..semantic_map import SemanticMap
+from . import _gibbs
+from .words import WordExtractor
+
+__all__ = ["FrameReport", "TopicModel", "TopicModelConfig"]
+
+log = logging.getLogger(__name__)
+
+
+@dataclass(frozen=True)
+class TopicModelConfig:
+    """Hyper-parameters (the thesis' maps use Sunshine with K = 8, alpha = 0.01, beta = 1,
+    gamma = 0 (Figs. 6.4, 6.7); our sampler's defaults were chosen on synthetic worlds).
+
+    alpha : Dirichlet smoothing of the neighbourhood topic counts
+    beta : Dirichlet smoothing of topic-word counts
+    gamma : weight of a new topic relative to an empty one (0: never grow beyond the first)
+    k_max : cap on the number of topics
+    radius : neighbourhood G(c) is the (2 radius + 1)^2 cells around c (same time bin)
+    time_bin_s : optional time bins (0: one bin, a purely spatial map)
+    """
+
+    alpha: float = 1.0
+    beta: float = 0.5
+    gamma: float = 5.0
+    k_max: int = 32
+    radius: int = 1
+    time_bin_s: float = 0.0
+    batch_cells: int = 32
+
+    def __post_init__(self) -> None:
+        positive_float(self.alpha, "alpha")
+        positive_float(self.beta, "beta")
+        positive_float(self.gamma, "gamma", allow_zero=True)
+        positive_int(self.k_max, "k_max")
+        positive_int(self.radius, "radius", allow_zero=True)
+        positive_float(self.time_bin_s, "time_bin_s", allow_zero=True)
+        positive_int(self.batch_cells, "batch_cells")
+
+
+@dataclass(frozen=True)
+class FrameReport:
+    """What :meth:`TopicModel.observe` did with one frame."""
+
+    n_words: int
+    n_dropped: int  # words without valid range or outside the grid
+    n_new_cells: int
+    perplexity: float  # exp(-mean log p(w | cell)) of the new words: the frame's "surprise"
+    n_topics: int
+
+
+class TopicModel:
+    """Online topic model over a grid.  See the module docstring.
+
+    Parameters
+    ----------
+    grid : the cells words fall into (words outside are dropped)
+    config : :class:`TopicModelConfig`
+    extractor : :class:`~reefscout.semantics.words.WordExtractor` (default vocabulary)
+    rng : Generator for the sampler's random numbers
+    """
+
+    def __init__(self, grid: GridSpec, config: TopicModelConfig | None = None, *,
+                 extractor: WordExtractor | None = None,
+                 rng: np.random.Generator | None = None) -> None:
+        self.grid = grid
+        self.config = config or TopicModelConfig()
+        self.extractor = extractor or WordExtractor()
+        self.rng = rng if rng is not None else np.random.default_rng(0)
+        self.V = self.extractor.V
+        K = self.config.k_max
+        self.n_words = 0
+        self.n_cells = 0
+        self._alloc_words(1 << 16)
+        self._alloc_cells(1 << 10)
+        self.nkw = np.zeros((K, self.V), np.int32)
+        self.nk = np.zeros(K, np.int32)
+        self.cell_key = np.zeros((0, 3), np.int64)  # (time bin, row, col) of each cell
+        self._key_to_id: dict[tuple[int, int, int], int] = {}
+        self.cell_last_seen = np.zeros(0, np.int64)
+        self.n_frames = 0
+        self._recent: np.ndarray = np.zeros(0, np.int32)
+        self.topic_history: list[int] = []  # topics in use after each frame
+        self.significant_history: list[int] = []  # topics with >= 1 % of the words
+        self.perplexity_history: list[float] = []
+        self.words_refined = 0
+        self.refine_seconds = 0.0
+
+    # -- storage --------------------------------------------------------------------------------
+    def _alloc_words(self, cap: int) -> None:
+        def grow(a, fill):
+            out = np.full(cap, fill, np.int32)
+            if a is not None:
+                out[: self.n_words] = a[: self.n_words]
+            return out
+        self.word = grow(getattr(self, "word", None), 0)
+        self.cell = grow(getattr(self, "cell", None), 0)
+        self.z = grow(getattr(self, "z", None), 0)
+        self.nxt = grow(getattr(self, "nxt", None), -1)
+
+    def _alloc_cells(self, cap: int) -> None:
+        K = self.config.k_max
+        m = (2 * self.config.radius + 1) ** 2
+        old_head = getattr(self, "head", None)
+        head = np.full(cap, -1, np.int32)
+        nck = np.zeros((cap, K), np.int32)
+        nbr = np.full((cap, m), -1, np.int32)
+        if old_head is not None:
+            head[: self.n_cells] = old_head[: self.n_cells]
+            nck[: self.n_cells] = self.nck[: self.n_cells]
+            nbr[: self.n_cells] = self.nbr[: self.n_cells]
+        self.head, self.nck, self.nbr = head, nck, nbr
+
+    def _cells_for(self, keys: np.ndarray) -> tuple[np.ndarray, int]:
+        """Cell ids of ``keys (n, 3)``, creating (and linking the neighbourhoods of) new ones."""
+        uniq, inv = np.unique(keys, axis=0, return_inverse=True)
+        ids = np.empty(len(uniq), np.int32)
+        new = []
+        for j, key in enumerate(map(tuple, uniq.tolist())):
+            cid = self._key_to_id.get(key)
+            if cid is None:
+                cid = self.n_cells + len(new)
+                self._key_to_id[key] = cid
+                new.append(key)
+            ids[j] = cid
+        if new:
+            if self.n_cells + len(new) > len(self.head):
+                self._alloc_cells(max(2 * len(self.head), self.n_cells + len(new)))
+            self.cell_key = np.concatenate([self.cell_key, np.array(new, np.int64)])
+            self.cell_last_seen = np.concatenate([self.cell_last_seen,
+                                                  np.zeros(len(new), np.int64)])
+            start = self.n_cells
+            self.n_cells += len(new)
+            self._link(range(start, self.n_cells))
+        return ids[inv.reshape(-1)], len(new)
+
+    def _link(self, new_ids: range) -> None:
+        """Neighbourhood lists: each cell lists itself first, then existing neighbours; new cells
+        are added to their neighbours' lists (symmetric)."""
+        r = self.config.radius
+        offsets = [(dr, dc) for dr in range(-r, r + 1) for dc in range(-r, r + 1)
+                   if (dr, dc) != (0, 0)]
+        for cid in new_ids:
+            t, row, col = (int(v) for v in self.cell_key[cid])
+            self.nbr[cid, 0] = cid
+            for dr, dc in offsets:
+                other = self._key_to_id.get((t, row + dr, col + dc))
+                if other is not None:
+                    self._add_neighbour(cid, other)
+                    self._add_neighbour(other, cid)
+
+    def _add_neighbour(self, cid: int, other: int) -> None:
+        lst = self.nbr[cid]
+        if other in lst:
+            return
+        free = np.flatnonzero(lst < 0)
+        lst[free[0]] = other  # (2r + 1)^2 slots always suffice
+
+    # -- observing --------------------------------------------------------------------------
+    def observe(self, frame: Frame) -> FrameReport:
+        """Extract words from ``frame``, project them into cells and give them initial topics.
+
+        Needs ``frame.pose`` and ``frame.intrinsics``; raises
+        :class:`~reefscout.errors.InputError` for frames without them or without valid range.
+        """
+        if not isinstance(frame, Frame):
+            raise ShapeError(f"observe() takes a reefscout Frame, not {type(frame).__name__}")
+        if frame.pose is None or frame.intrinsics is None:
+            raise ValueRangeError("frame has no pose or intrinsics; expected both to place its "
+                                  "words in the world")
+        if not frame.valid.any():
+            raise ValueRangeError("frame has no valid range pixel; expected a range map to "
+                                  "project words into the world")
+        words = self.extractor(frame.image)
+        n_total = len(words)
+        ids, xy = self._project(frame, words)
+        rc = self.grid.world_to_cell(xy) if len(ids) else np.zeros((0, 2), np.int64)
+        inside = self.grid.contains(rc) if len(ids) else np.zeros(0, bool)
+        ids, rc = ids[inside], rc[inside]
+        n = len(ids)
+        if n == 0:
+            self.n_frames += 1
+            self.topic_history.append(self.n_topics)
+            self.significant_history.append(self.n_significant_topics())
+            self.perplexity_history.append(float("nan"))
+            return FrameReport(0, n_total, 0, float("nan"), self.n_topics)
+        tb = int(frame.timestamp_s // self.config.time_bin_s) if self.config.time_bin_s else 0
+        keys = np.column_stack([np.full(n, tb, np.int64), rc])
+        cells, n_new = self._cells_for(keys)
+        order = np.argsort(cells, kind="stable")  # consecutive words share a cell
+        ids, cells = ids[order], cells[order]
+        perp = self._perplexity(ids, cells)
+        if self.n_words + n > len(self.word):
+            self._alloc_words(max(2 * len(self.word), self.n_words + n))
+        a, b = self.n_words, self.n_words + n
+        self.word[a:b] = ids
+        self.cell[a:b] = cells
+        c = self.config
+        _gibbs.add_words(a, b, self.word, self.cell, self.z, self.nxt, self.head, self.nkw,
+                         self.nk, self.nck, self.nbr, c.alpha, c.beta, c.gamma, self.V,
+                         self.rng.random(n))
+        self.n_words = b
+        self.n_frames += 1
+        touched = np.unique(cells)
+        self.cell_last_seen[touched] = self.n_frames
+        self._recent = touched
+        self.topic_history.append(self.n_topics)
+        self.significant_history.append(self.n_significant_topics())
+        self.perplexity_history.append(perp)
+        return FrameReport(n, n_total - n, n_new, perp, self.n_topics)
+
+    def _project(self, frame: Frame, words) -> tuple[np.ndarray, np.ndarray]:
+        h, w = frame.shape
+        u = np.clip(np.round(words.uv[:, 0]).astype(np.int64), 0, w - 1)
+        v = np.clip(np.round(words.uv[:, 1]).astype(np.int64), 0, h - 1)
+        ok = frame.valid[v, u]
+        u, v = u[ok], v[ok]
+        K = frame.intrinsics
+        d = np.stack([(words.uv[ok, 0] - K.cx) / K.fx, (words.uv[ok, 1] - K.cy) / K.fy,
+                      np.ones(int(ok.sum()))], axis=-1)
+        d /= np.linalg.norm(d, axis=-1, keepdims=True)
+        pts = frame.pose.apply(d * frame.range_m[v, u, None].astype(np.float64))
+        return words.ids[ok], pts[:, :2]
+
+    # -- refinement ---------------------------------------------------------------------------
+    def refine(self, budget_s: float = 0.05, *, max_sweeps: int | None = None) -> int:
+        """Gibbs-resample words for about ``budget_s`` seconds; returns words resampled.
+
+        Each batch mixes the newest cells (those the last frame touched) with older cells drawn
+        with a bias towards the recently seen (an index drawn as ``n (1 - u^2)`` in order of
+        last sighting), as ROST's online refinement does.  ``max_sweeps`` bounds the number of
+        batches (for reproducible tests) instead of the clock.
+        """
+        if self.n_cells == 0:
+            return 0
+        c = self.config
+        t0 = time.perf_counter()
+        done = 0
+        sweeps = 0
+        order = None
+        while True:
+            if max_sweeps is not None and sweeps >= max_sweeps:
+                break
+            if max_sweeps is None and time.perf_counter() - t0 >= budget_s:
+                break
+            half = max(1, c.batch_cells // 2)
+            recent = self._recent
+            if recent.size > half:
+                recent = self.rng.choice(recent, half, replace=False)
+            if order is None:
+                order = np.argsort(self.cell_last_seen[: self.n_cells], kind="stable")
+            pick = (self.n_cells * (1 - self.rng.random(c.batch_cells - len(recent)) ** 2))
+            older = order[np.minimum(pick.astype(np.int64), self.n_cells - 1)]
+            cells = np.concatenate([recent, older]).astype(np.int32)
+            u = self.rng.random(int(self.nck[cells].sum()))  # one per word in these cells
+            done += _gibbs.resample_cells(cells, self.word, self.z, self.nxt, self.head,
+                                          self.nkw, self.nk, self.nck, self.nbr, c.alpha,
+                                          c.beta, c.gamma, self.V, u)
+            sweeps += 1
+        self.words_refined += done
+        self.refine_seconds += time.perf_counter() - t0
+        return done
+
+    def sweep(self, n: int = 1) -> int:
+        """``n`` full Gibbs sweeps over every cell (offline refinement)."""
+        done = 0
+        c = self.config
+        for _ in range(n):
+            cells = self.rng.permutation(self.n_cells).astype(np.int32)
+            done += _gibbs.resample_cells(cells, self.word, self.z, self.nxt, self.head,
+                                          self.nkw, self.nk, self.nck, self.nbr, c.alpha,
+                                          c.beta, c.gamma, self.V,
+                                          self.rng.random(self.n_words))
+        self.words_refined += done
+        return done
+
+    # -- outputs ------------------------------------------------------------------------------
+    @property
+    def n_topics(self) -> int:
+        """Topics holding at least one word."""
+        return int(np.count_nonzero(self.nk))
+
+    def n_significant_topics(self, min_share: float = 0.01) -> int:
+        """Topics holding at least ``min_share`` of all words (births that took hold)."""
+        return int(np.count_nonzero(self.nk >= min_share * max(1, self.n_words)))
+
+    def active_topics(self) -> np.ndarray:
+        return np.flatnonzero(self.nk > 0)
+
+    def descriptors(self) -> np.ndarray:
+        """``(K, V)`` topic-word distributions phi_k of the active topics (rows sum to 1)."""
+        act = self.active_topics()
+        phi = self.nkw[act].astype(np.float64) + self.config.beta
+        return phi / phi.sum(1, keepdims=True)
+
+    def _theta(self, cells: np.ndarray) -> np.ndarray:
+        """Neighbourhood-smoothed topic mixtures ``(n, K_max)`` of cells."""
+        a = self.config.alpha
+        nb = self.nbr[cells]  # (n, M)
+        counts = np.where(nb[..., None] >= 0, self.nck[np.maximum(nb, 0)], 0).sum(1)
+        act = (self.nk > 0).astype(np.float64)
+        th = (counts + a) * act
+        s = th.sum(1, keepdims=True)
+        return np.divide(th, s, out=np.zeros_like(th), where=s > 0)
+
+    def _perplexity(self, ids: np.ndarray, cells: np.ndarray) -> float:
+        if self.n_topics == 0:
+            return float(self.V)  # nothing known: uniform over the vocabulary
+        th = self._theta(cells)
+        phi = (self.nkw[:, ids].T + self.config.beta) / (self.nk + self.V * self.config.beta)
+        p = (th * phi).sum(1)
+        known = th.sum(1) > 0
+        p = np.where(known, p, 1.0 / self.V)
+        return float(np.exp(-np.mean(np.log(p))))
+
+    def cell_perplexity(self) -> np.ndarray:
+        """Per-cell perplexity of its words under the current model: ``(rows, cols)``, NaN
+        where unobserved (averaged over time bins)."""
+        out = np.full(self.grid.shape, np.nan)
+        if self.n_words == 0:
+            return out
+        ids, cells = self.word[: self.n_words], self.cell[: self.n_words]
+        th = self._theta(cells)
+        phi = (self.nkw[:, ids].T + self.config.beta) / (self.nk + self.V * self.config.beta)
+        logp = np.log((th * phi).sum(1))
+        flat = self.grid.ravel(self.cell_key[cells, 1:])
+        s = np.bincount(flat, logp, minlength=self.grid.n_cells)
+        n = np.bincount(flat, minlength=self.grid.n_cells)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            out.reshape(-1)[:] = np.exp(-s / n)
+        return out
+
+    def semantic_map(self, truth: np.ndarray | None = None,
+                     class_names: tuple[str, ...] | None = None) -> SemanticMap:
+        """Per-cell topic distributions over the active topics (own counts plus alpha, time bins
+        merged); the ML label is the most frequent topic.  ``truth`` (rows, cols) is attached."""
+        act = self.active_topics()
+        counts = np.zeros((self.grid.n_cells, len(act)), np.float64)
+        if self.n_cells:
+            flat = self.grid.ravel(self.cell_key[: self.n_cells, 1:])
+            np.add.at(counts, flat, self.nck[: self.n_cells][:, act])
+        observed = counts.sum(1) > 0
+        P = np.zeros_like(counts)
+        P[observed] = (counts[observed] + self.config.alpha) / (
+            counts[observed].sum(1, keepdims=True) + self.config.alpha * len(act))
+        rows, cols = self.grid.shape
+        return SemanticMap(self.grid, P.reshape(rows, cols, len(act)).astype(np.float32),
+                           observed.reshape(rows, cols), truth, class_names,
+                           tuple(f"topic{k}" for k in act))
+
+    def check_counts(self) -> None:
+        """Raise if the count tables disagree with the word assignments (a debugging aid)."""
+        n, K = self.n_words, self.config.k_max
+        z, w, c = self.z[:n], self.word[:n], self.cell[:n]
+        nkw = np.zeros_like(self.nkw)
+        np.add.at(nkw, (z, w), 1)
+        nck = np.zeros((self.n_cells, K), np.int64)
+        np.add.at(nck, (c, z), 1)
+        if not (np.array_equal(nkw, self.nkw) and np.array_equal(self.nk, nkw.sum(1))
+                and np.array_equal(nck, self.nck[: self.n_cells])):
+            raise AssertionError("topic model counts are inconsistent with the assignments")
+
+    @property
+    def bytes_per_word(self) -> float:
+        """Memory of the per-word arrays per word stored (4 int32 arrays)."""
+        return 4 * 4.0
+
+    # -- persistence --------------------------------------------------------------------------
+    def save(self, path: str | Path) -> Path:
+        from ..io.files import save_npz
+
+        n, C = self.n_words, self.n_cells
+        arrays = {"word": self.word[:n], "cell": self.cell[:n], "z": self.z[:n],
+                  "nxt": self.nxt[:n], "head": self.head[:C], "nck": self.nck[:C],
+                  "nbr": self.nbr[:C], "nkw": self.nkw, "nk": self.nk,
+                  "cell_key": self.cell_key, "cell_last_seen": self.cell_last_seen,
+                  "vocabulary": self.extractor.vocabulary.centres}
+        meta = {"config": asdict(self.config), "grid": self.grid.to_dict(), "V": self.V,
+                "n_frames": self.n_frames, "topic_history": self.topic_history,
+                "perplexity_history": self.perplexity_history}
+        npz, _ = save_npz(path, arrays, meta, "topic_model")
+        return npz
+
+    @classmethod
+    def load(cls, path: str | Path, *, rng: np.random.Generator | None = None) -> TopicModel:
+        from ..io.files import load_npz
+        from .vocabulary import BinaryVocabulary
+
+        arrays, meta = load_npz(path, "topic_model")
+        try:
+            model = cls(GridSpec.from_dict(meta["grid"]), TopicModelConfig(**meta["config"]),
+                        extractor=WordExtractor(BinaryVocabulary(arrays["vocabulary"])), rng=rng)
+        except (KeyError, TypeError) as exc:
+            raise CorruptFileError(f"topic model {path}: bad metadata ({exc})") from None
+        if model.V != meta["V"]:
+            raise CorruptFileError(f"topic model {path}: vocabulary size {model.V} != "
+                                   f"{meta['V']}")
+        n, C = len(arrays["word"]), len(arrays["head"])
+        model.n_words, model.n_cells = 0, 0
+        model._alloc_words(max(n, 16))
+        model._alloc_cells(max(C, 16))
+        for k in ("word", "cell", "z", "nxt"):
+            getattr(model, k)[:n] = arrays[k]
+        model.head[:C], model.nck[:C], model.nbr[:C] = arrays["head"], arrays["nck"], \
+            arrays["nbr"]
+        model.nkw[:], model.nk[:] = arrays["nkw"], arrays["nk"]
+        model.n_words, model.n_cells = n, C
+        model.cell_key = arrays["cell_key"]
+        model.cell_last_seen = arrays["cell_last_seen"]
+        model._key_to_id = {tuple(int(v) for v in k): i for i, k in enumerate(model.cell_key)}
+        model.n_frames = int(meta["n_frames"])
+        model.topic_history = list(meta["topic_history"])
+        model.perplexity_history = list(meta["perplexity_history"])
+        return model
+

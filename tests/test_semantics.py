@@ -1,0 +1,182 @@
+"""The topic model: numba sampler == numpy reference, count invariants, separation of textures,
+word extraction, vocabularies, bad frames."""
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from sklearn.metrics import adjusted_mutual_info_score as ami
+
+from reefscout.camera import CameraIntrinsics
+from reefscout.errors import InputError, ShapeError, ValueRangeError
+from reefscout.frame import Frame, range_validity
+from reefscout.semantics import (
+    BinaryVocabulary,
+    TopicModel,
+    TopicModelConfig,
+    WordExtractor,
+    build_vocabulary,
+    default_vocabulary,
+)
+from reefscout.semantics import _gibbs
+from reefscout.semantics._gibbs_reference import add_words_ref, resample_cells_ref
+from reefscout.semantics.vocabulary import hamming
+from reefscout.world import HabitatClass, Renderer, WorldConfig, generate_world
+from reefscout.world.paths import survey_trajectory
+
+CAM = CameraIntrinsics.from_fov(320, 240, 60.0)
+
+
+def _state(rng, n_words=400, n_cells=12, K=6, V=20):
+    word = rng.integers(0, V, n_words).astype(np.int32)
+    cell = np.sort(rng.integers(0, n_cells, n_words)).astype(np.int32)
+    nbr = np.full((n_cells, 3), -1, np.int32)
+    for c in range(n_cells):  # a chain of cells: itself, left, right
+        nbr[c, 0] = c
+        nb = [x for x in (c - 1, c + 1) if 0 <= x < n_cells]
+        nbr[c, 1:1 + len(nb)] = nb
+    z = np.zeros(n_words, np.int32)
+    nxt = np.full(n_words, -1, np.int32)
+    head = np.full(n_cells, -1, np.int32)
+    return dict(word=word, cell=cell, z=z, nxt=nxt, head=head,
+                nkw=np.zeros((K, V), np.int32), nk=np.zeros(K, np.int32),
+                nck=np.zeros((n_cells, K), np.int32), nbr=nbr)
+
+
+def _copy(s):
+    return {k: v.copy() for k, v in s.items()}
+
+
+@settings(max_examples=15, deadline=None)
+@given(st.integers(0, 2**32 - 1), st.floats(0.05, 3), st.floats(0.01, 2), st.floats(0, 5))
+def test_numba_sampler_matches_reference(seed, alpha, beta, gamma):
+    rng = np.random.default_rng(seed)
+    a = _state(rng)
+    b = _copy(a)
+    n, V = len(a["word"]), a["nkw"].shape[1]
+    u = rng.random(n)
+    args = (alpha, beta, gamma, V)
+    _gibbs.add_words(0, n, a["word"], a["cell"], a["z"], a["nxt"], a["head"], a["nkw"], a["nk"],
+                     a["nck"], a["nbr"], *args, u)
+    add_words_ref(0, n, b["word"], b["cell"], b["z"], b["nxt"], b["head"], b["nkw"], b["nk"],
+                  b["nck"], b["nbr"], *args, u)
+    for k in a:
+        np.testing.assert_array_equal(a[k], b[k], err_msg=k)
+    cells = rng.integers(0, len(a["head"]), 30).astype(np.int32)
+    u2 = rng.random(n * 3)
+    ja = _gibbs.resample_cells(cells, a["word"], a["z"], a["nxt"], a["head"], a["nkw"], a["nk"],
+                               a["nck"], a["nbr"], *args, u2)
+    jb = resample_cells_ref(cells, b["word"], b["z"], b["nxt"], b["head"], b["nkw"], b["nk"],
+                            b["nck"], b["nbr"], *args, u2)
+    assert ja == jb
+    for k in a:
+        np.testing.assert_array_equal(a[k], b[k], err_msg=k)
+    # invariants: every word counted once in each table
+    assert a["nk"].sum() == n and a["nkw"].sum() == n and a["nck"].sum() == n
+    np.testing.assert_array_equal(a["nk"], a["nkw"].sum(1))
+
+
+def _two_texture_world(seed=0):
+    classes = (HabitatClass("sand", 0, 6.0, 0, 0, "sand"),
+               HabitatClass("seagrass", 0.45, 3.0, 0.0, 0, "seagrass"))
+    return generate_world(WorldConfig("two", 16.0, 12.0, classes, bathy_amplitude_m=0.3,
+                                      tint_amplitude=0.0), seed)
+
+
+@pytest.fixture(scope="module")
+def two_texture_run():
+    w = _two_texture_world(1)
+    r = Renderer(w, "clear", CAM)
+    traj = survey_trajectory(w, 70, altitude_m=3.0, spacing_m=2.0)
+    rng = np.random.default_rng(1)
+    m = TopicModel(w.grid, rng=np.random.default_rng(1))
+    reports = []
+    for i in range(len(traj)):
+        reports.append(m.observe(r.render(traj.pose(i), rng, float(traj.t_s[i]))))
+        m.refine(max_sweeps=6)
+    return w, m, reports
+
+
+def test_two_textures_are_separated(two_texture_run):
+    w, m, _ = two_texture_run
+    m.check_counts()
+    smap = m.semantic_map(w.cell_labels)
+    obs = smap.observed
+    assert obs.mean() > 0.8
+    assert ami(w.cell_labels[obs], smap.labels()[obs], average_method="max") > 0.9
+
+
+def test_counts_and_outputs_stay_consistent(two_texture_run, tmp_path):
+    w, m, reports = two_texture_run
+    assert m.n_words == sum(r.n_words for r in reports)
+    assert m.nck[: m.n_cells].sum() == m.n_words == m.nk.sum()
+    phi = m.descriptors()
+    assert phi.shape == (m.n_topics, m.V)
+    np.testing.assert_allclose(phi.sum(1), 1)
+    assert len(m.topic_history) == len(reports) and max(m.topic_history) <= m.config.k_max
+    assert np.all(np.diff(m.topic_history) >= -m.config.k_max)
+    cp = m.cell_perplexity()
+    assert cp.shape == w.grid.shape and np.all(cp[np.isfinite(cp)] >= 1)
+    # surprise: the first frame is a pure guess (perplexity = V), later frames less surprising
+    assert reports[0].perplexity == pytest.approx(m.V, rel=0.5)
+    assert np.nanmedian([r.perplexity for r in reports[-10:]]) < reports[0].perplexity
+    # save / load round trip, then keep going
+    m.save(tmp_path / "model")
+    m2 = TopicModel.load(tmp_path / "model", rng=np.random.default_rng(0))
+    np.testing.assert_array_equal(m2.semantic_map().labels(), m.semantic_map().labels())
+    m2.check_counts()
+    m2.sweep(1)
+    m2.check_counts()
+
+
+def test_word_extraction_layout(small_world, rng):
+    ex = WordExtractor()
+    f = Renderer(small_world, "clear", CAM).render(survey_trajectory(small_world, 3).pose(1),
+                                                   rng)
+    words = ex(f.image)
+    assert ex.V == 256 + 180 + 256
+    assert words.ids.min() >= 0 and words.ids.max() < ex.V
+    th = 32 * round(240 * 32 / 320) / 32  # thumbnail 32 x 24
+    n_thumb = int(32 * th)
+    assert np.sum(words.ids >= 256) == 2 * n_thumb
+    hue = words.ids[(words.ids >= 256) & (words.ids < 436)] - 256
+    assert hue.max() < 180
+    assert np.all((words.uv[:, 0] >= -0.5) & (words.uv[:, 0] < 320))
+
+
+def test_vocabulary_kmedians(rng):
+    # three well separated binary clusters are recovered
+    protos = rng.integers(0, 256, (3, 32), dtype=np.uint8)
+    bits = np.unpackbits(np.repeat(protos, 100, axis=0), axis=1)
+    flip = rng.random(bits.shape) < 0.03
+    d = np.packbits(bits ^ flip, axis=1)
+    v = build_vocabulary(d, 3, np.random.default_rng(0))
+    dist = hamming(v.centres, protos)
+    assert np.sort(dist.min(1)).tolist() == [0, 0, 0]
+    q = v.quantise(d)
+    assert len(np.unique(q)) == 3
+    np.testing.assert_array_equal(q, np.argmin(hamming(d, v.centres), axis=1))
+    assert default_vocabulary().size == 256
+    with pytest.raises(ShapeError):
+        BinaryVocabulary(np.zeros((3, 16), np.uint8))
+
+
+def test_bad_frames_raise_clear_errors(small_world, rng):
+    m = TopicModel(small_world.grid)
+    img = np.zeros((50, 60, 3), np.float32)
+    r, v = range_validity(np.full((50, 60), 3.0))
+    with pytest.raises(ValueRangeError, match="pose"):
+        m.observe(Frame(img, r, v))
+    f = Renderer(small_world, "clear", CAM).render(survey_trajectory(small_world, 2).pose(0),
+                                                   rng)
+    rz, vz = range_validity(np.zeros(f.shape))
+    with pytest.raises(ValueRangeError, match="no valid range"):
+        m.observe(Frame(f.image, rz, vz, f.pose, f.intrinsics))
+    with pytest.raises(InputError):
+        m.observe("not a frame")
+    with pytest.raises(ShapeError, match="8x8"):
+        WordExtractor()(np.zeros((4, 4, 3), np.float32))
+    # a featureless (black) frame gives only thumbnail words, and no crash
+    rep = m.observe(Frame(np.zeros_like(f.image), f.range_m, f.valid, f.pose, f.intrinsics))
+    assert rep.n_words > 0
+    m.check_counts()
