@@ -67,3 +67,19 @@ def test_errors_propagate_and_bad_arguments():
     ss = np.random.SeedSequence(3)
     assert run_jobs(draw, PARAMS[:2], seed=ss, backend="serial") == \
         run_jobs(draw, PARAMS[:2], seed=3, backend="serial")
+
+
+def worker_threads(_params, _rng):
+    import os
+
+    return os.environ.get("OMP_NUM_THREADS"), os.environ.get("NUMBA_NUM_THREADS")
+
+
+def test_process_workers_share_the_cores():
+    import os
+
+    before = os.environ.get("OMP_NUM_THREADS")
+    out = run_jobs(worker_threads, [0, 1], seed=0, backend="process", n_workers=2)
+    expect = str(max(1, (os.cpu_count() or 1) // 2))
+    assert out == [(expect, expect)] * 2
+    assert os.environ.get("OMP_NUM_THREADS") == before  # the parent is left as it was

@@ -13,12 +13,11 @@ from reefscout.frame import Frame, range_validity
 from reefscout.semantics import (
     BinaryVocabulary,
     TopicModel,
-    TopicModelConfig,
     WordExtractor,
+    _gibbs,
     build_vocabulary,
     default_vocabulary,
 )
-from reefscout.semantics import _gibbs
 from reefscout.semantics._gibbs_reference import add_words_ref, resample_cells_ref
 from reefscout.semantics.vocabulary import hamming
 from reefscout.world import HabitatClass, Renderer, WorldConfig, generate_world

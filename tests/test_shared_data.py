@@ -66,3 +66,13 @@ def test_world_from_a_real_taglab_layout(shared_data):
     np.testing.assert_allclose(got, src, atol=2 * 0.25 / 32 + 0.002)
     f = Renderer(w, "coastal").render(survey_trajectory(w, 5).pose(2), np.random.default_rng(0))
     assert f.valid.all()
+
+
+def test_topic_model_runs_on_every_real_frame(shared_data, tmp_path):
+    from reefscout.experiments.semantics import segment_real_frames
+
+    out = segment_real_frames(tmp_path / "seg")
+    rows = (out / "results.csv").read_text().strip().splitlines()[1:]
+    assert len(rows) == 10  # 4 Sea-thru frames + 6 FLSea frames
+    assert all(int(r.split(",")[1]) > 300 for r in rows)  # words placed in every frame
+    assert (out / "figures" / "segmentation.png").stat().st_size > 10_000

@@ -31,6 +31,8 @@ __all__ = ["BACKENDS", "job_rngs", "run_jobs"]
 log = logging.getLogger(__name__)
 
 BACKENDS = ("serial", "process", "dask")
+_THREAD_VARS = ("OMP_NUM_THREADS", "MKL_NUM_THREADS", "OPENBLAS_NUM_THREADS",
+                "NUMBA_NUM_THREADS", "OPENCV_FOR_THREADS_NUM")
 Progress = Callable[[int, int], None]
 
 
@@ -100,18 +102,31 @@ def _run_processes(fn, params, seeds, n_workers, progress) -> list[Any]:
     results: list[Any] = [None] * n
     # spawn: forking a process that already runs OpenMP/numba/OpenCV threads can deadlock.
     ctx = multiprocessing.get_context("spawn")
-    with ProcessPoolExecutor(max_workers=workers, mp_context=ctx) as pool:
-        pending = {pool.submit(_call, fn, p, s): i
-                   for i, (p, s) in enumerate(zip(params, seeds, strict=True))}
-        done_count = 0
-        while pending:
-            done, _ = wait(pending, return_when=FIRST_COMPLETED)
-            for fut in done:
-                i = pending.pop(fut)
-                results[i] = fut.result()
-                done_count += 1
-                if progress:
-                    progress(done_count, n)
+    # Each worker gets its share of the cores for its own thread pools (torch, numba, BLAS,
+    # OpenCV): without this, 2 workers x 2 threads on 2 cores spin against each other and run
+    # many times slower.  Spawned children read these variables when they import the libraries.
+    threads = str(max(1, (os.cpu_count() or 1) // workers))
+    saved = {k: os.environ.get(k) for k in _THREAD_VARS}
+    os.environ.update({k: threads for k in _THREAD_VARS})
+    try:
+        with ProcessPoolExecutor(max_workers=workers, mp_context=ctx) as pool:
+            pending = {pool.submit(_call, fn, p, s): i
+                       for i, (p, s) in enumerate(zip(params, seeds, strict=True))}
+            done_count = 0
+            while pending:
+                done, _ = wait(pending, return_when=FIRST_COMPLETED)
+                for fut in done:
+                    i = pending.pop(fut)
+                    results[i] = fut.result()
+                    done_count += 1
+                    if progress:
+                        progress(done_count, n)
+    finally:  # the workers (spawned on demand) have inherited the limits by now
+        for k, v in saved.items():
+            if v is None:
+                os.environ.pop(k, None)
+            else:
+                os.environ[k] = v
     return results
 
 

@@ -13,9 +13,10 @@ For word ``i`` in cell ``c`` (its own assignment removed, superscript -i):
     P(z_i = new) ~ alpha * gamma / V                                       first unused topic
 
 (the new-topic weight is what an empty topic would get, times gamma: a Dirichlet-process-like
-birth of topics, capped at K; with gamma = 0 the first word still founds one topic).  Uniform random numbers ``u`` are consumed one per word, in the
-order the words are visited, so the numpy reference in :mod:`._gibbs_reference` reproduces the
-same counts from the same stream.
+birth of topics, capped at K; with gamma = 0 the first word still founds one topic).
+Uniform random numbers ``u`` are consumed one per word, in the order the words are visited, so
+the numpy reference in :mod:`._gibbs_reference` reproduces the same counts from the same
+stream.
 """
 
 from __future__ import annotations

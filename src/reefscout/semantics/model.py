@@ -19,12 +19,11 @@ import logging
 import time
 from dataclasses import asdict, dataclass
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 
 from .._validate import positive_float, positive_int
-from ..errors import ConfigError, CorruptFileError, ShapeError, ValueRangeError
+from ..errors import CorruptFileError, ShapeError, ValueRangeError
 from ..frame import Frame
 from ..grid import GridSpec
 from ..semantic_map import SemanticMap

@@ -1,0 +1,251 @@
+"""Semantic-mapping experiment: a robot surveys synthetic worlds (lawnmower, rendered frames)
+and builds a map online; AMI of the label map against ground truth (Eq. 3.4.3,
+``average_method="max"``) over time, against LDA and k-means baselines that ignore space, on
+raw and on DeepSeeColor-corrected frames."""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from sklearn.metrics import adjusted_mutual_info_score
+
+from ..parallel import run_jobs
+from .output import ExperimentOutput
+
+__all__ = ["ami", "run_mapping", "survey_job"]
+
+
+def ami(truth: np.ndarray, labels: np.ndarray) -> float:
+    """Adjusted mutual information, Eq. (3.4.3), with the "max" normalisation."""
+    return float(adjusted_mutual_info_score(truth, labels, average_method="max"))
+
+
+def survey_job(params: dict[str, Any], rng: np.random.Generator) -> dict[str, Any]:
+    """One robot, one world: returns AMI over time, final AMIs, topic counts and timings.
+
+    The world, the sensor noise and the sampler are seeded from ``params["world_seed"]`` so
+    that raw and corrected runs of the same seed see the same world and frames (``rng``, the
+    job's own generator from :func:`~reefscout.parallel.run_jobs`, is not needed)."""
+    from ..color import DeepSeeColor
+    from ..frame import Frame
+    from ..semantics import TopicModel, TopicModelConfig
+    from ..semantics.baselines import cell_word_counts, kmeans_labels, lda_labels
+    from ..world import Renderer, generate_world, survey_trajectory
+
+    ws = int(params["world_seed"])
+    g_noise, g_model = np.random.default_rng([ws, 1]), np.random.default_rng([ws, 2])
+    world = generate_world(params["preset"], ws)
+    renderer = Renderer(world, params["water"])
+    traj = survey_trajectory(world, params["frames"], altitude_m=2.5, spacing_m=2.0)
+    model = TopicModel(world.grid, TopicModelConfig(), rng=g_model)
+    dsc = DeepSeeColor(rng=np.random.default_rng(0)) if params["corrected"] else None
+    truth = world.cell_labels
+    curve = []
+    t_map = 0.0
+    n_words = 0
+    n_cal = min(10, len(traj))
+    buffer: list[Frame] = []
+    for i in range(len(traj)):
+        f = renderer.render(traj.pose(i), g_noise, float(traj.t_s[i]))
+        if dsc is not None:
+            # calibrate on the first frames (pooled), then apply the frozen parameters: per-frame
+            # streaming updates let the gray-world term follow the content (sand vs reef
+            # frames) and made maps worse (AMI 0.27 vs 0.51 raw, 5 seeds)
+            if i < n_cal:
+                buffer.append(f)
+                if i < n_cal - 1:
+                    continue
+                dsc.fit([b.image for b in buffer], [b.range_m for b in buffer], iters=800)
+                todo = buffer
+            else:
+                todo = [f]
+            todo = [Frame(dsc.correct(b.image, b.range_m, valid=b.valid).J, b.range_m, b.valid,
+                          b.pose, b.intrinsics, b.timestamp_s, b.truth) for b in todo]
+        else:
+            todo = [f]
+        for g in todo:
+            t0 = time.perf_counter()
+            rep = model.observe(g)
+            model.refine(max_sweeps=params["sweeps"])
+            t_map += time.perf_counter() - t0
+            n_words += rep.n_words
+        if (i + 1) % params["every"] == 0 or i == len(traj) - 1:
+            sm = model.semantic_map()
+            obs = sm.observed
+            curve.append((i + 1, ami(truth[obs], sm.labels()[obs]), model.n_topics,
+                          model.n_significant_topics()))
+    sm = model.semantic_map(truth)
+    obs = sm.observed
+    counts, flat = cell_word_counts(model)
+    k = world.n_classes
+    t_truth = truth.reshape(-1)[flat]
+    seed = int(g_model.integers(1 << 30))
+    return {
+        "ami_topic_model": ami(truth[obs], sm.labels()[obs]),
+        "ami_lda": ami(t_truth, lda_labels(counts, k, seed)),
+        "ami_kmeans": ami(t_truth, kmeans_labels(counts, k, seed)),
+        "curve": curve, "n_topics": model.n_topics,
+        "n_significant": model.n_significant_topics(),
+        "ms_per_frame": 1e3 * t_map / len(traj), "words_per_frame": n_words / len(traj),
+        "words_refined_per_s": model.words_refined / max(t_map, 1e-9),
+        "bytes_per_word": model.bytes_per_word, "labels": sm.labels(), "truth": truth,
+        "observed_fraction": float(obs.mean()),
+    }
+
+
+def run_mapping(out: Path, *, seed: int = 0, quick: bool = False, progress=None,
+                cluster: str | None = None) -> Path:
+    n_seeds = 2 if quick else 5
+    params = {"preset": "small" if quick else "booby", "water": "coastal",
+              "frames": 20 if quick else 150, "sweeps": 8, "every": 10 if quick else 15}
+    exp = ExperimentOutput(out, "semantics-mapping", seed, {**params, "seeds": n_seeds})
+    world_seeds = [int(s.generate_state(1)[0]) for s in np.random.SeedSequence(seed).spawn(
+        n_seeds)]
+    jobs = [{**params, "corrected": corr, "world_seed": ws} for corr in (False, True)
+            for ws in world_seeds]
+    results = run_jobs(survey_job, jobs, seed=seed, backend="process", cluster=cluster,
+                       progress=(lambda d, t: progress(f"{d}/{t} surveys")) if progress else None)
+    for p, r in zip(jobs, results, strict=True):
+        exp.add(frames="corrected" if p["corrected"] else "raw",
+                ami_topic_model=r["ami_topic_model"], ami_lda=r["ami_lda"],
+                ami_kmeans=r["ami_kmeans"], n_topics=r["n_topics"],
+                n_significant_topics=r["n_significant"], ms_per_frame=r["ms_per_frame"],
+                words_per_frame=r["words_per_frame"],
+                words_refined_per_s=r["words_refined_per_s"],
+                observed_fraction=r["observed_fraction"])
+    _figures(exp, jobs, results)
+    summary = []
+    for kind in ("raw", "corrected"):
+        rows = [r for r in exp.rows if r["frames"] == kind]
+        for m in ("ami_topic_model", "ami_lda", "ami_kmeans"):
+            v = np.array([r[m] for r in rows])
+            sd = v.std(ddof=1) if len(v) > 1 else 0.0
+            summary.append(f"{kind} {m}: {v.mean():.3f} +- {sd:.3f}")
+    return exp.save("Semantic mapping: AMI against ground truth",
+                    notes="Mean +- sd over seeds:\n\n" + "\n".join(f"- {s}" for s in summary)
+                    + "\n\nBaselines use k = the number of true classes (an advantage they "
+                    "get). Memory: 16 bytes per word stored (word, cell, topic, link; int32).")
+
+
+def _figures(exp: ExperimentOutput, jobs, results) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, 2, figsize=(10, 3.8))
+    for p, r in zip(jobs, results, strict=True):
+        c = np.array(r["curve"])
+        style = "-" if not p["corrected"] else "--"
+        axes[0].plot(c[:, 0], c[:, 1], style, color="C0" if not p["corrected"] else "C1",
+                     alpha=0.7)
+        axes[1].plot(c[:, 0], c[:, 2], style, color="C2", alpha=0.6)
+        axes[1].plot(c[:, 0], c[:, 3], style, color="C3", alpha=0.6)
+    axes[0].set_xlabel("frames")
+    axes[0].set_ylabel("AMI (max)")
+    axes[0].set_title("map quality over time (solid raw, dashed corrected)")
+    axes[1].set_xlabel("frames")
+    axes[1].set_ylabel("topics")
+    axes[1].set_title("topics in use (green) / with >= 1% of words (red)")
+    fig.tight_layout()
+    fig.savefig(exp.figure_path("ami_and_topics.png"), dpi=100)
+    plt.close(fig)
+    r = results[0]
+    fig, axes = plt.subplots(1, 2, figsize=(9, 4))
+    axes[0].imshow(np.ma.masked_less(r["labels"], 0), origin="lower", cmap="tab20",
+                   interpolation="nearest")
+    axes[0].set_title(f"topic map (AMI {r['ami_topic_model']:.2f})")
+    axes[1].imshow(r["truth"], origin="lower", cmap="tab10", interpolation="nearest")
+    axes[1].set_title("ground truth")
+    for a in axes:
+        a.axis("off")
+    fig.tight_layout()
+    fig.savefig(exp.figure_path("map.png"), dpi=100)
+    plt.close(fig)
+
+
+def segment_real_frames(out: Path, *, seed: int = 0, hfov_deg: float = 60.0,
+                        cell_m: float = 0.25) -> Path:
+    """Map each real RGB-D frame of ../shared/data (Sea-thru frames one by one, the FLSea
+    frames as one sequence) and draw every word coloured by its cell's topic.
+
+    These frames have no poses or intrinsics: a ``hfov_deg`` pinhole and a downward pose at
+    the origin are assumed, which is enough to place words consistently within a frame.
+    """
+    from ..camera import CameraIntrinsics, Pose
+    from ..data import shared_data_dir
+    from ..frame import Frame
+    from ..grid import GridSpec
+    from ..io import load_frame
+    from ..semantics import TopicModel
+
+    exp = ExperimentOutput(out, "semantics-real-frames", seed, {"hfov_deg": hfov_deg,
+                                                                 "cell_m": cell_m})
+    data = shared_data_dir()
+    if data is None:
+        return exp.save("Real-frame segmentation", notes="skipped: ../shared/data is absent")
+    st, fl = data / "seathru", data / "flsea"
+    groups = [[(n, st / "images" / f"{n}.png", st / "depth" / f"depth_{n.split('_')[0]}.tif")]
+              for n in ("3374_bluegreen", "3390", "4856_bluegreen", "3047")]
+    groups.append([(f"flsea_{n}", fl / "rgb" / f"{n}.tiff", fl / "depth" / f"{n}_depth.tif")
+                   for n in ("0000", "0002", "0004", "0006", "0008", "0010")])
+    panels = []
+    for group in groups:
+        frames = []
+        for name, ip, rp in group:
+            f = load_frame(ip, rp, resample="nearest")
+            K = CameraIntrinsics.from_fov(f.shape[1], f.shape[0], hfov_deg)
+            frames.append((name, Frame(f.image, f.range_m, f.valid, Pose.look_down(0, 0, 0),
+                                       K, float(len(frames)))))
+        pts = np.concatenate([fr.points_world()[0][:, :2] for _, fr in frames])
+        lo, hi = pts.min(0) - cell_m, pts.max(0) + cell_m
+        grid = GridSpec.from_extent(*(hi - lo), cell_m, tuple(lo))
+        model = TopicModel(grid, rng=np.random.default_rng(seed))
+        for _, fr in frames:
+            model.observe(fr)
+            model.refine(max_sweeps=20)
+        model.sweep(10)
+        ml = np.argmax(model.nck[: model.n_cells], axis=1)
+        for name, fr in frames:
+            words = model.extractor(fr.image)
+            ids, xy = model._project(fr, words)
+            uv = words.uv[fr.valid[np.clip(np.round(words.uv[:, 1]).astype(int), 0,
+                                           fr.shape[0] - 1),
+                                   np.clip(np.round(words.uv[:, 0]).astype(int), 0,
+                                           fr.shape[1] - 1)]]
+            rc = grid.world_to_cell(xy)
+            keys = [model._key_to_id.get((0, int(r), int(c)), -1) for r, c in rc]
+            lab = np.array([ml[k] if k >= 0 else -1 for k in keys])
+            panels.append((name, fr.image, uv, lab))
+            exp.add(frame=name, words=len(ids), cells=model.n_cells, topics=model.n_topics,
+                    significant_topics=model.n_significant_topics(),
+                    topics_in_frame=len(np.unique(lab[lab >= 0])))
+    _real_figure(panels, exp.figure_path("segmentation.png"))
+    return exp.save("Real-frame segmentation (Sea-thru, FLSea)",
+                    notes="Assumed 60 degree pinhole, downward pose at the origin; cells of "
+                    f"{cell_m} m. See figures/segmentation.png.")
+
+
+def _real_figure(panels, path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    n = len(panels)
+    cols = 5
+    rows = (n + cols - 1) // cols
+    fig, axes = plt.subplots(rows, cols, figsize=(3.4 * cols, 2.6 * rows), squeeze=False)
+    for ax, (name, img, uv, lab) in zip(axes.ravel(), panels, strict=False):
+        ax.imshow(img)
+        ok = lab >= 0
+        ax.scatter(uv[ok, 0], uv[ok, 1], c=lab[ok] % 20, cmap="tab20", s=4, vmin=0, vmax=19)
+        ax.set_title(name, fontsize=8)
+    for ax in axes.ravel():
+        ax.axis("off")
+    fig.tight_layout()
+    fig.savefig(path, dpi=90)
+    plt.close(fig)

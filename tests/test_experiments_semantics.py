@@ -1,0 +1,38 @@
+"""The mapping experiment and `reefscout map build` run end to end (quick mode)."""
+
+import csv
+import json
+
+import numpy as np
+from typer.testing import CliRunner
+
+from reefscout.cli import app
+from reefscout.experiments.semantics import run_mapping
+from reefscout.io import load_semantic_map
+
+
+def test_mapping_experiment_quick(tmp_path):
+    out = run_mapping(tmp_path / "m", quick=True, seed=4)
+    with (out / "results.csv").open() as fh:
+        rows = list(csv.DictReader(fh))
+    assert [r["frames"] for r in rows] == ["raw", "raw", "corrected", "corrected"]
+    for r in rows:
+        assert float(r["ami_topic_model"]) > 0.2  # far above chance (AMI ~ 0)
+        assert int(r["n_topics"]) <= 32
+    assert (out / "figures" / "ami_and_topics.png").exists()
+    assert json.loads((out / "meta.json").read_text())["seed"] == 4
+
+
+def test_map_build_cli(tmp_path):
+    runner = CliRunner()
+    assert runner.invoke(app, ["world", "generate", "--preset", "small", "--seed", "5", "--out",
+                               str(tmp_path / "w"), "--no-previews"]).exit_code == 0
+    res = runner.invoke(app, ["map", "build", "--world", str(tmp_path / "w"), "--n-frames", "25",
+                              "--out", str(tmp_path / "map")])
+    assert res.exit_code == 0, res.output
+    smap = load_semantic_map(tmp_path / "map")
+    assert smap.truth is not None and smap.observed.mean() > 0.5
+    assert (tmp_path / "map.png").exists()
+    assert np.all(smap.labels()[~smap.observed] == -1)
+    res = runner.invoke(app, ["map", "build", "--out", str(tmp_path / "x")])
+    assert res.exit_code != 0
