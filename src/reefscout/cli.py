@@ -194,10 +194,9 @@ def world_render(
 
 
 def _contact_sheet(frames, path: Path) -> None:
-    import matplotlib
+    from ._plot import pyplot
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot()
 
     if not frames:
         return
@@ -406,10 +405,9 @@ def map_build(
 
 
 def _map_png(smap, path: Path) -> None:
-    import matplotlib
+    from ._plot import pyplot
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot()
 
     n = 2 if smap.truth is not None else 1
     fig, axes = plt.subplots(1, n, figsize=(5 * n, 4.5), squeeze=False)

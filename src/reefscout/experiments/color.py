@@ -113,10 +113,9 @@ def run_timing(out: Path, *, seed: int = 0, quick: bool = False,
 
 
 def _plot_timing(exp: ExperimentOutput) -> None:
-    import matplotlib
+    from .._plot import pyplot
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot()
 
     fig, ax = plt.subplots(figsize=(6, 4))
     for (method, dev), marker in zip(
@@ -195,10 +194,9 @@ def run_quality(out: Path, *, seed: int = 0, quick: bool = False,
 
 
 def _grid_figure(images: dict[str, np.ndarray], path: Path, ncols: int = 4) -> None:
-    import matplotlib
+    from .._plot import pyplot
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot()
 
     n = len(images)
     rows = (n + ncols - 1) // ncols
@@ -265,10 +263,9 @@ def run_real(out: Path, *, seed: int = 0, quick: bool = False,
 
 
 def _side_by_side(panels, path: Path) -> None:
-    import matplotlib
+    from .._plot import pyplot
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot()
 
     if not panels:
         return

@@ -131,10 +131,9 @@ def run_mapping(out: Path, *, seed: int = 0, quick: bool = False, progress=None,
 
 
 def _figures(exp: ExperimentOutput, jobs, results) -> None:
-    import matplotlib
+    from .._plot import pyplot
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot()
 
     fig, axes = plt.subplots(1, 2, figsize=(10, 3.8))
     for p, r in zip(jobs, results, strict=True):
@@ -230,10 +229,9 @@ def segment_real_frames(out: Path, *, seed: int = 0, hfov_deg: float = 60.0,
 
 
 def _real_figure(panels, path: Path) -> None:
-    import matplotlib
+    from .._plot import pyplot
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot()
 
     n = len(panels)
     cols = 5

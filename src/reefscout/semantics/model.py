@@ -238,17 +238,13 @@ class TopicModel:
         return FrameReport(n, n_total - n, n_new, perp, self.n_topics)
 
     def _project(self, frame: Frame, words) -> tuple[np.ndarray, np.ndarray]:
+        """Word ids with valid range at their pixel, and their world ``(x, y)``."""
         h, w = frame.shape
         u = np.clip(np.round(words.uv[:, 0]).astype(np.int64), 0, w - 1)
         v = np.clip(np.round(words.uv[:, 1]).astype(np.int64), 0, h - 1)
         ok = frame.valid[v, u]
-        u, v = u[ok], v[ok]
-        K = frame.intrinsics
-        d = np.stack([(words.uv[ok, 0] - K.cx) / K.fx, (words.uv[ok, 1] - K.cy) / K.fy,
-                      np.ones(int(ok.sum()))], axis=-1)
-        d /= np.linalg.norm(d, axis=-1, keepdims=True)
-        pts = frame.pose.apply(d * frame.range_m[v, u, None].astype(np.float64))
-        return words.ids[ok], pts[:, :2]
+        cam = frame.intrinsics.backproject(words.uv[ok], frame.range_m[v[ok], u[ok]])
+        return words.ids[ok], frame.pose.apply(cam)[:, :2]
 
     # -- refinement ---------------------------------------------------------------------------
     def refine(self, budget_s: float = 0.05, *, max_sweeps: int | None = None) -> int:

@@ -16,10 +16,9 @@ CLASS_COLOURS = ["#e8d8a8", "#5a9e3a", "#c0603a", "#707070", "#e040a0", "#3070c0
 
 def save_previews(world: ReefWorld, folder: str | Path, *, dpi: int = 110) -> list[Path]:
     """Write ``classes.png``, ``targets.png``, ``bathymetry.png`` and ``target_prob.png``."""
-    import matplotlib
+    from .._plot import pyplot
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot()
     from matplotlib.colors import ListedColormap
     from matplotlib.patches import Patch
 
