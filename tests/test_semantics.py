@@ -13,6 +13,7 @@ from reefscout.frame import Frame, range_validity
 from reefscout.semantics import (
     BinaryVocabulary,
     TopicModel,
+    TopicModelConfig,
     WordExtractor,
     _gibbs,
     build_vocabulary,
@@ -46,9 +47,10 @@ def _copy(s):
     return {k: v.copy() for k, v in s.items()}
 
 
-@settings(max_examples=15, deadline=None)
-@given(st.integers(0, 2**32 - 1), st.floats(0.05, 3), st.floats(0.01, 2), st.floats(0, 5))
-def test_numba_sampler_matches_reference(seed, alpha, beta, gamma):
+@settings(max_examples=20, deadline=None)
+@given(st.integers(0, 2**32 - 1), st.floats(0.05, 3), st.floats(0.01, 2), st.floats(0, 5),
+       st.booleans())
+def test_numba_sampler_matches_reference(seed, alpha, beta, gamma, hdp):
     rng = np.random.default_rng(seed)
     a = _state(rng)
     b = _copy(a)
@@ -56,17 +58,17 @@ def test_numba_sampler_matches_reference(seed, alpha, beta, gamma):
     u = rng.random(n)
     args = (alpha, beta, gamma, V)
     _gibbs.add_words(0, n, a["word"], a["cell"], a["z"], a["nxt"], a["head"], a["nkw"], a["nk"],
-                     a["nck"], a["nbr"], *args, u)
+                     a["nck"], a["nbr"], *args, u, hdp)
     add_words_ref(0, n, b["word"], b["cell"], b["z"], b["nxt"], b["head"], b["nkw"], b["nk"],
-                  b["nck"], b["nbr"], *args, u)
+                  b["nck"], b["nbr"], *args, u, hdp)
     for k in a:
         np.testing.assert_array_equal(a[k], b[k], err_msg=k)
     cells = rng.integers(0, len(a["head"]), 30).astype(np.int32)
     u2 = rng.random(n * 3)
     ja = _gibbs.resample_cells(cells, a["word"], a["z"], a["nxt"], a["head"], a["nkw"], a["nk"],
-                               a["nck"], a["nbr"], *args, u2)
+                               a["nck"], a["nbr"], *args, u2, hdp)
     jb = resample_cells_ref(cells, b["word"], b["z"], b["nxt"], b["head"], b["nkw"], b["nk"],
-                            b["nck"], b["nbr"], *args, u2)
+                            b["nck"], b["nbr"], *args, u2, hdp)
     assert ja == jb
     for k in a:
         np.testing.assert_array_equal(a[k], b[k], err_msg=k)
@@ -158,6 +160,27 @@ def test_vocabulary_kmedians(rng):
     assert default_vocabulary().size == 256
     with pytest.raises(ShapeError):
         BinaryVocabulary(np.zeros((3, 16), np.uint8))
+
+
+def test_hdp_prior_bounds_topic_growth(small_world, rng):
+    """With global topic weights, births get rarer as words accumulate: fewer topics than the
+    flat prior's, which fills K_max."""
+    r = Renderer(small_world, "coastal", CAM)
+    traj = survey_trajectory(small_world, 40)
+    frames = [r.render(traj.pose(i), rng, float(traj.t_s[i])) for i in range(len(traj))]
+    counts = {}
+    for prior in ("flat", "hdp"):
+        m = TopicModel(small_world.grid, TopicModelConfig(prior=prior, alpha=5.0,
+                                                          gamma=400.0 if prior == "hdp" else 5),
+                       rng=np.random.default_rng(0))
+        for f in frames:
+            m.observe(f)
+            m.refine(max_sweeps=4)
+        m.check_counts()
+        counts[prior] = m.n_topics
+    assert counts["hdp"] < counts["flat"]
+    with pytest.raises(InputError):
+        TopicModelConfig(prior="pitman-yor")
 
 
 def test_bad_frames_raise_clear_errors(small_world, rng):

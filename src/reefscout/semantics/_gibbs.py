@@ -14,6 +14,11 @@ For word ``i`` in cell ``c`` (its own assignment removed, superscript -i):
 
 (the new-topic weight is what an empty topic would get, times gamma: a Dirichlet-process-like
 birth of topics, capped at K; with gamma = 0 the first word still founds one topic).
+
+With ``hdp=True`` the prior mass follows global topic weights as in a hierarchical DP
+(Chinese restaurant franchise, direct assignment): ``alpha`` becomes ``alpha pi_k`` with
+``pi_k = n_k / (N + gamma)`` and the new topic gets ``alpha gamma / (N + gamma) / V``, so births
+become rarer as words accumulate and the topic count grows like ``gamma log N``.
 Uniform random numbers ``u`` are consumed one per word, in the order the words are visited, so
 the numpy reference in :mod:`._gibbs_reference` reproduces the same counts from the same
 stream.
@@ -37,17 +42,23 @@ def _neigh_counts(c, nbr, nck, out):  # pragma: no cover - compiled
 
 
 @nb.njit(cache=True)
-def _sample(w, nG, nkw, nk, alpha, beta, gamma, V, u, p):  # pragma: no cover - compiled
+def _sample(w, nG, nkw, nk, alpha, beta, gamma, V, u, p, hdp):  # pragma: no cover - compiled
     K = nk.shape[0]
     vb = V * beta
     total = 0.0
     new_k = -1
+    if hdp:  # global topic weights pi_k = n_k / (N + gamma), pi_new = gamma / (N + gamma)
+        N = 0.0
+        for k in range(K):
+            N += nk[k]
+        norm = 1.0 / (N + gamma)
     for k in range(K):
         if nk[k] > 0:
-            val = (nkw[k, w] + beta) / (nk[k] + vb) * (nG[k] + alpha)
+            prior = alpha * nk[k] * norm if hdp else alpha
+            val = (nkw[k, w] + beta) / (nk[k] + vb) * (nG[k] + prior)
         elif new_k < 0:
             new_k = k
-            val = alpha * gamma / V
+            val = alpha * gamma * norm / V if hdp else alpha * gamma / V
         else:
             val = 0.0
         total += val
@@ -67,7 +78,7 @@ def _sample(w, nG, nkw, nk, alpha, beta, gamma, V, u, p):  # pragma: no cover - 
 
 @nb.njit(cache=True)
 def add_words(first, last, word, cell, z, nxt, head, nkw, nk, nck, nbr, alpha, beta, gamma,
-              V, u):  # pragma: no cover - compiled
+              V, u, hdp=False):  # pragma: no cover - compiled
     """Give words ``first..last-1`` (already in ``word``/``cell``) an initial topic drawn from
     the conditional, and link them into their cells.  Consumes ``u[0:last-first]``."""
     K = nk.shape[0]
@@ -80,7 +91,7 @@ def add_words(first, last, word, cell, z, nxt, head, nkw, nk, nck, nbr, alpha, b
             _neigh_counts(c, nbr, nck, nG)
             prev_c = c
         w = word[i]
-        k = _sample(w, nG, nkw, nk, alpha, beta, gamma, V, u[i - first], p)
+        k = _sample(w, nG, nkw, nk, alpha, beta, gamma, V, u[i - first], p, hdp)
         z[i] = k
         nkw[k, w] += 1
         nk[k] += 1
@@ -92,8 +103,8 @@ def add_words(first, last, word, cell, z, nxt, head, nkw, nk, nck, nbr, alpha, b
 
 
 @nb.njit(cache=True)
-def resample_cells(cells, word, z, nxt, head, nkw, nk, nck, nbr, alpha, beta, gamma, V, u):
-    # pragma: no cover - compiled
+def resample_cells(cells, word, z, nxt, head, nkw, nk, nck, nbr, alpha, beta, gamma, V, u,
+                   hdp=False):  # pragma: no cover - compiled
     """One Gibbs sweep over every word of each cell in ``cells`` (in list order, words in
     linked-list order).  Consumes one ``u`` per word; returns the number of words resampled
     (stops early, at a cell boundary, if ``u`` runs out)."""
@@ -120,7 +131,7 @@ def resample_cells(cells, word, z, nxt, head, nkw, nk, nck, nbr, alpha, beta, ga
             nk[old] -= 1
             nck[c, old] -= 1
             nG[old] -= 1
-            k = _sample(w, nG, nkw, nk, alpha, beta, gamma, V, u[j], p)
+            k = _sample(w, nG, nkw, nk, alpha, beta, gamma, V, u[j], p, hdp)
             j += 1
             z[i] = k
             nkw[k, w] += 1

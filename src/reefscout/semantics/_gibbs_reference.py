@@ -6,15 +6,17 @@ from __future__ import annotations
 import numpy as np
 
 
-def _sample_ref(w, nG, nkw, nk, alpha, beta, gamma, V, u):
+def _sample_ref(w, nG, nkw, nk, alpha, beta, gamma, V, u, hdp=False):
     p = np.zeros(len(nk))
     new_seen = False
+    norm = 1.0 / (float(nk.sum()) + gamma) if hdp else 1.0
     for k in range(len(nk)):
         if nk[k] > 0:
-            p[k] = (nkw[k, w] + beta) / (nk[k] + V * beta) * (nG[k] + alpha)
+            prior = alpha * nk[k] * norm if hdp else alpha
+            p[k] = (nkw[k, w] + beta) / (nk[k] + V * beta) * (nG[k] + prior)
         elif not new_seen:
             new_seen = True
-            p[k] = alpha * gamma / V
+            p[k] = alpha * gamma * norm / V
     c = np.cumsum(p)
     if c[-1] <= 0:
         empty = np.flatnonzero(nk == 0)
@@ -28,11 +30,11 @@ def neigh_counts_ref(c, nbr, nck):
 
 
 def add_words_ref(first, last, word, cell, z, nxt, head, nkw, nk, nck, nbr, alpha, beta, gamma,
-                  V, u):
+                  V, u, hdp=False):
     for i in range(first, last):
         c = cell[i]
         nG = neigh_counts_ref(c, nbr, nck)
-        k = _sample_ref(word[i], nG, nkw, nk, alpha, beta, gamma, V, u[i - first])
+        k = _sample_ref(word[i], nG, nkw, nk, alpha, beta, gamma, V, u[i - first], hdp)
         z[i] = k
         nkw[k, word[i]] += 1
         nk[k] += 1
@@ -42,7 +44,8 @@ def add_words_ref(first, last, word, cell, z, nxt, head, nkw, nk, nck, nbr, alph
     return last - first
 
 
-def resample_cells_ref(cells, word, z, nxt, head, nkw, nk, nck, nbr, alpha, beta, gamma, V, u):
+def resample_cells_ref(cells, word, z, nxt, head, nkw, nk, nck, nbr, alpha, beta, gamma, V, u,
+                       hdp=False):
     j = 0
     for c in cells:
         members = []
@@ -58,7 +61,7 @@ def resample_cells_ref(cells, word, z, nxt, head, nkw, nk, nck, nbr, alpha, beta
             nk[old] -= 1
             nck[c, old] -= 1
             nG = neigh_counts_ref(c, nbr, nck)
-            k = _sample_ref(w, nG, nkw, nk, alpha, beta, gamma, V, u[j])
+            k = _sample_ref(w, nG, nkw, nk, alpha, beta, gamma, V, u[j], hdp)
             j += 1
             z[i] = k
             nkw[k, w] += 1

@@ -23,7 +23,7 @@ from pathlib import Path
 import numpy as np
 
 from .._validate import positive_float, positive_int
-from ..errors import CorruptFileError, ShapeError, ValueRangeError
+from ..errors import ConfigError, CorruptFileError, ShapeError, ValueRangeError
 from ..frame import Frame
 from ..grid import GridSpec
 from ..semantic_map import SemanticMap
@@ -46,6 +46,8 @@ class TopicModelConfig:
     k_max : cap on the number of topics
     radius : neighbourhood G(c) is the (2 radius + 1)^2 cells around c (same time bin)
     time_bin_s : optional time bins (0: one bin, a purely spatial map)
+    prior : ``"flat"``: ``(n_G(c),k + alpha)`` and a new topic ``alpha gamma / V`` (the formula
+        of the issue); ``"hdp"``: prior mass by global topic weights (see :mod:`._gibbs`)
     """
 
     alpha: float = 1.0
@@ -55,6 +57,7 @@ class TopicModelConfig:
     radius: int = 1
     time_bin_s: float = 0.0
     batch_cells: int = 32
+    prior: str = "flat"
 
     def __post_init__(self) -> None:
         positive_float(self.alpha, "alpha")
@@ -64,6 +67,8 @@ class TopicModelConfig:
         positive_int(self.radius, "radius", allow_zero=True)
         positive_float(self.time_bin_s, "time_bin_s", allow_zero=True)
         positive_int(self.batch_cells, "batch_cells")
+        if self.prior not in ("flat", "hdp"):
+            raise ConfigError(f"prior={self.prior!r}; expected 'flat' or 'hdp'")
 
 
 @dataclass(frozen=True)
@@ -226,7 +231,7 @@ class TopicModel:
         c = self.config
         _gibbs.add_words(a, b, self.word, self.cell, self.z, self.nxt, self.head, self.nkw,
                          self.nk, self.nck, self.nbr, c.alpha, c.beta, c.gamma, self.V,
-                         self.rng.random(n))
+                         self.rng.random(n), c.prior == "hdp")
         self.n_words = b
         self.n_frames += 1
         touched = np.unique(cells)
@@ -279,7 +284,7 @@ class TopicModel:
             u = self.rng.random(int(self.nck[cells].sum()))  # one per word in these cells
             done += _gibbs.resample_cells(cells, self.word, self.z, self.nxt, self.head,
                                           self.nkw, self.nk, self.nck, self.nbr, c.alpha,
-                                          c.beta, c.gamma, self.V, u)
+                                          c.beta, c.gamma, self.V, u, c.prior == "hdp")
             sweeps += 1
         self.words_refined += done
         self.refine_seconds += time.perf_counter() - t0
@@ -294,7 +299,7 @@ class TopicModel:
             done += _gibbs.resample_cells(cells, self.word, self.z, self.nxt, self.head,
                                           self.nkw, self.nk, self.nck, self.nbr, c.alpha,
                                           c.beta, c.gamma, self.V,
-                                          self.rng.random(self.n_words))
+                                          self.rng.random(self.n_words), c.prior == "hdp")
         self.words_refined += done
         return done
 
