@@ -65,6 +65,7 @@ class Renderer:
     texture_m : size of one texture pixel in metres (default 5 mm)
     max_range_m : rays longer than this see open water
     rng : Generator for the texture tiles (default: derived from the world's seed)
+    tolerance_m : ray casting stops when the ray is this close above the sea floor (m)
     """
 
     def __init__(self, world: ReefWorld, water: WaterType | str = "coastal",
