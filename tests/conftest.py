@@ -15,7 +15,7 @@ def shared_data() -> Path:
     """The real-data folder; tests that need it are skipped, with the reason, when absent."""
     d = shared_data_dir()
     if d is None:
-        pytest.skip("real data not found: ../shared/data is absent and REEFSCOUT_DATA is unset")
+        pytest.skip("real data not found: neither $REEFSCOUT_DATA nor ../shared/data exists")
     return d
 
 

@@ -9,12 +9,9 @@ __all__ = ["shared_data_dir"]
 
 
 def shared_data_dir() -> Path | None:
-    """The folder of real frames and label maps: ``$REEFSCOUT_DATA`` if set, else
-    ``../shared/data`` beside the reefscout checkout; None if neither exists."""
+    """The folder of real frames and label maps: ``$REEFSCOUT_DATA`` if set (set it to a
+    missing path to disable the data), else ``../shared/data`` beside the reefscout checkout;
+    None if that folder does not exist."""
     env = os.environ.get("REEFSCOUT_DATA")
-    candidates = [Path(env)] if env else []
-    candidates.append(Path(__file__).resolve().parents[2].parent / "shared" / "data")
-    for c in candidates:
-        if c.is_dir():
-            return c
-    return None
+    c = Path(env) if env else Path(__file__).resolve().parents[2].parent / "shared" / "data"
+    return c if c.is_dir() else None

@@ -37,19 +37,18 @@ Progress = Callable[[str], None] | None
 
 def natural_J(shape: tuple[int, int], rng: np.random.Generator) -> tuple[np.ndarray, str]:
     """The true-colour image for synthetic scenes: the colour-balanced TagLab reef
-    orthomosaic crop when ../shared/data is present, else a rendered synthetic reef."""
+    orthomosaic crop when ../shared/data is present, else matplotlib's bundled in-air
+    photograph (``grace_hopper.jpg``).  ``rng`` is unused (kept for a future random crop)."""
     data = shared_data_dir()
     if data is not None and (data / "taglab" / "2014_RGB_cropped_2.png").exists():
         J = load_image(data / "taglab" / "2014_RGB_cropped_2.png")
-        return cv2.resize(J, (shape[1], shape[0]), interpolation=cv2.INTER_AREA), "taglab-2014"
-    from ..camera import CameraIntrinsics, Pose
-    from ..world import Renderer, generate_world
+        src = "taglab-2014"
+    else:
+        from matplotlib import cbook
 
-    w = generate_world("booby", int(rng.integers(1 << 30)))
-    r = Renderer(w, "clear", CameraIntrinsics.from_fov(shape[1], shape[0], 70.0))
-    z = float(w.seafloor_z(np.array([16.0, 15.0]))) + 6.0
-    J = r.true_scene(Pose.look_down(16.0, 15.0, z))[0]
-    return J, "rendered-booby"
+        J = load_image(cbook.get_sample_data("grace_hopper.jpg", asfileobj=False))
+        src = "matplotlib-grace_hopper"
+    return cv2.resize(J, (shape[1], shape[0]), interpolation=cv2.INTER_AREA), src
 
 
 def _time(fn: Callable[[], Any], repeat: int) -> float:
