@@ -3,7 +3,7 @@ word extraction, vocabularies, bad frames."""
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 from sklearn.metrics import adjusted_mutual_info_score as ami
 
@@ -47,9 +47,12 @@ def _copy(s):
     return {k: v.copy() for k, v in s.items()}
 
 
-@settings(max_examples=20, deadline=None)
+@settings(max_examples=25, deadline=None)
 @given(st.integers(0, 2**32 - 1), st.floats(0.05, 3), st.floats(0.01, 2), st.floats(0, 5),
        st.booleans())
+@example(0, 1.0, 1.0, 5e-324, True).via("subnormal gamma: u * total rounds up to total")
+@example(0, 1.0, 1.0, 5e-324, False)
+@example(0, 1.0, 1.0, 0.0, True)
 def test_numba_sampler_matches_reference(seed, alpha, beta, gamma, hdp):
     rng = np.random.default_rng(seed)
     a = _state(rng)

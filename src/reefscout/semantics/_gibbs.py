@@ -47,11 +47,12 @@ def _sample(w, nG, nkw, nk, alpha, beta, gamma, V, u, p, hdp):  # pragma: no cov
     vb = V * beta
     total = 0.0
     new_k = -1
+    norm = 1.0
     if hdp:  # global topic weights pi_k = n_k / (N + gamma), pi_new = gamma / (N + gamma)
         N = 0.0
         for k in range(K):
             N += nk[k]
-        norm = 1.0 / (N + gamma)
+        norm = 1.0 / (N + gamma) if N > 0.0 else 0.0  # no topic yet: founding rule below
     for k in range(K):
         if nk[k] > 0:
             prior = alpha * nk[k] * norm if hdp else alpha

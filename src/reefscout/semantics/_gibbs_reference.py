@@ -9,7 +9,8 @@ import numpy as np
 def _sample_ref(w, nG, nkw, nk, alpha, beta, gamma, V, u, hdp=False):
     p = np.zeros(len(nk))
     new_seen = False
-    norm = 1.0 / (float(nk.sum()) + gamma) if hdp else 1.0
+    n_all = float(nk.sum())
+    norm = (1.0 / (n_all + gamma) if n_all > 0 else 0.0) if hdp else 1.0
     for k in range(len(nk)):
         if nk[k] > 0:
             prior = alpha * nk[k] * norm if hdp else alpha
@@ -21,7 +22,12 @@ def _sample_ref(w, nG, nkw, nk, alpha, beta, gamma, V, u, hdp=False):
     if c[-1] <= 0:
         empty = np.flatnonzero(nk == 0)
         return int(empty[0]) if empty.size else 0
-    return int(np.searchsorted(c, u * c[-1], side="right"))
+    k = int(np.searchsorted(c, u * c[-1], side="right"))
+    if k < len(c):
+        return k
+    # u * total rounded up to total (subnormal masses): the last topic with mass, as numba does
+    inc = np.diff(np.concatenate([[0.0], c]))
+    return int(np.flatnonzero(inc > 0)[-1])
 
 
 def neigh_counts_ref(c, nbr, nck):
