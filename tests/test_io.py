@@ -177,8 +177,9 @@ def test_bad_range_files(tmp_path):
     np.save(tmp_path / "empty.npy", np.zeros((0, 3)))
     with pytest.raises(ShapeError, match="empty"):
         load_range(tmp_path / "empty.npy")
-    with pytest.raises(UnsupportedFormatError):
-        load_range(tmp_path / "r.exr") if (tmp_path / "r.exr").write_bytes(b"x") else None
+    (tmp_path / "r.exr").write_bytes(b"x")
+    with pytest.raises(UnsupportedFormatError, match="expected one of"):
+        load_range(tmp_path / "r.exr")
 
 
 def test_frame_size_mismatch_needs_explicit_resampling(tmp_path, rng):

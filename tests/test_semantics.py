@@ -205,3 +205,18 @@ def test_bad_frames_raise_clear_errors(small_world, rng):
     rep = m.observe(Frame(np.zeros_like(f.image), f.range_m, f.valid, f.pose, f.intrinsics))
     assert rep.n_words > 0
     m.check_counts()
+
+
+def test_memory_grows_linearly_with_words(small_world, rng):
+    r = Renderer(small_world, "clear", CAM)
+    traj = survey_trajectory(small_world, 12)
+    m = TopicModel(small_world.grid, rng=np.random.default_rng(0))
+    assert m.bytes_per_word == 16  # four int32 arrays per word
+    sizes = []
+    for i in range(len(traj)):
+        m.observe(r.render(traj.pose(i), rng, float(traj.t_s[i])))
+        sizes.append((m.n_words, m.n_words * m.bytes_per_word + m.nkw.nbytes
+                      + m.n_cells * (m.nck.itemsize * m.config.k_max)))
+    n, b = np.array(sizes, float).T
+    slope = np.polyfit(n, b, 1)[0]
+    assert 16 <= slope < 16 + 10  # per-cell tables add a little per word (cells ~ area)

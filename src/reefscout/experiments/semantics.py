@@ -127,7 +127,7 @@ def run_mapping(out: Path, *, seed: int = 0, quick: bool = False, progress=None,
     return exp.save("Semantic mapping: AMI against ground truth",
                     notes="Mean +- sd over seeds:\n\n" + "\n".join(f"- {s}" for s in summary)
                     + "\n\nBaselines use k = the number of true classes (an advantage they "
-                    "get). Memory: 16 bytes per word stored (word, cell, topic, link; int32).")
+                    f"get). Memory: {results[0]['bytes_per_word']} bytes per stored word.")
 
 
 def _figures(exp: ExperimentOutput, jobs, results) -> None:

@@ -390,9 +390,10 @@ class TopicModel:
             raise AssertionError("topic model counts are inconsistent with the assignments")
 
     @property
-    def bytes_per_word(self) -> float:
-        """Memory of the per-word arrays per word stored (4 int32 arrays)."""
-        return 4 * 4.0
+    def bytes_per_word(self) -> int:
+        """Bytes each stored word costs (word id, cell, topic and list link arrays); everything
+        else is per cell or per topic, so memory grows linearly with the words seen."""
+        return sum(a.itemsize for a in (self.word, self.cell, self.z, self.nxt))
 
     # -- persistence --------------------------------------------------------------------------
     def save(self, path: str | Path) -> Path:
