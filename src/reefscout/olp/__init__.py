@@ -1,0 +1,10 @@
+"""A general online-learning library (thesis ch. 5): problems, policies, a vectorised trial
+runner.  Nothing here knows about robots.  (First slice: stochastic bandits and the standard
+baselines; EBRM itself is not implemented yet.)"""
+
+from .bandits import BernoulliBandit, GaussianBandit
+from .policies import MOSS, UCB1, Greedy, ThompsonSampling
+from .runner import RegretSummary, run_trials
+
+__all__ = ["MOSS", "UCB1", "BernoulliBandit", "GaussianBandit", "Greedy", "RegretSummary",
+           "ThompsonSampling", "run_trials"]

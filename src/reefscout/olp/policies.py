@@ -1,0 +1,100 @@
+"""Vectorised bandit policies: each acts on ``n`` independent trials at once.
+
+Every policy keeps per-trial, per-arm counts ``n`` and reward sums ``s`` and implements
+``select(t) -> (n_trials,)`` arm indices for turn ``t`` (1-based); ties break uniformly at random.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .bandits import BernoulliBandit, GaussianBandit
+
+__all__ = ["MOSS", "UCB1", "Greedy", "Policy", "ThompsonSampling"]
+
+
+class Policy:
+    """Base class: counts ``n (trials, K)`` and reward sums ``s (trials, K)``."""
+
+    name = "policy"
+
+    def __init__(self, problem, n_trials: int, horizon: int, rng: np.random.Generator):
+        self.problem = problem
+        self.horizon = horizon
+        self.rng = rng
+        self.n = np.zeros((n_trials, problem.k))
+        self.s = np.zeros((n_trials, problem.k))
+
+    def update(self, arms: np.ndarray, rewards: np.ndarray) -> None:
+        idx = np.arange(len(arms))
+        self.n[idx, arms] += 1
+        self.s[idx, arms] += rewards
+
+    def _argmax(self, scores: np.ndarray) -> np.ndarray:
+        """Row-wise argmax with uniformly random tie-breaking."""
+        jitter = self.rng.random(scores.shape) * 1e-9
+        return np.argmax(scores + jitter * (scores == scores.max(1, keepdims=True)), axis=1)
+
+    def _unplayed_first(self, index: np.ndarray) -> np.ndarray:
+        return np.where(self.n == 0, np.inf, index)
+
+    def select(self, t: int) -> np.ndarray:  # pragma: no cover - abstract
+        raise NotImplementedError
+
+
+class Greedy(Policy):
+    """Posterior-mean greedy (exploits only)."""
+
+    name = "Greedy"
+
+    def select(self, t: int) -> np.ndarray:
+        return self._argmax(self._posterior_mean())
+
+    def _posterior_mean(self) -> np.ndarray:
+        p = self.problem
+        if isinstance(p, BernoulliBandit):
+            return (p.a + self.s) / (p.a + p.b + self.n)
+        prec = 1 / p.s0**2 + self.n / p.noise_sd**2
+        return (p.m0 / p.s0**2 + self.s / p.noise_sd**2) / prec
+
+
+class ThompsonSampling(Greedy):
+    """Thompson (1933): play the argmax of one posterior sample per arm."""
+
+    name = "TS"
+
+    def select(self, t: int) -> np.ndarray:
+        p = self.problem
+        if isinstance(p, BernoulliBandit):
+            theta = self.rng.beta(p.a + self.s, p.b + self.n - self.s)
+        elif isinstance(p, GaussianBandit):
+            prec = 1 / p.s0**2 + self.n / p.noise_sd**2
+            theta = self._posterior_mean() + self.rng.standard_normal(self.n.shape) / np.sqrt(prec)
+        else:  # pragma: no cover
+            raise TypeError(f"no posterior for {type(p).__name__}")
+        return self._argmax(theta)
+
+
+class UCB1(Policy):
+    """Auer et al. (2002): mean + sqrt(2 ln t / n), each arm once first."""
+
+    name = "UCB1"
+
+    def select(self, t: int) -> np.ndarray:
+        with np.errstate(divide="ignore", invalid="ignore"):
+            idx = self.s / self.n + np.sqrt(2 * np.log(t) / self.n)
+        return self._argmax(self._unplayed_first(idx))
+
+
+class MOSS(Policy):
+    """UCB-MOSS (Audibert & Bubeck 2009), finite horizon T:
+    mean + sqrt(max(ln(T / (K n)), 0) / n), each arm once first."""
+
+    name = "UCB-MOSS"
+
+    def select(self, t: int) -> np.ndarray:
+        K = self.problem.k
+        with np.errstate(divide="ignore", invalid="ignore"):
+            bonus = np.sqrt(np.maximum(np.log(self.horizon / (K * self.n)), 0) / self.n)
+            idx = self.s / self.n + bonus
+        return self._argmax(self._unplayed_first(idx))

@@ -1,0 +1,50 @@
+"""Bandit baselines and the trial runner against closed forms and published numbers."""
+
+import numpy as np
+
+from reefscout.olp import (
+    MOSS,
+    UCB1,
+    BernoulliBandit,
+    GaussianBandit,
+    Greedy,
+    ThompsonSampling,
+    run_trials,
+)
+
+
+def test_one_turn_regret_is_the_closed_form():
+    """With K = 2 arms, mu ~ Beta(1, 1) and one turn, any arm choice independent of mu has
+    Bayes regret E[max(mu1, mu2)] - E[mu] = 2/3 - 1/2 = 1/6."""
+    (r,) = run_trials(BernoulliBandit(2), [Greedy], 1, 200_000, np.random.default_rng(0))
+    assert abs(r.mean - 1 / 6) < 4 * r.sem
+    # Gaussian N(0, 1) prior: E[max of 2] = 1 / sqrt(pi)
+    (g,) = run_trials(GaussianBandit(2), [Greedy], 1, 200_000, np.random.default_rng(1))
+    assert abs(g.mean - 1 / np.sqrt(np.pi)) < 4 * g.sem
+
+
+def test_thompson_sampling_matches_table_5_11():
+    """Table 5.11 (10-arm Bernoulli, Beta(1,1), T = 1000, 2000 trials): TS 28.4 +- 0.3 (SE)."""
+    res = run_trials(BernoulliBandit(10), [ThompsonSampling], 1000, 2000,
+                     np.random.default_rng(2011))
+    ts = res[0]
+    published, published_se = 28.4, 0.3
+    assert abs(ts.mean - published) < 1.96 * np.hypot(ts.sem, published_se)
+    p = ts.percentiles()
+    assert abs(p[50] - 25.1) < 2.0 and abs(p[90] - 47.9) < 4.0
+
+
+def test_policies_share_hidden_parameters_and_order_sensibly():
+    res = {r.name: r for r in run_trials(BernoulliBandit(10), [ThompsonSampling, MOSS, UCB1],
+                                         300, 400, np.random.default_rng(3))}
+    assert res["TS"].mean < res["UCB-MOSS"].mean < res["UCB1"].mean
+    assert all(r.seconds_per_decision < 1e-4 for r in res.values())
+    lo, hi = res["TS"].ci95()
+    assert lo < res["TS"].mean < hi
+
+
+def test_thompson_sampling_matches_table_5_12():
+    """Table 5.12 (10-arm Gaussian, N(0,1) prior, unit noise, T = 1000, 5000 trials): TS 69.5."""
+    (ts,) = run_trials(GaussianBandit(10), [ThompsonSampling], 1000, 5000,
+                       np.random.default_rng(2012))
+    assert abs(ts.mean - 69.5) < 1.96 * np.hypot(ts.sem, 0.5)
