@@ -1,6 +1,7 @@
 """Bandit baselines and the trial runner against closed forms and published numbers."""
 
 import numpy as np
+import pytest
 
 from reefscout.olp import (
     MOSS,
@@ -48,3 +49,23 @@ def test_thompson_sampling_matches_table_5_12():
     (ts,) = run_trials(GaussianBandit(10), [ThompsonSampling], 1000, 5000,
                        np.random.default_rng(2012))
     assert abs(ts.mean - 69.5) < 1.96 * np.hypot(ts.sem, 0.5)
+
+
+def test_bayes_optimal_dp_closed_forms_and_limit():
+    from reefscout.olp.bayes_optimal import (
+        bayes_optimal_regret,
+        bayes_optimal_value,
+        expected_max_of_two,
+    )
+
+    assert expected_max_of_two(1, 1) == pytest.approx(2 / 3)
+    # T = 1: any first pull earns 1/2; T = 2 by hand: 1/2 + (1/2 * 2/3 + 1/2 * 1/2) = 13/12
+    assert bayes_optimal_value(1) == pytest.approx(0.5)
+    assert bayes_optimal_value(2) == pytest.approx(13 / 12)
+    assert bayes_optimal_regret(2) == pytest.approx(2 * 2 / 3 - 13 / 12)
+    # no policy beats it: Thompson sampling's Bayes regret at T = 200 is higher
+    r_opt = bayes_optimal_regret(200)
+    (ts,) = run_trials(BernoulliBandit(2), [ThompsonSampling], 200, 4000,
+                       np.random.default_rng(7))
+    assert r_opt < ts.mean - 2 * ts.sem
+    assert r_opt > 0
