@@ -69,3 +69,15 @@ def test_bayes_optimal_dp_closed_forms_and_limit():
                        np.random.default_rng(7))
     assert r_opt < ts.mean - 2 * ts.sem
     assert r_opt > 0
+
+
+def test_table_reproduction_quick(tmp_path):
+    import csv
+
+    from reefscout.experiments.olp import run_table
+
+    out = run_table("two-arm", tmp_path / "t", quick=True, seed=1)
+    with (out / "results.csv").open() as fh:
+        rows = {r["algorithm"]: r for r in csv.DictReader(fh)}
+    assert float(rows["Bayes-optimal (exact DP)"]["mean"]) < float(rows["TS"]["mean"])
+    assert set(rows) >= {"TS", "UCB1", "UCB-MOSS"}

@@ -27,6 +27,9 @@ app.add_typer(color_app, name="color")
 map_app = typer.Typer(help="Unsupervised semantic maps (online spatiotemporal topic model).",
                       no_args_is_help=True)
 app.add_typer(map_app, name="map")
+olp_app = typer.Typer(help="Online-learning library experiments (thesis ch. 5).",
+                      no_args_is_help=True)
+app.add_typer(olp_app, name="olp")
 console = Console(stderr=True)
 
 
@@ -445,6 +448,29 @@ def map_reproduce(
         status.update("segmenting the real frames in ../shared/data")
         real = segment_real_frames(out.parent / "real_frames", seed=seed)
     console.print((real / "table.md").read_text())
+
+
+@olp_app.command("reproduce")
+def olp_reproduce(
+    name: str = typer.Argument(..., help="table-5.11, table-5.12 or two-arm."),
+    out: Path = typer.Option(Path("results/olp"), "--out", "-o"),
+    trials: int | None = typer.Option(None, help="Trials (default: the thesis' count)."),
+    quick: bool = typer.Option(False, help="200 trials."),
+    seed: int = typer.Option(0),
+    cluster: str | None = typer.Option(None, help="Dask scheduler address."),
+) -> None:
+    """Bayes regret of the bandit baselines (TS, UCB1, UCB-MOSS) with 95 % intervals.
+
+    Example: reefscout olp reproduce table-5.11 --trials 2000
+    """
+    from .experiments.olp import TABLES, run_table
+
+    if name not in TABLES:
+        raise InputError(f"unknown table {name!r}; expected one of {list(TABLES)}")
+    with console.status(f"olp {name}") as status:
+        folder = run_table(name, out / name, seed=seed, trials=trials, quick=quick,
+                           cluster=cluster, progress=lambda m, s=status: s.update(m))
+    console.print((folder / "table.md").read_text())
 
 
 def main() -> None:
