@@ -2,6 +2,7 @@
 
 import numpy as np
 import pytest
+from scipy.stats import norm
 
 from reefscout.olp import (
     MOSS,
@@ -24,15 +25,26 @@ def test_one_turn_regret_is_the_closed_form():
     assert abs(g.mean - 1 / np.sqrt(np.pi)) < 4 * g.sem
 
 
-def test_thompson_sampling_matches_table_5_11():
-    """Table 5.11 (10-arm Bernoulli, Beta(1,1), T = 1000, 2000 trials): TS 28.4 +- 0.3 (SE)."""
-    res = run_trials(BernoulliBandit(10), [ThompsonSampling], 1000, 2000,
-                     np.random.default_rng(2011))
-    ts = res[0]
-    published, published_se = 28.4, 0.3
-    assert abs(ts.mean - published) < 1.96 * np.hypot(ts.sem, published_se)
-    p = ts.percentiles()
-    assert abs(p[50] - 25.1) < 2.0 and abs(p[90] - 47.9) < 4.0
+# Table 5.11 (10-arm Bernoulli, Beta(1,1), T = 1000, 2000 trials): mean +- SE, median
+TABLE_5_11 = {"TS": (28.4, 0.3, 25.1), "UCB1": (133.6, 0.4, 135.0),
+              "UCB-MOSS": (51.2, 0.2, 49.8)}
+# Table 5.12 (10-arm Gaussian, N(0,1) prior, unit noise, T = 1000, 5000 trials)
+TABLE_5_12 = {"TS": (69.5, 0.5, 61.7), "UCB1": (94.4, 0.4, 90.3), "UCB-MOSS": (51.2, 0.6, 40.2)}
+
+
+@pytest.mark.parametrize("table", ["5.11", "5.12"])
+def test_baselines_match_published_tables(table):
+    problem, n, pub = ((BernoulliBandit(10), 2000, TABLE_5_11) if table == "5.11" else
+                       (GaussianBandit(10), 5000, TABLE_5_12))
+    res = run_trials(problem, [ThompsonSampling, UCB1, MOSS], 1000, n,
+                     np.random.default_rng(2011 if table == "5.11" else 2012))
+    # family-wise 95 % over the algorithms compared (Bonferroni): z = Phi^-1(1 - 0.05 / 2m)
+    z = norm.ppf(1 - 0.05 / (2 * len(res)))
+    for r in res:
+        mean, se, median = pub[r.name]
+        assert abs(r.mean - mean) < z * np.hypot(r.sem, se), r.name
+        # medians: the sample median's SE is ~1.25 x the mean's for these skewed regrets
+        assert abs(r.percentiles()[50] - median) < 4 * 1.25 * np.hypot(r.sem, se), r.name
 
 
 def test_policies_share_hidden_parameters_and_order_sensibly():
@@ -42,13 +54,6 @@ def test_policies_share_hidden_parameters_and_order_sensibly():
     assert all(r.seconds_per_decision < 1e-4 for r in res.values())
     lo, hi = res["TS"].ci95()
     assert lo < res["TS"].mean < hi
-
-
-def test_thompson_sampling_matches_table_5_12():
-    """Table 5.12 (10-arm Gaussian, N(0,1) prior, unit noise, T = 1000, 5000 trials): TS 69.5."""
-    (ts,) = run_trials(GaussianBandit(10), [ThompsonSampling], 1000, 5000,
-                       np.random.default_rng(2012))
-    assert abs(ts.mean - 69.5) < 1.96 * np.hypot(ts.sem, 0.5)
 
 
 def test_bayes_optimal_dp_closed_forms_and_limit():

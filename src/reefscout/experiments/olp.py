@@ -19,7 +19,8 @@ __all__ = ["TABLES", "run_table"]
 POLICIES = {"TS": ThompsonSampling, "UCB1": UCB1, "UCB-MOSS": MOSS}
 #: (problem, horizon, trials, published means) from Tables 5.11 and 5.12
 TABLES = {
-    "table-5.11": (BernoulliBandit(10), 1000, 2000, {"TS": 28.4, "UCB1": 133.6}),
+    "table-5.11": (BernoulliBandit(10), 1000, 2000, {"TS": 28.4, "UCB1": 133.6,
+                                                     "UCB-MOSS": 51.2}),
     "table-5.12": (GaussianBandit(10), 1000, 5000, {"TS": 69.5, "UCB1": 94.4,
                                                     "UCB-MOSS": 51.2}),
     "two-arm": (BernoulliBandit(2), 200, 5000, {}),

@@ -75,20 +75,35 @@ class ThompsonSampling(Greedy):
         return self._argmax(theta)
 
 
-class UCB1(Policy):
-    """Auer et al. (2002): mean + sqrt(2 ln t / n), each arm once first."""
+class _UCB(Greedy):
+    """Index policies: ``estimate + bonus``.  The estimate is the posterior mean under the
+    problem's prior (default; this reproduces the thesis' UCB1 and UCB-MOSS rows of Tables
+    5.11-5.12 to within their 95 % intervals) or, with ``empirical=True``, the sample mean of the
+    textbook versions (about 3 lower Bayes regret on those tables)."""
+
+    empirical = False
+
+    def _estimate(self) -> np.ndarray:
+        if self.empirical:
+            with np.errstate(divide="ignore", invalid="ignore"):
+                return self.s / self.n
+        return self._posterior_mean()
+
+
+class UCB1(_UCB):
+    """Auer et al. (2002): estimate + sqrt(2 ln t / n), each arm once first."""
 
     name = "UCB1"
 
     def select(self, t: int) -> np.ndarray:
         with np.errstate(divide="ignore", invalid="ignore"):
-            idx = self.s / self.n + np.sqrt(2 * np.log(t) / self.n)
+            idx = self._estimate() + np.sqrt(2 * np.log(t) / self.n)
         return self._argmax(self._unplayed_first(idx))
 
 
-class MOSS(Policy):
+class MOSS(_UCB):
     """UCB-MOSS (Audibert & Bubeck 2009), finite horizon T:
-    mean + sqrt(max(ln(T / (K n)), 0) / n), each arm once first."""
+    estimate + sqrt(max(ln(T / (K n)), 0) / n), each arm once first."""
 
     name = "UCB-MOSS"
 
@@ -96,5 +111,5 @@ class MOSS(Policy):
         K = self.problem.k
         with np.errstate(divide="ignore", invalid="ignore"):
             bonus = np.sqrt(np.maximum(np.log(self.horizon / (K * self.n)), 0) / self.n)
-            idx = self.s / self.n + bonus
+            idx = self._estimate() + bonus
         return self._argmax(self._unplayed_first(idx))
