@@ -86,3 +86,33 @@ def test_table_reproduction_quick(tmp_path):
         rows = {r["algorithm"]: r for r in csv.DictReader(fh)}
     assert float(rows["Bayes-optimal (exact DP)"]["mean"]) < float(rows["TS"]["mean"])
     assert set(rows) >= {"TS", "UCB1", "UCB-MOSS"}
+
+
+def test_bernoulli_kg_closed_form_against_monte_carlo():
+    from reefscout.olp import bernoulli_kg
+
+    rng = np.random.default_rng(8)
+    a = rng.integers(1, 20, (6, 4)).astype(float)
+    b = rng.integers(1, 20, (6, 4)).astype(float)
+    kg = bernoulli_kg(a, b)
+    n = 200_000
+    for i in range(len(a)):
+        m = a[i] / (a[i] + b[i])
+        for k in range(4):
+            # simulate the next outcome of arm k from its predictive, update, take the max
+            y = rng.random(n) < m[k]
+            mk = (a[i, k] + y) / (a[i, k] + b[i, k] + 1)
+            others = np.delete(m, k).max()
+            gains = np.maximum(mk, others) - m.max()
+            se = gains.std() / np.sqrt(n)
+            assert abs(kg[i, k] - gains.mean()) < 4 * se + 1e-12
+    assert np.all(kg >= -1e-15)  # information never hurts the terminal decision
+
+
+def test_knowledge_gradient_matches_russo_van_roy():
+    """KG on Table 5.11's problem: 51.0 +- 1.5 (Russo & Van Roy 2018, quoted by the thesis)."""
+    from reefscout.olp import KnowledgeGradient
+
+    (kg,) = run_trials(BernoulliBandit(10), [KnowledgeGradient], 1000, 2000,
+                       np.random.default_rng(2018))
+    assert abs(kg.mean - 51.0) < 1.96 * np.hypot(kg.sem, 1.5)

@@ -9,28 +9,42 @@ from pathlib import Path
 
 import numpy as np
 
-from ..olp import MOSS, UCB1, BernoulliBandit, GaussianBandit, ThompsonSampling, run_trials
+from ..olp import (
+    MOSS,
+    UCB1,
+    BernoulliBandit,
+    GaussianBandit,
+    KnowledgeGradient,
+    ThompsonSampling,
+    run_trials,
+)
 from ..olp.runner import RegretSummary
 from ..parallel import run_jobs
 from .output import ExperimentOutput
 
 __all__ = ["TABLES", "run_table"]
 
-POLICIES = {"TS": ThompsonSampling, "UCB1": UCB1, "UCB-MOSS": MOSS}
+POLICIES = {"TS": ThompsonSampling, "UCB1": UCB1, "UCB-MOSS": MOSS, "KG": KnowledgeGradient}
 #: (problem, horizon, trials, published means) from Tables 5.11 and 5.12
 TABLES = {
     "table-5.11": (BernoulliBandit(10), 1000, 2000, {"TS": 28.4, "UCB1": 133.6,
-                                                     "UCB-MOSS": 51.2}),
+                                                     "UCB-MOSS": 51.2, "KG": 51.0}),
     "table-5.12": (GaussianBandit(10), 1000, 5000, {"TS": 69.5, "UCB1": 94.4,
                                                     "UCB-MOSS": 51.2}),
     "two-arm": (BernoulliBandit(2), 200, 5000, {}),
 }
 
 
+def _policies(problem) -> dict:
+    """The baselines that apply to ``problem`` (KG is Beta-Bernoulli only)."""
+    return {k: v for k, v in POLICIES.items()
+            if k != "KG" or isinstance(problem, BernoulliBandit)}
+
+
 def _chunk(params, rng):
     name, n = params
     problem, horizon, _, _ = TABLES[name]
-    res = run_trials(problem, list(POLICIES.values()), horizon, n, rng)
+    res = run_trials(problem, list(_policies(problem).values()), horizon, n, rng)
     return [(r.name, r.regret, r.seconds_per_decision) for r in res]
 
 
@@ -45,7 +59,7 @@ def run_table(name: str, out: Path, *, seed: int = 0, trials: int | None = None,
     results = run_jobs(_chunk, [(name, c) for c in chunks], seed=seed, cluster=cluster,
                        backend="process" if len(chunks) > 1 else "serial",
                        progress=(lambda d, t: progress(f"{d}/{t} chunks")) if progress else None)
-    for k, pname in enumerate(POLICIES):
+    for k, pname in enumerate(_policies(problem)):
         regret = np.concatenate([r[k][1] for r in results])
         dt = float(np.mean([r[k][2] for r in results]))
         s = RegretSummary(pname, regret, dt)

@@ -10,7 +10,8 @@ import numpy as np
 
 from .bandits import BernoulliBandit, GaussianBandit
 
-__all__ = ["MOSS", "UCB1", "Greedy", "Policy", "ThompsonSampling"]
+__all__ = ["MOSS", "UCB1", "Greedy", "KnowledgeGradient", "Policy", "ThompsonSampling",
+           "bernoulli_kg"]
 
 
 class Policy:
@@ -113,3 +114,36 @@ class MOSS(_UCB):
             bonus = np.sqrt(np.maximum(np.log(self.horizon / (K * self.n)), 0) / self.n)
             idx = self._estimate() + bonus
         return self._argmax(self._unplayed_first(idx))
+
+
+def bernoulli_kg(alpha: np.ndarray, beta: np.ndarray) -> np.ndarray:
+    """Knowledge gradient of one more pull of each arm of a Beta-Bernoulli bandit (Frazier et
+    al. 2008), closed form: ``E[max_j mu'_j] - max_j mu_j`` where only arm k's posterior mean
+    changes, to ``(alpha + 1) / (alpha + beta + 1)`` with probability ``alpha / (alpha + beta)``
+    and to ``alpha / (alpha + beta + 1)`` otherwise.  Shapes ``(..., K) -> (..., K)``."""
+    alpha = np.asarray(alpha, np.float64)
+    beta = np.asarray(beta, np.float64)
+    m = alpha / (alpha + beta)
+    K = m.shape[-1]
+    order = np.sort(m, axis=-1)
+    best, second = order[..., -1:], order[..., -2:-1] if K > 1 else np.full_like(m[..., :1],
+                                                                                -np.inf)
+    others = np.where(m == best, second, best)  # max over j != k (ties: the other best)
+    up = (alpha + 1) / (alpha + beta + 1)
+    down = alpha / (alpha + beta + 1)
+    return m * np.maximum(up, others) + (1 - m) * np.maximum(down, others) - np.maximum(m, others)
+
+
+class KnowledgeGradient(Greedy):
+    """Online KG (Ryzhov, Powell & Frazier 2012) for Beta-Bernoulli bandits: play
+    ``argmax_k mu_k + (T - t) KG_k``."""
+
+    name = "KG"
+
+    def select(self, t: int) -> np.ndarray:
+        p = self.problem
+        if not isinstance(p, BernoulliBandit):
+            raise TypeError("KnowledgeGradient is implemented for Bernoulli bandits")
+        a, b = p.a + self.s, p.b + self.n - self.s
+        kg = bernoulli_kg(a, b)
+        return self._argmax(a / (a + b) + (self.horizon - t) * kg)
