@@ -7,10 +7,12 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 import bench_color
 import bench_foundation
+import bench_olp
 import bench_semantics
 
 if __name__ == "__main__":
     rc = bench_foundation.main()
     rc |= bench_color.main()
     rc |= bench_semantics.main()
+    rc |= bench_olp.main()
     sys.exit(rc)
