@@ -7,6 +7,7 @@ from scipy.stats import norm
 from reefscout.olp import (
     MOSS,
     UCB1,
+    AnyMOSS,
     BernoulliBandit,
     GaussianBandit,
     Greedy,
@@ -27,16 +28,17 @@ def test_one_turn_regret_is_the_closed_form():
 
 # Table 5.11 (10-arm Bernoulli, Beta(1,1), T = 1000, 2000 trials): mean +- SE, median
 TABLE_5_11 = {"TS": (28.4, 0.3, 25.1), "UCB1": (133.6, 0.4, 135.0),
-              "UCB-MOSS": (51.2, 0.2, 49.8)}
+              "UCB-MOSS": (51.2, 0.2, 49.8), "Any-MOSS": (53.9, 0.2, 52.1)}
 # Table 5.12 (10-arm Gaussian, N(0,1) prior, unit noise, T = 1000, 5000 trials)
-TABLE_5_12 = {"TS": (69.5, 0.5, 61.7), "UCB1": (94.4, 0.4, 90.3), "UCB-MOSS": (51.2, 0.6, 40.2)}
+TABLE_5_12 = {"TS": (69.5, 0.5, 61.7), "UCB1": (94.4, 0.4, 90.3), "UCB-MOSS": (51.2, 0.6, 40.2),
+              "Any-MOSS": (58.0, 0.8, 41.3)}
 
 
 @pytest.mark.parametrize("table", ["5.11", "5.12"])
 def test_baselines_match_published_tables(table):
     problem, n, pub = ((BernoulliBandit(10), 2000, TABLE_5_11) if table == "5.11" else
                        (GaussianBandit(10), 5000, TABLE_5_12))
-    res = run_trials(problem, [ThompsonSampling, UCB1, MOSS], 1000, n,
+    res = run_trials(problem, [ThompsonSampling, UCB1, MOSS, AnyMOSS], 1000, n,
                      np.random.default_rng(2011 if table == "5.11" else 2012))
     # family-wise 95 % over the algorithms compared (Bonferroni): z = Phi^-1(1 - 0.05 / 2m)
     z = norm.ppf(1 - 0.05 / (2 * len(res)))

@@ -12,6 +12,7 @@ import numpy as np
 from ..olp import (
     MOSS,
     UCB1,
+    AnyMOSS,
     BernoulliBandit,
     GaussianBandit,
     KnowledgeGradient,
@@ -24,13 +25,15 @@ from .output import ExperimentOutput
 
 __all__ = ["TABLES", "run_table"]
 
-POLICIES = {"TS": ThompsonSampling, "UCB1": UCB1, "UCB-MOSS": MOSS, "KG": KnowledgeGradient}
+POLICIES = {"TS": ThompsonSampling, "UCB1": UCB1, "UCB-MOSS": MOSS, "Any-MOSS": AnyMOSS,
+            "KG": KnowledgeGradient}
 #: (problem, horizon, trials, published means) from Tables 5.11 and 5.12
 TABLES = {
     "table-5.11": (BernoulliBandit(10), 1000, 2000, {"TS": 28.4, "UCB1": 133.6,
-                                                     "UCB-MOSS": 51.2, "KG": 51.0}),
+                                                     "UCB-MOSS": 51.2, "Any-MOSS": 53.9,
+                                                     "KG": 51.0}),
     "table-5.12": (GaussianBandit(10), 1000, 5000, {"TS": 69.5, "UCB1": 94.4,
-                                                    "UCB-MOSS": 51.2}),
+                                                    "UCB-MOSS": 51.2, "Any-MOSS": 58.0}),
     "two-arm": (BernoulliBandit(2), 200, 5000, {}),
 }
 

@@ -10,8 +10,8 @@ import numpy as np
 
 from .bandits import BernoulliBandit, GaussianBandit
 
-__all__ = ["MOSS", "UCB1", "Greedy", "KnowledgeGradient", "Policy", "ThompsonSampling",
-           "bernoulli_kg"]
+__all__ = ["MOSS", "UCB1", "AnyMOSS", "Greedy", "KnowledgeGradient", "Policy",
+           "ThompsonSampling", "bernoulli_kg"]
 
 
 class Policy:
@@ -147,3 +147,20 @@ class KnowledgeGradient(Greedy):
         a, b = p.a + self.s, p.b + self.n - self.s
         kg = bernoulli_kg(a, b)
         return self._argmax(a / (a + b) + (self.horizon - t) * kg)
+
+
+class AnyMOSS(_UCB):
+    """MOSS-anytime (Degenne & Perchet 2016): estimate +
+    sqrt((1 + alpha) / 2 * max(ln(t / (K n)), 0) / n), alpha = 1.35, each arm once first.
+    Needs no horizon."""
+
+    name = "Any-MOSS"
+    alpha = 1.35
+
+    def select(self, t: int) -> np.ndarray:
+        K = self.problem.k
+        with np.errstate(divide="ignore", invalid="ignore"):
+            bonus = np.sqrt((1 + self.alpha) / 2 * np.maximum(np.log(t / (K * self.n)), 0)
+                            / self.n)
+            idx = self._estimate() + bonus
+        return self._argmax(self._unplayed_first(idx))
