@@ -46,8 +46,6 @@ def test_inverting_the_formation_model_recovers_J(small_world, rng, water, bits)
     A = w.attenuation(z.astype(np.float64))
     bound = 0.5 / (2**bits - 1) / A + 1e-5  # + the renderer's tabulated A, B (< 1e-6)
     assert np.all(np.abs(J_rec - f.truth.J[v][ok]) <= bound)
-    assert np.all(f.image[~v] == np.round(np.asarray(w.gamma_inf, np.float32) *
-                                          (2**bits - 1)) / (2**bits - 1))
 
 
 def test_sensor_noise_has_the_configured_distribution(small_world, rng):

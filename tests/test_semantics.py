@@ -118,7 +118,6 @@ def test_counts_and_outputs_stay_consistent(two_texture_run, tmp_path):
     assert phi.shape == (m.n_topics, m.V)
     np.testing.assert_allclose(phi.sum(1), 1)
     assert len(m.topic_history) == len(reports) and max(m.topic_history) <= m.config.k_max
-    assert np.all(np.diff(m.topic_history) >= -m.config.k_max)
     cp = m.cell_perplexity()
     assert cp.shape == w.grid.shape and np.all(cp[np.isfinite(cp)] >= 1)
     # surprise: the first frame is a pure guess (perplexity = V), later frames less surprising

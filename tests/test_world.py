@@ -124,7 +124,7 @@ def test_varying_concentrations_preserve_the_mean():
     a = w.grid.n_cells
     sd = np.sqrt((np.exp(s * s) - 1) * 2 * np.pi * ell_cells**2 / a)
     assert abs(mult[..., 0].mean() - 1) < 4 * sd
-    assert abs(np.log(mult[..., 0]).std() - s) < 4 * s * _corr_sd(ell_cells, a, 1) + 0.05 * s
+    assert abs(np.log(mult[..., 0]).std() - s) < 4 * s * _corr_sd(ell_cells, a, 1)
     flat = generate_world(cfg.replace(concentration_variation=0.0), 2)
     assert np.all(flat.concentration == np.asarray(theta, np.float32))
 
@@ -180,3 +180,24 @@ def test_bad_world_configs():
         preset("atlantis")
     with pytest.raises(ConfigError):
         base.replace(width_m=0.1)
+
+
+@pytest.mark.parametrize("n", [1, 2, 37, 100])
+def test_survey_trajectory_is_an_evenly_spaced_lawnmower(small_world, n):
+    from reefscout.world import lawnmower_xy, survey_trajectory
+
+    t = survey_trajectory(small_world, n, altitude_m=2.0, speed_mps=0.5, margin_m=1.0)
+    assert len(t) == n
+    xy = t.xyz_m[:, :2]
+    np.testing.assert_allclose(xy[0], [1.0, 1.0])  # start at the corner inside the margin
+    # altitude above the local sea floor, time = arc length / speed
+    np.testing.assert_allclose(t.xyz_m[:, 2] - small_world.seafloor_z(xy), 2.0, atol=1e-9)
+    dense, _ = lawnmower_xy(small_world.grid.extent_xy, 2.0, 0.001, margin_m=1.0)
+    total = np.linalg.norm(np.diff(dense, axis=0), axis=1).sum()
+    if n > 1:
+        np.testing.assert_allclose(t.t_s[-1] * 0.5, total, atol=0.002)
+        np.testing.assert_allclose(np.diff(t.t_s), t.t_s[-1] / (n - 1))
+    # every point lies on a leg (y on the 2 m grid) or on a link between legs (x at an end)
+    on_leg = np.isclose((xy[:, 1] - 1.0) % 2.0, 0) | np.isclose((xy[:, 1] - 1.0) % 2.0, 2.0)
+    at_end = np.isclose(xy[:, 0], 1.0) | np.isclose(xy[:, 0], small_world.grid.width_m - 1)
+    assert np.all(on_leg | at_end)
