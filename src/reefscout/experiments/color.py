@@ -134,9 +134,6 @@ def _plot_timing(exp: ExperimentOutput) -> None:
     plt.close(fig)
 
 
-METHODS: dict[str, Callable[[Any], np.ndarray]] = {}
-
-
 def _methods(iters: int, seed: int) -> dict[str, Callable[[Any], np.ndarray]]:
     def dsc(cfg: DSCConfig) -> Callable[[Any], np.ndarray]:
         def run(sc):
