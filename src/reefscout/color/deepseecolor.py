@@ -307,7 +307,11 @@ class DeepSeeColor:
         """Run ``iters`` updates on one frame, or on several: ``image`` and ``range_m`` may be
         sequences, whose pixels are pooled (a batch of frames in the same water)."""
         iters = positive_int(iters, "iters")
-        frames = self._frames(image, range_m, valid)
+        return self._fit(self._frames(image, range_m, valid), iters, resample_every, progress)
+
+    def _fit(self, frames: list[tuple[np.ndarray, ...]], iters: int, resample_every: int,
+             progress: Any | None) -> DeepSeeColor:
+        """:meth:`fit` on frames already validated by :func:`_prepare`."""
         I, z, w, b = self._samples(frames)
         if self.n_updates == 0 and self._auto_init:
             self._init_backscatter(I, z, b)
@@ -335,8 +339,9 @@ class DeepSeeColor:
         else:
             img, r = frame
             valid = None
-        self.fit(img, r, iters, valid=valid, resample_every=0)
-        return self.correct(img, r, valid=valid)
+        prepared = _prepare(img, r, valid)  # validate once for both the update and the apply
+        self._fit([prepared], positive_int(iters, "iters"), 0, None)
+        return self._correct(*prepared, intermediates=False)
 
     @staticmethod
     def _frames(image: Any, range_m: Any, valid: Any | None) -> list[tuple[np.ndarray, ...]]:
@@ -364,7 +369,12 @@ class DeepSeeColor:
         quantisation); ``intermediates=True`` (or a GPU device) evaluates the torch model per
         pixel and also returns ``D``, ``B`` and the gain.
         """
-        img, r, v = _prepare(image, range_m, valid)
+        return self._correct(*_prepare(image, range_m, valid), intermediates=intermediates)
+
+    @torch.no_grad()
+    def _correct(self, img: np.ndarray, r: np.ndarray, v: np.ndarray, *,
+                 intermediates: bool) -> Correction:
+        """:meth:`correct` on arrays already validated by :func:`_prepare`."""
         cap = float(np.log(self.config.max_gain))
         if self.device.type == "cpu" and not intermediates:
             zv = r[v]
