@@ -4,9 +4,11 @@ import csv
 import json
 
 import numpy as np
+import pytest
 from typer.testing import CliRunner
 
 from reefscout.cli import app
+from reefscout.errors import ConfigError
 from reefscout.experiments.explore import TableCell, run_runtime, run_tables
 
 runner = CliRunner()
@@ -14,11 +16,18 @@ runner = CliRunner()
 
 def test_tables_quick_writes_paired_results(tmp_path):
     cells = [TableCell("small", "knn", "search", "recent", 13_200.0),
-             TableCell("small", "oracle", "sample", "diversity", 3_300.0)]
-    out = run_tables(tmp_path / "t", cells=cells, missions=3, seed=1, chunk=2)
+             TableCell("small", "oracle", "sample", "diversity", 3_300.0, (0.5, 2.0))]
+    assert cells[1].config().prior == (0.5, 2.0) and cells[0].config().prior == (1.0, 1.0)
+    out = run_tables(tmp_path / "t", cells=cells, missions=3, seed=1, chunk=2, world_seed=5,
+                     n_worlds=2)
     with (out / "results.csv").open() as fh:
         rows = list(csv.DictReader(fh))
     assert len(rows) == 2 and all(int(r["missions"]) == 3 for r in rows)
+    assert [r["prior"] for r in rows] == ["Beta(1, 1)", "Beta(0.5, 2)"]
+    params = json.loads((out / "meta.json").read_text())["parameters"]
+    assert params["world_seed"] == 5 and params["n_worlds"] == 2
+    with pytest.raises(ConfigError, match="n_worlds"):
+        run_tables(tmp_path / "u", cells=cells, missions=3, n_worlds=4)
     for r in rows:
         inc = 100 * (float(r["targets"]) - float(r["survey_targets"])) / float(r["survey_targets"])
         assert abs(inc - float(r["increase_pct"])) < 1e-6  # mean increase = ratio of means

@@ -250,3 +250,46 @@ def test_perception_pipeline_is_reproducible_for_a_seed(small_world):
             p.visit(cell, float(i))
         maps.append(p.current().copy())
     assert maps[0].any() and np.array_equal(maps[0], maps[1])
+
+
+def test_queries_are_valued_where_the_robot_will_be_when_their_label_arrives(small_world):
+    """``value_at_arrival``: a label sent now can only change plans made after its transfer,
+    so counterfactual plans start where the current plan takes the robot by then."""
+    import dataclasses
+    import math
+
+    from reefscout.explore.mission import Mission
+
+    cfg = MissionConfig(duration_s=1200, bandwidth_bps=6600, selector="recent",
+                        value_at_arrival=True)
+    m = Mission(small_world, cfg, np.random.default_rng(5))
+    wait = 400_000 / 6600  # 60.6 s
+    cell_s = small_world.grid.cell_m / cfg.speed_mps  # s per straight step
+
+    # while surveying, a label due before the survey ends is valued from the survey's end
+    v = m._valuation(m.t)
+    end = tuple(int(c) for c in m.stage1[m.t1_idx - 1])
+    rest = np.vstack([[m.pos], m.stage1[m.idx:m.t1_idx]])
+    t_end = m.t + cell_s * np.hypot(*np.diff(rest, axis=0).T).sum()
+    assert t_end > m.t + wait and v.pos == end
+    assert v.horizon == pytest.approx(cfg.speed_mps * (1200 - t_end) / 0.5)
+    assert v.visited[rest[:, 0], rest[:, 1]].all()
+
+    while not m.stage2 or m.plan_i < 3:
+        assert m.step()
+    v = m._valuation(m.t)
+    pos, t, walked = m.pos, m.t, []  # walk the current plan by hand
+    for c in m.plan_cells[m.plan_i:]:
+        step = cell_s * math.hypot(c[0] - pos[0], c[1] - pos[1])
+        if t + step > m.t + wait:
+            break
+        t, pos = t + step, (int(c[0]), int(c[1]))
+        walked.append(pos)
+    assert len(walked) > 10 and v.pos == pos
+    assert all(v.visited[c] for c in walked) and v.visited[m.visited].all()
+    assert v.horizon == pytest.approx(cfg.speed_mps * (1200 - m.t - wait) / 0.5)
+
+    m.cfg = dataclasses.replace(cfg, value_at_arrival=False)  # the label valued as if instant
+    v = m._valuation(m.t)
+    assert v.pos == m.pos and np.array_equal(v.visited, m.visited)
+    assert v.horizon == pytest.approx(cfg.speed_mps * (1200 - m.t) / 0.5)

@@ -16,6 +16,7 @@ import httpx
 import numpy as np
 import pytest
 
+from reefscout.explore.mission import MissionConfig
 from reefscout.supervisor.app import NewMission, Supervisor, create_app
 
 TOKEN = "test-token-123"
@@ -185,7 +186,7 @@ def test_kill_9_restart_resumes_the_mission_with_every_label(tmp_path):
         assert len(httpx.get(f"{srv.url}/api/missions").json()) == 1  # resumed, not restarted
         # the resumed robot has all three labels in its model
         st = httpx.get(f"{srv.url}/api/missions/1/state").json()
-        prior = 2.0 * len(st["model"]["alpha"])
+        prior = sum(MissionConfig().prior) * len(st["model"]["alpha"])
         assert sum(st["model"]["alpha"]) + sum(st["model"]["beta"]) >= prior + 3 - 1e-9
         q = _wait_delivered(srv.url, exclude=answered)
         assert httpx.post(f"{srv.url}/api/missions/1/queries/{q['idx']}/answer",

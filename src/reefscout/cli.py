@@ -627,6 +627,24 @@ def _parse_list(text: str, allowed, what: str) -> list:
     return items
 
 
+def _parse_prior(text: str | None) -> tuple[float, float]:
+    """``"alpha0,beta0"`` -> two positive floats (the Beta prior of Eqs. 6.4.4-6.4.6); ``None``
+    -> the mission default."""
+    from .explore.mission import MissionConfig
+
+    if text is None:
+        return MissionConfig.prior
+    try:
+        a, b = (float(v) for v in text.split(","))
+    except ValueError:
+        raise InputError(f"prior {text!r} not recognised; expected 'alpha0,beta0', two "
+                         "positive numbers such as '1,1'") from None
+    if not (a > 0 and b > 0 and np.isfinite(a) and np.isfinite(b)):
+        raise InputError(f"prior {text!r} is not a Beta distribution; expected alpha0 > 0 and "
+                         "beta0 > 0")
+    return a, b
+
+
 @mission_app.command("run")
 def mission_run(
     world: str = typer.Option("tektite", help="World preset or a folder from `world generate`."),
@@ -637,6 +655,9 @@ def mission_run(
     bandwidth_kbps: float = typer.Option(3.3, help="Acoustic link bandwidth in kbit/s."),
     predictor: str = typer.Option("knn", help="knn or oracle."),
     seed: int = typer.Option(0, help="Mission seed (start cell, query candidates)."),
+    prior: str | None = typer.Option(None, help="alpha0,beta0 of the Beta prior on every "
+                                     "class's target concentration (Eqs. 6.4.4-6.4.6); "
+                                     "default 1,1 (flat)."),
     out: Path = typer.Option(Path("results/mission"), "--out", "-o"),
 ) -> None:
     """Run one mission beside the pre-planned survey and write a report (PNG + JSON log).
@@ -648,7 +669,8 @@ def mission_run(
 
     w = load_world(world, world_seed)
     cfg = MissionConfig(mission=mission, duration_s=duration_s, selector=selector,
-                        predictor=predictor, bandwidth_bps=bandwidth_kbps * 1000)
+                        predictor=predictor, bandwidth_bps=bandwidth_kbps * 1000,
+                        prior=_parse_prior(prior))
     with console.status("simulating the mission"):
         res = run_mission(w, cfg, np.random.default_rng(seed))
         base = survey_baseline(w, cfg, np.random.default_rng(seed))
@@ -673,6 +695,13 @@ def mission_reproduce(
     every: bool = typer.Option(True, help="Include the Every Obs. (396 kbit/s) reference "
                                "row (the costliest: a query per observation)."),
     seed: int = typer.Option(0),
+    prior: str | None = typer.Option(None, help="alpha0,beta0 of the Beta prior on every "
+                                     "class's target concentration (Eqs. 6.4.4-6.4.6); "
+                                     "default 1,1 (flat)."),
+    world_seed: int | None = typer.Option(None, help="Seed of the synthetic worlds "
+                                          "(default 2023, the thesis' survey year)."),
+    n_worlds: int = typer.Option(1, help="Fly each cell's missions over this many worlds "
+                                 "(seeds world-seed, world-seed + 1, ...) instead of one."),
     cluster: str | None = typer.Option(None, help="Dask scheduler address."),
 ) -> None:
     """Reproduce the exploration tables or the run-time figures of thesis ch. 6.
@@ -680,7 +709,7 @@ def mission_reproduce(
     Example: reefscout mission reproduce tables --worlds tektite --predictors knn
     --kinds search --missions 200
     """
-    from .experiments.explore import MISSIONS, run_runtime, run_tables, table_cells
+    from .experiments.explore import MISSIONS, WORLD_SEED, run_runtime, run_tables, table_cells
 
     if what == "runtime":
         folder = run_runtime(out / "runtime", seed=seed)
@@ -690,12 +719,15 @@ def mission_reproduce(
                             _parse_list(predictors, ("knn", "oracle"), "predictors"),
                             _parse_list(kinds, tuple(MISSIONS), "mission kinds"),
                             _parse_list(selectors, ("ebrm", "recent", "diversity"),
-                                        "selectors"), bws, every=every)
+                                        "selectors"), bws, every=every,
+                            prior=_parse_prior(prior))
         n = missions or (8 if quick else 1500)
         with _progress() as prog:
             task = prog.add_task("missions", total=None)
             folder = run_tables(out / "tables", cells=cells, missions=n, seed=seed,
-                                cluster=cluster,
+                                cluster=cluster, world_seed=(WORLD_SEED if world_seed is None
+                                                             else world_seed),
+                                n_worlds=n_worlds,
                                 progress=lambda m: prog.update(task, description=m))
     else:
         raise InputError(f"unknown target {what!r}; expected 'tables' or 'runtime'")

@@ -52,24 +52,30 @@ class TableCell:
     mission: str
     selector: str
     bandwidth_bps: float
+    prior: tuple[float, float] = MissionConfig.prior  # Beta(alpha0, beta0) per class
 
     def config(self) -> MissionConfig:
         _, kind, duration = MISSIONS[self.mission]
         return MissionConfig(mission=kind, duration_s=duration, selector=self.selector,
-                             predictor=self.predictor, bandwidth_bps=self.bandwidth_bps)
+                             predictor=self.predictor, bandwidth_bps=self.bandwidth_bps,
+                             prior=self.prior)
 
 
 def table_cells(worlds=("booby", "tektite"), predictors=("knn", "oracle"),
                 missions=tuple(MISSIONS), selectors=("ebrm", "recent", "diversity"),
-                bandwidths=BANDWIDTHS_BPS[1:], every: bool = True) -> list[TableCell]:
-    """The cells of Tables 6.1-6.2 (optionally a subset)."""
+                bandwidths=BANDWIDTHS_BPS[1:], every: bool = True,
+                prior: tuple[float, float] = MissionConfig.prior) -> list[TableCell]:
+    """The cells of Tables 6.1-6.2 (optionally a subset), all with the reward prior
+    ``Beta(*prior)``."""
+    prior = (float(prior[0]), float(prior[1]))
     cells = []
     for w in worlds:
         for p in predictors:
             for m in missions:
                 if every:
-                    cells.append(TableCell(w, p, m, "every", BANDWIDTHS_BPS[0]))
-                cells += [TableCell(w, p, m, s, b) for s in selectors for b in bandwidths]
+                    cells.append(TableCell(w, p, m, "every", BANDWIDTHS_BPS[0], prior))
+                cells += [TableCell(w, p, m, s, b, prior) for s in selectors
+                          for b in bandwidths]
     return cells
 
 
@@ -79,11 +85,14 @@ def _mission_rng(seed: int, i: int) -> np.random.Generator:
 
 def _chunk(params, rng):
     """Missions ``i0 .. i0 + n - 1`` of one cell: (adaptive found, survey found, queries, s)."""
-    cell, seed, i0, n = params
-    world = generate_world(cell.world, WORLD_SEED)
+    cell, seed, i0, n, world_seed, per_world = params
     cfg = cell.config()
-    out = []
+    out, worlds = [], {}
     for i in range(i0, i0 + n):
+        ws = world_seed + i // per_world  # missions i0.. of one world are consecutive
+        if ws not in worlds:
+            worlds = {ws: generate_world(cell.world, ws)}
+        world = worlds[ws]
         t0 = time.perf_counter()
         res = run_mission(world, cfg, _mission_rng(seed, i))
         base = survey_baseline(world, cfg, _mission_rng(seed, i))
@@ -92,16 +101,25 @@ def _chunk(params, rng):
 
 
 def run_tables(out: Path, *, cells: list[TableCell] | None = None, missions: int = 1500,
-               seed: int = 0, chunk: int = 25, cluster: str | None = None, progress=None
-               ) -> Path:
-    """Run every cell (default: all of Tables 6.1-6.2) with ``missions`` missions each."""
+               seed: int = 0, chunk: int = 25, cluster: str | None = None, progress=None,
+               world_seed: int = WORLD_SEED, n_worlds: int = 1) -> Path:
+    """Run every cell (default: all of Tables 6.1-6.2) with ``missions`` missions each.
+
+    The missions of a cell fly over ``n_worlds`` worlds of each preset, generated with seeds
+    ``world_seed, world_seed + 1, ...`` (an equal share of consecutive missions each): 1 (the
+    default) is one fixed site, as in the thesis; more make the interval cover the variation
+    between sites of the same kind, not only between start cells."""
     cells = cells or table_cells()
     if missions < 2:
         raise ConfigError("at least 2 missions per cell are needed for an interval")
-    jobs = [(c, seed, i, min(chunk, missions - i)) for c in cells
+    if not 1 <= n_worlds <= missions:
+        raise ConfigError(f"n_worlds={n_worlds}; expected 1 .. missions ({missions})")
+    per_world = -(-missions // n_worlds)
+    jobs = [(c, seed, i, min(chunk, missions - i), world_seed, per_world) for c in cells
             for i in range(0, missions, chunk)]
     exp = ExperimentOutput(out, "explore-tables", seed,
-                           {"missions_per_cell": missions, "world_seed": WORLD_SEED,
+                           {"missions_per_cell": missions, "world_seed": world_seed,
+                            "n_worlds": n_worlds,
                             "cells": [c.__dict__ for c in cells]})
     res = run_jobs(_chunk, jobs, seed=seed, cluster=cluster,
                    backend="process" if len(jobs) > 1 else "serial",
@@ -118,7 +136,8 @@ def run_tables(out: Path, *, cells: list[TableCell] | None = None, missions: int
         pub = PUBLISHED.get((c.world, c.predictor, c.mission, c.selector, c.bandwidth_bps))
         exp.add(world=c.world, predictor=c.predictor.upper() if c.predictor == "knn" else
                 "Oracle", mission=MISSIONS[c.mission][0], selector=SELECTOR_NAMES[c.selector],
-                kbps=c.bandwidth_bps / 1000, increase_pct=float(inc.mean()),
+                kbps=c.bandwidth_bps / 1000, prior=f"Beta({c.prior[0]:g}, {c.prior[1]:g})",
+                increase_pct=float(inc.mean()),
                 ci95=f"[{inc.mean() - half:.1f}, {inc.mean() + half:.1f}]",
                 lo=float(inc.mean() - half), hi=float(inc.mean() + half),
                 targets=float(adaptive.mean()), survey_targets=float(survey.mean()),
@@ -126,12 +145,14 @@ def run_tables(out: Path, *, cells: list[TableCell] | None = None, missions: int
                 missions=len(arr), published="" if pub is None else pub)
     _plot_tables(exp)
     return exp.save("Tables 6.1-6.2: % more targets than the pre-planned survey",
-                    columns=["world", "predictor", "mission", "selector", "kbps",
+                    columns=["world", "predictor", "mission", "selector", "kbps", "prior",
                              "increase_pct", "ci95", "published", "targets", "survey_targets",
                              "queries", "missions", "s_per_mission", "lo", "hi"],
                     notes="Increase = 100 (adaptive - survey) / mean(survey) per mission, "
                           "paired by start cell; 95 % interval over missions. Worlds are "
-                          f"synthetic (presets, seed {WORLD_SEED}); semantics are the world's "
+                          f"synthetic (presets, seed {world_seed}"
+                          + (f" .. {world_seed + n_worlds - 1}" if n_worlds > 1 else "")
+                          + "); semantics are the world's "
                           "ground-truth class fractions.")
 
 

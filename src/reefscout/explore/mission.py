@@ -13,7 +13,6 @@ gives the same mission.
 
 from __future__ import annotations
 
-import itertools
 import logging
 import math
 from dataclasses import asdict, dataclass, field
@@ -53,13 +52,20 @@ class MissionConfig:
     lengthscale_m: float = 3.5  # r: the area of operations is X_n dilated by r (6.4.4)
     replan_s: float = 60.0  # re-plan at least this often in stage 2 (observations change Z~)
     min_replan_s: float = 5.0  # ... and on a new label at most this often (fast links)
-    prior: tuple[float, float] = (1.0, 1.0)  # Beta(alpha0, beta0) per class
+    #: Beta(alpha0, beta0) on every class's target concentration (Eq. 6.4.4; the thesis gives
+    #: no values).  A sparse Beta(1, 9) ("targets are rare") helped every selector on a
+    #: development world but, over 32 tektite-like worlds, only Most Recent (EBRM 10.3 -> 9.6 %
+    #: at 1.65 kbit/s, 3.9 -> 0.9 % at 0.825), so the flat prior stays the default
+    prior: tuple[float, float] = (1.0, 1.0)
     coarse: tuple[float, float, int] | None = None  # (width m, height m, arms); None: preset
     dense: tuple[float, float, int] | None = None
     sample_budget: int = 150  # B (6.5.2)
     baseline_sample_period_s: float = 10.0
     min_query_value: float = 0.0
     ebrm_samples: int = 16
+    #: value a query's label from the time it will arrive (Sec. 6.5.1: a 50 kB image takes 30 s
+    #: to 8 min), where the robot will be by then, instead of from the time it is sent
+    value_at_arrival: bool = False
     #: a fixed map (ground truth) is shown to the robot with its classes in a random order per
     #: mission, as a learned topic model would number them: the presets list sand first, and
     #: Semantic Diversity's class cycle would otherwise query the least interesting classes
@@ -408,16 +414,45 @@ class Mission:
         Zt = self.sim.extrapolate(self.Z_obs, self.visited)
         return Zt, np.where(self.visited, 0.0, Zt @ self.model.mean)
 
+    def _walk(self, pos, cells, vis: np.ndarray, t0: float, t_until: float = np.inf):
+        """Follow ``cells`` from ``pos`` at time ``t0`` until ``t_until``, marking ``vis``;
+        returns ``(position, time)`` where the walk stopped."""
+        t = t0
+        for c in cells:
+            c = (int(c[0]), int(c[1]))
+            dt = _step_time(pos, c, self.cfg, self.sim.cell_m)
+            if t + dt > t_until:
+                break
+            t += dt
+            pos = c
+            vis[c] = True
+        return pos, t
+
     def _valuation(self, t_now) -> _Valuation:
+        """Where plans are valued for a query sent at ``t_now``.  Its label can only change
+        plans made once it has arrived (``t_now + link.transfer_s``) and, while the coarse
+        survey runs, once the survey is over: the robot's position, visited cells and horizon
+        are taken at that time, following its current intentions until then (the rest of the
+        survey, then the plan it would make with its current reward model).  With
+        ``value_at_arrival=False`` the transfer time is ignored (the label is valued as if it
+        arrived at once)."""
+        cfg = self.cfg
         Zt = self.sim.extrapolate(self.Z_obs, self.visited)
-        if self.idx < self.t1_idx:  # still surveying: value the stage-2 plan from its end
-            rest = self.stage1[self.idx:self.t1_idx]
-            vis = self.visited.copy()
-            vis[rest[:, 0], rest[:, 1]] = True
-            t_end = t_now + sum(_step_time(a, b, self.cfg, self.sim.cell_m)
-                                for a, b in itertools.pairwise(rest))
-            return _Valuation(self.sim, Zt, vis, tuple(rest[-1]), self.sim.horizon_cells(t_end))
-        return _Valuation(self.sim, Zt, self.visited, self.pos, self.sim.horizon_cells(t_now))
+        t_ready = t_now + self.link.transfer_s if cfg.value_at_arrival else t_now
+        t_ready = min(t_ready, cfg.duration_s)
+        vis = self.visited.copy()
+        pos, t, ahead = self.pos, t_now, self.plan_cells[self.plan_i:]
+        if self.idx < self.t1_idx:  # surveying: nothing can change before the survey ends
+            pos, t = self._walk(pos, self.stage1[self.idx:self.t1_idx], vis, t_now)
+            if cfg.mission == "sample":
+                ahead = self.stage1[self.t1_idx:]
+            elif t_ready > t:  # the plan the robot would start the second stage with
+                ahead = _Valuation(self.sim, Zt, vis, pos,
+                                   self.sim.horizon_cells(t))._plan(self.model).cells
+            else:
+                ahead = ahead[:0]
+        pos, t = self._walk(pos, ahead, vis, t, t_ready)
+        return _Valuation(self.sim, Zt, vis, pos, self.sim.horizon_cells(max(t, t_ready)))
 
     # -- queries ---------------------------------------------------------------------------
     def _maybe_query(self, t_now) -> None:
