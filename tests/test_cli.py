@@ -67,6 +67,9 @@ def test_bad_input_gives_a_message_and_exit_code_2(tmp_path):
         p = subprocess.run([*cmd, "mission", "run", "--world", "small", "--prior", prior,
                             "--out", str(tmp_path / "m")], capture_output=True, text=True)
         assert p.returncode == 2 and msg in p.stderr and "Traceback" not in p.stderr
+    p = subprocess.run([*cmd, "mission", "reproduce", "tables", "--image-targets", "3",
+                        "--out", str(tmp_path / "r")], capture_output=True, text=True)
+    assert p.returncode == 2 and "image footprint" in p.stderr and "Traceback" not in p.stderr
 
 
 def test_color_commands(tmp_path, rng):

@@ -16,14 +16,16 @@ runner = CliRunner()
 
 def test_tables_quick_writes_paired_results(tmp_path):
     cells = [TableCell("small", "knn", "search", "recent", 13_200.0),
-             TableCell("small", "oracle", "sample", "diversity", 3_300.0, (0.5, 2.0))]
+             TableCell("small", "oracle", "sample", "diversity", 3_300.0, (0.5, 2.0), (2.9, 2.2))]
     assert cells[1].config().prior == (0.5, 2.0) and cells[0].config().prior == (1.0, 1.0)
+    assert cells[1].config().image_targets == (2.9, 2.2) and cells[0].config().image_targets is None
     out = run_tables(tmp_path / "t", cells=cells, missions=3, seed=1, chunk=2, world_seed=5,
                      n_worlds=2)
     with (out / "results.csv").open() as fh:
         rows = list(csv.DictReader(fh))
     assert len(rows) == 2 and all(int(r["missions"]) == 3 for r in rows)
     assert [r["prior"] for r in rows] == ["Beta(1, 1)", "Beta(0.5, 2)"]
+    assert [r["targets_rule"] for r in rows] == ["cell", "image 2.9 x 2.2 m"]
     params = json.loads((out / "meta.json").read_text())["parameters"]
     assert params["world_seed"] == 5 and params["n_worlds"] == 2
     with pytest.raises(ConfigError, match="n_worlds"):

@@ -293,3 +293,35 @@ def test_queries_are_valued_where_the_robot_will_be_when_their_label_arrives(sma
     v = m._valuation(m.t)
     assert v.pos == m.pos and np.array_equal(v.visited, m.visited)
     assert v.horizon == pytest.approx(cfg.speed_mps * (1200 - m.t) / 0.5)
+
+
+def test_image_scale_targets_match_a_brute_force_window_count(small_world):
+    """Sec. 6.5.1's labels: a location is a target when fans cover >= 5 % of its image."""
+    from scipy import ndimage
+
+    from reefscout.errors import ConfigError
+    from reefscout.explore.mission import image_scale_targets
+
+    w = small_world
+    got = image_scale_targets(w, (2.9, 2.2), 0.05)  # 5 x 5 cells of 0.5 m
+    T = w.targets.astype(float)
+    fan = np.pi * w.config.fan_radius_m**2 / w.grid.cell_m**2  # one fan's share of a cell
+    want = np.zeros_like(got)
+    for r in range(T.shape[0]):
+        for c in range(T.shape[1]):
+            win = T[max(r - 2, 0):r + 3, max(c - 2, 0):c + 3]
+            want[r, c] = win.mean() * fan >= 0.05
+    assert np.array_equal(got, want)
+    assert 0 < got.sum() and not np.array_equal(got, w.targets)
+    anyfan = image_scale_targets(w, (2.9, 2.2), 1e-9)  # any fan in the image
+    assert np.array_equal(anyfan, ndimage.maximum_filter(w.targets, size=5, mode="constant"))
+    cfg = MissionConfig(duration_s=400, bandwidth_bps=13_200, selector="recent",
+                        image_targets=(2.9, 2.2))
+    res = run_mission(w, cfg, np.random.default_rng(2))  # the supervisor answers by that rule
+    assert res.queries and all(q["label"] == float(got[q["cell"]]) for q in res.queries
+                               if q["label"] is not None)
+    assert res.found == len({tuple(c) for c in res.path if got[tuple(c)]})
+    for bad in ({"image_targets": (0.0, 2.0)}, {"image_targets": (3.0,)},
+                {"image_target_fraction": 0.0}):
+        with pytest.raises(ConfigError):
+            MissionConfig(**bad)

@@ -627,6 +627,20 @@ def _parse_list(text: str, allowed, what: str) -> list:
     return items
 
 
+def _parse_pair(text: str | None, what: str) -> tuple[float, float] | None:
+    """``"a,b"`` -> two positive floats; ``None`` stays ``None``."""
+    if text is None:
+        return None
+    try:
+        a, b = (float(v) for v in text.split(","))
+    except ValueError:
+        raise InputError(f"{what} {text!r} not recognised; expected two comma-separated "
+                         "positive numbers such as '2.9,2.2'") from None
+    if not (a > 0 and b > 0 and np.isfinite(a) and np.isfinite(b)):
+        raise InputError(f"{what} {text!r}; expected two positive numbers")
+    return a, b
+
+
 def _parse_prior(text: str | None) -> tuple[float, float]:
     """``"alpha0,beta0"`` -> two positive floats (the Beta prior of Eqs. 6.4.4-6.4.6); ``None``
     -> the mission default."""
@@ -702,6 +716,10 @@ def mission_reproduce(
                                           "(default 2023, the thesis' survey year)."),
     n_worlds: int = typer.Option(1, help="Fly each cell's missions over this many worlds "
                                  "(seeds world-seed, world-seed + 1, ...) instead of one."),
+    image_targets: str | None = typer.Option(None, help="W,H: image footprint in m; a cell "
+                                             "is a target when sea fans cover >= 5 % of its "
+                                             "image (the thesis' labels, Sec. 6.5.1), e.g. "
+                                             "2.9,2.2 (2.5 m altitude, 60 deg FOV)."),
     cluster: str | None = typer.Option(None, help="Dask scheduler address."),
 ) -> None:
     """Reproduce the exploration tables or the run-time figures of thesis ch. 6.
@@ -720,7 +738,8 @@ def mission_reproduce(
                             _parse_list(kinds, tuple(MISSIONS), "mission kinds"),
                             _parse_list(selectors, ("ebrm", "recent", "diversity"),
                                         "selectors"), bws, every=every,
-                            prior=_parse_prior(prior))
+                            prior=_parse_prior(prior),
+                            image_targets=_parse_pair(image_targets, "image footprint"))
         n = missions or (8 if quick else 1500)
         with _progress() as prog:
             task = prog.add_task("missions", total=None)

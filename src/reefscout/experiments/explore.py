@@ -53,28 +53,31 @@ class TableCell:
     selector: str
     bandwidth_bps: float
     prior: tuple[float, float] = MissionConfig.prior  # Beta(alpha0, beta0) per class
+    image_targets: tuple[float, float] | None = None  # image-scale targets (Sec. 6.5.1)
 
     def config(self) -> MissionConfig:
         _, kind, duration = MISSIONS[self.mission]
         return MissionConfig(mission=kind, duration_s=duration, selector=self.selector,
                              predictor=self.predictor, bandwidth_bps=self.bandwidth_bps,
-                             prior=self.prior)
+                             prior=self.prior, image_targets=self.image_targets)
 
 
 def table_cells(worlds=("booby", "tektite"), predictors=("knn", "oracle"),
                 missions=tuple(MISSIONS), selectors=("ebrm", "recent", "diversity"),
                 bandwidths=BANDWIDTHS_BPS[1:], every: bool = True,
-                prior: tuple[float, float] = MissionConfig.prior) -> list[TableCell]:
+                prior: tuple[float, float] = MissionConfig.prior,
+                image_targets: tuple[float, float] | None = None) -> list[TableCell]:
     """The cells of Tables 6.1-6.2 (optionally a subset), all with the reward prior
-    ``Beta(*prior)``."""
+    ``Beta(*prior)`` and, if given, image-scale targets of that footprint (m)."""
     prior = (float(prior[0]), float(prior[1]))
+    it = None if image_targets is None else tuple(float(v) for v in image_targets)
     cells = []
     for w in worlds:
         for p in predictors:
             for m in missions:
                 if every:
-                    cells.append(TableCell(w, p, m, "every", BANDWIDTHS_BPS[0], prior))
-                cells += [TableCell(w, p, m, s, b, prior) for s in selectors
+                    cells.append(TableCell(w, p, m, "every", BANDWIDTHS_BPS[0], prior, it))
+                cells += [TableCell(w, p, m, s, b, prior, it) for s in selectors
                           for b in bandwidths]
     return cells
 
@@ -137,6 +140,8 @@ def run_tables(out: Path, *, cells: list[TableCell] | None = None, missions: int
         exp.add(world=c.world, predictor=c.predictor.upper() if c.predictor == "knn" else
                 "Oracle", mission=MISSIONS[c.mission][0], selector=SELECTOR_NAMES[c.selector],
                 kbps=c.bandwidth_bps / 1000, prior=f"Beta({c.prior[0]:g}, {c.prior[1]:g})",
+                targets_rule=("cell" if c.image_targets is None else
+                              "image {:g} x {:g} m".format(*c.image_targets)),
                 increase_pct=float(inc.mean()),
                 ci95=f"[{inc.mean() - half:.1f}, {inc.mean() + half:.1f}]",
                 lo=float(inc.mean() - half), hi=float(inc.mean() + half),
@@ -146,6 +151,7 @@ def run_tables(out: Path, *, cells: list[TableCell] | None = None, missions: int
     _plot_tables(exp)
     return exp.save("Tables 6.1-6.2: % more targets than the pre-planned survey",
                     columns=["world", "predictor", "mission", "selector", "kbps", "prior",
+                             "targets_rule",
                              "increase_pct", "ci95", "published", "targets", "survey_targets",
                              "queries", "missions", "s_per_mission", "lo", "hi"],
                     notes="Increase = 100 (adaptive - survey) / mean(survey) per mission, "

@@ -66,6 +66,12 @@ class MissionConfig:
     #: value a query's label from the time it will arrive (Sec. 6.5.1: a 50 kB image takes 30 s
     #: to 8 min), where the robot will be by then, instead of from the time it is sent
     value_at_arrival: bool = False
+    #: ``(width m, height m)`` of an image footprint: a cell then holds a target when the sea
+    #: fans inside the image centred on it cover at least ``image_target_fraction`` of it, as
+    #: the thesis labelled its sites (Sec. 6.5.1: "more than 5 % of the pixels"); None: a cell
+    #: holds a target when a fan is in it (the world's own raster)
+    image_targets: tuple[float, float] | None = None
+    image_target_fraction: float = 0.05
     #: a fixed map (ground truth) is shown to the robot with its classes in a random order per
     #: mission, as a learned topic model would number them: the presets list sand first, and
     #: Semantic Diversity's class cycle would otherwise query the least interesting classes
@@ -81,6 +87,15 @@ class MissionConfig:
                      "lengthscale_m", "replan_s", "baseline_sample_period_s"):
             positive_float(getattr(self, name), name)
         positive_int(self.sample_budget, "sample_budget")
+        if self.image_targets is not None:
+            if len(self.image_targets) != 2:
+                raise ConfigError(f"image_targets={self.image_targets!r}; expected (width m, "
+                                  "height m)")
+            for v in self.image_targets:
+                positive_float(v, "image_targets")
+        if not 0 < self.image_target_fraction <= 1:
+            raise ConfigError(f"image_target_fraction={self.image_target_fraction}; expected "
+                              "0 < fraction <= 1")
         make_selector(self.selector)  # validates the name
 
 
@@ -192,6 +207,24 @@ class _Valuation:
         return np.partition(v, n - h, axis=1)[:, n - h:].sum(1)
 
 
+def image_scale_targets(world, footprint_m: tuple[float, float], fraction: float = 0.05
+                        ) -> np.ndarray:
+    """``(R, C)`` bool: cells whose image (a ``footprint_m = (width, height)`` rectangle centred
+    on the cell, in whole cells, clipped to the site) has at least ``fraction`` of its area
+    covered by sea fans, each fan a disc of ``world.config.fan_radius_m`` in its target cell
+    (Sec. 6.5.1's labelling rule)."""
+    w, h = (positive_float(v, "image footprint") for v in footprint_m)
+    if not 0 < fraction <= 1:
+        raise ConfigError(f"fraction={fraction}; expected 0 < fraction <= 1")
+    cell = world.grid.cell_m
+    # the nearest odd number of cells, so that the window is centred on its cell
+    size = tuple(2 * max(0, round((v / cell - 1) / 2)) + 1 for v in (h, w))  # (rows, cols)
+    fans = ndimage.uniform_filter(np.asarray(world.targets, float), size, mode="constant")
+    area = ndimage.uniform_filter(np.ones(world.grid.shape), size, mode="constant")
+    cover = fans / area * (np.pi * world.config.fan_radius_m**2) / cell**2
+    return cover >= fraction - 1e-12
+
+
 class _Sim:
     def __init__(self, world, cfg: MissionConfig, semantic_map: np.ndarray | None):
         self.world, self.cfg = world, cfg
@@ -201,6 +234,9 @@ class _Sim:
             raise ShapeError(f"semantic map {self.Z.shape[:2]} does not match the world grid "
                              f"{world.grid.shape}")
         self.targets = np.asarray(world.targets, bool)
+        if cfg.image_targets is not None:
+            self.targets = image_scale_targets(world, cfg.image_targets,
+                                               cfg.image_target_fraction)
         self.cell_m = world.grid.cell_m
         self.r_cells = max(1, round(cfg.lengthscale_m / self.cell_m))
         self.planner = HotspotPlanner()
