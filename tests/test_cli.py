@@ -63,7 +63,7 @@ def test_bad_input_gives_a_message_and_exit_code_2(tmp_path):
     assert p.returncode == 2 and "unknown world preset" in p.stderr
     p = subprocess.run([*cmd, "info"], capture_output=True, text=True)
     assert p.returncode == 0 and "reefscout" in p.stdout
-    for prior, msg in (("0,1", "not a Beta distribution"), ("1", "expected 'alpha0,beta0'")):
+    for prior, msg in (("0,1", "expected two finite numbers > 0"), ("1", "not recognised")):
         p = subprocess.run([*cmd, "mission", "run", "--world", "small", "--prior", prior,
                             "--out", str(tmp_path / "m")], capture_output=True, text=True)
         assert p.returncode == 2 and msg in p.stderr and "Traceback" not in p.stderr

@@ -627,36 +627,26 @@ def _parse_list(text: str, allowed, what: str) -> list:
     return items
 
 
-def _parse_pair(text: str | None, what: str) -> tuple[float, float] | None:
-    """``"a,b"`` -> two positive floats; ``None`` stays ``None``."""
+def _parse_pair(text: str | None, what: str, example: str) -> tuple[float, float] | None:
+    """``"a,b"`` -> two finite positive floats; ``None`` stays ``None``."""
     if text is None:
         return None
     try:
         a, b = (float(v) for v in text.split(","))
     except ValueError:
         raise InputError(f"{what} {text!r} not recognised; expected two comma-separated "
-                         "positive numbers such as '2.9,2.2'") from None
+                         f"positive numbers such as '{example}'") from None
     if not (a > 0 and b > 0 and np.isfinite(a) and np.isfinite(b)):
-        raise InputError(f"{what} {text!r}; expected two positive numbers")
+        raise InputError(f"{what} {text!r}; expected two finite numbers > 0")
     return a, b
 
 
 def _parse_prior(text: str | None) -> tuple[float, float]:
-    """``"alpha0,beta0"`` -> two positive floats (the Beta prior of Eqs. 6.4.4-6.4.6); ``None``
-    -> the mission default."""
+    """``"alpha0,beta0"`` of the Beta prior (Eqs. 6.4.4-6.4.6); ``None``: the mission default."""
     from .explore.mission import MissionConfig
 
-    if text is None:
-        return MissionConfig.prior
-    try:
-        a, b = (float(v) for v in text.split(","))
-    except ValueError:
-        raise InputError(f"prior {text!r} not recognised; expected 'alpha0,beta0', two "
-                         "positive numbers such as '1,1'") from None
-    if not (a > 0 and b > 0 and np.isfinite(a) and np.isfinite(b)):
-        raise InputError(f"prior {text!r} is not a Beta distribution; expected alpha0 > 0 and "
-                         "beta0 > 0")
-    return a, b
+    pair = _parse_pair(text, "prior alpha0,beta0", "1,1")
+    return MissionConfig.prior if pair is None else pair
 
 
 @mission_app.command("run")
@@ -739,7 +729,8 @@ def mission_reproduce(
                             _parse_list(selectors, ("ebrm", "recent", "diversity"),
                                         "selectors"), bws, every=every,
                             prior=_parse_prior(prior),
-                            image_targets=_parse_pair(image_targets, "image footprint"))
+                            image_targets=_parse_pair(image_targets, "image footprint",
+                                                      "2.9,2.2"))
         n = missions or (8 if quick else 1500)
         with _progress() as prog:
             task = prog.add_task("missions", total=None)
