@@ -1,6 +1,7 @@
 """How much does the choice of one query matter?  (session-4 measurement behind #7's note)
 
     python scripts/query_oracle.py --missions 60 --bandwidth-kbps 0.825 --prior 1,9
+    python scripts/query_oracle.py --missions 60 --image-targets 2.9,2.2
 
 At 0.825 kbit/s a 1500 s mission gets the forced first image's label at 485 s and one *chosen*
 label at 970 s (the next arrives at 1455 s, too late to matter).  For each mission this stops
@@ -81,7 +82,7 @@ def _one(params, rng):
     rank = np.argsort(np.argsort(-np.asarray(score)))
     for j, c in enumerate(cands):
         cell = m.obs_cells[c]
-        info.append((found[c], int(world.targets[cell]),
+        info.append((found[c], int(m.sim.targets[cell]),
                      int(np.argmax(world.fractions[cell])), int(rank[j])))
     return dict(survey=survey, cands=[found[c] for c in cands],
                 picks={k: found[v] for k, v in picks.items()}, info=info,
@@ -97,9 +98,14 @@ def main() -> None:
     ap.add_argument("--world", default="tektite")
     ap.add_argument("--world-seed", type=int, default=WORLD_SEED)
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--image-targets", default=None,
+                    help="W,H in m: image-scale targets (MissionConfig.image_targets)")
     a = ap.parse_args()
     prior = tuple(float(v) for v in a.prior.split(","))
-    cfg = MissionConfig(selector="ebrm", bandwidth_bps=a.bandwidth_kbps * 1000, prior=prior)
+    img = None if a.image_targets is None else tuple(float(v) for v in
+                                                     a.image_targets.split(","))
+    cfg = MissionConfig(selector="ebrm", bandwidth_bps=a.bandwidth_kbps * 1000, prior=prior,
+                        image_targets=img)
     jobs = [(a.world, a.world_seed, cfg, a.seed, i) for i in range(a.missions)]
     rows = [r for r in run_jobs(_one, jobs, seed=a.seed, backend="process") if r]
     surv = np.mean([r["survey"] for r in rows])

@@ -109,7 +109,7 @@ def run_tables(out: Path, *, cells: list[TableCell] | None = None, missions: int
     """Run every cell (default: all of Tables 6.1-6.2) with ``missions`` missions each.
 
     The missions of a cell fly over ``n_worlds`` worlds of each preset, generated with seeds
-    ``world_seed, world_seed + 1, ...`` (an equal share of consecutive missions each): 1 (the
+    ``world_seed, world_seed + 1, ...`` (consecutive missions, about as many on each): 1 (the
     default) is one fixed site, as in the thesis; more make the interval cover the variation
     between sites of the same kind, not only between start cells."""
     cells = cells or table_cells()
