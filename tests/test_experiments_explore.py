@@ -54,6 +54,12 @@ def test_mission_run_cli_writes_a_report(tmp_path):
     assert log["config"]["bandwidth_bps"] == 6600 and log["queries"]
     assert (tmp_path / "m" / "mission.png").stat().st_size > 10_000
     assert "Query log" in (tmp_path / "m" / "report.md").read_text()
+    res = runner.invoke(app, ["mission", "run", "--world", "small", "--duration-s", "300",
+                              "--image-targets", "2.9,2.2", "--prior", "1,3",
+                              "--out", str(tmp_path / "i")])
+    assert res.exit_code == 0, res.output
+    cfg = json.loads((tmp_path / "i" / "log.json").read_text())["config"]
+    assert cfg["image_targets"] == [2.9, 2.2] and cfg["prior"] == [1.0, 3.0]
     bad = runner.invoke(app, ["mission", "run", "--world", "nowhere", "--out",
                               str(tmp_path / "x")])
     assert bad.exit_code != 0

@@ -662,6 +662,9 @@ def mission_run(
     prior: str | None = typer.Option(None, help="alpha0,beta0 of the Beta prior on every "
                                      "class's target concentration (Eqs. 6.4.4-6.4.6); "
                                      "default 1,1 (flat)."),
+    image_targets: str | None = typer.Option(None, help="W,H: image footprint in m; a cell "
+                                             "is a target when sea fans cover >= 5 % of its "
+                                             "image (Sec. 6.5.1), e.g. 2.9,2.2."),
     out: Path = typer.Option(Path("results/mission"), "--out", "-o"),
 ) -> None:
     """Run one mission beside the pre-planned survey and write a report (PNG + JSON log).
@@ -674,7 +677,8 @@ def mission_run(
     w = load_world(world, world_seed)
     cfg = MissionConfig(mission=mission, duration_s=duration_s, selector=selector,
                         predictor=predictor, bandwidth_bps=bandwidth_kbps * 1000,
-                        prior=_parse_prior(prior))
+                        prior=_parse_prior(prior),
+                        image_targets=_parse_pair(image_targets, "image footprint", "2.9,2.2"))
     with console.status("simulating the mission"):
         res = run_mission(w, cfg, np.random.default_rng(seed))
         base = survey_baseline(w, cfg, np.random.default_rng(seed))

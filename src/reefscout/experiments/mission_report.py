@@ -12,6 +12,7 @@ import numpy as np
 
 from .._plot import pyplot
 from ..errors import MissingFileError
+from ..explore.mission import mission_targets
 from ..io.files import write_json
 from ..runinfo import run_metadata
 
@@ -52,12 +53,13 @@ def write_mission_report(out: Path, world, cfg, res, base, *, seed: int,
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     _Z, Zt, R = _final_maps(world, res, semantic_map)
+    targets = mission_targets(world, cfg)  # what the mission counted
     plt = pyplot()
     fig, axes = plt.subplots(2, 3, figsize=(15, 9))
     ext = dict(origin="lower", interpolation="nearest")
     ax = axes[0, 0]
     ax.imshow(world.cell_labels, cmap="tab10", vmin=0, vmax=9, **ext)
-    tr = np.argwhere(world.targets)
+    tr = np.argwhere(targets)
     ax.scatter(tr[:, 1], tr[:, 0], s=2, c="k", label="targets (ground truth)")
     ax.set_title(f"ground truth: habitats {', '.join(world.class_names)}")
     ax.legend(fontsize=7, loc="upper right")
@@ -67,7 +69,7 @@ def write_mission_report(out: Path, world, cfg, res, base, *, seed: int,
     fig.colorbar(im, ax=axes[0, 2], fraction=0.04)
     axes[0, 2].set_title("final reward map R(x) (Eq. 6.4.11)")
     ax = axes[1, 0]
-    ax.imshow(world.targets, cmap="Greys", alpha=0.35, **ext)
+    ax.imshow(targets, cmap="Greys", alpha=0.35, **ext)
     ax.plot(base.path[:, 1], base.path[:, 0], color="0.5", lw=0.8, label="survey")
     ax.plot(res.path[:, 1], res.path[:, 0], color="C3", lw=0.9, label="adaptive")
     q = np.array([qq["cell"] for qq in res.queries]).reshape(-1, 2)

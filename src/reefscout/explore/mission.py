@@ -225,6 +225,14 @@ def image_scale_targets(world, footprint_m: tuple[float, float], fraction: float
     return cover >= fraction - 1e-12
 
 
+def mission_targets(world, cfg: MissionConfig) -> np.ndarray:
+    """``(R, C)`` bool: the reward map R(x) a mission counts and its supervisor answers from:
+    the world's target cells, or the image-scale rule when ``cfg.image_targets`` is set."""
+    if cfg.image_targets is None:
+        return np.asarray(world.targets, bool)
+    return image_scale_targets(world, cfg.image_targets, cfg.image_target_fraction)
+
+
 class _Sim:
     def __init__(self, world, cfg: MissionConfig, semantic_map: np.ndarray | None):
         self.world, self.cfg = world, cfg
@@ -233,10 +241,7 @@ class _Sim:
         if self.Z.shape[:2] != world.grid.shape:
             raise ShapeError(f"semantic map {self.Z.shape[:2]} does not match the world grid "
                              f"{world.grid.shape}")
-        self.targets = np.asarray(world.targets, bool)
-        if cfg.image_targets is not None:
-            self.targets = image_scale_targets(world, cfg.image_targets,
-                                               cfg.image_target_fraction)
+        self.targets = mission_targets(world, cfg)
         self.cell_m = world.grid.cell_m
         self.r_cells = max(1, round(cfg.lengthscale_m / self.cell_m))
         self.planner = HotspotPlanner()
