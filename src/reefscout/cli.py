@@ -627,6 +627,13 @@ def _parse_list(text: str, allowed, what: str) -> list:
     return items
 
 
+_PRIOR_HELP = ("alpha0,beta0 of the Beta prior on every class's target concentration "
+               "(Eqs. 6.4.4-6.4.6); default 1,1 (flat).")
+_IMAGE_TARGETS_HELP = ("W,H: image footprint in m; a cell is a target when sea fans cover "
+                       ">= 5 % of its image (the thesis' labels, Sec. 6.5.1), e.g. 2.9,2.2 "
+                       "(2.5 m altitude, 60 deg FOV).")
+
+
 def _parse_pair(text: str | None, what: str, example: str) -> tuple[float, float] | None:
     """``"a,b"`` -> two finite positive floats; ``None`` stays ``None``."""
     if text is None:
@@ -659,12 +666,8 @@ def mission_run(
     bandwidth_kbps: float = typer.Option(3.3, help="Acoustic link bandwidth in kbit/s."),
     predictor: str = typer.Option("knn", help="knn or oracle."),
     seed: int = typer.Option(0, help="Mission seed (start cell, query candidates)."),
-    prior: str | None = typer.Option(None, help="alpha0,beta0 of the Beta prior on every "
-                                     "class's target concentration (Eqs. 6.4.4-6.4.6); "
-                                     "default 1,1 (flat)."),
-    image_targets: str | None = typer.Option(None, help="W,H: image footprint in m; a cell "
-                                             "is a target when sea fans cover >= 5 % of its "
-                                             "image (Sec. 6.5.1), e.g. 2.9,2.2."),
+    prior: str | None = typer.Option(None, help=_PRIOR_HELP),
+    image_targets: str | None = typer.Option(None, help=_IMAGE_TARGETS_HELP),
     out: Path = typer.Option(Path("results/mission"), "--out", "-o"),
 ) -> None:
     """Run one mission beside the pre-planned survey and write a report (PNG + JSON log).
@@ -703,17 +706,12 @@ def mission_reproduce(
     every: bool = typer.Option(True, help="Include the Every Obs. (396 kbit/s) reference "
                                "row (the costliest: a query per observation)."),
     seed: int = typer.Option(0),
-    prior: str | None = typer.Option(None, help="alpha0,beta0 of the Beta prior on every "
-                                     "class's target concentration (Eqs. 6.4.4-6.4.6); "
-                                     "default 1,1 (flat)."),
+    prior: str | None = typer.Option(None, help=_PRIOR_HELP),
     world_seed: int | None = typer.Option(None, help="Seed of the synthetic worlds "
                                           "(default 2023, the thesis' survey year)."),
     n_worlds: int = typer.Option(1, help="Fly each cell's missions over this many worlds "
                                  "(seeds world-seed, world-seed + 1, ...) instead of one."),
-    image_targets: str | None = typer.Option(None, help="W,H: image footprint in m; a cell "
-                                             "is a target when sea fans cover >= 5 % of its "
-                                             "image (the thesis' labels, Sec. 6.5.1), e.g. "
-                                             "2.9,2.2 (2.5 m altitude, 60 deg FOV)."),
+    image_targets: str | None = typer.Option(None, help=_IMAGE_TARGETS_HELP),
     cluster: str | None = typer.Option(None, help="Dask scheduler address."),
 ) -> None:
     """Reproduce the exploration tables or the run-time figures of thesis ch. 6.

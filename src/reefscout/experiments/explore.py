@@ -90,12 +90,11 @@ def _chunk(params, rng):
     """Missions ``i0 .. i0 + n - 1`` of one cell: (adaptive found, survey found, queries, s)."""
     cell, seed, i0, n, world_seed, per_world = params
     cfg = cell.config()
-    out, worlds = [], {}
+    out, world, loaded = [], None, None
     for i in range(i0, i0 + n):
-        ws = world_seed + i // per_world  # missions i0.. of one world are consecutive
-        if ws not in worlds:
-            worlds = {ws: generate_world(cell.world, ws)}
-        world = worlds[ws]
+        ws = world_seed + i // per_world  # the missions of one world are consecutive
+        if ws != loaded:
+            world, loaded = generate_world(cell.world, ws), ws
         t0 = time.perf_counter()
         res = run_mission(world, cfg, _mission_rng(seed, i))
         base = survey_baseline(world, cfg, _mission_rng(seed, i))
