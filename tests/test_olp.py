@@ -130,3 +130,19 @@ def test_runner_records_decision_time_per_turn():
     ts = res[0].turn_seconds
     assert ts.shape == (40,) and np.all(ts > 0)
     assert res[0].seconds_per_decision == pytest.approx(ts.mean())
+
+
+def test_expected_task_regret_matches_realized_under_the_prior():
+    """With theta drawn from the prior, the posterior's forecast of the post-trial failures
+    (``post * epistemic``) and the failures against the true means have the same expectation
+    (tower property)."""
+    post = 200
+    (ts,) = run_trials(BernoulliBandit(2), [ThompsonSampling], 20, 20_000,
+                       np.random.default_rng(11), checkpoints=(20,), post=post)
+    realized = ts.curves["task_regret"][-1]
+    expected = ts.curves["expected_task_regret"][-1]
+    d = realized - expected
+    assert abs(d.mean()) < 4 * d.std(ddof=1) / np.sqrt(len(d))
+    # the in-trial part is shared, and neither post-trial part is negative
+    in_trial = ts.curves["regret"][-1]
+    assert np.all(expected >= in_trial - 1e-12) and np.all(realized >= in_trial - 1e-12)

@@ -118,6 +118,8 @@ def _rows(exp: ExperimentOutput, setting: Setting, res: list[RegretSummary]) -> 
             row["final_epistemic"] = float(s.curves["epistemic"][-1].mean())
             row["final_log_uncertainty"] = float(s.curves["log_uncertainty"][-1].mean())
             row["final_task_regret"] = float(s.curves["task_regret"][-1].mean())
+            row["final_expected_task_regret"] = float(
+                s.curves["expected_task_regret"][-1].mean())
         exp.add(**row)
 
 
@@ -288,7 +290,30 @@ def run_experiment(name: str, out: Path, *, seed: int = 0, trials: int | None = 
         ebrm = next(r for r in all_res[0][1] if r.name == "Bayes-EBRM")
         notes += (f"\n\nBayes-EBRM / Bayes-optimal = {ebrm.mean / opt:.3f} "
                   f"(+-{1.96 * ebrm.sem / opt:.3f}); target <= 1.10.")
+    if name == "trial":
+        notes += "\n\n" + _trial_notes(all_res)
     return exp.save(f"{title}: Bayes regret", notes=notes)
+
+
+def _trial_notes(all_res) -> str:
+    """Which algorithm has the least task regret at each N, by both measures (Fig. 5.8)."""
+    lines = ["Task regret = failures among the 423 trial patients + the N post-trial patients "
+             "who all get the arm of largest posterior mean.  'realized': the post-trial part "
+             "against the true means (one wrong final choice costs 0.2 N failures, so it is "
+             "noisy); 'expected': the post-trial part the final posterior expects, N x "
+             "epistemic uncertainty (the x-axis of Fig. 5.1).  Least mean [95 % interval] "
+             "and the runner-up:"]
+    for s, res in all_res:
+        for metric, label in (("task_regret", "realized"), ("expected_task_regret",
+                                                            "expected")):
+            v = {r.name: r.curves[metric][-1] for r in res}
+            order = sorted(v, key=lambda k: v[k].mean())
+            parts = []
+            for k in order[:2]:
+                m, h = v[k].mean(), 1.959964 * v[k].std(ddof=1) / np.sqrt(len(v[k]))
+                parts.append(f"{k} {m:.1f} [{m - h:.1f}, {m + h:.1f}]")
+            lines.append(f"- {s.label}, {label}: " + "; ".join(parts))
+    return "\n".join(lines)
 
 
 def _figures(name: str, exp: ExperimentOutput, all_res) -> None:
@@ -300,18 +325,24 @@ def _figures(name: str, exp: ExperimentOutput, all_res) -> None:
                      s.label)
     if name == "trial":
         plt = pyplot()
-        fig, axes = plt.subplots(1, len(all_res), figsize=(4.5 * len(all_res), 4))
-        for ax, (s, res) in zip(np.atleast_1d(axes), all_res, strict=True):
-            for r in res:
-                e = r.curves["epistemic"][-1] * 1e3
-                tr = r.curves["task_regret"][-1]
-                ax.errorbar(e.mean(), tr.mean(), xerr=1.96 * e.std() / np.sqrt(len(e)),
-                            yerr=1.96 * tr.std() / np.sqrt(len(tr)), fmt="o", label=r.name)
-            ax.set_xlabel("epistemic uncertainty x 1e3")
-            ax.set_ylabel("task regret (failed treatments)")
-            ax.set_title(s.label)
-            ax.grid(alpha=0.3)
-        np.atleast_1d(axes)[0].legend(fontsize=6)
+        metrics = (("task_regret", "task regret (failed treatments)"),
+                   ("expected_task_regret", "expected task regret\n(post-trial part = N x "
+                                            "epistemic)"))
+        fig, axes = plt.subplots(2, len(all_res), figsize=(4.5 * len(all_res), 7.5),
+                                 squeeze=False)
+        for col, (s, res) in enumerate(all_res):
+            for row, (metric, ylabel) in enumerate(metrics):
+                ax = axes[row, col]
+                for r in res:
+                    e = r.curves["epistemic"][-1] * 1e3
+                    tr = r.curves[metric][-1]
+                    ax.errorbar(e.mean(), tr.mean(), xerr=1.96 * e.std() / np.sqrt(len(e)),
+                                yerr=1.96 * tr.std() / np.sqrt(len(tr)), fmt="o", label=r.name)
+                ax.set_xlabel("epistemic uncertainty x 1e3")
+                ax.set_ylabel(ylabel)
+                ax.set_title(s.label)
+                ax.grid(alpha=0.3)
+        axes[0, 0].legend(fontsize=6)
         fig.tight_layout()
         fig.savefig(exp.figure_path("trial_task_regret.png"), dpi=120)
         plt.close(fig)

@@ -23,8 +23,11 @@ class RegretSummary:
     given theta; its mean over theta ~ prior is the Bayes regret).  When the runner was given
     ``checkpoints`` (turns), ``curves`` maps ``"regret"``, ``"epistemic"`` (``E[max mu] -
     max mu_hat`` of the policy's own belief), ``"log_uncertainty"`` (``ln(1 - max_k P(k best))``)
-    and ``"task_regret"`` (expected failures among the trial and ``post`` later patients who
-    all get the arm of largest posterior mean) to ``(len(checkpoints), n)`` arrays.
+    ``"task_regret"`` (expected failures among the trial and ``post`` later patients who
+    all get the arm of largest posterior mean, against the true means) and
+    ``"expected_task_regret"`` (the same with the post-trial part the posterior expects,
+    ``post * epistemic``: the x-axis of thesis Fig. 5.1; its mean over theta ~ prior equals
+    that of ``task_regret``) to ``(len(checkpoints), n)`` arrays.
     ``turn_seconds``: ``(horizon,)`` wall time of each turn's decision and update divided by
     the number of trials (seconds per decision per trial against the turn, Fig. 5.7b/d).
     """
@@ -64,9 +67,13 @@ def _bai_metrics(problem, pol, mu, rows, post: int, regret: np.ndarray) -> dict:
     b = BanditBelief(problem, pol.n, pol.s)
     p, _ = b.optimal_arm()
     chosen = b.mean.argmax(1)
-    return {"regret": regret.copy(), "epistemic": b.epistemic(),
+    epistemic = b.epistemic()
+    return {"regret": regret.copy(), "epistemic": epistemic,
             "log_uncertainty": np.log(np.clip(1 - p.max(1), 1e-300, 1)),
-            "task_regret": regret + post * (mu.max(1) - mu[rows, chosen])}
+            "task_regret": regret + post * (mu.max(1) - mu[rows, chosen]),
+            # the posterior's own forecast of the post-trial part: the chosen arm is the
+            # argmax of the posterior means, so E[max mu - mu_chosen | data] = epistemic
+            "expected_task_regret": regret + post * epistemic}
 
 
 def run_trials(problem, policies, horizon: int, n_trials: int, rng: np.random.Generator, *,
