@@ -60,9 +60,14 @@ def write_mission_report(out: Path, world, cfg, res, base, *, seed: int,
     ax = axes[0, 0]
     ax.imshow(world.cell_labels, cmap="tab10", vmin=0, vmax=9, **ext)
     tr = np.argwhere(targets)
-    ax.scatter(tr[:, 1], tr[:, 0], s=2, c="k", label="targets (ground truth)")
-    ax.set_title(f"ground truth: habitats {', '.join(world.class_names)}")
-    ax.legend(fontsize=7, loc="upper right")
+    ax.scatter(tr[:, 1], tr[:, 0], s=2, c="k", label="targets")
+    from matplotlib.patches import Patch
+
+    cmap = plt.get_cmap("tab10")
+    handles = [Patch(color=cmap(i % 10), label=name) for i, name in enumerate(world.class_names)]
+    ax.legend(handles=[*handles, *ax.get_legend_handles_labels()[0]], fontsize=7,
+              loc="upper right", framealpha=0.8)
+    ax.set_title("ground truth: habitats and targets")
     axes[0, 1].imshow(Zt.argmax(-1), cmap="tab10", vmin=0, vmax=9, **ext)
     axes[0, 1].set_title("robot's semantic map (observed + KNN extrapolation)")
     im = axes[0, 2].imshow(R, cmap="viridis", vmin=0, **ext)
