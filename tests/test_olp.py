@@ -93,6 +93,14 @@ def test_table_reproduction_quick(tmp_path):
     meta = json.loads((out / "meta.json").read_text())
     assert meta["seed"] == 1 and meta["status"] == "complete"
     assert list((out / "figures").glob("*.png"))
+    # the exact optimum's MC row agrees with the DP, and every gap-decomposed algorithm has
+    # a non-negative excess over it
+    opt = float(rows["Bayes-optimal (exact DP)"]["mean"])
+    mc = rows["Bayes-optimal (DP)"]
+    assert abs(float(mc["mean"]) - opt) < 4 * float(mc["sem"])
+    with (out / "gaps.csv").open() as fh:
+        gaps = {r["algorithm"]: r for r in csv.DictReader(fh)}
+    assert float(gaps["Bayes-EBRM"]["excess"]) > 0 and float(gaps["TS"]["ratio"]) > 1
 
 
 def test_bernoulli_kg_closed_form_against_monte_carlo():
@@ -146,3 +154,48 @@ def test_expected_task_regret_matches_realized_under_the_prior():
     # the in-trial part is shared, and neither post-trial part is negative
     in_trial = ts.curves["regret"][-1]
     assert np.all(expected >= in_trial - 1e-12) and np.all(realized >= in_trial - 1e-12)
+
+
+def test_bayes_optimal_table_agrees_with_the_value_dp_and_with_simulation():
+    from reefscout.olp import BayesOptimal, BayesOptimalTable
+    from reefscout.olp.bayes_optimal import bayes_optimal_value
+
+    for T in range(1, 13):  # two separately written recursions
+        assert BayesOptimalTable(T).value == pytest.approx(bayes_optimal_value(T), rel=1e-12)
+    assert BayesOptimalTable(5, 2.0, 3.0).value == pytest.approx(bayes_optimal_value(5, 2, 3))
+    table = BayesOptimalTable(50)
+    (opt,) = run_trials(BernoulliBandit(2), [BayesOptimal], 50, 20_000,
+                        np.random.default_rng(12))
+    assert abs(opt.mean - table.regret) < 4 * opt.sem
+
+
+def test_decision_gaps_add_up_to_the_excess_regret():
+    """Performance-difference lemma: the mean summed gap of a policy is its Bayes regret minus
+    the optimum's; the optimal policy has no gap, and no gap is negative."""
+    from reefscout.olp import BayesOptimal, BayesOptimalTable, decision_gaps
+
+    table = BayesOptimalTable(30)
+    d = decision_gaps(table, ThompsonSampling, 20_000, np.random.default_rng(13))
+    assert d["gaps"].shape == (30, 20_000) and d["gaps"].min() >= -1e-12
+    g = d["gaps"].sum(0)
+    (ts,) = run_trials(BernoulliBandit(2), [ThompsonSampling], 30, 100_000,
+                       np.random.default_rng(14))
+    se = np.hypot(g.std(ddof=1) / np.sqrt(len(g)), ts.sem)
+    assert abs(g.mean() - (ts.mean - table.regret)) < 4 * se
+    best = decision_gaps(table, BayesOptimal, 2000, np.random.default_rng(15))
+    assert np.abs(best["gaps"]).max() < 1e-12
+
+
+def test_bayes_optimal_refuses_what_it_cannot_solve():
+    from reefscout.errors import ConfigError
+    from reefscout.olp import BayesOptimal, BayesOptimalTable
+
+    with pytest.raises(ConfigError, match="2-arm Bernoulli"):
+        BayesOptimal(BernoulliBandit(3), 4, 10, np.random.default_rng(0))
+    with pytest.raises(ConfigError, match="O\\(T\\^4\\)"):
+        BayesOptimalTable(1000)
+    table = BayesOptimalTable(4)
+    with pytest.raises(ConfigError, match="not a state"):
+        table.q(2, np.array([[1.0, 0.0]]), np.array([[0.0, 0.0]]))  # counts sum to 1, not 2
+    with pytest.raises(ConfigError, match="not a state"):
+        table.q(2, np.array([[1.0, 1.0]]), np.array([[2.0, 0.0]]))  # 2 successes in 1 pull

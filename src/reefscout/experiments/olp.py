@@ -9,6 +9,7 @@ shows curves, ``figures/*.png``.
 
 from __future__ import annotations
 
+import csv
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -28,6 +29,7 @@ from ..olp import (
 )
 from ..olp.bandits import BetaBandit
 from ..olp.baselines import IDS, TTEI, VIDS, DoubleSampling, KGExplore, KGStar, KGStarExplore
+from ..olp.bayes_optimal import BayesOptimal, BayesOptimalTable, decision_gaps
 from ..olp.ebrm import AnytimeEBRM, BayesEBRM, EpiEBRM, GreedyEBRM, TaskEBRM, with_samples
 from ..olp.runner import RegretSummary
 from ..parallel import run_jobs
@@ -39,7 +41,8 @@ ALGORITHMS = {"Bayes-EBRM": BayesEBRM, "Anytime-EBRM": AnytimeEBRM, "Epi-EBRM": 
               "Greedy-EBRM": GreedyEBRM, "UCB-MOSS": MOSS, "KG": KnowledgeGradient,
               "KG*": KGStar, "IDS": IDS, "V-IDS": VIDS, "TS": ThompsonSampling,
               "Any-MOSS": AnyMOSS, "UCB1": UCB1, "KG Explore": KGExplore,
-              "KG* Explore": KGStarExplore, "TTEI": TTEI, "DS": DoubleSampling}
+              "KG* Explore": KGStarExplore, "TTEI": TTEI, "DS": DoubleSampling,
+              "Bayes-optimal (DP)": BayesOptimal}
 BERNOULLI_ALGS = ("Bayes-EBRM", "UCB-MOSS", "KG", "KG*", "Anytime-EBRM", "IDS", "V-IDS", "DS",
                   "TS", "Any-MOSS", "UCB1")
 GAUSSIAN_ALGS = ("Bayes-EBRM", "UCB-MOSS", "KG", "KG*", "Anytime-EBRM", "V-IDS", "DS", "TS",
@@ -216,8 +219,9 @@ def _settings(name: str, trials: int | None, quick: bool) -> tuple[list[Setting]
         return out, "Table 5.14 (untuned rows)"
     if name == "two-arm":
         return [Setting("2 arms, Beta(1,1), T=200", BernoulliBandit(2), 200, n(20_000, 2000),
-                        ("Bayes-EBRM", "Anytime-EBRM", "Epi-EBRM", "KG*", "V-IDS", "TS",
-                         "UCB-MOSS", "UCB1"), checkpoints=_ticks(200))], "App. A.2, Fig. A.1"
+                        ("Bayes-optimal (DP)", "Bayes-EBRM", "Anytime-EBRM", "Epi-EBRM", "KG*",
+                         "V-IDS", "TS", "UCB-MOSS", "UCB1"), checkpoints=_ticks(200))], \
+            "App. A.2, Fig. A.1"
     if name == "gauss-5":
         return [Setting("Gaussian K=5 T=100", GaussianBandit(5), 100, n(2000),
                         ("Bayes-EBRM", "Anytime-EBRM", "Epi-EBRM", "KG", "KG*", "V-IDS", "TS",
@@ -282,17 +286,72 @@ def run_experiment(name: str, out: Path, *, seed: int = 0, trials: int | None = 
              "2018) uses N = log(1 / p_FA) candidates (the paper gives only N ~ log(1 / p_FA)); "
              "it comes out below the published rows.")
     if name == "two-arm":
-        from ..olp.bayes_optimal import bayes_optimal_regret
-
-        opt = bayes_optimal_regret(settings[0].horizon)
-        exp.add(setting=settings[0].label, algorithm="Bayes-optimal (exact DP)", mean=opt,
-                ci95="exact")
-        ebrm = next(r for r in all_res[0][1] if r.name == "Bayes-EBRM")
-        notes += (f"\n\nBayes-EBRM / Bayes-optimal = {ebrm.mean / opt:.3f} "
-                  f"(+-{1.96 * ebrm.sem / opt:.3f}); target <= 1.10.")
+        notes += "\n\n" + _two_arm_gaps(exp, settings[0], all_res[0][1], seed, quick)
     if name == "trial":
         notes += "\n\n" + _trial_notes(all_res)
     return exp.save(f"{title}: Bayes regret", notes=notes)
+
+
+GAP_ALGS = ("Bayes-EBRM", "Anytime-EBRM", "KG*", "V-IDS", "TS")
+GAP_PHASES = ((0, 10), (10, 25), (25, 50), (50, 100), (100, 150), (150, 200))
+
+
+def _two_arm_gaps(exp: ExperimentOutput, setting: Setting, res, seed: int, quick: bool) -> str:
+    """The exact optimum, and where each algorithm loses to it: decision gaps
+    ``V*(s) - Q*(s, a)`` along its own trajectories, summed (performance-difference lemma), by
+    phase and by kind (pulling a lower-mean arm = exploring).  Writes ``gaps.csv`` and
+    ``figures/excess_regret.png``; returns the notes' text."""
+    T = setting.horizon
+    table = BayesOptimalTable(T)
+    opt = table.regret
+    exp.add(setting=setting.label, algorithm="Bayes-optimal (exact DP)", mean=opt,
+            ci95="exact")
+    n = min(setting.trials, 400 if quick else 4000)
+    rows, curves = [], {}
+    lines = [f"Exact Bayes-optimal regret {opt:.4f} (DP).  Excess regret over it from the "
+             f"decision gaps V*(s) - Q*(s, a) along each algorithm's own trajectories ({n} "
+             "trials; the performance-difference lemma makes their sum an unbiased, low-"
+             "variance estimate of the excess), and the share lost by exploring (pulling the "
+             "arm of lower posterior mean where the optimum would not) per phase of turns:", "",
+             "| algorithm | excess [95 %] | ratio to optimal | "
+             + " | ".join(f"t {a}-{b}" for a, b in GAP_PHASES) + " | explored |",
+             "|---|---|---|" + "---|" * len(GAP_PHASES) + "---|"]
+    for name in GAP_ALGS:  # the same seed for each: the same means and outcomes
+        d = decision_gaps(table, _policy(name), n,
+                          np.random.default_rng(np.random.SeedSequence([seed, 2])))
+        g, e = d["gaps"], d["explore"]
+        tot = g.sum(0)
+        m, h = tot.mean(), 1.959964 * tot.std(ddof=1) / np.sqrt(n)
+        phase = [g[a:b].sum(0).mean() for a, b in GAP_PHASES]
+        over = (g * e).sum(0).mean()
+        rows.append(dict(algorithm=name, excess=m, ci95_half=h, ratio=(opt + m) / opt,
+                         explore_share=over / m if m > 0 else 0.0,
+                         **{f"t{a}_{b}": v for (a, b), v in zip(GAP_PHASES, phase,
+                                                                strict=True)}))
+        curves[name] = g.mean(1).cumsum()
+        lines.append(f"| {name} | {m:.3f} [{m - h:.3f}, {m + h:.3f}] | {(opt + m) / opt:.3f} | "
+                     + " | ".join(f"{v:.3f}" for v in phase)
+                     + f" | {100 * over / max(m, 1e-12):.0f} % |")
+    with (exp.folder / "gaps.csv").open("w", newline="") as fh:
+        w = csv.DictWriter(fh, fieldnames=list(rows[0]))
+        w.writeheader()
+        w.writerows(rows)
+    plt = pyplot()
+    fig, ax = plt.subplots(figsize=(6, 4))
+    for name, c in curves.items():
+        ax.plot(np.arange(1, T + 1), c, label=name)
+    ax.set_xlabel("turn t")
+    ax.set_ylabel("cumulative excess regret over Bayes-optimal")
+    ax.set_title(f"{setting.label}: where the regret is lost")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(exp.figure_path("excess_regret.png"), dpi=120)
+    plt.close(fig)
+    ebrm = next(r for r in rows if r["algorithm"] == "Bayes-EBRM")
+    lines += ["", f"Bayes-EBRM / Bayes-optimal = {ebrm['ratio']:.3f} "
+                  f"(+-{ebrm['ci95_half'] / opt:.3f}); target <= 1.10."]
+    return "\n".join(lines)
 
 
 def _trial_notes(all_res) -> str:
