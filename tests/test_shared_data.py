@@ -75,4 +75,12 @@ def test_topic_model_runs_on_every_real_frame(shared_data, tmp_path):
     rows = (out / "results.csv").read_text().strip().splitlines()[1:]
     assert len(rows) == 10  # 4 Sea-thru frames + 6 FLSea frames
     assert all(int(r.split(",")[1]) > 300 for r in rows)  # words placed in every frame
+    # nearly every valid pixel lies in a mapped cell, so each frame is segmented densely
+    # (the far, sparse water cells of a forward-looking frame may hold no word)
+    import csv
+
+    with (out / "results.csv").open() as fh:
+        table = list(csv.DictReader(fh))
+    assert all(float(r["labelled_fraction"]) > 0.9 for r in table)
+    assert all(int(r["topics_in_frame"]) >= 1 for r in table)
     assert (out / "figures" / "segmentation.png").stat().st_size > 10_000

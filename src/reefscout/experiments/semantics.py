@@ -167,12 +167,16 @@ def _figures(exp: ExperimentOutput, jobs, results) -> None:
 
 
 def segment_real_frames(out: Path, *, seed: int = 0, hfov_deg: float = 60.0,
-                        cell_m: float = 0.25) -> Path:
-    """Map each real RGB-D frame of ../shared/data (Sea-thru frames one by one, the FLSea
-    frames as one sequence) and draw every word coloured by its cell's topic.
+                        cell_m: float = 0.25, sweeps: int = 30) -> Path:
+    """Map the real RGB-D frames of ../shared/data with *one* topic model and draw every pixel
+    of each frame in the colour of the topic of the cell it falls in.
 
-    These frames have no poses or intrinsics: a ``hfov_deg`` pinhole and a downward pose at
-    the origin are assumed, which is enough to place words consistently within a frame.
+    These frames have no poses or intrinsics: a ``hfov_deg`` pinhole looking down is assumed.
+    Each Sea-thru frame (separate scenes) gets its own patch of one shared world, side by side;
+    the FLSea frames (one sequence from a slowly moving camera) share one patch.  Sharing one
+    model makes topics, and so colours, comparable across frames.  A cell's label is the
+    argmax of its neighbourhood-smoothed topic mixture (the model's own theta); ``sweeps``
+    Gibbs sweeps follow the online pass.
     """
     from ..camera import CameraIntrinsics, Pose
     from ..data import shared_data_dir
@@ -182,7 +186,8 @@ def segment_real_frames(out: Path, *, seed: int = 0, hfov_deg: float = 60.0,
     from ..semantics import TopicModel
 
     exp = ExperimentOutput(out, "semantics-real-frames", seed, {"hfov_deg": hfov_deg,
-                                                                 "cell_m": cell_m})
+                                                                 "cell_m": cell_m,
+                                                                 "sweeps": sweeps})
     data = shared_data_dir()
     if data is None:
         return exp.save("Real-frame segmentation", notes="skipped: ../shared/data is absent")
@@ -191,57 +196,93 @@ def segment_real_frames(out: Path, *, seed: int = 0, hfov_deg: float = 60.0,
               for n in ("3374_bluegreen", "3390", "4856_bluegreen", "3047")]
     groups.append([(f"flsea_{n}", fl / "rgb" / f"{n}.tiff", fl / "depth" / f"{n}_depth.tif")
                    for n in ("0000", "0002", "0004", "0006", "0008", "0010")])
-    panels = []
+    frames, x0 = [], 0.0
     for group in groups:
-        frames = []
-        for name, ip, rp in group:
-            f = load_frame(ip, rp, resample="nearest")
+        loaded = [(name, load_frame(ip, rp, resample="nearest")) for name, ip, rp in group]
+        width = 0.0
+        for name, f in loaded:  # footprint of the group at the origin, then shift it
             K = CameraIntrinsics.from_fov(f.shape[1], f.shape[0], hfov_deg)
-            frames.append((name, Frame(f.image, f.range_m, f.valid, Pose.look_down(0, 0, 0),
-                                       K, float(len(frames)))))
-        pts = np.concatenate([fr.points_world()[0][:, :2] for _, fr in frames])
-        lo, hi = pts.min(0) - cell_m, pts.max(0) + cell_m
-        grid = GridSpec.from_extent(*(hi - lo), cell_m, tuple(lo))
-        model = TopicModel(grid, rng=np.random.default_rng(seed))
-        for _, fr in frames:
-            model.observe(fr)
-            model.refine(max_sweeps=20)
-        model.sweep(10)
-        ml = np.argmax(model.nck[: model.n_cells], axis=1)
-        for name, fr in frames:
-            words = model.extractor(fr.image)
-            ids, xy = model._project(fr, words)
-            uv = words.uv[fr.valid[np.clip(np.round(words.uv[:, 1]).astype(int), 0,
-                                           fr.shape[0] - 1),
-                                   np.clip(np.round(words.uv[:, 0]).astype(int), 0,
-                                           fr.shape[1] - 1)]]
-            rc = grid.world_to_cell(xy)
-            keys = [model._key_to_id.get((0, int(r), int(c)), -1) for r, c in rc]
-            lab = np.array([ml[k] if k >= 0 else -1 for k in keys])
-            panels.append((name, fr.image, uv, lab))
-            exp.add(frame=name, words=len(ids), cells=model.n_cells, topics=model.n_topics,
-                    significant_topics=model.n_significant_topics(),
-                    topics_in_frame=len(np.unique(lab[lab >= 0])))
+            probe = Frame(f.image, f.range_m, f.valid, Pose.look_down(0, 0, 0), K, 0.0)
+            xs = probe.points_world()[0][:, 0]
+            width = max(width, float(xs.max() - xs.min()))
+            frames.append((name, f, K, x0 - float(xs.min())))
+        x0 += width + 2 * cell_m
+    posed, pts = [], []
+    for i, (name, f, K, dx) in enumerate(frames):
+        fr = Frame(f.image, f.range_m, f.valid, Pose.look_down(dx, 0, 0), K, float(i))
+        posed.append((name, fr))
+        pts.append(fr.points_world()[0][:, :2])
+    allp = np.concatenate(pts)
+    lo, hi = allp.min(0) - cell_m, allp.max(0) + cell_m
+    grid = GridSpec.from_extent(*(hi - lo), cell_m, tuple(lo))
+    model = TopicModel(grid, rng=np.random.default_rng(seed))
+    reports = []
+    for _, fr in posed:
+        reports.append(model.observe(fr))
+        model.refine(max_sweeps=20)
+    model.sweep(sweeps)
+    cell_label = model._theta(np.arange(model.n_cells)).argmax(1)
+    id_map = np.full(grid.shape, -1, np.int64)
+    keys = model.cell_key[: model.n_cells]
+    id_map[keys[:, 1], keys[:, 2]] = np.arange(model.n_cells)
+    active = model.active_topics()
+    share = model.nk[active] / max(1, model.n_words)
+    colour_of = {int(k): i for i, k in enumerate(active[np.argsort(-share)])}  # big first
+    panels = []
+    for (name, fr), p, rep in zip(posed, pts, reports, strict=True):
+        rc = grid.world_to_cell(p)
+        ok = grid.contains(rc)
+        cid = np.full(len(rc), -1)
+        cid[ok] = id_map[rc[ok, 0], rc[ok, 1]]
+        lab = np.where(cid >= 0, cell_label[np.maximum(cid, 0)], -1)
+        img = np.full(fr.shape, -1, np.int64)
+        v, u = np.nonzero(fr.valid)
+        img[v, u] = _map_labels(lab, colour_of)
+        panels.append((name, fr.image, img))
+        present, counts = np.unique(img[img >= 0], return_counts=True)
+        exp.add(frame=name, words=rep.n_words, surprise=rep.perplexity,
+                valid_pixels=int(fr.valid.sum()), cells=model.n_cells,
+                topics=model.n_topics, significant_topics=model.n_significant_topics(),
+                topics_in_frame=len(present),
+                labelled_fraction=float((img >= 0).sum() / max(1, fr.valid.sum())),
+                main_topic_share=float(counts.max() / counts.sum()) if len(counts) else 0.0)
     _real_figure(panels, exp.figure_path("segmentation.png"))
     return exp.save("Real-frame segmentation (Sea-thru, FLSea)",
-                    notes="Assumed 60 degree pinhole, downward pose at the origin; cells of "
-                    f"{cell_m} m. See figures/segmentation.png.")
+                    notes=f"One model over all frames; assumed {hfov_deg:g} degree pinhole "
+                    f"looking down; cells of {cell_m} m; {model.n_words} words, "
+                    f"{model.n_significant_topics()} topics with >= 1 % of them. Colour = "
+                    "topic of the pixel's cell (neighbourhood-smoothed argmax), ranked by "
+                    "size; see figures/segmentation.png.")
+
+
+def _map_labels(lab: np.ndarray, colour_of: dict) -> np.ndarray:
+    lut = np.full(max(colour_of, default=0) + 2, -1, np.int64)
+    for k, c in colour_of.items():
+        lut[k] = c
+    return np.where(lab >= 0, lut[np.maximum(lab, 0)], -1)
 
 
 def _real_figure(panels, path: Path) -> None:
+    """Each frame beside its segmentation overlay (topic colours over a grey image)."""
     from .._plot import pyplot
 
     plt = pyplot()
-
+    cmap = plt.get_cmap("tab20")
     n = len(panels)
-    cols = 5
-    rows = (n + cols - 1) // cols
-    fig, axes = plt.subplots(rows, cols, figsize=(3.4 * cols, 2.6 * rows), squeeze=False)
-    for ax, (name, img, uv, lab) in zip(axes.ravel(), panels, strict=False):
-        ax.imshow(img)
-        ok = lab >= 0
-        ax.scatter(uv[ok, 0], uv[ok, 1], c=lab[ok] % 20, cmap="tab20", s=4, vmin=0, vmax=19)
-        ax.set_title(name, fontsize=8)
+    cols = 4
+    rows = (n + cols // 2 - 1) // (cols // 2)
+    fig, axes = plt.subplots(rows, cols, figsize=(3.3 * cols, 2.4 * rows), squeeze=False)
+    for i, (name, img, lab) in enumerate(panels):
+        a0, a1 = axes.ravel()[2 * i], axes.ravel()[2 * i + 1]
+        a0.imshow(img)
+        a0.set_title(name, fontsize=8)
+        grey = img.astype(np.float64).mean(-1, keepdims=True)
+        grey = grey / max(grey.max(), 1e-9)
+        rgb = np.repeat(grey, 3, -1)
+        colour = cmap(np.maximum(lab, 0) % 20)[..., :3]
+        blend = np.where(lab[..., None] >= 0, 0.35 * rgb + 0.65 * colour, 0.5 * rgb)
+        a1.imshow(blend)
+        a1.set_title(f"{name}: topics ({len(np.unique(lab[lab >= 0]))})", fontsize=8)
     for ax in axes.ravel():
         ax.axis("off")
     fig.tight_layout()
