@@ -311,10 +311,10 @@ def _two_arm_gaps(exp: ExperimentOutput, setting: Setting, res, seed: int, quick
     lines = [f"Exact Bayes-optimal regret {opt:.4f} (DP).  Excess regret over it from the "
              f"decision gaps V*(s) - Q*(s, a) along each algorithm's own trajectories ({n} "
              "trials; the performance-difference lemma makes their sum an unbiased, low-"
-             "variance estimate of the excess), and the share lost by exploring (pulling the "
-             "arm of lower posterior mean where the optimum would not) per phase of turns:", "",
+             "variance estimate of the excess), split by phase of turns, and the share of it "
+             "lost on exploring decisions (pulling the arm of lower posterior mean):", "",
              "| algorithm | excess [95 %] | ratio to optimal | "
-             + " | ".join(f"t {a}-{b}" for a, b in GAP_PHASES) + " | explored |",
+             + " | ".join(f"t {a}-{b}" for a, b in GAP_PHASES) + " | lost exploring |",
              "|---|---|---|" + "---|" * len(GAP_PHASES) + "---|"]
     for name in GAP_ALGS:  # the same seed for each: the same means and outcomes
         d = decision_gaps(table, _policy(name), n,
