@@ -5,6 +5,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from reefscout.errors import ShapeError
 from reefscout.fusion import (
     RobotMap,
     association_graph,
@@ -192,3 +193,59 @@ def test_used_topics_keeps_every_cell_descriptor(seed, k):
     assert np.array_equal(u.descriptors[u.labels[obs]], desc[labels[obs]])
     assert np.array_equal(u.weights[u.labels[obs]], m.weights[labels[obs]])
     assert np.array_equal(u.last_seen, seen)
+
+
+def test_smooth_ordinal_tolerates_small_bin_shifts():
+    """Two one-bin peaks one bin apart: cosine 0 bin by bin, exp(-1 / (4 sigma^2)) after a
+    Gaussian blur of sigma bins (the autocorrelation of two Gaussians); hue wraps around,
+    other words are untouched."""
+    from reefscout.errors import ShapeError, ValueRangeError
+    from reefscout.fusion import smooth_ordinal
+
+    V = 60
+    a = np.zeros((2, V))
+    a[0, 25], a[1, 26] = 1.0, 1.0
+    a[:, 0] = 1.0  # a non-ordinal word, shared
+    blocks = [(10, 40, False), (40, 60, True)]
+    np.testing.assert_allclose(smooth_ordinal(a, blocks, 0.0), a / a.sum(1, keepdims=True))
+    s = smooth_ordinal(a, blocks, 2.0)
+    np.testing.assert_allclose(s.sum(1), 1.0)
+    assert s[0, 0] == pytest.approx(0.5) and s[0, 1:10].max() == 0  # outside: unchanged
+    ordinal = s[:, 10:40]
+    cos = ordinal[0] @ ordinal[1] / np.linalg.norm(ordinal, axis=1).prod()
+    assert cos == pytest.approx(np.exp(-1 / 16), abs=1e-3)
+    assert cosine_similarity(a[:, 10:40][:1], a[:, 10:40][1:])[0, 0] == 0
+    w = np.zeros((1, V))
+    w[0, 59] = 1.0  # last hue bin: its blur wraps to the first hue bins, not to intensity
+    sw = smooth_ordinal(w, blocks, 2.0)
+    assert sw[0, 40] > 0.1 and sw[0, :40].sum() == 0
+    with pytest.raises(ValueRangeError):
+        smooth_ordinal(a, blocks, -1.0)
+    with pytest.raises(ShapeError):
+        smooth_ordinal(a, [(50, 70, False)], 1.0)
+
+
+def test_fuse_matches_topics_seen_under_shifted_light_only_with_the_blur():
+    """Each robot sees the same 3 habitats, but robot 2's hue and intensity words are one bin
+    off (different light): bin by bin the cosine match fails, blurred it recovers the truth."""
+    rng = np.random.default_rng(3)
+    V, blocks = 100, ((20, 60, True), (60, 100, False))
+    topics = np.zeros((3, V))
+    for k in range(3):  # sparse ordinal peaks, no ORB words in common
+        topics[k, 20 + rng.choice(40, 3, replace=False)] = 1.0
+        topics[k, 60 + rng.choice(40, 3, replace=False)] = 1.0
+    shifted = np.roll(topics[:, 20:60], 1, axis=1), np.roll(topics[:, 60:100], 1, axis=1)
+    topics2 = np.hstack([topics[:, :20], *shifted])
+    labels = np.array([[0, 1, 2, -1], [-1, -1, -1, -1]])
+    labels2 = np.array([[-1, -1, -1, -1], [0, 1, 2, -1]])
+    seen = np.where(labels >= 0, 1.0, -np.inf)
+    seen2 = np.where(labels2 >= 0, 1.0, -np.inf)
+    maps = [RobotMap(topics, labels, seen, ordinal_blocks=blocks),
+            RobotMap(topics2, labels2, seen2, ordinal_blocks=blocks)]
+    raw = fuse(maps, method="clear", ordinal_sigma=0.0)
+    blurred = fuse(maps, method="clear", ordinal_sigma=2.0)
+    assert len(np.unique(raw.labels[raw.labels >= 0])) == 6  # nothing matched
+    assert list(blurred.correspondences[0]) == list(blurred.correspondences[1])
+    assert blurred.descriptors.shape == (3, V)
+    with pytest.raises(ShapeError, match="ordinal"):
+        fuse([maps[0], RobotMap(topics2, labels2, seen2)])

@@ -563,6 +563,8 @@ def fuse_maps(
     method: str = typer.Option("clear", help="clear, hungarian-l1/-l2/-cosine or id."),
     similarity: str = typer.Option("cosine", help="cosine or overlap (CLEAR)."),
     threshold: str = typer.Option("0.75", help="Similarity threshold sigma, or 'auto'."),
+    ordinal_sigma: float = typer.Option(2.0, help="Blur (bins) of hue/intensity words "
+                                        "before topics are compared; 0 = bin by bin."),
     out: Path = typer.Option(Path("fused"), "--out", "-o"),
 ) -> None:
     """Match the robots' topics and write the fused map (NPZ + PNG + JSON).
@@ -575,11 +577,13 @@ def fuse_maps(
 
     thr: float | str = threshold if threshold == "auto" else float(threshold)
     robots = [RobotMap.from_topic_model(TopicModel.load(m)) for m in models]
-    res = fuse(robots, method=method, similarity=similarity, threshold=thr)
+    res = fuse(robots, method=method, similarity=similarity, threshold=thr,
+               ordinal_sigma=ordinal_sigma)
     out.mkdir(parents=True, exist_ok=True)
     np.savez_compressed(out / "fused.npz", labels=res.labels, descriptors=res.descriptors)
     write_json(out / "fusion.json", {"method": method, "similarity": similarity,
                                      "threshold": res.threshold,
+                                     "ordinal_sigma": ordinal_sigma,
                                      "correspondences": [c.tolist() for c in
                                                          res.correspondences],
                                      "shared_bytes": [shared_bytes(r) for r in robots],

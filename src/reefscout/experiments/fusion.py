@@ -91,7 +91,7 @@ def _robot_job(params, rng):
         t += frames
     m = RobotMap.from_topic_model(model)
     return {"descriptors": m.descriptors, "labels": m.labels, "last_seen": m.last_seen,
-            "weights": m.weights}
+            "weights": m.weights, "ordinal_blocks": m.ordinal_blocks}
 
 
 def run_fusion(out: Path, *, seed: int = 0, quick: bool = False, repeats: int | None = None,
@@ -99,6 +99,7 @@ def run_fusion(out: Path, *, seed: int = 0, quick: bool = False, repeats: int | 
                progress=None) -> Path:
     """Table 3.1 and Figs. 3.5/3.7 into ``out``."""
     from ..fusion import RobotMap, fuse, shared_bytes
+    from ..fusion.fuse import ORDINAL_SIGMA
 
     repeats = repeats or (1 if quick else 24)
     frames = frames or (25 if quick else 250)
@@ -154,7 +155,9 @@ def run_fusion(out: Path, *, seed: int = 0, quick: bool = False, repeats: int | 
     _plot(exp)
     return exp.save("Table 3.1 / Figs. 3.5, 3.7: AMI of fused maps",
                     notes=f"Shared per robot: median {int(np.median(sizes))} bytes (float16 "
-                          "descriptors + zlib label map; thesis: 10-100 kB). Threshold 0.75.")
+                          "descriptors + zlib label map; thesis: 10-100 kB). Threshold 0.75; "
+                          f"hue/intensity words blurred by {ORDINAL_SIGMA:g} bins before "
+                          "topics are compared (every method).")
 
 
 def _plot(exp: ExperimentOutput) -> None:

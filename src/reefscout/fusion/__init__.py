@@ -8,9 +8,10 @@ from .similarity import (
     auto_threshold,
     cosine_similarity,
     distance,
+    smooth_ordinal,
     topic_overlap,
 )
 
 __all__ = ["FusionResult", "RobotMap", "association_graph", "auto_threshold", "clear",
            "cosine_similarity", "distance", "fuse", "hungarian_matching", "id_matching",
-           "n_global_labels", "shared_bytes", "topic_overlap"]
+           "n_global_labels", "shared_bytes", "smooth_ordinal", "topic_overlap"]

@@ -15,9 +15,12 @@ import numpy as np
 
 from ..errors import ShapeError
 from .clear import clear, hungarian_matching, id_matching
-from .similarity import association_graph
+from .similarity import association_graph, smooth_ordinal
 
-__all__ = ["FusionResult", "RobotMap", "fuse", "shared_bytes"]
+__all__ = ["ORDINAL_SIGMA", "FusionResult", "RobotMap", "fuse", "shared_bytes"]
+
+#: default blur (bins) of hue/intensity words before topics are compared; see ``fuse``
+ORDINAL_SIGMA = 2.0
 
 
 @dataclass
@@ -30,6 +33,9 @@ class RobotMap:
     labels: np.ndarray
     last_seen: np.ndarray
     weights: np.ndarray | None = None
+    #: ``(start, stop, circular)`` column ranges of ordinal words (hue, intensity) in the
+    #: descriptors, for :func:`~reefscout.fusion.similarity.smooth_ordinal`; () if none
+    ordinal_blocks: tuple = ()
 
     @classmethod
     def from_topic_model(cls, model, frame_period_s: float = 1.0) -> RobotMap:
@@ -44,12 +50,15 @@ class RobotMap:
             seen = model.cell_last_seen[: model.n_cells] * float(frame_period_s)
             np.maximum.at(last, (rc[:, 0], rc[:, 1]), seen)
         return cls(model.descriptors(), labels, np.where(labels >= 0, last, -np.inf),
-                   model.nk[model.active_topics()].astype(np.float64))
+                   model.nk[model.active_topics()].astype(np.float64),
+                   model.extractor.ordinal_blocks)
 
     def __post_init__(self) -> None:
         self.descriptors = np.asarray(self.descriptors, np.float64)
         self.labels = np.asarray(self.labels, np.int64)
         self.last_seen = np.asarray(self.last_seen, np.float64)
+        self.ordinal_blocks = tuple((int(a), int(b), bool(c)) for a, b, c in
+                                    self.ordinal_blocks)
         if self.labels.shape != self.last_seen.shape:
             raise ShapeError(f"labels {self.labels.shape} and last_seen {self.last_seen.shape}"
                              " differ")
@@ -66,7 +75,8 @@ class RobotMap:
         remap[used] = np.arange(len(used))
         labels = np.where(self.labels >= 0, remap[np.maximum(self.labels, 0)], -1)
         return RobotMap(self.descriptors[used], labels, self.last_seen,
-                        None if self.weights is None else self.weights[used])
+                        None if self.weights is None else self.weights[used],
+                        self.ordinal_blocks)
 
 
 @dataclass
@@ -81,22 +91,30 @@ class FusionResult:
 
 
 def fuse(maps: list[RobotMap], *, method: str = "clear", similarity: str = "cosine",
-         threshold: float | str = 0.75) -> FusionResult:
+         threshold: float | str = 0.75, ordinal_sigma: float = ORDINAL_SIGMA) -> FusionResult:
     """Match the robots' topics and fuse their maps.  ``method``: ``clear``, ``hungarian-l1``,
-    ``hungarian-l2``, ``hungarian-cosine`` or ``id``."""
+    ``hungarian-l2``, ``hungarian-cosine`` or ``id``.  ``ordinal_sigma`` (bins): descriptors
+    are compared after blurring their ordinal word blocks (:func:`smooth_ordinal`; 0 = off),
+    for every method alike; the fused descriptors are the unblurred ones."""
     if not maps:
         raise ShapeError("no robot maps to fuse")
     shape = maps[0].labels.shape
     if any(m.labels.shape != shape for m in maps):
         raise ShapeError("all robot maps must share one grid")
+    blocks = maps[0].ordinal_blocks
+    if any(m.ordinal_blocks != blocks for m in maps):
+        raise ShapeError("robot maps disagree on their ordinal word blocks (different "
+                         "vocabularies?)")
     descs = [m.descriptors for m in maps]
     sizes = [len(d) for d in descs]
+    match = [smooth_ordinal(d, blocks, ordinal_sigma) if len(d) and blocks else d
+             for d in descs]
     sig = float("nan")
     if method == "clear":
-        A, owner, sig = association_graph(descs, similarity, threshold)
+        A, owner, sig = association_graph(match, similarity, threshold)
         glob = clear(A, owner)
     elif method.startswith("hungarian-"):
-        glob = hungarian_matching(descs, method.split("-", 1)[1])
+        glob = hungarian_matching(match, method.split("-", 1)[1])
     elif method == "id":
         glob = id_matching(sizes)
     else:

@@ -7,11 +7,12 @@ from __future__ import annotations
 
 import numpy as np
 from scipy import optimize, stats
+from scipy.ndimage import gaussian_filter1d
 
 from ..errors import ConfigError, ShapeError, ValueRangeError
 
 __all__ = ["SIMILARITIES", "association_graph", "auto_threshold", "cosine_similarity",
-           "distance", "similarity", "topic_overlap"]
+           "distance", "similarity", "smooth_ordinal", "topic_overlap"]
 
 
 def _desc(phi) -> np.ndarray:
@@ -38,6 +39,32 @@ def cosine_similarity(a, b) -> np.ndarray:
     num = a @ b.T
     den = na @ nb.T
     return np.divide(num, den, out=np.zeros_like(num), where=den > 0)
+
+
+def smooth_ordinal(phi, blocks, sigma: float) -> np.ndarray:
+    """Descriptors with their *ordinal* word blocks blurred by a Gaussian of ``sigma`` bins.
+
+    Hue and intensity words are bins of a scale: a topic seen by two robots under slightly
+    different light puts its mass in neighbouring bins, which bin-by-bin similarities (Eqs.
+    3.3.1-3.3.2) score as disjoint.  Blurring those blocks first makes the comparison tolerant
+    of small shifts (a cross-bin similarity); other words (ORB) are left alone.  ``blocks``:
+    ``(start, stop, circular)`` column ranges (hue wraps around, intensity does not).  Rows are
+    renormalised; ``sigma = 0`` returns the normalised input.  Shape ``(n, V)`` in and out.
+    """
+    phi = _desc(phi).copy()
+    sigma = float(sigma)
+    if sigma < 0 or not np.isfinite(sigma):
+        raise ValueRangeError(f"sigma {sigma}; expected a finite value >= 0 (bins)")
+    if sigma == 0 or not len(phi):
+        return phi
+    for start, stop, circular in blocks:
+        start, stop = int(start), int(stop)
+        if not 0 <= start < stop <= phi.shape[1]:
+            raise ShapeError(f"ordinal block [{start}, {stop}) lies outside the {phi.shape[1]} "
+                             "words of the descriptors")
+        phi[:, start:stop] = gaussian_filter1d(phi[:, start:stop], sigma, axis=1,
+                                               mode="wrap" if circular else "nearest")
+    return _desc(phi)
 
 
 SIMILARITIES = {"overlap": topic_overlap, "cosine": cosine_similarity}

@@ -60,6 +60,13 @@ class WordExtractor:
         self.offsets = {"orb": 0, "hue": k, "intensity": k + N_HUE}
         self.V = k + N_HUE + N_INTENSITY
 
+    @property
+    def ordinal_blocks(self) -> tuple[tuple[int, int, bool], ...]:
+        """``(start, stop, circular)`` word ranges that are bins of a scale: hue (circular)
+        and intensity (used by topic matching to compare descriptors across bins)."""
+        h, i = self.offsets["hue"], self.offsets["intensity"]
+        return ((h, h + N_HUE, True), (i, i + N_INTENSITY, False))
+
     def __call__(self, image: np.ndarray) -> Words:
         img = to_float_image(image, rgb=True)
         h, w = img.shape[:2]
