@@ -167,13 +167,17 @@ def _plot(exp: ExperimentOutput) -> None:
         for name in METHODS:
             rows = sorted((r for r in exp.rows if r["environment"] == env
                            and r["method"] == name), key=lambda r: r["robots"])
-            ax.plot([r["robots"] for r in rows], [r["ami"] for r in rows], "o-", label=name)
+            x = [r["robots"] for r in rows]
+            (line,) = ax.plot(x, [r["ami"] for r in rows], "o-", label=name)
+            lo, hi = np.array([[float(v) for v in r["ci95"].strip("[]").split(",")]
+                               for r in rows]).T
+            ax.fill_between(x, lo, hi, color=line.get_color(), alpha=0.12, lw=0)
         single = [r for r in exp.rows if r["environment"] == env and r["method"] ==
                   "single robot"]
         if single:
             ax.axhline(single[0]["ami"], color="k", ls="--", label="single robot, same area")
         ax.set_xlabel("robots fused")
-        ax.set_ylabel("AMI vs ground truth")
+        ax.set_ylabel("AMI vs ground truth (95 % interval shaded)")
         ax.set_title(f"environment #{env}")
         ax.grid(alpha=0.3)
     axes[0].legend(fontsize=7)
