@@ -292,6 +292,12 @@ def run_experiment(name: str, out: Path, *, seed: int = 0, trials: int | None = 
     return exp.save(f"{title}: Bayes regret", notes=notes)
 
 
+def _mean_half(v) -> tuple[float, float]:
+    """Mean and 95 % half-width (normal approximation) of a sample."""
+    v = np.asarray(v, np.float64)
+    return float(v.mean()), float(1.959964 * v.std(ddof=1) / np.sqrt(len(v)))
+
+
 GAP_ALGS = ("Bayes-EBRM", "Anytime-EBRM", "KG*", "V-IDS", "TS")
 GAP_PHASES = ((0, 10), (10, 25), (25, 50), (50, 100), (100, 150), (150, 200))
 
@@ -320,18 +326,16 @@ def _two_arm_gaps(exp: ExperimentOutput, setting: Setting, res, seed: int, quick
         d = decision_gaps(table, _policy(name), n,
                           np.random.default_rng(np.random.SeedSequence([seed, 2])))
         g, e = d["gaps"], d["explore"]
-        tot = g.sum(0)
-        m, h = tot.mean(), 1.959964 * tot.std(ddof=1) / np.sqrt(n)
+        m, h = _mean_half(g.sum(0))
         phase = [g[a:b].sum(0).mean() for a, b in GAP_PHASES]
-        over = (g * e).sum(0).mean()
+        share = (g * e).sum(0).mean() / m if m > 0 else 0.0
         rows.append(dict(algorithm=name, excess=m, ci95_half=h, ratio=(opt + m) / opt,
-                         explore_share=over / m if m > 0 else 0.0,
+                         explore_share=share,
                          **{f"t{a}_{b}": v for (a, b), v in zip(GAP_PHASES, phase,
                                                                 strict=True)}))
         curves[name] = g.mean(1).cumsum()
         lines.append(f"| {name} | {m:.3f} [{m - h:.3f}, {m + h:.3f}] | {(opt + m) / opt:.3f} | "
-                     + " | ".join(f"{v:.3f}" for v in phase)
-                     + f" | {100 * over / max(m, 1e-12):.0f} % |")
+                     + " | ".join(f"{v:.3f}" for v in phase) + f" | {100 * share:.0f} % |")
     with (exp.folder / "gaps.csv").open("w", newline="") as fh:
         w = csv.DictWriter(fh, fieldnames=list(rows[0]))
         w.writeheader()
@@ -369,7 +373,7 @@ def _trial_notes(all_res) -> str:
             order = sorted(v, key=lambda k: v[k].mean())
             parts = []
             for k in order[:2]:
-                m, h = v[k].mean(), 1.959964 * v[k].std(ddof=1) / np.sqrt(len(v[k]))
+                m, h = _mean_half(v[k])
                 parts.append(f"{k} {m:.1f} [{m - h:.1f}, {m + h:.1f}]")
             lines.append(f"- {s.label}, {label}: " + "; ".join(parts))
     return "\n".join(lines)
@@ -393,10 +397,9 @@ def _figures(name: str, exp: ExperimentOutput, all_res) -> None:
             for row, (metric, ylabel) in enumerate(metrics):
                 ax = axes[row, col]
                 for r in res:
-                    e = r.curves["epistemic"][-1] * 1e3
-                    tr = r.curves[metric][-1]
-                    ax.errorbar(e.mean(), tr.mean(), xerr=1.96 * e.std() / np.sqrt(len(e)),
-                                yerr=1.96 * tr.std() / np.sqrt(len(tr)), fmt="o", label=r.name)
+                    (ex, hx), (ey, hy) = (_mean_half(r.curves["epistemic"][-1] * 1e3),
+                                          _mean_half(r.curves[metric][-1]))
+                    ax.errorbar(ex, ey, xerr=hx, yerr=hy, fmt="o", label=r.name)
                 ax.set_xlabel("epistemic uncertainty x 1e3")
                 ax.set_ylabel(ylabel)
                 ax.set_title(s.label)
