@@ -196,22 +196,22 @@ def segment_real_frames(out: Path, *, seed: int = 0, hfov_deg: float = 60.0,
               for n in ("3374_bluegreen", "3390", "4856_bluegreen", "3047")]
     groups.append([(f"flsea_{n}", fl / "rgb" / f"{n}.tiff", fl / "depth" / f"{n}_depth.tif")
                    for n in ("0000", "0002", "0004", "0006", "0008", "0010")])
-    frames, x0 = [], 0.0
-    for group in groups:
-        loaded = [(name, load_frame(ip, rp, resample="nearest")) for name, ip, rp in group]
-        width = 0.0
-        for name, f in loaded:  # footprint of the group at the origin, then shift it
+    posed, pts, x0 = [], [], 0.0
+    for group in groups:  # place the group at the origin, then shift it right of the last
+        probes = []
+        for name, ip, rp in group:
+            f = load_frame(ip, rp, resample="nearest")
             K = CameraIntrinsics.from_fov(f.shape[1], f.shape[0], hfov_deg)
             probe = Frame(f.image, f.range_m, f.valid, Pose.look_down(0, 0, 0), K, 0.0)
-            xs = probe.points_world()[0][:, 0]
-            width = max(width, float(xs.max() - xs.min()))
-            frames.append((name, f, K, x0 - float(xs.min())))
-        x0 += width + 2 * cell_m
-    posed, pts = [], []
-    for i, (name, f, K, dx) in enumerate(frames):
-        fr = Frame(f.image, f.range_m, f.valid, Pose.look_down(dx, 0, 0), K, float(i))
-        posed.append((name, fr))
-        pts.append(fr.points_world()[0][:, :2])
+            probes.append((name, probe, probe.points_world()[0][:, :2]))
+        lo_x = min(float(p[:, 0].min()) for *_, p in probes)
+        hi_x = max(float(p[:, 0].max()) for *_, p in probes)
+        dx = x0 - lo_x
+        for name, f, p in probes:
+            posed.append((name, Frame(f.image, f.range_m, f.valid, Pose.look_down(dx, 0, 0),
+                                      f.intrinsics, float(len(posed)))))
+            pts.append(p + np.array([dx, 0.0]))
+        x0 += hi_x - lo_x + 2 * cell_m
     allp = np.concatenate(pts)
     lo, hi = allp.min(0) - cell_m, allp.max(0) + cell_m
     grid = GridSpec.from_extent(*(hi - lo), cell_m, tuple(lo))
