@@ -162,6 +162,14 @@ def test_fuse_cli_on_saved_topic_models(tmp_path):
     assert all(0 < b < 100_000 for b in info["shared_bytes"])
     fused = np.load(tmp_path / "f" / "fused.npz")["labels"]
     assert (fused >= 0).sum() > 0
+    assert info["ordinal_sigma"] == 2.0
+    import subprocess
+    import sys
+
+    bad = subprocess.run([sys.executable, "-m", "reefscout.cli", "fuse", "maps",
+                          *map(str, paths), "--ordinal-sigma", "-1", "-o", str(tmp_path / "g")],
+                         capture_output=True, text=True)
+    assert bad.returncode == 2 and "sigma -1.0" in bad.stderr and "Traceback" not in bad.stderr
 
 
 def test_fusion_experiment_quick(tmp_path):
