@@ -221,23 +221,22 @@ def segment_real_frames(out: Path, *, seed: int = 0, hfov_deg: float = 60.0,
         reports.append(model.observe(fr))
         model.refine(max_sweeps=20)
     model.sweep(sweeps)
-    cell_label = model._theta(np.arange(model.n_cells)).argmax(1)
-    id_map = np.full(grid.shape, -1, np.int64)
+    # colour index of each cell: its smoothed-argmax topic, topics ranked by size (big first)
+    rank = np.empty(len(model.nk), np.int64)
+    rank[np.argsort(-model.nk, kind="stable")] = np.arange(len(model.nk))
+    cell_colour = np.append(rank[model._theta(np.arange(model.n_cells)).argmax(1)], -1)
+    id_map = np.full(grid.shape, -1, np.int64)  # -1 picks cell_colour's trailing -1
     keys = model.cell_key[: model.n_cells]
     id_map[keys[:, 1], keys[:, 2]] = np.arange(model.n_cells)
-    active = model.active_topics()
-    share = model.nk[active] / max(1, model.n_words)
-    colour_of = {int(k): i for i, k in enumerate(active[np.argsort(-share)])}  # big first
     panels = []
     for (name, fr), p, rep in zip(posed, pts, reports, strict=True):
         rc = grid.world_to_cell(p)
         ok = grid.contains(rc)
         cid = np.full(len(rc), -1)
         cid[ok] = id_map[rc[ok, 0], rc[ok, 1]]
-        lab = np.where(cid >= 0, cell_label[np.maximum(cid, 0)], -1)
         img = np.full(fr.shape, -1, np.int64)
         v, u = np.nonzero(fr.valid)
-        img[v, u] = _map_labels(lab, colour_of)
+        img[v, u] = cell_colour[cid]
         panels.append((name, fr.image, img))
         present, counts = np.unique(img[img >= 0], return_counts=True)
         exp.add(frame=name, words=rep.n_words, surprise=rep.perplexity,
@@ -253,13 +252,6 @@ def segment_real_frames(out: Path, *, seed: int = 0, hfov_deg: float = 60.0,
                     f"{model.n_significant_topics()} topics with >= 1 % of them. Colour = "
                     "topic of the pixel's cell (neighbourhood-smoothed argmax), ranked by "
                     "size; see figures/segmentation.png.")
-
-
-def _map_labels(lab: np.ndarray, colour_of: dict) -> np.ndarray:
-    lut = np.full(max(colour_of, default=0) + 2, -1, np.int64)
-    for k, c in colour_of.items():
-        lut[k] = c
-    return np.where(lab >= 0, lut[np.maximum(lab, 0)], -1)
 
 
 def _real_figure(panels, path: Path) -> None:
