@@ -563,8 +563,9 @@ def fuse_maps(
     method: str = typer.Option("clear", help="clear, hungarian-l1/-l2/-cosine or id."),
     similarity: str = typer.Option("cosine", help="cosine or overlap (CLEAR)."),
     threshold: str = typer.Option("0.75", help="Similarity threshold sigma, or 'auto'."),
-    ordinal_sigma: float = typer.Option(2.0, help="Blur (bins) of hue/intensity words "
-                                        "before topics are compared; 0 = bin by bin."),
+    ordinal_sigma: float | None = typer.Option(None, help="Blur (bins) of hue/intensity "
+                                               "words before topics are compared; 0 = bin "
+                                               "by bin (default: fusion.ORDINAL_SIGMA, 2)."),
     out: Path = typer.Option(Path("fused"), "--out", "-o"),
 ) -> None:
     """Match the robots' topics and write the fused map (NPZ + PNG + JSON).
@@ -572,10 +573,12 @@ def fuse_maps(
     Example: reefscout fuse maps r1.npz r2.npz r3.npz --threshold auto -o fused/
     """
     from .fusion import RobotMap, fuse, shared_bytes
+    from .fusion.fuse import ORDINAL_SIGMA
     from .io.files import write_json
     from .semantics import TopicModel
 
     thr: float | str = threshold if threshold == "auto" else float(threshold)
+    ordinal_sigma = ORDINAL_SIGMA if ordinal_sigma is None else ordinal_sigma
     robots = [RobotMap.from_topic_model(TopicModel.load(m)) for m in models]
     res = fuse(robots, method=method, similarity=similarity, threshold=thr,
                ordinal_sigma=ordinal_sigma)
