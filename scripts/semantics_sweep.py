@@ -19,7 +19,9 @@ from reefscout.experiments.semantics import survey_job
 CONFIGS = {"default": {}, "radius2": {"radius": 2}, "alpha0.3": {"alpha": 0.3},
            "alpha0.1": {"alpha": 0.1}, "beta0.2": {"beta": 0.2}, "beta2": {"beta": 2.0},
            "gamma1": {"gamma": 1.0}, "gamma0.2": {"gamma": 0.2},
-           "hdp": {"prior": "hdp", "alpha": 5.0, "gamma": 400.0}}
+           "hdp": {"prior": "hdp", "alpha": 5.0, "gamma": 400.0},
+           "prune20": {"min_topic_words": 20}, "prune50": {"min_topic_words": 50},
+           "prune100": {"min_topic_words": 100}, "prune200": {"min_topic_words": 200}}
 
 
 def main() -> None:
@@ -28,17 +30,21 @@ def main() -> None:
     ap.add_argument("--seed-set", type=int, default=1)
     ap.add_argument("--seeds", type=int, default=3)
     ap.add_argument("--frames", type=int, default=100)
+    ap.add_argument("--every", type=int, default=25)
+    ap.add_argument("--model-seeds", type=int, default=1, help="sampler seeds per world")
     a = ap.parse_args()
     seeds = [int(s.generate_state(1)[0])
              for s in np.random.SeedSequence(a.seed_set).spawn(a.seeds)]
     for name in a.configs.split(","):
-        for ws in seeds:
+        for ws, ms in ((w, m) for w in seeds for m in range(a.model_seeds)):
             r = survey_job({"preset": "booby", "water": "coastal", "frames": a.frames,
-                            "sweeps": 8, "every": 25, "corrected": False, "world_seed": ws,
-                            "model": CONFIGS[name]}, None)
-            print(json.dumps({"config": name, "world_seed": ws, "ami": r["ami_topic_model"],
+                            "sweeps": 8, "every": a.every, "corrected": False, "world_seed": ws,
+                            "model_seed": ms, "model": CONFIGS[name]}, None)
+            print(json.dumps({"config": name, "world_seed": ws, "model_seed": ms,
+                              "ami": r["ami_topic_model"],
                               "ami_lda": r["ami_lda"], "ami_kmeans": r["ami_kmeans"],
                               "topics": r["n_topics"], "topics_1pct": r["n_significant"],
+                              "topics_over_time": [c[2] for c in r["curve"]],
                               "topics_1pct_over_time": [c[3] for c in r["curve"]]}),
                   flush=True)
 

@@ -19,7 +19,11 @@ from reefscout.semantics import (
     build_vocabulary,
     default_vocabulary,
 )
-from reefscout.semantics._gibbs_reference import add_words_ref, resample_cells_ref
+from reefscout.semantics._gibbs_reference import (
+    add_words_ref,
+    reassign_words_ref,
+    resample_cells_ref,
+)
 from reefscout.semantics.vocabulary import hamming
 from reefscout.world import HabitatClass, Renderer, WorldConfig, generate_world
 from reefscout.world.paths import survey_trajectory
@@ -78,6 +82,23 @@ def test_numba_sampler_matches_reference(seed, alpha, beta, gamma, hdp):
     # invariants: every word counted once in each table
     assert a["nk"].sum() == n and a["nkw"].sum() == n and a["nck"].sum() == n
     np.testing.assert_array_equal(a["nk"], a["nkw"].sum(1))
+    # dissolving topics (prune): the words of the disallowed topics move to allowed ones
+    used = np.flatnonzero(a["nk"])
+    allowed = np.zeros(len(a["nk"]), bool)
+    allowed[rng.choice(used, max(1, len(used) // 2), replace=False)] = True
+    idx = np.flatnonzero(~allowed[a["z"]]).astype(np.int32)
+    u3 = rng.random(len(idx))
+    kept = a["nk"][allowed].sum()
+    _gibbs.reassign_words(idx, a["word"], a["cell"], a["z"], a["nkw"], a["nk"], a["nck"],
+                          a["nbr"], allowed, *args, u3, hdp)
+    reassign_words_ref(idx, b["word"], b["cell"], b["z"], b["nkw"], b["nk"], b["nck"], b["nbr"],
+                       allowed, *args, u3, hdp)
+    for k in a:
+        np.testing.assert_array_equal(a[k], b[k], err_msg=k)
+    assert np.all(a["nk"][~allowed] == 0) and a["nk"].sum() == n
+    assert a["nk"][allowed].sum() == kept + len(idx)
+    np.testing.assert_array_equal(a["nk"], a["nkw"].sum(1))
+    np.testing.assert_array_equal(a["nk"], a["nck"].sum(0))
 
 
 def _two_texture_world(seed=0):
@@ -183,6 +204,50 @@ def test_hdp_prior_bounds_topic_growth(small_world, rng):
     assert counts["hdp"] < counts["flat"]
     with pytest.raises(InputError):
         TopicModelConfig(prior="pitman-yor")
+
+
+def test_pruning_keeps_topics_with_evidence(small_world, rng):
+    """prune(m) empties exactly the topics below m words (never the largest), moves their words
+    to kept topics with consistent counts, and a model with ``min_topic_words`` never ends a
+    refinement with a few-word topic."""
+    r = Renderer(small_world, "coastal", CAM)
+    traj = survey_trajectory(small_world, 30)
+    frames = [r.render(traj.pose(i), rng, float(traj.t_s[i])) for i in range(len(traj))]
+    m = TopicModel(small_world.grid, TopicModelConfig(min_topic_words=0),
+                   rng=np.random.default_rng(0))
+    for f in frames:
+        m.observe(f)
+        m.refine(max_sweeps=4)
+    nk = m.nk.copy()
+    small = (nk > 0) & (nk < 300)
+    small[np.argmax(nk)] = False
+    assert small.sum() >= 2, "the flat birth term should leave few-word topics here"
+    labels_before = m.z[: m.n_words].copy()
+    assert m.prune(300) == small.sum()
+    m.check_counts()
+    assert np.all(m.nk[small] == 0) and m.nk.sum() == nk.sum() == m.n_words
+    moved = small[labels_before]
+    np.testing.assert_array_equal(m.z[: m.n_words][~moved], labels_before[~moved])
+    assert np.all(nk[m.z[: m.n_words][moved]] >= 300)
+    assert m.topic_history[-1] == m.n_topics == np.count_nonzero(nk) - small.sum()
+    n_before = m.n_topics
+    assert m.prune(10**9) == n_before - 1 and m.n_topics == 1  # all into the largest
+    m.check_counts()
+
+    mp = TopicModel(small_world.grid, TopicModelConfig(min_topic_words=300),
+                    rng=np.random.default_rng(0))
+    for f in frames:
+        mp.observe(f)
+        mp.refine(max_sweeps=4)
+        live = mp.nk[mp.nk > 0]
+        assert np.all(live[live != live.max()] >= 300)
+        assert mp.topic_history[-1] == mp.n_topics
+    mp.check_counts()
+    assert mp.n_topics < np.count_nonzero(nk)
+    with pytest.raises(InputError):
+        TopicModelConfig(min_topic_words=-1)
+    with pytest.raises(InputError):
+        mp.prune(-5)
 
 
 def test_bad_frames_raise_clear_errors(small_world, rng):

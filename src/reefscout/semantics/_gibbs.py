@@ -141,3 +141,50 @@ def resample_cells(cells, word, z, nxt, head, nkw, nk, nck, nbr, alpha, beta, ga
             nG[k] += 1
             i = nxt[i]
     return j
+
+
+@nb.njit(cache=True)
+def reassign_words(idx, word, cell, z, nkw, nk, nck, nbr, allowed, alpha, beta, gamma, V, u,
+                   hdp=False):  # pragma: no cover - compiled
+    """Move each word ``idx[j]`` to a topic drawn from its conditional restricted to the
+    ``allowed`` topics that hold words (no births); used to dissolve topics.  Consumes
+    ``u[j]``.  At least one allowed topic must hold a word that is not being moved."""
+    K = nk.shape[0]
+    nG = np.zeros(K, np.int64)
+    p = np.zeros(K, np.float64)
+    vb = V * beta
+    for j in range(idx.shape[0]):
+        i = idx[j]
+        c = cell[i]
+        w = word[i]
+        old = z[i]
+        nkw[old, w] -= 1
+        nk[old] -= 1
+        nck[c, old] -= 1
+        _neigh_counts(c, nbr, nck, nG)
+        norm = 1.0
+        if hdp:
+            N = 0.0
+            for k in range(K):
+                N += nk[k]
+            norm = 1.0 / (N + gamma)
+        total = 0.0
+        for k in range(K):
+            if allowed[k] and nk[k] > 0:
+                prior = alpha * nk[k] * norm if hdp else alpha
+                total += (nkw[k, w] + beta) / (nk[k] + vb) * (nG[k] + prior)
+            p[k] = total
+        x = u[j] * total
+        k = -1
+        last = -1
+        for kk in range(K):
+            if allowed[kk] and nk[kk] > 0:
+                last = kk
+                if k < 0 and x < p[kk]:
+                    k = kk
+        if k < 0:  # u * total rounded up to total: the last allowed topic
+            k = last
+        z[i] = k
+        nkw[k, w] += 1
+        nk[k] += 1
+        nck[c, k] += 1

@@ -74,3 +74,25 @@ def resample_cells_ref(cells, word, z, nxt, head, nkw, nk, nck, nbr, alpha, beta
             nk[k] += 1
             nck[c, k] += 1
     return j
+
+
+def reassign_words_ref(idx, word, cell, z, nkw, nk, nck, nbr, allowed, alpha, beta, gamma, V, u,
+                       hdp=False):
+    """Reference of :func:`._gibbs.reassign_words`."""
+    for j, i in enumerate(idx):
+        c, w, old = cell[i], word[i], z[i]
+        nkw[old, w] -= 1
+        nk[old] -= 1
+        nck[c, old] -= 1
+        nb = nbr[c][nbr[c] >= 0]
+        nG = nck[nb].sum(0)
+        use = allowed & (nk > 0)
+        prior = alpha * nk / (nk.sum() + gamma) if hdp else np.full(len(nk), alpha)
+        p = np.where(use, (nkw[:, w] + beta) / (nk + V * beta) * (nG + prior), 0.0)
+        cum = np.cumsum(p)
+        hit = np.flatnonzero((u[j] * cum[-1] < cum) & use)
+        k = int(hit[0]) if hit.size else int(np.flatnonzero(use)[-1])
+        z[i] = k
+        nkw[k, w] += 1
+        nk[k] += 1
+        nck[c, k] += 1

@@ -48,6 +48,9 @@ class TopicModelConfig:
     time_bin_s : optional time bins (0: one bin, a purely spatial map)
     prior : ``"flat"``: ``(n_G(c),k + alpha)`` and a new topic ``alpha gamma / V`` (the formula
         of the issue); ``"hdp"``: prior mass by global topic weights (see :mod:`._gibbs`)
+    min_topic_words : minimum evidence for a topic: after each refinement, topics holding
+        fewer words are dissolved (their words are resampled among the others, no births) and
+        their slots freed.  0 keeps every birth.  See :meth:`TopicModel.prune`.
     """
 
     alpha: float = 1.0
@@ -58,6 +61,7 @@ class TopicModelConfig:
     time_bin_s: float = 0.0
     batch_cells: int = 32
     prior: str = "flat"
+    min_topic_words: int = 0
 
     def __post_init__(self) -> None:
         positive_float(self.alpha, "alpha")
@@ -67,6 +71,7 @@ class TopicModelConfig:
         positive_int(self.radius, "radius", allow_zero=True)
         positive_float(self.time_bin_s, "time_bin_s", allow_zero=True)
         positive_int(self.batch_cells, "batch_cells")
+        positive_int(self.min_topic_words, "min_topic_words", allow_zero=True)
         if self.prior not in ("flat", "hdp"):
             raise ConfigError(f"prior={self.prior!r}; expected 'flat' or 'hdp'")
 
@@ -286,6 +291,7 @@ class TopicModel:
                                           self.nkw, self.nk, self.nck, self.nbr, c.alpha,
                                           c.beta, c.gamma, self.V, u, c.prior == "hdp")
             sweeps += 1
+        self.prune()
         self.words_refined += done
         self.refine_seconds += time.perf_counter() - t0
         return done
@@ -300,8 +306,39 @@ class TopicModel:
                                           self.nkw, self.nk, self.nck, self.nbr, c.alpha,
                                           c.beta, c.gamma, self.V,
                                           self.rng.random(self.n_words), c.prior == "hdp")
+        self.prune()
         self.words_refined += done
         return done
+
+    def prune(self, min_words: int | None = None) -> int:
+        """Dissolve topics holding fewer than ``min_words`` words (default
+        ``config.min_topic_words``; 0 does nothing); returns how many were dissolved.
+
+        With the flat birth term ``alpha gamma / V`` a word that no topic of its neighbourhood
+        has seen founds a topic of its own often enough that few-word topics fill every slot up
+        to ``k_max`` within the first frames, whatever gamma is.  Requiring a minimum evidence
+        keeps the births that take hold: each word of a dissolved topic is Gibbs-resampled among
+        the remaining topics (same conditional, no birth term), so the counts stay consistent,
+        and the freed slots are open to new births.  The largest topic is never dissolved.  The
+        last entries of ``topic_history`` and ``significant_history`` are updated.
+        """
+        m = self.config.min_topic_words if min_words is None else int(min_words)
+        if m < 0:
+            raise ConfigError(f"min_words={m}; expected >= 0")
+        small = (self.nk > 0) & (self.nk < m)
+        small[int(np.argmax(self.nk))] = False
+        if not small.any():
+            return 0
+        idx = np.flatnonzero(small[self.z[: self.n_words]]).astype(np.int32)
+        c = self.config
+        _gibbs.reassign_words(idx, self.word, self.cell, self.z, self.nkw, self.nk, self.nck,
+                              self.nbr, ~small, c.alpha, c.beta, c.gamma, self.V,
+                              self.rng.random(len(idx)), c.prior == "hdp")
+        if self.topic_history:
+            self.topic_history[-1] = self.n_topics
+        if self.significant_history:
+            self.significant_history[-1] = self.n_significant_topics()
+        return int(small.sum())
 
     # -- outputs ------------------------------------------------------------------------------
     @property
