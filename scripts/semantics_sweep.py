@@ -16,12 +16,14 @@ import numpy as np
 
 from reefscout.experiments.semantics import survey_job
 
-CONFIGS = {"default": {}, "radius2": {"radius": 2}, "alpha0.3": {"alpha": 0.3},
+CONFIGS = {"default": {},  # min_topic_words = 30; "noprune" (0) was the default before
+           "radius2": {"radius": 2}, "alpha0.3": {"alpha": 0.3},
            "alpha0.1": {"alpha": 0.1}, "beta0.2": {"beta": 0.2}, "beta2": {"beta": 2.0},
            "gamma1": {"gamma": 1.0}, "gamma0.2": {"gamma": 0.2},
            "hdp": {"prior": "hdp", "alpha": 5.0, "gamma": 400.0},
            "prune20": {"min_topic_words": 20}, "prune50": {"min_topic_words": 50},
-           "prune100": {"min_topic_words": 100}, "prune200": {"min_topic_words": 200}}
+           "prune100": {"min_topic_words": 100}, "prune200": {"min_topic_words": 200},
+           "prune30": {"min_topic_words": 30}, "noprune": {"min_topic_words": 0}}
 
 
 def main() -> None:

@@ -7,7 +7,7 @@ import numpy as np
 from typer.testing import CliRunner
 
 from reefscout.cli import app
-from reefscout.experiments.semantics import run_mapping
+from reefscout.experiments.semantics import _margin_notes, run_mapping
 from reefscout.io import load_semantic_map
 
 
@@ -21,6 +21,22 @@ def test_mapping_experiment_quick(tmp_path):
         assert int(r["n_topics"]) <= 32
     assert (out / "figures" / "ami_and_topics.png").exists()
     assert json.loads((out / "meta.json").read_text())["seed"] == 4
+
+
+def test_margin_notes_average_sampler_seeds_per_world():
+    """Hand-computed: per-world means (0.5, 0.6, 0.7) vs LDA (0.3, 0.5, 0.4): margin 0.2 with
+    paired sd 0.1; spreads 0.1 (both), so the margin is larger.  k-means (0.55, 0.65, 0.75):
+    margin -0.05, not larger."""
+    tm = {1: (0.6, 0.4), 2: (0.6, 0.6), 3: (0.9, 0.5)}
+    lda, km = {1: 0.3, 2: 0.5, 3: 0.4}, {1: 0.55, 2: 0.65, 3: 0.75}
+    rows = [{"frames": "raw", "world_seed": w, "ami_topic_model": v, "ami_lda": lda[w],
+             "ami_kmeans": km[w]} for w, vs in tm.items() for v in vs]
+    notes = _margin_notes(rows, [1, 2, 3])
+    assert "raw ami_topic_model: 0.600 +- 0.100" in notes
+    assert "margin over lda: 0.200 (paired sd 0.100); larger than the spread over worlds " \
+           "(0.100)" in notes
+    assert "margin over kmeans: -0.050 (paired sd 0.000); not larger" in notes
+    assert "corrected" not in notes
 
 
 def test_map_build_cli(tmp_path):

@@ -194,7 +194,8 @@ def test_hdp_prior_bounds_topic_growth(small_world, rng):
     counts = {}
     for prior in ("flat", "hdp"):
         m = TopicModel(small_world.grid, TopicModelConfig(prior=prior, alpha=5.0,
-                                                          gamma=400.0 if prior == "hdp" else 5),
+                                                          gamma=400.0 if prior == "hdp" else 5,
+                                                          min_topic_words=0),
                        rng=np.random.default_rng(0))
         for f in frames:
             m.observe(f)

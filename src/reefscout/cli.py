@@ -443,6 +443,8 @@ def map_reproduce(
     seed: int = typer.Option(0),
     cluster: str | None = typer.Option(None, help="Dask scheduler address, e.g. "
                                        "tcp://host:8786."),
+    sampler_seeds: int | None = typer.Option(None, help="Sampler (and baseline) seeds per "
+                                             "world, averaged (default 3; 1 with --quick)."),
 ) -> None:
     """AMI of online maps vs LDA / k-means, raw vs DeepSeeColor-corrected frames.
 
@@ -452,6 +454,7 @@ def map_reproduce(
 
     with console.status("mapping surveys") as status:
         folder = run_mapping(out, seed=seed, quick=quick, cluster=cluster,
+                             sampler_seeds=sampler_seeds,
                              progress=lambda m, s=status: s.update(f"mapping: {m}"))
         console.print((folder / "table.md").read_text())
         status.update("segmenting the real frames in ../shared/data")

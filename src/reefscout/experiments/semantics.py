@@ -12,6 +12,7 @@ from typing import Any
 import numpy as np
 from sklearn.metrics import adjusted_mutual_info_score
 
+from .._validate import positive_int
 from ..parallel import run_jobs
 from .output import ExperimentOutput
 
@@ -84,7 +85,8 @@ def survey_job(params: dict[str, Any], rng: np.random.Generator) -> dict[str, An
     counts, flat = cell_word_counts(model)
     k = world.n_classes
     t_truth = truth.reshape(-1)[flat]
-    seed = int(np.random.default_rng([ws, 3]).integers(1 << 30))  # the same for any model
+    # the baselines' seed follows the world and the sampler seed, never the model's draws
+    seed = int(np.random.default_rng([ws, 3] if ms == 0 else [ws, 3, ms]).integers(1 << 30))
     return {
         "ami_topic_model": ami(truth[obs], sm.labels()[obs]),
         "ami_lda": ami(t_truth, lda_labels(counts, k, seed)),
@@ -99,19 +101,27 @@ def survey_job(params: dict[str, Any], rng: np.random.Generator) -> dict[str, An
 
 
 def run_mapping(out: Path, *, seed: int = 0, quick: bool = False, progress=None,
-                cluster: str | None = None) -> Path:
+                cluster: str | None = None, sampler_seeds: int | None = None) -> Path:
+    """AMI of the topic model's map against LDA and k-means on the same cell words, raw and
+    DeepSeeColor-corrected frames, over world seeds; each world is mapped with
+    ``sampler_seeds`` sampler (and baseline) seeds (default 3, 1 with ``quick``), averaged per
+    world, so that the spread over worlds is not inflated by one Gibbs chain's luck."""
     n_seeds = 2 if quick else 5
+    n_samplers = (1 if quick else 3) if sampler_seeds is None else sampler_seeds
+    positive_int(n_samplers, "sampler_seeds")
     params = {"preset": "small" if quick else "booby", "water": "coastal",
               "frames": 20 if quick else 150, "sweeps": 8, "every": 10 if quick else 15}
-    exp = ExperimentOutput(out, "semantics-mapping", seed, {**params, "seeds": n_seeds})
+    exp = ExperimentOutput(out, "semantics-mapping", seed, {**params, "seeds": n_seeds,
+                                                            "sampler_seeds": n_samplers})
     world_seeds = [int(s.generate_state(1)[0]) for s in np.random.SeedSequence(seed).spawn(
         n_seeds)]
-    jobs = [{**params, "corrected": corr, "world_seed": ws} for corr in (False, True)
-            for ws in world_seeds]
+    jobs = [{**params, "corrected": corr, "world_seed": ws, "model_seed": ms}
+            for corr in (False, True) for ws in world_seeds for ms in range(n_samplers)]
     results = run_jobs(survey_job, jobs, seed=seed, backend="process", cluster=cluster,
                        progress=(lambda d, t: progress(f"{d}/{t} surveys")) if progress else None)
     for p, r in zip(jobs, results, strict=True):
-        exp.add(frames="corrected" if p["corrected"] else "raw",
+        exp.add(frames="corrected" if p["corrected"] else "raw", world_seed=p["world_seed"],
+                sampler_seed=p["model_seed"],
                 ami_topic_model=r["ami_topic_model"], ami_lda=r["ami_lda"],
                 ami_kmeans=r["ami_kmeans"], n_topics=r["n_topics"],
                 n_significant_topics=r["n_significant"], ms_per_frame=r["ms_per_frame"],
@@ -119,17 +129,36 @@ def run_mapping(out: Path, *, seed: int = 0, quick: bool = False, progress=None,
                 words_refined_per_s=r["words_refined_per_s"],
                 observed_fraction=r["observed_fraction"])
     _figures(exp, jobs, results)
-    summary = []
-    for kind in ("raw", "corrected"):
-        rows = [r for r in exp.rows if r["frames"] == kind]
-        for m in ("ami_topic_model", "ami_lda", "ami_kmeans"):
-            v = np.array([r[m] for r in rows])
-            sd = v.std(ddof=1) if len(v) > 1 else 0.0
-            summary.append(f"{kind} {m}: {v.mean():.3f} +- {sd:.3f}")
     return exp.save("Semantic mapping: AMI against ground truth",
-                    notes="Mean +- sd over seeds:\n\n" + "\n".join(f"- {s}" for s in summary)
+                    notes=_margin_notes(exp.rows, world_seeds)
                     + "\n\nBaselines use k = the number of true classes (an advantage they "
                     f"get). Memory: {results[0]['bytes_per_word']} bytes per stored word.")
+
+
+def _margin_notes(rows: list[dict], world_seeds: list[int]) -> str:
+    """Per-world means (over sampler seeds), their mean +- sd over worlds, and the paired
+    margin of the topic model over each baseline against the larger of the two spreads."""
+    def sd(v):
+        return float(np.std(v, ddof=1)) if len(v) > 1 else 0.0
+
+    out = ["Per world: mean over sampler seeds; then mean +- sd over worlds.", ""]
+    for kind in ("raw", "corrected"):
+        if not any(r["frames"] == kind for r in rows):
+            continue
+        per = {m: np.array([np.mean([r[m] for r in rows
+                                     if r["frames"] == kind and r["world_seed"] == ws])
+                            for ws in world_seeds])
+               for m in ("ami_topic_model", "ami_lda", "ami_kmeans")}
+        for m, v in per.items():
+            out.append(f"- {kind} {m}: {v.mean():.3f} +- {sd(v):.3f}")
+        tm = per["ami_topic_model"]
+        for m in ("ami_lda", "ami_kmeans"):
+            d = tm - per[m]
+            spread = max(sd(tm), sd(per[m]))
+            verdict = "larger" if d.mean() > spread else "not larger"
+            out.append(f"- {kind} margin over {m[4:]}: {d.mean():.3f} (paired sd {sd(d):.3f}); "
+                       f"{verdict} than the spread over worlds ({spread:.3f})")
+    return "\n".join(out)
 
 
 def _figures(exp: ExperimentOutput, jobs, results) -> None:

@@ -10,7 +10,8 @@ Each visual word of a frame is projected into the world with the range map, intr
 and falls into a cell of the :class:`~reefscout.grid.GridSpec` (optionally also a time bin).  A
 cell's topic mixture is smoothed over its neighbourhood ``G(c)`` (the surrounding 3 x 3 cells);
 topics are distributions over the ``V`` words; the number of topics grows as new phenomena are
-seen, up to ``k_max``.  Sampling is in :mod:`._gibbs`.
+seen, up to ``k_max``, and topics that gather too little evidence (``min_topic_words``) are
+dissolved after each refinement.  Sampling is in :mod:`._gibbs`.
 """
 
 from __future__ import annotations
@@ -50,7 +51,13 @@ class TopicModelConfig:
         of the issue); ``"hdp"``: prior mass by global topic weights (see :mod:`._gibbs`)
     min_topic_words : minimum evidence for a topic: after each refinement, topics holding
         fewer words are dissolved (their words are resampled among the others, no births) and
-        their slots freed.  0 keeps every birth.  See :meth:`TopicModel.prune`.
+        their slots freed.  0 keeps every birth (the issue's formula alone, which fills
+        ``k_max`` with few-word topics within 10 frames).  30 (about 1.5 % of a frame's words)
+        was chosen on development worlds (booby, 3 seeds x 3 sampler seeds): the topic count
+        then grows like the log of the frames (7 -> 17 over 10 -> 100 frames) at the same AMI.
+        Much larger values can keep a habitat first seen in a sliver of a frame from ever
+        founding a topic (50 merged the two-texture test world into one topic).
+        See :meth:`TopicModel.prune`.
     """
 
     alpha: float = 1.0
@@ -61,7 +68,7 @@ class TopicModelConfig:
     time_bin_s: float = 0.0
     batch_cells: int = 32
     prior: str = "flat"
-    min_topic_words: int = 0
+    min_topic_words: int = 30
 
     def __post_init__(self) -> None:
         positive_float(self.alpha, "alpha")
