@@ -177,7 +177,8 @@ def _figures(exp: ExperimentOutput, jobs, results) -> None:
     axes[0].set_xlabel("frames")
     axes[0].set_ylabel("AMI (max)")
     axes[0].set_title("map quality over time (solid raw, dashed corrected)")
-    axes[1].set_xlabel("frames")
+    axes[1].set_xscale("log")  # logarithmic growth is a straight line
+    axes[1].set_xlabel("frames (log scale)")
     axes[1].set_ylabel("topics")
     axes[1].set_title("topics in use (green) / with >= 1% of words (red)")
     fig.tight_layout()
