@@ -4,10 +4,11 @@ import csv
 import json
 
 import numpy as np
+import pytest
 from typer.testing import CliRunner
 
 from reefscout.cli import app
-from reefscout.experiments.semantics import _margin_notes, run_mapping
+from reefscout.experiments.semantics import _margin_notes, growth_fit, run_mapping
 from reefscout.io import load_semantic_map
 
 
@@ -20,6 +21,11 @@ def test_mapping_experiment_quick(tmp_path):
         assert float(r["ami_topic_model"]) > 0.2  # far above chance (AMI ~ 0)
         assert int(r["n_topics"]) <= 32
     assert (out / "figures" / "ami_and_topics.png").exists()
+    assert "more per doubling of the frames" in (out / "table.md").read_text()
+    with (out / "curves.csv").open() as fh:
+        curves = list(csv.DictReader(fh))
+    assert {c["frames_kind"] for c in curves} == {"raw", "corrected"}
+    assert all(int(c["topics"]) >= int(c["topics_1pct"]) for c in curves)
     assert json.loads((out / "meta.json").read_text())["seed"] == 4
 
 
@@ -37,6 +43,15 @@ def test_margin_notes_average_sampler_seeds_per_world():
            "(0.100)" in notes
     assert "margin over kmeans: -0.050 (paired sd 0.000); not larger" in notes
     assert "corrected" not in notes
+
+
+def test_growth_fit_tells_log_from_linear_growth():
+    f = np.array([10, 20, 40, 80, 160])
+    g = growth_fit(f, 3 + 2 * np.log2(f))  # exactly logarithmic: 2 per doubling
+    assert g["per_doubling"] == pytest.approx(2) and g["r2_log"] == pytest.approx(1)
+    assert g["r2_linear"] < 0.95
+    g = growth_fit(f, 0.1 * f)  # linear growth fits worse in log(frames)
+    assert g["r2_linear"] == pytest.approx(1) and g["r2_log"] < g["r2_linear"]
 
 
 def test_map_build_cli(tmp_path):

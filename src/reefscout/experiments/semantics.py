@@ -5,6 +5,7 @@ raw and on DeepSeeColor-corrected frames."""
 
 from __future__ import annotations
 
+import csv
 import time
 from pathlib import Path
 from typing import Any
@@ -16,7 +17,7 @@ from .._validate import positive_int
 from ..parallel import run_jobs
 from .output import ExperimentOutput
 
-__all__ = ["ami", "run_mapping", "survey_job"]
+__all__ = ["ami", "growth_fit", "run_mapping", "survey_job"]
 
 
 def ami(truth: np.ndarray, labels: np.ndarray) -> float:
@@ -129,10 +130,54 @@ def run_mapping(out: Path, *, seed: int = 0, quick: bool = False, progress=None,
                 words_refined_per_s=r["words_refined_per_s"],
                 observed_fraction=r["observed_fraction"])
     _figures(exp, jobs, results)
+    exp.folder.mkdir(parents=True, exist_ok=True)
+    with (exp.folder / "curves.csv").open("w", newline="") as fh:
+        w = csv.writer(fh)
+        w.writerow(["frames_kind", "world_seed", "sampler_seed", "frames", "ami", "topics",
+                    "topics_1pct"])
+        for p, r in zip(jobs, results, strict=True):
+            for row in r["curve"]:
+                w.writerow(["corrected" if p["corrected"] else "raw", p["world_seed"],
+                            p["model_seed"], *row])
     return exp.save("Semantic mapping: AMI against ground truth",
-                    notes=_margin_notes(exp.rows, world_seeds)
+                    notes=_margin_notes(exp.rows, world_seeds) + "\n\n"
+                    + _growth_notes(jobs, results, params["frames"])
                     + "\n\nBaselines use k = the number of true classes (an advantage they "
                     f"get). Memory: {results[0]['bytes_per_word']} bytes per stored word.")
+
+
+def growth_fit(frames: np.ndarray, topics: np.ndarray) -> dict[str, float]:
+    """Least-squares fits of the topic count against ``log2(frames)`` and against ``frames``:
+    ``{"per_doubling": slope of the log fit, "r2_log": ..., "r2_linear": ...}``."""
+    frames, topics = np.asarray(frames, np.float64), np.asarray(topics, np.float64)
+
+    def r2(x):
+        A = np.column_stack([np.ones_like(x), x])
+        coef, *_ = np.linalg.lstsq(A, topics, rcond=None)
+        res = topics - A @ coef
+        tot = ((topics - topics.mean()) ** 2).sum()
+        return coef[1], (1 - (res ** 2).sum() / tot) if tot > 0 else 1.0
+
+    slope, r2_log = r2(np.log2(frames))
+    _, r2_lin = r2(frames)
+    return {"per_doubling": float(slope), "r2_log": float(r2_log), "r2_linear": float(r2_lin)}
+
+
+def _growth_notes(jobs, results, n_frames: int) -> str:
+    out = ["Topics in use against frames (all runs pooled):", ""]
+    for corr, kind in ((False, "raw"), (True, "corrected")):
+        curves = [np.array(r["curve"]) for p, r in zip(jobs, results, strict=True)
+                  if p["corrected"] == corr]
+        if not curves:
+            continue
+        c = np.concatenate(curves)
+        g = growth_fit(c[:, 0], c[:, 2])
+        first, last = c[c[:, 0] == c[:, 0].min(), 2], c[c[:, 0] == n_frames, 2]
+        out.append(f"- {kind}: {first.mean():.1f} topics after {int(c[:, 0].min())} frames, "
+                   f"{last.mean():.1f} after {n_frames} (max {int(c[:, 2].max())}); "
+                   f"{g['per_doubling']:.1f} more per doubling of the frames; R^2 of a fit "
+                   f"in log(frames) {g['r2_log']:.2f} vs linear {g['r2_linear']:.2f}")
+    return "\n".join(out)
 
 
 def _margin_notes(rows: list[dict], world_seeds: list[int]) -> str:
