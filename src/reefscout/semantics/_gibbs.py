@@ -144,6 +144,22 @@ def resample_cells(cells, word, z, nxt, head, nkw, nk, nck, nbr, alpha, beta, ga
 
 
 @nb.njit(cache=True)
+def words_in_topics(z, n, mask):  # pragma: no cover - compiled
+    """Indices ``i < n`` with ``mask[z[i]]`` (int32), in order."""
+    count = 0
+    for i in range(n):
+        if mask[z[i]]:
+            count += 1
+    out = np.empty(count, np.int32)
+    j = 0
+    for i in range(n):
+        if mask[z[i]]:
+            out[j] = i
+            j += 1
+    return out
+
+
+@nb.njit(cache=True)
 def reassign_words(idx, word, cell, z, nkw, nk, nck, nbr, allowed, alpha, beta, gamma, V, u,
                    hdp=False):  # pragma: no cover - compiled
     """Move each word ``idx[j]`` to a topic drawn from its conditional restricted to the

@@ -336,7 +336,7 @@ class TopicModel:
         small[int(np.argmax(self.nk))] = False
         if not small.any():
             return 0
-        idx = np.flatnonzero(small[self.z[: self.n_words]]).astype(np.int32)
+        idx = _gibbs.words_in_topics(self.z, self.n_words, small)
         c = self.config
         _gibbs.reassign_words(idx, self.word, self.cell, self.z, self.nkw, self.nk, self.nck,
                               self.nbr, ~small, c.alpha, c.beta, c.gamma, self.V,
