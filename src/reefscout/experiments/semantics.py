@@ -141,7 +141,7 @@ def run_mapping(out: Path, *, seed: int = 0, quick: bool = False, progress=None,
                             p["model_seed"], *row])
     return exp.save("Semantic mapping: AMI against ground truth",
                     notes=_margin_notes(exp.rows, world_seeds) + "\n\n"
-                    + _growth_notes(jobs, results, params["frames"])
+                    + _growth_notes(jobs, results)
                     + "\n\nBaselines use k = the number of true classes (an advantage they "
                     f"get). Memory: {results[0]['bytes_per_word']} bytes per stored word.")
 
@@ -163,18 +163,17 @@ def growth_fit(frames: np.ndarray, topics: np.ndarray) -> dict[str, float]:
     return {"per_doubling": float(slope), "r2_log": float(r2_log), "r2_linear": float(r2_lin)}
 
 
-def _growth_notes(jobs, results, n_frames: int) -> str:
-    out = ["Topics in use against frames (all runs pooled):", ""]
+def _growth_notes(jobs, results) -> str:
+    out = ["Topics in use against frames (mean curve over the runs):", ""]
     for corr, kind in ((False, "raw"), (True, "corrected")):
-        curves = [np.array(r["curve"]) for p, r in zip(jobs, results, strict=True)
-                  if p["corrected"] == corr]
-        if not curves:
+        curves = np.array([np.array(r["curve"])[:, [0, 2]]
+                           for p, r in zip(jobs, results, strict=True) if p["corrected"] == corr])
+        if not len(curves):
             continue
-        c = np.concatenate(curves)
-        g = growth_fit(c[:, 0], c[:, 2])
-        first, last = c[c[:, 0] == c[:, 0].min(), 2], c[c[:, 0] == n_frames, 2]
-        out.append(f"- {kind}: {first.mean():.1f} topics after {int(c[:, 0].min())} frames, "
-                   f"{last.mean():.1f} after {n_frames} (max {int(c[:, 2].max())}); "
+        f, k = curves[0, :, 0], curves[:, :, 1].mean(0)
+        g = growth_fit(f, k)
+        out.append(f"- {kind}: {k[0]:.1f} topics after {int(f[0])} frames, {k[-1]:.1f} after "
+                   f"{int(f[-1])} (max of any run {int(curves[:, :, 1].max())}); "
                    f"{g['per_doubling']:.1f} more per doubling of the frames; R^2 of a fit "
                    f"in log(frames) {g['r2_log']:.2f} vs linear {g['r2_linear']:.2f}")
     return "\n".join(out)
