@@ -208,6 +208,8 @@ def _margin_notes(rows: list[dict], world_seeds: list[int]) -> str:
 def _figures(exp: ExperimentOutput, jobs, results) -> None:
     from .._plot import pyplot
 
+    import matplotlib.ticker as mticker
+
     plt = pyplot()
 
     fig, axes = plt.subplots(1, 2, figsize=(10, 3.8))
@@ -222,6 +224,11 @@ def _figures(exp: ExperimentOutput, jobs, results) -> None:
     axes[0].set_ylabel("AMI (max)")
     axes[0].set_title("map quality over time (solid raw, dashed corrected)")
     axes[1].set_xscale("log")  # logarithmic growth is a straight line
+    fmin, fmax = (min(r["curve"][0][0] for r in results), max(r["curve"][-1][0] for r in results))
+    axes[1].set_xticks([f for f in (5, 10, 20, 40, 80, 160, 320, 640, 1280)
+                        if fmin <= f <= fmax] or [fmin, fmax])
+    axes[1].xaxis.set_major_formatter(mticker.ScalarFormatter())
+    axes[1].xaxis.set_minor_formatter(mticker.NullFormatter())
     axes[1].set_xlabel("frames (log scale)")
     axes[1].set_ylabel("topics")
     axes[1].set_title("topics in use (green) / with >= 1% of words (red)")
