@@ -206,9 +206,9 @@ def _margin_notes(rows: list[dict], world_seeds: list[int]) -> str:
 
 
 def _figures(exp: ExperimentOutput, jobs, results) -> None:
-    from .._plot import pyplot
-
     import matplotlib.ticker as mticker
+
+    from .._plot import pyplot
 
     plt = pyplot()
 
