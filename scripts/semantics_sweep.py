@@ -24,6 +24,7 @@ CONFIGS = {"default": {},  # min_topic_words = 30; "noprune" (0) was the default
            "prune20": {"min_topic_words": 20}, "prune50": {"min_topic_words": 50},
            "prune100": {"min_topic_words": 100}, "prune200": {"min_topic_words": 200},
            "prune30": {"min_topic_words": 30}, "noprune": {"min_topic_words": 0}}
+WORDS = {"sat32": {"min_saturation": 32}, "sat64": {"min_saturation": 64}}
 
 
 def main() -> None:
@@ -34,14 +35,16 @@ def main() -> None:
     ap.add_argument("--frames", type=int, default=100)
     ap.add_argument("--every", type=int, default=25)
     ap.add_argument("--model-seeds", type=int, default=1, help="sampler seeds per world")
+    ap.add_argument("--corrected", action="store_true", help="DeepSeeColor-corrected frames")
     a = ap.parse_args()
     seeds = [int(s.generate_state(1)[0])
              for s in np.random.SeedSequence(a.seed_set).spawn(a.seeds)]
     for name in a.configs.split(","):
         for ws, ms in ((w, m) for w in seeds for m in range(a.model_seeds)):
             r = survey_job({"preset": "booby", "water": "coastal", "frames": a.frames,
-                            "sweeps": 8, "every": a.every, "corrected": False, "world_seed": ws,
-                            "model_seed": ms, "model": CONFIGS[name]}, None)
+                            "sweeps": 8, "every": a.every, "corrected": a.corrected,
+                            "world_seed": ws, "model_seed": ms, "model": CONFIGS.get(name, {}),
+                            **({"words": WORDS[name]} if name in WORDS else {})}, None)
             print(json.dumps({"config": name, "world_seed": ws, "model_seed": ms,
                               "ami": r["ami_topic_model"],
                               "ami_lda": r["ami_lda"], "ami_kmeans": r["ami_kmeans"],

@@ -147,6 +147,11 @@ def test_counts_and_outputs_stay_consistent(two_texture_run, tmp_path):
     # save / load round trip, then keep going
     m.save(tmp_path / "model")
     m2 = TopicModel.load(tmp_path / "model", rng=np.random.default_rng(0))
+    assert m2.extractor.settings() == m.extractor.settings() and m2.config == m.config
+    custom = TopicModel(w.grid, extractor=WordExtractor(min_saturation=40, thumb_width=16))
+    custom.save(tmp_path / "custom")
+    assert TopicModel.load(tmp_path / "custom").extractor.settings() == \
+        custom.extractor.settings()
     np.testing.assert_array_equal(m2.semantic_map().labels(), m.semantic_map().labels())
     m2.check_counts()
     m2.sweep(1)
@@ -166,6 +171,25 @@ def test_word_extraction_layout(small_world, rng):
     hue = words.ids[(words.ids >= 256) & (words.ids < 436)] - 256
     assert hue.max() < 180
     assert np.all((words.uv[:, 0] >= -0.5) & (words.uv[:, 0] < 320))
+
+
+def test_grey_pixels_give_no_hue_words():
+    """Left half grey (saturation 0), right half pure red (hue 0, saturation 255): with a
+    saturation gate only the red half has hue words, all of hue 0; intensity words stay."""
+    img = np.zeros((48, 64, 3), np.float32)
+    img[:, :32] = 0.5
+    img[:, 32:, 0] = 0.8
+    n_thumb = 32 * 24
+    for gate, n_hue in ((0, n_thumb), (1, n_thumb // 2), (255, n_thumb // 2)):
+        ex = WordExtractor(use_orb=False, min_saturation=gate)
+        w = ex(img)
+        hue = (w.ids >= ex.offsets["hue"]) & (w.ids < ex.offsets["intensity"])
+        assert hue.sum() == n_hue and (~hue).sum() == n_thumb  # intensity words unchanged
+        if gate:
+            assert np.all(w.uv[hue, 0] > 31) and np.all(w.ids[hue] == ex.offsets["hue"])
+    for bad in (-1, 256):
+        with pytest.raises(InputError):
+            WordExtractor(min_saturation=bad)
 
 
 def test_vocabulary_kmedians(rng):

@@ -450,6 +450,7 @@ class TopicModel:
                   "cell_key": self.cell_key, "cell_last_seen": self.cell_last_seen,
                   "vocabulary": self.extractor.vocabulary.centres}
         meta = {"config": asdict(self.config), "grid": self.grid.to_dict(), "V": self.V,
+                "extractor": self.extractor.settings(),
                 "n_frames": self.n_frames, "topic_history": self.topic_history,
                 "perplexity_history": self.perplexity_history}
         npz, _ = save_npz(path, arrays, meta, "topic_model")
@@ -462,8 +463,12 @@ class TopicModel:
 
         arrays, meta = load_npz(path, "topic_model")
         try:
-            model = cls(GridSpec.from_dict(meta["grid"]), TopicModelConfig(**meta["config"]),
-                        extractor=WordExtractor(BinaryVocabulary(arrays["vocabulary"])), rng=rng)
+            # files written before the saturation gate extracted hue words from every pixel
+            settings = meta.get("extractor", {"min_saturation": 0})
+            model = cls(GridSpec.from_dict(meta["grid"]),
+                        TopicModelConfig(**{"min_topic_words": 0, **meta["config"]}),
+                        extractor=WordExtractor(BinaryVocabulary(arrays["vocabulary"]),
+                                                **settings), rng=rng)
         except (KeyError, TypeError) as exc:
             raise CorruptFileError(f"topic model {path}: bad metadata ({exc})") from None
         if model.V != meta["V"]:

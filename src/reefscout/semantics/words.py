@@ -6,7 +6,9 @@ Three word types share one vocabulary space of size ``V`` with offsets:
 * ``[K_orb, K_orb + 180)``: hue (OpenCV's 0-179) of each pixel of a ~32-px-wide thumbnail;
 * ``[K_orb + 180, K_orb + 436)``: intensity (0-255) of each thumbnail pixel.
 
-Thumbnail words sit at the centre of the image region their thumbnail pixel covers.
+Thumbnail words sit at the centre of the image region their thumbnail pixel covers.  Hue is
+undefined for grey pixels: thumbnail pixels with a saturation below ``min_saturation`` give no
+hue word (their intensity word remains).
 """
 
 from __future__ import annotations
@@ -17,7 +19,7 @@ import cv2
 import numpy as np
 
 from .._validate import positive_int
-from ..errors import ShapeError
+from ..errors import ShapeError, ValueRangeError
 from ..io.images import to_float_image
 from .vocabulary import BinaryVocabulary, default_vocabulary
 
@@ -46,19 +48,31 @@ class WordExtractor:
     vocabulary : ORB vocabulary (default: :func:`default_vocabulary`)
     n_orb : ORB keypoints per image (``cv2.ORB_create(nfeatures=...)``)
     thumb_width : thumbnail width for hue and intensity words (height keeps the aspect)
+    min_saturation : OpenCV saturation (0-255) below which a thumbnail pixel gets no hue word
+        (colour-corrected frames have grey sand whose hue is noise: 5.8 bits of hue entropy
+        against 2.5 raw on booby)
     """
 
     def __init__(self, vocabulary: BinaryVocabulary | None = None, *, n_orb: int = 500,
                  thumb_width: int = 32, use_orb: bool = True, use_hue: bool = True,
-                 use_intensity: bool = True) -> None:
+                 use_intensity: bool = True, min_saturation: int = 0) -> None:
         self.vocabulary = vocabulary or default_vocabulary()
         self.n_orb = positive_int(n_orb, "n_orb")
         self.thumb_width = positive_int(thumb_width, "thumb_width")
         self.use = (use_orb, use_hue, use_intensity)
+        self.min_saturation = positive_int(min_saturation, "min_saturation", allow_zero=True)
+        if self.min_saturation > 255:
+            raise ValueRangeError(f"min_saturation={min_saturation}; expected 0-255")
         self._orb = cv2.ORB_create(nfeatures=self.n_orb, fastThreshold=10)
         k = self.vocabulary.size
         self.offsets = {"orb": 0, "hue": k, "intensity": k + N_HUE}
         self.V = k + N_HUE + N_INTENSITY
+
+    def settings(self) -> dict:
+        """Constructor arguments besides the vocabulary (saved with a model)."""
+        return {"n_orb": self.n_orb, "thumb_width": self.thumb_width, "use_orb": self.use[0],
+                "use_hue": self.use[1], "use_intensity": self.use[2],
+                "min_saturation": self.min_saturation}
 
     @property
     def ordinal_blocks(self) -> tuple[tuple[int, int, bool], ...]:
@@ -88,9 +102,10 @@ class WordExtractor:
             uv = np.stack([(xs.ravel() + 0.5) * w / tw - 0.5, (ys.ravel() + 0.5) * h / th - 0.5],
                           axis=-1).astype(np.float32)
             if self.use[1]:
-                hsv = cv2.cvtColor(thumb, cv2.COLOR_RGB2HSV)
-                ids.append(hsv[..., 0].ravel().astype(np.int32) + self.offsets["hue"])
-                uvs.append(uv)
+                hsv = cv2.cvtColor(thumb, cv2.COLOR_RGB2HSV).reshape(-1, 3)
+                chroma = hsv[:, 1] >= self.min_saturation
+                ids.append(hsv[chroma, 0].astype(np.int32) + self.offsets["hue"])
+                uvs.append(uv[chroma])
             if self.use[2]:
                 grey_t = cv2.cvtColor(thumb, cv2.COLOR_RGB2GRAY)
                 ids.append(grey_t.ravel().astype(np.int32) + self.offsets["intensity"])
