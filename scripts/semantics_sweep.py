@@ -24,7 +24,8 @@ CONFIGS = {"default": {},  # min_topic_words = 30; "noprune" (0) was the default
            "prune20": {"min_topic_words": 20}, "prune50": {"min_topic_words": 50},
            "prune100": {"min_topic_words": 100}, "prune200": {"min_topic_words": 200},
            "prune30": {"min_topic_words": 30}, "noprune": {"min_topic_words": 0}}
-WORDS = {"sat32": {"min_saturation": 32}, "sat64": {"min_saturation": 64}}
+WORDS = {"sat0": {"min_saturation": 0}, "sat32": {"min_saturation": 32},
+         "sat64": {"min_saturation": 64}}  # the default gate is 64
 
 
 def main() -> None:

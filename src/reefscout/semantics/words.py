@@ -49,13 +49,15 @@ class WordExtractor:
     n_orb : ORB keypoints per image (``cv2.ORB_create(nfeatures=...)``)
     thumb_width : thumbnail width for hue and intensity words (height keeps the aspect)
     min_saturation : OpenCV saturation (0-255) below which a thumbnail pixel gets no hue word
-        (colour-corrected frames have grey sand whose hue is noise: 5.8 bits of hue entropy
-        against 2.5 raw on booby)
+        (0: every pixel).  Colour-corrected frames have grey sand whose hue is noise (5.8 bits
+        of hue entropy against 2.5 raw on booby); on development worlds (booby, 3 x 2 sampler
+        seeds, DeepSeeColor-corrected) the map AMI was 0.400 with no gate, 0.475 at 32 and
+        0.484 at 64, and raw frames (saturation mostly > 87) were unchanged.
     """
 
     def __init__(self, vocabulary: BinaryVocabulary | None = None, *, n_orb: int = 500,
                  thumb_width: int = 32, use_orb: bool = True, use_hue: bool = True,
-                 use_intensity: bool = True, min_saturation: int = 0) -> None:
+                 use_intensity: bool = True, min_saturation: int = 64) -> None:
         self.vocabulary = vocabulary or default_vocabulary()
         self.n_orb = positive_int(n_orb, "n_orb")
         self.thumb_width = positive_int(thumb_width, "thumb_width")
