@@ -38,9 +38,12 @@ def survey_job(params: dict[str, Any], rng: np.random.Generator) -> dict[str, An
     from ..world import Renderer, generate_world, survey_trajectory
 
     ws = int(params["world_seed"])
-    g_noise = np.random.default_rng([ws, 1])
     ms = int(params.get("model_seed", 0))  # another sampler stream over the same frames
-    g_model = np.random.default_rng([ws, 2] if ms == 0 else [ws, 2, ms])
+
+    def stream(k: int) -> np.random.Generator:
+        return np.random.default_rng([ws, k] if ms == 0 else [ws, k, ms])
+
+    g_noise, g_model = np.random.default_rng([ws, 1]), stream(2)
     world = generate_world(params["preset"], ws)
     renderer = Renderer(world, params["water"])
     traj = survey_trajectory(world, params["frames"], altitude_m=2.5, spacing_m=2.0)
@@ -88,7 +91,7 @@ def survey_job(params: dict[str, Any], rng: np.random.Generator) -> dict[str, An
     k = world.n_classes
     t_truth = truth.reshape(-1)[flat]
     # the baselines' seed follows the world and the sampler seed, never the model's draws
-    seed = int(np.random.default_rng([ws, 3] if ms == 0 else [ws, 3, ms]).integers(1 << 30))
+    seed = int(stream(3).integers(1 << 30))
     return {
         "ami_topic_model": ami(truth[obs], sm.labels()[obs]),
         "ami_lda": ami(t_truth, lda_labels(counts, k, seed)),
