@@ -1,6 +1,8 @@
 """The topic model: numba sampler == numpy reference, count invariants, separation of textures,
 word extraction, vocabularies, bad frames."""
 
+import json
+
 import numpy as np
 import pytest
 from hypothesis import example, given, settings
@@ -152,6 +154,13 @@ def test_counts_and_outputs_stay_consistent(two_texture_run, tmp_path):
     custom.save(tmp_path / "custom")
     assert TopicModel.load(tmp_path / "custom").extractor.settings() == \
         custom.extractor.settings()
+    # a file from before the saturation gate and pruning loads with neither
+    side = tmp_path / "custom.json"
+    meta = json.loads(side.read_text())
+    del meta["extractor"], meta["config"]["min_topic_words"]
+    side.write_text(json.dumps(meta))
+    old = TopicModel.load(tmp_path / "custom")
+    assert old.extractor.min_saturation == 0 and old.config.min_topic_words == 0
     np.testing.assert_array_equal(m2.semantic_map().labels(), m.semantic_map().labels())
     m2.check_counts()
     m2.sweep(1)
