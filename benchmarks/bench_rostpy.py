@@ -46,7 +46,8 @@ def main() -> int:
     for i in range(len(traj)):
         f = ren.render(traj.pose(i), g, float(traj.t_s[i]))
         words = ours.extractor(f.image)
-        ids, xy = ours._project(f, words)
+        ids, xyz = ours._project(f, words)
+        xy = xyz[:, :2]
         rc = world.grid.world_to_cell(xy)
         ok = world.grid.contains(rc)
         ids, rc = ids[ok], rc[ok]

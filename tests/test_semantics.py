@@ -284,6 +284,54 @@ def test_pruning_keeps_topics_with_evidence(small_world, rng):
         mp.prune(-5)
 
 
+def test_height_bins_split_cells_and_link_neighbours(small_world, rng, tmp_path):
+    """With ``z_bin_m`` each (row, col) column of cells splits by the words' world height;
+    neighbourhoods span z +- 1 and (row, col) +- radius, symmetrically; the 2-D map is the
+    same footprint; files with the older 3-column cell keys load with z bin 0."""
+    r = Renderer(small_world, "coastal", CAM)
+    traj = survey_trajectory(small_world, 6)
+    frames = [r.render(traj.pose(i), rng, float(traj.t_s[i])) for i in range(len(traj))]
+    flat = TopicModel(small_world.grid, rng=np.random.default_rng(0))
+    tall = TopicModel(small_world.grid, TopicModelConfig(z_bin_m=0.05),
+                      rng=np.random.default_rng(0))
+    for f in frames:
+        flat.observe(f)
+        tall.observe(f)
+        tall.refine(max_sweeps=2)
+    tall.check_counts()
+    assert np.all(flat.cell_key[:, 1] == 0)
+    assert tall.n_cells > flat.n_cells
+    assert {tuple(k) for k in tall.cell_rc.tolist()} == {tuple(k) for k in flat.cell_rc.tolist()}
+    np.testing.assert_array_equal(tall.semantic_map().observed, flat.semantic_map().observed)
+    key = tall.cell_key[: tall.n_cells]
+    for c in range(tall.n_cells):
+        nb = tall.nbr[c][tall.nbr[c] >= 0]
+        assert nb[0] == c
+        d = np.abs(key[nb] - key[c])
+        assert np.all(d[:, 0] == 0) and np.all(d[:, 1:] <= 1)
+        for o in nb[1:]:
+            assert c in tall.nbr[o]
+    # every pair of existing cells within the offsets is linked (brute force)
+    diff = np.abs(key[:, None] - key[None])
+    close = (diff[..., 0] == 0) & np.all(diff[..., 1:] <= 1, axis=-1)
+    linked = np.zeros_like(close)
+    for c in range(tall.n_cells):
+        linked[c, tall.nbr[c][tall.nbr[c] >= 0]] = True
+    np.testing.assert_array_equal(linked, close)
+    flat.save(tmp_path / "old")
+    with np.load(tmp_path / "old.npz") as z:
+        arrays = dict(z)
+    arrays["cell_key"] = arrays["cell_key"][:, [0, 2, 3]]
+    np.savez_compressed(tmp_path / "old.npz", **arrays)
+    meta = json.loads((tmp_path / "old.json").read_text())
+    meta["arrays"]["cell_key"]["shape"] = list(arrays["cell_key"].shape)
+    (tmp_path / "old.json").write_text(json.dumps(meta))
+    back = TopicModel.load(tmp_path / "old")
+    np.testing.assert_array_equal(back.cell_key, flat.cell_key)
+    with pytest.raises(InputError):
+        TopicModelConfig(z_bin_m=-1.0)
+
+
 def test_bad_frames_raise_clear_errors(small_world, rng):
     m = TopicModel(small_world.grid)
     img = np.zeros((50, 60, 3), np.float32)

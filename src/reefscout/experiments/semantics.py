@@ -313,8 +313,8 @@ def segment_real_frames(out: Path, *, seed: int = 0, hfov_deg: float = 60.0,
     rank[np.argsort(-model.nk, kind="stable")] = np.arange(len(model.nk))
     cell_colour = np.append(rank[model._theta(np.arange(model.n_cells)).argmax(1)], -1)
     id_map = np.full(grid.shape, -1, np.int64)  # -1 picks cell_colour's trailing -1
-    keys = model.cell_key[: model.n_cells]
-    id_map[keys[:, 1], keys[:, 2]] = np.arange(model.n_cells)
+    rc = model.cell_rc
+    id_map[rc[:, 0], rc[:, 1]] = np.arange(model.n_cells)
     panels = []
     for (name, fr), p, rep in zip(posed, pts, reports, strict=True):
         rc = grid.world_to_cell(p)

@@ -46,7 +46,7 @@ class RobotMap:
         labels = np.where(sm.observed, sm.topic_probs.argmax(-1), -1)
         last = np.full(model.grid.shape, -np.inf)
         if model.n_cells:
-            rc = model.cell_key[: model.n_cells, 1:]
+            rc = model.cell_rc
             seen = model.cell_last_seen[: model.n_cells] * float(frame_period_s)
             np.maximum.at(last, (rc[:, 0], rc[:, 1]), seen)
         return cls(model.descriptors(), labels, np.where(labels >= 0, last, -np.inf),

@@ -15,7 +15,7 @@ __all__ = ["cell_word_counts", "kmeans_labels", "lda_labels"]
 def cell_word_counts(model: TopicModel) -> tuple[np.ndarray, np.ndarray]:
     """``(counts (n_observed, V), flat grid index (n_observed,))`` of the words in each cell."""
     n = model.n_words
-    flat = model.grid.ravel(model.cell_key[model.cell[:n], 1:])
+    flat = model.grid.ravel(model.cell_rc[model.cell[:n]])
     counts = np.zeros((model.grid.n_cells, model.V), np.float64)
     np.add.at(counts, (flat, model.word[:n]), 1)
     obs = np.flatnonzero(counts.sum(1) > 0)

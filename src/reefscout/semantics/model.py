@@ -7,11 +7,11 @@
 >>> smap = model.semantic_map()                 # doctest: +SKIP
 
 Each visual word of a frame is projected into the world with the range map, intrinsics and pose
-and falls into a cell of the :class:`~reefscout.grid.GridSpec` (optionally also a time bin).  A
-cell's topic mixture is smoothed over its neighbourhood ``G(c)`` (the surrounding 3 x 3 cells);
-topics are distributions over the ``V`` words; the number of topics grows as new phenomena are
-seen, up to ``k_max``, and topics that gather too little evidence (``min_topic_words``) are
-dissolved after each refinement.  Sampling is in :mod:`._gibbs`.
+and falls into a cell of the :class:`~reefscout.grid.GridSpec` (optionally also a time bin and a
+height bin).  A cell's topic mixture is smoothed over its neighbourhood ``G(c)`` (the
+surrounding 3 x 3 cells); topics are distributions over the ``V`` words; the number of topics
+grows as new phenomena are seen, up to ``k_max``, and topics that gather too little evidence
+(``min_topic_words``) are dissolved after each refinement.  Sampling is in :mod:`._gibbs`.
 """
 
 from __future__ import annotations
@@ -47,6 +47,8 @@ class TopicModelConfig:
     k_max : cap on the number of topics
     radius : neighbourhood G(c) is the (2 radius + 1)^2 cells around c (same time bin)
     time_bin_s : optional time bins (0: one bin, a purely spatial map)
+    z_bin_m : optional height bins of the words' world z (0: none, a 2-D map); a cell's
+        neighbourhood then also spans the bins just above and below
     prior : ``"flat"``: ``(n_G(c),k + alpha)`` and a new topic ``alpha gamma / V`` (the formula
         of the issue); ``"hdp"``: prior mass by global topic weights (see :mod:`._gibbs`)
     min_topic_words : minimum evidence for a topic: after each refinement, topics holding
@@ -66,6 +68,7 @@ class TopicModelConfig:
     k_max: int = 32
     radius: int = 1
     time_bin_s: float = 0.0
+    z_bin_m: float = 0.0
     batch_cells: int = 32
     prior: str = "flat"
     min_topic_words: int = 30
@@ -77,6 +80,7 @@ class TopicModelConfig:
         positive_int(self.k_max, "k_max")
         positive_int(self.radius, "radius", allow_zero=True)
         positive_float(self.time_bin_s, "time_bin_s", allow_zero=True)
+        positive_float(self.z_bin_m, "z_bin_m", allow_zero=True)
         positive_int(self.batch_cells, "batch_cells")
         positive_int(self.min_topic_words, "min_topic_words", allow_zero=True)
         if self.prior not in ("flat", "hdp"):
@@ -120,8 +124,8 @@ class TopicModel:
         self._alloc_cells(1 << 10)
         self.nkw = np.zeros((K, self.V), np.int32)
         self.nk = np.zeros(K, np.int32)
-        self.cell_key = np.zeros((0, 3), np.int64)  # (time bin, row, col) of each cell
-        self._key_to_id: dict[tuple[int, int, int], int] = {}
+        self.cell_key = np.zeros((0, 4), np.int64)  # (time bin, z bin, row, col) of each cell
+        self._key_to_id: dict[tuple[int, int, int, int], int] = {}
         self.cell_last_seen = np.zeros(0, np.int64)
         self.n_frames = 0
         self._recent: np.ndarray = np.zeros(0, np.int32)
@@ -145,7 +149,7 @@ class TopicModel:
 
     def _alloc_cells(self, cap: int) -> None:
         K = self.config.k_max
-        m = (2 * self.config.radius + 1) ** 2
+        m = (2 * self.config.radius + 1) ** 2 * (3 if self.config.z_bin_m else 1)
         old_head = getattr(self, "head", None)
         head = np.full(cap, -1, np.int32)
         nck = np.zeros((cap, K), np.int32)
@@ -183,13 +187,14 @@ class TopicModel:
         """Neighbourhood lists: each cell lists itself first, then existing neighbours; new cells
         are added to their neighbours' lists (symmetric)."""
         r = self.config.radius
-        offsets = [(dr, dc) for dr in range(-r, r + 1) for dc in range(-r, r + 1)
-                   if (dr, dc) != (0, 0)]
+        dzs = (-1, 0, 1) if self.config.z_bin_m else (0,)
+        offsets = [(dz, dr, dc) for dz in dzs for dr in range(-r, r + 1)
+                   for dc in range(-r, r + 1) if (dz, dr, dc) != (0, 0, 0)]
         for cid in new_ids:
-            t, row, col = (int(v) for v in self.cell_key[cid])
+            t, zb, row, col = (int(v) for v in self.cell_key[cid])
             self.nbr[cid, 0] = cid
-            for dr, dc in offsets:
-                other = self._key_to_id.get((t, row + dr, col + dc))
+            for dz, dr, dc in offsets:
+                other = self._key_to_id.get((t, zb + dz, row + dr, col + dc))
                 if other is not None:
                     self._add_neighbour(cid, other)
                     self._add_neighbour(other, cid)
@@ -218,10 +223,10 @@ class TopicModel:
                                   "project words into the world")
         words = self.extractor(frame.image)
         n_total = len(words)
-        ids, xy = self._project(frame, words)
-        rc = self.grid.world_to_cell(xy) if len(ids) else np.zeros((0, 2), np.int64)
+        ids, xyz = self._project(frame, words)
+        rc = self.grid.world_to_cell(xyz[:, :2]) if len(ids) else np.zeros((0, 2), np.int64)
         inside = self.grid.contains(rc) if len(ids) else np.zeros(0, bool)
-        ids, rc = ids[inside], rc[inside]
+        ids, rc, z = ids[inside], rc[inside], xyz[inside, 2]
         n = len(ids)
         if n == 0:
             self.n_frames += 1
@@ -230,7 +235,9 @@ class TopicModel:
             self.perplexity_history.append(float("nan"))
             return FrameReport(0, n_total, 0, float("nan"), self.n_topics)
         tb = int(frame.timestamp_s // self.config.time_bin_s) if self.config.time_bin_s else 0
-        keys = np.column_stack([np.full(n, tb, np.int64), rc])
+        zb = (np.floor(z / self.config.z_bin_m).astype(np.int64) if self.config.z_bin_m
+              else np.zeros(n, np.int64))
+        keys = np.column_stack([np.full(n, tb, np.int64), zb, rc])
         cells, n_new = self._cells_for(keys)
         order = np.argsort(cells, kind="stable")  # consecutive words share a cell
         ids, cells = ids[order], cells[order]
@@ -255,13 +262,13 @@ class TopicModel:
         return FrameReport(n, n_total - n, n_new, perp, self.n_topics)
 
     def _project(self, frame: Frame, words) -> tuple[np.ndarray, np.ndarray]:
-        """Word ids with valid range at their pixel, and their world ``(x, y)``."""
+        """Word ids with valid range at their pixel, and their world ``(x, y, z)``."""
         h, w = frame.shape
         u = np.clip(np.round(words.uv[:, 0]).astype(np.int64), 0, w - 1)
         v = np.clip(np.round(words.uv[:, 1]).astype(np.int64), 0, h - 1)
         ok = frame.valid[v, u]
         cam = frame.intrinsics.backproject(words.uv[ok], frame.range_m[v[ok], u[ok]])
-        return words.ids[ok], frame.pose.apply(cam)[:, :2]
+        return words.ids[ok], frame.pose.apply(cam)
 
     # -- refinement ---------------------------------------------------------------------------
     def refine(self, budget_s: float = 0.05, *, max_sweeps: int | None = None) -> int:
@@ -349,6 +356,11 @@ class TopicModel:
 
     # -- outputs ------------------------------------------------------------------------------
     @property
+    def cell_rc(self) -> np.ndarray:
+        """``(n_cells, 2)`` grid (row, col) of each cell (time and z bins dropped)."""
+        return self.cell_key[: self.n_cells, 2:]
+
+    @property
     def n_topics(self) -> int:
         """Topics holding at least one word."""
         return int(np.count_nonzero(self.nk))
@@ -388,7 +400,7 @@ class TopicModel:
 
     def cell_perplexity(self) -> np.ndarray:
         """Per-cell perplexity of its words under the current model: ``(rows, cols)``, NaN
-        where unobserved (averaged over time bins)."""
+        where unobserved (averaged over time and z bins)."""
         out = np.full(self.grid.shape, np.nan)
         if self.n_words == 0:
             return out
@@ -396,7 +408,7 @@ class TopicModel:
         th = self._theta(cells)
         phi = (self.nkw[:, ids].T + self.config.beta) / (self.nk + self.V * self.config.beta)
         logp = np.log((th * phi).sum(1))
-        flat = self.grid.ravel(self.cell_key[cells, 1:])
+        flat = self.grid.ravel(self.cell_key[cells, 2:])
         s = np.bincount(flat, logp, minlength=self.grid.n_cells)
         n = np.bincount(flat, minlength=self.grid.n_cells)
         with np.errstate(invalid="ignore", divide="ignore"):
@@ -405,12 +417,13 @@ class TopicModel:
 
     def semantic_map(self, truth: np.ndarray | None = None,
                      class_names: tuple[str, ...] | None = None) -> SemanticMap:
-        """Per-cell topic distributions over the active topics (own counts plus alpha, time bins
-        merged); the ML label is the most frequent topic.  ``truth`` (rows, cols) is attached."""
+        """Per-cell topic distributions over the active topics (own counts plus alpha; time and
+        z bins merged); the ML label is the most frequent topic.  ``truth`` (rows, cols) is
+        attached."""
         act = self.active_topics()
         counts = np.zeros((self.grid.n_cells, len(act)), np.float64)
         if self.n_cells:
-            flat = self.grid.ravel(self.cell_key[: self.n_cells, 1:])
+            flat = self.grid.ravel(self.cell_rc)
             np.add.at(counts, flat, self.nck[: self.n_cells][:, act])
         observed = counts.sum(1) > 0
         P = np.zeros_like(counts)
@@ -484,7 +497,10 @@ class TopicModel:
             arrays["nbr"]
         model.nkw[:], model.nk[:] = arrays["nkw"], arrays["nk"]
         model.n_words, model.n_cells = n, C
-        model.cell_key = arrays["cell_key"]
+        key = arrays["cell_key"]
+        if key.shape[1] == 3:  # files from before z bins: (time bin, row, col)
+            key = np.insert(key, 1, 0, axis=1)
+        model.cell_key = key
         model.cell_last_seen = arrays["cell_last_seen"]
         model._key_to_id = {tuple(int(v) for v in k): i for i, k in enumerate(model.cell_key)}
         model.n_frames = int(meta["n_frames"])
