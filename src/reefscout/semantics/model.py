@@ -336,9 +336,8 @@ class TopicModel:
         and the freed slots are open to new births.  The largest topic is never dissolved.  The
         last entries of ``topic_history`` and ``significant_history`` are updated.
         """
-        m = self.config.min_topic_words if min_words is None else int(min_words)
-        if m < 0:
-            raise ConfigError(f"min_words={m}; expected >= 0")
+        m = positive_int(self.config.min_topic_words if min_words is None else min_words,
+                         "min_words", allow_zero=True)
         small = (self.nk > 0) & (self.nk < m)
         small[int(np.argmax(self.nk))] = False
         if not small.any():
@@ -408,7 +407,7 @@ class TopicModel:
         th = self._theta(cells)
         phi = (self.nkw[:, ids].T + self.config.beta) / (self.nk + self.V * self.config.beta)
         logp = np.log((th * phi).sum(1))
-        flat = self.grid.ravel(self.cell_key[cells, 2:])
+        flat = self.grid.ravel(self.cell_rc[cells])
         s = np.bincount(flat, logp, minlength=self.grid.n_cells)
         n = np.bincount(flat, minlength=self.grid.n_cells)
         with np.errstate(invalid="ignore", divide="ignore"):
