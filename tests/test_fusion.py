@@ -1,5 +1,8 @@
 """Topic similarity, automatic thresholds, CLEAR and map fusion."""
 
+import subprocess
+import sys
+
 import numpy as np
 import pytest
 from hypothesis import given, settings
@@ -163,9 +166,6 @@ def test_fuse_cli_on_saved_topic_models(tmp_path):
     fused = np.load(tmp_path / "f" / "fused.npz")["labels"]
     assert (fused >= 0).sum() > 0
     assert info["ordinal_sigma"] == 2.0
-    import subprocess
-    import sys
-
     bad = subprocess.run([sys.executable, "-m", "reefscout.cli", "fuse", "maps",
                           *map(str, paths), "--ordinal-sigma", "-1", "-o", str(tmp_path / "g")],
                          capture_output=True, text=True)
