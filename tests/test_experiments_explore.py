@@ -75,3 +75,64 @@ def test_short_full_pipeline_demo(tmp_path):
     assert 0 <= s["found"] and np.isfinite(s["ami"])
     for f in ("report.md", "mission.png", "log.json", "meta.json"):
         assert (tmp_path / "d" / f).exists()
+
+
+def test_pipeline_missions_are_paired_by_seed_and_summarised_from_their_rows(tmp_path):
+    """``mission reproduce pipeline``: every source flies each seed beside the same survey;
+    the ground-truth source is the plain mission of that seed; the table's mean gain and
+    interval are those of the per-mission rows."""
+    from reefscout.experiments.pipeline_missions import run_pipeline_missions
+    from reefscout.explore.mission import MissionConfig, run_mission, survey_baseline
+    from reefscout.world.reef import generate_world
+
+    out = run_pipeline_missions(tmp_path / "p", seeds=3, first_seed=4, world="small",
+                                world_seed=3, duration_s=90, bandwidth_kbps=13.2,
+                                sources=("pipeline-raw", "truth"))
+    with (out / "missions.csv").open() as fh:
+        per = list(csv.DictReader(fh))
+    with (out / "results.csv").open() as fh:
+        rows = {r["source"]: r for r in csv.DictReader(fh)}
+    assert sorted({int(r["seed"]) for r in per}) == [4, 5, 6] and set(rows) == {"pipeline-raw",
+                                                                                 "truth"}
+    world = generate_world("small", 3)
+    cfg = MissionConfig(duration_s=90, bandwidth_bps=13_200.0)
+    for s in (4, 5, 6):
+        mine = {r["source"]: r for r in per if int(r["seed"]) == s}
+        assert mine["truth"]["survey_found"] == mine["pipeline-raw"]["survey_found"]
+        assert int(mine["truth"]["survey_found"]) == survey_baseline(
+            world, cfg, np.random.default_rng(s)).found
+        assert int(mine["truth"]["found"]) == run_mission(world, cfg,
+                                                          np.random.default_rng(s)).found
+        assert 0 <= float(mine["pipeline-raw"]["map_ami"]) <= 1
+    survey = np.array([float(r["survey_found"]) for r in per if r["source"] == "truth"])
+    for src, r in rows.items():
+        found = np.array([float(p["found"]) for p in per if p["source"] == src])
+        gain = 100 * (found - survey) / survey.mean()
+        half = 1.959964 * gain.std(ddof=1) / np.sqrt(3)
+        assert float(r["increase_pct"]) == pytest.approx(gain.mean())
+        assert float(r["lo"]) == pytest.approx(gain.mean() - half)
+        assert int(r["better_than_survey"]) == int((gain > 0).sum())
+    assert "pipeline-raw - truth" in (out / "table.md").read_text()
+    assert (out / "figures" / "gains.png").exists()
+    with pytest.raises(ConfigError, match="seeds"):
+        run_pipeline_missions(tmp_path / "q", seeds=1)
+    with pytest.raises(ConfigError, match="sources"):
+        run_pipeline_missions(tmp_path / "q", seeds=2, sources=("lidar",))
+
+
+def test_mission_reproduce_pipeline_cli_takes_one_world_and_bandwidth(tmp_path):
+    from reefscout.errors import InputError
+
+    res = runner.invoke(app, ["mission", "reproduce", "pipeline", "--worlds", "small",
+                              "--missions", "2", "--sources", "truth", "--bandwidths-kbps",
+                              "6.6", "-o", str(tmp_path)])
+    assert res.exit_code == 0, res.output
+    params = json.loads((tmp_path / "pipeline" / "meta.json").read_text())["parameters"]
+    assert params["world"] == "small" and params["bandwidth_kbps"] == 6.6
+    assert params["sources"] == ["truth"] and params["seeds"] == 2
+    for args, match in ((["--bandwidths-kbps", "3.3,1.65"], "exactly one"),
+                        (["--worlds", "booby,tektite"], "exactly one"),
+                        (["--sources", "sonar"], "sources")):
+        bad = runner.invoke(app, ["mission", "reproduce", "pipeline", "--missions", "2",
+                                  "-o", str(tmp_path / "x"), *args])
+        assert isinstance(bad.exception, InputError) and match in str(bad.exception)

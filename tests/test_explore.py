@@ -325,3 +325,21 @@ def test_image_scale_targets_match_a_brute_force_window_count(small_world):
                 {"image_target_fraction": 0.0}):
         with pytest.raises(ConfigError):
             MissionConfig(**bad)
+
+
+def test_pipeline_maps_raw_frames_at_once_and_corrected_ones_after_calibration(small_world):
+    """``color_correct=False`` feeds rendered frames straight to the topic model; the default
+    holds them until DeepSeeColor is fitted on the first ``calibration_frames``."""
+    from reefscout.explore.pipeline import PerceptionPipeline
+
+    kw = dict(width=160, height=120, calibration_frames=3, calibration_iters=5,
+              keep_images=False)
+    raw = PerceptionPipeline(small_world, color_correct=False, rng=np.random.default_rng(1), **kw)
+    cor = PerceptionPipeline(small_world, rng=np.random.default_rng(1), **kw)
+    for p in (raw, cor):
+        p.visit((3, 3), 0.0)
+    assert raw.current()[3, 3].sum() == pytest.approx(1.0) and not cor.current().any()
+    for i, cell in enumerate([(3, 4), (3, 5)]):
+        cor.visit(cell, float(i + 1))
+    assert cor.current()[3, 3].sum() == pytest.approx(1.0)  # the queue is mapped once fitted
+    assert raw.dsc.n_updates == 0 and cor.dsc.n_updates == 5  # only the default is fitted

@@ -703,19 +703,30 @@ def mission_run(
 
 @mission_app.command("reproduce")
 def mission_reproduce(
-    what: str = typer.Argument("tables", help="tables (Tables 6.1-6.2) or runtime "
-                               "(Figs. 6.12-6.13)."),
+    what: str = typer.Argument("tables", help="tables (Tables 6.1-6.2), runtime (Figs. "
+                               "6.12-6.13) or pipeline (full-pipeline missions over seeds "
+                               "against ground-truth semantics)."),
     out: Path = typer.Option(Path("results/explore"), "--out", "-o"),
-    missions: int | None = typer.Option(None, help="Missions per table cell (thesis: 1500)."),
-    quick: bool = typer.Option(False, help="8 missions per cell on a subset of cells."),
-    worlds: str = typer.Option("booby,tektite", help="Comma-separated world presets."),
+    missions: int | None = typer.Option(None, help="Missions per table cell (thesis: 1500); "
+                                        "for pipeline the number of seeds (default 20)."),
+    quick: bool = typer.Option(False, help="8 missions per cell on a subset of cells "
+                               "(pipeline: 2 seeds)."),
+    worlds: str | None = typer.Option(None, help="Comma-separated world presets (default "
+                                      "booby,tektite; pipeline: one, default booby)."),
     predictors: str = typer.Option("knn,oracle", help="knn and/or oracle."),
     kinds: str = typer.Option("search,longer,sample", help="Mission rows."),
-    selectors: str = typer.Option("ebrm,recent,diversity", help="Query selectors."),
-    bandwidths_kbps: str = typer.Option("13.2,6.6,3.3,1.65,0.825", help="Bandwidths."),
+    selectors: str | None = typer.Option(None, help="Query selectors (default "
+                                         "ebrm,recent,diversity; pipeline: one, default "
+                                         "ebrm)."),
+    bandwidths_kbps: str | None = typer.Option(None, help="Bandwidths (default "
+                                               "13.2,6.6,3.3,1.65,0.825; pipeline: one, "
+                                               "default 3.3 as in the demo)."),
+    sources: str = typer.Option("pipeline,pipeline-raw,truth", help="pipeline only: "
+                                "semantic sources (pipeline = corrected frames, pipeline-raw "
+                                "= raw frames, truth = ground-truth classes)."),
     every: bool = typer.Option(True, help="Include the Every Obs. (396 kbit/s) reference "
                                "row (the costliest: a query per observation)."),
-    seed: int = typer.Option(0),
+    seed: int = typer.Option(0, help="Base seed (pipeline: the first mission seed)."),
     prior: str | None = typer.Option(None, help=_PRIOR_HELP),
     world_seed: int | None = typer.Option(None, help="Seed of the synthetic worlds "
                                           "(default 2023, the thesis' survey year)."),
@@ -724,36 +735,68 @@ def mission_reproduce(
     image_targets: str | None = typer.Option(None, help=_IMAGE_TARGETS_HELP),
     cluster: str | None = typer.Option(None, help="Dask scheduler address."),
 ) -> None:
-    """Reproduce the exploration tables or the run-time figures of thesis ch. 6.
+    """Reproduce the exploration tables or the run-time figures of thesis ch. 6, or measure
+    the full pipeline's gain over seeds.
 
     Example: reefscout mission reproduce tables --worlds tektite --predictors knn
     --kinds search --missions 200
+
+    Example: reefscout mission reproduce pipeline --missions 20 --bandwidths-kbps 3.3
     """
     from .experiments.explore import MISSIONS, WORLD_SEED, run_runtime, run_tables, table_cells
 
+    ws = WORLD_SEED if world_seed is None else world_seed
     if what == "runtime":
         folder = run_runtime(out / "runtime", seed=seed)
     elif what == "tables":
-        bws = [float(b) * 1000 for b in bandwidths_kbps.split(",") if b.strip()]
-        cells = table_cells(_parse_list(worlds, ("booby", "tektite", "small"), "worlds"),
+        bws = [float(b) * 1000 for b in (bandwidths_kbps or "13.2,6.6,3.3,1.65,0.825")
+               .split(",") if b.strip()]
+        cells = table_cells(_parse_list(worlds or "booby,tektite", ("booby", "tektite",
+                                                                    "small"), "worlds"),
                             _parse_list(predictors, ("knn", "oracle"), "predictors"),
                             _parse_list(kinds, tuple(MISSIONS), "mission kinds"),
-                            _parse_list(selectors, ("ebrm", "recent", "diversity"),
-                                        "selectors"), bws, every=every,
-                            prior=_parse_prior(prior),
+                            _parse_list(selectors or "ebrm,recent,diversity",
+                                        ("ebrm", "recent", "diversity"), "selectors"),
+                            bws, every=every, prior=_parse_prior(prior),
                             image_targets=_parse_pair(image_targets, "image footprint",
                                                       "2.9,2.2"))
         n = missions or (8 if quick else 1500)
         with _progress() as prog:
             task = prog.add_task("missions", total=None)
             folder = run_tables(out / "tables", cells=cells, missions=n, seed=seed,
-                                cluster=cluster, world_seed=(WORLD_SEED if world_seed is None
-                                                             else world_seed),
-                                n_worlds=n_worlds,
+                                cluster=cluster, world_seed=ws, n_worlds=n_worlds,
                                 progress=lambda m: prog.update(task, description=m))
+    elif what == "pipeline":
+        from .experiments.pipeline_missions import SOURCES, run_pipeline_missions
+
+        world = _parse_one(worlds or "booby", ("booby", "tektite", "small"), "world")
+        selector = _parse_one(selectors or "ebrm", ("ebrm", "recent", "diversity"),
+                              "selector")
+        kbps = _parse_one(bandwidths_kbps or "3.3", None, "bandwidth")
+        try:
+            kbps = float(kbps)
+        except ValueError:
+            raise InputError(f"bandwidth {kbps!r} is not a number (kbit/s)") from None
+        with _progress() as prog:
+            task = prog.add_task("missions", total=None)
+            folder = run_pipeline_missions(
+                out / "pipeline", seeds=missions or (2 if quick else 20), first_seed=seed,
+                world=world, world_seed=ws, bandwidth_kbps=kbps, selector=selector,
+                sources=_parse_list(sources, SOURCES, "sources"), cluster=cluster,
+                progress=lambda m: prog.update(task, description=m))
     else:
-        raise InputError(f"unknown target {what!r}; expected 'tables' or 'runtime'")
+        raise InputError(f"unknown target {what!r}; expected 'tables', 'runtime' or "
+                         "'pipeline'")
     console.print((folder / "table.md").read_text())
+
+
+def _parse_one(text: str, allowed, what: str) -> str:
+    """Exactly one item of a comma-separated option (``allowed`` None: anything)."""
+    items = [t.strip() for t in text.split(",") if t.strip()]
+    if len(items) != 1 or (allowed is not None and items[0] not in allowed):
+        raise InputError(f"{what} {text!r}: expected exactly one"
+                         + (f" of {list(allowed)}" if allowed is not None else " value"))
+    return items[0]
 
 
 def main() -> None:

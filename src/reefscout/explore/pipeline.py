@@ -39,6 +39,9 @@ class PerceptionPipeline:
         instead (what a robot does in real time; results then depend on the machine's load)
     refine_s : wall-clock refinement budget per frame (s) when ``refine_sweeps`` is ``None``
     k_max : topic cap (the thesis' Sunshine maps use K = 8)
+    color_correct : map DeepSeeColor-corrected frames (the thesis' pipeline); ``False`` feeds
+        the raw frames to the topic model (an ablation: ``reefscout mission reproduce
+        pipeline --sources pipeline-raw``)
     rng : generator for sensor noise and the topic sampler
     keep_images : keep each frame's JPEG and corrected thumbnail (for reports)
     """
@@ -46,8 +49,8 @@ class PerceptionPipeline:
     def __init__(self, world, *, water: str = "coastal", width: int = 320, height: int = 240,
                  altitude_m: float = 2.5, calibration_frames: int = 10,
                  calibration_iters: int = 300, refine_sweeps: int | None = 8,
-                 refine_s: float = 0.02, k_max: int = 8, rng: np.random.Generator | None = None,
-                 keep_images: bool = True) -> None:
+                 refine_s: float = 0.02, k_max: int = 8, color_correct: bool = True,
+                 rng: np.random.Generator | None = None, keep_images: bool = True) -> None:
         from ..color import DeepSeeColor
         from ..semantics import TopicModel, TopicModelConfig
         from ..world.render import Renderer
@@ -64,7 +67,8 @@ class PerceptionPipeline:
         self.calibration_frames = max(int(calibration_frames), 1)
         self.calibration_iters = int(calibration_iters)
         self._queue: list = []  # (cell, frame) waiting for the colour calibration
-        self._calibrated = False
+        self.color_correct = bool(color_correct)
+        self._calibrated = not self.color_correct  # raw frames need no calibration
         self.refine_s = float(refine_s)
         self.refine_sweeps = None if refine_sweeps is None else int(refine_sweeps)
         self.keep_images = keep_images
@@ -95,14 +99,15 @@ class PerceptionPipeline:
             self._calibrated = True
         for c, f in self._queue:
             t1 = time.perf_counter()
-            corr = self.dsc.correct(f.image, f.range_m, valid=f.valid)
+            J = (np.clip(self.dsc.correct(f.image, f.range_m, valid=f.valid).J, 0, 1)
+                 .astype(np.float32) if self.color_correct else f.image)
             t2 = time.perf_counter()
-            self.topics.observe(Frame(np.clip(corr.J, 0, 1).astype(np.float32), f.range_m,
-                                      f.valid, f.pose, f.intrinsics, f.timestamp_s))
+            self.topics.observe(Frame(J, f.range_m, f.valid, f.pose, f.intrinsics,
+                                      f.timestamp_s))
             self.seconds["color"] += t2 - t1
             self.seconds["topics"] += time.perf_counter() - t2
             if self.keep_images:
-                thumb = (np.clip(corr.J[::2, ::2], 0, 1) * 255).astype(np.uint8)
+                thumb = (np.clip(J[::2, ::2], 0, 1) * 255).astype(np.uint8)
                 self.images[c] = (encode_jpeg(f.image, 50_000).data, thumb)
         self._queue = []
         t3 = time.perf_counter()
