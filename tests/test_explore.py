@@ -343,3 +343,49 @@ def test_pipeline_maps_raw_frames_at_once_and_corrected_ones_after_calibration(s
         cor.visit(cell, float(i + 1))
     assert cor.current()[3, 3].sum() == pytest.approx(1.0)  # the queue is mapped once fitted
     assert raw.dsc.n_updates == 0 and cor.dsc.n_updates == 5  # only the default is fitted
+
+
+class _SwitchingMap:
+    """A learned map that changes its mind: every cell is class 0 until ``t_switch``, then
+    class 1 (as a topic model may renumber a habitat)."""
+
+    k = 2
+
+    def __init__(self, shape, t_switch):
+        self.shape, self.t_switch, self.t = shape, t_switch, 0.0
+
+    def visit(self, cell, t):
+        self.t = t
+
+    def current(self):
+        Z = np.zeros((*self.shape, 2))
+        Z[..., int(self.t >= self.t_switch)] = 1.0
+        return Z
+
+
+def test_relabel_rebuilds_the_reward_model_on_the_current_map(small_world):
+    """``relabel``: the final beliefs are the prior plus every answer on the image's class
+    distribution *now* (Eqs. 6.4.21-6.4.22 re-applied); without it, answers keep the class the
+    image had when the label came.  A fixed map gives the same mission either way."""
+    base = dict(duration_s=600.0, bandwidth_bps=13_200.0, selector="recent")
+    res = {}
+    for relabel in (False, True):
+        src = _SwitchingMap(small_world.grid.shape, 250.0)
+        res[relabel] = run_mission(small_world, MissionConfig(**base, relabel=relabel),
+                                   np.random.default_rng(3), semantic_map=src)
+    answered = [q for q in res[True].queries if q["status"] == "answered"]
+    early = [q for q in res[False].queries if q["status"] == "answered" and q["label_s"] < 250]
+    assert answered and early  # some labels came before the switch
+    y = np.array([q["label"] for q in answered])
+    m = res[True].model
+    np.testing.assert_allclose(m.alpha, [1.0, 1.0 + y.sum()])
+    np.testing.assert_allclose(m.beta, [1.0, 1.0 + (1 - y).sum()])
+    m0 = res[False].model
+    y0 = np.array([q["label"] for q in res[False].queries if q["status"] == "answered"])
+    assert m0.alpha.sum() + m0.beta.sum() == pytest.approx(4 + len(y0))  # one update each
+    assert m0.alpha[0] + m0.beta[0] == pytest.approx(2 + len(early))  # kept on class 0
+    fixed = [run_mission(small_world, MissionConfig(**base, relabel=r), np.random.default_rng(3))
+             for r in (False, True)]
+    assert fixed[0].found_t == fixed[1].found_t
+    assert np.array_equal(fixed[0].path, fixed[1].path)
+    np.testing.assert_array_equal(fixed[0].model.alpha, fixed[1].model.alpha)

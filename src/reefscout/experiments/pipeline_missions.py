@@ -81,11 +81,13 @@ def run_pipeline_missions(out: Path, *, seeds: int = 10, first_seed: int = 0,
                           world: str = "booby", world_seed: int = WORLD_SEED,
                           bandwidth_kbps: float = 3.3, selector: str = "ebrm",
                           duration_s: float = 1500.0, sources=SOURCES, k_max: int = 8,
-                          cluster: str | None = None, progress=None) -> Path:
+                          mission: dict | None = None, cluster: str | None = None,
+                          progress=None) -> Path:
     """Fly ``seeds`` missions (seeds ``first_seed ..``) with every semantic source of
-    ``sources`` beside the survey; write per-seed rows (``missions.csv`` via the table's
-    results) and the mean % gain over the survey per source with 95 % intervals (paired by
-    seed), and the paired difference of each learned source to ``truth``."""
+    ``sources`` beside the survey; write the per-mission rows to ``missions.csv`` and the mean
+    % gain over the survey per source with 95 % intervals (paired by
+    seed), and the paired difference of each learned source to ``truth``.  ``mission``: more
+    :class:`MissionConfig` fields, e.g. ``{"relabel": True}``."""
     sources = tuple(sources)
     if seeds < 2:
         raise ConfigError(f"seeds={seeds}; at least 2 missions are needed for an interval")
@@ -93,8 +95,9 @@ def run_pipeline_missions(out: Path, *, seeds: int = 10, first_seed: int = 0,
     if bad or not sources:
         raise ConfigError(f"sources={list(sources)}; expected a non-empty subset of {SOURCES}")
     cfg = MissionConfig(duration_s=duration_s, bandwidth_bps=bandwidth_kbps * 1000,
-                        selector=selector)
-    params = {"seeds": seeds, "first_seed": first_seed, "world": world,
+                        selector=selector, **(mission or {}))
+    params = {"mission": dict(mission or {}), "seeds": seeds, "first_seed": first_seed,
+              "world": world,
               "world_seed": world_seed, "bandwidth_kbps": bandwidth_kbps,
               "selector": selector, "duration_s": duration_s, "sources": list(sources),
               "k_max": k_max}

@@ -77,6 +77,11 @@ class MissionConfig:
     #: Semantic Diversity's class cycle would otherwise query the least interesting classes
     #: first by construction (a semantic *source* such as the live pipeline is never reordered)
     shuffle_classes: bool = True
+    #: with a learned (changing) semantic map, rebuild the reward model from every answered
+    #: query on the image's *current* class distribution whenever the map is re-read, instead
+    #: of applying Eqs. (6.4.21)-(6.4.22) once with the distribution the image had when its
+    #: label arrived (topics drift as the model refines); a fixed map is unaffected
+    relabel: bool = False
 
     def __post_init__(self) -> None:
         if self.mission not in ("search", "sample"):
@@ -397,6 +402,7 @@ class Mission:
                                                 dense if cfg.mission == "sample" else None)
         k = self.source.k
         self.model = BetaConcentration(k, *cfg.prior)
+        self._relabels = cfg.relabel and not isinstance(self.source, StaticSemantics)
         self.selector = make_selector(cfg.selector, **({"n_samples": cfg.ebrm_samples,
                                                         "min_value": cfg.min_query_value}
                                                        if cfg.selector == "ebrm" else {}))
@@ -444,6 +450,11 @@ class Mission:
             self.Z_obs[self.visited] = self.source.current()[self.visited]
             if self.cfg.predictor == "oracle":
                 self.sim.extrapolate = OracleExtrapolator(self.source.current())
+        if self._relabels:
+            self.model = BetaConcentration(self.model.k, *self.cfg.prior)
+            for q in self.queries:
+                if q["status"] == "answered":
+                    self.model.update(self.Z_obs[q["cell"]], q["label"])
 
     def _obs_z(self) -> np.ndarray:
         cells = np.array(self.obs_cells)
@@ -538,8 +549,9 @@ class Mission:
                 continue
             q["label"] = float(y)
             q["status"] = "answered"
-            self._refresh()
-            self.model.update(self.Z_obs[q["cell"]], float(y))  # Eqs. (6.4.21)-(6.4.22)
+            self._refresh()  # with relabel this rebuilds the model, this label included
+            if not self._relabels:
+                self.model.update(self.Z_obs[q["cell"]], float(y))  # Eqs. (6.4.21)-(6.4.22)
             self.emit({"type": "label", "id": qid, "cell": q["cell"], "label": float(y),
                        "t": t_now})
             got = True
@@ -572,6 +584,7 @@ class Mission:
                                           or t - self.last_plan_t >= cfg.replan_s):
             self.pending = False
             self.last_plan_t = t
+            self._refresh()
             _plan_samples(sim, self.model, self.Z_obs, self.visited, self.stage1, self.idx, t,
                           cfg, self.samples)
 
