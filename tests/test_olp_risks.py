@@ -263,3 +263,39 @@ def test_pricing_loss_matrix_is_eq_5_5_1():
 
     L = DynamicPricing(k=3, c=2.0).loss
     assert np.array_equal(L, [[0, 1, 2], [2, 0, 1], [2, 2, 0]])
+
+
+def test_pricing_expected_max_is_the_monte_carlo_maximum_and_clarks_closed_form():
+    """``PricingEBRM._expected_max`` equals the plain estimate (draw ``theta = m + C z``, take
+    the best reward, average) on the same draws, for one covariance per trial and one per
+    (trial, arm); with two prices it converges to Clark's (1961) E[max] of two normals."""
+    from scipy.stats import norm
+
+    from reefscout.olp.pricing import DynamicPricing, PricingEBRM
+
+    rng = np.random.default_rng(4)
+    prob = DynamicPricing(k=4, prior_scale=0.3)
+    pol = PricingEBRM(prob, 3, 50, rng)
+    pol.m = rng.dirichlet(np.ones(4), 3)
+    A = rng.normal(size=(3, 4, 4, 4)) * 0.3
+    covs = A @ np.swapaxes(A, -1, -2) + 0.01 * np.eye(4)
+    z = rng.standard_normal((64, 4))
+    L = prob.loss
+    for cov, m in ((covs[:, 0], pol.m), (covs, pol.m[:, None])):
+        C = np.linalg.cholesky(cov + 1e-12 * np.eye(4))
+        theta = m[..., None, :] + np.einsum("...ij,sj->...si", C, z)
+        plain = (-(theta @ L.T)).max(-1).mean(-1)
+        np.testing.assert_allclose(pol._expected_max(cov, z), plain, rtol=1e-12, atol=1e-12)
+    two = DynamicPricing(k=2)
+    pol2 = PricingEBRM(two, 1, 10, rng)
+    pol2.m = np.array([[0.6, 0.4]])
+    cov = np.array([[[0.05, 0.01], [0.01, 0.08]]])
+    zz = rng.standard_normal((400_000, 2))
+    est = pol2._expected_max(cov, zz)[0]
+    mu = -(two.loss @ pol2.m[0])
+    V = two.loss @ cov[0] @ two.loss.T
+    th = np.sqrt(V[0, 0] + V[1, 1] - 2 * V[0, 1])
+    al = (mu[0] - mu[1]) / th
+    clark = mu[0] * norm.cdf(al) + mu[1] * norm.cdf(-al) + th * norm.pdf(al)
+    draws_sd = np.sqrt(max(V[0, 0], V[1, 1]))  # Gaussian Poincare: Var max(X1, X2) <= max Var
+    assert abs(est - clark) < 4 * draws_sd / np.sqrt(len(zz))
