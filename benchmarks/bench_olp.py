@@ -52,6 +52,29 @@ def _decision_time(problem, horizon: int, turn: int, n_trials: int = 2000) -> fl
     return (time.perf_counter() - t0) / (5 * n_trials)
 
 
+def _pricing_decision(n_trials: int = 1000, turns: int = 20) -> tuple[float, float]:
+    """Seconds per decision per trial of dynamic-pricing Bayes-EBRM (K = 5): the shipped
+    expected maxima, and the plain form (draw theta first, einsum) on the same beliefs."""
+    from reefscout.olp.pricing import DynamicPricing, PricingEBRM
+
+    class Plain(PricingEBRM):
+        def _expected_max(self, cov, z):
+            chol = np.linalg.cholesky(cov + 1e-12 * np.eye(self.problem.k))
+            m = self.m if chol.ndim == 3 else self.m[:, None]
+            theta = m[..., None, :] + np.einsum("...ij,sj->...si", chol, z)
+            return (-(theta @ self._L.T)).max(-1).mean(-1)
+
+    out = []
+    for cls in (PricingEBRM, Plain):
+        pol = cls(DynamicPricing(), n_trials, 1000, np.random.default_rng(SEED))
+        g = np.random.default_rng(SEED + 1)
+        t0 = time.perf_counter()
+        for t in range(1, turns + 1):
+            pol.update(pol.select(t), (g.random(n_trials) < 0.5).astype(float))
+        out.append((time.perf_counter() - t0) / (turns * n_trials))
+    return out[0], out[1]
+
+
 def main() -> int:
     from reefscout.experiments.olp import run_experiment
 
@@ -66,6 +89,10 @@ def main() -> int:
             rows.append(dict(name=f"Bayes-EBRM {label} K=10 decision at t=500 of T={horizon}",
                              value=dt * 1e6, unit="us", baseline="T=1000 time; target 100 us",
                              ratio=f"{dt / ref:.2f}x T=1000; {dt / 1e-4:.2f}x target"))
+    fast, plain = _pricing_decision()
+    rows.append(dict(name="Dynamic-pricing Bayes-EBRM K=5: decision (select + update)",
+                     value=fast * 1e6, unit="us", baseline=f"plain theta-first form "
+                     f"{plain * 1e6:.0f} us", ratio=f"{plain / fast:.2f}x faster"))
     t0 = time.perf_counter()
     with tempfile.TemporaryDirectory() as tmp:
         folder = run_experiment("table-5.11", Path(tmp) / "t", seed=SEED)
