@@ -389,3 +389,20 @@ def test_relabel_rebuilds_the_reward_model_on_the_current_map(small_world):
     assert fixed[0].found_t == fixed[1].found_t
     assert np.array_equal(fixed[0].path, fixed[1].path)
     np.testing.assert_array_equal(fixed[0].model.alpha, fixed[1].model.alpha)
+
+
+def test_hard_pipeline_map_is_the_one_hot_of_the_soft_maps_most_frequent_topic(small_world):
+    from reefscout.explore.pipeline import PerceptionPipeline
+
+    kw = dict(width=160, height=120, color_correct=False, keep_images=False)
+    soft = PerceptionPipeline(small_world, rng=np.random.default_rng(2), **kw)
+    hard = PerceptionPipeline(small_world, rng=np.random.default_rng(2), hard=True, **kw)
+    for i, cell in enumerate([(3, 3), (3, 4), (4, 4), (8, 8)]):
+        for p in (soft, hard):
+            p.visit(cell, float(i))
+    S, H = soft.current(), hard.current()
+    obs = S.sum(-1) > 0
+    assert obs.sum() > 4 and np.array_equal(obs, H.sum(-1) > 0)
+    assert np.all(H[obs].max(-1) == 1.0) and np.all(H[obs].sum(-1) == 1.0)
+    np.testing.assert_array_equal(H[obs].argmax(-1), S[obs].argmax(-1))
+    assert S[obs].max(-1).min() < 1.0  # the soft map is not one-hot already

@@ -38,8 +38,9 @@ _Z95 = 1.959964
 
 
 def pipeline_mission(world, cfg: MissionConfig, seed: int, source: str,
-                     k_max: int = 8) -> dict:
-    """One mission from seed ``seed`` with the semantic ``source`` (see the module doc);
+                     pipeline: dict | None = None) -> dict:
+    """One mission from seed ``seed`` with the semantic ``source`` (see the module doc;
+    ``pipeline``: more :class:`PerceptionPipeline` arguments, e.g. ``{"k_max": 5}``);
     returns targets found, queries, answered labels, topics and the learned map's AMI against
     the ground-truth habitats over the cells it mapped (NaN for ``truth``)."""
     if source not in SOURCES:
@@ -47,8 +48,9 @@ def pipeline_mission(world, cfg: MissionConfig, seed: int, source: str,
     t0 = time.perf_counter()
     pipe = None
     if source != "truth":
-        pipe = PerceptionPipeline(world, rng=np.random.default_rng([seed, 1]), k_max=k_max,
-                                  color_correct=source == "pipeline", keep_images=False)
+        pipe = PerceptionPipeline(world, rng=np.random.default_rng([seed, 1]),
+                                  color_correct=source == "pipeline", keep_images=False,
+                                  **(pipeline or {}))
     res = run_mission(world, cfg, np.random.default_rng(seed), semantic_map=pipe)
     row = {"found": res.found, "queries": len(res.queries),
            "labels": sum(q["label"] is not None for q in res.queries),
@@ -65,10 +67,10 @@ def pipeline_mission(world, cfg: MissionConfig, seed: int, source: str,
 
 
 def _job(params, rng):
-    world_name, world_seed, cfg, seed, sources, k_max = params
+    world_name, world_seed, cfg, seed, sources, pipeline = params
     world = generate_world(world_name, world_seed)
     base = survey_baseline(world, cfg, np.random.default_rng(seed))
-    return base.found, {s: pipeline_mission(world, cfg, seed, s, k_max) for s in sources}
+    return base.found, {s: pipeline_mission(world, cfg, seed, s, pipeline) for s in sources}
 
 
 def _mean_ci(x: np.ndarray) -> tuple[float, float, float]:
@@ -80,14 +82,16 @@ def _mean_ci(x: np.ndarray) -> tuple[float, float, float]:
 def run_pipeline_missions(out: Path, *, seeds: int = 10, first_seed: int = 0,
                           world: str = "booby", world_seed: int = WORLD_SEED,
                           bandwidth_kbps: float = 3.3, selector: str = "ebrm",
-                          duration_s: float = 1500.0, sources=SOURCES, k_max: int = 8,
-                          mission: dict | None = None, cluster: str | None = None,
+                          duration_s: float = 1500.0, sources=SOURCES,
+                          mission: dict | None = None, pipeline: dict | None = None,
+                          cluster: str | None = None,
                           progress=None) -> Path:
     """Fly ``seeds`` missions (seeds ``first_seed ..``) with every semantic source of
     ``sources`` beside the survey; write the per-mission rows to ``missions.csv`` and the mean
     % gain over the survey per source with 95 % intervals (paired by
     seed), and the paired difference of each learned source to ``truth``.  ``mission``: more
-    :class:`MissionConfig` fields, e.g. ``{"relabel": True}``."""
+    :class:`MissionConfig` fields, e.g. ``{"relabel": True}``; ``pipeline``: more
+    :class:`PerceptionPipeline` arguments, e.g. ``{"k_max": 5}``."""
     sources = tuple(sources)
     if seeds < 2:
         raise ConfigError(f"seeds={seeds}; at least 2 missions are needed for an interval")
@@ -100,9 +104,9 @@ def run_pipeline_missions(out: Path, *, seeds: int = 10, first_seed: int = 0,
               "world": world,
               "world_seed": world_seed, "bandwidth_kbps": bandwidth_kbps,
               "selector": selector, "duration_s": duration_s, "sources": list(sources),
-              "k_max": k_max}
+              "pipeline": dict(pipeline or {})}
     exp = ExperimentOutput(out, "explore-pipeline", first_seed, params)
-    jobs = [(world, world_seed, cfg, s, sources, k_max)
+    jobs = [(world, world_seed, cfg, s, sources, pipeline)
             for s in range(first_seed, first_seed + seeds)]
     res = run_jobs(_job, jobs, seed=first_seed, cluster=cluster,
                    backend="process" if len(jobs) > 1 else "serial",

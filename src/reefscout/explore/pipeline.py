@@ -42,6 +42,10 @@ class PerceptionPipeline:
     color_correct : map DeepSeeColor-corrected frames (the thesis' pipeline); ``False`` feeds
         the raw frames to the topic model (an ablation: ``reefscout mission reproduce
         pipeline --sources pipeline-raw``)
+    hard : give the mission each mapped cell's most frequent topic as a one-hot vector
+        instead of its topic proportions (the beta-concentration update, Eqs. 6.4.21-6.4.22,
+        is exact for one-hot features; a learned cell's proportions are far softer than a
+        ground-truth map's class fractions)
     rng : generator for sensor noise and the topic sampler
     keep_images : keep each frame's JPEG and corrected thumbnail (for reports)
     """
@@ -50,7 +54,8 @@ class PerceptionPipeline:
                  altitude_m: float = 2.5, calibration_frames: int = 10,
                  calibration_iters: int = 300, refine_sweeps: int | None = 8,
                  refine_s: float = 0.02, k_max: int = 8, color_correct: bool = True,
-                 rng: np.random.Generator | None = None, keep_images: bool = True) -> None:
+                 hard: bool = False, rng: np.random.Generator | None = None,
+                 keep_images: bool = True) -> None:
         from ..color import DeepSeeColor
         from ..semantics import TopicModel, TopicModelConfig
         from ..world.render import Renderer
@@ -68,6 +73,7 @@ class PerceptionPipeline:
         self.calibration_iters = int(calibration_iters)
         self._queue: list = []  # (cell, frame) waiting for the colour calibration
         self.color_correct = bool(color_correct)
+        self.hard = bool(hard)
         self._calibrated = not self.color_correct  # raw frames need no calibration
         self.refine_s = float(refine_s)
         self.refine_sweeps = None if refine_sweeps is None else int(refine_sweeps)
@@ -116,12 +122,16 @@ class PerceptionPipeline:
         self._dirty = True
 
     def current(self) -> np.ndarray:
-        """``(R, C, k_max)`` topic distributions (zero where unobserved), by raw topic index
-        so that columns keep their meaning as topics come and go."""
+        """``(R, C, k_max)`` topic distributions (one-hot if ``hard``; zero where unobserved),
+        by raw topic index so that columns keep their meaning as topics come and go."""
         if self._dirty:
             sm = self.topics.semantic_map()
             act = self.topics.active_topics()
             self._map[:] = 0.0
-            self._map[..., act] = sm.topic_probs
+            P = sm.topic_probs
+            if self.hard:
+                P = np.where(sm.observed[..., None],
+                             np.eye(len(act), dtype=P.dtype)[P.argmax(-1)], 0)
+            self._map[..., act] = P
             self._dirty = False
         return self._map
