@@ -16,7 +16,7 @@ from ..explore.pipeline import PerceptionPipeline
 from ..io.jpeg import decode_jpeg
 from ..world.reef import generate_world
 from .mission_report import write_mission_report
-from .semantics import ami
+from .pipeline_missions import learned_map_ami
 
 __all__ = ["run_demo"]
 
@@ -49,8 +49,7 @@ def run_demo(out: Path, *, seed: int = 0, world: str = "booby", duration_s: floa
     res = run_mission(w, cfg, np.random.default_rng(seed), semantic_map=source)
     base = survey_baseline(w, cfg, np.random.default_rng(seed))
     Z = pipe.current()
-    obs = Z.sum(-1) > 0
-    score = ami(w.cell_labels[obs], Z[obs].argmax(-1)) if obs.any() else float("nan")
+    score, n_mapped = learned_map_ami(w, pipe)
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     _query_strip(out / "queries.png", pipe, res)
@@ -62,7 +61,7 @@ def run_demo(out: Path, *, seed: int = 0, world: str = "booby", duration_s: floa
              f"online: render {1e3 * sec['render'] / n:.0f} ms, DeepSeeColor "
              f"{1e3 * sec['color'] / n:.0f} ms, topic model {1e3 * sec['topics'] / n:.0f} ms "
              f"per frame; {pipe.topics.n_topics} topics; AMI of the learned map against the "
-             f"ground-truth habitats over the {int(obs.sum())} mapped cells: {score:.3f}. "
+             f"ground-truth habitats over the {n_mapped} mapped cells: {score:.3f}. "
              f"Wall time {wall:.0f} s.\n\nOne mission is one draw: with a dozen binary "
              f"answers the outcome varies widely from seed to seed (missions that get no "
              f"positive answer can do worse than the survey).  For the distribution run "

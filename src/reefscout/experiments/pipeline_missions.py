@@ -31,7 +31,7 @@ from .explore import SELECTOR_NAMES, WORLD_SEED
 from .output import ExperimentOutput
 from .semantics import ami
 
-__all__ = ["SOURCES", "pipeline_mission", "run_pipeline_missions"]
+__all__ = ["SOURCES", "learned_map_ami", "pipeline_mission", "run_pipeline_missions"]
 
 SOURCES = ("pipeline", "pipeline-raw", "truth")
 _Z95 = 1.959964
@@ -45,6 +45,9 @@ def pipeline_mission(world, cfg: MissionConfig, seed: int, source: str,
     the ground-truth habitats over the cells it mapped (NaN for ``truth``)."""
     if source not in SOURCES:
         raise ConfigError(f"source={source!r}; expected one of {SOURCES}")
+    if "color_correct" in (pipeline or {}):
+        raise ConfigError("pipeline options may not set color_correct; choose the source "
+                          "'pipeline' (corrected frames) or 'pipeline-raw'")
     t0 = time.perf_counter()
     pipe = None
     if source != "truth":
@@ -57,13 +60,20 @@ def pipeline_mission(world, cfg: MissionConfig, seed: int, source: str,
            "positives": sum(bool(q["label"]) for q in res.queries),
            "topics": float("nan"), "map_ami": float("nan")}
     if pipe is not None:
-        Z = pipe.current()
-        obs = Z.sum(-1) > 0
         row["topics"] = pipe.topics.n_topics
-        row["map_ami"] = (float(ami(world.cell_labels[obs], Z[obs].argmax(-1))) if obs.any()
-                          else float("nan"))
+        row["map_ami"] = learned_map_ami(world, pipe)[0]
     row["wall_s"] = time.perf_counter() - t0
     return row
+
+
+def learned_map_ami(world, pipe: PerceptionPipeline) -> tuple[float, int]:
+    """``(AMI, cells)``: the pipeline's map (most frequent topic per cell) against the world's
+    ground-truth habitats over the cells it mapped (NaN when none)."""
+    Z = pipe.current()
+    obs = Z.sum(-1) > 0
+    if not obs.any():
+        return float("nan"), 0
+    return float(ami(world.cell_labels[obs], Z[obs].argmax(-1))), int(obs.sum())
 
 
 def _job(params, rng):
