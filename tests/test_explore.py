@@ -1,5 +1,9 @@
 """Exploration: reward models, extrapolation, planners, link timing, query values, missions."""
 
+import os
+import subprocess
+import sys
+
 import numpy as np
 import pytest
 from hypothesis import given, settings
@@ -406,3 +410,30 @@ def test_hard_pipeline_map_is_the_one_hot_of_the_soft_maps_most_frequent_topic(s
     assert np.all(H[obs].max(-1) == 1.0) and np.all(H[obs].sum(-1) == 1.0)
     np.testing.assert_array_equal(H[obs].argmax(-1), S[obs].argmax(-1))
     assert S[obs].max(-1).min() < 1.0  # the soft map is not one-hot already
+
+
+_THREADS_SCRIPT = """
+import hashlib, numpy as np, torch
+from reefscout.world.reef import generate_world
+from reefscout.explore.pipeline import PerceptionPipeline
+p = PerceptionPipeline(generate_world("small", 3), calibration_frames=6, calibration_iters=150,
+                       rng=np.random.default_rng(8), keep_images=False)
+for i, cell in enumerate([(r, c) for r in range(2, 5) for c in range(3, 6)]):
+    p.visit(cell, float(i))
+v = torch.cat([t.flatten() for m in (p.dsc.bs, p.dsc.ac) for t in m.state_dict().values()])
+print(hashlib.sha1(v.numpy().tobytes() + p.current().tobytes()).hexdigest())
+"""
+
+
+def test_pipeline_does_not_depend_on_the_thread_count():
+    """DeepSeeColor runs single-threaded inside the pipeline, so a mission seed gives the same
+    colour model and map in a plain run (all cores) as in a single-threaded worker.  (Left to
+    torch's default, its parallel reductions round differently: the fitted parameters differ
+    in their last bits between 1 and 2 threads, and a long mission amplifies that.)"""
+    digests = []
+    for n in ("1", "2"):
+        env = dict(os.environ, OMP_NUM_THREADS=n, NUMBA_NUM_THREADS=n, MKL_NUM_THREADS=n)
+        out = subprocess.run([sys.executable, "-c", _THREADS_SCRIPT], env=env, check=True,
+                             capture_output=True, text=True, timeout=300)
+        digests.append(out.stdout.strip())
+    assert len(digests[0]) == 40 and digests[0] == digests[1]

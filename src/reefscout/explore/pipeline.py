@@ -10,6 +10,7 @@ received) beside its corrected version, for reports and the supervisor's page.
 from __future__ import annotations
 
 import time
+from contextlib import contextmanager
 
 import numpy as np
 
@@ -18,6 +19,21 @@ from ..frame import Frame
 from ..io.jpeg import encode_jpeg
 
 __all__ = ["PerceptionPipeline"]
+
+
+@contextmanager
+def _one_torch_thread():
+    """Run torch single-threaded: its parallel reductions round differently with the thread
+    count, and a mission is chaotic in its inputs, so the same seed would otherwise fly a
+    different mission on a machine (or a process pool) with another number of threads."""
+    import torch
+
+    n = torch.get_num_threads()
+    torch.set_num_threads(1)
+    try:
+        yield
+    finally:
+        torch.set_num_threads(n)
 
 
 class PerceptionPipeline:
@@ -99,14 +115,19 @@ class PerceptionPipeline:
             if len(self._queue) < self.calibration_frames:
                 return
             t1 = time.perf_counter()  # fit once on the first frames, pooled
-            self.dsc.fit([f.image for _, f in self._queue], [f.range_m for _, f in self._queue],
-                         iters=self.calibration_iters)
+            with _one_torch_thread():
+                self.dsc.fit([f.image for _, f in self._queue],
+                             [f.range_m for _, f in self._queue], iters=self.calibration_iters)
             self.seconds["color"] += time.perf_counter() - t1
             self._calibrated = True
         for c, f in self._queue:
             t1 = time.perf_counter()
-            J = (np.clip(self.dsc.correct(f.image, f.range_m, valid=f.valid).J, 0, 1)
-                 .astype(np.float32) if self.color_correct else f.image)
+            if self.color_correct:
+                with _one_torch_thread():
+                    J = self.dsc.correct(f.image, f.range_m, valid=f.valid).J
+                J = np.clip(J, 0, 1).astype(np.float32)
+            else:
+                J = f.image
             t2 = time.perf_counter()
             self.topics.observe(Frame(J, f.range_m, f.valid, f.pose, f.intrinsics,
                                       f.timestamp_s))
