@@ -130,6 +130,13 @@ def test_mission_reproduce_pipeline_cli_takes_one_world_and_bandwidth(tmp_path):
     params = json.loads((tmp_path / "pipeline" / "meta.json").read_text())["parameters"]
     assert params["world"] == "small" and params["bandwidth_kbps"] == 6.6
     assert params["sources"] == ["truth"] and params["seeds"] == 2
+    assert params["pipeline"] == {"hard": True}
+    res = runner.invoke(app, ["mission", "reproduce", "pipeline", "--worlds", "small",
+                              "--missions", "2", "--sources", "truth", "--soft", "-o",
+                              str(tmp_path / "s")])
+    assert res.exit_code == 0, res.output
+    params = json.loads((tmp_path / "s" / "pipeline" / "meta.json").read_text())["parameters"]
+    assert params["pipeline"] == {"hard": False}
     for args, match in ((["--bandwidths-kbps", "3.3,1.65"], "exactly one"),
                         (["--worlds", "booby,tektite"], "exactly one"),
                         (["--sources", "sonar"], "sources")):

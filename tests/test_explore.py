@@ -399,8 +399,8 @@ def test_hard_pipeline_map_is_the_one_hot_of_the_soft_maps_most_frequent_topic(s
     from reefscout.explore.pipeline import PerceptionPipeline
 
     kw = dict(width=160, height=120, color_correct=False, keep_images=False)
-    soft = PerceptionPipeline(small_world, rng=np.random.default_rng(2), **kw)
-    hard = PerceptionPipeline(small_world, rng=np.random.default_rng(2), hard=True, **kw)
+    soft = PerceptionPipeline(small_world, rng=np.random.default_rng(2), hard=False, **kw)
+    hard = PerceptionPipeline(small_world, rng=np.random.default_rng(2), **kw)  # the default
     for i, cell in enumerate([(3, 3), (3, 4), (4, 4), (8, 8)]):
         for p in (soft, hard):
             p.visit(cell, float(i))

@@ -726,6 +726,9 @@ def mission_reproduce(
                                 "= raw frames, truth = ground-truth classes)."),
     every: bool = typer.Option(True, help="Include the Every Obs. (396 kbit/s) reference "
                                "row (the costliest: a query per observation)."),
+    hard: bool = typer.Option(True, "--hard/--soft", help="pipeline only: give the mission "
+                              "each cell's most frequent topic (one-hot) or its topic "
+                              "proportions."),
     seed: int = typer.Option(0, help="Base seed (pipeline: the first mission seed)."),
     prior: str | None = typer.Option(None, help=_PRIOR_HELP),
     world_seed: int | None = typer.Option(None, help="Seed of the synthetic worlds "
@@ -783,7 +786,7 @@ def mission_reproduce(
                 out / "pipeline", seeds=missions or (2 if quick else 20), first_seed=seed,
                 world=world, world_seed=ws, bandwidth_kbps=kbps, selector=selector,
                 sources=_parse_list(sources, SOURCES, "sources"), cluster=cluster,
-                progress=lambda m: prog.update(task, description=m))
+                pipeline={"hard": hard}, progress=lambda m: prog.update(task, description=m))
     else:
         raise InputError(f"unknown target {what!r}; expected 'tables', 'runtime' or "
                          "'pipeline'")

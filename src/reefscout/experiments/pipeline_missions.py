@@ -8,7 +8,8 @@ source and for the pre-planned survey (the demo's seeding: ``default_rng(s)`` fo
 ``default_rng([s, 1])`` for the pipeline's sensor noise and sampler), so gains are paired by
 seed.  Sources:
 
-``pipeline``      the demo's pipeline: DeepSeeColor-corrected frames, K <= 8 topics
+``pipeline``      the demo's pipeline: DeepSeeColor-corrected frames, K <= 8 topics, each
+                  mapped cell given to the mission as its most frequent topic (one-hot)
 ``pipeline-raw``  the same on raw (uncorrected) frames: what colour correction buys
 ``truth``         the world's ground-truth class fractions, classes shuffled per mission
                   (what the exploration tables use): the ceiling a perfect map would give
