@@ -65,7 +65,9 @@ def run_demo(out: Path, *, seed: int = 0, world: str = "booby", duration_s: floa
              f"Wall time {wall:.0f} s.\n\nOne mission is one draw: with a dozen binary "
              f"answers the outcome varies widely from seed to seed (missions that get no "
              f"positive answer can do worse than the survey).  For the distribution run "
-             f"`reefscout mission reproduce tables` (per-selector, per-bandwidth intervals)."
+             f"`reefscout mission reproduce pipeline` (this mission over many seeds, beside "
+             f"the same mission on ground-truth semantics) or `reefscout mission reproduce "
+             f"tables` (per-selector, per-bandwidth intervals)."
              f"\n\n![queries](queries.png)\n\n")
     write_mission_report(out, w, cfg, res, base, seed=seed, semantic_map=Z,
                          title="reefscout demo: adaptive target search, full pipeline",
