@@ -61,10 +61,10 @@ class PerceptionPipeline:
     hard : give the mission each mapped cell's most frequent topic as a one-hot vector (the
         default) instead of its topic proportions.  The beta-concentration update (Eqs.
         6.4.21-6.4.22) is exact for one-hot features, and a learned cell's proportions are far
-        softer than a ground-truth map's class fractions (mean largest share ~0.6 vs 0.96):
+        softer than a ground-truth map's class fractions (mean largest share 0.64 vs 0.96):
         with proportions each answer is smeared over several topics.  Measured (``reefscout
         mission reproduce pipeline``, booby, 3.3 kbit/s, held-out seeds 20-49): +27.3 % more
-        targets than the survey one-hot, against +X % with proportions
+        targets than the survey one-hot, against +1.2 % with proportions
     rng : generator for sensor noise and the topic sampler
     keep_images : keep each frame's JPEG and corrected thumbnail (for reports)
     """
