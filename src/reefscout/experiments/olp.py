@@ -9,7 +9,6 @@ shows curves, ``figures/*.png``.
 
 from __future__ import annotations
 
-import csv
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -336,10 +335,7 @@ def _two_arm_gaps(exp: ExperimentOutput, setting: Setting, res, seed: int, quick
         curves[name] = g.mean(1).cumsum()
         lines.append(f"| {name} | {m:.3f} [{m - h:.3f}, {m + h:.3f}] | {(opt + m) / opt:.3f} | "
                      + " | ".join(f"{v:.3f}" for v in phase) + f" | {100 * share:.0f} % |")
-    with (exp.folder / "gaps.csv").open("w", newline="") as fh:
-        w = csv.DictWriter(fh, fieldnames=list(rows[0]))
-        w.writeheader()
-        w.writerows(rows)
+    exp.write_rows("gaps.csv", rows)
     plt = pyplot()
     fig, ax = plt.subplots(figsize=(6, 4))
     for name, c in curves.items():

@@ -48,12 +48,21 @@ class ExperimentOutput:
     def figure_path(self, name: str) -> Path:
         return self.folder / "figures" / name
 
-    def save(self, title: str, notes: str = "", columns: Sequence[str] | None = None) -> Path:
-        cols = list(columns or (self.rows[0].keys() if self.rows else []))
-        with (self.folder / "results.csv").open("w", newline="") as fh:
+    def write_rows(self, name: str, rows: Sequence[dict[str, Any]],
+                   columns: Sequence[str] | None = None) -> Path:
+        """Write ``rows`` as ``name`` (CSV) in the results folder; ``columns`` default to the
+        first row's keys, and keys beyond them are left out."""
+        cols = list(columns or (rows[0].keys() if rows else []))
+        path = self.folder / name
+        with path.open("w", newline="") as fh:
             w = csv.DictWriter(fh, fieldnames=cols, extrasaction="ignore")
             w.writeheader()
-            w.writerows(self.rows)
+            w.writerows(rows)
+        return path
+
+    def save(self, title: str, notes: str = "", columns: Sequence[str] | None = None) -> Path:
+        cols = list(columns or (self.rows[0].keys() if self.rows else []))
+        self.write_rows("results.csv", self.rows, cols)
         (self.folder / "table.md").write_text(f"# {title}\n\n" + markdown_table(self.rows, cols)
                                               + (f"\n{notes}\n" if notes else ""))
         write_json(self.folder / "meta.json", run_metadata(self.seed, self.parameters,

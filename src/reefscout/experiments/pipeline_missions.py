@@ -152,22 +152,13 @@ def run_pipeline_missions(out: Path, *, seeds: int = 10, first_seed: int = 0,
                 continue
             m, lo, hi = _mean_ci(gains[src] - gains["truth"])
             notes.append(f"{src} - truth: {m:+.1f} points [{lo:+.1f}, {hi:+.1f}] (paired).")
-    _write_missions(exp, per_seed)
+    exp.write_rows("missions.csv", per_seed)
     _plot(exp, gains, survey)
     return exp.save("Full-pipeline missions: % more targets than the pre-planned survey",
                     columns=["source", "selector", "kbps", "missions", "increase_pct", "ci95",
                              "better_than_survey", "targets", "survey_targets", "queries",
                              "positives", "map_ami", "s_per_mission", "lo", "hi"],
                     notes="\n\n".join(notes))
-
-
-def _write_missions(exp: ExperimentOutput, rows: list[dict]) -> None:
-    import csv
-
-    with (exp.folder / "missions.csv").open("w", newline="") as fh:
-        w = csv.DictWriter(fh, fieldnames=list(rows[0]))
-        w.writeheader()
-        w.writerows(rows)
 
 
 def _plot(exp: ExperimentOutput, gains: dict, survey: np.ndarray) -> None:
