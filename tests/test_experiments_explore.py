@@ -143,3 +143,19 @@ def test_mission_reproduce_pipeline_cli_takes_one_world_and_bandwidth(tmp_path):
         bad = runner.invoke(app, ["mission", "reproduce", "pipeline", "--missions", "2",
                                   "-o", str(tmp_path / "x"), *args])
         assert isinstance(bad.exception, InputError) and match in str(bad.exception)
+
+
+def test_mean_half_is_the_normal_95_interval_and_written_rows_round_trip(tmp_path):
+    from scipy import stats
+
+    from reefscout.experiments.output import ExperimentOutput, mean_half
+
+    x = np.random.default_rng(0).normal(3.0, 2.0, 50)
+    m, h = mean_half(x)
+    assert m == pytest.approx(x.mean()) and h == pytest.approx(stats.norm.ppf(0.975)
+                                                                * stats.sem(x))
+    assert np.isnan(mean_half([1.0])[1])
+    exp = ExperimentOutput(tmp_path / "o", "t", 0, {})
+    path = exp.write_rows("r.csv", [{"a": 1, "b": 2.5}, {"a": 3, "b": 4.0}], ["a"])
+    with path.open() as fh:
+        assert list(csv.DictReader(fh)) == [{"a": "1"}, {"a": "3"}]

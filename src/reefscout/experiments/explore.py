@@ -23,7 +23,7 @@ from ..explore.link import BANDWIDTHS_BPS
 from ..explore.mission import MissionConfig, run_mission, survey_baseline
 from ..parallel import run_jobs
 from ..world.reef import generate_world
-from .output import ExperimentOutput
+from .output import ExperimentOutput, mean_half
 
 __all__ = ["MISSIONS", "TableCell", "run_runtime", "run_tables"]
 
@@ -134,7 +134,7 @@ def run_tables(out: Path, *, cells: list[TableCell] | None = None, missions: int
         arr = np.array(by_cell[c], float)
         adaptive, survey = arr[:, 0], arr[:, 1]
         inc = 100 * (adaptive - survey) / survey.mean()  # paired, relative to the survey mean
-        half = 1.959964 * inc.std(ddof=1) / np.sqrt(len(inc))
+        _, half = mean_half(inc)
         pub = PUBLISHED.get((c.world, c.predictor, c.mission, c.selector, c.bandwidth_bps))
         exp.add(world=c.world, predictor=c.predictor.upper() if c.predictor == "knn" else
                 "Oracle", mission=MISSIONS[c.mission][0], selector=SELECTOR_NAMES[c.selector],

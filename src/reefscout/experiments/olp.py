@@ -32,7 +32,7 @@ from ..olp.bayes_optimal import BayesOptimal, BayesOptimalTable, decision_gaps
 from ..olp.ebrm import AnytimeEBRM, BayesEBRM, EpiEBRM, GreedyEBRM, TaskEBRM, with_samples
 from ..olp.runner import RegretSummary
 from ..parallel import run_jobs
-from .output import ExperimentOutput
+from .output import ExperimentOutput, mean_half
 
 __all__ = ["ALGORITHMS", "EXPERIMENTS", "run_experiment"]
 
@@ -291,12 +291,6 @@ def run_experiment(name: str, out: Path, *, seed: int = 0, trials: int | None = 
     return exp.save(f"{title}: Bayes regret", notes=notes)
 
 
-def _mean_half(v) -> tuple[float, float]:
-    """Mean and 95 % half-width (normal approximation) of a sample."""
-    v = np.asarray(v, np.float64)
-    return float(v.mean()), float(1.959964 * v.std(ddof=1) / np.sqrt(len(v)))
-
-
 GAP_ALGS = ("Bayes-EBRM", "Anytime-EBRM", "KG*", "V-IDS", "TS")
 GAP_PHASES = ((0, 10), (10, 25), (25, 50), (50, 100), (100, 150), (150, 200))
 
@@ -325,7 +319,7 @@ def _two_arm_gaps(exp: ExperimentOutput, setting: Setting, res, seed: int, quick
         d = decision_gaps(table, _policy(name), n,
                           np.random.default_rng(np.random.SeedSequence([seed, 2])))
         g, e = d["gaps"], d["explore"]
-        m, h = _mean_half(g.sum(0))
+        m, h = mean_half(g.sum(0))
         phase = [g[a:b].sum(0).mean() for a, b in GAP_PHASES]
         share = (g * e).sum(0).mean() / m if m > 0 else 0.0
         rows.append(dict(algorithm=name, excess=m, ci95_half=h, ratio=(opt + m) / opt,
@@ -369,7 +363,7 @@ def _trial_notes(all_res) -> str:
             order = sorted(v, key=lambda k: v[k].mean())
             parts = []
             for k in order[:2]:
-                m, h = _mean_half(v[k])
+                m, h = mean_half(v[k])
                 parts.append(f"{k} {m:.1f} [{m - h:.1f}, {m + h:.1f}]")
             lines.append(f"- {s.label}, {label}: " + "; ".join(parts))
     return "\n".join(lines)
@@ -393,8 +387,8 @@ def _figures(name: str, exp: ExperimentOutput, all_res) -> None:
             for row, (metric, ylabel) in enumerate(metrics):
                 ax = axes[row, col]
                 for r in res:
-                    (ex, hx), (ey, hy) = (_mean_half(r.curves["epistemic"][-1] * 1e3),
-                                          _mean_half(r.curves[metric][-1]))
+                    (ex, hx), (ey, hy) = (mean_half(r.curves["epistemic"][-1] * 1e3),
+                                          mean_half(r.curves[metric][-1]))
                     ax.errorbar(ex, ey, xerr=hx, yerr=hy, fmt="o", label=r.name)
                 ax.set_xlabel("epistemic uncertainty x 1e3")
                 ax.set_ylabel(ylabel)

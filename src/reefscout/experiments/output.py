@@ -8,10 +8,21 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from ..io.files import write_json
 from ..runinfo import run_metadata
 
-__all__ = ["ExperimentOutput", "markdown_table"]
+__all__ = ["ExperimentOutput", "markdown_table", "mean_half"]
+
+
+def mean_half(v) -> tuple[float, float]:
+    """Mean and 95 % half-width (normal approximation, 1.96 standard errors) of a sample;
+    the half-width is NaN for fewer than two values."""
+    v = np.asarray(v, np.float64)
+    if len(v) < 2:
+        return float(v.mean()) if len(v) else float("nan"), float("nan")
+    return float(v.mean()), float(1.959964 * v.std(ddof=1) / np.sqrt(len(v)))
 
 
 def markdown_table(rows: Sequence[dict[str, Any]], columns: Sequence[str] | None = None,

@@ -29,13 +29,12 @@ from ..explore.pipeline import PerceptionPipeline
 from ..parallel import run_jobs
 from ..world.reef import generate_world
 from .explore import SELECTOR_NAMES, WORLD_SEED
-from .output import ExperimentOutput
+from .output import ExperimentOutput, mean_half
 from .semantics import ami
 
 __all__ = ["SOURCES", "learned_map_ami", "pipeline_mission", "run_pipeline_missions"]
 
 SOURCES = ("pipeline", "pipeline-raw", "truth")
-_Z95 = 1.959964
 
 
 def pipeline_mission(world, cfg: MissionConfig, seed: int, source: str,
@@ -85,8 +84,7 @@ def _job(params, rng):
 
 
 def _mean_ci(x: np.ndarray) -> tuple[float, float, float]:
-    m = float(np.mean(x))
-    half = _Z95 * float(np.std(x, ddof=1)) / np.sqrt(len(x)) if len(x) > 1 else float("nan")
+    m, half = mean_half(x)
     return m, m - half, m + half
 
 
