@@ -96,11 +96,11 @@ def run_pipeline_missions(out: Path, *, seeds: int = 10, first_seed: int = 0,
                           cluster: str | None = None,
                           progress=None) -> Path:
     """Fly ``seeds`` missions (seeds ``first_seed ..``) with every semantic source of
-    ``sources`` beside the survey; write the per-mission rows to ``missions.csv`` and the mean
-    % gain over the survey per source with 95 % intervals (paired by
-    seed), and the paired difference of each learned source to ``truth``.  ``mission``: more
-    :class:`MissionConfig` fields, e.g. ``{"relabel": True}``; ``pipeline``: more
-    :class:`PerceptionPipeline` arguments, e.g. ``{"k_max": 5}``."""
+    ``sources`` beside the survey.  Writes the per-mission rows to ``missions.csv``, the mean
+    % gain over the survey per source with 95 % intervals (paired by seed), and the paired
+    difference of each learned source to ``truth``.  ``mission``: more :class:`MissionConfig`
+    fields, e.g. ``{"relabel": True}``; ``pipeline``: more :class:`PerceptionPipeline`
+    arguments, e.g. ``{"k_max": 5}``."""
     sources = tuple(sources)
     if seeds < 2:
         raise ConfigError(f"seeds={seeds}; at least 2 missions are needed for an interval")
@@ -110,8 +110,7 @@ def run_pipeline_missions(out: Path, *, seeds: int = 10, first_seed: int = 0,
     cfg = MissionConfig(duration_s=duration_s, bandwidth_bps=bandwidth_kbps * 1000,
                         selector=selector, **(mission or {}))
     params = {"mission": dict(mission or {}), "seeds": seeds, "first_seed": first_seed,
-              "world": world,
-              "world_seed": world_seed, "bandwidth_kbps": bandwidth_kbps,
+              "world": world, "world_seed": world_seed, "bandwidth_kbps": bandwidth_kbps,
               "selector": selector, "duration_s": duration_s, "sources": list(sources),
               "pipeline": dict(pipeline or {})}
     exp = ExperimentOutput(out, "explore-pipeline", first_seed, params)
