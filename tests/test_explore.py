@@ -19,7 +19,14 @@ from reefscout.explore import (
     LogisticReward,
     boustrophedon_cells,
 )
-from reefscout.explore.mission import MissionConfig, _Sim, _Valuation, run_mission, survey_baseline
+from reefscout.explore.mission import (
+    Mission,
+    MissionConfig,
+    _Sim,
+    _Valuation,
+    run_mission,
+    survey_baseline,
+)
 from reefscout.explore.planner import path_length, two_opt
 from reefscout.explore.query import EBRMSelector, QueryContext
 from reefscout.world.reef import generate_world
@@ -111,15 +118,44 @@ def test_hotspot_plan_stays_in_the_area_and_covers_its_hotspots(case):
         steps = np.abs(np.diff(np.vstack([np.array(pos)[None], plan.cells]), axis=0)).max(1)
         assert np.all(steps == 1)  # 8-connected moves
         on_path = {tuple(c) for c in plan.cells} | {pos}  # the current cell is covered
-        for hot in plan.hotspots:
+        for i, hot in enumerate(plan.hotspots):
             assert {tuple(c) for c in hot} <= on_path
             assert np.all(R[hot[:, 0], hot[:, 1]] >= plan.threshold)
+            # the cells labelled as covering hotspot i include all of it (bar the current cell)
+            mine = {tuple(c) for c in plan.cells[plan.segments == i]} | {pos}
+            assert {tuple(c) for c in hot} <= mine
+        seg = plan.segments[plan.segments >= 0]
+        assert len(plan.segments) == len(plan.cells) and np.all(np.diff(seg) >= 0)
         # the threshold admits at least `horizon` cells unless the area has fewer (6.4.16)
         n_ok = (area & (R >= plan.threshold) & (R > 0)).sum()
         assert n_ok >= min(np.ceil(horizon), (area & (R > 0)).sum())
     g = GreedyPlanner().plan(R, area, pos, horizon)
     if len(g):
         assert area[g.cells[:, 0], g.cells[:, 1]].all()
+
+
+def test_hotspot_replan_finishes_the_hotspot_being_covered_only_while_it_stays_hot():
+    """The robot has swept row 1 of a long hotspot A (rows 1-4) and stands at its east end
+    when a label makes a small nearby hotspot B much richer.  A fresh plan goes to B first and
+    comes back for A; with ``keep`` (the rest of A's coverage) A is finished first, once."""
+    planner = HotspotPlanner()
+    area = np.ones((10, 30), bool)
+    R = np.zeros((10, 30))
+    R[2:5, 1:26] = 1.0  # what is left of A
+    pos = (1, 25)
+    keep = planner.plan(R, area, pos, 200).cells  # A's remaining coverage, in order
+    R[6:8, 24:27] = 5.0  # B
+    fresh = planner.plan(R, area, pos, 200)
+    b_cells = {tuple(c) for c in np.argwhere(R == 5.0)}
+    assert {tuple(c) for c in fresh.hotspots[0]} == b_cells  # off to B first
+    kept = planner.plan(R, area, pos, 200, keep=keep)
+    assert np.array_equal(kept.cells[:len(keep)], keep) and np.all(kept.segments[:len(keep)]
+                                                                    == 0)
+    assert {tuple(c) for c in kept.hotspots[1]} == b_cells
+    assert not {tuple(c) for c in keep} & {tuple(c) for h in kept.hotspots[1:] for c in h}
+    # A no longer above the new threshold (B alone fills a 5-cell horizon): the fresh plan
+    assert np.array_equal(planner.plan(R, area, pos, 5, keep=keep).cells,
+                          planner.plan(R, area, pos, 5).cells)
 
 
 @settings(max_examples=60, deadline=None)
@@ -208,6 +244,30 @@ def test_same_seed_same_mission_and_log_is_consistent(small_world):
     assert np.all(steps == 1)
     s1 = survey_baseline(small_world, cfg, np.random.default_rng(9))
     assert tuple(s1.path[0]) == tuple(a.path[0])  # the baseline starts where the robot did
+
+
+def _plans_made_early(world, cfg, seed) -> tuple[int, int]:
+    """(stage-2 plans, plans made while the previous plan still had cells ahead)."""
+    m = Mission(world, cfg, np.random.default_rng(seed))
+    early = 0
+    while True:
+        n, ahead = len(m.plans), m.plan_i < len(m.plan_cells)
+        if not m.step():
+            break
+        early += len(m.plans) > n and ahead
+    assert all(q["status"] == "in flight" for q in m.queries)  # no label ever arrived
+    return len(m.plans), early
+
+
+def test_search_replans_only_when_beliefs_change_or_the_plan_runs_out(small_world):
+    """Without labels (a link too slow to deliver any) the robot keeps its stage-2 plan to the
+    end; a periodic ``replan_s`` re-plans mid-way (the check can fail)."""
+    cfg = MissionConfig(duration_s=900, bandwidth_bps=10, selector="recent")
+    plans, early = _plans_made_early(small_world, cfg, 3)
+    assert plans >= 1 and early == 0
+    plans, early = _plans_made_early(small_world, MissionConfig(
+        duration_s=900, bandwidth_bps=10, selector="recent", replan_s=30), 3)
+    assert early > 0
 
 
 def test_sample_selection_respects_budget_and_waits_for_the_survey(small_world):

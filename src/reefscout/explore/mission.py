@@ -5,10 +5,10 @@ Time runs continuously: each 8-connected step of 1 or sqrt(2) cells takes
 ``length * cell_m / speed_mps`` seconds.  The robot observes every cell it enters (its class
 distribution ``z`` from the semantic source) and gets one unit of reward per distinct cell with
 a target (Eq. 6.2.3).  Stage 1 is a boustrophedon coarse survey from a random start; stage 2
-follows the hotspot planner, re-planning when a label arrives, when the plan runs out and every
-``replan_s``.  Queries go out whenever the link is idle; the supervisor's answer is the ground
-truth ``R(x)``.  Everything random takes the mission's ``numpy.random.Generator``; the same seed
-gives the same mission.
+follows the hotspot planner, re-planning when a label arrives and when the plan runs out (and,
+if ``replan_s`` is set, periodically).  Queries go out whenever the link is idle; the
+supervisor's answer is the ground truth ``R(x)``.  Everything random takes the mission's
+``numpy.random.Generator``; the same seed gives the same mission.
 """
 
 from __future__ import annotations
@@ -50,7 +50,17 @@ class MissionConfig:
     selector: str = "ebrm"  # ebrm | recent | diversity | every
     predictor: str = "knn"  # knn | oracle
     lengthscale_m: float = 3.5  # r: the area of operations is X_n dilated by r (6.4.4)
-    replan_s: float = 60.0  # re-plan at least this often in stage 2 (observations change Z~)
+    #: re-plan the search path at least this often in stage 2 (s), as new observations change
+    #: the extrapolated map Z~; None (default): only when a label changes the beliefs or the plan
+    #: runs out, as Sec. 6.4.4 does.  Each re-plan restarts the hotspot coverage from a new
+    #: meta-trajectory; with few labels a 60 s period cost 8 points of gain at 0.825 kbit/s
+    #: (over 32 tektite-like worlds) by re-flying cells between hotspots
+    replan_s: float | None = None
+    resample_s: float = 60.0  # sample selection: re-plan the samples at least this often
+    #: on a re-plan mid-way through covering a hotspot, finish it first if it is still above
+    #: the new reward threshold (``HotspotPlanner.plan(keep=...)``), instead of leaving it
+    #: half-covered for a new meta-trajectory
+    finish_hotspots: bool = True
     min_replan_s: float = 5.0  # ... and on a new label at most this often (fast links)
     #: Beta(alpha0, beta0) on every class's target concentration (Eq. 6.4.4; the thesis gives
     #: no values).  A sparse Beta(1, 9) ("targets are rare") helped every selector on a
@@ -89,8 +99,10 @@ class MissionConfig:
         if self.predictor not in ("knn", "oracle"):
             raise ConfigError(f"predictor={self.predictor!r}; expected 'knn' or 'oracle'")
         for name in ("duration_s", "speed_mps", "bandwidth_bps", "query_bits",
-                     "lengthscale_m", "replan_s", "baseline_sample_period_s"):
+                     "lengthscale_m", "resample_s", "baseline_sample_period_s"):
             positive_float(getattr(self, name), name)
+        if self.replan_s is not None:
+            positive_float(self.replan_s, "replan_s")
         positive_int(self.sample_budget, "sample_budget")
         if self.image_targets is not None:
             if len(self.image_targets) != 2:
@@ -425,6 +437,7 @@ class Mission:
         self.n_sent = 0
         self.idx = 0
         self.plan_cells = self.stage1
+        self.plan_segments = None  # hotspot index per plan cell (-1: transit)
         self.plan_i = 0
         self.last_plan_t = -np.inf
         self.stage2 = False
@@ -565,11 +578,13 @@ class Mission:
                 self.stage2 = True
             if self.stage2 and ((self.pending and t - self.last_plan_t >= cfg.min_replan_s)
                                 or self.plan_i >= len(self.plan_cells)
-                                or t - self.last_plan_t >= cfg.replan_s):
+                                or (cfg.replan_s is not None
+                                    and t - self.last_plan_t >= cfg.replan_s)):
                 self.pending = False
                 _Zt, R = self.current_reward_map()
                 area = sim.area(self.visited)
-                plan = sim.planner.plan(R, area, self.pos, sim.horizon_cells(t))
+                keep = self._rest_of_hotspot() if cfg.finish_hotspots else None
+                plan = sim.planner.plan(R, area, self.pos, sim.horizon_cells(t), keep=keep)
                 self.reward_map = R
                 self.plans.append(dict(t=t, n_hotspots=len(plan.hotspots),
                                        threshold=plan.threshold, length=len(plan)))
@@ -577,16 +592,26 @@ class Mission:
                            "hotspots": plan.hotspots, "threshold": plan.threshold,
                            "reward_map": R})
                 self.plan_cells, self.plan_i, self.last_plan_t = plan.cells, 0, t
+                self.plan_segments = plan.segments
                 if not len(self.plan_cells):  # nothing worth visiting: head outward
                     self.plan_cells = _fallback(self.pos, self.visited, area)
+                    self.plan_segments = None
         elif self.idx >= self.t1_idx and ((self.pending and t - self.last_plan_t
                                            >= cfg.min_replan_s)
-                                          or t - self.last_plan_t >= cfg.replan_s):
+                                          or t - self.last_plan_t >= cfg.resample_s):
             self.pending = False
             self.last_plan_t = t
             self._refresh()
             _plan_samples(sim, self.model, self.Z_obs, self.visited, self.stage1, self.idx, t,
                           cfg, self.samples)
+
+    def _rest_of_hotspot(self) -> np.ndarray | None:
+        """The cells left of the hotspot coverage the robot is in the middle of, or None."""
+        seg, i = self.plan_segments, self.plan_i
+        if seg is None or i == 0 or i >= len(seg) or seg[i] < 0 or seg[i - 1] != seg[i]:
+            return None
+        j = i + int(np.argmax(seg[i:] != seg[i])) if np.any(seg[i:] != seg[i]) else len(seg)
+        return np.asarray(self.plan_cells[i:j])
 
     def step(self) -> bool:
         """Take labels, maybe send a query, maybe re-plan, move one cell; False when over."""

@@ -26,11 +26,15 @@ __all__ = ["GreedyPlanner", "HotspotPlanner", "Plan", "boustrophedon_cells", "ch
 class Plan:
     """A planned path.  ``cells (N, 2)``: cells to visit after the current one, in order;
     ``hotspots``: the meta-trajectory, one ``(n_i, 2)`` array of cells per hotspot, in visiting
-    order; ``threshold``: the reward threshold ``c_n`` (Eq. 6.4.16)."""
+    order; ``threshold``: the reward threshold ``c_n`` (Eq. 6.4.16); ``segments``: which hotspot
+    each cell covers."""
 
     cells: np.ndarray
     hotspots: list = field(default_factory=list)
     threshold: float = 0.0
+    #: (N,) int: for each cell, the index in ``hotspots`` of the hotspot it covers, -1 for
+    #: cells in transit between hotspots; None when the planner does not say
+    segments: np.ndarray | None = None
 
     def __len__(self) -> int:
         return len(self.cells)
@@ -223,16 +227,36 @@ class HotspotPlanner:
         self.max_hotspots = positive_int(max_hotspots, "max_hotspots")
         self.two_opt_passes = positive_int(two_opt_passes, "two_opt_passes")
 
-    def plan(self, R: np.ndarray, area: np.ndarray, pos, horizon: float) -> Plan:
+    def plan(self, R: np.ndarray, area: np.ndarray, pos, horizon: float,
+             keep=None) -> Plan:
+        """Plan from ``pos``.  ``keep (n, 2)``: the rest of the hotspot coverage the robot is
+        in the middle of, in order; if every unvisited cell of it (``R > 0``) is still at or
+        above the new threshold, the plan finishes it first and plans the rest from its end
+        (re-planning on a new label then does not abandon a half-covered hotspot and come
+        back for it later)."""
         R = np.asarray(R, np.float64)
         area = np.asarray(area, bool)
         if R.shape != area.shape:
             raise ShapeError(f"reward map {R.shape} and area {area.shape} differ")
-        pos = np.asarray(pos, int)
+        plan = self._plan(R, area, np.asarray(pos, int), horizon)
+        keep = None if keep is None else np.asarray(keep, int).reshape(-1, 2)
+        if keep is None or not len(keep) or not len(plan):
+            return plan
+        rk = R[keep[:, 0], keep[:, 1]]
+        if not area[keep[:, 0], keep[:, 1]].all() or np.any((rk > 0) & (rk < plan.threshold)):
+            return plan
+        R2 = R.copy()
+        R2[keep[:, 0], keep[:, 1]] = 0.0
+        rest = self._plan(R2, area, keep[-1], horizon - len(keep))
+        return Plan(np.vstack([keep, rest.cells]), [keep, *rest.hotspots], plan.threshold,
+                    np.concatenate([np.zeros(len(keep), int),
+                                    np.where(rest.segments < 0, -1, rest.segments + 1)]))
+
+    def _plan(self, R: np.ndarray, area: np.ndarray, pos: np.ndarray, horizon: float) -> Plan:
         vals = R[area & (R > 0)]
         h = max(int(np.ceil(horizon)), 1)
         if vals.size == 0:
-            return Plan(np.zeros((0, 2), int))
+            return Plan(np.zeros((0, 2), int), segments=np.zeros(0, int))
         # Eq. (6.4.16): the largest c with at least h cells >= c
         c = float(np.partition(vals, vals.size - h)[vals.size - h]) if vals.size > h else \
             float(vals.min())
@@ -250,16 +274,22 @@ class HotspotPlanner:
         srt = np.argsort(labs, kind="stable")
         bounds = np.searchsorted(labs[srt], np.arange(1, n + 2))
         comps = [coords[srt[bounds[keep[i]]:bounds[keep[i] + 1]]] for i in order]
-        path, cur = [], pos
-        for comp in comps:
+        path, segs, cur = [], [], pos
+        for i, comp in enumerate(comps):
             cover = _cover(comp)
             # enter at whichever end of the coverage is closer
             if np.abs(cover[-1] - cur).max() < np.abs(cover[0] - cur).max():
                 cover = cover[::-1]
-            path.append(chain(cover, area, start=cur))
+            transit = connect(cur, cover[0], area)  # ends on cover[0] (empty if there)
+            body = chain(cover, area, start=cover[0])
+            path += [transit, body]
+            segs += [np.full(len(transit), -1), np.full(len(body), i)]
+            if len(transit):
+                segs[-2][-1] = i  # cover[0] itself
             cur = cover[-1]
         cells = np.vstack(path) if path else np.zeros((0, 2), int)
-        return Plan(cells, comps, c)
+        segments = np.concatenate(segs) if segs else np.zeros(0, int)
+        return Plan(cells, comps, c, segments)
 
 
 class GreedyPlanner:
