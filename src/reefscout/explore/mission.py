@@ -610,8 +610,9 @@ class Mission:
         seg, i = self.plan_segments, self.plan_i
         if seg is None or i == 0 or i >= len(seg) or seg[i] < 0 or seg[i - 1] != seg[i]:
             return None
-        j = i + int(np.argmax(seg[i:] != seg[i])) if np.any(seg[i:] != seg[i]) else len(seg)
-        return np.asarray(self.plan_cells[i:j])
+        same = seg[i:] == seg[i]
+        n = len(same) if same.all() else int(np.argmin(same))  # up to the next segment
+        return np.asarray(self.plan_cells[i:i + n])
 
     def step(self) -> bool:
         """Take labels, maybe send a query, maybe re-plan, move one cell; False when over."""

@@ -230,10 +230,10 @@ class HotspotPlanner:
     def plan(self, R: np.ndarray, area: np.ndarray, pos, horizon: float,
              keep=None) -> Plan:
         """Plan from ``pos``.  ``keep (n, 2)``: the rest of the hotspot coverage the robot is
-        in the middle of, in order; if every unvisited cell of it (``R > 0``) is still at or
-        above the new threshold, the plan finishes it first and plans the rest from its end
-        (re-planning on a new label then does not abandon a half-covered hotspot and come
-        back for it later)."""
+        in the middle of, in order (connecting cells included).  If every unvisited cell of
+        it (``R > 0``) is still at or above the new threshold, the plan finishes it first, as
+        ``hotspots[0]``, and plans the rest from its end.  Re-planning on a new label then
+        does not abandon a half-covered hotspot and come back for it later."""
         R = np.asarray(R, np.float64)
         area = np.asarray(area, bool)
         if R.shape != area.shape:
@@ -266,14 +266,14 @@ class HotspotPlanner:
         rew = np.asarray(ndimage.sum(R, lab, idx))
         size = np.asarray(ndimage.sum(hot, lab, idx))
         cen = np.array(ndimage.center_of_mass(hot, lab, idx)).reshape(n, 2)
-        keep = np.argsort(-rew)[: self.max_hotspots]
-        order = _greedy_meta(rew[keep], size[keep], cen[keep], pos.astype(float), float(h),
+        top = np.argsort(-rew)[: self.max_hotspots]
+        order = _greedy_meta(rew[top], size[top], cen[top], pos.astype(float), float(h),
                              self.two_opt_passes)
         coords = np.argwhere(lab > 0)  # row-major: sorted by row, then column
         labs = lab[coords[:, 0], coords[:, 1]]
         srt = np.argsort(labs, kind="stable")
         bounds = np.searchsorted(labs[srt], np.arange(1, n + 2))
-        comps = [coords[srt[bounds[keep[i]]:bounds[keep[i] + 1]]] for i in order]
+        comps = [coords[srt[bounds[top[i]]:bounds[top[i] + 1]]] for i in order]
         path, segs, cur = [], [], pos
         for i, comp in enumerate(comps):
             cover = _cover(comp)
