@@ -33,6 +33,16 @@ def test_tables_quick_writes_paired_results(tmp_path):
     for r in rows:
         inc = 100 * (float(r["targets"]) - float(r["survey_targets"])) / float(r["survey_targets"])
         assert abs(inc - float(r["increase_pct"])) < 1e-6  # mean increase = ratio of means
+    # over several worlds the interval is over the worlds' mean increases
+    with (out / "missions.csv").open() as fh:
+        per = list(csv.DictReader(fh))
+    assert len(per) == 6 and [int(m["world_seed"]) for m in per[:3]] == [5, 5, 6]
+    for r, ms in zip(rows, (per[:3], per[3:]), strict=True):
+        inc = np.array([float(m["increase_pct"]) for m in ms])
+        assert inc.mean() == pytest.approx(float(r["increase_pct"]))
+        worlds = [inc[:2].mean(), inc[2]]
+        half = 1.959964 * np.std(worlds, ddof=1) / np.sqrt(2)
+        assert float(r["hi"]) - float(r["increase_pct"]) == pytest.approx(half)
     assert json.loads((out / "meta.json").read_text())["seed"] == 1
     assert list((out / "figures").glob("*.png"))
 

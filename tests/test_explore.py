@@ -352,11 +352,23 @@ def test_queries_are_valued_where_the_robot_will_be_when_their_label_arrives(sma
     assert len(walked) > 10 and v.pos == pos
     assert all(v.visited[c] for c in walked) and v.visited[m.visited].all()
     assert v.horizon == pytest.approx(cfg.speed_mps * (1200 - m.t - wait) / 0.5)
+    # counterfactual plans finish the hotspot the robot will be half-way through by then
+    seg, j = m.plan_segments, m.plan_i + len(walked)
+    run = j
+    while run < len(seg) and seg[run] == seg[j]:
+        run += 1
+    want = m.plan_cells[j:run] if seg[j - 1] == seg[j] >= 0 else None
+    assert want is not None and np.array_equal(v.keep, want)
 
     m.cfg = dataclasses.replace(cfg, value_at_arrival=False)  # the label valued as if instant
     v = m._valuation(m.t)
     assert v.pos == m.pos and np.array_equal(v.visited, m.visited)
     assert v.horizon == pytest.approx(cfg.speed_mps * (1200 - m.t) / 0.5)
+    assert (v.keep is None) == (m._rest_of_hotspot() is None)
+    while m._rest_of_hotspot() is None:  # on to where the robot is covering a hotspot
+        assert m.step()
+    v = m._valuation(m.t)
+    assert len(v.keep) and np.array_equal(v.keep, m._rest_of_hotspot())
 
 
 def test_image_scale_targets_match_a_brute_force_window_count(small_world):

@@ -130,11 +130,24 @@ def run_tables(out: Path, *, cells: list[TableCell] | None = None, missions: int
     by_cell: dict = {}
     for (c, *_), r in zip(jobs, res, strict=True):
         by_cell.setdefault(c, []).extend(r)
+    world_of = world_seed + np.arange(missions) // per_world  # the world of each mission
+    per_mission = []
     for c in cells:
         arr = np.array(by_cell[c], float)
         adaptive, survey = arr[:, 0], arr[:, 1]
         inc = 100 * (adaptive - survey) / survey.mean()  # paired, relative to the survey mean
-        _, half = mean_half(inc)
+        # over several worlds the question is "a site like this": the interval is taken
+        # over the worlds' mean increases (missions on one world are not independent draws)
+        _, half = mean_half(inc if n_worlds == 1 else
+                            [inc[world_of == w].mean() for w in np.unique(world_of)])
+        per_mission += [dict(world=c.world, predictor=c.predictor, mission=c.mission,
+                             selector=c.selector, kbps=c.bandwidth_bps / 1000,
+                             prior=f"Beta({c.prior[0]:g}, {c.prior[1]:g})",
+                             image_targets="" if c.image_targets is None else
+                             "{:g}x{:g}".format(*c.image_targets), mission_index=i,
+                             world_seed=int(world_of[i]), targets=int(a), survey_targets=int(b),
+                             queries=int(q), increase_pct=float(inc[i]))
+                        for i, (a, b, q) in enumerate(arr[:, :3])]
         pub = PUBLISHED.get((c.world, c.predictor, c.mission, c.selector, c.bandwidth_bps))
         exp.add(world=c.world, predictor=c.predictor.upper() if c.predictor == "knn" else
                 "Oracle", mission=MISSIONS[c.mission][0], selector=SELECTOR_NAMES[c.selector],
@@ -148,13 +161,18 @@ def run_tables(out: Path, *, cells: list[TableCell] | None = None, missions: int
                 queries=float(arr[:, 2].mean()), s_per_mission=float(arr[:, 3].mean()),
                 missions=len(arr), published="" if pub is None else pub)
     _plot_tables(exp)
+    exp.write_rows("missions.csv", per_mission)
     return exp.save("Tables 6.1-6.2: % more targets than the pre-planned survey",
                     columns=["world", "predictor", "mission", "selector", "kbps", "prior",
                              "targets_rule",
                              "increase_pct", "ci95", "published", "targets", "survey_targets",
                              "queries", "missions", "s_per_mission", "lo", "hi"],
                     notes="Increase = 100 (adaptive - survey) / mean(survey) per mission, "
-                          "paired by start cell; 95 % interval over missions. Worlds are "
+                          "paired by start cell; 95 % interval over "
+                          + ("missions" if n_worlds == 1 else
+                             f"the {len(np.unique(world_of))} worlds' mean increases")
+                          + " (per-mission rows: "
+                          "missions.csv). Worlds are "
                           f"synthetic (presets, seed {world_seed}"
                           + (f" .. {world_seed + n_worlds - 1}" if n_worlds > 1 else "")
                           + "); semantics are the world's "

@@ -183,9 +183,10 @@ def _step_time(a, b, cfg: MissionConfig, cell_m: float) -> float:
 class _Valuation:
     """Plans and plan values for query selection at one decision (cached per model)."""
 
-    def __init__(self, sim: _Sim, Zt: np.ndarray, visited: np.ndarray, pos, horizon: float):
+    def __init__(self, sim: _Sim, Zt: np.ndarray, visited: np.ndarray, pos, horizon: float,
+                 keep: np.ndarray | None = None):
         self.sim, self.Zt, self.visited = sim, Zt, visited
-        self.pos, self.horizon = pos, horizon
+        self.pos, self.horizon, self.keep = pos, horizon, keep  # keep: as HotspotPlanner.plan
         self.area = sim.area(visited)
         self._plans: dict = {}
         self._flatT = np.ascontiguousarray(Zt[self.area & ~visited].T)  # (k, cells)
@@ -202,7 +203,7 @@ class _Valuation:
         key = (model.alpha.tobytes(), model.beta.tobytes())
         if key not in self._plans:
             self._plans[key] = self.sim.planner.plan(self._reward(model), self.area, self.pos,
-                                                     self.horizon)
+                                                     self.horizon, keep=self.keep)
         return self._plans[key]
 
     def plan_value(self, model, evaluate) -> float:
@@ -481,8 +482,8 @@ class Mission:
 
     def _walk(self, pos, cells, vis: np.ndarray, t0: float, t_until: float = np.inf):
         """Follow ``cells`` from ``pos`` at time ``t0`` until ``t_until``, marking ``vis``;
-        returns ``(position, time)`` where the walk stopped."""
-        t = t0
+        returns ``(position, time, steps taken)`` where the walk stopped."""
+        t, n = t0, 0
         for c in cells:
             c = (int(c[0]), int(c[1]))
             dt = _step_time(pos, c, self.cfg, self.sim.cell_m)
@@ -491,7 +492,8 @@ class Mission:
             t += dt
             pos = c
             vis[c] = True
-        return pos, t
+            n += 1
+        return pos, t, n
 
     def _valuation(self, t_now) -> _Valuation:
         """Where plans are valued for a query sent at ``t_now``.  Its label can only change
@@ -500,24 +502,35 @@ class Mission:
         are taken at that time, following its current intentions until then (the rest of the
         survey, then the plan it would make with its current reward model).  With
         ``value_at_arrival=False`` the transfer time is ignored (the label is valued as if it
-        arrived at once)."""
+        arrived at once).  The counterfactual plans are made as the robot would make them:
+        finishing the hotspot it will be in the middle of (``finish_hotspots``)."""
         cfg = self.cfg
         Zt = self.sim.extrapolate(self.Z_obs, self.visited)
         t_ready = t_now + self.link.transfer_s if cfg.value_at_arrival else t_now
         t_ready = min(t_ready, cfg.duration_s)
         vis = self.visited.copy()
-        pos, t, ahead = self.pos, t_now, self.plan_cells[self.plan_i:]
+        pos, t = self.pos, t_now
+        cells, segs, seg0 = self.plan_cells[self.plan_i:], self.plan_segments, -1
+        if segs is not None:  # seg0: the segment of the cell the robot stands on
+            seg0 = segs[self.plan_i - 1] if self.plan_i else -1
+            segs = segs[self.plan_i:]
         if self.idx < self.t1_idx:  # surveying: nothing can change before the survey ends
-            pos, t = self._walk(pos, self.stage1[self.idx:self.t1_idx], vis, t_now)
+            pos, t, _ = self._walk(pos, self.stage1[self.idx:self.t1_idx], vis, t_now)
+            cells, segs, seg0 = cells[:0], None, -1
             if cfg.mission == "sample":
-                ahead = self.stage1[self.t1_idx:]
+                cells = self.stage1[self.t1_idx:]
             elif t_ready > t:  # the plan the robot would start the second stage with
-                ahead = _Valuation(self.sim, Zt, vis, pos,
-                                   self.sim.horizon_cells(t))._plan(self.model).cells
-            else:
-                ahead = ahead[:0]
-        pos, t = self._walk(pos, ahead, vis, t, t_ready)
-        return _Valuation(self.sim, Zt, vis, pos, self.sim.horizon_cells(max(t, t_ready)))
+                plan = _Valuation(self.sim, Zt, vis, pos,
+                                  self.sim.horizon_cells(t))._plan(self.model)
+                cells, segs = plan.cells, plan.segments
+        start = pos
+        pos, t, n = self._walk(pos, cells, vis, t, t_ready)
+        keep = None
+        if cfg.finish_hotspots and segs is not None:  # the robot's cell first, then the plan
+            keep = _rest_of_segment(np.vstack([np.asarray(start)[None], cells]),
+                                    np.concatenate([[seg0], segs]), n + 1)
+        return _Valuation(self.sim, Zt, vis, pos, self.sim.horizon_cells(max(t, t_ready)),
+                          keep)
 
     # -- queries ---------------------------------------------------------------------------
     def _maybe_query(self, t_now) -> None:
@@ -607,12 +620,7 @@ class Mission:
 
     def _rest_of_hotspot(self) -> np.ndarray | None:
         """The cells left of the hotspot coverage the robot is in the middle of, or None."""
-        seg, i = self.plan_segments, self.plan_i
-        if seg is None or i == 0 or i >= len(seg) or seg[i] < 0 or seg[i - 1] != seg[i]:
-            return None
-        same = seg[i:] == seg[i]
-        n = len(same) if same.all() else int(np.argmin(same))  # up to the next segment
-        return np.asarray(self.plan_cells[i:i + n])
+        return _rest_of_segment(self.plan_cells, self.plan_segments, self.plan_i)
 
     def step(self) -> bool:
         """Take labels, maybe send a query, maybe re-plan, move one cell; False when over."""
@@ -661,6 +669,18 @@ def run_mission(world, cfg: MissionConfig, rng: np.random.Generator, *,
     while m.step():
         pass
     return m.result()
+
+
+def _rest_of_segment(cells, segments, i: int) -> np.ndarray | None:
+    """``cells[i:]`` up to the end of the hotspot coverage that ``cells[i - 1]`` (where the
+    robot stands) and ``cells[i]`` both belong to (``Plan.segments``), or None when the robot
+    is not in the middle of one."""
+    if segments is None or i == 0 or i >= len(segments) or segments[i] < 0 \
+            or segments[i - 1] != segments[i]:
+        return None
+    same = segments[i:] == segments[i]
+    n = len(same) if same.all() else int(np.argmin(same))  # up to the next segment
+    return np.asarray(cells[i:i + n])
 
 
 def _fallback(pos, visited, area) -> np.ndarray:
