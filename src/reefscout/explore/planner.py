@@ -212,6 +212,17 @@ def _cover(cells: np.ndarray) -> np.ndarray:
     return cells[np.lexsort((key, rows))]
 
 
+def _threshold(R: np.ndarray, area: np.ndarray, horizon: float) -> float | None:
+    """Eq. (6.4.16): the largest reward c with at least ``horizon`` cells of the area at or
+    above it (the smallest positive reward if fewer); None when no cell has any."""
+    vals = R[area & (R > 0)]
+    if vals.size == 0:
+        return None
+    h = max(int(np.ceil(horizon)), 1)
+    return float(np.partition(vals, vals.size - h)[vals.size - h]) if vals.size > h else \
+        float(vals.min())
+
+
 class HotspotPlanner:
     """Stage-2 hotspot coverage planner (Sec. 6.4.4).
 
@@ -238,28 +249,26 @@ class HotspotPlanner:
         area = np.asarray(area, bool)
         if R.shape != area.shape:
             raise ShapeError(f"reward map {R.shape} and area {area.shape} differ")
-        plan = self._plan(R, area, np.asarray(pos, int), horizon)
         keep = None if keep is None else np.asarray(keep, int).reshape(-1, 2)
-        if keep is None or not len(keep) or not len(plan):
-            return plan
-        rk = R[keep[:, 0], keep[:, 1]]
-        if not area[keep[:, 0], keep[:, 1]].all() or np.any((rk > 0) & (rk < plan.threshold)):
-            return plan
-        R2 = R.copy()
-        R2[keep[:, 0], keep[:, 1]] = 0.0
-        rest = self._plan(R2, area, keep[-1], horizon - len(keep))
-        return Plan(np.vstack([keep, rest.cells]), [keep, *rest.hotspots], plan.threshold,
-                    np.concatenate([np.zeros(len(keep), int),
-                                    np.where(rest.segments < 0, -1, rest.segments + 1)]))
+        if keep is not None and len(keep):
+            c = _threshold(R, area, horizon)
+            rk = R[keep[:, 0], keep[:, 1]]
+            if c is not None and area[keep[:, 0], keep[:, 1]].all() \
+                    and not np.any((rk > 0) & (rk < c)):
+                R2 = R.copy()
+                R2[keep[:, 0], keep[:, 1]] = 0.0
+                rest = self._plan(R2, area, keep[-1], horizon - len(keep))
+                return Plan(np.vstack([keep, rest.cells]), [keep, *rest.hotspots], c,
+                            np.concatenate([np.zeros(len(keep), int),
+                                            np.where(rest.segments < 0, -1,
+                                                     rest.segments + 1)]))
+        return self._plan(R, area, np.asarray(pos, int), horizon)
 
     def _plan(self, R: np.ndarray, area: np.ndarray, pos: np.ndarray, horizon: float) -> Plan:
-        vals = R[area & (R > 0)]
-        h = max(int(np.ceil(horizon)), 1)
-        if vals.size == 0:
+        c = _threshold(R, area, horizon)
+        if c is None:
             return Plan(np.zeros((0, 2), int), segments=np.zeros(0, int))
-        # Eq. (6.4.16): the largest c with at least h cells >= c
-        c = float(np.partition(vals, vals.size - h)[vals.size - h]) if vals.size > h else \
-            float(vals.min())
+        h = max(int(np.ceil(horizon)), 1)
         hot = area & (R >= c) & (R > 0)
         lab, n = ndimage.label(hot)  # 4-connected components
         idx = np.arange(1, n + 1)
