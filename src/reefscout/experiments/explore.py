@@ -87,12 +87,12 @@ def _mission_rng(seed: int, i: int) -> np.random.Generator:
 
 
 def _chunk(params, rng):
-    """Missions ``i0 .. i0 + n - 1`` of one cell: (adaptive found, survey found, queries, s)."""
-    cell, seed, i0, n, world_seed, per_world = params
+    """Missions ``i0, i0 + 1, ...`` of one cell, one per world seed given: (adaptive found,
+    survey found, queries, s)."""
+    cell, seed, i0, worlds = params  # worlds: the world seed of each mission
     cfg = cell.config()
     out, world, loaded = [], None, None
-    for i in range(i0, i0 + n):
-        ws = world_seed + i // per_world  # the missions of one world are consecutive
+    for i, ws in enumerate(worlds, start=i0):
         if ws != loaded:
             world, loaded = generate_world(cell.world, ws), ws
         t0 = time.perf_counter()
@@ -116,8 +116,9 @@ def run_tables(out: Path, *, cells: list[TableCell] | None = None, missions: int
         raise ConfigError("at least 2 missions per cell are needed for an interval")
     if not 1 <= n_worlds <= missions:
         raise ConfigError(f"n_worlds={n_worlds}; expected 1 .. missions ({missions})")
-    per_world = -(-missions // n_worlds)
-    jobs = [(c, seed, i, min(chunk, missions - i), world_seed, per_world) for c in cells
+    # the world of each mission: the missions of one world are consecutive
+    world_of = world_seed + np.arange(missions) // -(-missions // n_worlds)
+    jobs = [(c, seed, i, [int(w) for w in world_of[i:i + chunk]]) for c in cells
             for i in range(0, missions, chunk)]
     exp = ExperimentOutput(out, "explore-tables", seed,
                            {"missions_per_cell": missions, "world_seed": world_seed,
@@ -130,7 +131,6 @@ def run_tables(out: Path, *, cells: list[TableCell] | None = None, missions: int
     by_cell: dict = {}
     for (c, *_), r in zip(jobs, res, strict=True):
         by_cell.setdefault(c, []).extend(r)
-    world_of = world_seed + np.arange(missions) // per_world  # the world of each mission
     per_mission = []
     for c in cells:
         arr = np.array(by_cell[c], float)
@@ -140,20 +140,19 @@ def run_tables(out: Path, *, cells: list[TableCell] | None = None, missions: int
         # over the worlds' mean increases (missions on one world are not independent draws)
         _, half = mean_half(inc if n_worlds == 1 else
                             [inc[world_of == w].mean() for w in np.unique(world_of)])
+        prior = f"Beta({c.prior[0]:g}, {c.prior[1]:g})"
+        rule = ("cell" if c.image_targets is None else
+                "image {:g} x {:g} m".format(*c.image_targets))
         per_mission += [dict(world=c.world, predictor=c.predictor, mission=c.mission,
-                             selector=c.selector, kbps=c.bandwidth_bps / 1000,
-                             prior=f"Beta({c.prior[0]:g}, {c.prior[1]:g})",
-                             image_targets="" if c.image_targets is None else
-                             "{:g}x{:g}".format(*c.image_targets), mission_index=i,
+                             selector=c.selector, kbps=c.bandwidth_bps / 1000, prior=prior,
+                             targets_rule=rule, mission_index=i,
                              world_seed=int(world_of[i]), targets=int(a), survey_targets=int(b),
                              queries=int(q), increase_pct=float(inc[i]))
                         for i, (a, b, q) in enumerate(arr[:, :3])]
         pub = PUBLISHED.get((c.world, c.predictor, c.mission, c.selector, c.bandwidth_bps))
         exp.add(world=c.world, predictor=c.predictor.upper() if c.predictor == "knn" else
                 "Oracle", mission=MISSIONS[c.mission][0], selector=SELECTOR_NAMES[c.selector],
-                kbps=c.bandwidth_bps / 1000, prior=f"Beta({c.prior[0]:g}, {c.prior[1]:g})",
-                targets_rule=("cell" if c.image_targets is None else
-                              "image {:g} x {:g} m".format(*c.image_targets)),
+                kbps=c.bandwidth_bps / 1000, prior=prior, targets_rule=rule,
                 increase_pct=float(inc.mean()),
                 ci95=f"[{inc.mean() - half:.1f}, {inc.mean() + half:.1f}]",
                 lo=float(inc.mean() - half), hi=float(inc.mean() + half),
