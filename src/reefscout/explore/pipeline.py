@@ -63,8 +63,9 @@ class PerceptionPipeline:
         6.4.21-6.4.22) is exact for one-hot features, and a learned cell's proportions are far
         softer than a ground-truth map's class fractions (mean largest share 0.64 vs 0.96):
         with proportions each answer is smeared over several topics.  Measured (``reefscout
-        mission reproduce pipeline``, booby, 3.3 kbit/s, held-out seeds 20-49): +27.3 % more
-        targets than the survey one-hot, against +1.2 % with proportions
+        mission reproduce pipeline``, booby, 3.3 kbit/s, held-out seeds 20-49, while stage 2
+        still re-planned every 60 s): +27.3 % more targets than the survey one-hot, against
+        +1.2 % with proportions; one-hot with today's planner: +28.1 %
     rng : generator for sensor noise and the topic sampler
     keep_images : keep each frame's JPEG and corrected thumbnail (for reports)
     """
