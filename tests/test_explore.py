@@ -27,7 +27,7 @@ from reefscout.explore.mission import (
     run_mission,
     survey_baseline,
 )
-from reefscout.explore.planner import path_length, two_opt
+from reefscout.explore.planner import path_length, reachable, two_opt
 from reefscout.explore.query import EBRMSelector, QueryContext
 from reefscout.world.reef import generate_world
 
@@ -212,6 +212,54 @@ def test_evoi_is_zero_when_no_label_can_change_the_plan(small_world):
     model = BetaConcentration(1)
     ctx = QueryContext(0.0, np.ones((3, 1)), np.ones(3, bool), model, val)
     assert EBRMSelector().evoi(ctx, np.ones(1)) == 0.0
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.integers(0, 2**32 - 1), st.floats(0, 60))
+def test_reachable_is_the_longest_prefix_within_the_horizon(seed, horizon):
+    """Against a walk that adds one step at a time: the prefix fits, one more cell does not."""
+    rng = np.random.default_rng(seed)
+    steps = rng.integers(-1, 2, (int(rng.integers(0, 40)), 2))
+    start = np.array([5, 5])
+    cells = start + np.cumsum(steps, axis=0) if len(steps) else np.zeros((0, 2), int)
+    n = reachable(cells, start, horizon)
+    walked, length = 0, 0.0
+    for prev, c in zip(np.vstack([start[None], cells])[:-1], cells, strict=True):
+        length += float(np.hypot(*(c - prev)))
+        if length > horizon + 1e-9:
+            break
+        walked += 1
+    assert n == walked
+    assert path_length(cells[:n], start) <= horizon + 1e-9
+    if n < len(cells):
+        assert path_length(cells[:n + 1], start) > horizon
+
+
+def test_plan_value_counts_only_what_the_robot_reaches(small_world):
+    """A plan that runs past the horizon (its last hotspot covered whole) is valued on its
+    feasible prefix: the brute-force sum of the reward over the distinct cells reached."""
+    k = small_world.n_classes
+    sim = _Sim(small_world, MissionConfig(), None)
+    visited = np.zeros(small_world.grid.shape, bool)
+    visited[::2, ::2] = True
+    Zt = sim.extrapolate(small_world.fractions * visited[..., None], visited)
+    model = BetaConcentration(k)
+    full = _Valuation(sim, Zt, visited, (1, 1), 1e6)._plan(model)
+    horizon = path_length(full.cells, (1, 1)) / 3
+    val = _Valuation(sim, Zt, visited, (1, 1), horizon)
+    plan = val._plan(model)
+    assert path_length(plan.cells, (1, 1)) > horizon  # the case this test is about
+    R = np.where(visited, 0.0, Zt @ model.mean)
+    reached, length, prev = set(), 0.0, np.array([1, 1])
+    for c in plan.cells:
+        length += float(np.hypot(*(c - prev)))
+        prev = c
+        if length > horizon + 1e-9:
+            break
+        reached.add(tuple(c))
+    want = sum(R[c] for c in reached)
+    assert val.plan_value(model, model) == pytest.approx(want)
+    assert want < sum(R[c] for c in {tuple(c) for c in plan.cells})
 
 
 def test_evoi_is_positive_when_a_label_changes_the_plan(small_world):

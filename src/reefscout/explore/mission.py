@@ -24,7 +24,7 @@ from .._validate import positive_float, positive_int
 from ..errors import ConfigError, ShapeError
 from .extrapolate import KNNExtrapolator, OracleExtrapolator
 from .link import AcousticLink
-from .planner import HotspotPlanner, boustrophedon_cells, chain, connect
+from .planner import HotspotPlanner, boustrophedon_cells, chain, connect, reachable
 from .query import QueryContext, make_selector
 from .reward import BetaConcentration
 
@@ -207,11 +207,17 @@ class _Valuation:
         return self._plans[key]
 
     def plan_value(self, model, evaluate) -> float:
+        """Reward under ``evaluate`` of the cells that the plan made with ``model`` reaches
+        before the mission ends (its feasible prefix, :func:`~.planner.reachable`); each
+        distinct cell counts once.  Counting the whole plan instead would credit the current
+        plan with the part of its last hotspot that lies beyond the horizon, and make every
+        counterfactual plan look worse than it is."""
         plan = self._plan(model)
-        if not len(plan):
+        cells = plan.cells[:reachable(plan.cells, self.pos, self.horizon)]
+        if not len(cells):
             return 0.0
         mask = np.zeros(self.visited.shape, bool)
-        mask[plan.cells[:, 0], plan.cells[:, 1]] = True  # each distinct cell counts once
+        mask[cells[:, 0], cells[:, 1]] = True
         return float(self._reward(evaluate)[mask].sum())
 
     def best_values(self, rho: np.ndarray) -> np.ndarray:

@@ -48,6 +48,20 @@ def path_length(cells: np.ndarray, start=None) -> float:
     return float(np.linalg.norm(np.diff(c, axis=0), axis=1).sum()) if len(c) > 1 else 0.0
 
 
+def reachable(cells: np.ndarray, start, horizon: float) -> int:
+    """How many leading cells of the path ``cells (N, 2)`` from ``start`` lie within
+    ``horizon`` cells of travel (Eq. 6.4.15: the robot visits at most ``h_n`` locations before
+    the mission ends).  A hotspot plan may run past its horizon, since its last hotspot is
+    covered whole (Eq. 6.4.20 stops adding hotspots once the horizon is exceeded); only this
+    prefix is the feasible trajectory whose cells ``Omega(tau)`` Eqs. (6.4.23)-(6.4.24) sum."""
+    c = np.asarray(cells, float).reshape(-1, 2)
+    if not len(c):
+        return 0
+    steps = np.linalg.norm(np.diff(np.vstack([np.asarray(start, float)[None], c]), axis=0),
+                           axis=1)
+    return int(np.searchsorted(np.cumsum(steps), float(horizon) + 1e-9, side="right"))
+
+
 def line_cells(a, b) -> np.ndarray:
     """Cells of a straight 8-connected line from ``a`` (excluded) to ``b`` (included)."""
     a, b = np.asarray(a, int), np.asarray(b, int)
