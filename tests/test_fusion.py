@@ -185,6 +185,40 @@ def test_fusion_experiment_quick(tmp_path):
     assert all(-0.2 <= float(r["ami"]) <= 1 for r in rows if r["ami"] != "nan")
 
 
+@pytest.mark.parametrize("seed", [2000, 2001])
+def test_environment_2_robots_share_little(seed):
+    """Environment #2 (Sec. 3.5: "very little in common between what any pair of robots
+    observed"): every area holds two habitats, two areas share at most one, each of the 12
+    habitats lies in exactly two areas, and every area is a different pair."""
+    from reefscout.experiments.fusion import AREA_M, ENV2_HABITATS, GRID, make_environment
+
+    world = make_environment(2, seed)
+    assert world.config.class_names == tuple(h[0] for h in ENV2_HABITATS)
+    n = round(AREA_M / world.config.cell_m)
+    lab = world.cell_labels
+    areas = [frozenset(np.unique(lab[r * n:(r + 1) * n, c * n:(c + 1) * n]).tolist())
+             for r in range(GRID[0]) for c in range(GRID[1])]
+    assert all(len(a) == 2 for a in areas)
+    assert len(set(areas)) == len(areas)
+    assert max(len(a & b) for i, a in enumerate(areas) for b in areas[i + 1:]) == 1
+    counts = np.bincount([k for a in areas for k in a], minlength=len(ENV2_HABITATS))
+    assert np.all(counts == 2)
+    assert not np.array_equal(lab, make_environment(2, seed + 10).cell_labels)
+
+
+def test_fusion_experiment_one_environment(tmp_path):
+    import csv
+
+    from reefscout.errors import ConfigError
+    from reefscout.experiments.fusion import run_fusion
+
+    out = run_fusion(tmp_path / "x", quick=True, frames=4, subsets=1, environments=(2,))
+    with (out / "results.csv").open() as fh:
+        assert {r["environment"] for r in csv.DictReader(fh)} == {"2"}
+    with pytest.raises(ConfigError, match="environments"):
+        run_fusion(tmp_path / "y", quick=True, environments=(3,))
+
+
 @settings(max_examples=40, deadline=None)
 @given(st.integers(0, 2**32 - 1), st.integers(1, 12))
 def test_used_topics_keeps_every_cell_descriptor(seed, k):

@@ -614,6 +614,9 @@ def fuse_reproduce(
     repeats: int | None = typer.Option(None, help="Repeats (thesis: 24)."),
     frames: int | None = typer.Option(None, help="Frames per robot (thesis: 250)."),
     seed: int = typer.Option(0),
+    environments: str = typer.Option("1,2", help="Which environments (1, 2 or 1,2)."),
+    k_max: int = typer.Option(8, help="Topic cap of every robot's model, the single "
+                                      "robot's too (the thesis' Sunshine maps: K = 8)."),
     cluster: str | None = typer.Option(None, help="Dask scheduler address."),
 ) -> None:
     """Table 3.1 / Figs. 3.5, 3.7: AMI of fused maps vs robots, CLEAR vs baselines.
@@ -622,9 +625,11 @@ def fuse_reproduce(
     """
     from .experiments.fusion import run_fusion
 
+    envs = tuple(int(e) for e in _parse_list(environments, ("1", "2"), "environments"))
     with console.status("mapping and fusing") as status:
         folder = run_fusion(out, seed=seed, quick=quick, repeats=repeats, frames=frames,
-                            cluster=cluster, progress=lambda m, s=status: s.update(m))
+                            environments=envs, k_max=k_max, cluster=cluster,
+                            progress=lambda m, s=status: s.update(m))
     console.print((folder / "table.md").read_text()[-3000:])
 
 

@@ -16,6 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from .._plot import pyplot
+from .._validate import positive_int
 from ..parallel import run_jobs
 from .output import ExperimentOutput
 from .semantics import ami
@@ -27,6 +28,14 @@ METHODS = {"CLEAR-TO": ("clear", "overlap"), "CLEAR-cosine": ("clear", "cosine")
            "Hungarian-cosine": ("hungarian-cosine", None), "ID-based": ("id", None)}
 AREA_M = 9.0  # each robot's area is 9 x 9 m
 GRID = (3, 4)  # rows x cols of robot areas
+#: environment #2's habitats (name, relief m, target concentration).  Sec. 3.5: "very little in
+#: common between what any pair of robots observed": the 12 classes lie on a cycle in a random
+#: order per world and area i holds classes i and i + 1 of it, so two areas share at most one
+#: habitat and most share none, while a single robot covering all areas meets all 12
+ENV2_HABITATS = (("sand", 0.0, 0.005), ("seagrass", 0.05, 0.02), ("reef", 0.8, 0.25),
+                 ("rock", 0.4, 0.15), ("anomaly", 0.1, 0.05), ("algae", 0.05, 0.02),
+                 ("sponge", 0.3, 0.1), ("softcoral", 0.4, 0.1), ("rubble", 0.1, 0.01),
+                 ("silt", 0.0, 0.005), ("redalgae", 0.05, 0.02), ("kelp", 0.3, 0.05))
 
 
 def make_environment(env: int, seed: int):
@@ -41,7 +50,12 @@ def make_environment(env: int, seed: int):
         cfg = WorldConfig("fusion-env1", AREA_M * GRID[1], AREA_M * GRID[0],
                           _classes(0.04, 0.08, 0.04, 0.02), depth_m=9.0)
         return generate_world(cfg, seed)
+    from ..world.habitat import HabitatClass
+
     rng = np.random.default_rng([seed, 2])
+    classes = tuple(HabitatClass(name, 0.0, 1.0, relief, conc)
+                    for name, relief, conc in ENV2_HABITATS)
+    order = rng.permutation(len(classes))
     px = 0.1
     H, W = int(AREA_M * GRID[0] / px), int(AREA_M * GRID[1] / px)
     lab = np.zeros((H, W), np.int64)
@@ -49,12 +63,11 @@ def make_environment(env: int, seed: int):
     for r in range(GRID[0]):
         for c in range(GRID[1]):
             i = r * GRID[1] + c
-            base, patch = [(0, 2), (1, 3), (2, 0), (3, 1), (0, 4), (1, 2)][i % 6]
+            base, patch = order[i % len(order)], order[(i + 1) % len(order)]
             field = ndimage.gaussian_filter(rng.normal(size=(b, b)), 8)
             block = np.where(field > np.quantile(field, 0.6), patch, base)
             lab[r * b:(r + 1) * b, c * b:(c + 1) * b] = block
-    return world_from_labels(lab, px, _classes(0.1, 0.1, 0.05, 0.02), seed,
-                             name="fusion-env2", depth_m=9.0)
+    return world_from_labels(lab, px, classes, seed, name="fusion-env2", depth_m=9.0)
 
 
 def _area_poses(world, r: int, c: int, n_frames: int, t0: float = 0.0):
@@ -80,7 +93,7 @@ def _robot_job(params, rng):
                                         ("env", "world_seed", "areas", "frames", "width"))
     world = make_environment(env, wseed)
     renderer = Renderer(world, "coastal", CameraIntrinsics.from_fov(width, width * 3 // 4, 60))
-    model = TopicModel(world.grid, TopicModelConfig(), rng=rng)
+    model = TopicModel(world.grid, TopicModelConfig(k_max=params.get("k_max", 8)), rng=rng)
     g_noise = np.random.default_rng([wseed, params["robot"] + 1])
     t = 0.0
     for r, c in areas:
@@ -95,9 +108,20 @@ def _robot_job(params, rng):
 
 
 def run_fusion(out: Path, *, seed: int = 0, quick: bool = False, repeats: int | None = None,
-               frames: int | None = None, subsets: int = 5, cluster: str | None = None,
-               progress=None) -> Path:
-    """Table 3.1 and Figs. 3.5/3.7 into ``out``."""
+               frames: int | None = None, subsets: int = 5,
+               environments: tuple[int, ...] = (1, 2), k_max: int = 8,
+               cluster: str | None = None, progress=None) -> Path:
+    """Table 3.1 and Figs. 3.5/3.7 into ``out`` (``environments``: a subset of ``(1, 2)``;
+    ``k_max``: every robot's topic cap, the single robot's included; 8 as the thesis' Sunshine
+    maps, K = 8, Figs. 6.4 and 6.7 -- with 32 a single robot can give each of environment #2's
+    12 habitats its own topic, which no robot of the team needs)."""
+    from ..errors import ConfigError
+
+    k_max = positive_int(k_max, "k_max")
+    environments = tuple(sorted(set(environments)))
+    if not environments or not set(environments) <= {1, 2}:
+        raise ConfigError(f"environments={environments!r}; expected a non-empty subset of "
+                          "(1, 2)")
     from ..fusion import RobotMap, fuse, shared_bytes
     from ..fusion.fuse import ORDINAL_SIGMA
 
@@ -107,15 +131,17 @@ def run_fusion(out: Path, *, seed: int = 0, quick: bool = False, repeats: int | 
     n_robots = GRID[0] * GRID[1]
     areas = [(r, c) for r in range(GRID[0]) for c in range(GRID[1])]
     jobs = []
-    for env in (1, 2):
+    for env in environments:
         for rep in range(repeats):
             wseed = 1000 * env + rep
             for i, a in enumerate(areas):
                 jobs.append(dict(env=env, world_seed=wseed, rep=rep, robot=i, areas=[a],
-                                 frames=frames, width=width))
+                                 frames=frames, width=width, k_max=k_max))
             jobs.append(dict(env=env, world_seed=wseed, rep=rep, robot=-1, areas=areas,
-                             frames=frames, width=width))
+                             frames=frames, width=width, k_max=k_max))
     exp = ExperimentOutput(out, "fusion", seed, {"repeats": repeats, "frames": frames,
+                                                 "environments": list(environments),
+                                                 "k_max": k_max,
                                                  "robots": n_robots, "width": width,
                                                  "subsets_per_size": subsets})
     res = run_jobs(_robot_job, jobs, seed=seed, cluster=cluster,
@@ -125,7 +151,7 @@ def run_fusion(out: Path, *, seed: int = 0, quick: bool = False, repeats: int | 
     rng = np.random.default_rng(seed)
     scores: dict = {}
     sizes: list[int] = []
-    for env in (1, 2):
+    for env in environments:
         for rep in range(repeats):
             truth = make_environment(env, 1000 * env + rep).cell_labels
             robots = [RobotMap(**r) for j, r in zip(jobs, res, strict=True)
@@ -162,8 +188,10 @@ def run_fusion(out: Path, *, seed: int = 0, quick: bool = False, repeats: int | 
 
 def _plot(exp: ExperimentOutput) -> None:
     plt = pyplot()
-    fig, axes = plt.subplots(1, 2, figsize=(11, 4))
-    for ax, env in zip(axes, (1, 2), strict=True):
+    envs = sorted({r["environment"] for r in exp.rows})
+    fig, axes = plt.subplots(1, len(envs), figsize=(5.5 * len(envs), 4), squeeze=False)
+    axes = axes[0]
+    for ax, env in zip(axes, envs, strict=True):
         for name in METHODS:
             rows = sorted((r for r in exp.rows if r["environment"] == env
                            and r["method"] == name), key=lambda r: r["robots"])
