@@ -84,20 +84,25 @@ def _reward_models(rng) -> list[dict]:
 
 
 def _table_cell() -> list[dict]:
+    """The cheapest kind of cell (Most Recent) and the dearest (EBRM on the fastest link it
+    is run on, 13.2 kbit/s: a query decision every 30 s)."""
     import tempfile
 
     from reefscout.experiments.explore import TableCell, run_tables
 
-    cell = TableCell("tektite", "oracle", "search", "recent", 3_300.0)
-    n = 40
-    with tempfile.TemporaryDirectory() as tmp:
-        t0 = time.perf_counter()
-        run_tables(Path(tmp) / "t", cells=[cell], missions=n, seed=SEED, chunk=10)
-        wall = time.perf_counter() - t0
-    full = wall * 1500 / n
-    return [dict(name=f"1500 missions of one table cell (tektite, Oracle, search, Most Recent, "
-                      f"3.3 kbit/s), 2 cores, from {n} measured", value=full, unit="s",
-                 baseline="target 900 s", ratio=f"{full / 900:.2f}x target")]
+    rows = []
+    for cell, n in ((TableCell("tektite", "oracle", "search", "recent", 3_300.0), 40),
+                    (TableCell("tektite", "knn", "search", "ebrm", 13_200.0), 20)):
+        with tempfile.TemporaryDirectory() as tmp:
+            t0 = time.perf_counter()
+            run_tables(Path(tmp) / "t", cells=[cell], missions=n, seed=SEED, chunk=10)
+            wall = time.perf_counter() - t0
+        full = wall * 1500 / n
+        rows.append(dict(name=f"1500 missions of one table cell (tektite, {cell.predictor}, "
+                              f"search, {cell.selector}, {cell.bandwidth_bps / 1000:g} kbit/s),"
+                              f" 2 cores, from {n} measured", value=full, unit="s",
+                         baseline="target 900 s", ratio=f"{full / 900:.2f}x target"))
+    return rows
 
 
 def main() -> int:

@@ -27,7 +27,7 @@ from reefscout.explore.mission import (
     run_mission,
     survey_baseline,
 )
-from reefscout.explore.planner import path_length, reachable, two_opt
+from reefscout.explore.planner import connect, path_length, reachable, two_opt
 from reefscout.explore.query import EBRMSelector, QueryContext
 from reefscout.world.reef import generate_world
 
@@ -233,6 +233,46 @@ def test_reachable_is_the_longest_prefix_within_the_horizon(seed, horizon):
     assert path_length(cells[:n], start) <= horizon + 1e-9
     if n < len(cells):
         assert path_length(cells[:n + 1], start) > horizon
+
+
+@settings(max_examples=40, deadline=None)
+@given(st.integers(0, 2**32 - 1))
+def test_connect_takes_a_shortest_path_inside_the_area(seed):
+    """Against scipy's unweighted shortest paths on the 8-connected grid graph of the area:
+    the path stays inside, moves one cell at a time, and has the shortest step count; an
+    unreachable cell is a clear error."""
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import shortest_path
+
+    from reefscout.errors import ValueRangeError
+
+    rng = np.random.default_rng(seed)
+    R, C = (int(v) for v in rng.integers(3, 12, 2))
+    area = rng.random((R, C)) < 0.7
+    cells = np.argwhere(area)
+    if len(cells) < 2:
+        return
+    a, b = cells[rng.choice(len(cells), 2, replace=False)]
+    ids = -np.ones((R, C), int)
+    ids[area] = np.arange(len(cells))
+    src, dst = [], []
+    for dr in (-1, 0, 1):
+        for dc in (-1, 0, 1):
+            if dr or dc:
+                for r, c in cells:
+                    if 0 <= r + dr < R and 0 <= c + dc < C and area[r + dr, c + dc]:
+                        src.append(ids[r, c])
+                        dst.append(ids[r + dr, c + dc])
+    graph = coo_matrix((np.ones(len(src)), (src, dst)), shape=(len(cells),) * 2)
+    d = shortest_path(graph, unweighted=True, indices=[ids[tuple(a)]])[0, ids[tuple(b)]]
+    if not np.isfinite(d):
+        with pytest.raises(ValueRangeError, match="cannot be reached"):
+            connect(a, b, area)
+        return
+    path = connect(a, b, area)
+    assert np.array_equal(path[-1], b) and area[path[:, 0], path[:, 1]].all()
+    assert np.abs(np.diff(np.vstack([a[None], path]), axis=0)).max() == 1
+    assert len(path) == d
 
 
 def test_plan_value_counts_only_what_the_robot_reaches(small_world):

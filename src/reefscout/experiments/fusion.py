@@ -1,12 +1,13 @@
 """Multi-robot map fusion experiment (thesis Sec. 3.4-3.5, Table 3.1, Figs. 3.5 and 3.7).
 
 Two synthetic environments on a 4 x 3 grid of robot areas: #1 sparse, varied phenomena over
-sand (every area sees similar things); #2 areas dominated by different habitats (the robots see
-very different things).  Each robot surveys its own area (lawnmower, rendered frames) with its
-own online topic model; random subsets of 1..N robots are fused with CLEAR (topic overlap,
-cosine), sequential Hungarian (L1, L2, cosine) and ID-based matching, and scored by AMI
-against the ground-truth habitats over the cells the subset observed.  A single robot that
-surveys every area with as many frames as all robots together is the reference.
+sand (every area sees similar things); #2 twelve habitats, two per area, placed so that two
+robots share at most one (the robots see very different things; see ``ENV2_HABITATS``).
+Each robot surveys its own area (lawnmower, rendered frames) with its own online topic model;
+random subsets of 1..N robots are fused with CLEAR (topic overlap, cosine), sequential
+Hungarian (L1, L2, cosine) and ID-based matching, and scored by AMI against the ground-truth
+habitats over the cells the subset observed.  A single robot that surveys every area with as
+many frames as all robots together is the reference.
 """
 
 from __future__ import annotations

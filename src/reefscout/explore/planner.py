@@ -8,7 +8,6 @@ given: straight connections that would are replaced by a breadth-first shortest 
 
 from __future__ import annotations
 
-from collections import deque
 from dataclasses import dataclass, field
 
 import numba
@@ -72,31 +71,62 @@ def line_cells(a, b) -> np.ndarray:
     return np.rint(a[None] + t[:, None] * (b - a)[None]).astype(int)
 
 
+@numba.njit(cache=True)
+def _bfs_path(a0, a1, b0, b1, area):
+    """Flat indices of a shortest 8-connected path inside ``area`` from ``(a0, a1)``
+    (excluded) to ``(b0, b1)`` (included), breadth first with the moves in row-major order;
+    empty when ``b`` cannot be reached (or is ``a``)."""
+    R, C = area.shape
+    prev = np.full(R * C, -1, np.int64)
+    seen = np.zeros(R * C, np.bool_)
+    queue = np.empty(R * C, np.int64)
+    src, dst = a0 * C + a1, b0 * C + b1
+    queue[0], head, tail = src, 0, 1
+    seen[src] = True
+    while head < tail:
+        cur = queue[head]
+        head += 1
+        if cur == dst:
+            break
+        r, c = cur // C, cur % C
+        for dr in range(-1, 2):
+            for dc in range(-1, 2):
+                nr, nc = r + dr, c + dc
+                if (dr or dc) and 0 <= nr < R and 0 <= nc < C and area[nr, nc]:
+                    k = nr * C + nc
+                    if not seen[k]:
+                        seen[k] = True
+                        prev[k] = cur
+                        queue[tail] = k
+                        tail += 1
+    if not seen[dst] or dst == src:
+        return np.empty(0, np.int64)
+    n, k = 0, dst
+    while k != src:
+        n += 1
+        k = prev[k]
+    out = np.empty(n, np.int64)
+    k = dst
+    for i in range(n - 1, -1, -1):
+        out[i] = k
+        k = prev[k]
+    return out
+
+
 def _bfs(a, b, area: np.ndarray) -> np.ndarray:
     """Shortest 8-connected path inside ``area`` from ``a`` (excluded) to ``b`` (included)."""
-    R, C = area.shape
-    prev = -np.ones((R, C, 2), int)
-    seen = np.zeros_like(area, bool)
-    q = deque([tuple(a)])
-    seen[tuple(a)] = True
-    moves = [(dr, dc) for dr in (-1, 0, 1) for dc in (-1, 0, 1) if dr or dc]
-    while q:
-        r, c = q.popleft()
-        if (r, c) == tuple(b):
-            break
-        for dr, dc in moves:
-            nr, nc = r + dr, c + dc
-            if 0 <= nr < R and 0 <= nc < C and area[nr, nc] and not seen[nr, nc]:
-                seen[nr, nc] = True
-                prev[nr, nc] = (r, c)
-                q.append((nr, nc))
-    if not seen[tuple(b)]:
-        raise ValueRangeError(f"cell {tuple(b)} cannot be reached from {tuple(a)} inside the "
-                              "area of operations")
-    path = [tuple(b)]
-    while path[-1] != tuple(a):
-        path.append(tuple(prev[path[-1]]))
-    return np.array(path[-2::-1], int).reshape(-1, 2)
+    a, b = tuple(int(v) for v in a), tuple(int(v) for v in b)
+    if a == b:
+        return np.zeros((0, 2), int)
+    area = np.ascontiguousarray(area, bool)
+    if not area[b]:
+        raise ValueRangeError(f"cell {b} cannot be reached from {a} inside the area of "
+                              "operations")
+    flat = _bfs_path(a[0], a[1], b[0], b[1], area)
+    if not len(flat):
+        raise ValueRangeError(f"cell {b} cannot be reached from {a} inside the area of "
+                              "operations")
+    return np.stack(np.divmod(flat, area.shape[1]), axis=1).astype(int)
 
 
 def connect(a, b, area: np.ndarray | None) -> np.ndarray:
@@ -285,10 +315,12 @@ class HotspotPlanner:
         h = max(int(np.ceil(horizon)), 1)
         hot = area & (R >= c) & (R > 0)
         lab, n = ndimage.label(hot)  # 4-connected components
-        idx = np.arange(1, n + 1)
-        rew = np.asarray(ndimage.sum(R, lab, idx))
-        size = np.asarray(ndimage.sum(hot, lab, idx))
-        cen = np.array(ndimage.center_of_mass(hot, lab, idx)).reshape(n, 2)
+        flat = lab.ravel()
+        rew = np.bincount(flat, R.ravel(), n + 1)[1:]  # total reward per hotspot
+        size = np.bincount(flat, minlength=n + 1)[1:].astype(float)
+        rows, cols = np.indices(lab.shape)
+        cen = np.stack([np.bincount(flat, rows.ravel(), n + 1)[1:],
+                        np.bincount(flat, cols.ravel(), n + 1)[1:]], axis=1) / size[:, None]
         top = np.argsort(-rew)[: self.max_hotspots]
         order = _greedy_meta(rew[top], size[top], cen[top], pos.astype(float), float(h),
                              self.two_opt_passes)
