@@ -451,6 +451,7 @@ class Mission:
         self.pending = False
         self.done = False
         self.reward_map = None  # the last planned-on reward map (R, C)
+        self._zt = None  # (cells seen, Z~) of the last extrapolation, fixed maps only
         self._observe(self.start, 0.0)
 
     # -- perception and beliefs ------------------------------------------------------------
@@ -483,8 +484,22 @@ class Mission:
     def current_reward_map(self) -> tuple[np.ndarray, np.ndarray]:
         """``(Z~, R)``: the extrapolated semantic map and reward map (Eq. 6.4.11) now."""
         self._refresh()
-        Zt = self.sim.extrapolate(self.Z_obs, self.visited)
+        Zt = self._extrapolated()
         return Zt, np.where(self.visited, 0.0, Zt @ self.model.mean)
+
+    def _extrapolated(self) -> np.ndarray:
+        """``Z~`` (Eq. 6.4.10) now; callers must not write to it.  With a fixed map it
+        changes only when a new cell is seen, so it is kept until then (a re-plan and a
+        query decision at the same step share it); a learned map changes on every refresh
+        and is never kept."""
+        key = len(self.obs_cells)
+        static = isinstance(self.source, StaticSemantics)
+        if static and self._zt is not None and self._zt[0] == key:
+            return self._zt[1]
+        Zt = self.sim.extrapolate(self.Z_obs, self.visited)
+        if static:
+            self._zt = (key, Zt)
+        return Zt
 
     def _walk(self, pos, cells, vis: np.ndarray, t0: float, t_until: float = np.inf):
         """Follow ``cells`` from ``pos`` at time ``t0`` until ``t_until``, marking ``vis``;
@@ -511,7 +526,7 @@ class Mission:
         arrived at once).  The counterfactual plans are made as the robot would make them:
         finishing the hotspot it will be in the middle of (``finish_hotspots``)."""
         cfg = self.cfg
-        Zt = self.sim.extrapolate(self.Z_obs, self.visited)
+        Zt = self._extrapolated()
         t_ready = t_now + self.link.transfer_s if cfg.value_at_arrival else t_now
         t_ready = min(t_ready, cfg.duration_s)
         vis = self.visited.copy()
