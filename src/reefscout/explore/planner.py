@@ -99,7 +99,7 @@ def _bfs_path(a0, a1, b0, b1, area):
                         prev[k] = cur
                         queue[tail] = k
                         tail += 1
-    if not seen[dst] or dst == src:
+    if not seen[dst]:
         return np.empty(0, np.int64)
     n, k = 0, dst
     while k != src:
@@ -119,9 +119,6 @@ def _bfs(a, b, area: np.ndarray) -> np.ndarray:
     if a == b:
         return np.zeros((0, 2), int)
     area = np.ascontiguousarray(area, bool)
-    if not area[b]:
-        raise ValueRangeError(f"cell {b} cannot be reached from {a} inside the area of "
-                              "operations")
     flat = _bfs_path(a[0], a[1], b[0], b[1], area)
     if not len(flat):
         raise ValueRangeError(f"cell {b} cannot be reached from {a} inside the area of "
