@@ -312,17 +312,16 @@ class HotspotPlanner:
         h = max(int(np.ceil(horizon)), 1)
         hot = area & (R >= c) & (R > 0)
         lab, n = ndimage.label(hot)  # 4-connected components
-        flat = lab.ravel()
-        rew = np.bincount(flat, R.ravel(), n + 1)[1:]  # total reward per hotspot
-        size = np.bincount(flat, minlength=n + 1)[1:].astype(float)
-        rows, cols = np.indices(lab.shape)
-        cen = np.stack([np.bincount(flat, rows.ravel(), n + 1)[1:],
-                        np.bincount(flat, cols.ravel(), n + 1)[1:]], axis=1) / size[:, None]
+        coords = np.argwhere(lab > 0)  # row-major: sorted by row, then column
+        labs = lab[coords[:, 0], coords[:, 1]]
+        # per hotspot: total reward, size and centroid (Eqs. 6.4.17-6.4.18)
+        rew = np.bincount(labs, R[coords[:, 0], coords[:, 1]], n + 1)[1:]
+        size = np.bincount(labs, minlength=n + 1)[1:].astype(float)
+        cen = np.stack([np.bincount(labs, coords[:, j], n + 1)[1:] for j in (0, 1)],
+                       axis=1) / size[:, None]
         top = np.argsort(-rew)[: self.max_hotspots]
         order = _greedy_meta(rew[top], size[top], cen[top], pos.astype(float), float(h),
                              self.two_opt_passes)
-        coords = np.argwhere(lab > 0)  # row-major: sorted by row, then column
-        labs = lab[coords[:, 0], coords[:, 1]]
         srt = np.argsort(labs, kind="stable")
         bounds = np.searchsorted(labs[srt], np.arange(1, n + 2))
         comps = [coords[srt[bounds[top[i]]:bounds[top[i] + 1]]] for i in order]
