@@ -18,6 +18,7 @@ import numpy as np
 
 from .._plot import pyplot
 from .._validate import positive_int
+from ..errors import ConfigError
 from ..parallel import run_jobs
 from .output import ExperimentOutput
 from .semantics import ami
@@ -94,7 +95,7 @@ def _robot_job(params, rng):
                                         ("env", "world_seed", "areas", "frames", "width"))
     world = make_environment(env, wseed)
     renderer = Renderer(world, "coastal", CameraIntrinsics.from_fov(width, width * 3 // 4, 60))
-    model = TopicModel(world.grid, TopicModelConfig(k_max=params.get("k_max", 8)), rng=rng)
+    model = TopicModel(world.grid, TopicModelConfig(k_max=params["k_max"]), rng=rng)
     g_noise = np.random.default_rng([wseed, params["robot"] + 1])
     t = 0.0
     for r, c in areas:
@@ -116,8 +117,6 @@ def run_fusion(out: Path, *, seed: int = 0, quick: bool = False, repeats: int | 
     ``k_max``: every robot's topic cap, the single robot's included; 8 as the thesis' Sunshine
     maps, K = 8, Figs. 6.4 and 6.7 -- with 32 a single robot can give each of environment #2's
     12 habitats its own topic, which no robot of the team needs)."""
-    from ..errors import ConfigError
-
     k_max = positive_int(k_max, "k_max")
     environments = tuple(sorted(set(environments)))
     if not environments or not set(environments) <= {1, 2}:
