@@ -6,7 +6,7 @@ import sys
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 from scipy import integrate, stats
 
@@ -214,6 +214,18 @@ def test_evoi_is_zero_when_no_label_can_change_the_plan(small_world):
     assert EBRMSelector().evoi(ctx, np.ones(1)) == 0.0
 
 
+def _walked(cells, start, horizon) -> int:
+    """Brute force for :func:`reachable`: step along the path until the horizon is passed."""
+    walked, length, prev = 0, 0.0, np.asarray(start)
+    for c in cells:
+        length += float(np.hypot(*(c - prev)))
+        prev = c
+        if length > horizon + 1e-9:
+            break
+        walked += 1
+    return walked
+
+
 @settings(max_examples=60, deadline=None)
 @given(st.integers(0, 2**32 - 1), st.floats(0, 60))
 def test_reachable_is_the_longest_prefix_within_the_horizon(seed, horizon):
@@ -223,13 +235,7 @@ def test_reachable_is_the_longest_prefix_within_the_horizon(seed, horizon):
     start = np.array([5, 5])
     cells = start + np.cumsum(steps, axis=0) if len(steps) else np.zeros((0, 2), int)
     n = reachable(cells, start, horizon)
-    walked, length = 0, 0.0
-    for prev, c in zip(np.vstack([start[None], cells])[:-1], cells, strict=True):
-        length += float(np.hypot(*(c - prev)))
-        if length > horizon + 1e-9:
-            break
-        walked += 1
-    assert n == walked
+    assert n == _walked(cells, start, horizon)
     assert path_length(cells[:n], start) <= horizon + 1e-9
     if n < len(cells):
         assert path_length(cells[:n + 1], start) > horizon
@@ -250,8 +256,7 @@ def test_connect_takes_a_shortest_path_inside_the_area(seed):
     R, C = (int(v) for v in rng.integers(3, 12, 2))
     area = rng.random((R, C)) < 0.7
     cells = np.argwhere(area)
-    if len(cells) < 2:
-        return
+    assume(len(cells) >= 2)
     a, b = cells[rng.choice(len(cells), 2, replace=False)]
     ids = -np.ones((R, C), int)
     ids[area] = np.arange(len(cells))
@@ -290,13 +295,7 @@ def test_plan_value_counts_only_what_the_robot_reaches(small_world):
     plan = val._plan(model)
     assert path_length(plan.cells, (1, 1)) > horizon  # the case this test is about
     R = np.where(visited, 0.0, Zt @ model.mean)
-    reached, length, prev = set(), 0.0, np.array([1, 1])
-    for c in plan.cells:
-        length += float(np.hypot(*(c - prev)))
-        prev = c
-        if length > horizon + 1e-9:
-            break
-        reached.add(tuple(c))
+    reached = {tuple(c) for c in plan.cells[:_walked(plan.cells, (1, 1), horizon)]}
     want = sum(R[c] for c in reached)
     assert val.plan_value(model, model) == pytest.approx(want)
     assert want < sum(R[c] for c in {tuple(c) for c in plan.cells})
