@@ -27,7 +27,7 @@ from reefscout.explore.mission import (
     run_mission,
     survey_baseline,
 )
-from reefscout.explore.planner import connect, path_length, reachable, two_opt
+from reefscout.explore.planner import chain, connect, path_length, reachable, two_opt
 from reefscout.explore.query import EBRMSelector, QueryContext
 from reefscout.world.reef import generate_world
 
@@ -132,6 +132,56 @@ def test_hotspot_plan_stays_in_the_area_and_covers_its_hotspots(case):
     g = GreedyPlanner().plan(R, area, pos, horizon)
     if len(g):
         assert area[g.cells[:, 0], g.cells[:, 1]].all()
+
+
+def _reference_coverage(hotspots, pos, area):
+    """Sec. 6.4.4's stage-2 path written plainly: for each hotspot in order, rows of its
+    cells in order with every other row reversed, entered at the nearer end, reached by
+    :func:`connect` and walked with :func:`chain`."""
+    cur, cells, segs = np.asarray(pos), [], []
+    for i, hot in enumerate(hotspots):
+        rows = []
+        for k, r in enumerate(np.unique(hot[:, 0])):
+            row = hot[hot[:, 0] == r]
+            row = row[np.argsort(row[:, 1])]
+            rows.append(row if k % 2 == 0 else row[::-1])
+        cover = np.vstack(rows)
+        if np.abs(cover[-1] - cur).max() < np.abs(cover[0] - cur).max():
+            cover = cover[::-1]
+        transit = connect(cur, cover[0], area)
+        body = chain(cover, area, start=cover[0])
+        cells += [transit, body]
+        segs += [-np.ones(len(transit), int), np.full(len(body), i)]
+        if len(transit):
+            segs[-2][-1] = i
+        cur = cover[-1]
+    return np.vstack(cells), np.concatenate(segs)
+
+
+@settings(max_examples=60, deadline=None)
+@given(_maps())
+def test_hotspot_path_is_the_plain_boustrophedon_coverage(case):
+    """The compiled path builder against the plain construction, on the planner's own
+    meta-trajectory.  Over an area in pieces, a hotspot the robot cannot reach is a clear
+    error."""
+    from scipy import ndimage
+
+    from reefscout.errors import ValueRangeError
+
+    R, area, pos, horizon = case
+    lab, n = ndimage.label(area, structure=np.ones((3, 3)))
+    mine = lab == lab[pos]
+    plan = HotspotPlanner().plan(R, mine, pos, horizon)
+    if plan.hotspots:
+        cells, segs = _reference_coverage(plan.hotspots, pos, mine)
+        assert np.array_equal(plan.cells, cells) and np.array_equal(plan.segments, segs)
+    if n > 1:
+        try:
+            whole = HotspotPlanner().plan(R, area, pos, horizon)
+        except ValueRangeError as e:
+            assert "cannot be reached" in str(e)
+        else:
+            assert all(mine[h[:, 0], h[:, 1]].all() for h in whole.hotspots)
 
 
 def test_hotspot_replan_finishes_the_hotspot_being_covered_only_while_it_stays_hot():

@@ -191,6 +191,7 @@ class _Valuation:
         self._plans: dict = {}
         self._flatT = np.ascontiguousarray(Zt[self.area & ~visited].T)  # (k, cells)
         self._rewards: dict = {}
+        self._reached: dict = {}
         self._h = max(int(horizon), 1)
 
     def _reward(self, model):
@@ -212,13 +213,13 @@ class _Valuation:
         distinct cell counts once.  Counting the whole plan instead would credit the current
         plan with the part of its last hotspot that lies beyond the horizon, and make every
         counterfactual plan look worse than it is."""
-        plan = self._plan(model)
-        cells = plan.cells[:reachable(plan.cells, self.pos, self.horizon)]
-        if not len(cells):
-            return 0.0
-        mask = np.zeros(self.visited.shape, bool)
-        mask[cells[:, 0], cells[:, 1]] = True
-        return float(self._reward(evaluate)[mask].sum())
+        key = (model.alpha.tobytes(), model.beta.tobytes())
+        if key not in self._reached:  # flat indices of the distinct cells, sorted
+            cells = self._plan(model).cells
+            cells = cells[:reachable(cells, self.pos, self.horizon)]
+            self._reached[key] = np.unique(np.ravel_multi_index(cells.T, self.visited.shape))
+        idx = self._reached[key]
+        return float(self._reward(evaluate).ravel()[idx].sum()) if len(idx) else 0.0
 
     def best_values(self, rho: np.ndarray) -> np.ndarray:
         """Top-``h`` reward sum per draw: the value of a rho-optimal plan that ignores travel

@@ -244,13 +244,97 @@ def _greedy_meta(rew, size, cen, start, horizon, max_passes):
     return order
 
 
-def _cover(cells: np.ndarray) -> np.ndarray:
-    """Boustrophedon order of a hotspot's cells (given sorted by row, then column): rows in
-    order, alternating column direction."""
-    rows = cells[:, 0]
-    _, rank = np.unique(rows, return_inverse=True)
-    key = np.where(rank % 2 == 0, cells[:, 1], -cells[:, 1])
-    return cells[np.lexsort((key, rows))]
+@numba.njit(cache=True)
+def _push(buf, n, m):
+    """``buf`` with room for ``m`` more rows after its first ``n`` (doubled when full)."""
+    if n + m <= buf.shape[0]:
+        return buf
+    new = np.empty((max(2 * buf.shape[0], n + m), buf.shape[1]), np.int64)
+    new[:n] = buf[:n]
+    return new
+
+
+@numba.njit(cache=True)
+def _connect_into(buf, n, a0, a1, b0, b1, area, seg):
+    """Append :func:`connect` ``(a, b)`` (``b`` included) to ``buf[:n]`` as ``(row, col,
+    seg)`` rows: the straight line of :func:`line_cells` when it stays in ``area``, else the
+    BFS path.  Returns ``(buf, n, ok)``; ``ok`` is False when ``b`` cannot be reached."""
+    m = max(abs(b0 - a0), abs(b1 - a1))
+    if m == 0:
+        return buf, n, True
+    inside = True
+    for i in range(1, m + 1):  # the same arithmetic as line_cells
+        t = i / m
+        if not area[int(np.rint(a0 + t * (b0 - a0))), int(np.rint(a1 + t * (b1 - a1)))]:
+            inside = False
+            break
+    if inside:
+        buf = _push(buf, n, m)
+        for i in range(1, m + 1):
+            t = i / m
+            buf[n, 0] = int(np.rint(a0 + t * (b0 - a0)))
+            buf[n, 1] = int(np.rint(a1 + t * (b1 - a1)))
+            buf[n, 2] = seg
+            n += 1
+        return buf, n, True
+    flat = _bfs_path(a0, a1, b0, b1, area)
+    if flat.size == 0:
+        return buf, n, False
+    C = area.shape[1]
+    buf = _push(buf, n, flat.size)
+    for k in flat:
+        buf[n, 0], buf[n, 1], buf[n, 2] = k // C, k % C, seg
+        n += 1
+    return buf, n, True
+
+
+@numba.njit(cache=True)
+def _coverage_path(cells, bounds, order, pos0, pos1, area):
+    """The stage-2 path: for each hotspot ``cells[bounds[j]:bounds[j + 1]]`` (sorted by row,
+    then column) with ``j = order[i]``, the transit from the current cell to the nearer end
+    of its boustrophedon coverage (rows in order, every other one reversed) and
+    then the coverage, consecutive cells that are not neighbours joined as :func:`connect`
+    joins them.  Returns ``(path (N, 3) int: row, col, hotspot i or -1 in transit, bad)``;
+    ``bad >= 0`` (the cells built so far) when a cell cannot be reached inside ``area``."""
+    buf = np.empty((256, 3), np.int64)
+    n = 0
+    c0, c1 = pos0, pos1
+    for i in range(order.size):
+        j = order[i]
+        comp = cells[bounds[j]:bounds[j + 1]]
+        L = comp.shape[0]
+        cover = np.empty((L, 2), np.int64)
+        s, rank = 0, 0
+        while s < L:  # one row of the hotspot, every other one reversed
+            e = s
+            while e < L and comp[e, 0] == comp[s, 0]:
+                e += 1
+            for q in range(s, e):
+                src = q if rank % 2 == 0 else s + e - 1 - q
+                cover[q, 0], cover[q, 1] = comp[src, 0], comp[src, 1]
+            rank += 1
+            s = e
+        if max(abs(cover[L - 1, 0] - c0), abs(cover[L - 1, 1] - c1)) < \
+                max(abs(cover[0, 0] - c0), abs(cover[0, 1] - c1)):
+            cover = cover[::-1].copy()
+        n0 = n
+        buf, n, ok = _connect_into(buf, n, c0, c1, cover[0, 0], cover[0, 1], area, -1)
+        if not ok:
+            return buf[:0], n
+        if n > n0:
+            buf[n - 1, 2] = i  # cover[0] itself
+        for q in range(1, L):
+            a0, a1, b0, b1 = cover[q - 1, 0], cover[q - 1, 1], cover[q, 0], cover[q, 1]
+            if max(abs(b0 - a0), abs(b1 - a1)) <= 1:
+                buf = _push(buf, n, 1)
+                buf[n, 0], buf[n, 1], buf[n, 2] = b0, b1, i
+                n += 1
+            else:
+                buf, n, ok = _connect_into(buf, n, a0, a1, b0, b1, area, i)
+                if not ok:
+                    return buf[:0], n
+        c0, c1 = cover[L - 1, 0], cover[L - 1, 1]
+    return buf[:n], -1
 
 
 def _threshold(R: np.ndarray, area: np.ndarray, horizon: float) -> float | None:
@@ -323,24 +407,16 @@ class HotspotPlanner:
         order = _greedy_meta(rew[top], size[top], cen[top], pos.astype(float), float(h),
                              self.two_opt_passes)
         srt = np.argsort(labs, kind="stable")
+        cs = coords[srt]  # by hotspot, each still sorted by row, then column
         bounds = np.searchsorted(labs[srt], np.arange(1, n + 2))
-        comps = [coords[srt[bounds[top[i]]:bounds[top[i] + 1]]] for i in order]
-        path, segs, cur = [], [], pos
-        for i, comp in enumerate(comps):
-            cover = _cover(comp)
-            # enter at whichever end of the coverage is closer
-            if np.abs(cover[-1] - cur).max() < np.abs(cover[0] - cur).max():
-                cover = cover[::-1]
-            transit = connect(cur, cover[0], area)  # ends on cover[0] (empty if there)
-            body = chain(cover, area, start=cover[0])
-            path += [transit, body]
-            segs += [np.full(len(transit), -1), np.full(len(body), i)]
-            if len(transit):
-                segs[-2][-1] = i  # cover[0] itself
-            cur = cover[-1]
-        cells = np.vstack(path) if path else np.zeros((0, 2), int)
-        segments = np.concatenate(segs) if segs else np.zeros(0, int)
-        return Plan(cells, comps, c, segments)
+        sel = top[order]
+        comps = [cs[bounds[j]:bounds[j + 1]] for j in sel]
+        path, bad = _coverage_path(cs.astype(np.int64), bounds.astype(np.int64),
+                                   sel.astype(np.int64), int(pos[0]), int(pos[1]), area)
+        if bad >= 0:
+            raise ValueRangeError("a hotspot cannot be reached from "
+                                  f"{tuple(int(v) for v in pos)} inside the area of operations")
+        return Plan(path[:, :2].astype(int), comps, c, path[:, 2].astype(int))
 
 
 class GreedyPlanner:

@@ -166,8 +166,12 @@ class EBRMSelector:
             raise ValueError("EBRMSelector needs a valuation (plans) in the context")
         u = rng.random((self.n_samples, ctx.model.k)).clip(1e-6, 1 - 1e-6)
         base = float(ctx.valuation.best_values(ctx.model.sample(0, quantiles=u)).mean())
-        ev = [self.evoi(ctx, ctx.z[i]) for i in cands]
-        av = [self.avoi(ctx, ctx.z[i], u, base) for i in cands]
+        memo: dict = {}  # candidates with the same class distribution have the same values
+        for i in cands:
+            key = ctx.z[i].tobytes()
+            if key not in memo:
+                memo[key] = (self.evoi(ctx, ctx.z[i]), self.avoi(ctx, ctx.z[i], u, base))
+        ev, av = ([memo[ctx.z[i].tobytes()][j] for i in cands] for j in (0, 1))
         score = np.maximum(ev, av)
         best = int(np.argmax(score))
         chosen = cands[best] if score[best] > self.min_value else None
