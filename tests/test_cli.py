@@ -61,8 +61,9 @@ def test_bad_input_gives_a_message_and_exit_code_2(tmp_path):
     p = subprocess.run([*cmd, "world", "generate", "--preset", "atlantis", "--out",
                         str(tmp_path / "o")], capture_output=True, text=True)
     assert p.returncode == 2 and "unknown world preset" in p.stderr
-    p = subprocess.run([*cmd, "info"], capture_output=True, text=True)
-    assert p.returncode == 0 and "reefscout" in p.stdout
+    for c in (cmd, [sys.executable, "-m", "reefscout"]):  # python -m reefscout works too
+        p = subprocess.run([*c, "info"], capture_output=True, text=True)
+        assert p.returncode == 0 and "reefscout" in p.stdout
     for prior, msg in (("0,1", "expected two finite numbers > 0"), ("1", "not recognised")):
         p = subprocess.run([*cmd, "mission", "run", "--world", "small", "--prior", prior,
                             "--out", str(tmp_path / "m")], capture_output=True, text=True)
