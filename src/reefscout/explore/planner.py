@@ -294,8 +294,8 @@ def _coverage_path(cells, bounds, order, pos0, pos1, area):
     then column) with ``j = order[i]``, the transit from the current cell to the nearer end
     of its boustrophedon coverage (rows in order, every other one reversed) and
     then the coverage, consecutive cells that are not neighbours joined as :func:`connect`
-    joins them.  Returns ``(path (N, 3) int: row, col, hotspot i or -1 in transit, bad)``;
-    ``bad >= 0`` (the cells built so far) when a cell cannot be reached inside ``area``."""
+    joins them.  Returns ``(path (N, 3) int: row, col, hotspot i or -1 in transit, ok)``;
+    ``ok`` is False when a cell cannot be reached inside ``area``."""
     buf = np.empty((256, 3), np.int64)
     n = 0
     c0, c1 = pos0, pos1
@@ -320,7 +320,7 @@ def _coverage_path(cells, bounds, order, pos0, pos1, area):
         n0 = n
         buf, n, ok = _connect_into(buf, n, c0, c1, cover[0, 0], cover[0, 1], area, -1)
         if not ok:
-            return buf[:0], n
+            return buf[:0], False
         if n > n0:
             buf[n - 1, 2] = i  # cover[0] itself
         for q in range(1, L):
@@ -332,9 +332,9 @@ def _coverage_path(cells, bounds, order, pos0, pos1, area):
             else:
                 buf, n, ok = _connect_into(buf, n, a0, a1, b0, b1, area, i)
                 if not ok:
-                    return buf[:0], n
+                    return buf[:0], False
         c0, c1 = cover[L - 1, 0], cover[L - 1, 1]
-    return buf[:n], -1
+    return buf[:n], True
 
 
 def _threshold(R: np.ndarray, area: np.ndarray, horizon: float) -> float | None:
@@ -411,9 +411,9 @@ class HotspotPlanner:
         bounds = np.searchsorted(labs[srt], np.arange(1, n + 2))
         sel = top[order]
         comps = [cs[bounds[j]:bounds[j + 1]] for j in sel]
-        path, bad = _coverage_path(cs.astype(np.int64), bounds.astype(np.int64),
+        path, ok = _coverage_path(cs.astype(np.int64), bounds.astype(np.int64),
                                    sel.astype(np.int64), int(pos[0]), int(pos[1]), area)
-        if bad >= 0:
+        if not ok:
             raise ValueRangeError("a hotspot cannot be reached from "
                                   f"{tuple(int(v) for v in pos)} inside the area of operations")
         return Plan(path[:, :2].astype(int), comps, c, path[:, 2].astype(int))

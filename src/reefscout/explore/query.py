@@ -171,7 +171,8 @@ class EBRMSelector:
             key = ctx.z[i].tobytes()
             if key not in memo:
                 memo[key] = (self.evoi(ctx, ctx.z[i]), self.avoi(ctx, ctx.z[i], u, base))
-        ev, av = ([memo[ctx.z[i].tobytes()][j] for i in cands] for j in (0, 1))
+        vals = [memo[ctx.z[i].tobytes()] for i in cands]
+        ev, av = [v[0] for v in vals], [v[1] for v in vals]
         score = np.maximum(ev, av)
         best = int(np.argmax(score))
         chosen = cands[best] if score[best] > self.min_value else None
