@@ -9,7 +9,13 @@ from typer.testing import CliRunner
 
 from reefscout.cli import app
 from reefscout.errors import ConfigError
-from reefscout.experiments.explore import TableCell, run_runtime, run_tables
+from reefscout.experiments.explore import (
+    PUBLISHED,
+    TableCell,
+    layout_markdown,
+    run_runtime,
+    run_tables,
+)
 
 runner = CliRunner()
 
@@ -45,6 +51,28 @@ def test_tables_quick_writes_paired_results(tmp_path):
         assert float(r["hi"]) - float(r["increase_pct"]) == pytest.approx(half)
     assert json.loads((out / "meta.json").read_text())["seed"] == 1
     assert list((out / "figures").glob("*.png"))
+    layout = (out / "layout.md").read_text()  # the thesis' layout: a row per selector
+    assert "| Adaptive Search | Most Recent Obs. |" in layout and "| KNN 13.2 |" in layout
+
+
+def test_published_tables_and_their_layout():
+    """Every cell of Tables 6.1-6.2 (2 sites x 2 predictors x 3 missions x (3 selectors x 5
+    bandwidths + Every Obs.)), with the numbers the issue quotes from Table 6.2."""
+    assert len(PUBLISHED) == 2 * 2 * 3 * 16
+    key = ("tektite", "knn", "search")
+    assert PUBLISHED[key + ("ebrm", 13_200.0)] == 52.6
+    assert [PUBLISHED[key + (s, bw)] for s in ("ebrm", "recent", "diversity")
+            for bw in (1_650.0, 825.0)] == [43.2, 37.7, 35.3, 26.7, 24.1, 21.6]
+    rows = [dict(world="w", predictor=p, mission="Adaptive Search", selector=s, kbps=k,
+                 increase_pct=v, published=pub)
+            for p, s, k, v, pub in (("KNN", "EBRM", 13.2, 10.04, 52.6),
+                                    ("KNN", "Every Obs.", 396, 20.0, ""),
+                                    ("Oracle", "EBRM", 0.825, -1.25, ""))]
+    lines = layout_markdown(rows).splitlines()
+    assert lines[2] == ("| mission | selector | Oracle 396 | Oracle 13.2 | Oracle 0.825 | "
+                        "KNN 396 | KNN 13.2 | KNN 0.825 |")
+    assert lines[4] == "| Adaptive Search | Every Obs. |  |  |  | 20.0 |  |  |"
+    assert lines[5] == "| Adaptive Search | EBRM |  |  | -1.2 |  | 10.0 (52.6) |  |"
 
 
 def test_runtime_experiment(tmp_path):

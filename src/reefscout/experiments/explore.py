@@ -25,7 +25,7 @@ from ..parallel import run_jobs
 from ..world.reef import generate_world
 from .output import ExperimentOutput, mean_half
 
-__all__ = ["MISSIONS", "TableCell", "run_runtime", "run_tables"]
+__all__ = ["MISSIONS", "PUBLISHED", "TableCell", "layout_markdown", "run_runtime", "run_tables"]
 
 #: mission rows of Tables 6.1-6.2: (label, mission type, duration s)
 MISSIONS = {"search": ("Adaptive Search", "search", 1500.0),
@@ -33,15 +33,49 @@ MISSIONS = {"search": ("Adaptive Search", "search", 1500.0),
             "sample": ("Sample Selection", "sample", 1500.0)}
 SELECTOR_NAMES = {"ebrm": "EBRM", "recent": "Most Recent Obs.",
                   "diversity": "Semantic Diversity", "every": "Every Obs."}
-#: thesis values for the issue's target cells (Table 6.2, Tektite, KNN, adaptive search)
-PUBLISHED = {("tektite", "knn", "search", "ebrm", 13_200.0): 52.6,
-             ("tektite", "knn", "search", "ebrm", 1_650.0): 43.2,
-             ("tektite", "knn", "search", "ebrm", 825.0): 37.7,
-             ("tektite", "knn", "search", "recent", 1_650.0): 35.3,
-             ("tektite", "knn", "search", "recent", 825.0): 26.7,
-             ("tektite", "knn", "search", "diversity", 1_650.0): 24.1,
-             ("tektite", "knn", "search", "diversity", 825.0): 21.6,
-             ("tektite", "knn", "search", "every", 396_000.0): 63.1}
+#: Tables 6.1 (Booby Rock) and 6.2 (Tektite Reef) of the thesis, % more targets (samples) than
+#: the survey: per (world, predictor, mission), Every Obs. at 396 kbit/s and each selector at
+#: 13.2, 6.6, 3.3, 1.65 and 0.825 kbit/s.  The thesis' sites are real reefs, ours synthetic
+#: presets with their sizes: these are a reference, not a target for every cell.
+_TABLE_KBPS = (13_200.0, 6_600.0, 3_300.0, 1_650.0, 825.0)
+_THESIS_TABLES = {
+    ("booby", "oracle", "search"): (40.4, (33.8, 29.3, 25.4, 22.9, 14.2),
+                                    (33.3, 27.0, 20.7, 14.8, 6.6), (32.6, 22.3, 10.1, 3.7, 1.3)),
+    ("booby", "knn", "search"): (31.3, (25.0, 21.9, 20.2, 19.5, 14.2),
+                                 (25.3, 21.0, 15.1, 9.9, 3.8), (24.8, 18.1, 8.3, 1.4, -0.1)),
+    ("booby", "oracle", "longer"): (13.6, (12.8, 13.0, 10.8, 8.4, 7.0),
+                                    (12.7, 11.6, 9.0, 6.7, 2.8), (12.5, 11.4, 6.9, 1.1, -3.8)),
+    ("booby", "knn", "longer"): (9.7, (9.0, 8.7, 7.1, 6.1, 5.7),
+                                 (9.3, 8.2, 6.6, 3.7, -0.1), (8.5, 7.5, 3.9, -1.8, -5.9)),
+    ("booby", "oracle", "sample"): (116.9, (62.8, 50.2, 51.0, 62.3, 49.8),
+                                    (81.7, 66.2, 50.5, 36.5, 21.4),
+                                    (76.4, 52.5, 28.3, 15.6, 12.4)),
+    ("booby", "knn", "sample"): (91.5, (51.8, 40.1, 39.4, 44.6, 32.4),
+                                 (58.3, 46.5, 32.8, 22.9, 12.1), (56.4, 38.7, 20.9, 10.5, 6.0)),
+    ("tektite", "oracle", "search"): (86.8, (75.0, 66.1, 58.5, 60.1, 49.5),
+                                      (71.2, 64.2, 55.4, 48.8, 38.5),
+                                      (68.2, 58.4, 47.2, 35.3, 32.5)),
+    ("tektite", "knn", "search"): (63.1, (52.6, 47.2, 43.7, 43.2, 37.7),
+                                   (53.9, 47.9, 42.7, 35.3, 26.7),
+                                   (51.2, 43.0, 35.7, 24.1, 21.6)),
+    ("tektite", "oracle", "longer"): (95.1, (84.9, 82.6, 78.2, 79.8, 70.1),
+                                      (82.3, 76.5, 65.4, 58.2, 47.8),
+                                      (82.0, 73.4, 61.1, 47.3, 33.0)),
+    ("tektite", "knn", "longer"): (67.9, (64.1, 60.7, 55.8, 55.5, 48.9),
+                                   (63.1, 59.1, 51.6, 44.0, 36.1),
+                                   (61.9, 56.9, 47.8, 37.7, 25.4)),
+    ("tektite", "oracle", "sample"): (143.6, (109.9, 95.7, 84.2, 83.7, 68.5),
+                                      (109.6, 96.8, 81.2, 65.0, 46.0),
+                                      (105.0, 87.6, 67.1, 45.2, 38.5)),
+    ("tektite", "knn", "sample"): (103.1, (74.8, 65.0, 58.0, 55.5, 40.0),
+                                   (72.9, 63.6, 53.3, 42.2, 29.6),
+                                   (69.7, 56.5, 43.2, 32.0, 25.2)),
+}
+#: the published value of each cell: (world, predictor, mission, selector, bandwidth_bps)
+PUBLISHED = {k + ("every", 396_000.0): v[0] for k, v in _THESIS_TABLES.items()} | {
+    k + (sel, bw): x for k, v in _THESIS_TABLES.items()
+    for sel, xs in zip(("ebrm", "recent", "diversity"), v[1:], strict=True)
+    for bw, x in zip(_TABLE_KBPS, xs, strict=True)}
 WORLD_SEED = 2023  # the two sites were surveyed in July 2023
 
 
@@ -161,6 +195,8 @@ def run_tables(out: Path, *, cells: list[TableCell] | None = None, missions: int
                 missions=len(arr), published="" if pub is None else pub)
     _plot_tables(exp)
     exp.write_rows("missions.csv", per_mission)
+    (exp.folder / "layout.md").write_text("# Tables 6.1-6.2 in the thesis' layout\n\n"
+                                          + layout_markdown(exp.rows))
     return exp.save("Tables 6.1-6.2: % more targets than the pre-planned survey",
                     columns=["world", "predictor", "mission", "selector", "kbps", "prior",
                              "targets_rule",
@@ -176,6 +212,39 @@ def run_tables(out: Path, *, cells: list[TableCell] | None = None, missions: int
                           + (f" .. {world_seed + n_worlds - 1}" if n_worlds > 1 else "")
                           + "); semantics are the world's "
                           "ground-truth class fractions.")
+
+
+def layout_markdown(rows: list[dict]) -> str:
+    """Tables 6.1-6.2 in the thesis' layout: one table per world, a row per mission and
+    selector, a column per predictor and bandwidth; each cell "ours (thesis)".  ``rows``:
+    the rows of ``results.csv`` (dicts with world, predictor, mission, selector, kbps,
+    increase_pct, published)."""
+    out = []
+    for world in dict.fromkeys(r["world"] for r in rows):
+        rw = [r for r in rows if r["world"] == world]
+        preds = [p for p in ("Oracle", "KNN") if any(r["predictor"] == p for r in rw)]
+        kbps = sorted({float(r["kbps"]) for r in rw}, reverse=True)
+        cols = [(p, k) for p in preds for k in kbps]
+        val = {(r["predictor"], float(r["kbps"]), r["mission"], r["selector"]): r for r in rw}
+        head = " | ".join(f"{p} {k:g}" for p, k in cols)
+        lines = [f"**{world}** (% more than the survey; thesis in brackets)", "",
+                 f"| mission | selector | {head} |", "|---|---|" + "---|" * len(cols)]
+        for mission in dict.fromkeys(r["mission"] for r in rw):
+            for sel in ("Every Obs.", "EBRM", "Most Recent Obs.", "Semantic Diversity"):
+                if not any((p, k, mission, sel) in val for p, k in cols):
+                    continue
+                cells = []
+                for p, k in cols:
+                    r = val.get((p, k, mission, sel))
+                    if r is None:
+                        cells.append("")
+                        continue
+                    pub = r.get("published", "")
+                    cells.append(f"{float(r['increase_pct']):.1f}"
+                                 + (f" ({float(pub):.1f})" if pub not in ("", None) else ""))
+                lines.append(f"| {mission} | {sel} | " + " | ".join(cells) + " |")
+        out.append("\n".join(lines))
+    return "\n\n".join(out) + "\n"
 
 
 def _plot_tables(exp: ExperimentOutput) -> None:
