@@ -85,22 +85,32 @@ def _reward_models(rng) -> list[dict]:
 
 def _table_cell() -> list[dict]:
     """The cheapest kind of cell (Most Recent) and the dearest (EBRM on the fastest link it
-    is run on, 13.2 kbit/s: a query decision every 30 s)."""
+    is run on, 13.2 kbit/s: a query decision every 30 s).  The estimate for 1500 missions is
+    the mean time per mission inside the workers (both running at once), times 1500 / 2
+    cores: a short run's wall time is mostly process start-up and world generation (once per
+    chunk of 25 missions in a table run), which 1500 missions amortise.  Measured end to end,
+    the 13.2 kbit/s EBRM cell with 1500 missions took ~11 min of the 17 min that it and its
+    two baseline cells took together (0.90 s per mission)."""
+    import csv
     import tempfile
 
     from reefscout.experiments.explore import TableCell, run_tables
 
     rows = []
     for cell, n in ((TableCell("tektite", "oracle", "search", "recent", 3_300.0), 40),
-                    (TableCell("tektite", "knn", "search", "ebrm", 13_200.0), 20)):
+                    (TableCell("tektite", "knn", "search", "ebrm", 13_200.0), 40)):
         with tempfile.TemporaryDirectory() as tmp:
             t0 = time.perf_counter()
-            run_tables(Path(tmp) / "t", cells=[cell], missions=n, seed=SEED, chunk=10)
+            folder = run_tables(Path(tmp) / "t", cells=[cell], missions=n, seed=SEED,
+                                chunk=n // 2)
             wall = time.perf_counter() - t0
-        full = wall * 1500 / n
+            with (folder / "results.csv").open() as fh:
+                per_mission = float(next(csv.DictReader(fh))["s_per_mission"])
+        full = per_mission * 1500 / 2
         rows.append(dict(name=f"1500 missions of one table cell (tektite, {cell.predictor}, "
                               f"search, {cell.selector}, {cell.bandwidth_bps / 1000:g} kbit/s),"
-                              f" 2 cores, from {n} measured", value=full, unit="s",
+                              f" 2 cores: {per_mission:.3f} s per mission over {n} "
+                              f"({wall:.0f} s wall)", value=full, unit="s",
                          baseline="target 900 s", ratio=f"{full / 900:.2f}x target"))
     return rows
 
