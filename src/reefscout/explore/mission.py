@@ -63,9 +63,9 @@ class MissionConfig:
     finish_hotspots: bool = True
     min_replan_s: float = 5.0  # ... and on a new label at most this often (fast links)
     #: Beta(alpha0, beta0) on every class's target concentration (Eq. 6.4.4; the thesis gives
-    #: no values).  A sparse Beta(1, 9) ("targets are rare") helped every selector on a
-    #: development world but, over 32 tektite-like worlds, only Most Recent (EBRM 10.3 -> 9.6 %
-    #: at 1.65 kbit/s, 3.9 -> 0.9 % at 0.825), so the flat prior stays the default
+    #: no values).  A sparse Beta(1, 9) ("targets are rare") is site-dependent for EBRM:
+    #: +7 to +22 points on booby at every bandwidth, -4.9 on tektite at 1.65 kbit/s (paired;
+    #: README, "Adaptive exploration"); the tables and targets are measured with the flat one
     prior: tuple[float, float] = (1.0, 1.0)
     coarse: tuple[float, float, int] | None = None  # (width m, height m, arms); None: preset
     dense: tuple[float, float, int] | None = None
