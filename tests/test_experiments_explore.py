@@ -60,8 +60,8 @@ def test_published_tables_and_their_layout():
     bandwidths + Every Obs.)), with the numbers the issue quotes from Table 6.2."""
     assert len(PUBLISHED) == 2 * 2 * 3 * 16
     key = ("tektite", "knn", "search")
-    assert PUBLISHED[key + ("ebrm", 13_200.0)] == 52.6
-    assert [PUBLISHED[key + (s, bw)] for s in ("ebrm", "recent", "diversity")
+    assert PUBLISHED[(*key, "ebrm", 13_200.0)] == 52.6
+    assert [PUBLISHED[(*key, s, bw)] for s in ("ebrm", "recent", "diversity")
             for bw in (1_650.0, 825.0)] == [43.2, 37.7, 35.3, 26.7, 24.1, 21.6]
     rows = [dict(world="w", predictor=p, mission="Adaptive Search", selector=s, kbps=k,
                  increase_pct=v, published=pub)

@@ -72,8 +72,8 @@ _THESIS_TABLES = {
                                    (69.7, 56.5, 43.2, 32.0, 25.2)),
 }
 #: the published value of each cell: (world, predictor, mission, selector, bandwidth_bps)
-PUBLISHED = {k + ("every", 396_000.0): v[0] for k, v in _THESIS_TABLES.items()} | {
-    k + (sel, bw): x for k, v in _THESIS_TABLES.items()
+PUBLISHED = {(*k, "every", 396_000.0): v[0] for k, v in _THESIS_TABLES.items()} | {
+    (*k, sel, bw): x for k, v in _THESIS_TABLES.items()
     for sel, xs in zip(("ebrm", "recent", "diversity"), v[1:], strict=True)
     for bw, x in zip(_TABLE_KBPS, xs, strict=True)}
 WORLD_SEED = 2023  # the two sites were surveyed in July 2023
