@@ -160,6 +160,8 @@ def test_pipeline_missions_are_paired_by_seed_and_summarised_from_their_rows(tmp
 
 def test_mission_reproduce_pipeline_cli_takes_one_world_and_bandwidth(tmp_path):
     from reefscout.errors import InputError
+    from reefscout.explore.mission import MissionConfig, run_mission
+    from reefscout.world.reef import generate_world
 
     res = runner.invoke(app, ["mission", "reproduce", "pipeline", "--worlds", "small",
                               "--missions", "2", "--sources", "truth", "--bandwidths-kbps",
@@ -174,10 +176,24 @@ def test_mission_reproduce_pipeline_cli_takes_one_world_and_bandwidth(tmp_path):
                               str(tmp_path / "s")])
     assert res.exit_code == 0, res.output
     params = json.loads((tmp_path / "s" / "pipeline" / "meta.json").read_text())["parameters"]
-    assert params["pipeline"] == {"hard": False}
+    assert params["pipeline"] == {"hard": False} and params["mission"] == {"prior": [1, 1]}
+    # the prior reaches the missions: the truth source flies exactly run_mission's mission
+    res = runner.invoke(app, ["mission", "reproduce", "pipeline", "--worlds", "small",
+                              "--missions", "2", "--sources", "truth", "--prior", "1,9",
+                              "--bandwidths-kbps", "6.6", "-o", str(tmp_path / "p")])
+    assert res.exit_code == 0, res.output
+    folder = tmp_path / "p" / "pipeline"
+    assert json.loads((folder / "meta.json").read_text())["parameters"]["mission"] == {
+        "prior": [1, 9]}
+    with (folder / "missions.csv").open() as fh:
+        found = [int(r["found"]) for r in csv.DictReader(fh)]
+    world = generate_world("small", 2023)
+    assert found == [run_mission(world, MissionConfig(bandwidth_bps=6_600.0, prior=(1.0, 9.0)),
+                                 np.random.default_rng(s)).found for s in (0, 1)]
     for args, match in ((["--bandwidths-kbps", "3.3,1.65"], "exactly one"),
                         (["--worlds", "booby,tektite"], "exactly one"),
-                        (["--sources", "sonar"], "sources")):
+                        (["--sources", "sonar"], "sources"),
+                        (["--n-worlds", "4"], "--n-worlds applies to tables")):
         bad = runner.invoke(app, ["mission", "reproduce", "pipeline", "--missions", "2",
                                   "-o", str(tmp_path / "x"), *args])
         assert isinstance(bad.exception, InputError) and match in str(bad.exception)

@@ -785,13 +785,21 @@ def mission_reproduce(
             kbps = float(kbps)
         except ValueError:
             raise InputError(f"bandwidth {kbps!r} is not a number (kbit/s)") from None
+        if n_worlds != 1:
+            raise InputError("--n-worlds applies to tables; the pipeline missions fly one "
+                             "world (pick it with --world-seed)")
+        mission = {"prior": _parse_prior(prior)}
+        targets_rule = _parse_pair(image_targets, "image footprint", "2.9,2.2")
+        if targets_rule is not None:
+            mission["image_targets"] = targets_rule
         with _progress() as prog:
             task = prog.add_task("missions", total=None)
             folder = run_pipeline_missions(
                 out / "pipeline", seeds=missions or (2 if quick else 20), first_seed=seed,
                 world=world, world_seed=ws, bandwidth_kbps=kbps, selector=selector,
                 sources=_parse_list(sources, SOURCES, "sources"), cluster=cluster,
-                pipeline={"hard": hard}, progress=lambda m: prog.update(task, description=m))
+                mission=mission, pipeline={"hard": hard},
+                progress=lambda m: prog.update(task, description=m))
     else:
         raise InputError(f"unknown target {what!r}; expected 'tables', 'runtime' or "
                          "'pipeline'")
