@@ -194,14 +194,19 @@ class _Valuation:
         self._reached: dict = {}
         self._h = max(int(horizon), 1)
 
+    @staticmethod
+    def _key(model) -> tuple[bytes, bytes]:
+        """What plans, rewards and reached cells are cached by: the model's beliefs."""
+        return model.alpha.tobytes(), model.beta.tobytes()
+
     def _reward(self, model):
-        key = (model.alpha.tobytes(), model.beta.tobytes())
+        key = self._key(model)
         if key not in self._rewards:
             self._rewards[key] = np.where(self.visited, 0.0, self.Zt @ model.mean)
         return self._rewards[key]
 
     def _plan(self, model):
-        key = (model.alpha.tobytes(), model.beta.tobytes())
+        key = self._key(model)
         if key not in self._plans:
             self._plans[key] = self.sim.planner.plan(self._reward(model), self.area, self.pos,
                                                      self.horizon, keep=self.keep)
@@ -213,7 +218,7 @@ class _Valuation:
         distinct cell counts once.  Counting the whole plan instead would credit the current
         plan with the part of its last hotspot that lies beyond the horizon, and make every
         counterfactual plan look worse than it is."""
-        key = (model.alpha.tobytes(), model.beta.tobytes())
+        key = self._key(model)
         if key not in self._reached:  # flat indices of the distinct cells, sorted
             cells = self._plan(model).cells
             cells = cells[:reachable(cells, self.pos, self.horizon)]

@@ -262,22 +262,16 @@ def _connect_into(buf, n, a0, a1, b0, b1, area, seg):
     m = max(abs(b0 - a0), abs(b1 - a1))
     if m == 0:
         return buf, n, True
-    inside = True
+    buf = _push(buf, n, m)
     for i in range(1, m + 1):  # the same arithmetic as line_cells
         t = i / m
-        if not area[int(np.rint(a0 + t * (b0 - a0))), int(np.rint(a1 + t * (b1 - a1)))]:
-            inside = False
+        r, c = int(np.rint(a0 + t * (b0 - a0))), int(np.rint(a1 + t * (b1 - a1)))
+        if not area[r, c]:
             break
-    if inside:
-        buf = _push(buf, n, m)
-        for i in range(1, m + 1):
-            t = i / m
-            buf[n, 0] = int(np.rint(a0 + t * (b0 - a0)))
-            buf[n, 1] = int(np.rint(a1 + t * (b1 - a1)))
-            buf[n, 2] = seg
-            n += 1
-        return buf, n, True
-    flat = _bfs_path(a0, a1, b0, b1, area)
+        buf[n + i - 1, 0], buf[n + i - 1, 1], buf[n + i - 1, 2] = r, c, seg
+    else:
+        return buf, n + m, True
+    flat = _bfs_path(a0, a1, b0, b1, area)  # the line leaves the area: written over
     if flat.size == 0:
         return buf, n, False
     C = area.shape[1]
