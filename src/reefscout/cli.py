@@ -615,8 +615,9 @@ def fuse_reproduce(
     frames: int | None = typer.Option(None, help="Frames per robot (thesis: 250)."),
     seed: int = typer.Option(0),
     environments: str = typer.Option("1,2", help="Which environments (1, 2 or 1,2)."),
-    k_max: int = typer.Option(8, help="Topic cap of every robot's model, the single "
-                                      "robot's too (the thesis' Sunshine maps: K = 8)."),
+    k_max: int | None = typer.Option(None, help="Topic cap of every robot's model, the "
+                                     "single robot's too (default 8, the thesis' Sunshine "
+                                     "maps: K = 8)."),
     cluster: str | None = typer.Option(None, help="Dask scheduler address."),
 ) -> None:
     """Table 3.1 / Figs. 3.5, 3.7: AMI of fused maps vs robots, CLEAR vs baselines.
@@ -628,7 +629,8 @@ def fuse_reproduce(
     envs = tuple(int(e) for e in _parse_list(environments, ("1", "2"), "environments"))
     with console.status("mapping and fusing") as status:
         folder = run_fusion(out, seed=seed, quick=quick, repeats=repeats, frames=frames,
-                            environments=envs, k_max=k_max, cluster=cluster,
+                            environments=envs, cluster=cluster,
+                            **({} if k_max is None else {"k_max": k_max}),
                             progress=lambda m, s=status: s.update(m))
     console.print((folder / "table.md").read_text()[-3000:])
 

@@ -233,18 +233,19 @@ def layout_markdown(rows: list[dict]) -> str:
             for sel in ("Every Obs.", "EBRM", "Most Recent Obs.", "Semantic Diversity"):
                 if not any((p, k, mission, sel) in val for p, k in cols):
                     continue
-                cells = []
-                for p, k in cols:
-                    r = val.get((p, k, mission, sel))
-                    if r is None:
-                        cells.append("")
-                        continue
-                    pub = r.get("published", "")
-                    cells.append(f"{float(r['increase_pct']):.1f}"
-                                 + (f" ({float(pub):.1f})" if pub not in ("", None) else ""))
+                cells = [_layout_cell(val.get((p, k, mission, sel))) for p, k in cols]
                 lines.append(f"| {mission} | {sel} | " + " | ".join(cells) + " |")
         out.append("\n".join(lines))
     return "\n\n".join(out) + "\n"
+
+
+def _layout_cell(row: dict | None) -> str:
+    """"ours (thesis)" for one cell of :func:`layout_markdown`; empty without a row."""
+    if row is None:
+        return ""
+    pub = row.get("published", "")
+    return f"{float(row['increase_pct']):.1f}" + (
+        f" ({float(pub):.1f})" if pub not in ("", None) else "")
 
 
 def _plot_tables(exp: ExperimentOutput) -> None:
