@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 from typer.testing import CliRunner
 
+from reefscout.checkpoint import JobStore
 from reefscout.cli import app
 from reefscout.errors import ConfigError
 from reefscout.experiments.explore import (
@@ -53,6 +54,35 @@ def test_tables_quick_writes_paired_results(tmp_path):
     assert list((out / "figures").glob("*.png"))
     layout = (out / "layout.md").read_text()  # the thesis' layout: a row per selector
     assert "| Adaptive Search | Most Recent Obs. |" in layout and "| KNN 13.2 |" in layout
+
+
+def test_tables_resume_from_their_checkpoint_and_extend(tmp_path):
+    """A run with more missions flies only the chunks missing from ``jobs.sqlite``, and its
+    missions are those of a run from scratch; results of other code are refused."""
+    cells = [TableCell("small", "knn", "search", "recent", 13_200.0),
+             TableCell("small", "oracle", "search", "ebrm", 3_300.0)]
+
+    def missions(folder):
+        with (folder / "missions.csv").open() as fh:
+            return [(r["selector"], r["mission_index"], r["targets"], r["survey_targets"],
+                     r["queries"]) for r in csv.DictReader(fh)]
+
+    said = []
+    run_tables(tmp_path / "a", cells=cells, missions=2, seed=3, chunk=1)
+    out = run_tables(tmp_path / "a", cells=cells, missions=4, seed=3, chunk=1,
+                     progress=said.append)
+    assert said[0] == "missions: 4/8 chunks"  # the first two missions of each cell were kept
+    assert said[-1] == "missions: 8/8 chunks"
+    scratch = run_tables(tmp_path / "b", cells=cells, missions=4, seed=3, chunk=1)
+    assert missions(out) == missions(scratch)
+    assert len(missions(out)) == 8
+    with (out / "results.csv").open() as fh:
+        assert [int(r["missions"]) for r in csv.DictReader(fh)] == [4, 4]
+    JobStore(tmp_path / "c" / "jobs.sqlite", fingerprint="0" * 64).close()
+    with pytest.raises(ConfigError, match="other reefscout code"):
+        run_tables(tmp_path / "c", cells=cells[:1], missions=2, seed=3, chunk=1)
+    again = run_tables(tmp_path / "c", cells=cells, missions=4, seed=3, chunk=1, fresh=True)
+    assert missions(again) == missions(scratch)
 
 
 def test_published_tables_and_their_layout():

@@ -3,7 +3,8 @@
 import numpy as np
 import pytest
 
-from reefscout.errors import ConfigError
+from reefscout.checkpoint import JobStore, source_fingerprint
+from reefscout.errors import ConfigError, InputError
 from reefscout.parallel import job_rngs, run_jobs
 
 
@@ -83,3 +84,111 @@ def test_process_workers_share_the_cores():
     expect = str(max(1, (os.cpu_count() or 1) // 2))
     assert out == [(expect, expect)] * 2
     assert os.environ.get("OMP_NUM_THREADS") == before  # the parent is left as it was
+
+
+CALLS: list = []
+FAIL: set = set()
+
+
+def counted(params, rng):
+    """``draw``, recording each call (serial backend: same process) and failing on FAIL."""
+    CALLS.append(params)
+    if params in FAIL:
+        raise RuntimeError(f"job {params} failed")
+    return draw(params, rng)
+
+
+def test_an_interrupted_run_resumes_from_its_checkpoint(tmp_path):
+    db = tmp_path / "jobs.sqlite"
+    full = run_jobs(draw, PARAMS, seed=5, backend="serial")
+    CALLS.clear()
+    FAIL.add(PARAMS[5])
+    try:
+        with pytest.raises(RuntimeError, match="failed"):
+            run_jobs(counted, PARAMS, seed=5, backend="serial", checkpoint=db)
+    finally:
+        FAIL.clear()
+    assert CALLS == PARAMS[:6]
+    with JobStore(db) as store:
+        assert len(store) == 5  # every job that finished, none that did not
+    CALLS.clear()
+    seen = []
+    out = run_jobs(counted, PARAMS, seed=5, backend="serial", checkpoint=db,
+                   progress=lambda d, t: seen.append((d, t)))
+    assert CALLS == PARAMS[5:]  # only what was missing ran
+    assert out == full  # and the results are those of an uninterrupted run
+    assert seen[0] == (5, 12) and seen[-1] == (12, 12)
+    CALLS.clear()
+    assert run_jobs(counted, PARAMS, seed=5, backend="serial", checkpoint=db) == full
+    assert CALLS == []
+    # another seed is another set of jobs (the default key holds the job's seed)
+    assert run_jobs(counted, PARAMS[:2], seed=6, backend="serial", checkpoint=db) == \
+        run_jobs(draw, PARAMS[:2], seed=6, backend="serial")
+    assert CALLS == PARAMS[:2]
+
+
+def test_process_runs_extend_a_checkpoint_and_custom_keys(tmp_path):
+    db = tmp_path / "jobs.sqlite"
+    full = run_jobs(draw, PARAMS, seed=9, backend="serial")
+    # the first jobs of a longer list have the same seeds, so the same default keys
+    assert run_jobs(draw, PARAMS[:6], seed=9, n_workers=2, checkpoint=db) == full[:6]
+    seen = []
+    assert run_jobs(draw, PARAMS, seed=9, n_workers=2, checkpoint=db,
+                    progress=lambda d, t: seen.append(d)) == full
+    assert seen[0] == 6 and len(seen) == 7
+    # with keys of its own, a job is found whatever its position
+    keyed = tmp_path / "keyed.sqlite"
+    names = [f"p{s}" for s, _ in PARAMS]
+    first = run_jobs(lambda p, r: p[0] * 2, PARAMS, seed=0, backend="serial",
+                     checkpoint=keyed, keys=names)
+    CALLS.clear()
+    back = run_jobs(counted, PARAMS[::-1], seed=1, backend="serial", checkpoint=keyed,
+                    keys=names[::-1])
+    assert back == first[::-1] and CALLS == []
+
+
+def test_checkpoint_errors_name_the_problem(tmp_path):
+    with pytest.raises(ConfigError, match="checkpoint= too"):
+        run_jobs(draw, PARAMS[:2], seed=0, backend="serial", keys=["a", "b"])
+    with pytest.raises(ConfigError, match="distinct keys"):
+        run_jobs(draw, PARAMS[:2], seed=0, backend="serial", checkpoint=tmp_path / "k",
+                 keys=["a", "a"])
+    with pytest.raises(ConfigError, match="distinct keys"):
+        run_jobs(draw, PARAMS[:2], seed=0, backend="serial", checkpoint=tmp_path / "k",
+                 keys=["a"])
+    JobStore(tmp_path / "old.sqlite", fingerprint="1" * 64).close()
+    with pytest.raises(ConfigError, match="other reefscout code"):
+        run_jobs(draw, PARAMS[:2], seed=0, backend="serial", checkpoint=tmp_path / "old.sqlite")
+    (tmp_path / "junk.sqlite").write_bytes(b"not a database at all" * 100)
+    with pytest.raises(InputError, match="not a readable SQLite"):
+        JobStore(tmp_path / "junk.sqlite")
+    with pytest.raises(InputError, match="folder"):
+        JobStore(tmp_path)
+    with JobStore(tmp_path / "s.sqlite") as store:
+        store.put("x", [1, 2])
+        assert "x" in store and "y" not in store and store.get("y", None) is None
+        with pytest.raises(KeyError):
+            store.get("y")
+        store._db.execute("UPDATE jobs SET result = ? WHERE key = 'x'", (b"\x80\x05trunc",))
+        with pytest.raises(InputError, match="cannot be read"):
+            store.get("x")
+
+
+def test_source_fingerprint_follows_the_code(tmp_path):
+    fp = source_fingerprint()
+    assert len(fp) == 64 and fp == source_fingerprint()
+    with JobStore(tmp_path / "j.sqlite") as store:
+        assert store.fingerprint == fp
+    pkg = tmp_path / "pkg"
+    (pkg / "sub").mkdir(parents=True)
+    (pkg / "a.py").write_text("x = 1\n")
+    (pkg / "sub" / "b.py").write_text("y = 2\n")
+    (pkg / "notes.txt").write_text("not code")
+    prints = [source_fingerprint(pkg)]
+    (pkg / "notes.txt").write_text("still not code")
+    assert source_fingerprint(pkg) == prints[0]
+    (pkg / "sub" / "b.py").write_text("y = 3\n")
+    prints.append(source_fingerprint(pkg))
+    (pkg / "sub" / "b.py").rename(pkg / "b.py")
+    prints.append(source_fingerprint(pkg))
+    assert len(set(prints)) == 3

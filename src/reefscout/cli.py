@@ -744,9 +744,16 @@ def mission_reproduce(
                                  "(seeds world-seed, world-seed + 1, ...) instead of one."),
     image_targets: str | None = typer.Option(None, help=_IMAGE_TARGETS_HELP),
     cluster: str | None = typer.Option(None, help="Dask scheduler address."),
+    fresh: bool = typer.Option(False, "--fresh", help="tables: discard the finished "
+                               "missions kept in OUT/tables/jobs.sqlite (an interrupted run "
+                               "resumes from them) and start again."),
 ) -> None:
     """Reproduce the exploration tables or the run-time figures of thesis ch. 6, or measure
     the full pipeline's gain over seeds.
+
+    Tables keep every finished chunk of missions in OUT/tables/jobs.sqlite: run the same
+    command again after an interruption, or with more --missions, and only what is missing
+    is flown.
 
     Example: reefscout mission reproduce tables --worlds tektite --predictors knn
     --kinds search --missions 200
@@ -775,6 +782,7 @@ def mission_reproduce(
             task = prog.add_task("missions", total=None)
             folder = run_tables(out / "tables", cells=cells, missions=n, seed=seed,
                                 cluster=cluster, world_seed=ws, n_worlds=n_worlds,
+                                fresh=fresh,
                                 progress=lambda m: prog.update(task, description=m))
     elif what == "pipeline":
         from .experiments.pipeline_missions import SOURCES, run_pipeline_missions

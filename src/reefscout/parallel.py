@@ -15,18 +15,22 @@ or picklable by cloudpickle on the workers, and reefscout installed there.
 
 from __future__ import annotations
 
+import hashlib
 import logging
 import multiprocessing
 import os
+import pickle
 from collections.abc import Callable, Sequence
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from .checkpoint import JobStore
 from .errors import ConfigError
 
-__all__ = ["BACKENDS", "job_rngs", "run_jobs"]
+__all__ = ["BACKENDS", "job_key", "job_rngs", "run_jobs"]
 
 log = logging.getLogger(__name__)
 
@@ -52,10 +56,19 @@ def _call(fn: Callable[[Any, np.random.Generator], Any], params: Any,
     return fn(params, np.random.default_rng(seed))
 
 
+def job_key(fn: Callable, params: Any, seed: np.random.SeedSequence) -> str:
+    """The default checkpoint key of a job: a SHA-256 of the function's name, the pickled
+    parameters and the job's seed sequence (entropy and spawn key, so its index)."""
+    blob = pickle.dumps((fn.__module__, fn.__qualname__, params, seed.entropy,
+                         seed.spawn_key), protocol=4)
+    return hashlib.sha256(blob).hexdigest()
+
+
 def run_jobs(fn: Callable[[Any, np.random.Generator], Any], params: Sequence[Any], *,
              seed: int | np.random.SeedSequence, backend: str = "process",
              n_workers: int | None = None, cluster: Any = None,
-             progress: Progress | None = None) -> list[Any]:
+             progress: Progress | None = None, checkpoint: str | Path | JobStore | None = None,
+             keys: Sequence[str] | None = None) -> list[Any]:
     """Evaluate ``fn(params[i], rng_i)`` for every ``i``; return the results in order.
 
     Parameters
@@ -68,7 +81,14 @@ def run_jobs(fn: Callable[[Any, np.random.Generator], Any], params: Sequence[Any
         ``"dask"``; giving ``cluster`` implies ``"dask"``
     n_workers : local processes (default: CPU count); ignored for dask
     cluster : a ``distributed.Client`` or a scheduler address such as ``"tcp://host:8786"``
-    progress : called as ``progress(done, total)`` after each job completes
+    progress : called as ``progress(done, total)`` after each job completes (and once at the
+        start with the jobs a checkpoint already holds, if any)
+    checkpoint : an SQLite file (or open :class:`~reefscout.checkpoint.JobStore`) that keeps
+        each result as soon as its job finishes; jobs it already holds are not run again, so
+        an interrupted run resumes where it stopped
+    keys : with ``checkpoint``, one unique key per job naming everything its result depends
+        on (default :func:`job_key`, which includes the job's index); pass your own to reuse
+        results across runs that order or number their jobs differently
     """
     params = list(params)
     if cluster is not None:
@@ -78,28 +98,63 @@ def run_jobs(fn: Callable[[Any, np.random.Generator], Any], params: Sequence[Any
     if backend == "dask" and cluster is None:
         raise ConfigError("the dask backend needs cluster= (a distributed.Client or a "
                           "scheduler address like 'tcp://127.0.0.1:8786')")
-    seeds = job_seeds(seed, len(params))
+    if keys is not None and checkpoint is None:
+        raise ConfigError("keys= names jobs in a checkpoint; pass checkpoint= too")
     n = len(params)
+    seeds = job_seeds(seed, n)
+    results: list[Any] = [None] * n
     if n == 0:
-        return []
-    if backend == "serial" or (backend == "process" and (n_workers == 1 or n == 1)):
-        out = []
-        for i, (p, s) in enumerate(zip(params, seeds, strict=True)):
-            out.append(_call(fn, p, s))
+        return results
+    store = None
+    if checkpoint is not None:
+        keys = [job_key(fn, p, s) for p, s in zip(params, seeds, strict=True)] \
+            if keys is None else [str(k) for k in keys]
+        if len(keys) != n or len(set(keys)) != n:
+            raise ConfigError(f"keys: expected {n} distinct keys, one per job; got "
+                              f"{len(set(keys))} distinct of {len(keys)}")
+        store = checkpoint if isinstance(checkpoint, JobStore) else JobStore(checkpoint)
+    try:
+        held = store.found(keys) if store is not None else {}
+        todo = []
+        for i in range(n):
+            if store is not None and keys[i] in held:
+                results[i] = held[keys[i]]
+            else:
+                todo.append(i)
+        done = n - len(todo)
+        if progress and done:
+            progress(done, n)
+
+        def finish(i: int, result: Any) -> None:
+            nonlocal done
+            results[i] = result
+            if store is not None:
+                store.put(keys[i], result)
+            done += 1
             if progress:
-                progress(i + 1, n)
-        return out
-    if backend == "process":
-        return _run_processes(fn, params, seeds, n_workers, progress)
-    return _run_dask(fn, params, seeds, cluster, progress)
+                progress(done, n)
+
+        jobs = [(i, params[i], seeds[i]) for i in todo]
+        if not jobs:
+            return results
+        if backend == "serial" or (backend == "process" and
+                                   (n_workers == 1 or len(jobs) == 1)):
+            for i, p, s in jobs:
+                finish(i, _call(fn, p, s))
+        elif backend == "process":
+            _run_processes(fn, jobs, n_workers, finish)
+        else:
+            _run_dask(fn, jobs, cluster, finish)
+    finally:
+        if store is not None and store is not checkpoint:
+            store.close()
+    return results
 
 
-def _run_processes(fn, params, seeds, n_workers, progress) -> list[Any]:
-    n = len(params)
-    workers = min(n, n_workers or os.cpu_count() or 1)
+def _run_processes(fn, jobs, n_workers, finish) -> None:
+    workers = min(len(jobs), n_workers or os.cpu_count() or 1)
     if workers < 1:
         raise ConfigError(f"n_workers={n_workers}; expected at least 1")
-    results: list[Any] = [None] * n
     # spawn: forking a process that already runs OpenMP/numba/OpenCV threads can deadlock.
     ctx = multiprocessing.get_context("spawn")
     # Each worker gets its share of the cores for its own thread pools (torch, numba, BLAS,
@@ -110,27 +165,20 @@ def _run_processes(fn, params, seeds, n_workers, progress) -> list[Any]:
     os.environ.update({k: threads for k in _THREAD_VARS})
     try:
         with ProcessPoolExecutor(max_workers=workers, mp_context=ctx) as pool:
-            pending = {pool.submit(_call, fn, p, s): i
-                       for i, (p, s) in enumerate(zip(params, seeds, strict=True))}
-            done_count = 0
+            pending = {pool.submit(_call, fn, p, s): i for i, p, s in jobs}
             while pending:
                 done, _ = wait(pending, return_when=FIRST_COMPLETED)
                 for fut in done:
-                    i = pending.pop(fut)
-                    results[i] = fut.result()
-                    done_count += 1
-                    if progress:
-                        progress(done_count, n)
+                    finish(pending.pop(fut), fut.result())
     finally:  # the workers (spawned on demand) have inherited the limits by now
         for k, v in saved.items():
             if v is None:
                 os.environ.pop(k, None)
             else:
                 os.environ[k] = v
-    return results
 
 
-def _run_dask(fn, params, seeds, cluster, progress) -> list[Any]:
+def _run_dask(fn, jobs, cluster, finish) -> None:
     try:
         from distributed import Client, as_completed
     except ImportError:  # pragma: no cover - distributed is a dependency
@@ -138,14 +186,11 @@ def _run_dask(fn, params, seeds, cluster, progress) -> list[Any]:
     own = not isinstance(cluster, Client)
     client = Client(cluster) if own else cluster
     try:
-        futures = client.map(_call, [fn] * len(params), params, seeds, pure=False)
-        index = {f.key: i for i, f in enumerate(futures)}
-        results: list[Any] = [None] * len(params)
-        for k, fut in enumerate(as_completed(futures), 1):
-            results[index[fut.key]] = fut.result()
-            if progress:
-                progress(k, len(params))
-        return results
+        idx, ps, ss = zip(*jobs, strict=True)
+        futures = client.map(_call, [fn] * len(jobs), ps, ss, pure=False)
+        index = {f.key: i for i, f in zip(idx, futures, strict=True)}
+        for fut in as_completed(futures):
+            finish(index[fut.key], fut.result())
     finally:
         if own:
             client.close()

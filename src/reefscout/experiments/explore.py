@@ -138,13 +138,20 @@ def _chunk(params, rng):
 
 def run_tables(out: Path, *, cells: list[TableCell] | None = None, missions: int = 1500,
                seed: int = 0, chunk: int = 25, cluster: str | None = None, progress=None,
-               world_seed: int = WORLD_SEED, n_worlds: int = 1) -> Path:
+               world_seed: int = WORLD_SEED, n_worlds: int = 1, fresh: bool = False) -> Path:
     """Run every cell (default: all of Tables 6.1-6.2) with ``missions`` missions each.
 
     The missions of a cell fly over ``n_worlds`` worlds of each preset, generated with seeds
     ``world_seed, world_seed + 1, ...`` (consecutive missions, about as many on each): 1 (the
     default) is one fixed site, as in the thesis; more make the interval cover the variation
-    between sites of the same kind, not only between start cells."""
+    between sites of the same kind, not only between start cells.
+
+    Each chunk of ``chunk`` missions is kept in ``out/jobs.sqlite`` as it finishes
+    (:class:`~reefscout.checkpoint.JobStore`), so the same call after an interruption runs
+    only what is missing; ``fresh=True`` deletes that file first.  Chunks run in rounds (the
+    first ``chunk`` missions of every cell, then the next ...), and a chunk is known by its
+    cell, seed, missions and worlds, so a run with more missions (or fewer cells) reuses every
+    chunk an earlier one finished."""
     cells = cells or table_cells()
     if missions < 2:
         raise ConfigError("at least 2 missions per cell are needed for an interval")
@@ -152,14 +159,21 @@ def run_tables(out: Path, *, cells: list[TableCell] | None = None, missions: int
         raise ConfigError(f"n_worlds={n_worlds}; expected 1 .. missions ({missions})")
     # the world of each mission: the missions of one world are consecutive
     world_of = world_seed + np.arange(missions) // -(-missions // n_worlds)
-    jobs = [(c, seed, i, [int(w) for w in world_of[i:i + chunk]]) for c in cells
-            for i in range(0, missions, chunk)]
+    jobs = [(c, seed, i, [int(w) for w in world_of[i:i + chunk]])
+            for i in range(0, missions, chunk) for c in cells]
+    # _chunk seeds its missions by (seed, i) and ignores the job's generator: its parameters
+    # are all a result depends on
+    keys = [repr(j) for j in jobs]
+    store = Path(out) / "jobs.sqlite"
+    if fresh:
+        store.unlink(missing_ok=True)
     exp = ExperimentOutput(out, "explore-tables", seed,
                            {"missions_per_cell": missions, "world_seed": world_seed,
                             "n_worlds": n_worlds,
                             "cells": [c.__dict__ for c in cells]})
     res = run_jobs(_chunk, jobs, seed=seed, cluster=cluster,
-                   backend="process" if len(jobs) > 1 else "serial",
+                   backend="process" if len(jobs) > 1 else "serial", checkpoint=store,
+                   keys=keys,
                    progress=(lambda d, t: progress(f"missions: {d}/{t} chunks")) if progress
                    else None)
     by_cell: dict = {}
