@@ -215,6 +215,12 @@ def test_fusion_experiment_one_environment(tmp_path):
     out = run_fusion(tmp_path / "x", quick=True, frames=4, subsets=1, environments=(2,))
     with (out / "results.csv").open() as fh:
         assert {r["environment"] for r in csv.DictReader(fh)} == {"2"}
+    first = (out / "results.csv").read_text()
+    said = []  # the same call again maps nothing: all 13 robot maps are in the checkpoint
+    run_fusion(tmp_path / "x", quick=True, frames=4, subsets=1, environments=(2,),
+               progress=said.append)
+    assert said == ["robot maps: 13/13"]
+    assert (out / "results.csv").read_text() == first
     with pytest.raises(ConfigError, match="environments"):
         run_fusion(tmp_path / "y", quick=True, environments=(3,))
 

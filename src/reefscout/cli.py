@@ -619,6 +619,9 @@ def fuse_reproduce(
                                      "single robot's too (default 8, the thesis' Sunshine "
                                      "maps: K = 8)."),
     cluster: str | None = typer.Option(None, help="Dask scheduler address."),
+    fresh: bool = typer.Option(False, "--fresh", help="Discard the robot maps kept in "
+                               "OUT/jobs.sqlite (an interrupted run resumes from them) and "
+                               "start again."),
 ) -> None:
     """Table 3.1 / Figs. 3.5, 3.7: AMI of fused maps vs robots, CLEAR vs baselines.
 
@@ -629,7 +632,7 @@ def fuse_reproduce(
     envs = tuple(int(e) for e in _parse_list(environments, ("1", "2"), "environments"))
     with console.status("mapping and fusing") as status:
         folder = run_fusion(out, seed=seed, quick=quick, repeats=repeats, frames=frames,
-                            environments=envs, cluster=cluster,
+                            environments=envs, cluster=cluster, fresh=fresh,
                             **({} if k_max is None else {"k_max": k_max}),
                             progress=lambda m, s=status: s.update(m))
     console.print((folder / "table.md").read_text()[-3000:])

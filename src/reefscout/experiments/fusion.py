@@ -112,11 +112,14 @@ def _robot_job(params, rng):
 def run_fusion(out: Path, *, seed: int = 0, quick: bool = False, repeats: int | None = None,
                frames: int | None = None, subsets: int = 5,
                environments: tuple[int, ...] = (1, 2), k_max: int = 8,
-               cluster: str | None = None, progress=None) -> Path:
+               cluster: str | None = None, progress=None, fresh: bool = False) -> Path:
     """Table 3.1 and Figs. 3.5/3.7 into ``out`` (``environments``: a subset of ``(1, 2)``;
     ``k_max``: every robot's topic cap, the single robot's included; 8 as the thesis' Sunshine
     maps, K = 8, Figs. 6.4 and 6.7 -- with 32 a single robot can give each of environment #2's
-    12 habitats its own topic, which no robot of the team needs)."""
+    12 habitats its own topic, which no robot of the team needs).
+
+    Each robot's map is kept in ``out/jobs.sqlite`` as it finishes, so the same call after an
+    interruption maps only the robots still missing (``fresh=True`` deletes the file first)."""
     k_max = positive_int(k_max, "k_max")
     environments = tuple(sorted(set(environments)))
     if not environments or not set(environments) <= {1, 2}:
@@ -144,8 +147,11 @@ def run_fusion(out: Path, *, seed: int = 0, quick: bool = False, repeats: int | 
                                                  "k_max": k_max,
                                                  "robots": n_robots, "width": width,
                                                  "subsets_per_size": subsets})
+    store = Path(out) / "jobs.sqlite"
+    if fresh:
+        store.unlink(missing_ok=True)
     res = run_jobs(_robot_job, jobs, seed=seed, cluster=cluster,
-                   backend="process" if len(jobs) > 1 else "serial",
+                   backend="process" if len(jobs) > 1 else "serial", checkpoint=store,
                    progress=(lambda d, t: progress(f"robot maps: {d}/{t}")) if progress
                    else None)
     rng = np.random.default_rng(seed)
