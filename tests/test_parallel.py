@@ -39,7 +39,7 @@ def test_process_backend_matches_serial():
     assert run_jobs(draw, PARAMS, seed=8, backend="serial") != serial
 
 
-def test_dask_local_cluster_matches_serial():
+def test_dask_local_cluster_matches_serial(tmp_path):
     distributed = pytest.importorskip("distributed")
     serial = run_jobs(draw, PARAMS, seed=7, backend="serial")
     with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
@@ -55,6 +55,15 @@ def test_dask_local_cluster_matches_serial():
             assert run_jobs(draw, PARAMS, seed=7, cluster=client) == serial
             with pytest.raises(RuntimeError, match="job 3 failed"):
                 run_jobs(fail_on_three, [1, 2, 3], seed=0, cluster=client)
+            # the cluster's results land in the checkpoint as they come back
+            names = [f"job{i}" for i in range(len(PARAMS))]
+            db = tmp_path / "dask.sqlite"
+            assert run_jobs(draw, PARAMS, seed=7, cluster=client, checkpoint=db,
+                            keys=names) == serial
+    CALLS.clear()
+    assert run_jobs(counted, PARAMS, seed=7, backend="serial", checkpoint=db,
+                    keys=names) == serial
+    assert CALLS == []
 
 
 def test_errors_propagate_and_bad_arguments():
