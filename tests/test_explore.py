@@ -10,6 +10,7 @@ from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 from scipy import integrate, stats
 
+from reefscout.errors import ShapeError
 from reefscout.explore import (
     AcousticLink,
     BetaConcentration,
@@ -89,6 +90,59 @@ def test_knn_extrapolation_is_inverse_square_weighted_mean():
     expect = (w[0] * np.array([1, 0]) + w[1] * np.array([0, 1]) + w[2] * np.array([1, 0])) / w.sum()
     assert np.allclose(out[0, 1], expect)
     assert np.allclose(out.sum(-1), 1)
+
+
+def _knn_reference(Z, obs, nu):
+    """Eq. (6.4.10) by brute force: each unobserved cell sorts every observed cell by
+    (squared distance, row-major index) and averages the first ``nu``, weights 1 / d^2."""
+    out = Z * obs[..., None]
+    pts = np.argwhere(obs)
+    flat = np.ravel_multi_index(pts.T, obs.shape)
+    for q in np.argwhere(~obs) if len(pts) else []:  # nothing seen: zeros
+        d2 = ((pts - q) ** 2).sum(1)
+        near = np.lexsort((flat, d2))[:nu]
+        w = 1.0 / d2[near]
+        out[tuple(q)] = (w[:, None] * Z[pts[near, 0], pts[near, 1]]).sum(0) / w.sum()
+    return out
+
+
+@settings(max_examples=40, deadline=None)
+@given(st.integers(0, 2**32 - 1), st.integers(1, 12), st.integers(1, 12), st.integers(1, 4))
+def test_knn_kept_neighbours_match_a_search_from_scratch(seed, rows, cols, nu):
+    """The neighbours carried from call to call (growing masks, a shrunk one, new values at
+    the same cells) give exactly the brute-force extrapolation."""
+    rng = np.random.default_rng(seed)
+    knn = KNNExtrapolator(nu)
+    obs = np.zeros((rows, cols), bool)
+    assert not knn(rng.random((rows, cols, 2)), obs).any()  # nothing seen: zeros
+    for step in range(6):
+        if step == 4:  # a mask that is not a superset starts again
+            obs &= rng.random(obs.shape) < 0.5
+        else:
+            obs |= rng.random(obs.shape) < rng.uniform(0, 0.3)
+        for _ in range(2):  # same mask, other values (a learned map changes)
+            Z = rng.dirichlet(np.ones(3), (rows, cols))
+            got = knn(Z, obs)
+            np.testing.assert_allclose(got, _knn_reference(Z, obs, nu), rtol=1e-12,
+                                       atol=1e-15)
+            np.testing.assert_array_equal(got, KNNExtrapolator(nu)(Z, obs))
+
+
+def test_knn_ties_go_to_the_first_cell_in_row_major_order():
+    Z = np.zeros((3, 3, 2))
+    obs = np.zeros((3, 3), bool)
+    obs[0, 1] = obs[1, 0] = obs[1, 2] = obs[2, 1] = True  # all at distance 1 from (1, 1)
+    Z[0, 1] = Z[1, 0] = (1, 0)
+    Z[1, 2] = Z[2, 1] = (0, 1)
+    for order in ([(2, 1), (1, 2), (1, 0), (0, 1)], [(0, 1), (1, 0), (1, 2), (2, 1)]):
+        knn = KNNExtrapolator(2)
+        seen = np.zeros_like(obs)
+        for cell in order:  # the same cells seen in another order: the same neighbours
+            seen[cell] = True
+            out = knn(Z, seen)
+        np.testing.assert_array_equal(out[1, 1], (1, 0))  # (0, 1) and (1, 0) come first
+    with pytest.raises(ShapeError, match="observed mask"):
+        KNNExtrapolator()(np.zeros((3, 3, 2)), np.zeros((3, 4), bool))
 
 
 @st.composite

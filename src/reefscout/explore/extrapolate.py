@@ -2,14 +2,15 @@
 
 :class:`KNNExtrapolator` implements Eq. (6.4.10): observed cells keep their distribution; an
 unvisited cell gets the inverse-squared-distance weighted mean of its ``nu = 3`` nearest
-observed cells (a scipy KD-tree over cell indices, distances in cells).
+observed cells (distances in cells; ties to the first in row-major order), kept from call to
+call as the observed cells grow.
 :class:`OracleExtrapolator` knows the whole map (the "Oracle" columns of Tables 6.1-6.2).
 """
 
 from __future__ import annotations
 
+import numba
 import numpy as np
-from scipy.spatial import cKDTree
 
 from .._validate import positive_int
 from ..errors import ShapeError
@@ -18,34 +19,101 @@ __all__ = ["KNNExtrapolator", "OracleExtrapolator"]
 
 
 class KNNExtrapolator:
-    """``nu`` nearest observed cells, weights ``|u - v|^-2`` (Eq. 6.4.10)."""
+    """``nu`` nearest observed cells, weights ``|u - v|^-2`` (Eq. 6.4.10).
+
+    "Nearest" is exact and deterministic: the ``nu`` smallest ``(squared distance, flat index)``
+    pairs, so among equidistant cells (common on a grid) the one first in row-major order wins,
+    on every machine and scipy version (a KD-tree returns ties in the order of its traversal).
+
+    A mission calls this after every few newly seen cells, so the instance keeps the
+    neighbours it found: when ``observed`` only grew since the last call, each cell's new
+    nearest set is the nearest among its old one and the new cells (exact, as the ``nu``
+    nearest of a union lie among the ``nu`` nearest of each part), costing ``O(cells x new)``
+    instead of a search over all observed cells.  Any other change of the mask starts again.
+    The result is a function of the arguments alone, whatever came before.
+    """
 
     name = "KNN"
 
     def __init__(self, nu: int = 3):
         self.nu = positive_int(nu, "nu")
+        self._mask: np.ndarray | None = None  # the observed mask the keys are for
+        self._keys: np.ndarray | None = None  # (cells, nu) int64: d2 * cells + index, sorted
 
     def __call__(self, Z_obs: np.ndarray, observed: np.ndarray) -> np.ndarray:
         """``Z_obs (R, C, K)`` (values at unobserved cells ignored), ``observed (R, C)`` bool
         -> ``Z~ (R, C, K)``; all zeros where nothing has been observed yet."""
         Z_obs = np.asarray(Z_obs, np.float64)
         observed = np.asarray(observed, bool)
-        if Z_obs.shape[:2] != observed.shape:
-            raise ShapeError(f"map {Z_obs.shape[:2]} and observed mask {observed.shape} differ")
+        if Z_obs.ndim != 3 or Z_obs.shape[:2] != observed.shape:
+            raise ShapeError(f"map {Z_obs.shape} is not (R, C, K) over the observed mask "
+                             f"{observed.shape}")
         out = Z_obs * observed[..., None]
-        pts = np.argwhere(observed)
-        if len(pts) == 0:
+        if not observed.any() or observed.all():
             return out
-        query = np.argwhere(~observed)
-        if len(query) == 0:
-            return out
-        k = min(self.nu, len(pts))
-        d, idx = cKDTree(pts).query(query, k=k)
-        d, idx = d.reshape(len(query), k), idx.reshape(len(query), k)
-        w = 1.0 / np.maximum(d, 1e-12) ** 2
-        vals = Z_obs[pts[idx, 0], pts[idx, 1]]  # (Q, k, K)
-        out[query[:, 0], query[:, 1]] = (w[..., None] * vals).sum(1) / w.sum(1, keepdims=True)
+        query = np.flatnonzero(~observed.ravel())
+        keys = self._neighbours(observed, query)
+        _weighted_mean(np.ascontiguousarray(Z_obs.reshape(observed.size, -1)), keys, query,
+                       out.reshape(observed.size, -1))
         return out
+
+    def _neighbours(self, observed: np.ndarray, query: np.ndarray) -> np.ndarray:
+        """``(cells, nu)`` sorted keys ``d2 * cells + index`` of the nearest observed cells of
+        each cell in ``query`` (``_NONE`` where fewer exist), updated from the last call when
+        ``observed`` only grew."""
+        if (self._mask is None or self._mask.shape != observed.shape
+                or (self._mask & ~observed).any()):
+            self._mask = np.zeros_like(observed)
+            self._keys = np.full((observed.size, self.nu), _NONE, np.int64)
+        new = np.flatnonzero((observed & ~self._mask).ravel())
+        if len(new):
+            _merge_nearest(self._keys, query, new, observed.shape[1])
+            self._mask = observed.copy()
+        return self._keys
+
+
+_NONE = np.iinfo(np.int64).max  # no neighbour (fewer than nu observed cells)
+
+
+@numba.njit(cache=True)
+def _merge_nearest(keys, query, new, ncols):  # pragma: no cover - compiled
+    """Insert every cell of ``new`` into the sorted nearest lists ``keys[q]`` of each cell
+    ``q`` in ``query`` (key ``d2 * cells + index``: by distance, then by index)."""
+    n, nu = keys.shape
+    for qi in range(len(query)):
+        q = query[qi]
+        qr, qc = q // ncols, q % ncols
+        for j in range(len(new)):
+            p = new[j]
+            dr, dc = qr - p // ncols, qc - p % ncols
+            key = (dr * dr + dc * dc) * n + p
+            if key < keys[q, nu - 1]:
+                k = nu - 1
+                while k > 0 and keys[q, k - 1] > key:
+                    keys[q, k] = keys[q, k - 1]
+                    k -= 1
+                keys[q, k] = key
+
+
+@numba.njit(cache=True)
+def _weighted_mean(Z, keys, query, out):  # pragma: no cover - compiled
+    """``out[q] = sum_j w_j Z[p_j] / sum_j w_j`` over the neighbours ``p_j`` of each ``q`` in
+    ``query``, ``w = 1 / d2`` (Eq. 6.4.10); ``out[q]`` must be zero on entry."""
+    n, nu = keys.shape
+    for qi in range(len(query)):
+        q = query[qi]
+        total = 0.0
+        for j in range(nu):
+            key = keys[q, j]
+            if key == _NONE:
+                break
+            d2 = key // n
+            w = 1.0 / d2
+            total += w
+            for k in range(Z.shape[1]):
+                out[q, k] += w * Z[key - d2 * n, k]
+        for k in range(Z.shape[1]):
+            out[q, k] /= total
 
 
 class OracleExtrapolator:
