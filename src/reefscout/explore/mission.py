@@ -222,7 +222,9 @@ class _Valuation:
         if key not in self._reached:  # flat indices of the distinct cells, sorted
             cells = self._plan(model).cells
             cells = cells[:reachable(cells, self.pos, self.horizon)]
-            self._reached[key] = np.unique(np.ravel_multi_index(cells.T, self.visited.shape))
+            seen = np.zeros(self.visited.size, bool)  # sorted distinct flat indices, O(cells)
+            seen[np.ravel_multi_index(cells.T, self.visited.shape)] = True
+            self._reached[key] = np.flatnonzero(seen)
         idx = self._reached[key]
         return float(self._reward(evaluate).ravel()[idx].sum()) if len(idx) else 0.0
 
