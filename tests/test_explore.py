@@ -106,13 +106,17 @@ def _knn_reference(Z, obs, nu):
     return out
 
 
-@settings(max_examples=40, deadline=None)
-@given(st.integers(0, 2**32 - 1), st.integers(1, 12), st.integers(1, 12), st.integers(1, 4))
-def test_knn_kept_neighbours_match_a_search_from_scratch(seed, rows, cols, nu):
+@settings(max_examples=60, deadline=None)
+@given(st.integers(0, 2**32 - 1), st.integers(1, 12), st.integers(1, 12), st.integers(1, 4),
+       st.sampled_from([1, 2, 1000]), st.sampled_from([0, 1, 8]))
+def test_knn_kept_neighbours_match_a_search_from_scratch(seed, rows, cols, nu, tree_min,
+                                                         extra):
     """The neighbours carried from call to call (growing masks, a shrunk one, new values at
-    the same cells) give exactly the brute-force extrapolation."""
+    the same cells), merged one by one or through the KD-tree with few extra neighbours (so
+    that ties cut off by it must be completed), give exactly the brute-force extrapolation."""
     rng = np.random.default_rng(seed)
     knn = KNNExtrapolator(nu)
+    knn._TREE_MIN, knn._TREE_EXTRA = tree_min, extra
     obs = np.zeros((rows, cols), bool)
     assert not knn(rng.random((rows, cols, 2)), obs).any()  # nothing seen: zeros
     for step in range(6):

@@ -2,8 +2,8 @@
 
 :class:`KNNExtrapolator` implements Eq. (6.4.10): observed cells keep their distribution; an
 unvisited cell gets the inverse-squared-distance weighted mean of its ``nu = 3`` nearest
-observed cells (distances in cells; ties to the first in row-major order), kept from call to
-call as the observed cells grow.
+observed cells (distances in cells; ties to the first in row-major order), found through a
+KD-tree and kept from call to call as the observed cells grow.
 :class:`OracleExtrapolator` knows the whole map (the "Oracle" columns of Tables 6.1-6.2).
 """
 
@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import numba
 import numpy as np
+from scipy.spatial import cKDTree
 
 from .._validate import positive_int
 from ..errors import ShapeError
@@ -28,12 +29,15 @@ class KNNExtrapolator:
     A mission calls this after every few newly seen cells, so the instance keeps the
     neighbours it found: when ``observed`` only grew since the last call, each cell's new
     nearest set is the nearest among its old one and the new cells (exact, as the ``nu``
-    nearest of a union lie among the ``nu`` nearest of each part), costing ``O(cells x new)``
-    instead of a search over all observed cells.  Any other change of the mask starts again.
+    nearest of a union lie among the ``nu`` nearest of each part).  A few new cells are
+    compared with every unobserved cell (``O(cells x new)``); many (the first call, a long
+    transit) go through a scipy KD-tree over them.  Any other change of the mask starts again.
     The result is a function of the arguments alone, whatever came before.
     """
 
     name = "KNN"
+    _TREE_MIN = 400  # new cells from which a KD-tree over them beats all pairs (~10 ms)
+    _TREE_EXTRA = 8  # neighbours asked of it beyond nu, to see past ties
 
     def __init__(self, nu: int = 3):
         self.nu = positive_int(nu, "nu")
@@ -66,10 +70,30 @@ class KNNExtrapolator:
             self._mask = np.zeros_like(observed)
             self._keys = np.full((observed.size, self.nu), _NONE, np.int64)
         new = np.flatnonzero((observed & ~self._mask).ravel())
-        if len(new):
+        if len(new) >= self._TREE_MIN:
+            self._merge_from_tree(query, new, observed.shape[1])
+        elif len(new):
             _merge_nearest(self._keys, query, new, observed.shape[1])
-            self._mask = observed.copy()
+        self._mask = observed.copy()
         return self._keys
+
+    def _merge_from_tree(self, query: np.ndarray, new: np.ndarray, ncols: int) -> None:
+        """Merge many new cells through a KD-tree over them: its ``nu + extra`` nearest of
+        each query cell, exact integer keys, and for the rows where equidistant cells may
+        have been cut off (the last returned is as near as the ``nu``-th) every new cell."""
+        n = self._keys.shape[0]
+        k = min(self.nu + self._TREE_EXTRA, len(new))
+        pts = np.stack(np.divmod(new, ncols), axis=1)
+        qs = np.stack(np.divmod(query, ncols), axis=1)
+        _, j = cKDTree(pts).query(qs, k=k)
+        j = j.reshape(len(query), k)
+        d2 = ((qs[:, None, :] - pts[j]) ** 2).sum(-1)
+        cand = np.sort(d2 * n + new[j], axis=1)
+        if k < len(new):  # complete where the k-th is no farther than the nu-th
+            cut = cand[:, -1] // n == cand[:, min(self.nu, k) - 1] // n
+            cand[cut] = _NONE
+            _merge_nearest(self._keys, query[cut], new, ncols)
+        _merge_sorted(self._keys, query, cand)
 
 
 _NONE = np.iinfo(np.int64).max  # no neighbour (fewer than nu observed cells)
@@ -93,6 +117,23 @@ def _merge_nearest(keys, query, new, ncols):  # pragma: no cover - compiled
                     keys[q, k] = keys[q, k - 1]
                     k -= 1
                 keys[q, k] = key
+
+
+@numba.njit(cache=True)
+def _merge_sorted(keys, query, cand):  # pragma: no cover - compiled
+    """Merge each sorted candidate row ``cand[i]`` (``_NONE`` padded) into ``keys[query[i]]``;
+    candidates are cells not in ``keys`` yet."""
+    nu = keys.shape[1]
+    for i in range(len(query)):
+        q = query[i]
+        for key in cand[i]:
+            if key >= keys[q, nu - 1]:
+                break  # sorted: no later candidate is nearer either
+            k = nu - 1
+            while k > 0 and keys[q, k - 1] > key:
+                keys[q, k] = keys[q, k - 1]
+                k -= 1
+            keys[q, k] = key
 
 
 @numba.njit(cache=True)
