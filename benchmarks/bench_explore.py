@@ -1,7 +1,8 @@
 """Exploration benchmarks (issue targets): hotspot plan time on 120 x 90 (<= 10 ms) against the
 naive greedy planner; one EBRM query decision over 2 kappa = 16 candidates (<= 0.5 s); the
 beta-concentration update against logistic-regression training (>= 100x); and the wall time of
-1500 missions of one table cell on 2 cores (<= 15 min), extrapolated from a measured batch."""
+1500 missions of one table cell on 2 cores (<= 15 min), extrapolated from a measured batch; and
+a KNN extrapolation call against the same call from scratch."""
 
 from __future__ import annotations
 
@@ -66,6 +67,53 @@ def _ebrm_decision(world, rng) -> list[dict]:
                  ratio=f"{dt / 0.5:.2f}x target")]
 
 
+def _scratch_knn(Z, observed, nu=3):
+    """The baseline: Eq. (6.4.10) from scratch through a KD-tree over all observed cells (the
+    previous implementation; its ties follow the tree)."""
+    from scipy.spatial import cKDTree
+
+    out = Z * observed[..., None]
+    pts, query = np.argwhere(observed), np.argwhere(~observed)
+    d, idx = cKDTree(pts).query(query, k=nu)
+    w = 1.0 / d**2
+    out[query[:, 0], query[:, 1]] = (w[..., None] * Z[pts[idx, 0], pts[idx, 1]]).sum(1) / \
+        w.sum(1, keepdims=True)
+    return out
+
+
+def _extrapolation(world, rng) -> list[dict]:
+    """KNN extrapolation on 120 x 90 cells, 8 classes, after a 1500-cell lawnmower: a call
+    with 5 new cells (what a robot sees between two decisions at 13.2 kbit/s is ~30) against
+    the same call from scratch."""
+    from reefscout.explore.extrapolate import KNNExtrapolator
+
+    Z = _smooth_classes(world.grid.shape, 8, rng)
+    R, C = world.grid.shape
+    order = [(r, c if (r // 6) % 2 == 0 else C - 1 - c) for r in range(0, R, 6)
+             for c in range(C)]
+    base = np.zeros((R, C), bool)
+    base[tuple(np.array(order[:1500]).T)] = True
+    KNNExtrapolator(3)(Z, base)  # compiled
+    knn = KNNExtrapolator(3)
+    t0 = time.perf_counter()
+    knn(Z, base)  # all 1500 cells are new: through the KD-tree
+    first = time.perf_counter() - t0
+    steps = iter(range(1500, len(order) - 5, 5))
+
+    def grow():
+        i = next(steps)
+        obs = base.copy()
+        obs[tuple(np.array(order[1500:i + 5]).T)] = True
+        knn(Z, obs)
+
+    grow()  # compiled (the all-pairs merge)
+    t_inc = timeit(grow, 30)
+    t_scr = timeit(lambda: _scratch_knn(Z, base), 30)
+    return [dict(name="KNN extrapolation, 120 x 90, 1500 cells seen, 5 new", value=t_inc * 1e3,
+                 unit="ms", baseline=f"from scratch (KD-tree) {t_scr * 1e3:.1f} ms; first "
+                 f"call here {first * 1e3:.0f} ms", ratio=f"{t_scr / t_inc:.1f}x faster")]
+
+
 def _reward_models(rng) -> list[dict]:
     zs = rng.dirichlet(np.ones(5) * 0.3, 50)
     ys = (rng.random(50) < 0.3).astype(float)
@@ -119,7 +167,8 @@ def main() -> int:
     console = Console()
     rng = np.random.default_rng(SEED)
     world = generate_world("tektite", 2023)
-    rows = _planners(world, rng) + _ebrm_decision(world, rng) + _reward_models(rng)
+    rows = _planners(world, rng) + _extrapolation(world, rng) + _ebrm_decision(world, rng)
+    rows += _reward_models(rng)
     rows += _table_cell()
     report(rows, "reefscout exploration benchmarks", OUT, {"world": "tektite 2023"}, console)
     return 0
