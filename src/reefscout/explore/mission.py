@@ -441,8 +441,9 @@ class Mission:
         R_, C_ = world.grid.shape
         self.visited = np.zeros((R_, C_), bool)
         self.Z_obs = np.zeros((R_, C_, k))
-        self.obs_cells: list = []
-        self.available: list = []
+        self.obs_cells: list = []  # seen cells in order; the same as rows of _cell_rc
+        self._cell_rc = np.zeros((R_ * C_, 2), np.intp)
+        self._avail = np.zeros(R_ * C_, bool)  # per seen cell: not yet sent or labelled
         self.queries: list = []
         self.plans: list = []
         self.found_t: list = []
@@ -468,8 +469,9 @@ class Mission:
         if not self.visited[cell]:
             self.visited[cell] = True
             self.Z_obs[cell] = self.source.current()[cell]
+            n = len(self.obs_cells)
+            self._cell_rc[n], self._avail[n] = cell, True
             self.obs_cells.append(cell)
-            self.available.append(True)
             if self.cfg.mission == "search" and self.sim.targets[cell]:
                 self.found_t.append(t_now)
 
@@ -485,8 +487,14 @@ class Mission:
                 if q["status"] == "answered":
                     self.model.update(self.Z_obs[q["cell"]], q["label"])
 
+    @property
+    def available(self) -> np.ndarray:
+        """``(N,)`` bool per seen cell, in order: True while it may still be queried."""
+        return self._avail[:len(self.obs_cells)]
+
     def _obs_z(self) -> np.ndarray:
-        cells = np.array(self.obs_cells)
+        """``(N, k)`` class distributions of the seen cells, in order."""
+        cells = self._cell_rc[:len(self.obs_cells)]
         return self.Z_obs[cells[:, 0], cells[:, 1]]
 
     def current_reward_map(self) -> tuple[np.ndarray, np.ndarray]:
@@ -563,10 +571,10 @@ class Mission:
 
     # -- queries ---------------------------------------------------------------------------
     def _maybe_query(self, t_now) -> None:
-        if not self.link.idle(t_now) or not any(self.available):
+        if not self.link.idle(t_now) or not self.available.any():
             return
         self._refresh()
-        ctx = QueryContext(t_now, self._obs_z(), np.array(self.available), self.model, None,
+        ctx = QueryContext(t_now, self._obs_z(), self.available.copy(), self.model, None,
                            self.n_sent)
         if self.cfg.selector == "ebrm":
             ctx.valuation = self._valuation(t_now)
