@@ -71,6 +71,18 @@ def test_bad_input_gives_a_message_and_exit_code_2(tmp_path):
     p = subprocess.run([*cmd, "mission", "reproduce", "tables", "--image-targets", "3",
                         "--out", str(tmp_path / "r")], capture_output=True, text=True)
     assert p.returncode == 2 and "image footprint" in p.stderr and "Traceback" not in p.stderr
+    # a checkpoint of other code: a message naming the way out; --fresh starts again
+    from reefscout.checkpoint import JobStore
+
+    JobStore(tmp_path / "t" / "tables" / "jobs.sqlite", fingerprint="2" * 64).close()
+    tables = [*cmd, "mission", "reproduce", "tables", "--worlds", "small", "--predictors",
+              "oracle", "--kinds", "search", "--selectors", "recent", "--bandwidths-kbps", "13.2",
+              "--no-every", "--missions", "2", "--out", str(tmp_path / "t")]
+    p = subprocess.run(tables, capture_output=True, text=True)
+    assert p.returncode == 2 and "other reefscout code" in p.stderr and "--fresh" in p.stderr
+    assert "Traceback" not in p.stderr
+    p = subprocess.run([*tables, "--fresh"], capture_output=True, text=True)
+    assert p.returncode == 0 and (tmp_path / "t" / "tables" / "results.csv").exists()
 
 
 def test_color_commands(tmp_path, rng):
