@@ -201,3 +201,51 @@ def test_source_fingerprint_follows_the_code(tmp_path):
     (pkg / "sub" / "b.py").rename(pkg / "b.py")
     prints.append(source_fingerprint(pkg))
     assert len(set(prints)) == 3
+
+
+def test_workers_stop_when_their_run_is_killed(tmp_path):
+    """A run killed outright (SIGKILL, no clean-up) leaves no worker behind, neither running
+    the jobs queued for it nor waiting for more."""
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    log = tmp_path / "jobs.log"
+    script = tmp_path / "run.py"
+    script.write_text(
+        "import os, time\n"
+        "from reefscout.parallel import run_jobs\n"
+        "def job(p, rng):\n"
+        f"    open({str(log)!r}, 'a').write(f'{{os.getpid()}}\\n')\n"
+        "    time.sleep(0.5)\n"
+        "    return p\n"
+        "if __name__ == '__main__':\n"
+        "    run_jobs(job, list(range(40)), seed=0, n_workers=2)\n")
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join(sys.path)}
+    proc = subprocess.Popen([sys.executable, str(script)], cwd=tmp_path, env=env)
+
+    def alive(pid):
+        try:
+            os.kill(pid, 0)
+        except ProcessLookupError:
+            return False
+        return True
+
+    deadline = time.monotonic() + 60
+    while (not log.exists() or len(set(log.read_text().split())) < 2) and \
+            time.monotonic() < deadline:
+        time.sleep(0.1)
+    workers = {int(p) for p in log.read_text().split()}
+    assert len(workers) == 2, "the workers never started"
+    os.kill(proc.pid, signal.SIGKILL)
+    proc.wait()
+    deadline = time.monotonic() + 10
+    while any(alive(w) for w in workers) and time.monotonic() < deadline:
+        time.sleep(0.1)
+    left = [w for w in workers if alive(w)]
+    for w in left:  # do not leave them to the next test
+        os.kill(w, signal.SIGKILL)
+    assert not left, f"workers {left} outlived their run"
+    assert len(log.read_text().split()) < 40

@@ -20,6 +20,7 @@ import logging
 import multiprocessing
 import os
 import pickle
+import threading
 from collections.abc import Callable, Sequence
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from pathlib import Path
@@ -54,6 +55,21 @@ def job_rngs(seed: int | np.random.SeedSequence, n: int) -> list[np.random.Gener
 def _call(fn: Callable[[Any, np.random.Generator], Any], params: Any,
           seed: np.random.SeedSequence) -> Any:
     return fn(params, np.random.default_rng(seed))
+
+
+def _watch_parent() -> None:
+    """In a local worker: exit as soon as the run that started it dies.  Ctrl-C stops the
+    workers with it, but a run killed outright cleans nothing up, and its workers would go on
+    with the jobs queued for them, then wait for more forever."""
+    parent = multiprocessing.parent_process()
+    if parent is None:
+        return
+
+    def watch() -> None:
+        parent.join()  # returns when the parent's sentinel closes: it has died
+        os._exit(1)
+
+    threading.Thread(target=watch, daemon=True, name="reefscout-watch-parent").start()
 
 
 def job_key(fn: Callable, params: Any, seed: np.random.SeedSequence) -> str:
@@ -164,7 +180,8 @@ def _run_processes(fn, jobs, n_workers, finish) -> None:
     saved = {k: os.environ.get(k) for k in _THREAD_VARS}
     os.environ.update({k: threads for k in _THREAD_VARS})
     try:
-        with ProcessPoolExecutor(max_workers=workers, mp_context=ctx) as pool:
+        with ProcessPoolExecutor(max_workers=workers, mp_context=ctx,
+                                 initializer=_watch_parent) as pool:
             pending = {pool.submit(_call, fn, p, s): i for i, p, s in jobs}
             while pending:
                 done, _ = wait(pending, return_when=FIRST_COMPLETED)
