@@ -7,6 +7,7 @@ import sys
 import numpy as np
 from typer.testing import CliRunner
 
+from reefscout.checkpoint import source_fingerprint
 from reefscout.cli import app
 from reefscout.io import FrameFolder
 from reefscout.world import load_world
@@ -24,6 +25,7 @@ def test_generate_render_and_read_back(tmp_path):
         assert (tmp_path / "w" / "previews" / f"{png}.png").stat().st_size > 1000
     meta = json.loads((tmp_path / "w" / "meta.json").read_text())
     assert meta["seed"] == 3 and meta["reefscout_version"] and meta["parameters"]["preset"]
+    assert meta["source_sha256"] == source_fingerprint()  # the code, with or without git
 
     res = runner.invoke(app, ["world", "render", str(tmp_path / "w"), "--frames", "5",
                               "--width", "160", "--height", "120", "--water", "hard",

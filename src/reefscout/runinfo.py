@@ -1,4 +1,5 @@
-"""Provenance written next to every result: seed, version, git revision, parameters, machine."""
+"""Provenance written next to every result: seed, version, git revision, source fingerprint,
+parameters, machine."""
 
 from __future__ import annotations
 
@@ -11,6 +12,7 @@ from pathlib import Path
 from typing import Any
 
 from . import __version__
+from .checkpoint import source_fingerprint
 
 __all__ = ["git_revision", "run_metadata"]
 
@@ -36,6 +38,7 @@ def run_metadata(seed: Any, parameters: dict[str, Any], **extra: Any) -> dict[st
         "seed": seed,
         "reefscout_version": __version__,
         "git_revision": git_revision(),
+        "source_sha256": source_fingerprint(),  # the code, also outside a git checkout
         "parameters": parameters,
         "created_utc": _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds"),
         "machine": {"platform": platform.platform(), "python": sys.version.split()[0],
