@@ -7,7 +7,7 @@ import sys
 import numpy as np
 from typer.testing import CliRunner
 
-from reefscout.checkpoint import source_fingerprint
+from reefscout.checkpoint import JobStore, source_fingerprint
 from reefscout.cli import app
 from reefscout.io import FrameFolder
 from reefscout.world import load_world
@@ -74,8 +74,6 @@ def test_bad_input_gives_a_message_and_exit_code_2(tmp_path):
                         "--out", str(tmp_path / "r")], capture_output=True, text=True)
     assert p.returncode == 2 and "image footprint" in p.stderr and "Traceback" not in p.stderr
     # a checkpoint of other code: a message naming the way out; --fresh starts again
-    from reefscout.checkpoint import JobStore
-
     JobStore(tmp_path / "t" / "tables" / "jobs.sqlite", fingerprint="2" * 64).close()
     tables = [*cmd, "mission", "reproduce", "tables", "--worlds", "small", "--predictors",
               "oracle", "--kinds", "search", "--selectors", "recent", "--bandwidths-kbps", "13.2",
