@@ -100,40 +100,43 @@ _NONE = np.iinfo(np.int64).max  # no neighbour (fewer than nu observed cells)
 
 
 @numba.njit(cache=True)
+def _insert(keys, q, key):  # pragma: no cover - compiled
+    """Put ``key`` into the sorted row ``keys[q]`` if it is below the row's last (which
+    drops out); returns whether it went in."""
+    nu = keys.shape[1]
+    if key >= keys[q, nu - 1]:
+        return False
+    k = nu - 1
+    while k > 0 and keys[q, k - 1] > key:
+        keys[q, k] = keys[q, k - 1]
+        k -= 1
+    keys[q, k] = key
+    return True
+
+
+@numba.njit(cache=True)
 def _merge_nearest(keys, query, new, ncols):  # pragma: no cover - compiled
     """Insert every cell of ``new`` into the sorted nearest lists ``keys[q]`` of each cell
     ``q`` in ``query`` (key ``d2 * cells + index``: by distance, then by index)."""
-    n, nu = keys.shape
+    n = keys.shape[0]
     for qi in range(len(query)):
         q = query[qi]
         qr, qc = q // ncols, q % ncols
         for j in range(len(new)):
             p = new[j]
             dr, dc = qr - p // ncols, qc - p % ncols
-            key = (dr * dr + dc * dc) * n + p
-            if key < keys[q, nu - 1]:
-                k = nu - 1
-                while k > 0 and keys[q, k - 1] > key:
-                    keys[q, k] = keys[q, k - 1]
-                    k -= 1
-                keys[q, k] = key
+            _insert(keys, q, (dr * dr + dc * dc) * n + p)
 
 
 @numba.njit(cache=True)
 def _merge_sorted(keys, query, cand):  # pragma: no cover - compiled
     """Merge each sorted candidate row ``cand[i]`` (``_NONE`` padded) into ``keys[query[i]]``;
     candidates are cells not in ``keys`` yet."""
-    nu = keys.shape[1]
     for i in range(len(query)):
         q = query[i]
         for key in cand[i]:
-            if key >= keys[q, nu - 1]:
+            if not _insert(keys, q, key):
                 break  # sorted: no later candidate is nearer either
-            k = nu - 1
-            while k > 0 and keys[q, k - 1] > key:
-                keys[q, k] = keys[q, k - 1]
-                k -= 1
-            keys[q, k] = key
 
 
 @numba.njit(cache=True)
