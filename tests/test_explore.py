@@ -24,12 +24,12 @@ from reefscout.explore.mission import (
     Mission,
     MissionConfig,
     _Sim,
-    _Valuation,
     run_mission,
     survey_baseline,
 )
 from reefscout.explore.planner import chain, connect, path_length, reachable, two_opt
 from reefscout.explore.query import EBRMSelector, QueryContext
+from reefscout.explore.valuation import PlanValuation, SampleValuation, top_samples
 from reefscout.world.reef import generate_world
 
 
@@ -316,7 +316,7 @@ def test_evoi_is_zero_when_no_label_can_change_the_plan(small_world):
     visited = np.zeros(small_world.grid.shape, bool)
     visited[:5, :5] = True
     Zt = sim.extrapolate(np.ones((*visited.shape, 1)) * visited[..., None], visited)
-    val = _Valuation(sim, Zt, visited, (2, 2), 40)
+    val = PlanValuation(sim, Zt, visited, (2, 2), 40)
     model = BetaConcentration(1)
     ctx = QueryContext(0.0, np.ones((3, 1)), np.ones(3, bool), model, val)
     assert EBRMSelector().evoi(ctx, np.ones(1)) == 0.0
@@ -397,9 +397,9 @@ def test_plan_value_counts_only_what_the_robot_reaches(small_world):
     visited[::2, ::2] = True
     Zt = sim.extrapolate(small_world.fractions * visited[..., None], visited)
     model = BetaConcentration(k)
-    full = _Valuation(sim, Zt, visited, (1, 1), 1e6)._plan(model)
+    full = PlanValuation(sim, Zt, visited, (1, 1), 1e6)._plan(model)
     horizon = path_length(full.cells, (1, 1)) / 3
-    val = _Valuation(sim, Zt, visited, (1, 1), horizon)
+    val = PlanValuation(sim, Zt, visited, (1, 1), horizon)
     plan = val._plan(model)
     assert path_length(plan.cells, (1, 1)) > horizon  # the case this test is about
     R = np.where(visited, 0.0, Zt @ model.mean)
@@ -417,11 +417,90 @@ def test_evoi_is_positive_when_a_label_changes_the_plan(small_world):
     visited[::2, ::2] = True
     Z = small_world.fractions * visited[..., None]
     Zt = sim.extrapolate(Z, visited)
-    val = _Valuation(sim, Zt, visited, (1, 1), 30)
+    val = PlanValuation(sim, Zt, visited, (1, 1), 30)
     model = BetaConcentration(k)
     ctx = QueryContext(0.0, np.eye(k), np.ones(k, bool), model, val)
     values = [EBRMSelector().evoi(ctx, np.eye(k)[j]) for j in range(k)]
     assert min(values) >= 0 and max(values) > 0
+
+
+@given(st.integers(0, 2**32 - 1), st.integers(1, 30), st.integers(0, 35), st.integers(1, 4))
+@settings(max_examples=60, deadline=None)
+def test_sample_valuation_matches_a_brute_force_greedy_selection(seed, m, left, k):
+    """Sec. 6.5.2: a belief's sample plan is the ``left`` cells of highest expected reward;
+    its value under another belief is Eq. (6.5.1) over them; ``best_values`` is the best such
+    sum per concentration draw."""
+    rng = np.random.default_rng(seed)
+    Zt = rng.dirichlet(np.ones(k), (6, 7))
+    cand = np.sort(rng.choice(42, m, replace=False))
+    model = BetaConcentration(k, alpha=rng.uniform(0.5, 5, k), beta=rng.uniform(0.5, 5, k))
+    other = BetaConcentration(k, alpha=rng.uniform(0.5, 5, k), beta=rng.uniform(0.5, 5, k))
+    val = SampleValuation(Zt, cand, left)
+    Zc = Zt.reshape(-1, k)[cand]
+    n = min(left, m)
+    chosen = sorted(range(m), key=lambda i: -Zc[i] @ model.mean)[:n]  # brute force
+    assert val.plan_value(model, other) == pytest.approx(sum(Zc[i] @ other.mean for i in chosen))
+    rho = rng.uniform(0, 1, (5, k))
+    want = [sum(sorted(Zc @ r, reverse=True)[:n]) for r in rho]
+    np.testing.assert_allclose(val.best_values(rho), want, atol=1e-12)
+    assert val.plan_value(model, model) >= val.plan_value(other, model) - 1e-12
+
+
+def test_sample_evoi_is_the_closed_form_and_zero_when_every_cell_is_sampled():
+    """Two classes, ``m`` candidate cells of each, budget ``m``.  Class 0 is believed at 0.6,
+    class 1 at 0.5 (flat): the plan samples the class-0 cells.  A "yes" on class 1 makes it
+    2/3 and the plan switches, worth m (2/3 - 0.6) under that belief; a "no" changes nothing.
+    EVoI = 1/2 * m / 15.  With the budget for every cell, or none, no label changes the plan."""
+    m = 4
+    Zt = np.zeros((2, m, 2))
+    Zt[0, :, 0] = Zt[1, :, 1] = 1.0
+    model = BetaConcentration(2, alpha=np.array([3.0, 1.0]), beta=np.array([2.0, 1.0]))
+    ctx = QueryContext(0.0, np.eye(2), np.ones(2, bool), model,
+                       SampleValuation(Zt, np.arange(2 * m), m))
+    assert EBRMSelector().evoi(ctx, np.eye(2)[1]) == pytest.approx(0.5 * m / 15)
+    assert EBRMSelector().evoi(ctx, np.eye(2)[0]) == 0.0  # class 0 stays on top either way
+    for left in (0, 2 * m, 3 * m):
+        ctx.valuation = SampleValuation(Zt, np.arange(2 * m), left)
+        assert EBRMSelector().evoi(ctx, np.eye(2)[1]) == 0.0
+
+
+def test_sample_queries_are_valued_on_the_samples_their_label_can_still_change(small_world):
+    """The candidates are the distinct cells the fixed path first reaches after the label
+    arrives and before the mission ends, less those sampled; the budget left for them is what
+    the current belief has not committed before then (checked by walking the path by hand)."""
+    import math
+
+    from reefscout.explore.mission import Mission
+
+    cfg = MissionConfig(mission="sample", duration_s=900, bandwidth_bps=6600, selector="ebrm",
+                        sample_budget=40, value_at_arrival=True)
+    m = Mission(small_world, cfg, np.random.default_rng(3))
+    wait = 400_000 / 6600
+    cell_s = small_world.grid.cell_m / cfg.speed_mps
+    checked = 0
+    while m.step():
+        if m.idx < m.t1_idx or not m.link.idle(m.t) or m.samples == [] or checked > 2:
+            continue
+        v = m._sample_valuation(m.t)
+        pos, t, first = m.pos, m.t, {}
+        for c in m.stage1[m.idx:]:
+            t += cell_s * math.hypot(c[0] - pos[0], c[1] - pos[1])
+            pos = (int(c[0]), int(c[1]))
+            if t > cfg.duration_s:
+                break
+            first.setdefault(pos, t)
+        first = {c: w for c, w in first.items() if c not in m.samples}
+        R = {c: m._extrapolated()[c] @ m.model.mean for c in first}
+        order = sorted(first, key=lambda c: np.ravel_multi_index(c, m.visited.shape))
+        left = cfg.sample_budget - len(m.samples)
+        plan = [order[i] for i in top_samples(np.array([R[c] for c in order]), left)]
+        committed = sum(first[c] <= m.t + wait for c in plan)
+        after = [c for c in order if first[c] > m.t + wait]
+        assert [tuple(np.unravel_index(i, m.visited.shape)) for i in v.cand] == after
+        assert v.left == min(left - committed, len(after))
+        assert 0 < committed and 0 < v.left < len(after)  # the case this test is about
+        checked += 1
+    assert checked == 3 and len(m.samples) == cfg.sample_budget
 
 
 def test_same_seed_same_mission_and_log_is_consistent(small_world):

@@ -24,9 +24,10 @@ from .._validate import positive_float, positive_int
 from ..errors import ConfigError, ShapeError
 from .extrapolate import KNNExtrapolator, OracleExtrapolator
 from .link import AcousticLink
-from .planner import HotspotPlanner, boustrophedon_cells, chain, connect, reachable
+from .planner import HotspotPlanner, boustrophedon_cells, chain, connect
 from .query import QueryContext, make_selector
 from .reward import BetaConcentration
+from .valuation import PlanValuation, SampleValuation, top_samples
 
 __all__ = ["SURVEYS", "GroundTruthSupervisor", "Mission", "MissionConfig", "MissionResult",
            "StaticSemantics", "run_mission", "survey_baseline"]
@@ -178,65 +179,6 @@ def _survey_path(world, start, coarse, dense=None) -> tuple[np.ndarray, int]:
 
 def _step_time(a, b, cfg: MissionConfig, cell_m: float) -> float:
     return math.hypot(b[0] - a[0], b[1] - a[1]) * cell_m / cfg.speed_mps
-
-
-class _Valuation:
-    """Plans and plan values for query selection at one decision (cached per model)."""
-
-    def __init__(self, sim: _Sim, Zt: np.ndarray, visited: np.ndarray, pos, horizon: float,
-                 keep: np.ndarray | None = None):
-        self.sim, self.Zt, self.visited = sim, Zt, visited
-        self.pos, self.horizon, self.keep = pos, horizon, keep  # keep: as HotspotPlanner.plan
-        self.area = sim.area(visited)
-        self._plans: dict = {}
-        self._flatT = np.ascontiguousarray(Zt[self.area & ~visited].T)  # (k, cells)
-        self._rewards: dict = {}
-        self._reached: dict = {}
-        self._h = max(int(horizon), 1)
-
-    @staticmethod
-    def _key(model) -> tuple[bytes, bytes]:
-        """What plans, rewards and reached cells are cached by: the model's beliefs."""
-        return model.alpha.tobytes(), model.beta.tobytes()
-
-    def _reward(self, model):
-        key = self._key(model)
-        if key not in self._rewards:
-            self._rewards[key] = np.where(self.visited, 0.0, self.Zt @ model.mean)
-        return self._rewards[key]
-
-    def _plan(self, model):
-        key = self._key(model)
-        if key not in self._plans:
-            self._plans[key] = self.sim.planner.plan(self._reward(model), self.area, self.pos,
-                                                     self.horizon, keep=self.keep)
-        return self._plans[key]
-
-    def plan_value(self, model, evaluate) -> float:
-        """Reward under ``evaluate`` of the cells that the plan made with ``model`` reaches
-        before the mission ends (its feasible prefix, :func:`~.planner.reachable`); each
-        distinct cell counts once.  Counting the whole plan instead would credit the current
-        plan with the part of its last hotspot that lies beyond the horizon, and make every
-        counterfactual plan look worse than it is."""
-        key = self._key(model)
-        if key not in self._reached:  # flat indices of the distinct cells, sorted
-            cells = self._plan(model).cells
-            cells = cells[:reachable(cells, self.pos, self.horizon)]
-            seen = np.zeros(self.visited.size, bool)  # sorted distinct flat indices, O(cells)
-            seen[np.ravel_multi_index(cells.T, self.visited.shape)] = True
-            self._reached[key] = np.flatnonzero(seen)
-        idx = self._reached[key]
-        return float(self._reward(evaluate).ravel()[idx].sum()) if len(idx) else 0.0
-
-    def best_values(self, rho: np.ndarray) -> np.ndarray:
-        """Top-``h`` reward sum per draw: the value of a rho-optimal plan that ignores travel
-        (an upper bound the hotspot planner approaches; cheap enough for many draws)."""
-        if not self._flatT.shape[1]:
-            return np.zeros(len(rho))
-        v = rho @ self._flatT  # (S, cells)
-        n = v.shape[1]
-        h = min(self._h, n)
-        return np.partition(v, n - h, axis=1)[:, n - h:].sum(1)
 
 
 def image_scale_targets(world, footprint_m: tuple[float, float], fraction: float = 0.05
@@ -532,7 +474,7 @@ class Mission:
             n += 1
         return pos, t, n
 
-    def _valuation(self, t_now) -> _Valuation:
+    def _valuation(self, t_now) -> PlanValuation | SampleValuation:
         """Where plans are valued for a query sent at ``t_now``.  Its label can only change
         plans made once it has arrived (``t_now + link.transfer_s``) and, while the coarse
         survey runs, once the survey is over: the robot's position, visited cells and horizon
@@ -541,6 +483,8 @@ class Mission:
         ``value_at_arrival=False`` the transfer time is ignored (the label is valued as if it
         arrived at once).  The counterfactual plans are made as the robot would make them:
         finishing the hotspot it will be in the middle of (``finish_hotspots``)."""
+        if self.cfg.mission == "sample":
+            return self._sample_valuation(t_now)
         cfg = self.cfg
         Zt = self._extrapolated()
         t_ready = t_now + self.link.transfer_s if cfg.value_at_arrival else t_now
@@ -554,10 +498,8 @@ class Mission:
         if self.idx < self.t1_idx:  # surveying: nothing can change before the survey ends
             pos, t, _ = self._walk(pos, self.stage1[self.idx:self.t1_idx], vis, t_now)
             cells, segs, seg0 = cells[:0], None, -1
-            if cfg.mission == "sample":
-                cells = self.stage1[self.t1_idx:]
-            elif t_ready > t:  # the plan the robot would start the second stage with
-                plan = _Valuation(self.sim, Zt, vis, pos,
+            if t_ready > t:  # the plan the robot would start the second stage with
+                plan = PlanValuation(self.sim, Zt, vis, pos,
                                   self.sim.horizon_cells(t))._plan(self.model)
                 cells, segs = plan.cells, plan.segments
         start = pos
@@ -566,8 +508,39 @@ class Mission:
         if cfg.finish_hotspots and segs is not None:  # the robot's cell first, then the plan
             keep = _rest_of_segment(np.vstack([np.asarray(start)[None], cells]),
                                     np.concatenate([[seg0], segs]), n + 1)
-        return _Valuation(self.sim, Zt, vis, pos, self.sim.horizon_cells(max(t, t_ready)),
+        return PlanValuation(self.sim, Zt, vis, pos, self.sim.horizon_cells(max(t, t_ready)),
                           keep)
+
+    def _sample_valuation(self, t_now) -> SampleValuation:
+        """Where sample plans are valued for a query sent at ``t_now`` (Sec. 6.5.2).  The
+        robot samples only on the fixed path after the coarse survey, and until the label
+        arrives its current belief allocates the samples: the label can change only the
+        samples at cells the path first reaches after that (and before the mission ends),
+        with the budget the current belief leaves for them."""
+        cfg = self.cfg
+        Zt = self._extrapolated()
+        t_ready = t_now + self.link.transfer_s if cfg.value_at_arrival else t_now
+        pos, t = self.pos, t_now
+        if self.idx < self.t1_idx:  # no samples during the coarse survey
+            pos, t, _ = self._walk(pos, self.stage1[self.idx:self.t1_idx],
+                                   self.visited.copy(), t_now)
+        ahead = np.asarray(self.stage1[max(self.idx, self.t1_idx):]).reshape(-1, 2)
+        steps = np.hypot(*np.diff(np.vstack([np.asarray(pos)[None], ahead]), axis=0).T)
+        when = t + np.cumsum(steps) * self.sim.cell_m / cfg.speed_mps
+        ahead, when = ahead[when <= cfg.duration_s], when[when <= cfg.duration_s]
+        flat, first = np.unique(np.ravel_multi_index(ahead.T, self.visited.shape),
+                                return_index=True)  # distinct cells, ascending
+        when = when[first]
+        if self.samples:
+            free = ~np.isin(flat, np.ravel_multi_index(np.array(self.samples).T,
+                                                       self.visited.shape))
+            flat, when = flat[free], when[free]
+        left = cfg.sample_budget - len(self.samples)
+        R = Zt.reshape(-1, Zt.shape[-1])[flat] @ self.model.mean
+        before = when <= t_ready
+        committed = np.zeros(len(flat), bool)
+        committed[top_samples(R, left)] = True  # the current belief's plan
+        return SampleValuation(Zt, flat[~before], left - int((committed & before).sum()))
 
     # -- queries ---------------------------------------------------------------------------
     def _maybe_query(self, t_now) -> None:
@@ -749,7 +722,7 @@ def _plan_samples(sim, model, Z_obs, visited, path, idx, t, cfg, samples) -> Non
         sim.planned_samples = set()
         return
     vals = np.array([R[c] for c in cand])
-    top = np.argsort(-vals)[:left]
+    top = top_samples(vals, left)
     sim.planned_samples = {cand[i] for i in top}
 
 

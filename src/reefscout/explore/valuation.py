@@ -1,0 +1,130 @@
+"""How a query decision values plans (Sec. 6.4.5): the plan the robot would make with a
+belief, valued under another (Eq. 6.4.23), and the value of the best plan per sampled
+concentration vector (Eq. 6.4.24).  Both are what :class:`~.query.EBRMSelector` calls.
+
+* :class:`PlanValuation`: adaptive target search, where a plan is a hotspot trajectory;
+* :class:`SampleValuation`: adaptive sample selection (Sec. 6.5.2), where "the hotspot-based
+  trajectory planner" is replaced "with a greedy sample selection procedure": a plan is the
+  set of cells to sample along the fixed path, and its value the reward of those cells (Eq.
+  6.5.1).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .planner import reachable
+
+__all__ = ["PlanValuation", "SampleValuation", "top_samples"]
+
+
+def top_samples(values: np.ndarray, budget: int) -> np.ndarray:
+    """Indices of the ``budget`` largest ``values``: the greedy sample selection of Sec.
+    6.5.2 (the same rule for the robot's plan and for the plans a query decision values)."""
+    return np.argsort(-values)[:max(int(budget), 0)]
+
+
+class PlanValuation:
+    """Target search: hotspot plans and their values at one query decision (Eqs.
+    6.4.23-6.4.24), cached per model.
+
+    ``sim`` supplies the planner and the area of operations; ``Zt (R, C, k)`` is the
+    extrapolated semantic map, ``visited (R, C)`` the cells seen (by the time the label
+    arrives), ``pos`` the robot's cell then, ``horizon`` the cells it can still fly, ``keep``
+    the rest of the hotspot it will be covering (as :meth:`HotspotPlanner.plan`)."""
+
+    def __init__(self, sim, Zt: np.ndarray, visited: np.ndarray, pos, horizon: float,
+                 keep: np.ndarray | None = None):
+        self.sim, self.Zt, self.visited = sim, Zt, visited
+        self.pos, self.horizon, self.keep = pos, horizon, keep  # keep: as HotspotPlanner.plan
+        self.area = sim.area(visited)
+        self._plans: dict = {}
+        self._flatT = np.ascontiguousarray(Zt[self.area & ~visited].T)  # (k, cells)
+        self._rewards: dict = {}
+        self._reached: dict = {}
+        self._h = max(int(horizon), 1)
+
+    @staticmethod
+    def _key(model) -> tuple[bytes, bytes]:
+        """What plans, rewards and reached cells are cached by: the model's beliefs."""
+        return model.alpha.tobytes(), model.beta.tobytes()
+
+    def _reward(self, model):
+        key = self._key(model)
+        if key not in self._rewards:
+            self._rewards[key] = np.where(self.visited, 0.0, self.Zt @ model.mean)
+        return self._rewards[key]
+
+    def _plan(self, model):
+        key = self._key(model)
+        if key not in self._plans:
+            self._plans[key] = self.sim.planner.plan(self._reward(model), self.area, self.pos,
+                                                     self.horizon, keep=self.keep)
+        return self._plans[key]
+
+    def plan_value(self, model, evaluate) -> float:
+        """Reward under ``evaluate`` of the cells that the plan made with ``model`` reaches
+        before the mission ends (its feasible prefix, :func:`~.planner.reachable`); each
+        distinct cell counts once.  Counting the whole plan instead would credit the current
+        plan with the part of its last hotspot that lies beyond the horizon, and make every
+        counterfactual plan look worse than it is."""
+        key = self._key(model)
+        if key not in self._reached:  # flat indices of the distinct cells, sorted
+            cells = self._plan(model).cells
+            cells = cells[:reachable(cells, self.pos, self.horizon)]
+            seen = np.zeros(self.visited.size, bool)  # sorted distinct flat indices, O(cells)
+            seen[np.ravel_multi_index(cells.T, self.visited.shape)] = True
+            self._reached[key] = np.flatnonzero(seen)
+        idx = self._reached[key]
+        return float(self._reward(evaluate).ravel()[idx].sum()) if len(idx) else 0.0
+
+    def best_values(self, rho: np.ndarray) -> np.ndarray:
+        """Top-``h`` reward sum per draw: the value of a rho-optimal plan that ignores travel
+        (an upper bound the hotspot planner approaches; cheap enough for many draws)."""
+        if not self._flatT.shape[1]:
+            return np.zeros(len(rho))
+        v = rho @ self._flatT  # (S, cells)
+        n = v.shape[1]
+        h = min(self._h, n)
+        return np.partition(v, n - h, axis=1)[:, n - h:].sum(1)
+
+
+class SampleValuation:
+    """Adaptive sample selection: sample plans and their values at one query decision.
+
+    A label can change only the samples allocated after it arrives.  ``cand (M,)`` are the flat
+    indices (row-major, ascending) of the distinct cells the fixed path first reaches after
+    that and before the mission ends, less those already sampled or already committed by the
+    current belief; ``left`` is the budget still free for them.  A belief's plan takes the
+    ``left`` cells of ``cand`` with the highest expected reward under it (:func:`top_samples`,
+    as the robot does); its value under another belief is Eq. (6.5.1) summed over that plan.
+    """
+
+    def __init__(self, Zt: np.ndarray, cand: np.ndarray, left: int):
+        k = Zt.shape[-1]
+        self.cand = np.asarray(cand, np.intp)
+        self._Z = np.ascontiguousarray(Zt.reshape(-1, k)[self.cand])  # (M, k)
+        self.left = int(min(max(left, 0), len(self.cand)))
+        self._plans: dict = {}
+
+    def _plan(self, model) -> np.ndarray:
+        """Rows of ``cand`` that ``model``'s greedy selection samples."""
+        key = model.alpha.tobytes(), model.beta.tobytes()
+        if key not in self._plans:
+            self._plans[key] = top_samples(self._Z @ model.mean, self.left)
+        return self._plans[key]
+
+    def plan_value(self, model, evaluate) -> float:
+        """Expected reward under ``evaluate`` of the samples ``model`` would take."""
+        idx = self._plan(model)
+        return float((self._Z[idx] @ evaluate.mean).sum()) if len(idx) else 0.0
+
+    def best_values(self, rho: np.ndarray) -> np.ndarray:
+        """``(S,)``: for each concentration draw ``rho (S, k)``, the reward of the ``left``
+        best cells (the rho-optimal sample plan, exactly)."""
+        rho = np.atleast_2d(rho)
+        n, h = len(self.cand), self.left
+        if not h:
+            return np.zeros(len(rho))
+        v = rho @ self._Z.T  # (S, M)
+        return np.partition(v, n - h, axis=1)[:, n - h:].sum(1)
