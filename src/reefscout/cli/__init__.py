@@ -1,0 +1,85 @@
+"""The ``reefscout`` command line (typer + rich): one module per command group."""
+
+from __future__ import annotations
+
+import logging
+import sys
+
+import numpy as np
+import typer
+from rich.console import Console
+from rich.markup import escape
+from rich.table import Table
+
+from .. import __version__
+from ..errors import InputError
+from ._common import console
+from .color import color_app
+from .fuse import fuse_app
+from .maps import map_app
+from .mission import mission_app
+from .olp import olp_app
+from .serve import demo, serve
+from .world import world_app
+
+__all__ = ["app", "main"]
+
+app = typer.Typer(help="reefscout: human-in-the-loop adaptive visual exploration for "
+                       "underwater robots.", no_args_is_help=True, add_completion=False)
+app.add_typer(world_app, name="world")
+app.add_typer(color_app, name="color")
+app.add_typer(map_app, name="map")
+app.add_typer(olp_app, name="olp")
+app.add_typer(fuse_app, name="fuse")
+app.add_typer(mission_app, name="mission")
+
+
+@app.command()
+def info() -> None:
+    """Versions, available backends, presets and whether the shared data is present."""
+    import numba
+
+    from ..world import PRESETS, WATER_TYPES
+
+    t = Table(title=f"reefscout {__version__}")
+    t.add_column("item")
+    t.add_column("value")
+    t.add_row("python", sys.version.split()[0])
+    t.add_row("numpy", np.__version__)
+    t.add_row("numba", f"{numba.__version__} ({numba.config.NUMBA_NUM_THREADS} threads)")
+    try:
+        import torch
+
+        dev = "cuda" if torch.cuda.is_available() else "cpu"
+        t.add_row("torch", f"{torch.__version__} ({dev})")
+    except ImportError:
+        t.add_row("torch", "not installed (needed by reefscout.color)")
+    try:
+        import distributed
+
+        t.add_row("dask distributed", distributed.__version__)
+    except ImportError:
+        t.add_row("dask distributed", "not installed")
+    t.add_row("world presets", ", ".join(
+        f"{k} ({v.width_m:g}x{v.height_m:g} m)" for k, v in PRESETS.items()))
+    t.add_row("water types", ", ".join(WATER_TYPES))
+    from ..data import shared_data_dir
+
+    shared = shared_data_dir()
+    t.add_row("shared data", str(shared) if shared else "absent (set REEFSCOUT_DATA)")
+    Console().print(t)
+
+
+app.command()(demo)
+app.command()(serve)
+
+
+def main() -> None:
+    """Entry point: turns :class:`InputError` into a one-line message and exit code 2."""
+    logging.basicConfig(level=logging.WARNING)
+    try:
+        app()
+    except InputError as exc:
+        console.print(f"[red]error:[/red] {escape(str(exc))}", soft_wrap=True)
+        sys.exit(2)
+

@@ -1,0 +1,91 @@
+"""``reefscout fuse``: multi-robot topic fusion (thesis ch. 3)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import typer
+
+from ._common import console, parse_list
+
+fuse_app = typer.Typer(help="Fuse several robots' topic maps (CLEAR, thesis ch. 3).",
+                       no_args_is_help=True)
+
+
+@fuse_app.command("maps")
+def fuse_maps(
+    models: list[Path] = typer.Argument(..., help="Topic models saved by TopicModel.save."),
+    method: str = typer.Option("clear", help="clear, hungarian-l1/-l2/-cosine or id."),
+    similarity: str = typer.Option("cosine", help="cosine or overlap (CLEAR)."),
+    threshold: str = typer.Option("0.75", help="Similarity threshold sigma, or 'auto'."),
+    ordinal_sigma: float | None = typer.Option(None, help="Blur (bins) of hue/intensity "
+                                               "words before topics are compared; 0 = bin "
+                                               "by bin (default: fusion.ORDINAL_SIGMA, 2)."),
+    out: Path = typer.Option(Path("fused"), "--out", "-o"),
+) -> None:
+    """Match the robots' topics and write the fused map (NPZ + PNG + JSON).
+
+    Example: reefscout fuse maps r1.npz r2.npz r3.npz --threshold auto -o fused/
+    """
+    from ..fusion import RobotMap, fuse, shared_bytes
+    from ..fusion.fuse import ORDINAL_SIGMA
+    from ..io.files import write_json
+    from ..semantics import TopicModel
+
+    thr: float | str = threshold if threshold == "auto" else float(threshold)
+    ordinal_sigma = ORDINAL_SIGMA if ordinal_sigma is None else ordinal_sigma
+    robots = [RobotMap.from_topic_model(TopicModel.load(m)) for m in models]
+    res = fuse(robots, method=method, similarity=similarity, threshold=thr,
+               ordinal_sigma=ordinal_sigma)
+    out.mkdir(parents=True, exist_ok=True)
+    np.savez_compressed(out / "fused.npz", labels=res.labels, descriptors=res.descriptors)
+    write_json(out / "fusion.json", {"method": method, "similarity": similarity,
+                                     "threshold": res.threshold,
+                                     "ordinal_sigma": ordinal_sigma,
+                                     "correspondences": [c.tolist() for c in
+                                                         res.correspondences],
+                                     "shared_bytes": [shared_bytes(r) for r in robots],
+                                     "models": [str(m) for m in models]})
+    from .._plot import pyplot
+
+    plt = pyplot()
+    fig, ax = plt.subplots(figsize=(6, 5))
+    ax.imshow(np.ma.masked_less(res.labels, 0), origin="lower", cmap="tab20",
+              interpolation="nearest")
+    ax.set_title(f"fused map: {res.descriptors.shape[0]} global topics ({method})")
+    fig.savefig(out / "fused.png", dpi=110)
+    plt.close(fig)
+    console.print(f"{len(robots)} robots -> {res.descriptors.shape[0]} global topics "
+                  f"(threshold {res.threshold:.3f}); wrote {out}/fused.npz, fused.png")
+
+
+@fuse_app.command("reproduce")
+def fuse_reproduce(
+    out: Path = typer.Option(Path("results/fusion"), "--out", "-o"),
+    quick: bool = typer.Option(False, help="320 px frames, 25 per robot, one repeat."),
+    repeats: int | None = typer.Option(None, help="Repeats (thesis: 24)."),
+    frames: int | None = typer.Option(None, help="Frames per robot (thesis: 250)."),
+    seed: int = typer.Option(0),
+    environments: str = typer.Option("1,2", help="Which environments (1, 2 or 1,2)."),
+    k_max: int | None = typer.Option(None, help="Topic cap of every robot's model, the "
+                                     "single robot's too (default 8, the thesis' Sunshine "
+                                     "maps: K = 8)."),
+    cluster: str | None = typer.Option(None, help="Dask scheduler address."),
+    fresh: bool = typer.Option(False, "--fresh", help="Discard the robot maps kept in "
+                               "OUT/jobs.sqlite (an interrupted run resumes from them) and "
+                               "start again."),
+) -> None:
+    """Table 3.1 / Figs. 3.5, 3.7: AMI of fused maps vs robots, CLEAR vs baselines.
+
+    Example: reefscout fuse reproduce --quick
+    """
+    from ..experiments.fusion import run_fusion
+
+    envs = tuple(int(e) for e in parse_list(environments, ("1", "2"), "environments"))
+    with console.status("mapping and fusing") as status:
+        folder = run_fusion(out, seed=seed, quick=quick, repeats=repeats, frames=frames,
+                            environments=envs, cluster=cluster, fresh=fresh,
+                            **({} if k_max is None else {"k_max": k_max}),
+                            progress=lambda m, s=status: s.update(m))
+    console.print((folder / "table.md").read_text()[-3000:])

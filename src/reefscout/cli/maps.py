@@ -1,0 +1,127 @@
+"""``reefscout map``: unsupervised semantic maps (thesis ch. 2.2)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import typer
+
+from ..errors import InputError
+from ._common import console, progress_bar
+
+map_app = typer.Typer(help="Unsupervised semantic maps (online spatiotemporal topic model).",
+                      no_args_is_help=True)
+
+
+@map_app.command("build")
+def map_build(
+    out: Path = typer.Option(..., "--out", "-o", help="Map path (writes MAP.npz, MAP.json, "
+                             "MAP.png)."),
+    world: Path | None = typer.Option(None, help="A world folder: render a survey of it."),
+    frames: Path | None = typer.Option(None, help="A frame folder (e.g. `world render`)."),
+    n_frames: int = typer.Option(150, help="Frames to render with --world."),
+    water: str = typer.Option("coastal", help="Water type with --world."),
+    budget: float = typer.Option(0.03, help="Refinement seconds per frame (wall clock)."),
+    sweeps: int | None = typer.Option(None, help="Refine a fixed number of batches per frame "
+                                      "instead of --budget seconds: the same map for the "
+                                      "same seed on any machine."),
+    seed: int = typer.Option(0),
+) -> None:
+    """Build a semantic map online from a world survey or a frame folder.
+
+    Example: reefscout map build --world worlds/booby1 --out maps/booby1
+    """
+    from ..grid import GridSpec
+    from ..io import FrameFolder, save_semantic_map
+    from ..semantics import TopicModel
+    from ..world import Renderer, load_world, survey_trajectory
+
+    if (world is None) == (frames is None):
+        raise InputError("give exactly one of --world DIR or --frames DIR")
+    truth = names = None
+    if world is not None:
+        w = load_world(world)
+        grid, truth, names = w.grid, w.cell_labels, w.class_names
+        renderer = Renderer(w, water)
+        traj = survey_trajectory(w, n_frames)
+        noise = np.random.default_rng(seed)
+        source = [(lambda i=i: renderer.render(traj.pose(i), noise, float(traj.t_s[i])))
+                  for i in range(len(traj))]
+    else:
+        ff = FrameFolder(frames)
+        wdir = ff.meta.get("world")
+        if wdir and Path(wdir).exists():
+            w = load_world(wdir)
+            grid, truth, names = w.grid, w.cell_labels, w.class_names
+        else:  # the area the cameras flew over, with a margin for the footprint
+            xy = np.array([e["pose"]["translation"][:2] for e in ff.entries if e.get("pose")])
+            if xy.size == 0:
+                raise InputError(f"frames in {frames} have no poses; expected posed frames")
+            lo, hi = xy.min(0) - 4.0, xy.max(0) + 4.0
+            grid = GridSpec.from_extent(*(hi - lo), 0.5, tuple(lo))
+        source = [(lambda i=i: ff[i]) for i in range(len(ff))]
+    model = TopicModel(grid, rng=np.random.default_rng(seed))
+    with progress_bar() as prog:
+        task = prog.add_task("mapping", total=len(source))
+        for get in source:
+            model.observe(get())
+            model.refine(budget, max_sweeps=sweeps)
+            prog.advance(task)
+    smap = model.semantic_map(truth, names)
+    save_semantic_map(out, smap)
+    model.save(Path(str(out) + "_model"))
+    _map_png(smap, Path(str(out) + ".png"))
+    msg = f"{model.n_topics} topics ({model.n_significant_topics()} with >= 1% of words)"
+    if truth is not None:
+        from ..experiments.semantics import ami
+
+        obs = smap.observed
+        msg += f"; AMI against ground truth {ami(truth[obs], smap.labels()[obs]):.3f}"
+    console.print(f"wrote {out}.npz/.json/.png: {msg}")
+
+
+def _map_png(smap, path: Path) -> None:
+    from .._plot import pyplot
+
+    plt = pyplot()
+
+    n = 2 if smap.truth is not None else 1
+    fig, axes = plt.subplots(1, n, figsize=(5 * n, 4.5), squeeze=False)
+    ext = smap.grid.extent_xy
+    axes[0, 0].imshow(np.ma.masked_less(smap.labels(), 0), origin="lower", extent=ext,
+                      cmap="tab20", interpolation="nearest")
+    axes[0, 0].set_title(f"topics ({smap.n_topics})")
+    if smap.truth is not None:
+        axes[0, 1].imshow(smap.truth, origin="lower", extent=ext, cmap="tab10",
+                          interpolation="nearest")
+        axes[0, 1].set_title("ground truth")
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+
+
+@map_app.command("reproduce")
+def map_reproduce(
+    out: Path = typer.Option(Path("results/semantics/mapping"), "--out", "-o"),
+    quick: bool = typer.Option(False),
+    seed: int = typer.Option(0),
+    cluster: str | None = typer.Option(None, help="Dask scheduler address, e.g. "
+                                       "tcp://host:8786."),
+    sampler_seeds: int | None = typer.Option(None, help="Sampler (and baseline) seeds per "
+                                             "world, averaged (default 3; 1 with --quick)."),
+) -> None:
+    """AMI of online maps vs LDA / k-means, raw vs DeepSeeColor-corrected frames.
+
+    Example: reefscout map reproduce --out results/semantics/mapping
+    """
+    from ..experiments.semantics import run_mapping, segment_real_frames
+
+    with console.status("mapping surveys") as status:
+        folder = run_mapping(out, seed=seed, quick=quick, cluster=cluster,
+                             sampler_seeds=sampler_seeds,
+                             progress=lambda m, s=status: s.update(f"mapping: {m}"))
+        console.print((folder / "table.md").read_text())
+        status.update("segmenting the real frames in ../shared/data")
+        real = segment_real_frames(out.parent / "real_frames", seed=seed)
+    console.print((real / "table.md").read_text())

@@ -1,0 +1,166 @@
+"""``reefscout mission``: adaptive exploration missions (thesis ch. 6)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import typer
+
+from ..errors import InputError
+from ._common import (
+    IMAGE_TARGETS_HELP,
+    PRIOR_HELP,
+    console,
+    parse_list,
+    parse_one,
+    parse_pair,
+    parse_prior,
+    progress_bar,
+)
+
+mission_app = typer.Typer(help="Adaptive exploration missions with a simulated supervisor "
+                               "(thesis ch. 6).", no_args_is_help=True)
+
+
+@mission_app.command("run")
+def mission_run(
+    world: str = typer.Option("tektite", help="World preset or a folder from `world generate`."),
+    world_seed: int = typer.Option(2023, help="Seed for a preset world."),
+    mission: str = typer.Option("search", help="search or sample."),
+    duration_s: float = typer.Option(1500.0, help="Mission duration T in seconds."),
+    selector: str = typer.Option("ebrm", help="ebrm, recent, diversity or every."),
+    bandwidth_kbps: float = typer.Option(3.3, help="Acoustic link bandwidth in kbit/s."),
+    predictor: str = typer.Option("knn", help="knn or oracle."),
+    seed: int = typer.Option(0, help="Mission seed (start cell, query candidates)."),
+    prior: str | None = typer.Option(None, help=PRIOR_HELP),
+    image_targets: str | None = typer.Option(None, help=IMAGE_TARGETS_HELP),
+    out: Path = typer.Option(Path("results/mission"), "--out", "-o"),
+) -> None:
+    """Run one mission beside the pre-planned survey and write a report (PNG + JSON log).
+
+    Example: reefscout mission run --world tektite --bandwidth-kbps 1.65 --selector ebrm
+    """
+    from ..experiments.mission_report import load_world, write_mission_report
+    from ..explore.mission import MissionConfig, run_mission, survey_baseline
+
+    w = load_world(world, world_seed)
+    cfg = MissionConfig(mission=mission, duration_s=duration_s, selector=selector,
+                        predictor=predictor, bandwidth_bps=bandwidth_kbps * 1000,
+                        prior=parse_prior(prior),
+                        image_targets=parse_pair(image_targets, "image footprint", "2.9,2.2"))
+    with console.status("simulating the mission"):
+        res = run_mission(w, cfg, np.random.default_rng(seed))
+        base = survey_baseline(w, cfg, np.random.default_rng(seed))
+    folder = write_mission_report(out, w, cfg, res, base, seed=seed)
+    gain = 100 * (res.found - base.found) / max(base.found, 1)
+    console.print(f"targets: adaptive {res.found}, survey {base.found} ({gain:+.1f} %); "
+                  f"{len(res.queries)} queries; report in {folder}")
+
+
+@mission_app.command("reproduce")
+def mission_reproduce(
+    what: str = typer.Argument("tables", help="tables (Tables 6.1-6.2), runtime (Figs. "
+                               "6.12-6.13) or pipeline (full-pipeline missions over seeds "
+                               "against ground-truth semantics)."),
+    out: Path = typer.Option(Path("results/explore"), "--out", "-o"),
+    missions: int | None = typer.Option(None, help="Missions per table cell (thesis: 1500); "
+                                        "for pipeline the number of seeds (default 20)."),
+    quick: bool = typer.Option(False, help="8 missions per cell on a subset of cells "
+                               "(pipeline: 2 seeds)."),
+    worlds: str | None = typer.Option(None, help="Comma-separated world presets (default "
+                                      "booby,tektite; pipeline: one, default booby)."),
+    predictors: str = typer.Option("knn,oracle", help="knn and/or oracle."),
+    kinds: str = typer.Option("search,longer,sample", help="Mission rows."),
+    selectors: str | None = typer.Option(None, help="Query selectors (default "
+                                         "ebrm,recent,diversity; pipeline: one, default "
+                                         "ebrm)."),
+    bandwidths_kbps: str | None = typer.Option(None, help="Bandwidths (default "
+                                               "13.2,6.6,3.3,1.65,0.825; pipeline: one, "
+                                               "default 3.3 as in the demo)."),
+    sources: str = typer.Option("pipeline,pipeline-raw,truth", help="pipeline only: "
+                                "semantic sources (pipeline = corrected frames, pipeline-raw "
+                                "= raw frames, truth = ground-truth classes)."),
+    every: bool = typer.Option(True, help="Include the Every Obs. (396 kbit/s) reference "
+                               "row (the costliest: a query per observation)."),
+    hard: bool = typer.Option(True, "--hard/--soft", help="pipeline only: give the mission "
+                              "each cell's most frequent topic (one-hot) or its topic "
+                              "proportions."),
+    seed: int = typer.Option(0, help="Base seed (pipeline: the first mission seed)."),
+    prior: str | None = typer.Option(None, help=PRIOR_HELP),
+    world_seed: int | None = typer.Option(None, help="Seed of the synthetic worlds "
+                                          "(default 2023, the thesis' survey year)."),
+    n_worlds: int = typer.Option(1, help="Fly each cell's missions over this many worlds "
+                                 "(seeds world-seed, world-seed + 1, ...) instead of one."),
+    image_targets: str | None = typer.Option(None, help=IMAGE_TARGETS_HELP),
+    cluster: str | None = typer.Option(None, help="Dask scheduler address."),
+    fresh: bool = typer.Option(False, "--fresh", help="tables: discard the finished "
+                               "missions kept in OUT/tables/jobs.sqlite (an interrupted run "
+                               "resumes from them) and start again."),
+) -> None:
+    """Reproduce the exploration tables or the run-time figures of thesis ch. 6, or measure
+    the full pipeline's gain over seeds.
+
+    Tables keep every finished chunk of missions in OUT/tables/jobs.sqlite: run the same
+    command again after an interruption, or with more --missions, and only what is missing
+    is flown.
+
+    Example: reefscout mission reproduce tables --worlds tektite --predictors knn
+    --kinds search --missions 200
+
+    Example: reefscout mission reproduce pipeline --missions 20 --bandwidths-kbps 3.3
+    """
+    from ..experiments.explore import MISSIONS, WORLD_SEED, run_runtime, run_tables, table_cells
+
+    ws = WORLD_SEED if world_seed is None else world_seed
+    if what == "runtime":
+        folder = run_runtime(out / "runtime", seed=seed)
+    elif what == "tables":
+        bws = [float(b) * 1000 for b in (bandwidths_kbps or "13.2,6.6,3.3,1.65,0.825")
+               .split(",") if b.strip()]
+        cells = table_cells(parse_list(worlds or "booby,tektite", ("booby", "tektite",
+                                                                    "small"), "worlds"),
+                            parse_list(predictors, ("knn", "oracle"), "predictors"),
+                            parse_list(kinds, tuple(MISSIONS), "mission kinds"),
+                            parse_list(selectors or "ebrm,recent,diversity",
+                                        ("ebrm", "recent", "diversity"), "selectors"),
+                            bws, every=every, prior=parse_prior(prior),
+                            image_targets=parse_pair(image_targets, "image footprint",
+                                                      "2.9,2.2"))
+        n = missions or (8 if quick else 1500)
+        with progress_bar() as prog:
+            task = prog.add_task("missions", total=None)
+            folder = run_tables(out / "tables", cells=cells, missions=n, seed=seed,
+                                cluster=cluster, world_seed=ws, n_worlds=n_worlds,
+                                fresh=fresh,
+                                progress=lambda m: prog.update(task, description=m))
+    elif what == "pipeline":
+        from ..experiments.pipeline_missions import SOURCES, run_pipeline_missions
+
+        world = parse_one(worlds or "booby", ("booby", "tektite", "small"), "world")
+        selector = parse_one(selectors or "ebrm", ("ebrm", "recent", "diversity"),
+                              "selector")
+        kbps = parse_one(bandwidths_kbps or "3.3", None, "bandwidth")
+        try:
+            kbps = float(kbps)
+        except ValueError:
+            raise InputError(f"bandwidth {kbps!r} is not a number (kbit/s)") from None
+        if n_worlds != 1:
+            raise InputError("--n-worlds applies to tables; the pipeline missions fly one "
+                             "world (pick it with --world-seed)")
+        mission = {"prior": parse_prior(prior)}
+        targets_rule = parse_pair(image_targets, "image footprint", "2.9,2.2")
+        if targets_rule is not None:
+            mission["image_targets"] = targets_rule
+        with progress_bar() as prog:
+            task = prog.add_task("missions", total=None)
+            folder = run_pipeline_missions(
+                out / "pipeline", seeds=missions or (2 if quick else 20), first_seed=seed,
+                world=world, world_seed=ws, bandwidth_kbps=kbps, selector=selector,
+                sources=parse_list(sources, SOURCES, "sources"), cluster=cluster,
+                mission=mission, pipeline={"hard": hard},
+                progress=lambda m: prog.update(task, description=m))
+    else:
+        raise InputError(f"unknown target {what!r}; expected 'tables', 'runtime' or "
+                         "'pipeline'")
+    console.print((folder / "table.md").read_text())

@@ -1,0 +1,40 @@
+"""``reefscout olp``: the online-learning experiments (thesis ch. 5)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import typer
+
+from ..errors import InputError
+from ._common import console
+
+olp_app = typer.Typer(help="Online-learning library experiments (thesis ch. 5).",
+                      no_args_is_help=True)
+
+
+@olp_app.command("reproduce")
+def olp_reproduce(
+    name: str = typer.Argument(..., help="table-5.11, table-5.12, table-5.13, table-5.14, "
+                               "two-arm, gauss-5, beta-10, bai, samples, trial or pricing."),
+    out: Path = typer.Option(Path("results/olp"), "--out", "-o"),
+    trials: int | None = typer.Option(None, help="Trials (default: the thesis' count)."),
+    quick: bool = typer.Option(False, help="Few trials (and shorter sweeps) for a smoke run."),
+    seed: int = typer.Option(0),
+    cluster: str | None = typer.Option(None, help="Dask scheduler address."),
+) -> None:
+    """Reproduce a table or figure of thesis ch. 5 (EBRM and baselines) with 95 % intervals.
+
+    Example: reefscout olp reproduce table-5.11 --trials 2000
+    """
+    from ..experiments.olp import EXPERIMENTS, run_experiment
+
+    if name not in EXPERIMENTS:
+        raise InputError(f"unknown experiment {name!r}; expected one of {list(EXPERIMENTS)}")
+    with console.status(f"olp {name}") as status:
+        folder = run_experiment(name, out / name, seed=seed, trials=trials, quick=quick,
+                                cluster=cluster, progress=lambda m, s=status: s.update(m))
+    console.print((folder / "table.md").read_text())
+    figs = sorted((folder / "figures").glob("*.png"))
+    if figs:
+        console.print(f"figures: {', '.join(str(f) for f in figs)}")

@@ -1,0 +1,80 @@
+"""``reefscout demo`` and ``reefscout serve``: the end-to-end demo and the supervisor's page."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import typer
+from rich.console import Console
+from rich.table import Table
+
+from ._common import console, progress_bar
+
+
+def demo(
+    out: Path = typer.Option(Path("demo-output"), "--out", "-o"),
+    seed: int = typer.Option(0, help="Mission seed."),
+    world: str = typer.Option("booby", help="World preset."),
+    duration_s: float = typer.Option(1500.0, help="Mission duration T (s)."),
+    bandwidth_kbps: float = typer.Option(3.3, help="Acoustic link bandwidth (kbit/s)."),
+) -> None:
+    """One end-to-end mission: rendered frames -> DeepSeeColor -> online topic model -> EBRM
+    queries to a simulated supervisor -> hotspot plans, beside the pre-planned survey.
+
+    Example: reefscout demo --out demo-output
+    """
+    from ..experiments.demo import run_demo
+
+    with progress_bar() as prog:
+        task = prog.add_task("mission time (s)", total=duration_s)
+        summary = run_demo(out, seed=seed, world=world, duration_s=duration_s,
+                           bandwidth_kbps=bandwidth_kbps,
+                           progress=lambda t, T: prog.update(task, completed=t))
+    gain = 100 * (summary["found"] - summary["survey_found"]) / max(summary["survey_found"], 1)
+    t = Table(title="reefscout demo")
+    t.add_column("item")
+    t.add_column("value")
+    for k, v in (("targets found (adaptive)", summary["found"]),
+                 ("targets found (pre-planned survey)", summary["survey_found"]),
+                 ("improvement", f"{gain:+.1f} %"),
+                 ("queries sent / answered", f"{summary['queries']} / {summary['labels']}"),
+                 ("frames processed", summary["frames"]), ("topics learned", summary["topics"]),
+                 ("map AMI vs ground truth", f"{summary['ami']:.3f}"),
+                 ("wall time", f"{summary['wall_s']:.0f} s"),
+                 ("report", f"{summary['folder']}/report.md")):
+        t.add_row(k, str(v))
+    Console().print(t)
+
+
+def serve(
+    world: str = typer.Option("booby", help="World preset of the first mission."),
+    bandwidth_kbps: float = typer.Option(3.3, help="Acoustic link bandwidth (kbit/s)."),
+    host: str = typer.Option("127.0.0.1", help="Interface to listen on (loopback by default)."),
+    port: int = typer.Option(8765),
+    db: Path = typer.Option(Path("reefscout-supervisor.sqlite"), help="SQLite database."),
+    speed: float = typer.Option(20.0, help="Simulated seconds per wall-clock second."),
+    token: str | None = typer.Option(None, envvar="REEFSCOUT_TOKEN",
+                                     help="Labelling token (default: a new random one)."),
+    new_mission: bool = typer.Option(True, help="Start a mission if none is running."),
+) -> None:
+    """Serve the supervisor's web page: watch missions and answer the robots' queries.
+
+    Running missions in the database are resumed (no answered label is lost).
+    Example: reefscout serve --world tektite --bandwidth-kbps 1.65 --port 8765
+    """
+    import uvicorn
+
+    from ..supervisor.app import NewMission, Supervisor, create_app
+
+    sup = Supervisor(db, token=token, speed=speed)
+    resumed = sup.resume()
+    if new_mission and not resumed:
+        sup.create(NewMission(name="mission", world=world, bandwidth_kbps=bandwidth_kbps))
+    url = f"http://{host}:{port}/"
+    console.print(f"supervisor page: {url}?token={sup.token}\n"
+                  f"labelling token (shown once): {sup.token}\n"
+                  f"resumed missions: {resumed or 'none'}; database: {db}")
+    try:
+        uvicorn.run(create_app(sup), host=host, port=port, log_level="warning")
+    finally:
+        sup.shutdown()

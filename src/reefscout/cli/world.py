@@ -1,0 +1,161 @@
+"""``reefscout world``: synthetic reef worlds."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import typer
+from rich.console import Console
+from rich.table import Table
+
+from ..errors import InputError
+from ._common import console, progress_bar
+
+world_app = typer.Typer(help="Synthetic reef worlds: generate, render frames.",
+                        no_args_is_help=True)
+
+
+@world_app.command("generate")
+def world_generate(
+    out: Path = typer.Option(..., "--out", "-o", help="Folder to write the world into."),
+    preset: str = typer.Option("tektite", help="booby (32x30 m), tektite (60x45 m) or small."),
+    seed: int = typer.Option(1, help="Random seed."),
+    concentration_variation: float = typer.Option(
+        0.0, help="s of theta_k(c) = theta_k exp(s g - s^2/2): targets vary across the site."),
+    previews: bool = typer.Option(True, help="Write PNG previews."),
+) -> None:
+    """Generate a synthetic reef world (map files + PNG previews).
+
+    Example: reefscout world generate --preset tektite --seed 1 --out worlds/tektite1
+    """
+    from ..io import write_json
+    from ..runinfo import run_metadata
+    from ..world import generate_world, save_world
+    from ..world import preset as get_preset
+    from ..world.preview import save_previews
+
+    config = get_preset(preset).replace(concentration_variation=concentration_variation)
+    with console.status(f"generating {preset} world (seed {seed})"):
+        world = generate_world(config, seed)
+        save_world(world, out)
+        write_json(out / "meta.json", run_metadata(seed, {"preset": preset,
+                                                          "config": config.to_dict()}))
+        files = save_previews(world, out / "previews") if previews else []
+    _print_world(world, out, files)
+
+
+@world_app.command("from-labels")
+def world_from_labels_cmd(
+    labels: Path = typer.Argument(..., help="Label image (grey indices or colour-coded RGB)."),
+    out: Path = typer.Option(..., "--out", "-o"),
+    pixel_m: float = typer.Option(..., help="Metres per label pixel in the world (rescales)."),
+    seed: int = typer.Option(1),
+    concentrations: str = typer.Option(
+        "", help="Comma-separated target concentration per label value (default 0.02 each)."),
+) -> None:
+    """Build a world whose habitat layout is a label raster, e.g. a TagLab map.
+
+    Example: reefscout world from-labels VOS_label.png --pixel-m 0.01 --out worlds/vos
+    """
+    from ..io import load_label_raster, write_json
+    from ..runinfo import run_metadata
+    from ..world import HabitatClass, save_world, world_from_labels
+    from ..world.preview import save_previews
+
+    raster = load_label_raster(labels)
+    k = raster.n_classes
+    conc = [float(c) for c in concentrations.split(",")] if concentrations else [0.02] * k
+    if len(conc) != k:
+        raise InputError(f"{len(conc)} concentrations for {k} label values; expected one each")
+    textures = ["sand", "reef", "rock", "seagrass", "anomaly"]
+    classes = [HabitatClass(f"class{i}", 0.0, 1.0, 0.3 * (i > 0), conc[i],
+                            textures[i % len(textures)]) for i in range(k)]
+    world = world_from_labels(raster.labels[::-1], pixel_m, classes, seed,
+                              name=labels.stem)  # image row 0 is north
+    save_world(world, out)
+    write_json(out / "meta.json", run_metadata(seed, {"labels": str(labels),
+                                                      "pixel_m": pixel_m,
+                                                      "concentrations": conc}))
+    _print_world(world, out, save_previews(world, out / "previews"))
+
+
+def _print_world(world, out: Path, files: list[Path]) -> None:
+    t = Table(title=f"world {world.config.name} -> {out}")
+    for c in ("class", "area", "target concentration"):
+        t.add_column(c)
+    frac = world.fractions.reshape(-1, world.n_classes).mean(axis=0)
+    for i, c in enumerate(world.config.classes):
+        t.add_row(c.name, f"{frac[i]:.1%}", f"{c.target_concentration:g}")
+    Console().print(t)
+    console.print(f"{world.grid.rows} x {world.grid.cols} cells of {world.grid.cell_m} m, "
+                  f"{int(world.targets.sum())} targets; previews: "
+                  + ", ".join(str(f) for f in files))
+
+
+@world_app.command("render")
+def world_render(
+    world_dir: Path = typer.Argument(..., help="A folder written by `world generate`."),
+    out: Path = typer.Option(..., "--out", "-o", help="Frame folder to write."),
+    frames: int = typer.Option(50, help="Number of frames along a lawnmower survey."),
+    water: str = typer.Option("coastal", help="clear, coastal, hard or turbid."),
+    altitude: float = typer.Option(2.5, help="Camera altitude above the sea floor (m)."),
+    spacing: float = typer.Option(2.0, help="Distance between survey legs (m)."),
+    width: int = typer.Option(640),
+    height: int = typer.Option(480),
+    hfov: float = typer.Option(60.0, help="Horizontal field of view (degrees)."),
+    seed: int = typer.Option(0, help="Seed of the sensor noise."),
+) -> None:
+    """Render camera frames along a lawnmower path, with ground truth, into a frame folder.
+
+    Example: reefscout world render worlds/tektite1 --frames 100 --out frames/tektite1
+    """
+    from ..camera import CameraIntrinsics
+    from ..io import FrameWriter, write_json
+    from ..runinfo import run_metadata
+    from ..world import Renderer, load_world, survey_trajectory
+
+    world = load_world(world_dir)
+    intr = CameraIntrinsics.from_fov(width, height, hfov)
+    renderer = Renderer(world, water, intr)
+    traj = survey_trajectory(world, frames, altitude_m=altitude, spacing_m=spacing)
+    rng = np.random.default_rng(seed)
+    params = {"world": str(world_dir), "frames": frames, "water": water, "altitude_m": altitude,
+              "spacing_m": spacing, "intrinsics": intr.to_dict()}
+    out.mkdir(parents=True, exist_ok=True)
+    write_json(out / "meta.json", run_metadata(seed, params))
+    shown = []
+    with FrameWriter(out, meta={"world": str(world_dir), "water": renderer.water.to_dict()}) as w, \
+            progress_bar() as prog:
+        task = prog.add_task("rendering", total=len(traj))
+        for i in range(len(traj)):
+            f = renderer.render(traj.pose(i), rng, timestamp_s=float(traj.t_s[i]))
+            w.write(f)
+            if i % max(1, len(traj) // 4) == 0 and len(shown) < 4:
+                shown.append(f)
+            prog.advance(task)
+    _contact_sheet(shown, out / "preview.png")
+    console.print(f"wrote {len(traj)} frames to {out} (preview: {out / 'preview.png'})")
+
+
+def _contact_sheet(frames, path: Path) -> None:
+    from .._plot import pyplot
+
+    plt = pyplot()
+
+    if not frames:
+        return
+    fig, axes = plt.subplots(3, len(frames), figsize=(3.2 * len(frames), 7.5), squeeze=False)
+    for j, f in enumerate(frames):
+        axes[0, j].imshow(f.image)
+        axes[0, j].set_title(f"t = {f.timestamp_s:.0f} s: measured I")
+        axes[1, j].imshow(f.truth.J)
+        axes[1, j].set_title("true colour J")
+        axes[2, j].imshow(f.range_m, cmap="viridis")
+        axes[2, j].set_title(f"range {f.range_m[f.valid].min():.1f}-"
+                             f"{f.range_m[f.valid].max():.1f} m")
+        for a in axes[:, j]:
+            a.axis("off")
+    fig.tight_layout()
+    fig.savefig(path, dpi=90)
+    plt.close(fig)
