@@ -101,6 +101,12 @@ def test_table_reproduction_quick(tmp_path):
     with (out / "gaps.csv").open() as fh:
         gaps = {r["algorithm"]: r for r in csv.DictReader(fh)}
     assert float(gaps["Bayes-EBRM"]["excess"]) > 0 and float(gaps["TS"]["ratio"]) > 1
+    with (out / "explore.csv").open() as fh:  # per turn, the share of trials exploring
+        turns = list(csv.DictReader(fh))
+    assert [int(r["turn"]) for r in turns] == list(range(1, 201))
+    assert {"Bayes-optimal (DP)", "Bayes-EBRM", "TS"} <= set(turns[0])
+    assert all(0.0 <= float(v) <= 1.0 for r in turns for k, v in r.items() if k != "turn")
+    assert float(turns[0]["Bayes-optimal (DP)"]) == 0.0  # both arms at Beta(1, 1): no lower
 
 
 def test_bernoulli_kg_closed_form_against_monte_carlo():

@@ -28,7 +28,7 @@ from ..olp import (
 )
 from ..olp.bandits import BetaBandit
 from ..olp.baselines import IDS, TTEI, VIDS, DoubleSampling, KGExplore, KGStar, KGStarExplore
-from ..olp.bayes_optimal import BayesOptimal, BayesOptimalTable, decision_gaps
+from ..olp.bayes_optimal import BayesOptimal, cached_table, decision_gaps
 from ..olp.ebrm import AnytimeEBRM, BayesEBRM, EpiEBRM, GreedyEBRM, TaskEBRM, with_samples
 from ..olp.runner import RegretSummary
 from ..parallel import run_jobs
@@ -298,10 +298,12 @@ GAP_PHASES = ((0, 10), (10, 25), (25, 50), (50, 100), (100, 150), (150, 200))
 def _two_arm_gaps(exp: ExperimentOutput, setting: Setting, res, seed: int, quick: bool) -> str:
     """The exact optimum, and where each algorithm loses to it: decision gaps
     ``V*(s) - Q*(s, a)`` along its own trajectories, summed (performance-difference lemma), by
-    phase and by kind (pulling a lower-mean arm = exploring).  Writes ``gaps.csv`` and
-    ``figures/excess_regret.png``; returns the notes' text."""
+    phase and by kind (pulling a lower-mean arm = exploring), and how often each explores
+    turn by turn beside the optimum itself (Fig. A.1's "switches from exploration to
+    exploitation").  Writes ``gaps.csv``, ``explore.csv`` and ``figures/excess_regret.png``;
+    returns the notes' text."""
     T = setting.horizon
-    table = BayesOptimalTable(T)
+    table = cached_table(T)
     opt = table.regret
     exp.add(setting=setting.label, algorithm="Bayes-optimal (exact DP)", mean=opt,
             ci95="exact")
@@ -315,10 +317,14 @@ def _two_arm_gaps(exp: ExperimentOutput, setting: Setting, res, seed: int, quick
              "| algorithm | excess [95 %] | ratio to optimal | "
              + " | ".join(f"t {a}-{b}" for a, b in GAP_PHASES) + " | lost exploring |",
              "|---|---|---|" + "---|" * len(GAP_PHASES) + "---|"]
-    for name in GAP_ALGS:  # the same seed for each: the same means and outcomes
+    explore = {}
+    for name in ("Bayes-optimal (DP)", *GAP_ALGS):  # the same seed: same means and outcomes
         d = decision_gaps(table, _policy(name), n,
                           np.random.default_rng(np.random.SeedSequence([seed, 2])))
         g, e = d["gaps"], d["explore"]
+        explore[name] = e.mean(1)
+        if name == "Bayes-optimal (DP)":
+            continue
         m, h = mean_half(g.sum(0))
         phase = [g[a:b].sum(0).mean() for a, b in GAP_PHASES]
         share = (g * e).sum(0).mean() / m if m > 0 else 0.0
@@ -330,8 +336,16 @@ def _two_arm_gaps(exp: ExperimentOutput, setting: Setting, res, seed: int, quick
         lines.append(f"| {name} | {m:.3f} [{m - h:.3f}, {m + h:.3f}] | {(opt + m) / opt:.3f} | "
                      + " | ".join(f"{v:.3f}" for v in phase) + f" | {100 * share:.0f} % |")
     exp.write_rows("gaps.csv", rows)
+    exp.write_rows("explore.csv", [dict(turn=t + 1, **{k: float(v[t]) for k, v in
+                                                       explore.items()}) for t in range(T)])
+    lines += ["", "Share of trials exploring (pulling the arm of lower posterior mean), by "
+              "phase of turns:", "",
+              "| algorithm | " + " | ".join(f"t {a}-{b}" for a, b in GAP_PHASES) + " |",
+              "|---|" + "---|" * len(GAP_PHASES)]
+    lines += [f"| {name} | " + " | ".join(f"{v[a:b].mean():.3f}" for a, b in GAP_PHASES)
+              + " |" for name, v in explore.items()]
     plt = pyplot()
-    fig, ax = plt.subplots(figsize=(6, 4))
+    fig, (ax, bx) = plt.subplots(1, 2, figsize=(11, 4))
     for name, c in curves.items():
         ax.plot(np.arange(1, T + 1), c, label=name)
     ax.set_xlabel("turn t")
@@ -339,6 +353,16 @@ def _two_arm_gaps(exp: ExperimentOutput, setting: Setting, res, seed: int, quick
     ax.set_title(f"{setting.label}: where the regret is lost")
     ax.grid(alpha=0.3)
     ax.legend(fontsize=7)
+    w = 5  # turns per moving average
+    for name, v in explore.items():
+        bx.plot(np.arange(w, T + 1), np.convolve(v, np.ones(w) / w, "valid"), label=name,
+                **({"color": "k", "lw": 2} if name.startswith("Bayes-optimal") else {}))
+    bx.set_xlabel("turn t")
+    bx.set_ylabel(f"share of trials exploring ({w}-turn mean)")
+    bx.set_yscale("log")
+    bx.set_title("exploration, turn by turn")
+    bx.grid(alpha=0.3)
+    bx.legend(fontsize=7)
     fig.tight_layout()
     fig.savefig(exp.figure_path("excess_regret.png"), dpi=120)
     plt.close(fig)

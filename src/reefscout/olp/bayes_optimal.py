@@ -35,7 +35,7 @@ from .bandits import BernoulliBandit
 from .policies import Policy
 
 __all__ = ["BayesOptimal", "BayesOptimalTable", "bayes_optimal_regret", "bayes_optimal_value",
-           "decision_gaps"]
+           "cached_table", "decision_gaps"]
 
 _MAX_TABLE_HORIZON = 300  # ~2.8 GB of float64 states
 
@@ -183,6 +183,12 @@ def _table(horizon: int, a: float, b: float) -> BayesOptimalTable:
     return BayesOptimalTable(horizon, a, b)
 
 
+def cached_table(horizon: int, a: float = 1.0, b: float = 1.0) -> BayesOptimalTable:
+    """The :class:`BayesOptimalTable` of ``(horizon, Beta(a, b))``, built once per process
+    (the one :class:`BayesOptimal` uses; 0.56 GB at T = 200)."""
+    return _table(int(horizon), float(a), float(b))
+
+
 class BayesOptimal(Policy):
     """The exact Bayes-optimal policy of a 2-arm Bernoulli bandit (``argmax_k Q_t(k)``, ties
     at random), from a :class:`BayesOptimalTable` built once per (horizon, prior) and process."""
@@ -194,7 +200,7 @@ class BayesOptimal(Policy):
             raise ConfigError(f"the exact Bayes-optimal policy needs a 2-arm Bernoulli bandit, "
                               f"got {problem!r}")
         super().__init__(problem, n_trials, horizon, rng)
-        self.table = _table(int(horizon), float(problem.a), float(problem.b))
+        self.table = cached_table(horizon, problem.a, problem.b)
 
     def select(self, t: int) -> np.ndarray:
         q = self.table.q(t - 1, self.n, self.s)
