@@ -206,6 +206,30 @@ def test_environment_2_robots_share_little(seed):
     assert not np.array_equal(lab, make_environment(2, seed + 10).cell_labels)
 
 
+@pytest.mark.parametrize("seed", [1000, 1001])
+def test_environment_1_is_half_in_shade(seed):
+    """Environment #1 (Fig. 3.5a: "sand in both shaded and well lit conditions"): the same
+    habitats as the unshaded world of its seed, with the texture gain scaled by a light field
+    between SHADE_LEVEL and 1 that puts half the cells in shade; lit and shaded parts both
+    hold sand."""
+    from reefscout.experiments.fusion import AREA_M, GRID, SHADE_LEVEL, make_environment
+    from reefscout.world.reef import WorldConfig, _classes, generate_world
+
+    world = make_environment(1, seed)
+    plain = generate_world(WorldConfig("fusion-env1", AREA_M * GRID[1], AREA_M * GRID[0],
+                                       _classes(0.04, 0.08, 0.04, 0.02), depth_m=9.0), seed)
+    assert np.array_equal(world.fine_labels, plain.fine_labels)
+    assert np.array_equal(world.targets, plain.targets)
+    light = world.tint / plain.tint
+    assert np.allclose(light, light[..., :1], rtol=1e-5)  # one gain for all three channels
+    light = light[..., 0]
+    assert SHADE_LEVEL - 1e-6 <= light.min() and light.max() <= 1 + 1e-6
+    shaded = light < (1 + SHADE_LEVEL) / 2
+    assert abs(shaded.mean() - 0.5) <= 1 / shaded.size
+    sand = world.cell_labels == 0
+    assert (sand & shaded).mean() > 0.3 and (sand & ~shaded).mean() > 0.3
+
+
 def test_fusion_experiment_one_environment(tmp_path):
     import csv
 

@@ -1,8 +1,9 @@
 """Multi-robot map fusion experiment (thesis Sec. 3.4-3.5, Table 3.1, Figs. 3.5 and 3.7).
 
-Two synthetic environments on a 4 x 3 grid of robot areas: #1 sparse, varied phenomena over
-sand (every area sees similar things); #2 twelve habitats, two per area, placed so that two
-robots share at most one (the robots see very different things; see ``ENV2_HABITATS``).
+Two synthetic environments on a 4 x 3 grid of robot areas: #1 sparse phenomena over sand,
+half of it in shade (every area sees similar things, under one light or the other); #2
+twelve habitats, two per area, placed so that two robots share at most one (the robots see
+very different things; see ``ENV2_HABITATS``).
 Each robot surveys its own area (lawnmower, rendered frames) with its own online topic model;
 random subsets of 1..N robots are fused with CLEAR (topic overlap, cosine), sequential
 Hungarian (L1, L2, cosine) and ID-based matching, and scored by AMI against the ground-truth
@@ -30,6 +31,10 @@ METHODS = {"CLEAR-TO": ("clear", "overlap"), "CLEAR-cosine": ("clear", "cosine")
            "Hungarian-cosine": ("hungarian-cosine", None), "ID-based": ("id", None)}
 AREA_M = 9.0  # each robot's area is 9 x 9 m
 GRID = (3, 4)  # rows x cols of robot areas
+#: environment #1's lighting: shaded parts of the site reflect this share of the light of lit
+#: ones; the shade is a smooth random field of this correlation length, cut at its median
+SHADE_LEVEL = 0.5
+SHADE_LENGTH_M = 10.0
 #: environment #2's habitats (name, relief m, target concentration).  Sec. 3.5: "very little in
 #: common between what any pair of robots observed": the 12 classes lie on a cycle in a random
 #: order per world and area i holds classes i and i + 1 of it, so two areas share at most one
@@ -47,11 +52,22 @@ def make_environment(env: int, seed: int):
     from ..world.reef import _classes, generate_world, world_from_labels
 
     if env == 1:
+        import dataclasses
+
+        from ..world.habitat import smooth_field
         from ..world.reef import WorldConfig
 
         cfg = WorldConfig("fusion-env1", AREA_M * GRID[1], AREA_M * GRID[0],
                           _classes(0.04, 0.08, 0.04, 0.02), depth_m=9.0)
-        return generate_world(cfg, seed)
+        world = generate_world(cfg, seed)
+        # "sand in both shaded and well lit conditions" (Fig. 3.5a): half the site lies in
+        # shade, in patches of about a robot's area, with soft edges
+        g = np.random.default_rng([seed, 1])
+        field = smooth_field(world.grid.shape, cfg.cell_m, SHADE_LENGTH_M, g, cfg.cell_m)
+        lit = 1.0 / (1.0 + np.exp(-(field - np.median(field)) / 0.15))
+        light = SHADE_LEVEL + (1.0 - SHADE_LEVEL) * lit
+        return dataclasses.replace(world, tint=(world.tint * light[..., None]
+                                                ).astype(np.float32))
     from ..world.habitat import HabitatClass
 
     rng = np.random.default_rng([seed, 2])
