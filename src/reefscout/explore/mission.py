@@ -475,7 +475,8 @@ class Mission:
         return pos, t, n
 
     def _valuation(self, t_now) -> PlanValuation | SampleValuation:
-        """Where plans are valued for a query sent at ``t_now``.  Its label can only change
+        """Where plans are valued for a query sent at ``t_now`` (sample selection:
+        :meth:`_sample_valuation`).  Its label can only change
         plans made once it has arrived (``t_now + link.transfer_s``) and, while the coarse
         survey runs, once the survey is over: the robot's position, visited cells and horizon
         are taken at that time, following its current intentions until then (the rest of the
@@ -500,7 +501,7 @@ class Mission:
             cells, segs, seg0 = cells[:0], None, -1
             if t_ready > t:  # the plan the robot would start the second stage with
                 plan = PlanValuation(self.sim, Zt, vis, pos,
-                                  self.sim.horizon_cells(t))._plan(self.model)
+                                     self.sim.horizon_cells(t))._plan(self.model)
                 cells, segs = plan.cells, plan.segments
         start = pos
         pos, t, n = self._walk(pos, cells, vis, t, t_ready)
@@ -509,7 +510,7 @@ class Mission:
             keep = _rest_of_segment(np.vstack([np.asarray(start)[None], cells]),
                                     np.concatenate([[seg0], segs]), n + 1)
         return PlanValuation(self.sim, Zt, vis, pos, self.sim.horizon_cells(max(t, t_ready)),
-                          keep)
+                             keep)
 
     def _sample_valuation(self, t_now) -> SampleValuation:
         """Where sample plans are valued for a query sent at ``t_now`` (Sec. 6.5.2).  The
