@@ -205,3 +205,30 @@ def test_bayes_optimal_refuses_what_it_cannot_solve():
         table.q(2, np.array([[1.0, 0.0]]), np.array([[0.0, 0.0]]))  # counts sum to 1, not 2
     with pytest.raises(ConfigError, match="not a state"):
         table.q(2, np.array([[1.0, 1.0]]), np.array([[2.0, 0.0]]))  # 2 successes in 1 pull
+
+
+def test_trial_notes_pair_task_ebrm_with_the_best_other_algorithm(tmp_path):
+    """Figs. 5.1/5.8: the notes give, per N and measure, Task-EBRM minus the best other
+    algorithm paired by trial; its mean is the difference of the two means in results.csv."""
+    import csv
+    import re
+
+    from reefscout.experiments.olp import run_experiment
+
+    out = run_experiment("trial", tmp_path / "t", trials=40, quick=True, seed=3)
+    with (out / "results.csv").open() as fh:
+        rows = {(r["setting"], r["algorithm"]): r for r in csv.DictReader(fh)}
+    notes = (out / "table.md").read_text()
+    found = re.findall(r"- (trial N=\d+), expected: .*Task-EBRM - ([^:]+): ([+-][\d.]+) "
+                       r"\[([+-][\d.]+), ([+-][\d.]+)\]", notes)
+    assert [f[0] for f in found] == ["trial N=0", "trial N=500", "trial N=2500",
+                                     "trial N=25000"]
+    for setting, other, m, lo, hi in found:
+        n = setting.split("=")[1]
+        task = float(rows[(setting, f"Task-EBRM (N={n})")]["final_expected_task_regret"])
+        best = float(rows[(setting, other)]["final_expected_task_regret"])
+        assert float(m) == pytest.approx(task - best, abs=0.006)
+        assert float(lo) <= float(m) <= float(hi)
+        others = [float(r["final_expected_task_regret"]) for (s, a), r in rows.items()
+                  if s == setting and not a.startswith("Task-EBRM")]
+        assert best == min(others)

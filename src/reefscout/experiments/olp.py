@@ -379,7 +379,8 @@ def _trial_notes(all_res) -> str:
              "against the true means (one wrong final choice costs 0.2 N failures, so it is "
              "noisy); 'expected': the post-trial part the final posterior expects, N x "
              "epistemic uncertainty (the x-axis of Fig. 5.1).  Least mean [95 % interval] "
-             "and the runner-up:"]
+             "and the runner-up, and Task-EBRM minus the best other algorithm, paired by "
+             "trial (every algorithm sees the same outcomes):"]
     for s, res in all_res:
         for metric, label in (("task_regret", "realized"), ("expected_task_regret",
                                                             "expected")):
@@ -389,6 +390,11 @@ def _trial_notes(all_res) -> str:
             for k in order[:2]:
                 m, h = mean_half(v[k])
                 parts.append(f"{k} {m:.1f} [{m - h:.1f}, {m + h:.1f}]")
+            task = next((k for k in v if k.startswith("Task-EBRM")), None)
+            if task is not None:
+                other = next(k for k in order if k != task)
+                m, h = mean_half(v[task] - v[other])
+                parts.append(f"Task-EBRM - {other}: {m:+.2f} [{m - h:+.2f}, {m + h:+.2f}]")
             lines.append(f"- {s.label}, {label}: " + "; ".join(parts))
     return "\n".join(lines)
 
