@@ -318,12 +318,12 @@ def _two_arm_gaps(exp: ExperimentOutput, setting: Setting, res, seed: int, quick
              + " | ".join(f"t {a}-{b}" for a, b in GAP_PHASES) + " | lost exploring |",
              "|---|---|---|" + "---|" * len(GAP_PHASES) + "---|"]
     explore = {}
-    for name in ("Bayes-optimal (DP)", *GAP_ALGS):  # the same seed: same means and outcomes
+    for name in (BayesOptimal.name, *GAP_ALGS):  # the same seed: same means and outcomes
         d = decision_gaps(table, _policy(name), n,
                           np.random.default_rng(np.random.SeedSequence([seed, 2])))
         g, e = d["gaps"], d["explore"]
         explore[name] = e.mean(1)
-        if name == "Bayes-optimal (DP)":
+        if name == BayesOptimal.name:  # its gaps are zero: only its exploration is shown
             continue
         m, h = mean_half(g.sum(0))
         phase = [g[a:b].sum(0).mean() for a, b in GAP_PHASES]
@@ -356,7 +356,7 @@ def _two_arm_gaps(exp: ExperimentOutput, setting: Setting, res, seed: int, quick
     w = 5  # turns per moving average
     for name, v in explore.items():
         bx.plot(np.arange(w, T + 1), np.convolve(v, np.ones(w) / w, "valid"), label=name,
-                **({"color": "k", "lw": 2} if name.startswith("Bayes-optimal") else {}))
+                **({"color": "k", "lw": 2} if name == BayesOptimal.name else {}))
     bx.set_xlabel("turn t")
     bx.set_ylabel(f"share of trials exploring ({w}-turn mean)")
     bx.set_yscale("log")
