@@ -98,8 +98,7 @@ def mission_reproduce(
                                "missions kept in OUT/tables/jobs.sqlite (an interrupted run "
                                "resumes from them) and start again."),
 ) -> None:
-    """Reproduce the exploration tables or the run-time figures of thesis ch. 6, or measure
-    the full pipeline's gain over seeds.
+    """Reproduce the tables or run-time figures of thesis ch. 6, or the pipeline's gain.
 
     Tables keep every finished chunk of missions in OUT/tables/jobs.sqlite: run the same
     command again after an interruption, or with more --missions, and only what is missing

@@ -18,8 +18,10 @@ def demo(
     duration_s: float = typer.Option(1500.0, help="Mission duration T (s)."),
     bandwidth_kbps: float = typer.Option(3.3, help="Acoustic link bandwidth (kbit/s)."),
 ) -> None:
-    """One end-to-end mission: rendered frames -> DeepSeeColor -> online topic model -> EBRM
-    queries to a simulated supervisor -> hotspot plans, beside the pre-planned survey.
+    """One end-to-end mission beside the pre-planned survey, with a report.
+
+    Rendered frames -> DeepSeeColor -> online topic model -> EBRM queries to a simulated
+    supervisor -> hotspot plans.
 
     Example: reefscout demo --out demo-output
     """
