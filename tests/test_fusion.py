@@ -182,7 +182,37 @@ def test_fusion_experiment_quick(tmp_path):
         rows = list(csv.DictReader(fh))
     methods = {r["method"] for r in rows}
     assert {"CLEAR-cosine", "Hungarian-L1", "ID-based", "single robot"} <= methods
+    for env in ("1", "2"):  # the single robot is scored after each of the 12 areas
+        assert sorted(int(r["robots"]) for r in rows if r["environment"] == env
+                      and r["method"] == "single robot") == list(range(1, 13))
     assert all(-0.2 <= float(r["ami"]) <= 1 for r in rows if r["ami"] != "nan")
+
+
+def test_single_robot_map_after_each_area():
+    """The single robot's map after area n: it only grows, the last one is its final map, and
+    what area n adds lies within a camera footprint of that area (2.5 m altitude, at most
+    0.8 m of relief below, 60 x 45 deg field of view: half-diagonal 3.3 tan(30 deg) x 1.25 =
+    2.4 m, plus a 0.5 m cell)."""
+    from reefscout.experiments.fusion import AREA_M, GRID, _robot_job
+
+    areas = [(r, c) for r in range(GRID[0]) for c in range(GRID[1])]
+    out = _robot_job(dict(env=1, world_seed=1000, robot=-1, areas=areas, frames=3, width=160,
+                          k_max=8), np.random.default_rng(0))
+    after = out["labels_after_area"]
+    assert after.shape == (len(areas), *out["labels"].shape)
+    assert np.array_equal(after[-1], out["labels"])
+    seen = after >= 0
+    assert np.all(seen[:-1] <= seen[1:])  # a cell once seen stays seen
+    cell = 0.5
+    rows, cols = np.indices(seen.shape[1:])
+    y, x = (rows + 0.5) * cell, (cols + 0.5) * cell
+    reach = 2.4 + cell
+    for n, (r, c) in enumerate(areas):
+        new = seen[n] & ~seen[n - 1] if n else seen[0]
+        assert new.any()
+        inside = ((x >= c * AREA_M - reach) & (x <= (c + 1) * AREA_M + reach)
+                  & (y >= r * AREA_M - reach) & (y <= (r + 1) * AREA_M + reach))
+        assert np.all(inside[new]), f"area {n} adds cells beyond its footprint"
 
 
 @pytest.mark.parametrize("seed", [2000, 2001])

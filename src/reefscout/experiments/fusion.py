@@ -7,8 +7,9 @@ very different things; see ``ENV2_HABITATS``).
 Each robot surveys its own area (lawnmower, rendered frames) with its own online topic model;
 random subsets of 1..N robots are fused with CLEAR (topic overlap, cosine), sequential
 Hungarian (L1, L2, cosine) and ID-based matching, and scored by AMI against the ground-truth
-habitats over the cells the subset observed.  A single robot that surveys every area with as
-many frames as all robots together is the reference.
+habitats over the cells the subset observed.  A single robot that surveys the areas one after
+another, with as many frames per area as a robot of the team, is the reference: its map after
+n areas is scored against n fused robots.
 """
 
 from __future__ import annotations
@@ -114,15 +115,21 @@ def _robot_job(params, rng):
     model = TopicModel(world.grid, TopicModelConfig(k_max=params["k_max"]), rng=rng)
     g_noise = np.random.default_rng([wseed, params["robot"] + 1])
     t = 0.0
+    progress = []  # the map after each area: what a robot that stopped there would have
     for r, c in areas:
         for x, y, z, yaw, ts in _area_poses(world, r, c, frames, t):
             f = renderer.render(Pose.look_down(x, y, z, yaw), g_noise, ts)
             model.observe(f)
             model.refine(max_sweeps=8)
         t += frames
+        if len(areas) > 1:
+            progress.append(RobotMap.from_topic_model(model).labels)
     m = RobotMap.from_topic_model(model)
-    return {"descriptors": m.descriptors, "labels": m.labels, "last_seen": m.last_seen,
-            "weights": m.weights, "ordinal_blocks": m.ordinal_blocks}
+    out = {"descriptors": m.descriptors, "labels": m.labels, "last_seen": m.last_seen,
+           "weights": m.weights, "ordinal_blocks": m.ordinal_blocks}
+    if len(areas) > 1:
+        out["labels_after_area"] = np.stack(progress).astype(np.int16)
+    return out
 
 
 def run_fusion(out: Path, *, seed: int = 0, quick: bool = False, repeats: int | None = None,
@@ -178,11 +185,15 @@ def run_fusion(out: Path, *, seed: int = 0, quick: bool = False, repeats: int | 
             truth = make_environment(env, 1000 * env + rep).cell_labels
             robots = [RobotMap(**r) for j, r in zip(jobs, res, strict=True)
                       if j["env"] == env and j["rep"] == rep and j["robot"] >= 0]
-            single = next(RobotMap(**r) for j, r in zip(jobs, res, strict=True)
+            single = next(r for j, r in zip(jobs, res, strict=True)
                           if j["env"] == env and j["rep"] == rep and j["robot"] < 0)
-            obs = single.labels >= 0
-            scores.setdefault((env, "single robot", n_robots), []).append(
-                ami(truth[obs], single.labels[obs]))
+            # the single robot after n areas, scored over what it has seen (Sec. 3.4.2: "the
+            # quality of the map it produced after exploring the same area as the N fused
+            # robots")
+            for n, lab in enumerate(single["labels_after_area"], start=1):
+                obs = lab >= 0
+                scores.setdefault((env, "single robot", n), []).append(
+                    ami(truth[obs], lab[obs]))
             sizes += [shared_bytes(m) for m in robots]
             for n in range(1, n_robots + 1):
                 for _ in range(1 if n == n_robots else subsets):
@@ -219,13 +230,16 @@ def _plot(exp: ExperimentOutput) -> None:
                            and r["method"] == name), key=lambda r: r["robots"])
             x = [r["robots"] for r in rows]
             (line,) = ax.plot(x, [r["ami"] for r in rows], "o-", label=name)
-            lo, hi = np.array([[float(v) for v in r["ci95"].strip("[]").split(",")]
-                               for r in rows]).T
+            lo, hi = _bounds(rows)
             ax.fill_between(x, lo, hi, color=line.get_color(), alpha=0.12, lw=0)
-        single = [r for r in exp.rows if r["environment"] == env and r["method"] ==
-                  "single robot"]
+        single = sorted((r for r in exp.rows if r["environment"] == env
+                         and r["method"] == "single robot"), key=lambda r: r["robots"])
         if single:
-            ax.axhline(single[0]["ami"], color="k", ls="--", label="single robot, same area")
+            x = [r["robots"] for r in single]
+            ax.plot(x, [r["ami"] for r in single], "s--", color="red",
+                    label="single robot, same area")
+            lo, hi = _bounds(single)
+            ax.fill_between(x, lo, hi, color="red", alpha=0.08, lw=0)
         ax.set_xlabel("robots fused")
         ax.set_ylabel("AMI vs ground truth (95 % interval shaded)")
         ax.set_title(f"environment #{env}")
@@ -234,3 +248,8 @@ def _plot(exp: ExperimentOutput) -> None:
     fig.tight_layout()
     fig.savefig(exp.figure_path("ami_vs_robots.png"), dpi=120)
     plt.close(fig)
+
+
+def _bounds(rows) -> np.ndarray:
+    """Lower and upper ends of the rows' ``ci95`` strings, shape (2, len(rows))."""
+    return np.array([[float(v) for v in r["ci95"].strip("[]").split(",")] for r in rows]).T
