@@ -24,20 +24,16 @@ from .._validate import positive_float, positive_int
 from ..errors import ConfigError, ShapeError
 from .extrapolate import KNNExtrapolator, OracleExtrapolator
 from .link import AcousticLink
-from .planner import HotspotPlanner, boustrophedon_cells, chain, connect
+from .planner import HotspotPlanner, connect
 from .query import QueryContext, make_selector
 from .reward import BetaConcentration
+from .survey import SURVEYS, extend_survey, random_start, survey_path, survey_spec
 from .valuation import PlanValuation, SampleValuation, top_samples
 
 __all__ = ["SURVEYS", "GroundTruthSupervisor", "Mission", "MissionConfig", "MissionResult",
            "StaticSemantics", "run_mission", "survey_baseline"]
 
 log = logging.getLogger(__name__)
-
-#: Coarse and dense surveys of Sec. 6.5.1-6.5.2: (width m, height m, arms)
-SURVEYS = {"booby": ((26.0, 25.0, 10), (28.5, 26.5, 18)),
-           "tektite": ((42.5, 32.5, 6), (50.0, 38.0, 12))}
-
 
 @dataclass(frozen=True)
 class MissionConfig:
@@ -135,48 +131,6 @@ class MissionResult:
     config: dict = field(default_factory=dict)
 
 
-def _survey_spec(world, cfg: MissionConfig):
-    name = world.config.name
-    coarse, dense = SURVEYS.get(name, (None, None))
-    if cfg.coarse is not None:
-        coarse = cfg.coarse
-    if cfg.dense is not None:
-        dense = cfg.dense
-    W, H = world.config.width_m, world.config.height_m
-    if coarse is None:  # about 10 minutes at the mission speed over 80 % of the site
-        w, h = 0.8 * W, 0.8 * H
-        arms = max(2, round((cfg.speed_mps * 600 - h) / w))
-        coarse = (w, h, arms)
-    if dense is None:
-        dense = (0.9 * W, 0.9 * H, 2 * coarse[2])
-    return coarse, dense
-
-
-def _rect_cells(world, spec):
-    """Row and column ranges of a survey rectangle centred on the site."""
-    R, C = world.grid.shape
-    cell = world.grid.cell_m
-    w, h = min(spec[0] / cell, C - 1), min(spec[1] / cell, R - 1)
-    c0 = round((C - 1 - w) / 2)
-    r0 = round((R - 1 - h) / 2)
-    return (r0, r0 + round(h)), (c0, c0 + round(w)), int(spec[2])
-
-
-def _survey_path(world, start, coarse, dense=None) -> tuple[np.ndarray, int]:
-    """Transit from ``start`` to the nearest coarse-survey corner, the coarse survey, then
-    (optionally) the dense survey; returns cells and the index where the coarse survey ends."""
-    rows, cols, arms = _rect_cells(world, coarse)
-    corners = [(rows[0], cols[0]), (rows[0], cols[1]), (rows[1], cols[0]), (rows[1], cols[1])]
-    k = int(np.argmin([max(abs(start[0] - r), abs(start[1] - c)) for r, c in corners]))
-    survey = boustrophedon_cells(rows, cols, arms, start_corner=[0, 1, 2, 3][k])
-    coarse_path = chain(survey, None, start=start)
-    if dense is None:
-        return coarse_path, len(coarse_path)
-    drows, dcols, darms = _rect_cells(world, dense)
-    d = chain(boustrophedon_cells(drows, dcols, darms), None, start=coarse_path[-1])
-    return np.vstack([coarse_path, d]), len(coarse_path)
-
-
 def _step_time(a, b, cfg: MissionConfig, cell_m: float) -> float:
     return math.hypot(b[0] - a[0], b[1] - a[1]) * cell_m / cfg.speed_mps
 
@@ -245,45 +199,16 @@ class StaticSemantics:
         return self.Z
 
 
-def _random_start(world, rng) -> tuple[int, int]:
-    R, C = world.grid.shape
-    return int(rng.integers(R)), int(rng.integers(C))
-
-
-def _extend_survey(world, cfg: MissionConfig, path: np.ndarray, dense) -> np.ndarray:
-    """Append offset passes over the dense survey's rectangle until the path lasts T."""
-    cell_m = world.grid.cell_m
-
-    def duration(p):
-        return float(np.linalg.norm(np.diff(p, axis=0), axis=1).sum()) * cell_m / cfg.speed_mps
-
-    rows, cols, arms = _rect_cells(world, dense)
-    spacing = (rows[1] - rows[0]) / max(arms - 1, 1)
-    k = 1
-    while duration(path) < cfg.duration_s and k < 64:
-        frac, denom, i = 0.0, 1.0, k  # van der Corput: 1/2, 1/4, 3/4, 1/8, ...
-        while i:
-            denom *= 2
-            frac += (i % 2) / denom
-            i //= 2
-        off = round(frac * spacing)
-        r0, r1 = rows[0] + off, min(rows[1] + off, world.grid.shape[0] - 1)
-        legs = boustrophedon_cells((r0, r1), cols, arms, start_corner=2 * (k % 2))
-        path = np.vstack([path, chain(legs, None, start=path[-1])])
-        k += 1
-    return path
-
-
 def survey_baseline(world, cfg: MissionConfig, rng: np.random.Generator) -> MissionResult:
     """The pre-planned survey of the same duration from the same random start: the coarse
     survey then the dense one (Sec. 6.5.2's path), truncated at T; if that ends before T (the
     longer missions), further passes over the dense survey's area with legs offset between
     the earlier ones (van der Corput fractions of the leg spacing) keep it seeing new cells.
     For sample selection the baseline samples once every ``baseline_sample_period_s``."""
-    start = _random_start(world, rng)
-    coarse, dense = _survey_spec(world, cfg)
-    path, _ = _survey_path(world, start, coarse, dense)
-    path = _extend_survey(world, cfg, path, dense)
+    start = random_start(world, rng)
+    coarse, dense = survey_spec(world, cfg)
+    path, _ = survey_path(world, start, coarse, dense)
+    path = extend_survey(world, cfg, path, dense)
     sim = _Sim(world, cfg, None)
     t, pos = 0.0, start
     seen = {start}
@@ -356,7 +281,7 @@ class Mission:
     def __init__(self, world, cfg: MissionConfig, rng: np.random.Generator, *,
                  semantic_map=None, supervisor=None, observer=None) -> None:
         self.world, self.cfg = world, cfg
-        self.start = _random_start(world, rng)
+        self.start = random_start(world, rng)
         self._g_sel = rng.spawn(1)[0]
         if hasattr(semantic_map, "current"):
             self.source = semantic_map
@@ -366,8 +291,8 @@ class Mission:
                 Z = Z[..., rng.permutation(Z.shape[-1])]
             self.source = StaticSemantics(Z)
         self.sim = _Sim(world, cfg, self.source.current())
-        coarse, dense = _survey_spec(world, cfg)
-        self.stage1, self.t1_idx = _survey_path(world, self.start, coarse,
+        coarse, dense = survey_spec(world, cfg)
+        self.stage1, self.t1_idx = survey_path(world, self.start, coarse,
                                                 dense if cfg.mission == "sample" else None)
         k = self.source.k
         self.model = BetaConcentration(k, *cfg.prior)
