@@ -115,3 +115,32 @@ def test_color_commands(tmp_path, rng):
                               "--first-iters", "20", "--iters", "2"])
     assert res.exit_code == 0, res.output
     assert sorted(p.name for p in (tmp_path / "s").glob("*.png")) == ["0.png", "1.png", "2.png"]
+
+
+def test_progress_in_a_log_file_is_lines_with_counts_and_time_left(monkeypatch):
+    """Where stderr is no terminal (nohup, a log file) rich draws only the final bar; the
+    commands' progress then also prints lines, at most one per interval, and a count
+    ``done/total`` in an experiment's message drives the bar."""
+    import io
+
+    from rich.console import Console
+
+    from reefscout.cli import _common
+
+    for interval, lines in ((0.0, 5), (3600.0, 1)):
+        log = Console(file=io.StringIO(), force_terminal=False, width=200)
+        monkeypatch.setattr(_common, "console", log)
+        monkeypatch.setattr(_common, "PLAIN_PROGRESS_S", interval)
+        with _common.reporting("missions") as say:
+            for done in range(5):
+                say(f"missions: {done}/4 chunks")
+        out = log.file.getvalue().splitlines()
+        said = [ln for ln in out if "elapsed" in ln]
+        assert len(said) == lines, out
+        assert said[0].startswith("missions: 0/4 chunks 0/4 (elapsed 0:00:00")
+        assert "4/4" in out[-1]  # rich's final state of the bar
+    shown = Console(file=io.StringIO(), force_terminal=True, width=200)
+    monkeypatch.setattr(_common, "console", shown)
+    with _common.reporting("x") as say:
+        say("x: 1/2")
+    assert "elapsed" not in shown.file.getvalue()  # a terminal gets the live bar only

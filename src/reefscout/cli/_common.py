@@ -2,6 +2,12 @@
 
 from __future__ import annotations
 
+import re
+import time
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
+from datetime import timedelta
+
 import numpy as np
 from rich.console import Console
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
@@ -11,9 +17,71 @@ from ..errors import InputError
 console = Console(stderr=True)
 
 
-def progress_bar() -> Progress:
-    return Progress(TextColumn("[bold]{task.description}"), BarColumn(), MofNCompleteColumn(),
-                    TimeRemainingColumn(), console=console)
+#: where stderr is no terminal (a log file, ``nohup``), progress is a line this often (s)
+PLAIN_PROGRESS_S = 60.0
+
+
+class _Progress(Progress):
+    """A rich progress bar.  Rich draws nothing but the final state where its console is no
+    terminal, so there, for runs of hours into a log file, it also prints each task's state
+    as a line: at the first update and then at most every ``interval_s`` seconds."""
+
+    def __init__(self, *columns, interval_s: float, **kwargs):
+        super().__init__(*columns, **kwargs)
+        self.interval_s = float(interval_s)
+        self._logged = -np.inf
+
+    def update(self, task_id, **kwargs) -> None:
+        super().update(task_id, **kwargs)
+        self._log()
+
+    def advance(self, task_id, advance: float = 1) -> None:
+        super().advance(task_id, advance)
+        self._log()
+
+    def _log(self) -> None:
+        now = time.monotonic()
+        if self.console.is_terminal or now - self._logged < self.interval_s:
+            return
+        self._logged = now
+        for t in self.tasks:
+            line = t.description
+            if t.total is not None:
+                line += f" {t.completed:g}/{t.total:g}"
+            line += f" (elapsed {timedelta(seconds=round(t.elapsed or 0))}"
+            if t.time_remaining is not None:
+                line += f", ~{timedelta(seconds=round(t.time_remaining))} left"
+            self.console.print(line + ")", highlight=False, markup=False)
+
+
+def progress_bar(interval_s: float | None = None) -> Progress:
+    """The commands' progress bar (a line every ``interval_s``, default ``PLAIN_PROGRESS_S``,
+    where stderr is no terminal)."""
+    return _Progress(TextColumn("[bold]{task.description}"), BarColumn(), MofNCompleteColumn(),
+                     TimeRemainingColumn(), console=console,
+                     interval_s=PLAIN_PROGRESS_S if interval_s is None else interval_s)
+
+
+_COUNT = re.compile(r"(\d+)/(\d+)")
+
+
+@contextmanager
+def reporting(what: str) -> Iterator[Callable[[str], None]]:
+    """A progress bar for an experiment's ``progress(message)`` callback, which it yields: each
+    message becomes the bar's text, and the last ``done/total`` count in it (``"missions:
+    12/480 chunks"``) moves the bar and its time estimate."""
+    with progress_bar() as prog:
+        task = prog.add_task(what, total=None)
+
+        def say(message: str) -> None:
+            counts = _COUNT.findall(message)
+            if counts:
+                done, total = map(int, counts[-1])
+                prog.update(task, description=message, completed=done, total=total)
+            else:
+                prog.update(task, description=message)
+
+        yield say
 
 
 def parse_list(text: str, allowed, what: str) -> list:

@@ -8,7 +8,7 @@ import numpy as np
 import typer
 
 from ..errors import InputError
-from ._common import console, progress_bar
+from ._common import console, progress_bar, reporting
 
 color_app = typer.Typer(help="Underwater colour correction (DeepSeeColor, thesis ch. 4).",
                         no_args_is_help=True)
@@ -131,8 +131,7 @@ def color_reproduce(
         if n not in EXPERIMENTS:
             raise InputError(f"unknown experiment {n!r}; expected one of {list(EXPERIMENTS)} "
                              "or all")
-        with console.status(f"color {n}") as status:
+        with reporting(f"color {n}") as say:
             folder = EXPERIMENTS[n](out / n, seed=seed, quick=quick,
-                                    progress=lambda msg, n=n, s=status: s.update(
-                                        f"color {n}: {msg}"))
+                                    progress=lambda msg, n=n, say=say: say(f"color {n}: {msg}"))
         console.print((folder / "table.md").read_text())

@@ -7,7 +7,7 @@ from pathlib import Path
 import numpy as np
 import typer
 
-from ._common import console, parse_list
+from ._common import console, parse_list, reporting
 
 fuse_app = typer.Typer(help="Fuse several robots' topic maps (CLEAR, thesis ch. 3).",
                        no_args_is_help=True)
@@ -83,9 +83,8 @@ def fuse_reproduce(
     from ..experiments.fusion import run_fusion
 
     envs = tuple(int(e) for e in parse_list(environments, ("1", "2"), "environments"))
-    with console.status("mapping and fusing") as status:
+    with reporting("mapping and fusing") as say:
         folder = run_fusion(out, seed=seed, quick=quick, repeats=repeats, frames=frames,
                             environments=envs, cluster=cluster, fresh=fresh,
-                            **({} if k_max is None else {"k_max": k_max}),
-                            progress=lambda m, s=status: s.update(m))
+                            **({} if k_max is None else {"k_max": k_max}), progress=say)
     console.print((folder / "table.md").read_text()[-3000:])

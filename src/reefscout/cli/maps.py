@@ -8,7 +8,7 @@ import numpy as np
 import typer
 
 from ..errors import InputError
-from ._common import console, progress_bar
+from ._common import console, progress_bar, reporting
 
 map_app = typer.Typer(help="Unsupervised semantic maps (online spatiotemporal topic model).",
                       no_args_is_help=True)
@@ -117,11 +117,10 @@ def map_reproduce(
     """
     from ..experiments.semantics import run_mapping, segment_real_frames
 
-    with console.status("mapping surveys") as status:
+    with reporting("mapping surveys") as say:
         folder = run_mapping(out, seed=seed, quick=quick, cluster=cluster,
-                             sampler_seeds=sampler_seeds,
-                             progress=lambda m, s=status: s.update(f"mapping: {m}"))
+                             sampler_seeds=sampler_seeds, progress=lambda m: say(f"mapping: {m}"))
         console.print((folder / "table.md").read_text())
-        status.update("segmenting the real frames in ../shared/data")
+        say("segmenting the real frames in ../shared/data")
         real = segment_real_frames(out.parent / "real_frames", seed=seed)
     console.print((real / "table.md").read_text())

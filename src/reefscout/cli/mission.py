@@ -16,7 +16,7 @@ from ._common import (
     parse_one,
     parse_pair,
     parse_prior,
-    progress_bar,
+    reporting,
 )
 
 mission_app = typer.Typer(help="Adaptive exploration missions with a simulated supervisor "
@@ -127,12 +127,10 @@ def mission_reproduce(
                             image_targets=parse_pair(image_targets, "image footprint",
                                                       "2.9,2.2"))
         n = missions or (8 if quick else 1500)
-        with progress_bar() as prog:
-            task = prog.add_task("missions", total=None)
+        with reporting("missions") as say:
             folder = run_tables(out / "tables", cells=cells, missions=n, seed=seed,
                                 cluster=cluster, world_seed=ws, n_worlds=n_worlds,
-                                fresh=fresh,
-                                progress=lambda m: prog.update(task, description=m))
+                                fresh=fresh, progress=say)
     elif what == "pipeline":
         from ..experiments.pipeline_missions import SOURCES, run_pipeline_missions
 
@@ -151,14 +149,12 @@ def mission_reproduce(
         targets_rule = parse_pair(image_targets, "image footprint", "2.9,2.2")
         if targets_rule is not None:
             mission["image_targets"] = targets_rule
-        with progress_bar() as prog:
-            task = prog.add_task("missions", total=None)
+        with reporting("missions") as say:
             folder = run_pipeline_missions(
                 out / "pipeline", seeds=missions or (2 if quick else 20), first_seed=seed,
                 world=world, world_seed=ws, bandwidth_kbps=kbps, selector=selector,
                 sources=parse_list(sources, SOURCES, "sources"), cluster=cluster,
-                mission=mission, pipeline={"hard": hard},
-                progress=lambda m: prog.update(task, description=m))
+                mission=mission, pipeline={"hard": hard}, progress=say)
     else:
         raise InputError(f"unknown target {what!r}; expected 'tables', 'runtime' or "
                          "'pipeline'")

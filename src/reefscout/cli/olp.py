@@ -7,7 +7,7 @@ from pathlib import Path
 import typer
 
 from ..errors import InputError
-from ._common import console
+from ._common import console, reporting
 
 olp_app = typer.Typer(help="Online-learning library experiments (thesis ch. 5).",
                       no_args_is_help=True)
@@ -31,9 +31,9 @@ def olp_reproduce(
 
     if name not in EXPERIMENTS:
         raise InputError(f"unknown experiment {name!r}; expected one of {list(EXPERIMENTS)}")
-    with console.status(f"olp {name}") as status:
+    with reporting(f"olp {name}") as say:
         folder = run_experiment(name, out / name, seed=seed, trials=trials, quick=quick,
-                                cluster=cluster, progress=lambda m, s=status: s.update(m))
+                                cluster=cluster, progress=say)
     console.print((folder / "table.md").read_text())
     figs = sorted((folder / "figures").glob("*.png"))
     if figs:
