@@ -236,10 +236,10 @@ def _plot(exp: ExperimentOutput) -> None:
                          and r["method"] == "single robot"), key=lambda r: r["robots"])
         if single:
             x = [r["robots"] for r in single]
-            ax.plot(x, [r["ami"] for r in single], "s--", color="red",
+            ax.plot(x, [r["ami"] for r in single], "s--", color="k",
                     label="single robot, same area")
             lo, hi = _bounds(single)
-            ax.fill_between(x, lo, hi, color="red", alpha=0.08, lw=0)
+            ax.fill_between(x, lo, hi, color="k", alpha=0.06, lw=0)
         ax.set_xlabel("robots fused")
         ax.set_ylabel("AMI vs ground truth (95 % interval shaded)")
         ax.set_title(f"environment #{env}")
