@@ -46,8 +46,9 @@ class _Progress(Progress):
         self._logged = now
         for t in self.tasks:
             line = t.description
-            if t.total is not None:
-                line += f" {t.completed:g}/{t.total:g}"
+            count = f"{t.completed:g}/{t.total:g}" if t.total is not None else ""
+            if count and count not in line:  # the experiments' messages carry their count
+                line += f" {count}"
             line += f" (elapsed {timedelta(seconds=round(t.elapsed or 0))}"
             if t.time_remaining is not None:
                 line += f", ~{timedelta(seconds=round(t.time_remaining))} left"
