@@ -185,7 +185,31 @@ def test_fusion_experiment_quick(tmp_path):
     for env in ("1", "2"):  # the single robot is scored after each of the 12 areas
         assert sorted(int(r["robots"]) for r in rows if r["environment"] == env
                       and r["method"] == "single robot") == list(range(1, 13))
+    # Fig. 3.7: all 12 robots fused after each tenth of their 6 frames (rounded: 1, ..., 6);
+    # after the last frame that is the 12-robot row of Table 3.1, the same maps fused
+    with (out / "over_time.csv").open() as fh:
+        over = list(csv.DictReader(fh))
+    assert sorted({int(r["frames"]) for r in over}) == [1, 2, 3, 4, 5, 6]
+    final = {(r["environment"], r["method"]): r["ami"] for r in over if r["frames"] == "6"}
+    table = {(r["environment"], r["method"]): r["ami"] for r in rows if r["robots"] == "12"
+             and r["method"] != "single robot"}
+    assert final.keys() == table.keys() and len(final) == 2 * 6
+    assert all(float(final[k]) == pytest.approx(float(table[k]), abs=1e-12) for k in final)
+    assert (out / "figures" / "ami_over_time.png").stat().st_size > 10_000
     assert all(-0.2 <= float(r["ami"]) <= 1 for r in rows if r["ami"] != "nan")
+
+
+def test_team_robot_keeps_its_map_at_each_mark():
+    from reefscout.experiments.fusion import _robot_job
+
+    out = _robot_job(dict(env=2, world_seed=2000, robot=3, areas=[(0, 3)], frames=5, width=160,
+                          k_max=8, marks=[2, 5]), np.random.default_rng(0))
+    assert len(out["over_time"]) == 2 and "labels_after_area" not in out
+    last = out["over_time"][-1]
+    for k in ("descriptors", "labels", "last_seen", "weights"):
+        assert np.array_equal(last[k], out[k])
+    seen = [m["labels"] >= 0 for m in out["over_time"]]
+    assert seen[0].sum() < seen[1].sum() and np.all(seen[0] <= seen[1])
 
 
 def test_single_robot_map_after_each_area():

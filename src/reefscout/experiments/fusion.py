@@ -22,7 +22,7 @@ from .._plot import pyplot
 from .._validate import positive_int
 from ..errors import ConfigError
 from ..parallel import run_jobs
-from .output import ExperimentOutput
+from .output import ExperimentOutput, mean_half
 from .semantics import ami
 
 __all__ = ["METHODS", "make_environment", "run_fusion"]
@@ -101,10 +101,40 @@ def _area_poses(world, r: int, c: int, n_frames: int, t0: float = 0.0):
                                                                           strict=True))]
 
 
-def _robot_job(params, rng):
-    """One robot's map of its area(s): the arrays of a :class:`RobotMap` and timings."""
-    from ..camera import CameraIntrinsics, Pose
+def _map_fields(model) -> dict:
+    """What :class:`~reefscout.fusion.RobotMap` holds of ``model``, as plain arrays."""
     from ..fusion import RobotMap
+
+    m = RobotMap.from_topic_model(model)
+    return {"descriptors": m.descriptors, "labels": m.labels, "last_seen": m.last_seen,
+            "weights": m.weights, "ordinal_blocks": m.ordinal_blocks}
+
+
+def _robot_map(result: dict):
+    """The :class:`~reefscout.fusion.RobotMap` of a :func:`_robot_job` result."""
+    from ..fusion import RobotMap
+
+    return RobotMap(**{k: result[k] for k in ("descriptors", "labels", "last_seen", "weights",
+                                              "ordinal_blocks")})
+
+
+def _fused_ami(maps, truth: np.ndarray) -> dict[str, float]:
+    """AMI against ``truth`` (R, C) over the cells the fused ``maps`` label, per method."""
+    from ..fusion import fuse
+
+    out = {}
+    for name, (method, sim) in METHODS.items():
+        fr = fuse(maps, method=method, similarity=sim or "cosine", threshold=0.75)
+        o = fr.labels >= 0
+        out[name] = ami(truth[o], fr.labels[o]) if o.any() else float("nan")
+    return out
+
+
+def _robot_job(params, rng):
+    """One robot's map of its area(s), as :func:`_map_fields`; a robot of the team (one area)
+    also keeps its map after each number of frames in ``params["marks"]`` (``over_time``, for
+    Fig. 3.7), the single robot its labels after each area (``labels_after_area``)."""
+    from ..camera import CameraIntrinsics, Pose
     from ..semantics import TopicModel, TopicModelConfig
     from ..world.render import Renderer
 
@@ -114,21 +144,24 @@ def _robot_job(params, rng):
     renderer = Renderer(world, "coastal", CameraIntrinsics.from_fov(width, width * 3 // 4, 60))
     model = TopicModel(world.grid, TopicModelConfig(k_max=params["k_max"]), rng=rng)
     g_noise = np.random.default_rng([wseed, params["robot"] + 1])
+    marks = set(params.get("marks", ())) if len(areas) == 1 else set()
     t = 0.0
-    progress = []  # the map after each area: what a robot that stopped there would have
+    after_area, over_time = [], []  # what a robot that stopped there would have
     for r, c in areas:
-        for x, y, z, yaw, ts in _area_poses(world, r, c, frames, t):
+        for i, (x, y, z, yaw, ts) in enumerate(_area_poses(world, r, c, frames, t), start=1):
             f = renderer.render(Pose.look_down(x, y, z, yaw), g_noise, ts)
             model.observe(f)
             model.refine(max_sweeps=8)
+            if i in marks:
+                over_time.append(_map_fields(model))
         t += frames
         if len(areas) > 1:
-            progress.append(RobotMap.from_topic_model(model).labels)
-    m = RobotMap.from_topic_model(model)
-    out = {"descriptors": m.descriptors, "labels": m.labels, "last_seen": m.last_seen,
-           "weights": m.weights, "ordinal_blocks": m.ordinal_blocks}
+            after_area.append(_map_fields(model)["labels"])
+    out = _map_fields(model)
     if len(areas) > 1:
-        out["labels_after_area"] = np.stack(progress).astype(np.int16)
+        out["labels_after_area"] = np.stack(after_area).astype(np.int16)
+    else:
+        out["over_time"] = over_time
     return out
 
 
@@ -148,7 +181,7 @@ def run_fusion(out: Path, *, seed: int = 0, quick: bool = False, repeats: int | 
     if not environments or not set(environments) <= {1, 2}:
         raise ConfigError(f"environments={environments!r}; expected a non-empty subset of "
                           "(1, 2)")
-    from ..fusion import RobotMap, fuse, shared_bytes
+    from ..fusion import shared_bytes
     from ..fusion.fuse import ORDINAL_SIGMA
 
     repeats = repeats or (1 if quick else 24)
@@ -156,20 +189,23 @@ def run_fusion(out: Path, *, seed: int = 0, quick: bool = False, repeats: int | 
     width = 320 if quick else 640
     n_robots = GRID[0] * GRID[1]
     areas = [(r, c) for r in range(GRID[0]) for c in range(GRID[1])]
+    # Fig. 3.7: the whole team's fused map after each tenth of its frames
+    marks = sorted({int(m) for m in np.linspace(frames / 10, frames, 10).round()} - {0})
     jobs = []
     for env in environments:
         for rep in range(repeats):
             wseed = 1000 * env + rep
             for i, a in enumerate(areas):
                 jobs.append(dict(env=env, world_seed=wseed, rep=rep, robot=i, areas=[a],
-                                 frames=frames, width=width, k_max=k_max))
+                                 frames=frames, width=width, k_max=k_max, marks=marks))
             jobs.append(dict(env=env, world_seed=wseed, rep=rep, robot=-1, areas=areas,
                              frames=frames, width=width, k_max=k_max))
     exp = ExperimentOutput(out, "fusion", seed, {"repeats": repeats, "frames": frames,
                                                  "environments": list(environments),
                                                  "k_max": k_max,
                                                  "robots": n_robots, "width": width,
-                                                 "subsets_per_size": subsets})
+                                                 "subsets_per_size": subsets,
+                                                 "over_time_frames": marks})
     store = Path(out) / "jobs.sqlite"
     if fresh:
         store.unlink(missing_ok=True)
@@ -179,12 +215,14 @@ def run_fusion(out: Path, *, seed: int = 0, quick: bool = False, repeats: int | 
                    else None)
     rng = np.random.default_rng(seed)
     scores: dict = {}
+    over_time: dict = {}  # (env, method, frames per robot) -> AMI per repeat
     sizes: list[int] = []
     for env in environments:
         for rep in range(repeats):
             truth = make_environment(env, 1000 * env + rep).cell_labels
-            robots = [RobotMap(**r) for j, r in zip(jobs, res, strict=True)
-                      if j["env"] == env and j["rep"] == rep and j["robot"] >= 0]
+            team = [r for j, r in zip(jobs, res, strict=True)
+                    if j["env"] == env and j["rep"] == rep and j["robot"] >= 0]
+            robots = [_robot_map(r) for r in team]
             single = next(r for j, r in zip(jobs, res, strict=True)
                           if j["env"] == env and j["rep"] == rep and j["robot"] < 0)
             # the single robot after n areas, scored over what it has seen (Sec. 3.4.2: "the
@@ -195,26 +233,34 @@ def run_fusion(out: Path, *, seed: int = 0, quick: bool = False, repeats: int | 
                 scores.setdefault((env, "single robot", n), []).append(
                     ami(truth[obs], lab[obs]))
             sizes += [shared_bytes(m) for m in robots]
+            for k, mark in enumerate(marks):
+                maps = [_robot_map(r["over_time"][k]) for r in team]
+                for name, score in _fused_ami(maps, truth).items():
+                    over_time.setdefault((env, name, mark), []).append(score)
             for n in range(1, n_robots + 1):
                 for _ in range(1 if n == n_robots else subsets):
                     pick = sorted(rng.choice(n_robots, n, replace=False))
-                    maps = [robots[i] for i in pick]
-                    for name, (method, sim) in METHODS.items():
-                        fr = fuse(maps, method=method, similarity=sim or "cosine",
-                                  threshold=0.75)
-                        o = fr.labels >= 0
-                        scores.setdefault((env, name, n), []).append(
-                            ami(truth[o], fr.labels[o]) if o.any() else float("nan"))
+                    for name, score in _fused_ami([robots[i] for i in pick], truth).items():
+                        scores.setdefault((env, name, n), []).append(score)
     for (env, name, n), v in sorted(scores.items(), key=lambda kv: (kv[0][0], kv[0][1],
                                                                      kv[0][2])):
         v = np.asarray(v, float)
         half = 1.96 * v.std(ddof=1) / np.sqrt(len(v)) if len(v) > 1 else float("nan")
         exp.add(environment=env, method=name, robots=n, ami=float(np.nanmean(v)),
                 ci95=f"[{np.nanmean(v) - half:.3f}, {np.nanmean(v) + half:.3f}]", n=len(v))
+    time_rows = []
+    for (env, name, mark), v in sorted(over_time.items()):
+        m, half = mean_half(v)
+        time_rows.append(dict(environment=env, method=name, frames=mark, ami=m,
+                              ci95=f"[{m - half:.3f}, {m + half:.3f}]", n=len(v)))
+    exp.write_rows("over_time.csv", time_rows)
     _plot(exp)
+    _plot_over_time(exp, time_rows)
     return exp.save("Table 3.1 / Figs. 3.5, 3.7: AMI of fused maps",
                     notes=f"Shared per robot: median {int(np.median(sizes))} bytes (float16 "
                           "descriptors + zlib label map; thesis: 10-100 kB). Threshold 0.75; "
+                          "over_time.csv: all robots fused after each tenth of their frames "
+                          "(Fig. 3.7). "
                           f"hue/intensity words blurred by {ORDINAL_SIGMA:g} bins before "
                           "topics are compared (every method).")
 
@@ -247,6 +293,28 @@ def _plot(exp: ExperimentOutput) -> None:
     axes[0].legend(fontsize=7)
     fig.tight_layout()
     fig.savefig(exp.figure_path("ami_vs_robots.png"), dpi=120)
+    plt.close(fig)
+
+
+def _plot_over_time(exp: ExperimentOutput, rows: list[dict]) -> None:
+    """Fig. 3.7: AMI of all robots' fused map against the frames each robot has taken."""
+    plt = pyplot()
+    envs = sorted({r["environment"] for r in rows})
+    fig, axes = plt.subplots(1, len(envs), figsize=(5.5 * len(envs), 4), squeeze=False)
+    for ax, env in zip(axes[0], envs, strict=True):
+        for name in METHODS:
+            mine = [r for r in rows if r["environment"] == env and r["method"] == name]
+            x = [r["frames"] for r in mine]
+            (line,) = ax.plot(x, [r["ami"] for r in mine], "o-", label=name)
+            lo, hi = _bounds(mine)
+            ax.fill_between(x, lo, hi, color=line.get_color(), alpha=0.12, lw=0)
+        ax.set_xlabel("images per robot")
+        ax.set_ylabel("AMI of all robots' fused map (95 % interval)")
+        ax.set_title(f"environment #{env}")
+        ax.grid(alpha=0.3)
+    axes[0][0].legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(exp.figure_path("ami_over_time.png"), dpi=120)
     plt.close(fig)
 
 
