@@ -9,7 +9,8 @@ random subsets of 1..N robots are fused with CLEAR (topic overlap, cosine), sequ
 Hungarian (L1, L2, cosine) and ID-based matching, and scored by AMI against the ground-truth
 habitats over the cells the subset observed.  A single robot that surveys the areas one after
 another, with as many frames per area as a robot of the team, is the reference: its map after
-n areas is scored against n fused robots.
+n areas is scored against n fused robots.  Fig. 3.7: all robots' maps fused after each tenth
+of their frames (``over_time.csv``).
 """
 
 from __future__ import annotations
