@@ -120,6 +120,14 @@ def test_mission_run_cli_writes_a_report(tmp_path):
     assert res.exit_code == 0, res.output
     log = json.loads((tmp_path / "m" / "log.json").read_text())
     assert log["config"]["bandwidth_bps"] == 6600 and log["queries"]
+    # the log holds the mission over time: finds, path with times, for both robots
+    for who in ("", "survey_"):
+        t = np.array(log[f"{who}path"]["t_s"])
+        cells = np.array(log[f"{who}path"]["cells"])
+        assert cells.shape == (len(t), 2) and np.all(np.diff(t) > 0) and t[-1] <= 300
+        assert np.all(np.abs(np.diff(cells, axis=0)) <= 1)  # 8-connected steps
+        found = log[f"{who}found_t_s"]
+        assert len(found) == log[f"{who}found"] and found == sorted(found)
     assert (tmp_path / "m" / "mission.png").stat().st_size > 10_000
     assert "Query log" in (tmp_path / "m" / "report.md").read_text()
     res = runner.invoke(app, ["mission", "run", "--world", "small", "--duration-s", "300",

@@ -1,7 +1,9 @@
 """A report of one mission beside the pre-planned survey: ``report.md`` + ``mission.png`` (ground
 truth, the robot's semantic map, its final reward map, both trajectories with queries marked,
-targets found over time), ``log.json`` (queries with their values and labels, plans, config)
-and ``meta.json`` (seed, version, parameters)."""
+targets found over time), ``log.json`` (config; queries with their values and labels; plans;
+for the mission and the survey the time of each find in s, the path as cells with times in
+s and the samples taken; the final reward model) and ``meta.json`` (seed, version,
+parameters)."""
 
 from __future__ import annotations
 
@@ -116,7 +118,12 @@ def write_mission_report(out: Path, world, cfg, res, base, *, seed: int,
     fig.savefig(out / "mission.png", dpi=110)
     plt.close(fig)
     log = {"config": asdict(cfg), "found": res.found, "survey_found": base.found,
+           "found_t_s": list(res.found_t), "survey_found_t_s": list(base.found_t),
            "queries": res.queries, "plans": res.plans,
+           "path": {"cells": res.path.tolist(), "t_s": res.times.tolist()},
+           "survey_path": {"cells": base.path.tolist(), "t_s": base.times.tolist()},
+           "samples": [list(map(int, c)) for c in res.samples],
+           "survey_samples": [list(map(int, c)) for c in base.samples],
            "model": {"alpha": res.model.alpha.tolist(), "beta": res.model.beta.tolist()}}
     write_json(out / "log.json", log)
     write_json(out / "meta.json", run_metadata(seed, asdict(cfg), experiment="mission"))
