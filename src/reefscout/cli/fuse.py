@@ -66,6 +66,8 @@ def fuse_reproduce(
     quick: bool = typer.Option(False, help="320 px frames, 25 per robot, one repeat."),
     repeats: int | None = typer.Option(None, help="Repeats (thesis: 24)."),
     frames: int | None = typer.Option(None, help="Frames per robot (thesis: 250)."),
+    width: int | None = typer.Option(None, help="Frame width in pixels (default 640; 320 "
+                                     "with --quick); the height is 3/4 of it."),
     seed: int = typer.Option(0),
     environments: str = typer.Option("1,2", help="Which environments (1, 2 or 1,2)."),
     k_max: int | None = typer.Option(None, help="Topic cap of every robot's model, the "
@@ -85,6 +87,6 @@ def fuse_reproduce(
     envs = tuple(int(e) for e in parse_list(environments, ("1", "2"), "environments"))
     with reporting("mapping and fusing") as say:
         folder = run_fusion(out, seed=seed, quick=quick, repeats=repeats, frames=frames,
-                            environments=envs, cluster=cluster, fresh=fresh,
+                            width=width, environments=envs, cluster=cluster, fresh=fresh,
                             **({} if k_max is None else {"k_max": k_max}), progress=say)
     console.print((folder / "table.md").read_text()[-3000:])

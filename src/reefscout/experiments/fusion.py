@@ -167,10 +167,11 @@ def _robot_job(params, rng):
 
 
 def run_fusion(out: Path, *, seed: int = 0, quick: bool = False, repeats: int | None = None,
-               frames: int | None = None, subsets: int = 5,
+               frames: int | None = None, width: int | None = None, subsets: int = 5,
                environments: tuple[int, ...] = (1, 2), k_max: int = 8,
                cluster: str | None = None, progress=None, fresh: bool = False) -> Path:
-    """Table 3.1 and Figs. 3.5/3.7 into ``out`` (``environments``: a subset of ``(1, 2)``;
+    """Table 3.1 and Figs. 3.5/3.7 into ``out`` (``width``: frame width in px, default 640, or
+    320 when ``quick``; ``environments``: a subset of ``(1, 2)``;
     ``k_max``: every robot's topic cap, the single robot's included; 8 as the thesis' Sunshine
     maps, K = 8, Figs. 6.4 and 6.7 -- with 32 a single robot can give each of environment #2's
     12 habitats its own topic, which no robot of the team needs).
@@ -187,7 +188,9 @@ def run_fusion(out: Path, *, seed: int = 0, quick: bool = False, repeats: int | 
 
     repeats = repeats or (1 if quick else 24)
     frames = frames or (25 if quick else 250)
-    width = 320 if quick else 640
+    width = positive_int(width, "width") if width is not None else (320 if quick else 640)
+    if width < 16:
+        raise ConfigError(f"width={width} px; expected at least 16")
     n_robots = GRID[0] * GRID[1]
     areas = [(r, c) for r in range(GRID[0]) for c in range(GRID[1])]
     # Fig. 3.7: the whole team's fused map after each tenth of its frames
