@@ -3,6 +3,8 @@
 import csv
 import json
 
+import pytest
+
 from reefscout.experiments.color import run_quality, run_real, run_timing
 
 
@@ -26,14 +28,21 @@ def test_quality_experiment(tmp_path):
 
 
 def test_timing_experiment(tmp_path):
-    rows = _rows(run_timing(tmp_path / "t", quick=True))
+    """The timing table's shape and consistency.  How the times scale is measured by `make
+    bench` (bench_color), not asserted here: a unit test's wall time depends on the load."""
+    out = run_timing(tmp_path / "t", quick=True)
+    rows = _rows(out)
     dsc = [r for r in rows if r["method"] == "DeepSeeColor" and r["device"] == "cpu"]
     st = [r for r in rows if r["method"].startswith("Sea-thru")]
     assert len(dsc) == 2 and len(st) == 2
-    # the parameter update does not grow with the pixel count the way Sea-thru's does
-    assert float(dsc[-1]["iteration_ms"]) < 3 * float(dsc[0]["iteration_ms"])
-    assert all(float(d["update_s"]) < float(s["update_s"]) for d, s in zip(dsc, st,
-                                                                         strict=True))
+    assert [float(r["pixels_mp"]) for r in dsc] == [0.08, 0.31]  # 320 x 240 and 640 x 480
+    for r in dsc:
+        parts = float(r["backscatter_ms"]) + float(r["attenuation_ms"])
+        assert float(r["iteration_ms"]) == pytest.approx(parts)
+        assert float(r["max_hz"]) == pytest.approx(
+            1 / (float(r["update_s"]) + float(r["apply_ms"]) / 1e3))
+    assert all(float(r["update_s"]) > 0 for r in dsc + st)
+    assert (out / "figures").is_dir() and any((out / "figures").iterdir())
 
 
 def test_real_experiment(tmp_path, shared_data):
