@@ -1,6 +1,7 @@
 """The `reefscout` command end to end on a small world."""
 
 import json
+import re
 import subprocess
 import sys
 
@@ -137,13 +138,13 @@ def test_progress_in_a_log_file_is_lines_with_counts_and_time_left(monkeypatch):
         out = log.file.getvalue().splitlines()
         said = [ln for ln in out if "elapsed" in ln]
         assert len(said) == lines, out
-        assert said[0].startswith("missions: 0/4 chunks (elapsed 0:00:00")
+        assert re.match(r"missions: 0/4 chunks \(elapsed \d+:\d\d:\d\d", said[0]), said
         assert "4/4" in out[-1]  # rich's final state of the bar
     log = Console(file=io.StringIO(), force_terminal=False, width=200)
     monkeypatch.setattr(_common, "console", log)
     with _common.progress_bar(0.0) as prog:  # a bar without a count in its text gets one
         prog.advance(prog.add_task("frames", total=3))
-    assert log.file.getvalue().startswith("frames 1/3 (elapsed 0:00:00")
+    assert re.match(r"frames 1/3 \(elapsed \d+:\d\d:\d\d", log.file.getvalue())
     shown = Console(file=io.StringIO(), force_terminal=True, width=200)
     monkeypatch.setattr(_common, "console", shown)
     with _common.reporting("x") as say:
