@@ -23,7 +23,7 @@ from .._plot import pyplot
 from .._validate import positive_int
 from ..errors import ConfigError
 from ..parallel import run_jobs
-from .output import ExperimentOutput, mean_half
+from .output import ExperimentOutput
 from .semantics import ami
 
 __all__ = ["METHODS", "make_environment", "run_fusion"]
@@ -117,6 +117,19 @@ def _robot_map(result: dict):
 
     return RobotMap(**{k: result[k] for k in ("descriptors", "labels", "last_seen", "weights",
                                               "ordinal_blocks")})
+
+
+def _summary(scores: dict, by: str) -> list[dict]:
+    """One row per ``(environment, method, by)`` key of ``scores``: the mean AMI over its
+    values and a 95 % interval (1.96 standard errors)."""
+    rows = []
+    for (env, name, x), v in sorted(scores.items()):
+        v = np.asarray(v, float)
+        half = 1.96 * v.std(ddof=1) / np.sqrt(len(v)) if len(v) > 1 else float("nan")
+        m = float(np.nanmean(v))
+        rows.append({"environment": env, "method": name, by: x, "ami": m,
+                     "ci95": f"[{m - half:.3f}, {m + half:.3f}]", "n": len(v)})
+    return rows
 
 
 def _fused_ami(maps, truth: np.ndarray) -> dict[str, float]:
@@ -246,17 +259,9 @@ def run_fusion(out: Path, *, seed: int = 0, quick: bool = False, repeats: int | 
                     pick = sorted(rng.choice(n_robots, n, replace=False))
                     for name, score in _fused_ami([robots[i] for i in pick], truth).items():
                         scores.setdefault((env, name, n), []).append(score)
-    for (env, name, n), v in sorted(scores.items(), key=lambda kv: (kv[0][0], kv[0][1],
-                                                                     kv[0][2])):
-        v = np.asarray(v, float)
-        half = 1.96 * v.std(ddof=1) / np.sqrt(len(v)) if len(v) > 1 else float("nan")
-        exp.add(environment=env, method=name, robots=n, ami=float(np.nanmean(v)),
-                ci95=f"[{np.nanmean(v) - half:.3f}, {np.nanmean(v) + half:.3f}]", n=len(v))
-    time_rows = []
-    for (env, name, mark), v in sorted(over_time.items()):
-        m, half = mean_half(v)
-        time_rows.append(dict(environment=env, method=name, frames=mark, ami=m,
-                              ci95=f"[{m - half:.3f}, {m + half:.3f}]", n=len(v)))
+    for row in _summary(scores, "robots"):
+        exp.add(**row)
+    time_rows = _summary(over_time, "frames")
     exp.write_rows("over_time.csv", time_rows)
     _plot(exp)
     _plot_over_time(exp, time_rows)
