@@ -31,7 +31,8 @@ from .survey import SURVEYS, extend_survey, random_start, survey_path, survey_sp
 from .valuation import PlanValuation, SampleValuation, top_samples
 
 __all__ = ["SURVEYS", "GroundTruthSupervisor", "Mission", "MissionConfig", "MissionResult",
-           "StaticSemantics", "run_mission", "survey_baseline"]
+           "SharedState", "StaticSemantics", "run_mission", "semantic_source", "survey_baseline",
+           "survey_from"]
 
 log = logging.getLogger(__name__)
 
@@ -199,16 +200,53 @@ class StaticSemantics:
         return self.Z
 
 
+def semantic_source(world, cfg: MissionConfig, semantic_map, rng: np.random.Generator):
+    """A mission's semantic source: ``semantic_map`` itself if it is one (has ``current``),
+    else a fixed map (default: the world's class fractions) with its classes in an order
+    drawn from ``rng`` when ``cfg.shuffle_classes``."""
+    if hasattr(semantic_map, "current"):
+        return semantic_map
+    Z = np.asarray(world.fractions if semantic_map is None else semantic_map)
+    if cfg.shuffle_classes:  # drawn after the start cell: baselines keep their start
+        Z = Z[..., rng.permutation(Z.shape[-1])]
+    return StaticSemantics(Z)
+
+
+@dataclass
+class SharedState:
+    """The part of a mission's state that robots of a fleet may hold in common: the reward
+    model (every answered label), the map of seen cells (``visited (R, C)`` bool and their
+    class distributions ``Z_obs (R, C, k)``, with ``n_seen`` cells) and the acoustic link."""
+
+    model: BetaConcentration
+    visited: np.ndarray
+    Z_obs: np.ndarray
+    link: AcousticLink
+    n_seen: int = 0
+
+    @classmethod
+    def alone(cls, shape: tuple[int, int], k: int, cfg: MissionConfig) -> SharedState:
+        """Fresh state for one robot: flat map, prior beliefs, an idle link."""
+        return cls(BetaConcentration(k, *cfg.prior), np.zeros(shape, bool),
+                   np.zeros((*shape, k)), AcousticLink(cfg.bandwidth_bps, cfg.query_bits))
+
+
 def survey_baseline(world, cfg: MissionConfig, rng: np.random.Generator) -> MissionResult:
     """The pre-planned survey of the same duration from the same random start: the coarse
     survey then the dense one (Sec. 6.5.2's path), truncated at T; if that ends before T (the
     longer missions), further passes over the dense survey's area with legs offset between
     the earlier ones (van der Corput fractions of the leg spacing) keep it seeing new cells.
     For sample selection the baseline samples once every ``baseline_sample_period_s``."""
-    start = random_start(world, rng)
+    return survey_from(world, cfg, random_start(world, rng))
+
+
+def survey_from(world, cfg: MissionConfig, start: tuple[int, int],
+                strip: tuple[int, int] | None = None) -> MissionResult:
+    """:func:`survey_baseline` from a given ``start`` cell; ``strip = (i, n)``: robot ``i`` of
+    a fleet of ``n`` flies its strip of the surveys (:func:`.survey.rect_cells`)."""
     coarse, dense = survey_spec(world, cfg)
-    path, _ = survey_path(world, start, coarse, dense)
-    path = extend_survey(world, cfg, path, dense)
+    path, _ = survey_path(world, start, coarse, dense, strip)
+    path = extend_survey(world, cfg, path, dense, strip)
     sim = _Sim(world, cfg, None)
     t, pos = 0.0, start
     seen = {start}
@@ -280,34 +318,43 @@ class Mission:
 
     def __init__(self, world, cfg: MissionConfig, rng: np.random.Generator, *,
                  semantic_map=None, supervisor=None, observer=None) -> None:
+        start = random_start(world, rng)
+        g_sel = rng.spawn(1)[0]
+        source = semantic_source(world, cfg, semantic_map, rng)
+        self._setup(world, cfg, start, g_sel, source, supervisor, observer)
+
+    def _setup(self, world, cfg: MissionConfig, start, g_sel: np.random.Generator, source,
+               supervisor, observer, *, shared: SharedState | None = None,
+               strip: tuple[int, int] | None = None) -> None:
+        """Build the mission's state from its random draws (``start`` cell, the selector's
+        generator ``g_sel``) and its semantic ``source``.  ``shared``: beliefs, map and link
+        held with other robots (:mod:`reefscout.fleet`); None for a robot alone.  ``strip``:
+        the robot's share of the coarse survey (:func:`~reefscout.explore.survey.rect_cells`)."""
         self.world, self.cfg = world, cfg
-        self.start = random_start(world, rng)
-        self._g_sel = rng.spawn(1)[0]
-        if hasattr(semantic_map, "current"):
-            self.source = semantic_map
-        else:
-            Z = np.asarray(world.fractions if semantic_map is None else semantic_map)
-            if cfg.shuffle_classes:  # drawn after the start cell: baselines keep their start
-                Z = Z[..., rng.permutation(Z.shape[-1])]
-            self.source = StaticSemantics(Z)
+        self.start = start
+        self._g_sel = g_sel
+        self.source = source
         self.sim = _Sim(world, cfg, self.source.current())
         coarse, dense = survey_spec(world, cfg)
         self.stage1, self.t1_idx = survey_path(world, self.start, coarse,
-                                                dense if cfg.mission == "sample" else None)
+                                                dense if cfg.mission == "sample" else None,
+                                                strip)
         k = self.source.k
-        self.model = BetaConcentration(k, *cfg.prior)
+        R_, C_ = world.grid.shape
+        shared = shared if shared is not None else SharedState.alone(world.grid.shape, k, cfg)
+        self.shared = shared
+        self.model = shared.model
         self._relabels = cfg.relabel and not isinstance(self.source, StaticSemantics)
         self.selector = make_selector(cfg.selector, **({"n_samples": cfg.ebrm_samples,
                                                         "min_value": cfg.min_query_value}
                                                        if cfg.selector == "ebrm" else {}))
-        self.link = AcousticLink(cfg.bandwidth_bps, cfg.query_bits)
+        self.link = shared.link
         if supervisor is None or (callable(supervisor) and not hasattr(supervisor, "deliver")):
             supervisor = GroundTruthSupervisor(self.sim.targets, supervisor)
         self.supervisor = supervisor
         self.emit = observer or (lambda event: None)
-        R_, C_ = world.grid.shape
-        self.visited = np.zeros((R_, C_), bool)
-        self.Z_obs = np.zeros((R_, C_, k))
+        self.visited = shared.visited  # cells seen (by any robot of the fleet)
+        self.Z_obs = shared.Z_obs
         self.obs_cells: list = []  # seen cells in order; the same as rows of _cell_rc
         self._cell_rc = np.zeros((R_ * C_, 2), np.intp)
         self._avail = np.zeros(R_ * C_, bool)  # per seen cell: not yet sent or labelled
@@ -339,6 +386,7 @@ class Mission:
             n = len(self.obs_cells)
             self._cell_rc[n], self._avail[n] = cell, True
             self.obs_cells.append(cell)
+            self.shared.n_seen += 1
             if self.cfg.mission == "search" and self.sim.targets[cell]:
                 self.found_t.append(t_now)
 
@@ -375,7 +423,7 @@ class Mission:
         changes only when a new cell is seen, so it is kept until then (a re-plan and a
         query decision at the same step share it); a learned map changes on every refresh
         and is never kept."""
-        key = len(self.obs_cells)
+        key = self.shared.n_seen  # cells seen by every robot holding this map
         static = isinstance(self.source, StaticSemantics)
         if static and self._zt is not None and self._zt[0] == key:
             return self._zt[1]

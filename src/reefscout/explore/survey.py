@@ -44,28 +44,38 @@ def survey_spec(world, cfg: MissionConfig) -> tuple[tuple, tuple]:
     return coarse, dense
 
 
-def rect_cells(world, spec):
+def rect_cells(world, spec, strip: tuple[int, int] | None = None):
     """``((r0, r1), (c0, c1), arms)``: the row and column ranges (inclusive cells) of a survey
-    rectangle ``spec = (width m, height m, arms)`` centred on the site, clipped to it."""
+    rectangle ``spec = (width m, height m, arms)`` centred on the site, clipped to it.
+    ``strip = (i, n)``: only the ``i``-th of ``n`` equal west-to-east strips of it (robot
+    ``i`` of a fleet of ``n`` flies the same legs over its share of the width)."""
     R, C = world.grid.shape
     cell = world.grid.cell_m
     w, h = min(spec[0] / cell, C - 1), min(spec[1] / cell, R - 1)
     c0 = round((C - 1 - w) / 2)
     r0 = round((R - 1 - h) / 2)
-    return (r0, r0 + round(h)), (c0, c0 + round(w)), int(spec[2])
+    cols = (c0, c0 + round(w))
+    if strip is not None:
+        i, n = strip
+        if not 0 <= i < n:
+            raise ValueError(f"strip {strip}: expected 0 <= i < n")
+        edges = np.rint(np.linspace(cols[0], cols[1] + 1, n + 1)).astype(int)
+        cols = (int(edges[i]), max(int(edges[i + 1]) - 1, int(edges[i])))
+    return (r0, r0 + round(h)), cols, int(spec[2])
 
 
-def survey_path(world, start, coarse, dense=None) -> tuple[np.ndarray, int]:
+def survey_path(world, start, coarse, dense=None, strip=None) -> tuple[np.ndarray, int]:
     """Transit from ``start`` to the nearest coarse-survey corner, the coarse survey, then
-    (optionally) the dense survey; returns cells and the index where the coarse survey ends."""
-    rows, cols, arms = rect_cells(world, coarse)
+    (optionally) the dense survey; returns cells and the index where the coarse survey ends.
+    ``strip``: fly only that strip of both (:func:`rect_cells`)."""
+    rows, cols, arms = rect_cells(world, coarse, strip)
     corners = [(rows[0], cols[0]), (rows[0], cols[1]), (rows[1], cols[0]), (rows[1], cols[1])]
     k = int(np.argmin([max(abs(start[0] - r), abs(start[1] - c)) for r, c in corners]))
     survey = boustrophedon_cells(rows, cols, arms, start_corner=[0, 1, 2, 3][k])
     coarse_path = chain(survey, None, start=start)
     if dense is None:
         return coarse_path, len(coarse_path)
-    drows, dcols, darms = rect_cells(world, dense)
+    drows, dcols, darms = rect_cells(world, dense, strip)
     d = chain(boustrophedon_cells(drows, dcols, darms), None, start=coarse_path[-1])
     return np.vstack([coarse_path, d]), len(coarse_path)
 
@@ -76,14 +86,16 @@ def random_start(world, rng: np.random.Generator) -> tuple[int, int]:
     return int(rng.integers(R)), int(rng.integers(C))
 
 
-def extend_survey(world, cfg: MissionConfig, path: np.ndarray, dense) -> np.ndarray:
-    """Append offset passes over the dense survey's rectangle until the path lasts T."""
+def extend_survey(world, cfg: MissionConfig, path: np.ndarray, dense,
+                  strip=None) -> np.ndarray:
+    """Append offset passes over the dense survey's rectangle (or ``strip`` of it) until the
+    path lasts T."""
     cell_m = world.grid.cell_m
 
     def duration(p):
         return float(np.linalg.norm(np.diff(p, axis=0), axis=1).sum()) * cell_m / cfg.speed_mps
 
-    rows, cols, arms = rect_cells(world, dense)
+    rows, cols, arms = rect_cells(world, dense, strip)
     spacing = (rows[1] - rows[0]) / max(arms - 1, 1)
     k = 1
     while duration(path) < cfg.duration_s and k < 64:

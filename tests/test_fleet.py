@@ -1,0 +1,199 @@
+"""Fleet missions: several robots, one supervisor, shared labels / map / link."""
+
+import itertools
+
+import numpy as np
+import pytest
+
+from reefscout.errors import ConfigError
+from reefscout.explore.mission import MissionConfig, run_mission, survey_baseline
+from reefscout.explore.query import QueryContext
+from reefscout.explore.reward import BetaConcentration
+from reefscout.explore.survey import rect_cells, survey_spec
+from reefscout.fleet import Fleet, FleetConfig, fleet_survey_baseline, run_fleet
+from reefscout.world.reef import generate_world
+
+
+@pytest.fixture(scope="module")
+def world():
+    return generate_world("small", 4)
+
+
+def _cfg(**kw):
+    return MissionConfig(**{"duration_s": 500.0, "bandwidth_bps": 6600.0, **kw})
+
+
+@pytest.mark.parametrize("selector", ["ebrm", "recent", "diversity"])
+def test_a_fleet_of_one_is_the_single_robot_mission(world, selector):
+    """Same generator, same draws in the same order: the same mission, query by query."""
+    cfg = _cfg(selector=selector)
+    solo = run_mission(world, cfg, np.random.default_rng(3))
+    fleet = run_fleet(world, cfg, FleetConfig(1), np.random.default_rng(3))
+    one = fleet.robots[0]
+    assert np.array_equal(solo.path, one.path) and np.array_equal(solo.times, one.times)
+    assert solo.found_t == one.found_t == fleet.found_t and fleet.found == solo.found
+    assert len(solo.queries) == len(one.queries) > 2
+    for a, b in zip(solo.queries, one.queries, strict=True):
+        b = {k: v for k, v in b.items() if k != "fleet_id"}
+        assert a.keys() == b.keys()
+        for k in a:
+            assert a[k] == b[k] or (a[k] != a[k] and b[k] != b[k]), k  # NaN: no value
+    base = fleet_survey_baseline(world, cfg, FleetConfig(1), np.random.default_rng(3))
+    s1 = survey_baseline(world, cfg, np.random.default_rng(3))
+    assert np.array_equal(base.robots[0].path, s1.path) and base.found == s1.found
+
+
+@pytest.fixture(scope="module")
+def shared_run(world):
+    cfg = _cfg(selector="ebrm")
+    return cfg, run_fleet(world, cfg, FleetConfig(3, "all"), np.random.default_rng(1))
+
+
+def _target_cells(world, res):
+    return {c for r in res.robots for c in map(tuple, r.path) if world.targets[c]}
+
+
+def test_a_shared_map_counts_every_target_once(world, shared_run):
+    _, res = shared_run
+    distinct = _target_cells(world, res)
+    assert res.found == len(distinct) == sum(r.found for r in res.robots) > 0
+    assert res.found_t == sorted(res.found_t)
+    for r in res.robots:  # each robot flies 8-connected steps inside the site, in time order
+        assert np.all(np.abs(np.diff(r.path, axis=0)).max(1) == 1)
+        assert np.all(np.diff(r.times) > 0) and r.times[-1] <= 500.0
+
+
+def test_without_a_shared_map_the_fleet_still_counts_distinct_targets(world):
+    cfg = _cfg(selector="recent")
+    res = run_fleet(world, cfg, FleetConfig(3, "none"), np.random.default_rng(2))
+    assert res.found == len(_target_cells(world, res))
+    assert sum(r.found for r in res.robots) >= res.found  # robots re-find each other's
+
+
+@pytest.mark.parametrize("sharing", ["labels", "all"])
+def test_one_query_is_in_flight_for_the_whole_fleet(world, sharing):
+    cfg = _cfg(selector="recent")
+    res = run_fleet(world, cfg, FleetConfig(3, sharing), np.random.default_rng(4))
+    q = res.queries
+    assert len(q) >= 3 and len({x["robot"] for x in q}) == 3  # robots take turns
+    transfer = cfg.query_bits / cfg.bandwidth_bps
+    for a, b in itertools.pairwise(q):
+        assert b["sent_s"] >= a["arrival_s"] - 1e-9
+    assert all(x["arrival_s"] - x["sent_s"] == pytest.approx(transfer) for x in q)
+    assert all(x["label"] == float(world.targets[x["cell"]]) for x in q
+               if x["label"] is not None)
+
+
+def test_independent_robots_share_the_channel_by_time_division(world):
+    cfg = _cfg(selector="recent")
+    res = run_fleet(world, cfg, FleetConfig(2, "none"), np.random.default_rng(4))
+    transfer = 2 * cfg.query_bits / cfg.bandwidth_bps
+    for r in res.robots:
+        assert r.queries and all(x["arrival_s"] - x["sent_s"] == pytest.approx(transfer)
+                                 for x in r.queries)
+
+
+def test_every_label_updates_the_one_model_of_the_fleet(world, shared_run):
+    cfg, res = shared_run
+    model = res.robots[0].model
+    assert all(r.model is model for r in res.robots)
+    ref = BetaConcentration(model.k, *cfg.prior)
+    answered = [q for q in res.queries if q["status"] == "answered"]
+    assert len(answered) >= 2
+    for q in answered:
+        ref.update(np.asarray(q["z"]), q["label"])
+    np.testing.assert_allclose(model.alpha, ref.alpha, rtol=1e-12)
+    np.testing.assert_allclose(model.beta, ref.beta, rtol=1e-12)
+
+
+def test_ebrm_fleet_query_is_valued_by_the_sum_over_robots(world):
+    """The fleet's EBRM value of a query is at least the sum over robots of each one's EVoI
+    of the chosen image (Eq. 6.4.23 on its own plans), so above any one robot's alone."""
+    values = []
+
+    class Probe(Fleet):
+        def _ebrm_pick(self, t, team, ctxs):
+            pick = super()._ebrm_pick(t, team, ctxs)
+            if pick is not None:
+                r, i, value, _ = pick
+                z = ctxs[r.i].z[i]
+                own = [o.selector.evoi(QueryContext(t, o._obs_z(), o.available.copy(),
+                                                    o.model, o._valuation(t)), z)
+                       for o in team]
+                values.append((value, own))
+            return pick
+
+    f = Probe(world, _cfg(selector="ebrm"), FleetConfig(2, "labels"), np.random.default_rng(6))
+    while f.step():
+        pass
+    assert len(values) >= 3
+    for value, own in values:
+        assert value >= sum(own) - 1e-9
+    assert any(min(own) > 0 for _, own in values)  # both robots' plans value the labels
+
+
+def test_plans_leave_out_the_cells_other_robots_will_cover(world):
+    cfg = _cfg(selector="recent")
+    for claim in (True, False):
+        f = Fleet(world, cfg, FleetConfig(2, "all", claim_plans=claim),
+                  np.random.default_rng(5))
+        for _ in range(60):
+            f.step()
+        a, b = f.robots
+        _, R = a.current_reward_map()
+        c = b.planned_cells
+        assert len(c)
+        ahead = R[c[:, 0], c[:, 1]]
+        if claim:
+            assert np.all(ahead == 0)
+        else:
+            assert np.any(ahead > 0)
+
+
+def test_strips_split_the_survey_into_disjoint_parts_that_cover_it(world):
+    for n in (1, 2, 3, 5):
+        for spec in survey_spec(world, _cfg()):
+            rows, cols, arms = rect_cells(world, spec)
+            parts = [rect_cells(world, spec, (i, n)) for i in range(n)]
+            assert all(p[0] == rows and p[2] == arms for p in parts)
+            got = np.concatenate([np.arange(p[1][0], p[1][1] + 1) for p in parts])
+            assert np.array_equal(got, np.arange(cols[0], cols[1] + 1))
+    with pytest.raises(ValueError, match="strip"):
+        rect_cells(world, spec, (3, 3))
+
+
+def test_fleet_baseline_robots_start_where_the_fleet_does_and_fly_their_strips(world):
+    cfg = _cfg()
+    fc = FleetConfig(3)
+    f = Fleet(world, cfg, fc, np.random.default_rng(8))
+    base = fleet_survey_baseline(world, cfg, fc, np.random.default_rng(8))
+    assert [tuple(r.path[0]) for r in base.robots] == [r.start for r in f.robots]
+    assert base.found == len(_target_cells(world, base))
+
+
+def test_same_seed_same_fleet(world):
+    cfg = _cfg(selector="ebrm")
+    a = run_fleet(world, cfg, FleetConfig(2), np.random.default_rng(11))
+    b = run_fleet(world, cfg, FleetConfig(2), np.random.default_rng(11))
+    assert a.found_t == b.found_t
+    assert all(np.array_equal(x.path, y.path) for x, y in zip(a.robots, b.robots, strict=True))
+
+
+def test_bad_fleet_configurations_are_refused(world):
+    with pytest.raises(ConfigError, match="n_robots"):
+        FleetConfig(0)
+    with pytest.raises(ConfigError, match="n_robots"):
+        FleetConfig(2.5)
+    with pytest.raises(ConfigError, match="sharing"):
+        FleetConfig(2, "everything")
+    with pytest.raises(ConfigError, match="search"):
+        Fleet(world, _cfg(mission="sample"), FleetConfig(2), np.random.default_rng(0))
+
+    class Learned:
+        k = 3
+
+        def current(self):
+            return np.zeros((*world.grid.shape, 3))
+
+    with pytest.raises(ConfigError, match="fixed semantic map"):
+        Fleet(world, _cfg(), FleetConfig(2), np.random.default_rng(0), semantic_map=Learned())
