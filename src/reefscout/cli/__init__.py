@@ -15,6 +15,7 @@ from .. import __version__
 from ..errors import InputError
 from ._common import console
 from .color import color_app
+from .fleet import fleet_app
 from .fuse import fuse_app
 from .maps import map_app
 from .mission import mission_app
@@ -32,6 +33,7 @@ app.add_typer(map_app, name="map")
 app.add_typer(olp_app, name="olp")
 app.add_typer(fuse_app, name="fuse")
 app.add_typer(mission_app, name="mission")
+app.add_typer(fleet_app, name="fleet")
 
 
 @app.command()
