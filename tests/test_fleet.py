@@ -5,7 +5,7 @@ import itertools
 import numpy as np
 import pytest
 
-from reefscout.errors import ConfigError
+from reefscout.errors import ConfigError, InputError
 from reefscout.explore.mission import MissionConfig, run_mission, survey_baseline
 from reefscout.explore.query import QueryContext
 from reefscout.explore.reward import BetaConcentration
@@ -197,3 +197,61 @@ def test_bad_fleet_configurations_are_refused(world):
 
     with pytest.raises(ConfigError, match="fixed semantic map"):
         Fleet(world, _cfg(), FleetConfig(2), np.random.default_rng(0), semantic_map=Learned())
+
+
+def test_fleet_experiment_rows_are_the_paired_means_of_its_missions(tmp_path):
+    import csv
+    import json
+
+    from reefscout.experiments.fleet import fleet_cells, run_fleet_experiment
+
+    cells = fleet_cells(("small",), (1, 2), ("none", "all"), ("recent",), (6600.0,),
+                        duration_s=300.0)
+    assert [(c.n_robots, c.sharing) for c in cells] == [(1, "all"), (2, "none"), (2, "all")]
+    out = run_fleet_experiment(tmp_path / "f", cells=cells, missions=4, seed=2, chunk=3,
+                               world_seed=4)
+    rows = list(csv.DictReader((out / "results.csv").open()))
+    per = list(csv.DictReader((out / "missions.csv").open()))
+    assert len(rows) == 3 and len(per) == 12 and all(int(r["missions"]) == 4 for r in rows)
+    by = {(int(m["robots"]), m["sharing"]): [] for m in per}
+    for m in per:
+        by[int(m["robots"]), m["sharing"]].append((int(m["targets"]), int(m["survey_targets"])))
+    for r in rows:
+        a, b = np.array(by[int(r["robots"]), r["sharing"]]).T
+        assert float(r["increase_pct"]) == pytest.approx(100 * (a.mean() - b.mean()) / b.mean())
+    none, shared = (np.array(by[2, s]) for s in ("none", "all"))
+    assert np.array_equal(none[:, 1], shared[:, 1])  # the same survey: same start cells
+    diff = 100 * (shared[:, 0] - none[:, 0]) / none[:, 1].mean()
+    half = 1.959964 * diff.std(ddof=1) / 2
+    assert rows[2]["vs_independent"] == f"{diff.mean():+.1f} +- {half:.1f}"
+    assert rows[1]["vs_independent"] == ""
+    # a fleet of one on the split-free survey is the single-robot table's mission
+    solo = [run_mission(generate_world("small", 4), cells[0].configs()[0],
+                        np.random.default_rng(np.random.SeedSequence(2, spawn_key=(i,)))).found
+            for i in range(4)]
+    assert solo == [a for a, _ in by[1, "all"]]
+    assert json.loads((out / "meta.json").read_text())["seed"] == 2
+    assert (out / "figures" / "fleet_gain.png").stat().st_size > 0
+
+
+def test_fleet_cli_run_writes_a_report_and_refuses_bad_input(tmp_path):
+    import json
+
+    from typer.testing import CliRunner
+
+    from reefscout.cli import app
+
+    runner = CliRunner()
+    r = runner.invoke(app, ["fleet", "run", "--world", "small", "--world-seed", "4",
+                            "--robots", "2", "--duration-s", "300", "--selector", "recent",
+                            "-o", str(tmp_path / "run")])
+    assert r.exit_code == 0, r.output
+    log = json.loads((tmp_path / "run" / "log.json").read_text())
+    assert len(log["robots"]) == 2 and log["found"] == len(log["found_t_s"])
+    assert log["fleet"]["sharing"] == "all" and (tmp_path / "run" / "fleet.png").exists()
+    r = runner.invoke(app, ["fleet", "run", "--robots", "0", "-o", str(tmp_path / "x")])
+    assert isinstance(r.exception, ConfigError) and "n_robots" in str(r.exception)
+    r = runner.invoke(app, ["fleet", "reproduce", "--sharing", "some", "-o",
+                            str(tmp_path / "y")])
+    assert isinstance(r.exception, InputError) and "sharing" in str(r.exception)
+    assert not (tmp_path / "x").exists() and not (tmp_path / "y").exists()
