@@ -255,3 +255,35 @@ def test_fleet_cli_run_writes_a_report_and_refuses_bad_input(tmp_path):
                             str(tmp_path / "y")])
     assert isinstance(r.exception, InputError) and "sharing" in str(r.exception)
     assert not (tmp_path / "x").exists() and not (tmp_path / "y").exists()
+
+
+@pytest.mark.parametrize("selector", ["ebrm", "recent"])
+def test_a_crowded_fleet_sends_only_its_robots_own_images(world, selector):
+    """Eight robots on a 24 x 20 cell site: some see nothing first (every cell they enter
+    another robot saw), so they have no image of their own to offer; the fleet carries on
+    and sends each query from the robot that took the image, finding every target there is."""
+    cfg = _cfg(selector=selector, duration_s=300.0)
+    f = Fleet(world, cfg, FleetConfig(8, "all"), np.random.default_rng(0))
+    while f.step():
+        pass
+    res = f.result()
+    assert res.found == int(world.targets.sum())
+    for r in f.robots:
+        own = set(r.obs_cells)
+        assert all(q["cell"] in own for q in r.queries)
+
+
+@pytest.mark.parametrize("selector", ["ebrm", "recent"])
+def test_a_robot_without_images_of_its_own_leaves_the_query_to_the_others(world, selector):
+    """A robot whose every cell another robot saw first has no image to offer (its list of
+    observations is empty); the fleet's choice goes on without it."""
+    f = Fleet(world, _cfg(selector=selector), FleetConfig(2, "all"), np.random.default_rng(0))
+    a, b = f.robots
+    for _ in range(40):
+        f.step()
+    while not a.link.idle(a.t):
+        f.step()
+    b.obs_cells.clear()
+    b._avail[:] = False
+    f._query(a.t, a)
+    assert a.queries and a.queries[-1]["sent_s"] == a.t

@@ -249,3 +249,26 @@ def test_workers_stop_when_their_run_is_killed(tmp_path):
         os.kill(w, signal.SIGKILL)
     assert not left, f"workers {left} outlived their run"
     assert len(log.read_text().split()) < 40
+
+
+def fail_first_then_mark(params, rng):
+    """Job 0 fails at once; every other job leaves a file, so a test can see which ran."""
+    import time
+    from pathlib import Path
+
+    folder, i = params
+    if i == 0:
+        raise RuntimeError("job 0 failed")
+    time.sleep(0.05)
+    Path(folder, f"{i}.ran").touch()
+    return i
+
+
+def test_a_failed_job_stops_a_process_run_instead_of_running_the_rest(tmp_path):
+    """The pool keeps at most a few jobs ahead of its workers; the rest are cancelled, not
+    run to the end before the error is raised (hours of work in a long sweep)."""
+    params = [(str(tmp_path), i) for i in range(60)]
+    with pytest.raises(RuntimeError, match="job 0 failed"):
+        run_jobs(fail_first_then_mark, params, seed=0, backend="process", n_workers=2)
+    ran = len(list(tmp_path.glob("*.ran")))
+    assert ran < 30  # without cancelling, all 59 others run

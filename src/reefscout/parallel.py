@@ -183,10 +183,17 @@ def _run_processes(fn, jobs, n_workers, finish) -> None:
         with ProcessPoolExecutor(max_workers=workers, mp_context=ctx,
                                  initializer=_watch_parent) as pool:
             pending = {pool.submit(_call, fn, p, s): i for i, p, s in jobs}
-            while pending:
-                done, _ = wait(pending, return_when=FIRST_COMPLETED)
-                for fut in done:
-                    finish(pending.pop(fut), fut.result())
+            try:
+                while pending:
+                    done, _ = wait(pending, return_when=FIRST_COMPLETED)
+                    for fut in done:
+                        finish(pending.pop(fut), fut.result())
+            except BaseException:
+                # a failed job (or Ctrl-C) ends the run now: leaving the pool would wait
+                # for every queued job first, hours of work whose failure is already known
+                for fut in pending:
+                    fut.cancel()
+                raise
     finally:  # the workers (spawned on demand) have inherited the limits by now
         for k, v in saved.items():
             if v is None:

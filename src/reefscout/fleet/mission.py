@@ -243,6 +243,8 @@ class Fleet:
         """Baseline selectors: robots take turns; the first in turn with an image to send."""
         for j in range(len(team)):
             r = team[(self._turn + j) % len(team)]
+            if not r.available.any():  # nothing of its own to send (all seen first by others)
+                continue
             dec = r.selector.select(ctxs[r.i], r._g_sel)
             if dec.index is not None:
                 self._turn = (self._turn + j + 1) % len(team)
@@ -253,7 +255,8 @@ class Fleet:
         """Fleet EBRM: candidates from every robot (Sec. 6.5.1's, each robot's own), valued
         by the sum over robots holding the model of EVoI and of AVoI."""
         sel: EBRMSelector = team[0].selector
-        cands = [(r, i) for r in team for i in sel.candidates(ctxs[r.i], r._g_sel)]
+        cands = [(r, i) for r in team if r.available.any()
+                 for i in sel.candidates(ctxs[r.i], r._g_sel)]
         if not cands:
             return None
         holders = [r for r in team if r.model is team[0].model] if len(team) > 1 else team
