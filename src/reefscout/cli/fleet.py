@@ -65,6 +65,10 @@ def fleet_reproduce(
     worlds: str = typer.Option("tektite", help="World presets."),
     predictor: str = typer.Option("knn", help="knn or oracle."),
     seed: int = typer.Option(0, help="Base seed."),
+    claims: bool = typer.Option(True, help="With sharing all: plans leave out the cells the "
+                                "other robots' plans will cover."),
+    split_survey: bool = typer.Option(True, help="Robot i flies the i-th strip of the coarse "
+                                      "survey (and of the baseline's surveys)."),
     cluster: str | None = typer.Option(None, help="Dask scheduler address."),
     fresh: bool = typer.Option(False, "--fresh", help="Discard the finished missions kept "
                                "in OUT/jobs.sqlite and start again."),
@@ -85,7 +89,8 @@ def fleet_reproduce(
                         [float(b) * 1000 for b in parse_list(bandwidths_kbps,
                                                              _numbers(bandwidths_kbps),
                                                              "bandwidths")],
-                        parse_list(predictor, ("knn", "oracle"), "predictor")[0])
+                        parse_list(predictor, ("knn", "oracle"), "predictor")[0],
+                        claim_plans=claims, split_survey=split_survey)
     n = missions or (6 if quick else 100)
     with reporting("fleets") as say:
         folder = run_fleet_experiment(out, cells=cells, missions=n, seed=seed,

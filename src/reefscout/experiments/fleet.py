@@ -12,7 +12,7 @@ sharing mode, the paired difference to independent robots (``sharing="none"``).
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -43,22 +43,26 @@ class FleetCell:
     bandwidth_bps: float
     predictor: str = "knn"
     duration_s: float = 1500.0
+    claim_plans: bool = True  # FleetConfig's
+    split_survey: bool = True
 
     def configs(self) -> tuple[MissionConfig, FleetConfig]:
         return (MissionConfig(duration_s=self.duration_s, selector=self.selector,
                               predictor=self.predictor, bandwidth_bps=self.bandwidth_bps),
-                FleetConfig(self.n_robots, self.sharing))
+                FleetConfig(self.n_robots, self.sharing, self.claim_plans, self.split_survey))
 
 
 def fleet_cells(worlds=("tektite",), n_robots=(1, 2, 4), sharings=SHARING,
                 selectors=("ebrm", "recent"), bandwidths=(3300.0,), predictor="knn",
-                duration_s: float = 1500.0) -> list[FleetCell]:
+                duration_s: float = 1500.0, claim_plans: bool = True,
+                split_survey: bool = True) -> list[FleetCell]:
     """Every combination; a fleet of one robot is run once (sharing means nothing there)."""
     for n in n_robots:
         FleetConfig(int(n))  # validates
     for s in sharings:
         FleetConfig(1, s)
-    return [FleetCell(w, int(n), s, sel, float(b), predictor, float(duration_s))
+    return [FleetCell(w, int(n), s, sel, float(b), predictor, float(duration_s), claim_plans,
+                      split_survey)
             for w in worlds for sel in selectors for b in bandwidths for n in n_robots
             for s in (sharings if n > 1 else sharings[-1:])]
 
@@ -109,16 +113,14 @@ def run_fleet_experiment(out: Path, *, cells: list[FleetCell] | None = None,
         fleet, survey = arr[:, 0], arr[:, 1]
         inc = 100 * (fleet - survey) / survey.mean()  # paired by mission
         m, half = mean_half(inc)
-        ref = next((d for d in cells if (d.world, d.n_robots, d.sharing, d.selector,
-                                         d.bandwidth_bps, d.predictor, d.duration_s)
-                    == (c.world, c.n_robots, "none", c.selector, c.bandwidth_bps,
-                        c.predictor, c.duration_s)), None)
+        ref = next((d for d in cells if d == replace(c, sharing="none")), None)
         vs = ""
         if ref is not None and ref != c:
             d_m, d_half = mean_half(inc - 100 * (arrs[ref][:, 0] - survey) / survey.mean())
             vs = f"{d_m:+.1f} +- {d_half:.1f}"
         exp.add(world=c.world, predictor=c.predictor, selector=SELECTOR_NAMES[c.selector],
                 kbps=c.bandwidth_bps / 1000, robots=c.n_robots, sharing=c.sharing,
+                claims=c.claim_plans, split_survey=c.split_survey,
                 increase_pct=m, ci95=f"[{m - half:.1f}, {m + half:.1f}]",
                 vs_independent=vs, targets=float(fleet.mean()),
                 survey_targets=float(survey.mean()), queries=float(arr[:, 2].mean()),
@@ -132,8 +134,9 @@ def run_fleet_experiment(out: Path, *, cells: list[FleetCell] | None = None,
     exp.write_rows("missions.csv", per_mission)
     return exp.save("Fleet: % more targets than the same robots flying the pre-planned survey",
                     columns=["world", "predictor", "selector", "kbps", "robots", "sharing",
-                             "increase_pct", "ci95", "vs_independent", "targets",
-                             "survey_targets", "queries", "missions", "s_per_mission"],
+                             "claims", "split_survey", "increase_pct", "ci95",
+                             "vs_independent", "targets", "survey_targets", "queries",
+                             "missions", "s_per_mission"],
                     notes="Increase = 100 (fleet - survey) / mean(survey) per mission, paired "
                           "by start cells; vs_independent: paired difference (points) to the "
                           "same robots sharing nothing, with its 95 % half-width.  Distinct "
@@ -157,6 +160,7 @@ def _plot(exp: ExperimentOutput) -> None:
             ax.errorbar(x, [r["increase_pct"] for r in rs],
                         yerr=[r["increase_pct"] - r["lo"] for r in rs], marker="o",
                         capsize=3, label=sharing)
+        ax.set_xticks(sorted({r["robots"] for r in rows}))
         ax.set(title=f"{w}, {sel}, {kbps:g} kbit/s", xlabel="robots",
                ylabel="% more targets than the survey")
         ax.axhline(0, color="0.6", lw=0.8)
