@@ -55,6 +55,12 @@ def test_dask_local_cluster_matches_serial(tmp_path):
             assert run_jobs(draw, PARAMS, seed=7, cluster=client) == serial
             with pytest.raises(RuntimeError, match="job 3 failed"):
                 run_jobs(fail_on_three, [1, 2, 3], seed=0, cluster=client)
+            marks = tmp_path / "marks"
+            marks.mkdir()
+            with pytest.raises(RuntimeError, match="job 0 failed"):  # the rest cancelled
+                run_jobs(fail_first_then_mark, [(str(marks), i) for i in range(60)], seed=0,
+                         cluster=client)
+            assert len(list(marks.glob("*.ran"))) < 30
             # the cluster's results land in the checkpoint as they come back
             names = [f"job{i}" for i in range(len(PARAMS))]
             db = tmp_path / "dask.sqlite"

@@ -213,8 +213,12 @@ def _run_dask(fn, jobs, cluster, finish) -> None:
         idx, ps, ss = zip(*jobs, strict=True)
         futures = client.map(_call, [fn] * len(jobs), ps, ss, pure=False)
         index = {f.key: i for i, f in zip(idx, futures, strict=True)}
-        for fut in as_completed(futures):
-            finish(index[fut.key], fut.result())
+        try:
+            for fut in as_completed(futures):
+                finish(index[fut.key], fut.result())
+        except BaseException:
+            client.cancel(futures)  # as with local processes: stop at the first failure
+            raise
     finally:
         if own:
             client.close()
