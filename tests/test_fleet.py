@@ -88,7 +88,9 @@ def test_independent_robots_share_the_channel_by_time_division(world):
     cfg = _cfg(selector="recent")
     res = run_fleet(world, cfg, FleetConfig(2, "none"), np.random.default_rng(4))
     transfer = 2 * cfg.query_bits / cfg.bandwidth_bps
+    assert res.config["mission"]["bandwidth_bps"] == cfg.bandwidth_bps  # the channel's
     for r in res.robots:
+        assert r.config["bandwidth_bps"] == cfg.bandwidth_bps / 2  # each robot's share
         assert r.queries and all(x["arrival_s"] - x["sent_s"] == pytest.approx(transfer)
                                  for x in r.queries)
 

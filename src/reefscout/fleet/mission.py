@@ -299,7 +299,7 @@ class Fleet:
         queries = sorted(({**q, "robot": r.i} for r in self.robots for q in r.queries),
                          key=lambda q: q["fleet_id"])
         return FleetResult(len(found_t), found_t, robots, queries,
-                           dict(mission=robots[0].config, fleet=asdict(self.fcfg)))
+                           dict(mission=asdict(self.cfg), fleet=asdict(self.fcfg)))
 
 
 def fleet_finds(robots: list[MissionResult], targets: np.ndarray) -> list:
@@ -334,4 +334,4 @@ def fleet_survey_baseline(world, cfg: MissionConfig, fleet: FleetConfig,
     robots = [survey_from(world, cfg, s, fleet.strip(i)) for i, s in enumerate(starts)]
     found_t = fleet_finds(robots, mission_targets(world, cfg))
     return FleetResult(len(found_t), found_t, robots, [],
-                       dict(mission=robots[0].config, fleet=asdict(fleet)))
+                       dict(mission=asdict(cfg), fleet=asdict(fleet)))
