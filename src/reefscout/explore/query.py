@@ -158,21 +158,33 @@ class EBRMSelector:
         return max(base - float(ctx.valuation.best_values(tilde.sample(0, quantiles=u)).mean()),
                    0.0)
 
+    def values(self, zs: list[np.ndarray], holders: list[QueryContext],
+               rng: np.random.Generator) -> tuple[list[float], list[float]]:
+        """EVoI and AVoI of labelling each image of class distribution ``zs[j]``, summed
+        over ``holders``: the contexts (each with its valuation) of every robot whose plans
+        the label changes through a shared reward model (one robot alone: ``[ctx]``).  The
+        AVoI's common quantiles are drawn from ``rng``."""
+        for ctx in holders:
+            if ctx.valuation is None:
+                raise ValueError("EBRMSelector needs a valuation (plans) in the context")
+        u = rng.random((self.n_samples, holders[0].model.k)).clip(1e-6, 1 - 1e-6)
+        bases = [float(c.valuation.best_values(c.model.sample(0, quantiles=u)).mean())
+                 for c in holders]
+        memo: dict = {}  # candidates with the same class distribution have the same values
+        for z in zs:
+            key = z.tobytes()
+            if key not in memo:
+                memo[key] = (sum(self.evoi(c, z) for c in holders),
+                             sum(self.avoi(c, z, u, b) for c, b in zip(holders, bases,
+                                                                       strict=True)))
+        vals = [memo[z.tobytes()] for z in zs]
+        return [v[0] for v in vals], [v[1] for v in vals]
+
     def select(self, ctx: QueryContext, rng: np.random.Generator) -> QueryDecision:
         cands = self.candidates(ctx, rng)
         if not cands:
             return QueryDecision(None)
-        if ctx.valuation is None:
-            raise ValueError("EBRMSelector needs a valuation (plans) in the context")
-        u = rng.random((self.n_samples, ctx.model.k)).clip(1e-6, 1 - 1e-6)
-        base = float(ctx.valuation.best_values(ctx.model.sample(0, quantiles=u)).mean())
-        memo: dict = {}  # candidates with the same class distribution have the same values
-        for i in cands:
-            key = ctx.z[i].tobytes()
-            if key not in memo:
-                memo[key] = (self.evoi(ctx, ctx.z[i]), self.avoi(ctx, ctx.z[i], u, base))
-        vals = [memo[ctx.z[i].tobytes()] for i in cands]
-        ev, av = [v[0] for v in vals], [v[1] for v in vals]
+        ev, av = self.values([ctx.z[i] for i in cands], [ctx], rng)
         score = np.maximum(ev, av)
         best = int(np.argmax(score))
         chosen = cands[best] if score[best] > self.min_value else None

@@ -172,13 +172,15 @@ class Fleet:
         self._t_labels = -np.inf
         for i, (start, g) in enumerate(draws):
             self.robots.append(_Robot(self, i, world, rcfg, start, g, self.source, states[i]))
+        self._links = list({id(r.link): r.link for r in self.robots}.values())
         if fleet.sharing == "all":  # one map: one extrapolator keeps its neighbour lists
             for r in self.robots[1:]:
                 r.sim.extrapolate = self.robots[0].sim.extrapolate
 
     @property
     def links(self) -> list[AcousticLink]:
-        return list({id(r.link): r.link for r in self.robots}.values())
+        """The fleet's links: one, or with ``sharing="none"`` one per robot."""
+        return self._links
 
     # -- labels and queries ----------------------------------------------------------------
     def _labels(self, t: float) -> None:
@@ -253,30 +255,19 @@ class Fleet:
 
     def _ebrm_pick(self, t, team, ctxs):
         """Fleet EBRM: candidates from every robot (Sec. 6.5.1's, each robot's own), valued
-        by the sum over robots holding the model of EVoI and of AVoI."""
+        by the sum over robots holding the model of EVoI and of AVoI
+        (:meth:`~reefscout.explore.query.EBRMSelector.values`); Alg. 2's max of the two."""
         sel: EBRMSelector = team[0].selector
         cands = [(r, i) for r in team if r.available.any()
                  for i in sel.candidates(ctxs[r.i], r._g_sel)]
         if not cands:
             return None
         holders = [r for r in team if r.model is team[0].model] if len(team) > 1 else team
-        u = team[0]._g_sel.random((sel.n_samples, team[0].model.k)).clip(1e-6, 1 - 1e-6)
-        per = []  # per holder: (context with its valuation, base value)
         for r in holders:
-            ctx = ctxs[r.i]
-            ctx.valuation = r._valuation(t)
-            per.append((ctx, float(ctx.valuation.best_values(
-                ctx.model.sample(0, quantiles=u)).mean())))
-        memo: dict = {}
-        score = []
-        for r, i in cands:
-            z = ctxs[r.i].z[i]
-            key = z.tobytes()
-            if key not in memo:
-                ev = sum(sel.evoi(ctx, z) for ctx, _ in per)
-                av = sum(sel.avoi(ctx, z, u, base) for ctx, base in per)
-                memo[key] = max(ev, av)
-            score.append(memo[key])
+            ctxs[r.i].valuation = r._valuation(t)
+        ev, av = sel.values([ctxs[r.i].z[i] for r, i in cands], [ctxs[r.i] for r in holders],
+                            team[0]._g_sel)
+        score = np.maximum(ev, av)
         best = int(np.argmax(score))
         if score[best] <= sel.min_value:
             return None
