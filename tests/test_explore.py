@@ -422,6 +422,13 @@ def test_evoi_is_positive_when_a_label_changes_the_plan(small_world):
     ctx = QueryContext(0.0, np.eye(k), np.ones(k, bool), model, val)
     values = [EBRMSelector().evoi(ctx, np.eye(k)[j]) for j in range(k)]
     assert min(values) >= 0 and max(values) > 0
+    # values() sums over the robots a label informs: two identical robots, twice the value
+    sel, zs = EBRMSelector(), [np.eye(k)[j] for j in range(k)]
+    ev1, av1 = sel.values(zs, [ctx], np.random.default_rng(0))
+    ev2, av2 = sel.values(zs, [ctx, ctx], np.random.default_rng(0))
+    assert ev1 == values and max(av1) > 0
+    np.testing.assert_allclose(ev2, 2 * np.array(ev1), rtol=1e-12)
+    np.testing.assert_allclose(av2, 2 * np.array(av1), rtol=1e-12)
 
 
 @given(st.integers(0, 2**32 - 1), st.integers(1, 30), st.integers(0, 35), st.integers(1, 4))
