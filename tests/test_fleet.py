@@ -251,6 +251,12 @@ def test_fleet_cli_run_writes_a_report_and_refuses_bad_input(tmp_path):
     log = json.loads((tmp_path / "run" / "log.json").read_text())
     assert len(log["robots"]) == 2 and log["found"] == len(log["found_t_s"])
     assert log["fleet"]["sharing"] == "all" and (tmp_path / "run" / "fleet.png").exists()
+    r = runner.invoke(app, ["fleet", "run", "--world", "small", "--world-seed", "4",
+                            "--robots", "2", "--duration-s", "300", "--no-claims",
+                            "--no-split-survey", "-o", str(tmp_path / "abl")])
+    assert r.exit_code == 0, r.output
+    fleet = json.loads((tmp_path / "abl" / "log.json").read_text())["fleet"]
+    assert fleet["claim_plans"] is False and fleet["split_survey"] is False
     r = runner.invoke(app, ["fleet", "run", "--robots", "0", "-o", str(tmp_path / "x")])
     assert isinstance(r.exception, ConfigError) and "n_robots" in str(r.exception)
     r = runner.invoke(app, ["fleet", "reproduce", "--sharing", "some", "-o",

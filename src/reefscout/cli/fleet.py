@@ -16,6 +16,10 @@ SHARING_HELP = ("none (independent robots, the channel split between them), labe
                 "reward model and one link, fleet-wide query values) or all (labels and one "
                 "map of seen cells).")
 
+CLAIMS_HELP = "With sharing all: plans leave out the cells the other robots' plans will cover."
+SPLIT_HELP = ("Robot i flies the i-th strip of the coarse survey (and of the baseline's "
+              "surveys).")
+
 
 @fleet_app.command("run")
 def fleet_run(
@@ -28,6 +32,8 @@ def fleet_run(
     bandwidth_kbps: float = typer.Option(3.3, help="The whole acoustic channel, kbit/s."),
     predictor: str = typer.Option("knn", help="knn or oracle."),
     seed: int = typer.Option(0, help="Seed (start cells, query candidates)."),
+    claims: bool = typer.Option(True, help=CLAIMS_HELP),
+    split_survey: bool = typer.Option(True, help=SPLIT_HELP),
     out: Path = typer.Option(Path("results/fleet-run"), "--out", "-o"),
 ) -> None:
     """Run one fleet mission beside the same robots flying the survey; write a report.
@@ -42,7 +48,7 @@ def fleet_run(
     w = load_world(world, world_seed)
     cfg = MissionConfig(duration_s=duration_s, selector=selector, predictor=predictor,
                         bandwidth_bps=bandwidth_kbps * 1000)
-    fcfg = FleetConfig(robots, sharing)
+    fcfg = FleetConfig(robots, sharing, claims, split_survey)
     with console.status(f"simulating {robots} robots"):
         res = run_fleet(w, cfg, fcfg, np.random.default_rng(seed))
         base = fleet_survey_baseline(w, cfg, fcfg, np.random.default_rng(seed))
@@ -65,10 +71,8 @@ def fleet_reproduce(
     worlds: str = typer.Option("tektite", help="World presets."),
     predictor: str = typer.Option("knn", help="knn or oracle."),
     seed: int = typer.Option(0, help="Base seed."),
-    claims: bool = typer.Option(True, help="With sharing all: plans leave out the cells the "
-                                "other robots' plans will cover."),
-    split_survey: bool = typer.Option(True, help="Robot i flies the i-th strip of the coarse "
-                                      "survey (and of the baseline's surveys)."),
+    claims: bool = typer.Option(True, help=CLAIMS_HELP),
+    split_survey: bool = typer.Option(True, help=SPLIT_HELP),
     cluster: str | None = typer.Option(None, help="Dask scheduler address."),
     fresh: bool = typer.Option(False, "--fresh", help="Discard the finished missions kept "
                                "in OUT/jobs.sqlite and start again."),
