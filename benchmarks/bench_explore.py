@@ -1,8 +1,9 @@
 """Exploration benchmarks (issue targets): hotspot plan time on 120 x 90 (<= 10 ms) against the
 naive greedy planner; one EBRM query decision over 2 kappa = 16 candidates (<= 0.5 s); the
 beta-concentration update against logistic-regression training (>= 100x); and the wall time of
-1500 missions of one table cell on 2 cores (<= 15 min), extrapolated from a measured batch; and
-a KNN extrapolation call against the same call from scratch."""
+1500 missions of one table cell on 2 cores (<= 15 min), extrapolated from a measured batch; a
+KNN extrapolation call against the same call from scratch; and a fleet mission against one
+robot's."""
 
 from __future__ import annotations
 
@@ -163,12 +164,42 @@ def _table_cell() -> list[dict]:
     return rows
 
 
+def _fleet(world) -> list[dict]:
+    """A fleet mission's cost against one robot's (EBRM, 3.3 kbit/s, the same start cells):
+    with shared labels each query decision values every robot's plans, so a fleet of n costs
+    more than n robots flying alone (measured: 1.1x with two, 1.4x with four); independent
+    robots cost less (0.6x, 0.4x), each deciding queries on 1/n of the channel."""
+    from reefscout.experiments.explore import _mission_rng
+    from reefscout.fleet import FleetConfig, run_fleet
+
+    cfg = MissionConfig(selector="ebrm", bandwidth_bps=3_300.0)
+
+    def per_mission(n: int, sharing: str, k: int = 6) -> float:
+        t0 = time.perf_counter()
+        for i in range(k):
+            run_fleet(world, cfg, FleetConfig(n, sharing), _mission_rng(SEED, i))
+        return (time.perf_counter() - t0) / k
+
+    per_mission(1, "all", 1)  # compile and warm the kernels
+    one = per_mission(1, "all")
+    rows = []
+    for n in (2, 4):
+        for sharing in ("none", "all"):
+            t = per_mission(n, sharing)
+            rows.append(dict(name=f"fleet mission, {n} robots, sharing {sharing}, EBRM 3.3 "
+                                  "kbit/s (tektite, 6 missions)", value=t, unit="s",
+                             baseline=f"one robot {one:.3f} s",
+                             ratio=f"{t / (n * one):.2f}x {n} robots alone"))
+    return rows
+
+
 def main() -> int:
     console = Console()
     rng = np.random.default_rng(SEED)
     world = generate_world("tektite", 2023)
     rows = _planners(world, rng) + _extrapolation(world, rng) + _ebrm_decision(world, rng)
     rows += _reward_models(rng)
+    rows += _fleet(world)
     rows += _table_cell()
     report(rows, "reefscout exploration benchmarks", OUT, {"world": "tektite 2023"}, console)
     return 0
