@@ -1,6 +1,7 @@
 """Several robots searching one reef with one supervisor (thesis Ch. 1's vision of human-
-multi-robot exploration; Sec. 5.1: EBRM "enables multiple robots to coordinate to determine
-which queries would be most useful to the fleet"; Sec. 7.1.3 leaves the rest as future work).
+multi-robot exploration; ch. 5's introduction: with EBRM "multiple robots can coordinate to
+determine which queries would be most useful to the fleet as a collective"; Sec. 7.1.3 leaves
+what robots share with each other to future work).
 
 Each robot is a :class:`~reefscout.explore.mission.Mission` (adaptive target search: its own
 coarse survey from its own random start, then hotspot plans).  What they share is set by
