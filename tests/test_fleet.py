@@ -262,6 +262,9 @@ def test_fleet_cli_run_writes_a_report_and_refuses_bad_input(tmp_path):
     r = runner.invoke(app, ["fleet", "reproduce", "--sharing", "some", "-o",
                             str(tmp_path / "y")])
     assert isinstance(r.exception, InputError) and "sharing" in str(r.exception)
+    r = runner.invoke(app, ["fleet", "reproduce", "--bandwidths-kbps", "3.3,x", "-o",
+                            str(tmp_path / "y")])
+    assert isinstance(r.exception, InputError) and "bandwidths" in str(r.exception)
     assert not (tmp_path / "x").exists() and not (tmp_path / "y").exists()
 
 

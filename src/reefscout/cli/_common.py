@@ -101,6 +101,18 @@ IMAGE_TARGETS_HELP = ("W,H: image footprint in m; a cell is a target when sea fa
                        "(2.5 m altitude, 60 deg FOV).")
 
 
+def parse_floats(text: str, what: str) -> list[float]:
+    """A comma-separated list of positive numbers, or a clear :class:`InputError`."""
+    try:
+        vals = [float(t) for t in text.split(",") if t.strip()]
+    except ValueError:
+        vals = []
+    if not vals or not all(v > 0 and np.isfinite(v) for v in vals):
+        raise InputError(f"{what} {text!r} not recognised; expected a comma-separated list of "
+                         "positive numbers")
+    return vals
+
+
 def parse_pair(text: str | None, what: str, example: str) -> tuple[float, float] | None:
     """``"a,b"`` -> two finite positive floats; ``None`` stays ``None``."""
     if text is None:

@@ -7,7 +7,7 @@ from pathlib import Path
 import numpy as np
 import typer
 
-from ._common import console, parse_list, reporting
+from ._common import console, parse_floats, parse_list, reporting
 
 fleet_app = typer.Typer(help="Several robots sharing labels, a map and the link to one "
                              "supervisor.", no_args_is_help=True)
@@ -90,9 +90,7 @@ def fleet_reproduce(
     cells = fleet_cells(parse_list(worlds, ("booby", "tektite", "small"), "worlds"), ns,
                         tuple(parse_list(sharing, SHARING, "sharing modes")),
                         parse_list(selectors, ("ebrm", "recent", "diversity"), "selectors"),
-                        [float(b) * 1000 for b in parse_list(bandwidths_kbps,
-                                                             _numbers(bandwidths_kbps),
-                                                             "bandwidths")],
+                        [b * 1000 for b in parse_floats(bandwidths_kbps, "bandwidths")],
                         parse_list(predictor, ("knn", "oracle"), "predictor")[0],
                         claim_plans=claims, split_survey=split_survey)
     n = missions or (6 if quick else 100)
@@ -102,14 +100,3 @@ def fleet_reproduce(
     console.print((folder / "table.md").read_text())
     console.print(f"results in {folder}")
 
-
-def _numbers(text: str) -> list[str]:
-    """The items of ``text`` that are positive numbers (what parse_list may accept)."""
-    ok = []
-    for t in text.split(","):
-        try:
-            if float(t) > 0:
-                ok.append(t.strip())
-        except ValueError:
-            pass
-    return ok
