@@ -196,7 +196,7 @@ def test_pipeline_missions_are_paired_by_seed_and_summarised_from_their_rows(tmp
         run_pipeline_missions(tmp_path / "q", seeds=2, sources=("lidar",))
 
 
-def test_mission_reproduce_pipeline_cli_takes_one_world_and_bandwidth(tmp_path):
+def test_mission_reproduce_cli_checks_its_worlds_and_bandwidths(tmp_path):
     from reefscout.errors import InputError
     from reefscout.explore.mission import MissionConfig, run_mission
     from reefscout.world.reef import generate_world
@@ -235,6 +235,11 @@ def test_mission_reproduce_pipeline_cli_takes_one_world_and_bandwidth(tmp_path):
         bad = runner.invoke(app, ["mission", "reproduce", "pipeline", "--missions", "2",
                                   "-o", str(tmp_path / "x"), *args])
         assert isinstance(bad.exception, InputError) and match in str(bad.exception)
+    for kbps in ("3.3,x", "0", "-1.65", "nan"):
+        bad = runner.invoke(app, ["mission", "reproduce", "tables", "--missions", "2",
+                                  "--bandwidths-kbps", kbps, "-o", str(tmp_path / "t")])
+        assert isinstance(bad.exception, InputError) and "bandwidths" in str(bad.exception)
+    assert not (tmp_path / "t").exists()
 
 
 def test_mean_half_is_the_normal_95_interval_and_written_rows_round_trip(tmp_path):

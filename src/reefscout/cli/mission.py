@@ -12,6 +12,7 @@ from ._common import (
     IMAGE_TARGETS_HELP,
     PRIOR_HELP,
     console,
+    parse_floats,
     parse_list,
     parse_one,
     parse_pair,
@@ -115,8 +116,8 @@ def mission_reproduce(
     if what == "runtime":
         folder = run_runtime(out / "runtime", seed=seed)
     elif what == "tables":
-        bws = [float(b) * 1000 for b in (bandwidths_kbps or "13.2,6.6,3.3,1.65,0.825")
-               .split(",") if b.strip()]
+        bws = [b * 1000 for b in parse_floats(bandwidths_kbps or "13.2,6.6,3.3,1.65,0.825",
+                                              "bandwidths (kbit/s)")]
         cells = table_cells(parse_list(worlds or "booby,tektite", ("booby", "tektite",
                                                                     "small"), "worlds"),
                             parse_list(predictors, ("knn", "oracle"), "predictors"),
