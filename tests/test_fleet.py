@@ -298,3 +298,37 @@ def test_a_robot_without_images_of_its_own_leaves_the_query_to_the_others(world,
     b._avail[:] = False
     f._query(a.t, a)
     assert a.queries and a.queries[-1]["sent_s"] == a.t
+
+
+def _flood(mask, start):
+    """The 8-connected piece of ``mask`` holding ``start``, by breadth-first search."""
+    seen, todo = {start}, [start]
+    while todo:
+        i, j = todo.pop()
+        for di, dj in itertools.product((-1, 0, 1), repeat=2):
+            c = (i + di, j + dj)
+            if (0 <= c[0] < mask.shape[0] and 0 <= c[1] < mask.shape[1] and mask[c]
+                    and c not in seen):
+                seen.add(c)
+                todo.append(c)
+    out = np.zeros_like(mask)
+    out[tuple(np.array(sorted(seen)).T)] = True
+    return out
+
+
+@pytest.mark.parametrize("sharing", ["all", "labels"])
+def test_with_one_map_a_robot_plans_only_in_the_piece_of_the_area_it_can_reach(world, sharing):
+    """Two seen patches far apart, robot 0 in the west one: with a shared map its area of
+    operations X'_n is the west patch grown by the lengthscale (as found by a flood fill),
+    not the east one it cannot fly to; with its own map it is the whole grown area."""
+    f = Fleet(world, _cfg(), FleetConfig(2, sharing), np.random.default_rng(5))
+    r = f.robots[0]
+    r.visited[:] = False
+    r.visited[8:11, 1:3] = True
+    r.visited[8:11, 20:23] = True
+    r.pos = (9, 2)
+    grown = r.sim.area(r.visited)
+    assert grown[:, 1].any() and grown[:, 21].any() and not grown[:, 11].any()
+    expect = _flood(grown, r.pos) if sharing == "all" else grown
+    assert np.array_equal(r.area_of_operations(), expect)
+    assert expect[9, 21] == (sharing == "labels")

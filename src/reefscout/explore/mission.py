@@ -473,8 +473,8 @@ class Mission:
             pos, t, _ = self._walk(pos, self.stage1[self.idx:self.t1_idx], vis, t_now)
             cells, segs, seg0 = cells[:0], None, -1
             if t_ready > t:  # the plan the robot would start the second stage with
-                plan = PlanValuation(self.sim, Zt, vis, pos,
-                                     self.sim.horizon_cells(t))._plan(self.model)
+                plan = PlanValuation(self.sim, Zt, vis, pos, self.sim.horizon_cells(t),
+                                     area=self.area_of_operations(vis))._plan(self.model)
                 cells, segs = plan.cells, plan.segments
         start = pos
         pos, t, n = self._walk(pos, cells, vis, t, t_ready)
@@ -483,7 +483,7 @@ class Mission:
             keep = _rest_of_segment(np.vstack([np.asarray(start)[None], cells]),
                                     np.concatenate([[seg0], segs]), n + 1)
         return PlanValuation(self.sim, Zt, vis, pos, self.sim.horizon_cells(max(t, t_ready)),
-                             keep)
+                             keep, area=self.area_of_operations(vis))
 
     def _sample_valuation(self, t_now) -> SampleValuation:
         """Where sample plans are valued for a query sent at ``t_now`` (Sec. 6.5.2).  The
@@ -568,6 +568,11 @@ class Mission:
         return got
 
     # -- motion ----------------------------------------------------------------------------
+    def area_of_operations(self, visited: np.ndarray | None = None) -> np.ndarray:
+        """``(R, C)`` bool: the cells a plan may use, ``X'_n`` (Sec. 6.4.4), given the cells
+        seen (``visited (R, C)`` bool; default: the robot's map now)."""
+        return self.sim.area(self.visited if visited is None else visited)
+
     def _replan(self, t) -> None:
         cfg, sim = self.cfg, self.sim
         if cfg.mission == "search":
@@ -579,7 +584,7 @@ class Mission:
                                     and t - self.last_plan_t >= cfg.replan_s)):
                 self.pending = False
                 _Zt, R = self.current_reward_map()
-                area = sim.area(self.visited)
+                area = self.area_of_operations()
                 keep = self._rest_of_hotspot() if cfg.finish_hotspots else None
                 plan = sim.planner.plan(R, area, self.pos, sim.horizon_cells(t), keep=keep)
                 self.reward_map = R

@@ -31,13 +31,14 @@ class PlanValuation:
     ``sim`` supplies the planner and the area of operations; ``Zt (R, C, k)`` is the
     extrapolated semantic map, ``visited (R, C)`` the cells seen (by the time the label
     arrives), ``pos`` the robot's cell then, ``horizon`` the cells it can still fly, ``keep``
-    the rest of the hotspot it will be covering (as :meth:`HotspotPlanner.plan`)."""
+    the rest of the hotspot it will be covering (as :meth:`HotspotPlanner.plan`), ``area``
+    ``(R, C)`` bool the cells the plans may use (default: ``sim.area(visited)``)."""
 
     def __init__(self, sim, Zt: np.ndarray, visited: np.ndarray, pos, horizon: float,
-                 keep: np.ndarray | None = None):
+                 keep: np.ndarray | None = None, area: np.ndarray | None = None):
         self.sim, self.Zt, self.visited = sim, Zt, visited
         self.pos, self.horizon, self.keep = pos, horizon, keep  # keep: as HotspotPlanner.plan
-        self.area = sim.area(visited)
+        self.area = sim.area(visited) if area is None else area
         self._plans: dict = {}
         self._flatT = np.ascontiguousarray(Zt[self.area & ~visited].T)  # (k, cells)
         self._rewards: dict = {}

@@ -104,15 +104,15 @@ class _Robot(Mission):
         self.new_label = False
         self._setup(world, cfg, start, g_sel, source, None, None, shared=shared,
                     strip=fleet.fcfg.strip(i))
-        if fleet.fcfg.sharing == "all":
-            self._fleet_area, self.sim.area = self.sim.area, self._own_area
 
-    def _own_area(self, visited: np.ndarray) -> np.ndarray:
+    def area_of_operations(self, visited: np.ndarray | None = None) -> np.ndarray:
         """With one map for the fleet, the area of operations ``X'_n`` (Sec. 6.4.4) is the
         part of the fleet's that this robot can fly to without leaving it: the 8-connected
-        piece it is in.  (Plans made where the robot will be later stay inside it: the cells
-        on the way are seen by then.)"""
-        area = self._fleet_area(visited)
+        piece it is in now.  (Plans made where the robot will be later stay inside it: the
+        cells on the way are seen by then.)"""
+        area = super().area_of_operations(visited)
+        if self.fleet.fcfg.sharing != "all":
+            return area
         lab, _ = ndimage.label(area, structure=np.ones((3, 3), int))
         here = lab[self.pos]
         return lab == here if here else area
