@@ -332,3 +332,53 @@ def test_with_one_map_a_robot_plans_only_in_the_piece_of_the_area_it_can_reach(w
     expect = _flood(grown, r.pos) if sharing == "all" else grown
     assert np.array_equal(r.area_of_operations(), expect)
     assert expect[9, 21] == (sharing == "labels")
+
+
+class _SlowSupervisor:
+    """Answers each delivered fleet query ``delay`` s after delivery, from the ground truth,
+    and 'unsure' for every third; records what it was handed."""
+
+    def __init__(self, targets, delay=40.0):
+        self.targets, self.delay, self.waiting, self.delivered = targets, delay, [], []
+
+    def deliver(self, q):
+        self.delivered.append(q["id"])
+        self.waiting.append((q["delivered_s"] + self.delay, q["id"], tuple(q["cell"])))
+
+    def answers(self, t):
+        out = [(gid, None if gid % 3 == 2 else float(self.targets[c]))
+               for due, gid, c in self.waiting if due <= t]
+        self.waiting = [w for w in self.waiting if w[0] > t]
+        return out
+
+
+@pytest.mark.parametrize("sharing", ["all", "labels", "none"])
+def test_a_fleet_takes_a_supervisor_and_tells_its_observer_everything(world, sharing):
+    """The fleet's own supervisor answers by fleet query id, late and sometimes unsure; the
+    observer sees every query (as the result records it), delivery, label and plan, each with
+    its robot; the live count of targets is the result's."""
+    cfg = _cfg(selector="ebrm", duration_s=700.0)
+    events, sup = [], _SlowSupervisor(world.targets)
+    f = Fleet(world, cfg, FleetConfig(3, sharing), np.random.default_rng(4), supervisor=sup,
+              observer=events.append)
+    n_live = []
+    while f.step():
+        n_live.append(f.n_found())
+    res = f.result()
+    assert f.done and f.t == max(r.times[-1] for r in res.robots)
+    assert n_live[-1] == f.n_found() == res.found and n_live == sorted(n_live)
+    kinds = {k: [e for e in events if e["type"] == k] for k in ("query", "delivered", "label",
+                                                               "plan")}
+    assert [e["id"] for e in kinds["query"]] == list(range(len(res.queries))) != []
+    for e, q in zip(kinds["query"], res.queries, strict=True):
+        assert (e["robot"], e["cell"], e["sent_s"]) == (q["robot"], q["cell"], q["sent_s"])
+    assert [e["id"] for e in kinds["delivered"]] == sup.delivered
+    assert all(res.queries[e["id"]]["status"] != "in flight" for e in kinds["delivered"])
+    for e in kinds["label"]:
+        q = res.queries[e["id"]]
+        assert e["robot"] == q["robot"] and e["t"] >= q["delivered_s"] + sup.delay
+        assert (e["label"] is None) == (e["id"] % 3 == 2) == (q["status"] == "unsure")
+        assert e["label"] in (None, float(world.targets[tuple(q["cell"])]))
+    assert len(kinds["label"]) >= 3
+    for i, r in enumerate(res.robots):
+        assert sum(e["robot"] == i for e in kinds["plan"]) == len(r.plans)

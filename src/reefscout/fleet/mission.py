@@ -102,7 +102,8 @@ class _Robot(Mission):
                  source, shared: SharedState) -> None:
         self.fleet, self.i = fleet, i
         self.new_label = False
-        self._setup(world, cfg, start, g_sel, source, None, None, shared=shared,
+        self._setup(world, cfg, start, g_sel, source, None,
+                    lambda ev: fleet.emit({**ev, "robot": i}), shared=shared,
                     strip=fleet.fcfg.strip(i))
 
     def area_of_operations(self, visited: np.ndarray | None = None) -> np.ndarray:
@@ -140,10 +141,17 @@ class Fleet:
 
     Random draws: per robot its start cell and its selector's generator, in robot order, then
     the class order of the fixed map (so a fleet of one is the mission :func:`run_mission`
-    flies with the same generator)."""
+    flies with the same generator).
+
+    ``supervisor`` answers the fleet's queries, by fleet query id (the protocol of
+    :class:`~reefscout.explore.mission.Mission`; default: the ground truth).  ``observer``
+    is told of every event as a dict with the ``robot`` it concerns: ``query`` (the query,
+    ``id`` its fleet id), ``delivered``, ``label`` (``id`` the fleet id) and each robot's
+    ``plan``."""
 
     def __init__(self, world, cfg: MissionConfig, fleet: FleetConfig,
-                 rng: np.random.Generator, *, semantic_map=None) -> None:
+                 rng: np.random.Generator, *, semantic_map=None, supervisor=None,
+                 observer=None) -> None:
         if cfg.mission != "search":
             raise ConfigError(f"mission={cfg.mission!r}: a fleet flies target search only "
                               "('search')")
@@ -157,7 +165,9 @@ class Fleet:
         self.source = semantic_source(world, cfg, semantic_map, rng)
         shape, k = world.grid.shape, self.source.k
         self.claims = fleet.sharing == "all" and fleet.claim_plans and n > 1
-        self.supervisor = GroundTruthSupervisor(mission_targets(world, cfg))
+        self.targets = mission_targets(world, cfg)
+        self.supervisor = supervisor or GroundTruthSupervisor(self.targets)
+        self.emit = observer or (lambda event: None)
         if fleet.sharing == "none":  # time division of the one channel
             rcfg = replace(cfg, bandwidth_bps=cfg.bandwidth_bps / n)
             states = [SharedState.alone(shape, k, rcfg) for _ in range(n)]
@@ -196,6 +206,7 @@ class Fleet:
                 q = self.robots[i].queries[qid]
                 q["status"], q["delivered_s"] = "delivered", t_done
                 self.supervisor.deliver({**q, "id": gid})
+                self.emit({"type": "delivered", "id": gid, "t": t_done, "robot": i})
         for gid, y in self.supervisor.answers(t):
             i, qid = self._qmap[gid]
             owner = self.robots[i]
@@ -203,6 +214,8 @@ class Fleet:
             if q["status"] in ("answered", "unsure"):
                 continue
             q["label_s"] = t
+            self.emit({"type": "label", "id": gid, "cell": q["cell"], "t": t, "robot": i,
+                       "label": None if y is None else float(y)})
             if y is None:
                 q["status"] = "unsure"
                 continue
@@ -241,6 +254,7 @@ class Fleet:
         r.queries.append(dict(id=len(r.queries), fleet_id=gid, sent_s=t, arrival_s=arrival,
                               cell=cell, z=ctxs[r.i].z[index].tolist(), value=value,
                               label=None, status="in flight", n_candidates=n_cands))
+        self.emit({"type": "query", **self.query(gid)})
 
     def _turn_pick(self, team, ctxs):
         """Baseline selectors: robots take turns; the first in turn with an image to send."""
@@ -275,7 +289,29 @@ class Fleet:
         r, i = cands[best]
         return r, i, float(score[best]), len(cands)
 
+    def query(self, gid: int) -> dict:
+        """The fleet's query ``gid`` as it now stands: its robot's record with ``id`` the
+        fleet id and the ``robot`` that sent it."""
+        i, qid = self._qmap[gid]
+        return {**self.robots[i].queries[qid], "id": gid, "robot": i}
+
     # -- running ---------------------------------------------------------------------------
+    @property
+    def t(self) -> float:
+        """The fleet's time (s): that of the robot furthest behind still flying."""
+        live = [r.t for r in self.robots if not r.done]
+        return min(live) if live else max(r.t for r in self.robots)
+
+    @property
+    def done(self) -> bool:
+        return all(r.done for r in self.robots)
+
+    def n_found(self) -> int:
+        """Distinct target cells entered so far by any robot."""
+        if self.fcfg.sharing == "all":  # one map: a robot finds only cells no robot saw
+            return sum(len(r.found_t) for r in self.robots)
+        return len({c for r in self.robots for c in r.path_cells if self.targets[c]})
+
     def step(self) -> bool:
         """Advance the robot furthest behind in time by one cell; False when all are done."""
         live = [r for r in self.robots if not r.done]
@@ -287,7 +323,7 @@ class Fleet:
 
     def result(self) -> FleetResult:
         robots = [r.result() for r in self.robots]
-        found_t = fleet_finds(robots, self.supervisor.targets)
+        found_t = fleet_finds(robots, self.targets)
         queries = sorted(({**q, "robot": r.i} for r in self.robots for q in r.queries),
                          key=lambda q: q["fleet_id"])
         return FleetResult(len(found_t), found_t, robots, queries,
