@@ -8,6 +8,7 @@ import typer
 from rich.console import Console
 from rich.table import Table
 
+from ..errors import InputError
 from ._common import console, progress_bar
 
 
@@ -58,20 +59,33 @@ def serve(
     token: str | None = typer.Option(None, envvar="REEFSCOUT_TOKEN",
                                      help="Labelling token (default: a new random one)."),
     new_mission: bool = typer.Option(True, help="Start a mission if none is running."),
+    robots: int = typer.Option(1, help="Robots in the new mission (a fleet answered by you; "
+                               "1 to 8)."),
+    sharing: str = typer.Option("all", help="What a fleet shares besides you: 'labels' (one "
+                                "reward model and link) or 'all' (also one map)."),
 ) -> None:
     """Serve the supervisor's web page: watch missions and answer the robots' queries.
 
     Running missions in the database are resumed (no answered label is lost).
     Example: reefscout serve --world tektite --bandwidth-kbps 1.65 --port 8765
+
+    Example: reefscout serve --robots 3 --sharing all
     """
     import uvicorn
+    from pydantic import ValidationError
 
     from ..supervisor.app import NewMission, Supervisor, create_app
 
+    try:
+        spec = NewMission(name="mission" if robots == 1 else f"fleet of {robots}", world=world,
+                          bandwidth_kbps=bandwidth_kbps, robots=robots, sharing=sharing)
+    except ValidationError as e:
+        raise InputError("; ".join(f"--{'-'.join(map(str, err['loc'])).replace('_', '-')}: "
+                                   f"{err['msg']}" for err in e.errors())) from None
     sup = Supervisor(db, token=token, speed=speed)
     resumed = sup.resume()
     if new_mission and not resumed:
-        sup.create(NewMission(name="mission", world=world, bandwidth_kbps=bandwidth_kbps))
+        sup.create(spec)
     url = f"http://{host}:{port}/"
     console.print(f"supervisor page: {url}?token={sup.token}\n"
                   f"labelling token (shown once): {sup.token}\n"

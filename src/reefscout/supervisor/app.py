@@ -22,6 +22,7 @@ from pydantic import BaseModel, Field
 
 from ..explore.link import BANDWIDTHS_BPS
 from ..explore.mission import MissionConfig
+from ..fleet import FleetConfig
 from .live import LiveMission
 from .store import Store
 
@@ -45,6 +46,10 @@ class NewMission(BaseModel):
     bandwidth_kbps: float = Field(3.3, gt=0, le=1000)
     duration_s: float = Field(1500.0, gt=0, le=20_000)
     selector: Literal["ebrm", "recent", "diversity", "every"] = "ebrm"
+    #: several robots answered by one person (:mod:`reefscout.fleet`); 1: a single robot
+    robots: int = Field(1, ge=1, le=8)
+    #: what a fleet shares besides the supervisor: labels (and link), or labels and map
+    sharing: Literal["labels", "all"] = "all"
 
 
 class Supervisor:
@@ -71,8 +76,10 @@ class Supervisor:
     def create(self, spec: NewMission) -> int:
         cfg = MissionConfig(duration_s=spec.duration_s, bandwidth_bps=spec.bandwidth_kbps * 1e3,
                             selector=spec.selector)
-        mid = self.store.add_mission(spec.name, spec.world, spec.world_seed, spec.seed,
-                                     asdict(cfg))
+        config = asdict(cfg)
+        if spec.robots > 1:
+            config["fleet"] = asdict(FleetConfig(spec.robots, spec.sharing))
+        mid = self.store.add_mission(spec.name, spec.world, spec.world_seed, spec.seed, config)
         self.live[mid] = LiveMission(self.store, mid, speed=self.speed,
                                      images=self.images).start()
         return mid
@@ -127,6 +134,7 @@ def create_app(sup: Supervisor) -> FastAPI:
     @app.get("/api/missions")
     def missions() -> list[dict]:
         return [{k: r[k] for k in ("id", "name", "world", "status", "sim_t", "found")}
+                | {"robots": r["config"].get("fleet", {}).get("n_robots", 1)}
                 for r in sup.store.missions()]
 
     @app.post("/api/missions", dependencies=[Depends(auth)], status_code=201)

@@ -8,6 +8,10 @@ with the simulated time it took effect.  A mission is deterministic given its co
 seed and those stamped answers, so after a restart (even ``kill -9``) it is rebuilt by replaying
 them at full speed up to the last persisted simulated time, then continues live; answers given
 while the server was down, or not yet applied, are applied on resumption.  No label is lost.
+
+A mission whose configuration holds a ``fleet`` (:class:`~reefscout.fleet.FleetConfig` fields)
+is several robots answered by the one person: their queries share one numbering (the fleet's)
+and each records the robot that sent it.
 """
 
 from __future__ import annotations
@@ -21,6 +25,7 @@ from collections import deque
 import numpy as np
 
 from ..explore.mission import Mission, MissionConfig
+from ..fleet import Fleet, FleetConfig
 from ..world.reef import generate_world
 from .store import Store
 
@@ -68,8 +73,11 @@ class LiveMission:
         self.store, self.mid, self.speed = store, mid, float(speed)
         self.row = row
         self.world = generate_world(row["world"], row["world_seed"])
+        conf = dict(row["config"])
+        fleet = conf.pop("fleet", None)
         self.cfg = MissionConfig(**{k: tuple(v) if isinstance(v, list) else v
-                                    for k, v in row["config"].items()})
+                                    for k, v in conf.items()})
+        self.fleet_cfg = None if fleet is None else FleetConfig(**fleet)
         self.supervisor = HumanSupervisor(store, mid, live_from=float(row["sim_t"]))
         self.images = images
         self._renderer = None
@@ -78,8 +86,15 @@ class LiveMission:
         self.version = 0
         self.paused = row["status"] == "paused"
         self._stop = threading.Event()
-        self.mission = Mission(self.world, self.cfg, np.random.default_rng(row["seed"]),
-                               supervisor=self.supervisor, observer=self._on_event)
+        rng = np.random.default_rng(row["seed"])
+        if self.fleet_cfg is None:
+            self.mission = Mission(self.world, self.cfg, rng, supervisor=self.supervisor,
+                                   observer=self._on_event)
+            self.robots = [self.mission]
+        else:
+            self.mission = Fleet(self.world, self.cfg, self.fleet_cfg, rng,
+                                 supervisor=self.supervisor, observer=self._on_event)
+            self.robots = self.mission.robots
         self._resume_to = float(row["sim_t"])
         self.thread = threading.Thread(target=self._run, name=f"mission-{mid}", daemon=True)
         self._to_render: queue.Queue = queue.Queue()
@@ -95,12 +110,21 @@ class LiveMission:
                     self._resume_to:
                 self._to_render.put(dict(ev))  # rendered off the simulation thread
         elif kind == "delivered":
-            q = self.mission.queries[ev["id"]]
-            self.store.upsert_query(self.mid, q)
+            self.store.upsert_query(self.mid, self._query(ev["id"]))
         elif kind == "plan":
             self.store.add_plan(self.mid, ev["t"], len(ev["hotspots"]), float(ev["threshold"]),
-                                ev["cells"][:: max(1, len(ev["cells"]) // 400)].tolist())
+                                ev["cells"][:: max(1, len(ev["cells"]) // 400)].tolist(),
+                                robot=ev.get("robot", 0))
         self.version += 1
+
+    def _query(self, qid: int) -> dict:
+        """Query ``qid`` as it now stands (a fleet's: by its fleet id, with its robot)."""
+        m = self.mission
+        return m.query(qid) if isinstance(m, Fleet) else m.queries[qid]
+
+    def _n_found(self) -> int:
+        m = self.mission
+        return m.n_found() if isinstance(m, Fleet) else len(m.found_t)
 
     def _render(self, cell) -> tuple[bytes, bytes]:
         """The query image as sent (50 kB JPEG) and DeepSeeColor-corrected (JPEG)."""
@@ -143,9 +167,13 @@ class LiveMission:
                 log.exception("rendering the image of query %s failed", q["id"])
 
     def stop(self) -> None:
+        """Stop the thread, keeping the simulated time reached (a restart replays to it)."""
         self._stop.set()
         if self.thread.is_alive():
             self.thread.join(timeout=5)
+            if not self.thread.is_alive() and not self.mission.done:
+                self.store.update_mission(self.mid, sim_t=self.mission.t,
+                                          found=self._n_found())
 
     def _run(self) -> None:
         m = self.mission
@@ -164,7 +192,7 @@ class LiveMission:
                 self.version += 1
                 now = time.monotonic()
                 if now - last_persist > 0.5 or not alive:
-                    self.store.update_mission(self.mid, sim_t=m.t, found=len(m.found_t))
+                    self.store.update_mission(self.mid, sim_t=m.t, found=self._n_found())
                     last_persist = now
                 if not alive:
                     self.store.update_mission(self.mid, status="complete")
@@ -183,17 +211,26 @@ class LiveMission:
     def summary(self) -> dict:
         """The few fields the event stream sends; read without taking the mission lock."""
         m = self.mission
-        return {"t": m.t, "found": len(m.found_t), "version": self.version, "done": m.done,
-                "paused": self.paused, "n_plans": len(m.plans)}
+        return {"t": m.t, "found": self._n_found(), "version": self.version, "done": m.done,
+                "paused": self.paused, "n_plans": sum(len(r.plans) for r in self.robots)}
 
     def state(self) -> dict:
-        """A JSON-able snapshot: time, position, path, plan, queries, model, link."""
+        """A JSON-able snapshot: time, per robot its position, path and plan (robot 0's also
+        at the top level), queries, the reward model and the link (robot 0's: the fleet's,
+        when it shares them)."""
         with self.lock:
             m = self.mission
-            link = m.link
-            lo, hi = m.model.interval()
-            path = np.array(m.path_cells)
-            step = max(1, len(path) // 1500)
+            first = self.robots[0]
+            link = first.link
+            lo, hi = first.model.interval()
+            robots = []
+            for r in self.robots:
+                path = np.array(r.path_cells)
+                step = max(1, len(path) // 1500)
+                robots.append({"pos": list(r.pos), "path": path[::step].tolist(),
+                               "plan": r.planned_cells[:2000].tolist(),
+                               "found": len(r.found_t), "stage": 2 if r.stage2 else 1,
+                               "done": r.done})
             in_flight = None
             if link.in_flight is not None:
                 qid, t0, t1 = link.in_flight
@@ -203,11 +240,14 @@ class LiveMission:
                 "id": self.mid, "name": self.row["name"], "world": self.row["world"],
                 "grid": list(self.world.grid.shape), "t": m.t, "duration_s": self.cfg.duration_s,
                 "done": m.done, "paused": self.paused, "replaying": self.supervisor.replaying,
-                "pos": list(m.pos), "path": path[::step].tolist(),
-                "plan": m.planned_cells[:2000].tolist(), "found": len(m.found_t),
-                "n_plans": len(m.plans), "stage": 2 if m.stage2 else 1,
-                "model": {"mean": m.model.mean.tolist(), "lo": lo.tolist(), "hi": hi.tolist(),
-                          "alpha": m.model.alpha.tolist(), "beta": m.model.beta.tolist()},
+                "pos": robots[0]["pos"], "path": robots[0]["path"], "plan": robots[0]["plan"],
+                "robots": robots, "fleet": None if self.fleet_cfg is None else
+                {"n_robots": self.fleet_cfg.n_robots, "sharing": self.fleet_cfg.sharing},
+                "found": self._n_found(), "n_plans": sum(len(r.plans) for r in self.robots),
+                "stage": min(r["stage"] for r in robots),
+                "model": {"mean": first.model.mean.tolist(), "lo": lo.tolist(),
+                          "hi": hi.tolist(), "alpha": first.model.alpha.tolist(),
+                          "beta": first.model.beta.tolist()},
                 "link": {"bandwidth_bps": self.cfg.bandwidth_bps,
                          "transfer_s": link.transfer_s, "in_flight": in_flight},
                 "version": self.version,
@@ -215,11 +255,12 @@ class LiveMission:
 
     def layer(self, name: str) -> np.ndarray:
         """``(R, C)`` float map for the page: ``reward`` (R_n), ``semantic`` (argmax of Z~) or
-        ``truth`` (ground-truth habitats)."""
+        ``truth`` (ground-truth habitats).  A fleet's are robot 0's map and model (the
+        fleet's when shared), before any robot leaves out the cells the others claimed."""
         with self.lock:
             if name == "truth":
                 return self.world.cell_labels.astype(float)
-            Zt, R = self.mission.current_reward_map()
+            Zt, R = Mission.current_reward_map(self.robots[0])
             if name == "semantic":
                 out = Zt.argmax(-1).astype(float)
                 out[Zt.sum(-1) == 0] = -1

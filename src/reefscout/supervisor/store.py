@@ -44,6 +44,7 @@ CREATE TABLE IF NOT EXISTS queries (
     labeller TEXT,
     answered_at REAL,
     label_sim_s REAL,
+    robot INTEGER NOT NULL DEFAULT 0,
     PRIMARY KEY (mission_id, idx)
 );
 CREATE TABLE IF NOT EXISTS plans (
@@ -52,9 +53,20 @@ CREATE TABLE IF NOT EXISTS plans (
     n_hotspots INTEGER NOT NULL,
     threshold REAL NOT NULL,
     cells TEXT NOT NULL,
-    PRIMARY KEY (mission_id, sim_t)
+    robot INTEGER NOT NULL DEFAULT 0,
+    PRIMARY KEY (mission_id, robot, sim_t)
 );
 """
+
+#: Databases written before fleets (no ``robot`` columns) are brought up to date on opening.
+_PLANS_WITH_ROBOT = (
+    "CREATE TABLE plans_new (mission_id INTEGER NOT NULL REFERENCES missions(id),"
+    " sim_t REAL NOT NULL, n_hotspots INTEGER NOT NULL, threshold REAL NOT NULL,"
+    " cells TEXT NOT NULL, robot INTEGER NOT NULL DEFAULT 0,"
+    " PRIMARY KEY (mission_id, robot, sim_t));"
+    "INSERT INTO plans_new (mission_id, sim_t, n_hotspots, threshold, cells)"
+    " SELECT mission_id, sim_t, n_hotspots, threshold, cells FROM plans;"
+    "DROP TABLE plans; ALTER TABLE plans_new RENAME TO plans;")
 
 
 class Store:
@@ -70,6 +82,30 @@ class Store:
         self._db.execute("PRAGMA journal_mode=WAL")
         self._db.execute("PRAGMA synchronous=NORMAL")
         self._db.executescript(SCHEMA)
+        self._migrate()
+
+    def _columns(self, table: str) -> set[str]:
+        return {r["name"] for r in self._db.execute(f"PRAGMA table_info({table})")}
+
+    def _migrate(self) -> None:
+        """Add the ``robot`` columns (fleets) to a database from an earlier version, in one
+        transaction, keeping every row."""
+        if "robot" in self._columns("queries") and "robot" in self._columns("plans"):
+            return
+        with self._lock:
+            self._db.execute("BEGIN IMMEDIATE")
+            try:
+                if "robot" not in self._columns("queries"):
+                    self._db.execute("ALTER TABLE queries ADD COLUMN robot INTEGER NOT NULL"
+                                     " DEFAULT 0")
+                if "robot" not in self._columns("plans"):
+                    for stmt in _PLANS_WITH_ROBOT.split(";"):
+                        if stmt.strip():
+                            self._db.execute(stmt)
+                self._db.execute("COMMIT")
+            except BaseException:
+                self._db.execute("ROLLBACK")
+                raise
 
     def close(self) -> None:
         with self._lock:
@@ -103,10 +139,11 @@ class Store:
     # -- queries -----------------------------------------------------------------------------
     def upsert_query(self, mid: int, q: dict, image: bytes | None = None,
                      corrected: bytes | None = None) -> None:
-        """Insert a query or update its status; never overwrites a stored label or image."""
+        """Insert a query (of robot ``q.get("robot", 0)``) or update its status; never
+        overwrites a stored label or image."""
         self._exec(
             "INSERT INTO queries (mission_id, idx, sent_s, arrival_s, cell_r, cell_c, z, value,"
-            " status, image, corrected) VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)"
+            " status, image, corrected, robot) VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)"
             " ON CONFLICT (mission_id, idx) DO UPDATE SET"
             " status = CASE WHEN queries.label IS NULL AND queries.unsure = 0"
             "               THEN excluded.status ELSE queries.status END,"
@@ -114,7 +151,7 @@ class Store:
             " corrected = COALESCE(queries.corrected, excluded.corrected)",
             (mid, q["id"], q["sent_s"], q["arrival_s"], int(q["cell"][0]), int(q["cell"][1]),
              json.dumps(q["z"]), None if q["value"] != q["value"] else q["value"], q["status"],
-             image, corrected))
+             image, corrected, int(q.get("robot", 0))))
 
     def set_images(self, mid: int, idx: int, image: bytes, corrected: bytes) -> None:
         """Attach a query's images (kept if already there); touches nothing else."""
@@ -125,7 +162,7 @@ class Store:
     def queries(self, mid: int, *, with_images: bool = False) -> list[dict]:
         cols = "*" if with_images else ("mission_id, idx, sent_s, arrival_s, cell_r, cell_c, z,"
                                         " value, status, label, unsure, labeller, answered_at,"
-                                        " label_sim_s")
+                                        " label_sim_s, robot")
         rows = self._exec(f"SELECT {cols} FROM queries WHERE mission_id = ? ORDER BY idx",
                           (mid,)).fetchall()
         return [dict(r) | {"z": json.loads(r["z"])} for r in rows]
@@ -170,11 +207,14 @@ class Store:
 
     # -- plans -------------------------------------------------------------------------------
     def add_plan(self, mid: int, sim_t: float, n_hotspots: int, threshold: float,
-                 cells: list) -> None:
-        self._exec("INSERT OR IGNORE INTO plans VALUES (?, ?, ?, ?, ?)",
-                   (mid, sim_t, n_hotspots, threshold, json.dumps(cells)))
+                 cells: list, robot: int = 0) -> None:
+        """Record robot ``robot``'s plan made at ``sim_t`` (kept once: a replay after a
+        restart re-makes the same plans)."""
+        self._exec("INSERT OR IGNORE INTO plans (mission_id, sim_t, n_hotspots, threshold,"
+                   " cells, robot) VALUES (?, ?, ?, ?, ?, ?)",
+                   (mid, sim_t, n_hotspots, threshold, json.dumps(cells), int(robot)))
 
     def plans(self, mid: int) -> list[dict]:
-        rows = self._exec("SELECT sim_t, n_hotspots, threshold FROM plans WHERE mission_id = ?"
-                          " ORDER BY sim_t", (mid,)).fetchall()
+        rows = self._exec("SELECT sim_t, n_hotspots, threshold, robot FROM plans WHERE"
+                          " mission_id = ? ORDER BY sim_t, robot", (mid,)).fetchall()
         return [dict(r) for r in rows]
