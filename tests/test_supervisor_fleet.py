@@ -167,6 +167,11 @@ def test_browser_shows_the_fleet_and_answers_a_robots_query(tmp_path):
                                    timeout=30_000)
             row = page.locator("#history tr").last.inner_text().split("\t")
             assert row[:2] == [str(idx), str(robot)]
+            # the mission ends (the small site is soon flown): the page and its list say so
+            page.wait_for_function("document.getElementById('link-status').textContent"
+                                   ".includes('mission over')", timeout=90_000)
+            page.wait_for_function("document.getElementById('mission-select').textContent"
+                                   ".includes('complete')", timeout=30_000)
             page.screenshot(path=str(tmp_path / "fleet.png"))
             assert (tmp_path / "fleet.png").stat().st_size > 20_000
             browser.close()
