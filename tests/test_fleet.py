@@ -382,3 +382,14 @@ def test_a_fleet_takes_a_supervisor_and_tells_its_observer_everything(world, sha
     assert len(kinds["label"]) >= 3
     for i, r in enumerate(res.robots):
         assert sum(e["robot"] == i for e in kinds["plan"]) == len(r.plans)
+
+
+def test_a_fleet_takes_a_plain_answer_function_as_its_supervisor(world):
+    """As a single mission does: ``supervisor(cell) -> 0/1`` answers every query at once."""
+    contrary = run_fleet(world, _cfg(selector="recent"), FleetConfig(2, "labels"),
+                         np.random.default_rng(6),
+                         supervisor=lambda cell: 1.0 - float(world.targets[cell]))
+    answered = [q for q in contrary.queries if q["status"] == "answered"]
+    assert len(answered) >= 3
+    assert all(q["label"] == 1.0 - world.targets[tuple(q["cell"])] for q in answered)
+    assert all(q["label_s"] >= q["delivered_s"] for q in answered)

@@ -295,6 +295,15 @@ class GroundTruthSupervisor:
         return out
 
 
+def as_supervisor(supervisor, targets: np.ndarray):
+    """``supervisor`` if it has the protocol (``deliver``, ``answers``), else a
+    :class:`GroundTruthSupervisor` of ``targets (R, C)`` bool answering with ``supervisor(cell)``
+    when it is a plain callable, or the truth when it is None."""
+    if supervisor is None or (callable(supervisor) and not hasattr(supervisor, "deliver")):
+        return GroundTruthSupervisor(targets, supervisor)
+    return supervisor
+
+
 class Mission:
     """One adaptive mission, advanced a step (one cell) at a time by :meth:`step`.
 
@@ -349,9 +358,7 @@ class Mission:
                                                         "min_value": cfg.min_query_value}
                                                        if cfg.selector == "ebrm" else {}))
         self.link = shared.link
-        if supervisor is None or (callable(supervisor) and not hasattr(supervisor, "deliver")):
-            supervisor = GroundTruthSupervisor(self.sim.targets, supervisor)
-        self.supervisor = supervisor
+        self.supervisor = as_supervisor(supervisor, self.sim.targets)
         self.emit = observer or (lambda event: None)
         self.visited = shared.visited  # cells seen (by any robot of the fleet)
         self.Z_obs = shared.Z_obs

@@ -37,11 +37,11 @@ from scipy import ndimage
 from ..errors import ConfigError
 from ..explore.link import AcousticLink
 from ..explore.mission import (
-    GroundTruthSupervisor,
     Mission,
     MissionConfig,
     MissionResult,
     SharedState,
+    as_supervisor,
     mission_targets,
     semantic_source,
     survey_from,
@@ -143,8 +143,9 @@ class Fleet:
     the class order of the fixed map (so a fleet of one is the mission :func:`run_mission`
     flies with the same generator).
 
-    ``supervisor`` answers the fleet's queries, by fleet query id (the protocol of
-    :class:`~reefscout.explore.mission.Mission`; default: the ground truth).  ``observer``
+    ``supervisor`` answers the fleet's queries, by fleet query id (as for
+    :class:`~reefscout.explore.mission.Mission`: the protocol, a ``callable(cell)``, or None
+    for the ground truth).  ``observer``
     is told of every event as a dict with the ``robot`` it concerns: ``query`` (the query,
     ``id`` its fleet id), ``delivered``, ``label`` (``id`` the fleet id) and each robot's
     ``plan``."""
@@ -166,7 +167,7 @@ class Fleet:
         shape, k = world.grid.shape, self.source.k
         self.claims = fleet.sharing == "all" and fleet.claim_plans and n > 1
         self.targets = mission_targets(world, cfg)
-        self.supervisor = supervisor or GroundTruthSupervisor(self.targets)
+        self.supervisor = as_supervisor(supervisor, self.targets)
         self.emit = observer or (lambda event: None)
         if fleet.sharing == "none":  # time division of the one channel
             rcfg = replace(cfg, bandwidth_bps=cfg.bandwidth_bps / n)
@@ -341,9 +342,10 @@ def fleet_finds(robots: list[MissionResult], targets: np.ndarray) -> list:
 
 
 def run_fleet(world, cfg: MissionConfig, fleet: FleetConfig, rng: np.random.Generator, *,
-              semantic_map=None) -> FleetResult:
+              semantic_map=None, supervisor=None, observer=None) -> FleetResult:
     """Simulate a fleet mission to its end (see :class:`Fleet`)."""
-    f = Fleet(world, cfg, fleet, rng, semantic_map=semantic_map)
+    f = Fleet(world, cfg, fleet, rng, semantic_map=semantic_map, supervisor=supervisor,
+              observer=observer)
     while f.step():
         pass
     return f.result()
