@@ -146,6 +146,23 @@ class PerceptionPipeline:
         self.seconds["topics"] += time.perf_counter() - t3
         self._dirty = True
 
+    def topic_descriptors(self) -> tuple[np.ndarray, np.ndarray]:
+        """``(k_max, V)`` word distributions of the topics by raw index (zero rows for
+        inactive topics), as :meth:`current` numbers them, and ``(k_max,)`` their word counts:
+        what a robot shares for its topics to be matched with others'
+        (:class:`reefscout.fleet.FusedSemantics`)."""
+        act = self.topics.active_topics()
+        phi = np.zeros((self.k, self.topics.V))
+        phi[act] = self.topics.descriptors()
+        words = np.zeros(self.k)
+        words[act] = self.topics.nk[act]
+        return phi, words
+
+    @property
+    def ordinal_blocks(self) -> tuple:
+        """The vocabulary's ordinal word blocks (:class:`reefscout.fusion.RobotMap`)."""
+        return self.topics.extractor.ordinal_blocks
+
     def current(self) -> np.ndarray:
         """``(R, C, k_max)`` topic distributions (one-hot if ``hard``; zero where unobserved),
         by raw topic index so that columns keep their meaning as topics come and go."""

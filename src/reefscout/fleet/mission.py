@@ -156,14 +156,27 @@ class Fleet:
         if cfg.mission != "search":
             raise ConfigError(f"mission={cfg.mission!r}: a fleet flies target search only "
                               "('search')")
-        if hasattr(semantic_map, "current"):
-            raise ConfigError("a fleet needs a fixed semantic map (an (R, C, k) array or the "
-                              "world's own); a learned source numbers its topics per robot, "
-                              "and matching them is `reefscout.fusion`'s job")
-        self.world, self.cfg, self.fcfg = world, cfg, fleet
         n = fleet.n_robots
+        if hasattr(semantic_map, "view"):  # learned per robot, fused (FusedSemantics)
+            if len(semantic_map.sources) != n:
+                raise ConfigError(f"{len(semantic_map.sources)} semantic sources for a fleet "
+                                  f"of {n}; expected one per robot")
+            if cfg.relabel:
+                raise ConfigError("relabel=True is not supported in a fleet: its robots hold "
+                                  "one reward model, updated once per label")
+        elif hasattr(semantic_map, "current"):
+            raise ConfigError("a fleet needs a fixed semantic map (an (R, C, k) array or the "
+                              "world's own) or one learned source per robot in one numbering: "
+                              "reefscout.fleet.FusedSemantics([source, ...]) matches their "
+                              "topics (CLEAR)")
+        self.world, self.cfg, self.fcfg = world, cfg, fleet
         draws = [(random_start(world, rng), rng.spawn(1)[0]) for _ in range(n)]
-        self.source = semantic_source(world, cfg, semantic_map, rng)
+        if hasattr(semantic_map, "view"):
+            self.source = semantic_map
+            sources = [semantic_map.view(i) for i in range(n)]
+        else:
+            self.source = semantic_source(world, cfg, semantic_map, rng)
+            sources = [self.source] * n
         shape, k = world.grid.shape, self.source.k
         self.claims = fleet.sharing == "all" and fleet.claim_plans and n > 1
         self.targets = mission_targets(world, cfg)
@@ -183,7 +196,7 @@ class Fleet:
         self._turn = 0  # whose query next, for the baselines
         self._t_labels = -np.inf
         for i, (start, g) in enumerate(draws):
-            self.robots.append(_Robot(self, i, world, rcfg, start, g, self.source, states[i]))
+            self.robots.append(_Robot(self, i, world, rcfg, start, g, sources[i], states[i]))
         self._links = list({id(r.link): r.link for r in self.robots}.values())
         if fleet.sharing == "all":  # one map: one extrapolator keeps its neighbour lists
             for r in self.robots[1:]:
