@@ -38,7 +38,6 @@ class Learned:
             p = words[c] + 0.02 * g.random(V)
             self.phi[self.perm[c]] = p / p.sum()
         self.Z = np.zeros((*world.grid.shape, k))
-        self.seen_classes: set = set()
 
     def visit(self, cell, t):
         self.Z[cell] = 0.0
