@@ -184,3 +184,41 @@ def test_a_fleet_of_two_full_perception_pipelines_flies_on_one_fused_map(world):
         flown[tuple(r.path.T)] |= m[tuple(r.path.T)]
     assert flown.sum() > 40 and np.all(Z[flown].sum(-1) == 1.0)
     assert fused.n_fusions >= 2 and res.found > 0
+
+
+def test_the_fleet_experiment_flies_learned_fused_and_unfused_robots_paired(tmp_path):
+    """`reefscout fleet reproduce --sources truth,pipeline,pipeline-unfused`: a robot alone
+    is flown once with its pipeline (nothing to fuse); every source flies the same starts and
+    survey; a pipeline cell's missions are the fleets its own semantic maps fly."""
+    import csv
+
+    from reefscout.experiments.fleet import fleet_cells, run_fleet_experiment
+
+    cells = fleet_cells(("small",), (1, 2), ("all",), ("recent",), (13_200.0,),
+                        duration_s=80.0, sources=("truth", "pipeline", "pipeline-unfused"))
+    assert [(c.n_robots, c.source) for c in cells] == [
+        (1, "truth"), (1, "pipeline"), (2, "truth"), (2, "pipeline"), (2, "pipeline-unfused")]
+    out = run_fleet_experiment(tmp_path / "f", cells=cells, missions=2, seed=3, chunk=2,
+                               world_seed=4)
+    with (out / "missions.csv").open() as fh:
+        per = list(csv.DictReader(fh))
+    by = {}
+    for m in per:
+        by.setdefault((int(m["robots"]), m["source"]), []).append(
+            (int(m["targets"]), int(m["survey_targets"])))
+    for n in (1, 2):
+        surveys = {tuple(s for _, s in v) for (k, _src), v in by.items() if k == n}
+        assert len(surveys) == 1  # one survey per fleet size: the same starts
+    world = generate_world("small", 4)
+    cell = cells[3]
+    again = [run_fleet(world, *cell.configs(), np.random.default_rng(
+        np.random.SeedSequence(3, spawn_key=(i,))), semantic_map=cell.semantic_map(world, 3, i)
+    ).found for i in range(1)]
+    assert again == [a for a, _ in by[2, "pipeline"]][:1]
+    with (out / "results.csv").open() as fh:
+        rows = list(csv.DictReader(fh))
+    assert {r["source"] for r in rows} == {c.source for c in cells}
+    for r in rows:  # a gain over a survey that found nothing is undefined, not infinite
+        assert np.isnan(float(r["increase_pct"])) == (float(r["survey_targets"]) == 0)
+    with pytest.raises(ConfigError, match="source"):
+        fleet_cells(sources=("sonar",))

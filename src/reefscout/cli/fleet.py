@@ -70,6 +70,10 @@ def fleet_reproduce(
     bandwidths_kbps: str = typer.Option("3.3", help="Bandwidths of the whole channel."),
     worlds: str = typer.Option("tektite", help="World presets."),
     predictor: str = typer.Option("knn", help="knn or oracle."),
+    sources: str = typer.Option("truth", help="Semantic maps: truth (the world's classes), "
+                                "pipeline (each robot's own perception pipeline, topics fused "
+                                "by CLEAR; ~20 s of CPU per robot-mission), pipeline-unfused "
+                                "(robot topic numbers at face value)."),
     seed: int = typer.Option(0, help="Base seed."),
     claims: bool = typer.Option(True, help=CLAIMS_HELP),
     split_survey: bool = typer.Option(True, help=SPLIT_HELP),
@@ -80,8 +84,11 @@ def fleet_reproduce(
     """% more targets than the survey by fleet size and what the robots share.
 
     Example: reefscout fleet reproduce --missions 100 --robots 1,2,4
+
+    Example: reefscout fleet reproduce --worlds booby --robots 1,2 --sharing all
+    --selectors ebrm --sources truth,pipeline,pipeline-unfused --missions 10
     """
-    from ..experiments.fleet import fleet_cells, run_fleet_experiment
+    from ..experiments.fleet import SOURCES, fleet_cells, run_fleet_experiment
     from ..fleet import SHARING
 
     ns = [int(n) for n in parse_list(robots, [str(i) for i in range(1, 33)], "fleet sizes")]
@@ -92,7 +99,8 @@ def fleet_reproduce(
                         parse_list(selectors, ("ebrm", "recent", "diversity"), "selectors"),
                         [b * 1000 for b in parse_floats(bandwidths_kbps, "bandwidths")],
                         parse_list(predictor, ("knn", "oracle"), "predictor")[0],
-                        claim_plans=claims, split_survey=split_survey)
+                        claim_plans=claims, split_survey=split_survey,
+                        sources=parse_list(sources, SOURCES, "semantic sources"))
     n = missions or (6 if quick else 100)
     with reporting("fleets") as say:
         folder = run_fleet_experiment(out, cells=cells, missions=n, seed=seed,

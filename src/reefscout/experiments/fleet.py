@@ -45,6 +45,23 @@ class FleetCell:
     duration_s: float = 1500.0
     claim_plans: bool = True  # FleetConfig's
     split_survey: bool = True
+    #: semantic map: ``truth`` (the world's classes), ``pipeline`` (each robot's own perception
+    #: pipeline, topics fused by CLEAR: :class:`~reefscout.fleet.FusedSemantics`) or
+    #: ``pipeline-unfused`` (the same, each robot's topic numbers taken at face value)
+    source: str = "truth"
+
+    def semantic_map(self, world, seed: int, i: int):
+        """The fleet's semantic map for mission ``i`` (None: the world's classes).  The
+        pipelines draw from generators of their own, so the robots' starts stay paired."""
+        if self.source == "truth":
+            return None
+        from ..explore.pipeline import PerceptionPipeline
+        from ..fleet import FusedSemantics
+
+        pipes = [PerceptionPipeline(world, keep_images=False,
+                                    rng=np.random.default_rng([seed, i, 4099, r]))
+                 for r in range(self.n_robots)]
+        return FusedSemantics(pipes, method="clear" if self.source == "pipeline" else "id")
 
     def configs(self) -> tuple[MissionConfig, FleetConfig]:
         return (MissionConfig(duration_s=self.duration_s, selector=self.selector,
@@ -52,19 +69,29 @@ class FleetCell:
                 FleetConfig(self.n_robots, self.sharing, self.claim_plans, self.split_survey))
 
 
+#: semantic maps a fleet cell can fly on (:attr:`FleetCell.source`)
+SOURCES = ("truth", "pipeline", "pipeline-unfused")
+
+
 def fleet_cells(worlds=("tektite",), n_robots=(1, 2, 4), sharings=SHARING,
                 selectors=("ebrm", "recent"), bandwidths=(3300.0,), predictor="knn",
                 duration_s: float = 1500.0, claim_plans: bool = True,
-                split_survey: bool = True) -> list[FleetCell]:
-    """Every combination; a fleet of one robot is run once (sharing means nothing there)."""
+                split_survey: bool = True, sources=("truth",)) -> list[FleetCell]:
+    """Every combination; a fleet of one robot is run once (sharing means nothing there,
+    nor fusing with nobody: its pipeline cell is flown as ``pipeline``)."""
     for n in n_robots:
         FleetConfig(int(n))  # validates
     for s in sharings:
         FleetConfig(1, s)
+    for src in sources:
+        if src not in SOURCES:
+            raise ConfigError(f"source {src!r}; expected one of {list(SOURCES)}")
+    one = [s for s in sources if s != "pipeline-unfused"] or ["pipeline"]
     return [FleetCell(w, int(n), s, sel, float(b), predictor, float(duration_s), claim_plans,
-                      split_survey)
+                      split_survey, src)
             for w in worlds for sel in selectors for b in bandwidths for n in n_robots
-            for s in (sharings if n > 1 else sharings[-1:])]
+            for s in (sharings if n > 1 else sharings[-1:])
+            for src in (sources if n > 1 else one)]
 
 
 def _chunk(params, rng):
@@ -75,7 +102,8 @@ def _chunk(params, rng):
     out = []
     for i in range(i0, i0 + n):
         t0 = time.perf_counter()
-        res = run_fleet(world, cfg, fcfg, _mission_rng(seed, i))
+        res = run_fleet(world, cfg, fcfg, _mission_rng(seed, i),
+                        semantic_map=cell.semantic_map(world, seed, i))
         base = fleet_survey_baseline(world, cfg, fcfg, _mission_rng(seed, i))
         out.append((res.found, base.found, len(res.queries), time.perf_counter() - t0))
     return out
@@ -111,15 +139,19 @@ def run_fleet_experiment(out: Path, *, cells: list[FleetCell] | None = None,
     for c in cells:
         arr = arrs[c]
         fleet, survey = arr[:, 0], arr[:, 1]
-        inc = 100 * (fleet - survey) / survey.mean()  # paired by mission
+        # paired by mission; undefined (NaN) where the survey found nothing in every mission
+        inc = (100 * (fleet - survey) / survey.mean() if survey.mean() > 0
+               else np.full(len(fleet), np.nan))
         m, half = mean_half(inc)
         ref = next((d for d in cells if d == replace(c, sharing="none")), None)
         vs = ""
         if ref is not None and ref != c:
-            d_m, d_half = mean_half(inc - 100 * (arrs[ref][:, 0] - survey) / survey.mean())
+            d_m, d_half = mean_half(inc - 100 * (arrs[ref][:, 0] - survey)
+                                    / max(survey.mean(), 1e-300))
             vs = f"{d_m:+.1f} +- {d_half:.1f}"
         exp.add(world=c.world, predictor=c.predictor, selector=SELECTOR_NAMES[c.selector],
                 kbps=c.bandwidth_bps / 1000, robots=c.n_robots, sharing=c.sharing,
+                source=c.source,
                 claims=c.claim_plans, split_survey=c.split_survey,
                 increase_pct=m, ci95=f"[{m - half:.1f}, {m + half:.1f}]",
                 vs_independent=vs, targets=float(fleet.mean()),
@@ -127,21 +159,25 @@ def run_fleet_experiment(out: Path, *, cells: list[FleetCell] | None = None,
                 missions=len(arr), s_per_mission=float(arr[:, 3].mean()), lo=m - half,
                 hi=m + half)
         per_mission += [dict(world=c.world, selector=c.selector, kbps=c.bandwidth_bps / 1000,
-                             robots=c.n_robots, sharing=c.sharing, mission_index=i,
+                             robots=c.n_robots, sharing=c.sharing, source=c.source,
+                             mission_index=i,
                              targets=int(a), survey_targets=int(b), queries=int(q))
                         for i, (a, b, q) in enumerate(arr[:, :3])]
     _plot(exp)
     exp.write_rows("missions.csv", per_mission)
     return exp.save("Fleet: % more targets than the same robots flying the pre-planned survey",
                     columns=["world", "predictor", "selector", "kbps", "robots", "sharing",
-                             "claims", "split_survey", "increase_pct", "ci95",
+                             "source", "claims", "split_survey", "increase_pct", "ci95",
                              "vs_independent", "targets", "survey_targets", "queries",
                              "missions", "s_per_mission"],
                     notes="Increase = 100 (fleet - survey) / mean(survey) per mission, paired "
                           "by start cells; vs_independent: paired difference (points) to the "
                           "same robots sharing nothing, with its 95 % half-width.  Distinct "
-                          "target cells count once for the fleet.  Semantics are the world's "
-                          f"ground truth (synthetic preset, seed {world_seed}).")
+                          "target cells count once for the fleet.  Source: the semantic map, "
+                          "the world's ground truth (truth) or each robot's perception "
+                          "pipeline with its topics fused by CLEAR (pipeline) or taken at "
+                          "face value (pipeline-unfused); synthetic preset, world seed "
+                          f"{world_seed}.")
 
 
 def _plot(exp: ExperimentOutput) -> None:
@@ -150,16 +186,20 @@ def _plot(exp: ExperimentOutput) -> None:
     fig, axes = plt.subplots(1, len(groups), figsize=(4.5 * len(groups), 3.6), squeeze=False)
     for ax, (w, sel, kbps) in zip(axes[0], groups, strict=True):
         rows = [r for r in exp.rows if (r["world"], r["selector"], r["kbps"]) == (w, sel, kbps)]
-        one = [r for r in rows if r["robots"] == 1]
-        for sharing in SHARING:
-            rs = sorted(one + [r for r in rows if r["sharing"] == sharing and r["robots"] > 1],
-                        key=lambda r: r["robots"])
-            if len(rs) < 2:
-                continue
-            x = [r["robots"] for r in rs]
-            ax.errorbar(x, [r["increase_pct"] for r in rs],
-                        yerr=[r["increase_pct"] - r["lo"] for r in rs], marker="o",
-                        capsize=3, label=sharing)
+        sources = sorted({r["source"] for r in rows}, key=SOURCES.index)
+        for src in sources:
+            one = [r for r in rows if r["robots"] == 1 and
+                   r["source"] == ("pipeline" if src == "pipeline-unfused" else src)]
+            for sharing in SHARING:
+                rs = sorted(one + [r for r in rows if r["sharing"] == sharing
+                                   and r["source"] == src and r["robots"] > 1],
+                            key=lambda r: r["robots"])
+                if len(rs) < 2:
+                    continue
+                ax.errorbar([r["robots"] for r in rs], [r["increase_pct"] for r in rs],
+                            yerr=[r["increase_pct"] - r["lo"] for r in rs], marker="o",
+                            capsize=3,
+                            label=sharing if len(sources) == 1 else f"{sharing}, {src}")
         ax.set_xticks(sorted({r["robots"] for r in rows}))
         ax.set(title=f"{w}, {sel}, {kbps:g} kbit/s", xlabel="robots",
                ylabel="% more targets than the survey")

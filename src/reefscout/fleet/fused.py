@@ -53,7 +53,8 @@ class FusedSemantics:
     every : cells entered (by all robots together) between fusions
     k : global topic slots (default: the sum of the sources' ``k``); a fusion that finds more
         topics merges the extra ones into their most similar slot
-    method, similarity, threshold : as :func:`reefscout.fusion.fuse`
+    method, similarity, threshold : as :func:`reefscout.fusion.fuse`; ``method="id"`` is the
+        no-fusion baseline: topic ``j`` of every robot is global topic ``j``
     min_match : least descriptor similarity at which a fused topic keeps a previous slot
     """
 
@@ -112,7 +113,8 @@ class FusedSemantics:
             if not seen.any():
                 continue
             local = np.where(seen, Z.argmax(-1), -1)
-            used = np.unique(local[seen])
+            # "id" takes every robot's topic numbers at face value (no matching; a baseline)
+            used = np.arange(Z.shape[-1]) if self.method == "id" else np.unique(local[seen])
             remap = np.full(Z.shape[-1], -1)
             remap[used] = np.arange(len(used))
             phi, words = s.topic_descriptors()
@@ -129,7 +131,8 @@ class FusedSemantics:
             return
         res = fuse([m for *_, m in maps], method=self.method, similarity=self.similarity,
                    threshold=self.threshold)
-        slot = self._assign(res.descriptors)
+        slot = (np.arange(len(res.descriptors)) % self.k if self.method == "id"
+                else self._assign(res.descriptors))
         self._map[:] = 0.0
         seen = res.labels >= 0
         self._map[seen, slot[res.labels[seen]]] = 1.0
