@@ -10,6 +10,7 @@ import subprocess
 import sys
 import threading
 import time
+from contextlib import contextmanager
 from pathlib import Path
 
 import httpx
@@ -53,6 +54,30 @@ class Server:
         if self.proc.poll() is None:
             os.killpg(self.proc.pid, signal.SIGKILL)
             self.proc.wait(10)
+
+
+needs_chromium = pytest.mark.skipif(not Path(CHROMIUM).exists(), reason="Chromium is not "
+                                    "installed (apt-get install chromium); `make test` "
+                                    "installs it")
+
+
+@contextmanager
+def supervisor_page(db: Path, *server_args: str):
+    """``reefscout serve`` (:class:`Server`) with a headless Chromium page open on it, logged
+    in with the token: yields ``(server, page)``."""
+    from playwright.sync_api import sync_playwright
+
+    srv = Server(db, _free_port(), *server_args)
+    try:
+        with sync_playwright() as p:
+            browser = p.chromium.launch(executable_path=CHROMIUM, headless=True,
+                                        args=["--no-sandbox"])
+            page = browser.new_page(viewport={"width": 1400, "height": 900})
+            page.goto(f"{srv.url}/?token={TOKEN}")
+            yield srv, page
+            browser.close()
+    finally:
+        srv.kill()
 
 
 def _auth():
@@ -115,44 +140,32 @@ def test_answer_only_delivered_queries_once(api):
     assert stored["label"] == 0 and stored["labeller"] == "alice"
 
 
-@pytest.mark.skipif(not Path(CHROMIUM).exists(), reason="Chromium is not installed "
-                    "(apt-get install chromium); `make test` installs it")
+@needs_chromium
 def test_browser_answers_with_mouse_and_keyboard_and_the_plan_changes(tmp_path):
-    from playwright.sync_api import sync_playwright
-
-    srv = Server(tmp_path / "s.sqlite", _free_port())
-    try:
-        with sync_playwright() as p:
-            browser = p.chromium.launch(executable_path=CHROMIUM, headless=True,
-                                        args=["--no-sandbox"])
-            page = browser.new_page(viewport={"width": 1400, "height": 900})
-            page.goto(f"{srv.url}/?token={TOKEN}")
-            page.wait_for_selector(".answer-interesting", timeout=60_000)
-            first = int(page.locator(".card").first.get_attribute("data-idx"))
-            page.click(".answer-interesting")  # the mouse
-            page.wait_for_function(f"!document.querySelector('.card[data-idx=\"{first}\"]')",
-                                   timeout=30_000)
-            page.wait_for_selector(".card", timeout=60_000)
-            second = int(page.locator(".card").first.get_attribute("data-idx"))
-            assert second != first
-            page.keyboard.press("n")  # the keyboard
-            page.wait_for_function(f"!document.querySelector('.card[data-idx=\"{second}\"]')",
-                                   timeout=30_000)
-            qs = {q["idx"]: q for q in httpx.get(f"{srv.url}/api/missions/1/queries").json()}
-            assert qs[first]["label"] == 1 and qs[first]["labeller"] == "browser"
-            assert qs[second]["label"] == 0
-            # the robot plans on the labels: the page's plan counter moves on
-            plans0 = int(page.inner_text("#plan-count"))
-            page.wait_for_function(f"+document.getElementById('plan-count').textContent > "
-                                   f"{plans0}", timeout=90_000)
-            page.wait_for_timeout(1500)
-            page.screenshot(path=str(tmp_path / "supervisor.png"))
-            assert (tmp_path / "supervisor.png").stat().st_size > 20_000
-            history = page.inner_text("#history")
-            assert "interesting" in history and "not" in history
-            browser.close()
-    finally:
-        srv.kill()
+    with supervisor_page(tmp_path / "s.sqlite") as (srv, page):
+        page.wait_for_selector(".answer-interesting", timeout=60_000)
+        first = int(page.locator(".card").first.get_attribute("data-idx"))
+        page.click(".answer-interesting")  # the mouse
+        page.wait_for_function(f"!document.querySelector('.card[data-idx=\"{first}\"]')",
+                               timeout=30_000)
+        page.wait_for_selector(".card", timeout=60_000)
+        second = int(page.locator(".card").first.get_attribute("data-idx"))
+        assert second != first
+        page.keyboard.press("n")  # the keyboard
+        page.wait_for_function(f"!document.querySelector('.card[data-idx=\"{second}\"]')",
+                               timeout=30_000)
+        qs = {q["idx"]: q for q in httpx.get(f"{srv.url}/api/missions/1/queries").json()}
+        assert qs[first]["label"] == 1 and qs[first]["labeller"] == "browser"
+        assert qs[second]["label"] == 0
+        # the robot plans on the labels: the page's plan counter moves on
+        plans0 = int(page.inner_text("#plan-count"))
+        page.wait_for_function(f"+document.getElementById('plan-count').textContent > "
+                               f"{plans0}", timeout=90_000)
+        page.wait_for_timeout(1500)
+        page.screenshot(path=str(tmp_path / "supervisor.png"))
+        assert (tmp_path / "supervisor.png").stat().st_size > 20_000
+        history = page.inner_text("#history")
+        assert "interesting" in history and "not" in history
 
 
 def test_kill_9_restart_resumes_the_mission_with_every_label(tmp_path):

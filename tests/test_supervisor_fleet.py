@@ -3,11 +3,9 @@ restart mid-mission, databases from before fleets, and a real browser."""
 
 import sqlite3
 import time
-from pathlib import Path
 
 import httpx
 import numpy as np
-import pytest
 from typer.testing import CliRunner
 
 from reefscout.errors import InputError
@@ -18,7 +16,7 @@ from reefscout.supervisor.live import HumanSupervisor
 from reefscout.supervisor.store import Store
 from reefscout.world.reef import generate_world
 
-from .test_supervisor import CHROMIUM, TOKEN, Server, _free_port
+from .test_supervisor import TOKEN, needs_chromium, supervisor_page
 
 LABELS = (1, 0, None)  # by query id mod 3: interesting, not, unsure
 
@@ -137,43 +135,31 @@ def test_serve_rejects_an_impossible_fleet_before_starting(tmp_path):
     assert not (tmp_path / "s.sqlite").exists()
 
 
-@pytest.mark.skipif(not Path(CHROMIUM).exists(), reason="Chromium is not installed "
-                    "(apt-get install chromium); `make test` installs it")
+@needs_chromium
 def test_browser_shows_the_fleet_and_answers_a_robots_query(tmp_path):
-    from playwright.sync_api import sync_playwright
-
-    srv = Server(tmp_path / "s.sqlite", _free_port(), "--robots", "3")
-    try:
-        with sync_playwright() as p:
-            browser = p.chromium.launch(executable_path=CHROMIUM, headless=True,
-                                        args=["--no-sandbox"])
-            page = browser.new_page(viewport={"width": 1400, "height": 900})
-            page.goto(f"{srv.url}/?token={TOKEN}")
-            page.wait_for_selector(".card .robot", timeout=60_000)
-            assert page.inner_text("#robots") == "3 robots, sharing labels and map"
-            assert "3 robots" in page.inner_text("#mission-select")
-            card = page.locator(".card").first
-            idx, robot = int(card.get_attribute("data-idx")), int(card.locator(".robot")
-                                                                  .inner_text())
-            page.click(".answer-not")
-            page.wait_for_function(f"!document.querySelector('.card[data-idx=\"{idx}\"]')",
-                                   timeout=30_000)
-            q = next(q for q in httpx.get(f"{srv.url}/api/missions/1/queries").json()
-                     if q["idx"] == idx)
-            assert (q["robot"], q["label"], q["labeller"]) == (robot, 0.0, "browser")
-            st = httpx.get(f"{srv.url}/api/missions/1/state").json()
-            assert len(st["robots"]) == 3 and st["fleet"]["sharing"] == "all"
-            page.wait_for_function("document.getElementById('history').rows.length > 0",
-                                   timeout=30_000)
-            row = page.locator("#history tr").last.inner_text().split("\t")
-            assert row[:2] == [str(idx), str(robot)]
-            # the mission ends (the small site is soon flown): the page and its list say so
-            page.wait_for_function("document.getElementById('link-status').textContent"
-                                   ".includes('mission over')", timeout=90_000)
-            page.wait_for_function("document.getElementById('mission-select').textContent"
-                                   ".includes('complete')", timeout=30_000)
-            page.screenshot(path=str(tmp_path / "fleet.png"))
-            assert (tmp_path / "fleet.png").stat().st_size > 20_000
-            browser.close()
-    finally:
-        srv.kill()
+    with supervisor_page(tmp_path / "s.sqlite", "--robots", "3") as (srv, page):
+        page.wait_for_selector(".card .robot", timeout=60_000)
+        assert page.inner_text("#robots") == "3 robots, sharing labels and map"
+        assert "3 robots" in page.inner_text("#mission-select")
+        card = page.locator(".card").first
+        idx, robot = int(card.get_attribute("data-idx")), int(card.locator(".robot")
+                                                              .inner_text())
+        page.click(".answer-not")
+        page.wait_for_function(f"!document.querySelector('.card[data-idx=\"{idx}\"]')",
+                               timeout=30_000)
+        q = next(q for q in httpx.get(f"{srv.url}/api/missions/1/queries").json()
+                 if q["idx"] == idx)
+        assert (q["robot"], q["label"], q["labeller"]) == (robot, 0.0, "browser")
+        st = httpx.get(f"{srv.url}/api/missions/1/state").json()
+        assert len(st["robots"]) == 3 and st["fleet"]["sharing"] == "all"
+        page.wait_for_function("document.getElementById('history').rows.length > 0",
+                               timeout=30_000)
+        row = page.locator("#history tr").last.inner_text().split("\t")
+        assert row[:2] == [str(idx), str(robot)]
+        # the mission ends (the small site is soon flown): the page and its list say so
+        page.wait_for_function("document.getElementById('link-status').textContent"
+                               ".includes('mission over')", timeout=90_000)
+        page.wait_for_function("document.getElementById('mission-select').textContent"
+                               ".includes('complete')", timeout=30_000)
+        page.screenshot(path=str(tmp_path / "fleet.png"))
+        assert (tmp_path / "fleet.png").stat().st_size > 20_000
