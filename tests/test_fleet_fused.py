@@ -111,8 +111,10 @@ def test_a_fleet_of_learned_robots_updates_one_belief_per_class(world):
     cells of that topic, and every answered cell's topic is its class's."""
     cfg = MissionConfig(duration_s=500.0, bandwidth_bps=13_200.0, selector="ebrm")
     fused = FusedSemantics([Learned(world, p, i) for i, p in enumerate(_perms())], every=5)
-    res = run_fleet(world, cfg, FleetConfig(3, "all"), np.random.default_rng(2),
-                    semantic_map=fused)
+    f = Fleet(world, cfg, FleetConfig(3, "all"), np.random.default_rng(2), semantic_map=fused)
+    while f.step():
+        pass
+    res = f.result()
     answered = [q for q in res.queries if q["status"] == "answered"]
     assert len(answered) >= 5 and len({q["robot"] for q in answered}) >= 2
     m = _slot_of_class(world, fused, list({tuple(c) for r in res.robots for c in r.path}))
@@ -120,17 +122,11 @@ def test_a_fleet_of_learned_robots_updates_one_belief_per_class(world):
     slot = {cls: next(iter(s)) for cls, s in m.items()}
     for q in answered:  # the topic the label was applied to is the cell's class's
         assert int(np.argmax(q["z"])) == slot[int(world.cell_labels[tuple(q["cell"])])]
-    f = Fleet(world, cfg, FleetConfig(3, "all"), np.random.default_rng(2),
-              semantic_map=FusedSemantics([Learned(world, p, i)
-                                           for i, p in enumerate(_perms())], every=5))
-    while f.step():
-        pass
     model = f.robots[0].model
     assert all(r.model is model for r in f.robots)
     counts = np.zeros(model.k)
-    for q in f.result().queries:
-        if q["status"] == "answered":
-            counts[int(np.argmax(q["z"]))] += 1
+    for q in answered:
+        counts[int(np.argmax(q["z"]))] += 1
     np.testing.assert_allclose(model.alpha + model.beta - 2.0, counts)
 
 
