@@ -35,6 +35,7 @@ test-all: $(STAMP)
 
 bench: $(STAMP)
 	$(BIN)/python -m pip install -q rostpy  # the peer of benchmarks/bench_rostpy.py
+	$(BIN)/python -m pip install -q smpybandits bayesianbandits  # benchmarks/bench_peers_olp.py
 	$(BIN)/python benchmarks/run.py
 
 lint: $(STAMP)

@@ -10,6 +10,7 @@ import bench_explore
 import bench_foundation
 import bench_fusion
 import bench_olp
+import bench_peers_olp
 import bench_rostpy
 import bench_semantics
 
@@ -18,6 +19,7 @@ if __name__ == "__main__":
     rc |= bench_color.main()
     rc |= bench_semantics.main()
     rc |= bench_olp.main()
+    rc |= bench_peers_olp.main()
     rc |= bench_explore.main()
     rc |= bench_fusion.main()
     rc |= bench_rostpy.main()

@@ -1,5 +1,7 @@
 """Bandit baselines and the trial runner against closed forms and published numbers."""
 
+from typing import ClassVar
+
 import numpy as np
 import pytest
 from scipy.stats import norm
@@ -11,7 +13,9 @@ from reefscout.olp import (
     BernoulliBandit,
     GaussianBandit,
     Greedy,
+    Policy,
     ThompsonSampling,
+    draw_trials,
     run_trials,
 )
 
@@ -55,6 +59,37 @@ def test_policies_share_hidden_parameters_and_order_sensibly():
     assert res["TS"].mean < res["UCB-MOSS"].mean < res["UCB1"].mean
     lo, hi = res["TS"].ci95()
     assert lo < res["TS"].mean < hi
+
+
+class _RoundRobin(Policy):
+    """Plays arm (t - 1) mod K and keeps every reward it receives, (horizon, trials)."""
+
+    name = "round-robin"
+    seen: ClassVar[list] = []
+
+    def select(self, t):
+        return np.full(self.n.shape[0], (t - 1) % self.problem.k)
+
+    def update(self, arms, rewards):
+        super().update(arms, rewards)
+        _RoundRobin.seen.append(rewards.copy())
+
+
+@pytest.mark.parametrize("means", [None, np.array([0.2, 0.5, 0.9])])
+def test_draw_trials_hands_out_exactly_the_runners_trials(means):
+    """An outside implementation given draw_trials' outcomes sees what our policies see, and
+    the regret of a fixed arm sequence is sum_t (max mu - mu_{a_t}) on draw_trials' means."""
+    problem, horizon, n = BernoulliBandit(3), 7, 50
+    _RoundRobin.seen = []
+    (r,) = run_trials(problem, [_RoundRobin], horizon, n, np.random.default_rng(9), means=means)
+    mu, x, _ = draw_trials(problem, horizon, n, np.random.default_rng(9), means=means)
+    assert x.shape == (horizon, n, 3) and mu.shape == (n, 3)
+    arms = np.arange(horizon) % 3
+    np.testing.assert_array_equal(np.stack(_RoundRobin.seen), x[np.arange(horizon), :, arms])
+    expected = sum(mu.max(1) - mu[:, a] for a in arms)
+    np.testing.assert_allclose(r.regret, expected)
+    if means is not None:
+        np.testing.assert_array_equal(mu, np.broadcast_to(means, (n, 3)))
 
 
 def test_bayes_optimal_dp_closed_forms_and_limit():

@@ -10,7 +10,8 @@
 - baselines: TS, UCB1, UCB-MOSS, MOSS-anytime, KG, KG*, KG (*) Explore, TTEI, IDS, V-IDS,
   double sampling, BPM-TS, and the exact Bayes-optimal 2-arm policy (:class:`BayesOptimal`,
   its DP table and every policy's per-decision gap to it, :func:`decision_gaps`);
-- :func:`run_trials`: vectorised trials with common random numbers (5.5.1).
+- :func:`run_trials`: vectorised trials with common random numbers (5.5.1); :func:`draw_trials`
+  hands the same trials to outside implementations.
 
 Every policy acts on many independent trials at once: ``select(t) -> (trials,)`` arms,
 ``update(arms, rewards)``.
@@ -34,7 +35,7 @@ from .policies import (
     bernoulli_kg,
 )
 from .pricing import BPMTS, DynamicPricing, PricingEBRM, run_pricing_trials
-from .runner import RegretSummary, run_trials
+from .runner import RegretSummary, draw_trials, run_trials
 
 __all__ = ["BPMTS", "IDS", "MOSS", "TTEI", "UCB1", "VIDS", "AnyMOSS", "AnytimeEBRM",
            "BanditBelief", "BayesEBRM", "BayesOptimal", "BayesOptimalTable",
@@ -43,4 +44,5 @@ __all__ = ["BPMTS", "IDS", "MOSS", "TTEI", "UCB1", "VIDS", "AnyMOSS", "AnytimeEB
            "Greedy", "GreedyEBRM", "KGExplore", "KGStar", "KGStarExplore", "Knapsack",
            "KnowledgeGradient", "Policy", "PricingEBRM", "RegretSummary", "TaskEBRM",
            "Temporal", "ThompsonSampling", "apple_tasting", "bayes_optimal_regret",
-           "bernoulli_kg", "coin_game", "decision_gaps", "run_pricing_trials", "run_trials"]
+           "bernoulli_kg", "coin_game", "decision_gaps", "draw_trials", "run_pricing_trials",
+           "run_trials"]

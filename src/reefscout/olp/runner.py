@@ -12,7 +12,7 @@ import numpy as np
 from .._validate import positive_int
 from ..errors import ShapeError
 
-__all__ = ["RegretSummary", "run_trials"]
+__all__ = ["RegretSummary", "draw_trials", "run_trials"]
 
 
 @dataclass(frozen=True)
@@ -76,6 +76,26 @@ def _bai_metrics(problem, pol, mu, rows, post: int, regret: np.ndarray) -> dict:
             "expected_task_regret": regret + post * epistemic}
 
 
+def draw_trials(problem, horizon: int, n_trials: int, rng: np.random.Generator, *,
+                means: np.ndarray | None = None
+                ) -> tuple[np.ndarray, np.ndarray, np.random.Generator]:
+    """The hidden means ``mu (n_trials, K)`` and outcomes ``x (horizon, n_trials, K)`` that
+    :func:`run_trials` gives every policy for this ``rng``, and the generator it spawns the
+    policies' own generators from.  An outside implementation run on ``x[t - 1, i, a]`` at turn
+    ``t`` of trial ``i`` faces exactly the trials our policies face (Sec. 5.5.1)."""
+    horizon = positive_int(horizon, "horizon")
+    n_trials = positive_int(n_trials, "n_trials")
+    g_theta, g_x, g_pol = rng.spawn(3)
+    if means is None:
+        mu = problem.sample_means(n_trials, g_theta)
+    else:
+        means = np.asarray(means, np.float64)
+        if means.shape != (problem.k,):
+            raise ShapeError(f"means has shape {means.shape}; expected ({problem.k},)")
+        mu = np.broadcast_to(means, (n_trials, problem.k)).copy()
+    return mu, problem.sample_outcomes(mu, horizon, g_x), g_pol
+
+
 def run_trials(problem, policies, horizon: int, n_trials: int, rng: np.random.Generator, *,
                means: np.ndarray | None = None, checkpoints=(), post: int = 0
                ) -> list[RegretSummary]:
@@ -87,17 +107,7 @@ def run_trials(problem, policies, horizon: int, n_trials: int, rng: np.random.Ge
     record the curves of :class:`RegretSummary`; ``post``: post-trial patients for the task
     regret.
     """
-    horizon = positive_int(horizon, "horizon")
-    n_trials = positive_int(n_trials, "n_trials")
-    g_theta, g_x, g_pol = rng.spawn(3)
-    if means is None:
-        mu = problem.sample_means(n_trials, g_theta)
-    else:
-        means = np.asarray(means, np.float64)
-        if means.shape != (problem.k,):
-            raise ShapeError(f"means has shape {means.shape}; expected ({problem.k},)")
-        mu = np.broadcast_to(means, (n_trials, problem.k)).copy()
-    x = problem.sample_outcomes(mu, horizon, g_x)
+    mu, x, g_pol = draw_trials(problem, horizon, n_trials, rng, means=means)
     best = mu.max(1)
     rows = np.arange(n_trials)
     checkpoints = tuple(sorted({int(c) for c in checkpoints if 1 <= int(c) <= horizon}))
