@@ -50,7 +50,9 @@ def demo(
 
 
 def serve(
-    world: str = typer.Option("booby", help="World preset of the first mission."),
+    world: str = typer.Option("booby", help="World of the first mission: a preset, or a folder "
+                              "from `world generate` / `world from-labels` (offered to "
+                              "new missions under its folder name)."),
     bandwidth_kbps: float = typer.Option(3.3, help="Acoustic link bandwidth (kbit/s)."),
     host: str = typer.Option("127.0.0.1", help="Interface to listen on (loopback by default)."),
     port: int = typer.Option(8765),
@@ -70,12 +72,21 @@ def serve(
     Example: reefscout serve --world tektite --bandwidth-kbps 1.65 --port 8765
 
     Example: reefscout serve --robots 3 --sharing all
+
+    Example: reefscout serve --world worlds/vos   (a world from `reefscout world from-labels`)
     """
     import uvicorn
     from pydantic import ValidationError
 
     from ..supervisor.app import NewMission, Supervisor, create_app
+    from ..world.reef import PRESETS
 
+    world_dir = None
+    if world not in PRESETS:
+        if not Path(world).exists():
+            raise InputError(f"--world: {world!r} is neither a preset {sorted(PRESETS)} nor an "
+                             "existing world folder")
+        world_dir, world = Path(world), Path(world).resolve().name
     try:
         spec = NewMission(name="mission" if robots == 1 else f"fleet of {robots}", world=world,
                           bandwidth_kbps=bandwidth_kbps, robots=robots, sharing=sharing)
@@ -83,13 +94,21 @@ def serve(
         raise InputError("; ".join(f"--{'-'.join(map(str, err['loc'])).replace('_', '-')}: "
                                    f"{err['msg']}" for err in e.errors())) from None
     sup = Supervisor(db, token=token, speed=speed)
-    resumed = sup.resume()
-    if new_mission and not resumed:
-        sup.create(spec)
+    try:
+        if world_dir is not None:
+            sup.add_world(world_dir, world)
+        resumed = sup.resume()
+        if new_mission and not resumed:
+            sup.create(spec)
+    except BaseException:
+        sup.shutdown()
+        raise
     url = f"http://{host}:{port}/"
     console.print(f"supervisor page: {url}?token={sup.token}\n"
                   f"labelling token (shown once): {sup.token}\n"
                   f"resumed missions: {resumed or 'none'}; database: {db}")
+    for mid, why in sup.not_resumed.items():
+        console.print(f"[yellow]mission {mid} not resumed: {why}[/yellow]")
     try:
         uvicorn.run(create_app(sup), host=host, port=port, log_level="warning")
     finally:

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import asyncio
 import json
+import logging
 import secrets
 from dataclasses import asdict
 from pathlib import Path
@@ -20,13 +21,21 @@ from fastapi import Depends, FastAPI, Header, HTTPException, Request, Response
 from fastapi.responses import HTMLResponse, StreamingResponse
 from pydantic import BaseModel, Field
 
+from ..errors import InputError
 from ..explore.link import BANDWIDTHS_BPS
 from ..explore.mission import MissionConfig
 from ..fleet import FleetConfig
+from ..world.reef import PRESETS
 from .live import LiveMission
 from .store import Store
 
-__all__ = ["Supervisor", "create_app"]
+__all__ = ["Supervisor", "UnknownWorldError", "create_app"]
+
+log = logging.getLogger(__name__)
+
+
+class UnknownWorldError(InputError):
+    """A mission names a world that is neither a preset nor one of the server's folders."""
 
 PAGE = Path(__file__).with_name("page.html")
 
@@ -40,7 +49,9 @@ class Answer(BaseModel):
 
 class NewMission(BaseModel):
     name: str = Field("mission", min_length=1, max_length=64)
-    world: Literal["booby", "tektite", "small"] = "booby"
+    #: a preset (booby, tektite, small) or the name of a world folder the server was given
+    #: (``Supervisor.add_world``, ``reefscout serve --world FOLDER``); ``GET /api/worlds``
+    world: str = Field("booby", min_length=1, max_length=64)
     world_seed: int = Field(2023, ge=0)
     seed: int = Field(0, ge=0)
     bandwidth_kbps: float = Field(3.3, gt=0, le=1000)
@@ -62,21 +73,56 @@ class Supervisor:
         self.speed = float(speed)
         self.images = images
         self.live: dict[int, LiveMission] = {}
+        #: world folders missions may name, by name (besides the presets)
+        self.worlds: dict[str, Path] = {}
+        #: missions ``resume`` could not restart, with why
+        self.not_resumed: dict[int, str] = {}
+
+    def add_world(self, folder: str | Path, name: str | None = None) -> str:
+        """Offer a world saved by ``reefscout world generate`` or ``world from-labels`` to new
+        missions, under ``name`` (default: the folder's name); returns the name.  The folder
+        is read once here, so a broken one is refused now, not when a mission starts."""
+        from ..world.files import load_world
+
+        folder = Path(folder).resolve()
+        load_world(folder)
+        name = name or folder.name
+        if name in PRESETS:
+            raise InputError(f"world name {name!r} is a preset's; give the folder another name")
+        if len(name) > 64:
+            raise InputError(f"world name {name!r} is longer than 64 characters")
+        self.worlds[name] = folder
+        return name
+
+    def world_names(self) -> list[str]:
+        return [*PRESETS, *self.worlds]
 
     def resume(self) -> list[int]:
-        """Restart every running or paused mission from the database."""
+        """Restart every running or paused mission from the database.  A mission that cannot
+        be restarted (its world folder is gone, say) stays in the database as it was, is
+        logged and listed in ``not_resumed``; the others still start."""
         ids = []
         for row in self.store.missions():
             if row["status"] in ("running", "paused") and row["id"] not in self.live:
-                self.live[row["id"]] = LiveMission(self.store, row["id"], speed=self.speed,
-                                                   images=self.images).start()
+                try:
+                    lm = LiveMission(self.store, row["id"], speed=self.speed, images=self.images)
+                except InputError as e:
+                    log.warning("mission %s not resumed: %s", row["id"], e)
+                    self.not_resumed[row["id"]] = str(e)
+                    continue
+                self.live[row["id"]] = lm.start()
                 ids.append(row["id"])
         return ids
 
     def create(self, spec: NewMission) -> int:
+        if spec.world not in PRESETS and spec.world not in self.worlds:
+            raise UnknownWorldError(f"unknown world {spec.world!r}; expected one of "
+                                    f"{self.world_names()} (serve --world FOLDER adds one)")
         cfg = MissionConfig(duration_s=spec.duration_s, bandwidth_bps=spec.bandwidth_kbps * 1e3,
                             selector=spec.selector)
         config = asdict(cfg)
+        if spec.world in self.worlds:
+            config["world_dir"] = str(self.worlds[spec.world])
         if spec.robots > 1:
             config["fleet"] = asdict(FleetConfig(spec.robots, spec.sharing))
         mid = self.store.add_mission(spec.name, spec.world, spec.world_seed, spec.seed, config)
@@ -137,9 +183,17 @@ def create_app(sup: Supervisor) -> FastAPI:
                 | {"robots": r["config"].get("fleet", {}).get("n_robots", 1)}
                 for r in sup.store.missions()]
 
+    @app.get("/api/worlds")
+    def worlds() -> list[str]:
+        """The worlds a new mission may name: the presets, then the server's folders."""
+        return sup.world_names()
+
     @app.post("/api/missions", dependencies=[Depends(auth)], status_code=201)
     def new_mission(spec: NewMission) -> dict:
-        return {"id": sup.create(spec)}
+        try:
+            return {"id": sup.create(spec)}
+        except UnknownWorldError as e:
+            raise HTTPException(422, str(e)) from None
 
     @app.get("/api/missions/{mid}/state")
     def state(mid: int) -> dict:

@@ -26,6 +26,7 @@ import numpy as np
 
 from ..explore.mission import Mission, MissionConfig
 from ..fleet import Fleet, FleetConfig
+from ..world.files import load_world
 from ..world.reef import generate_world
 from .store import Store
 
@@ -72,8 +73,11 @@ class LiveMission:
             raise KeyError(f"no mission {mid}")
         self.store, self.mid, self.speed = store, mid, float(speed)
         self.row = row
-        self.world = generate_world(row["world"], row["world_seed"])
         conf = dict(row["config"])
+        world_dir = conf.pop("world_dir", None)
+        # a world folder given to the server (Supervisor.add_world), else a preset
+        self.world = (generate_world(row["world"], row["world_seed"]) if world_dir is None
+                      else load_world(world_dir))
         fleet = conf.pop("fleet", None)
         self.cfg = MissionConfig(**{k: tuple(v) if isinstance(v, list) else v
                                     for k, v in conf.items()})
