@@ -65,6 +65,9 @@ def serve(
                                "1 to 8)."),
     sharing: str = typer.Option("all", help="What a fleet shares besides you: 'labels' (one "
                                 "reward model and link) or 'all' (also one map)."),
+    semantics: str = typer.Option("truth", help="What the robots know of the habitats: 'truth' "
+                                  "(the world's classes) or 'learned' (topics of their own "
+                                  "perception pipelines; ~20 s of CPU per robot-mission)."),
 ) -> None:
     """Serve the supervisor's web page: watch missions and answer the robots' queries.
 
@@ -74,6 +77,8 @@ def serve(
     Example: reefscout serve --robots 3 --sharing all
 
     Example: reefscout serve --world worlds/vos   (a world from `reefscout world from-labels`)
+
+    Example: reefscout serve --semantics learned   (robots that learn their own topics)
     """
     import uvicorn
     from pydantic import ValidationError
@@ -89,7 +94,8 @@ def serve(
         world_dir, world = Path(world), Path(world).resolve().name
     try:
         spec = NewMission(name="mission" if robots == 1 else f"fleet of {robots}", world=world,
-                          bandwidth_kbps=bandwidth_kbps, robots=robots, sharing=sharing)
+                          bandwidth_kbps=bandwidth_kbps, robots=robots, sharing=sharing,
+                          semantics=semantics)
     except ValidationError as e:
         raise InputError("; ".join(f"--{'-'.join(map(str, err['loc'])).replace('_', '-')}: "
                                    f"{err['msg']}" for err in e.errors())) from None

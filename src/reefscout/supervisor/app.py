@@ -61,6 +61,9 @@ class NewMission(BaseModel):
     robots: int = Field(1, ge=1, le=8)
     #: what a fleet shares besides the supervisor: labels (and link), or labels and map
     sharing: Literal["labels", "all"] = "all"
+    #: what the robots know of the habitats: ``truth`` (told the world's classes) or
+    #: ``learned`` (their own perception pipelines' topics; a fleet's fused by CLEAR)
+    semantics: Literal["truth", "learned"] = "truth"
 
 
 class Supervisor:
@@ -123,6 +126,8 @@ class Supervisor:
         config = asdict(cfg)
         if spec.world in self.worlds:
             config["world_dir"] = str(self.worlds[spec.world])
+        if spec.semantics != "truth":
+            config["semantics"] = spec.semantics
         if spec.robots > 1:
             config["fleet"] = asdict(FleetConfig(spec.robots, spec.sharing))
         mid = self.store.add_mission(spec.name, spec.world, spec.world_seed, spec.seed, config)

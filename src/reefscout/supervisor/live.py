@@ -11,7 +11,10 @@ while the server was down, or not yet applied, are applied on resumption.  No la
 
 A mission whose configuration holds a ``fleet`` (:class:`~reefscout.fleet.FleetConfig` fields)
 is several robots answered by the one person: their queries share one numbering (the fleet's)
-and each records the robot that sent it.
+and each records the robot that sent it.  With ``"semantics": "learned"`` the robots see the
+reef through their perception pipelines (rendered frames, DeepSeeColor, the online topic model;
+a fleet's topics fused by CLEAR) instead of being told its habitat classes; the pipelines are
+seeded from the mission's seed, so a restart replays them too.
 """
 
 from __future__ import annotations
@@ -64,6 +67,21 @@ class HumanSupervisor:
         return out
 
 
+def learned_semantics(world, seed: int, fleet_cfg: FleetConfig | None):
+    """The semantic source of a ``learned`` mission: one
+    :class:`~reefscout.explore.pipeline.PerceptionPipeline` (seeded ``[seed, 1]``, as
+    ``mission reproduce pipeline`` seeds it), or for a fleet one per robot (``[seed, 4099, r]``)
+    fused by CLEAR (:class:`~reefscout.fleet.FusedSemantics`)."""
+    from ..explore.pipeline import PerceptionPipeline
+    from ..fleet import FusedSemantics
+
+    if fleet_cfg is None:
+        return PerceptionPipeline(world, keep_images=False, rng=np.random.default_rng([seed, 1]))
+    return FusedSemantics([PerceptionPipeline(world, keep_images=False,
+                                              rng=np.random.default_rng([seed, 4099, r]))
+                           for r in range(fleet_cfg.n_robots)])
+
+
 class LiveMission:
     """One mission run by a thread at ``speed`` simulated seconds per wall second."""
 
@@ -79,6 +97,7 @@ class LiveMission:
         self.world = (generate_world(row["world"], row["world_seed"]) if world_dir is None
                       else load_world(world_dir))
         fleet = conf.pop("fleet", None)
+        self.semantics = conf.pop("semantics", "truth")
         self.cfg = MissionConfig(**{k: tuple(v) if isinstance(v, list) else v
                                     for k, v in conf.items()})
         self.fleet_cfg = None if fleet is None else FleetConfig(**fleet)
@@ -91,13 +110,16 @@ class LiveMission:
         self.paused = row["status"] == "paused"
         self._stop = threading.Event()
         rng = np.random.default_rng(row["seed"])
+        source = learned_semantics(self.world, row["seed"], self.fleet_cfg) \
+            if self.semantics == "learned" else None
         if self.fleet_cfg is None:
             self.mission = Mission(self.world, self.cfg, rng, supervisor=self.supervisor,
-                                   observer=self._on_event)
+                                   observer=self._on_event, semantic_map=source)
             self.robots = [self.mission]
         else:
             self.mission = Fleet(self.world, self.cfg, self.fleet_cfg, rng,
-                                 supervisor=self.supervisor, observer=self._on_event)
+                                 supervisor=self.supervisor, observer=self._on_event,
+                                 semantic_map=source)
             self.robots = self.mission.robots
         self._resume_to = float(row["sim_t"])
         self.thread = threading.Thread(target=self._run, name=f"mission-{mid}", daemon=True)
@@ -242,6 +264,7 @@ class LiveMission:
                              "progress": link.progress(m.t)}
             return {
                 "id": self.mid, "name": self.row["name"], "world": self.row["world"],
+                "semantics": self.semantics,
                 "grid": list(self.world.grid.shape), "t": m.t, "duration_s": self.cfg.duration_s,
                 "done": m.done, "paused": self.paused, "replaying": self.supervisor.replaying,
                 "pos": robots[0]["pos"], "path": robots[0]["path"], "plan": robots[0]["plan"],
