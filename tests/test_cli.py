@@ -99,6 +99,12 @@ def test_color_commands(tmp_path, rng):
     res = runner.invoke(app, ["color", "correct", str(tmp_path / "i.png"),
                               str(tmp_path / "r.tif"), "-o", str(tmp_path / "o.png")])
     assert res.exit_code != 0 and "resample" in str(res.exception)
+    for bad, why in ((["-o", str(tmp_path / "noext")], "image file ending in"),
+                     (["-o", str(tmp_path / "o.png"), "--iters", "0"], "--iters")):
+        res = runner.invoke(app, ["color", "correct", str(tmp_path / "i.png"),
+                                  str(tmp_path / "r.tif"), "--resample", *bad])
+        assert res.exit_code != 0 and why in str(res.exception)  # refused before the fit
+        assert not (tmp_path / "noext").exists()
     res = runner.invoke(app, ["color", "correct", str(tmp_path / "i.png"),
                               str(tmp_path / "r.tif"), "-o", str(tmp_path / "out"), "--resample",
                               "--iters", "50", "--save-intermediates"])

@@ -32,9 +32,18 @@ def color_correct(
 
     Example: reefscout color correct img.png depth.tif -o corrected.png --resample
     """
+    from .._validate import positive_int
     from ..color import DeepSeeColor
+    from ..errors import UnsupportedFormatError
     from ..io import load_frame, save_image
+    from ..io.images import IMAGE_SUFFIXES
 
+    # refuse what would fail only after the fit
+    iters = positive_int(iters, "--iters")
+    if not save_intermediates and out.suffix.lower() not in IMAGE_SUFFIXES:
+        raise UnsupportedFormatError(f"-o {out}: expected an image file ending in "
+                                     f"{', '.join(IMAGE_SUFFIXES)} (or a folder with "
+                                     "--save-intermediates)")
     frame = load_frame(image, range_map, resample="nearest" if resample else None)
     dsc = (DeepSeeColor.from_json(params, device=device) if params else
            DeepSeeColor(device=device, rng=np.random.default_rng(seed)))
