@@ -141,6 +141,56 @@ def test_mission_run_cli_writes_a_report(tmp_path):
     assert bad.exit_code != 0
 
 
+def test_mission_run_flies_on_a_map_from_map_build(tmp_path):
+    """`mission run --semantic-map` flies on the built map's topics (the reward model has one
+    belief per topic, not per habitat class); cells the map never saw are filled in with
+    mixtures of the cells it did; a map on another grid is refused by name."""
+    from reefscout.errors import ShapeError
+    from reefscout.experiments.mission_report import load_mission_map
+    from reefscout.grid import GridSpec
+    from reefscout.io.maps import load_semantic_map, save_semantic_map
+    from reefscout.semantic_map import SemanticMap
+    from reefscout.world.files import load_world
+
+    assert runner.invoke(app, ["world", "generate", "--preset", "small", "--seed", "5", "--out",
+                               str(tmp_path / "w"), "--no-previews"]).exit_code == 0
+    res = runner.invoke(app, ["map", "build", "--world", str(tmp_path / "w"), "--n-frames", "12",
+                              "--out", str(tmp_path / "map")])
+    assert res.exit_code == 0, res.output
+    world, smap = load_world(tmp_path / "w"), load_semantic_map(tmp_path / "map")
+    Z, filled = load_mission_map(tmp_path / "map", world)
+    obs = smap.observed
+    assert 0 < filled == pytest.approx(1 - obs.mean())
+    np.testing.assert_array_equal(Z[obs], smap.topic_probs[obs])
+    np.testing.assert_allclose(Z[~obs].sum(-1), 1, atol=1e-6)  # mixtures of seen cells
+    k = smap.topic_probs.shape[-1]
+    assert k != world.n_classes
+
+    res = runner.invoke(app, ["mission", "run", "--world", str(tmp_path / "w"), "--duration-s",
+                              "200", "--semantic-map", str(tmp_path / "map"), "--out",
+                              str(tmp_path / "m")])
+    assert res.exit_code == 0, res.output
+    log = json.loads((tmp_path / "m" / "log.json").read_text())
+    assert len(log["model"]["alpha"]) == k
+    meta = json.loads((tmp_path / "m" / "meta.json").read_text())
+    assert meta["parameters"]["semantic_map"] == str(tmp_path / "map")
+    res = runner.invoke(app, ["fleet", "run", "--world", str(tmp_path / "w"), "--robots", "2",
+                              "--duration-s", "200", "--semantic-map", str(tmp_path / "map"),
+                              "--out", str(tmp_path / "f")])
+    assert res.exit_code == 0, res.output
+    meta = json.loads((tmp_path / "f" / "meta.json").read_text())
+    assert meta["parameters"]["semantic_map"] == str(tmp_path / "map")
+
+    other = GridSpec((world.grid.rows + 1, world.grid.cols), world.grid.cell_m)
+    P = np.zeros((*other.shape, 3), np.float32)
+    P[..., 0] = 1
+    save_semantic_map(tmp_path / "other", SemanticMap(other, P, np.ones(other.shape, bool)))
+    res = runner.invoke(app, ["mission", "run", "--world", str(tmp_path / "w"),
+                              "--semantic-map", str(tmp_path / "other"), "--out",
+                              str(tmp_path / "x")])
+    assert isinstance(res.exception, ShapeError) and "map build --world" in str(res.exception)
+
+
 def test_short_full_pipeline_demo(tmp_path):
     """The demo's pipeline end to end on a short mission: frames are rendered, corrected and
     mapped, queries carry real JPEGs, and the report is written."""

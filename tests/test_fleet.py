@@ -181,6 +181,22 @@ def test_same_seed_same_fleet(world):
     assert all(np.array_equal(x.path, y.path) for x, y in zip(a.robots, b.robots, strict=True))
 
 
+def test_a_fleet_flies_on_a_fixed_map_array(world):
+    """An (R, C, k) array is a fixed map (an ndarray's `view` method must not make it look
+    like fused per-robot sources): the world's own fractions fly the default fleet, and a map
+    with the classes merged into fewer columns gives a model with that many beliefs."""
+    cfg = _cfg(selector="ebrm")
+    a = run_fleet(world, cfg, FleetConfig(2), np.random.default_rng(12))
+    b = run_fleet(world, cfg, FleetConfig(2), np.random.default_rng(12),
+                  semantic_map=np.array(world.fractions))
+    assert a.found_t == b.found_t
+    assert all(np.array_equal(x.path, y.path) for x, y in zip(a.robots, b.robots, strict=True))
+    Z = world.fractions
+    merged = np.stack([Z[..., :2].sum(-1), Z[..., 2:].sum(-1)], -1)
+    c = run_fleet(world, cfg, FleetConfig(2), np.random.default_rng(12), semantic_map=merged)
+    assert all(r.model.k == 2 for r in c.robots)
+
+
 def test_bad_fleet_configurations_are_refused(world):
     with pytest.raises(ConfigError, match="n_robots"):
         FleetConfig(0)

@@ -34,6 +34,9 @@ def fleet_run(
     seed: int = typer.Option(0, help="Seed (start cells, query candidates)."),
     claims: bool = typer.Option(True, help=CLAIMS_HELP),
     split_survey: bool = typer.Option(True, help=SPLIT_HELP),
+    semantic_map: Path | None = typer.Option(None, help="Fly on this map from `map build "
+                                             "--world` (its topics) instead of the world's "
+                                             "habitat classes."),
     out: Path = typer.Option(Path("results/fleet-run"), "--out", "-o"),
 ) -> None:
     """Run one fleet mission beside the same robots flying the survey; write a report.
@@ -41,7 +44,7 @@ def fleet_run(
     Example: reefscout fleet run --robots 3 --sharing all --bandwidth-kbps 3.3
     """
     from ..experiments.fleet import write_fleet_report
-    from ..experiments.mission_report import load_world
+    from ..experiments.mission_report import load_mission_map, load_world
     from ..explore.mission import MissionConfig
     from ..fleet import FleetConfig, fleet_survey_baseline, run_fleet
 
@@ -49,10 +52,18 @@ def fleet_run(
     cfg = MissionConfig(duration_s=duration_s, selector=selector, predictor=predictor,
                         bandwidth_bps=bandwidth_kbps * 1000)
     fcfg = FleetConfig(robots, sharing, claims, split_survey)
+    Z = None
+    if semantic_map is not None:
+        Z, filled = load_mission_map(semantic_map, w)
+        console.print(f"semantic map {semantic_map}: {Z.shape[-1]} topics"
+                      + (f"; {filled:.1%} of the cells it never saw filled in by KNN "
+                         "extrapolation" if filled else ""))
     with console.status(f"simulating {robots} robots"):
-        res = run_fleet(w, cfg, fcfg, np.random.default_rng(seed))
+        res = run_fleet(w, cfg, fcfg, np.random.default_rng(seed), semantic_map=Z)
         base = fleet_survey_baseline(w, cfg, fcfg, np.random.default_rng(seed))
-    folder = write_fleet_report(out, w, cfg, fcfg, res, base, seed=seed)
+    folder = write_fleet_report(out, w, cfg, fcfg, res, base, seed=seed,
+                                inputs={"world": world, "world_seed": world_seed,
+                                        "semantic_map": semantic_map and str(semantic_map)})
     gain = 100 * (res.found - base.found) / max(base.found, 1)
     console.print(f"targets: fleet {res.found} ({', '.join(str(r.found) for r in res.robots)} "
                   f"first found by each robot), survey {base.found} ({gain:+.1f} %); "

@@ -36,24 +36,37 @@ def mission_run(
     seed: int = typer.Option(0, help="Mission seed (start cell, query candidates)."),
     prior: str | None = typer.Option(None, help=PRIOR_HELP),
     image_targets: str | None = typer.Option(None, help=IMAGE_TARGETS_HELP),
+    semantic_map: Path | None = typer.Option(None, help="Fly on this map from `map build "
+                                             "--world` (its topics) instead of the world's "
+                                             "habitat classes."),
     out: Path = typer.Option(Path("results/mission"), "--out", "-o"),
 ) -> None:
     """Run one mission beside the pre-planned survey and write a report (PNG + JSON log).
 
     Example: reefscout mission run --world tektite --bandwidth-kbps 1.65 --selector ebrm
+
+    Example: reefscout mission run --world worlds/booby1 --semantic-map maps/booby1
     """
-    from ..experiments.mission_report import load_world, write_mission_report
+    from ..experiments.mission_report import load_mission_map, load_world, write_mission_report
     from ..explore.mission import MissionConfig, run_mission, survey_baseline
 
     w = load_world(world, world_seed)
+    Z = None
+    if semantic_map is not None:
+        Z, filled = load_mission_map(semantic_map, w)
+        console.print(f"semantic map {semantic_map}: {Z.shape[-1]} topics"
+                      + (f"; {filled:.1%} of the cells it never saw filled in by KNN "
+                         "extrapolation" if filled else ""))
     cfg = MissionConfig(mission=mission, duration_s=duration_s, selector=selector,
                         predictor=predictor, bandwidth_bps=bandwidth_kbps * 1000,
                         prior=parse_prior(prior),
                         image_targets=parse_pair(image_targets, "image footprint", "2.9,2.2"))
     with console.status("simulating the mission"):
-        res = run_mission(w, cfg, np.random.default_rng(seed))
+        res = run_mission(w, cfg, np.random.default_rng(seed), semantic_map=Z)
         base = survey_baseline(w, cfg, np.random.default_rng(seed))
-    folder = write_mission_report(out, w, cfg, res, base, seed=seed)
+    folder = write_mission_report(out, w, cfg, res, base, seed=seed, semantic_map=Z,
+                                  inputs={"world": world, "world_seed": world_seed,
+                                          "semantic_map": semantic_map and str(semantic_map)})
     gain = 100 * (res.found - base.found) / max(base.found, 1)
     console.print(f"targets: adaptive {res.found}, survey {base.found} ({gain:+.1f} %); "
                   f"{len(res.queries)} queries; report in {folder}")

@@ -211,11 +211,12 @@ def _plot(exp: ExperimentOutput) -> None:
 
 
 def write_fleet_report(out: Path, world, cfg: MissionConfig, fcfg: FleetConfig, res, base, *,
-                       seed: int) -> Path:
+                       seed: int, inputs: dict | None = None) -> Path:
     """``fleet.png`` (every robot's path over the targets, queries marked; the fleet's and
     the survey's targets over time), ``log.json`` (configs; queries in the order sent, with
     robot, value and label; per robot and per survey robot the path as cells with times in s
-    and the finds) and ``meta.json``; returns the folder."""
+    and the finds) and ``meta.json`` (with ``inputs``: the world and map files flown on);
+    returns the folder."""
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     targets = mission_targets(world, cfg)
@@ -254,6 +255,7 @@ def write_fleet_report(out: Path, world, cfg: MissionConfig, fcfg: FleetConfig, 
         robots=[robot_log(r) for r in res.robots],
         survey_robots=[robot_log(r) for r in base.robots]))
     write_json(out / "meta.json", run_metadata(seed, dict(mission=res.config["mission"],
-                                                          fleet=res.config["fleet"]),
+                                                          fleet=res.config["fleet"],
+                                                          **(inputs or {})),
                                                experiment="fleet-run", status="done"))
     return out

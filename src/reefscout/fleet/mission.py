@@ -157,7 +157,9 @@ class Fleet:
             raise ConfigError(f"mission={cfg.mission!r}: a fleet flies target search only "
                               "('search')")
         n = fleet.n_robots
-        if hasattr(semantic_map, "view"):  # learned per robot, fused (FusedSemantics)
+        # learned per robot, fused (FusedSemantics); an ndarray has a `view` method too
+        per_robot = hasattr(semantic_map, "view") and hasattr(semantic_map, "sources")
+        if per_robot:
             if len(semantic_map.sources) != n:
                 raise ConfigError(f"{len(semantic_map.sources)} semantic sources for a fleet "
                                   f"of {n}; expected one per robot")
@@ -171,7 +173,7 @@ class Fleet:
                               "topics (CLEAR)")
         self.world, self.cfg, self.fcfg = world, cfg, fleet
         draws = [(random_start(world, rng), rng.spawn(1)[0]) for _ in range(n)]
-        if hasattr(semantic_map, "view"):
+        if per_robot:
             self.source = semantic_map
             sources = [semantic_map.view(i) for i in range(n)]
         else:
