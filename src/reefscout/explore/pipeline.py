@@ -5,6 +5,10 @@ topics the mission reads back (DESIGN.md, "one mission step, as data").
 
 Each frame is also kept as the 50 kB JPEG the acoustic link would carry (the query image, as
 received) beside its corrected version, for reports and the supervisor's page.
+
+:class:`FramePipeline` is the part after the camera (DeepSeeColor -> TopicModel): it takes posed
+RGB-D frames from anywhere, a real vehicle's camera included (:mod:`reefscout.explore.onboard`);
+:class:`PerceptionPipeline` adds the simulated camera, rendering a frame of each cell entered.
 """
 
 from __future__ import annotations
@@ -18,7 +22,7 @@ from ..camera import CameraIntrinsics, Pose
 from ..frame import Frame
 from ..io.jpeg import encode_jpeg
 
-__all__ = ["PerceptionPipeline"]
+__all__ = ["FramePipeline", "PerceptionPipeline"]
 
 
 @contextmanager
@@ -36,15 +40,13 @@ def _one_torch_thread():
         torch.set_num_threads(n)
 
 
-class PerceptionPipeline:
-    """Renderer -> DeepSeeColor -> TopicModel, one frame per cell entered.
+class FramePipeline:
+    """DeepSeeColor -> TopicModel for posed RGB-D frames from any camera: a semantic source for
+    missions (``k``, ``visit``, ``current``) whose frames arrive through :meth:`add`.
 
     Parameters
     ----------
-    world : the world being explored
-    water : water type of the rendered frames
-    width, height : image size in pixels (60 degree horizontal field of view)
-    altitude_m : camera height above the sea floor
+    grid : the cells of the area mapped (:class:`~reefscout.grid.GridSpec`)
     calibration_frames, calibration_iters : DeepSeeColor is fitted on the first frames
         (pooled) and then applied with frozen parameters; per-frame streaming updates let the
         colour balance follow the frame content (sand vs reef) and made maps worse (the
@@ -66,29 +68,25 @@ class PerceptionPipeline:
         mission reproduce pipeline``, booby, 3.3 kbit/s, held-out seeds 20-49, while stage 2
         still re-planned every 60 s): +27.3 % more targets than the survey one-hot, against
         +1.2 % with proportions; one-hot with today's planner: +28.1 %
-    rng : generator for sensor noise and the topic sampler
-    keep_images : keep each frame's JPEG and corrected thumbnail (for reports)
+    rng : generator for the topic sampler (and, in :class:`PerceptionPipeline`, the sensor
+        noise: it is split in two, noise then topics)
+    keep_images : keep each frame's JPEG (50 kB, the query image as the link carries it) and
+        corrected thumbnail, by the cell it was taken of
     """
 
-    def __init__(self, world, *, water: str = "coastal", width: int = 320, height: int = 240,
-                 altitude_m: float = 2.5, calibration_frames: int = 10,
-                 calibration_iters: int = 300, refine_sweeps: int | None = 8,
-                 refine_s: float = 0.02, k_max: int = 8, color_correct: bool = True,
-                 hard: bool = True, rng: np.random.Generator | None = None,
-                 keep_images: bool = True) -> None:
+    def __init__(self, grid, *, calibration_frames: int = 10, calibration_iters: int = 300,
+                 refine_sweeps: int | None = 8, refine_s: float = 0.02, k_max: int = 8,
+                 color_correct: bool = True, hard: bool = True,
+                 rng: np.random.Generator | None = None, keep_images: bool = True) -> None:
         from ..color import DeepSeeColor
         from ..semantics import TopicModel, TopicModelConfig
-        from ..world.render import Renderer
 
-        self.world = world
+        self.grid = grid
         self.rng = rng or np.random.default_rng(0)
-        g_noise, g_topics = self.rng.spawn(2)
-        self._g_noise = g_noise
-        self.renderer = Renderer(world, water, CameraIntrinsics.from_fov(width, height, 60.0))
+        self._g_noise, g_topics = self.rng.spawn(2)
         self.dsc = DeepSeeColor()
-        self.topics = TopicModel(world.grid, TopicModelConfig(k_max=k_max), rng=g_topics)
+        self.topics = TopicModel(grid, TopicModelConfig(k_max=k_max), rng=g_topics)
         self.k = k_max
-        self.altitude_m = float(altitude_m)
         self.calibration_frames = max(int(calibration_frames), 1)
         self.calibration_iters = int(calibration_iters)
         self._queue: list = []  # (cell, frame) waiting for the colour calibration
@@ -99,20 +97,20 @@ class PerceptionPipeline:
         self.refine_sweeps = None if refine_sweeps is None else int(refine_sweeps)
         self.keep_images = keep_images
         self.images: dict = {}  # cell -> (jpeg bytes, corrected uint8 thumbnail)
-        self._map = np.zeros((*world.grid.shape, k_max))
+        self._map = np.zeros((*grid.shape, k_max))
         self._dirty = False
         self.seconds = {"render": 0.0, "color": 0.0, "topics": 0.0}
         self.n_frames = 0
 
     def visit(self, cell, t: float) -> None:
-        """Image the cell: render; once calibrated, correct with the frozen colour model and
-        add the frame to the topic model; refine."""
-        xy = self.world.grid.cell_to_world(np.array([cell]))[0]
-        z = float(self.world.seafloor_z(xy[None])[0]) + self.altitude_m
-        t0 = time.perf_counter()
-        frame = self.renderer.render(Pose.look_down(float(xy[0]), float(xy[1]), z),
-                                     self._g_noise, timestamp_s=t)
-        self.seconds["render"] += time.perf_counter() - t0
+        """Nothing to do: the frames arrive through :meth:`add`."""
+
+    def add(self, frame: Frame, cell=None) -> None:
+        """Take one posed RGB-D frame (:class:`~reefscout.frame.Frame`) of ``cell`` (default:
+        the cell under the camera): once calibrated, correct it with the frozen colour model,
+        add it to the topic model and refine.  Frames before the calibration wait for it."""
+        if cell is None:
+            cell = self.grid.world_to_cell(np.asarray(frame.pose.translation[:2]))
         self.n_frames += 1
         self._queue.append((tuple(int(v) for v in cell), frame))
         if not self._calibrated:
@@ -177,3 +175,36 @@ class PerceptionPipeline:
             self._map[..., act] = P
             self._dirty = False
         return self._map
+
+
+class PerceptionPipeline(FramePipeline):
+    """Renderer -> DeepSeeColor -> TopicModel, one frame per cell entered: the simulated
+    camera in front of a :class:`FramePipeline` (whose parameters it takes too).
+
+    Parameters
+    ----------
+    world : the world being explored
+    water : water type of the rendered frames
+    width, height : image size in pixels (60 degree horizontal field of view)
+    altitude_m : camera height above the sea floor
+    **kw : :class:`FramePipeline` parameters (``rng`` also draws the sensor noise)
+    """
+
+    def __init__(self, world, *, water: str = "coastal", width: int = 320, height: int = 240,
+                 altitude_m: float = 2.5, **kw) -> None:
+        from ..world.render import Renderer
+
+        super().__init__(world.grid, **kw)
+        self.world = world
+        self.renderer = Renderer(world, water, CameraIntrinsics.from_fov(width, height, 60.0))
+        self.altitude_m = float(altitude_m)
+
+    def visit(self, cell, t: float) -> None:
+        """Image the cell: render, then :meth:`FramePipeline.add`."""
+        xy = self.world.grid.cell_to_world(np.array([cell]))[0]
+        z = float(self.world.seafloor_z(xy[None])[0]) + self.altitude_m
+        t0 = time.perf_counter()
+        frame = self.renderer.render(Pose.look_down(float(xy[0]), float(xy[1]), z),
+                                     self._g_noise, timestamp_s=t)
+        self.seconds["render"] += time.perf_counter() - t0
+        self.add(frame, cell)
