@@ -85,7 +85,7 @@ def test_frames_from_the_vehicle_give_the_pipeline_mission(world):
     """Frames rendered by the vehicle (the same camera, noise and seeds) through add_frame:
     the same topic map, queries and path as the simulated pipeline mission, and every query
     leaves in the outbox with the JPEG of its cell."""
-    cfg = MissionConfig(duration_s=900.0, bandwidth_bps=6600.0)
+    cfg = MissionConfig(duration_s=700.0, bandwidth_bps=6600.0)  # stage 2 from ~600 s
     sim = Mission(world, cfg, np.random.default_rng(6),
                   semantic_map=PerceptionPipeline(world, rng=np.random.default_rng([6, 1])))
     while sim.step():
