@@ -108,7 +108,9 @@ class FramePipeline:
     def add(self, frame: Frame, cell=None) -> None:
         """Take one posed RGB-D frame (:class:`~reefscout.frame.Frame`) of ``cell`` (default:
         the cell under the camera): once calibrated, correct it with the frozen colour model,
-        add it to the topic model and refine.  Frames before the calibration wait for it."""
+        add it to the topic model and refine.  Frames before the calibration wait for it.  A
+        frame taken from outside the grid still maps what it sees inside; its image is not
+        kept (no cell to query it by)."""
         if cell is None:
             cell = self.grid.world_to_cell(np.asarray(frame.pose.translation[:2]))
         self.n_frames += 1
@@ -135,7 +137,7 @@ class FramePipeline:
                                       f.timestamp_s))
             self.seconds["color"] += t2 - t1
             self.seconds["topics"] += time.perf_counter() - t2
-            if self.keep_images:
+            if self.keep_images and self.grid.contains(np.array(c)):
                 thumb = (np.clip(J[::2, ::2], 0, 1) * 255).astype(np.uint8)
                 self.images[c] = (encode_jpeg(f.image, 50_000).data, thumb)
         self._queue = []
