@@ -142,3 +142,21 @@ def parse_one(text: str, allowed, what: str) -> str:
         raise InputError(f"{what} {text!r}: expected exactly one"
                          + (f" of {list(allowed)}" if allowed is not None else " value"))
     return items[0]
+
+
+SEMANTIC_MAP_HELP = ("Fly on this map from `map build --world` (its topics) instead of the "
+                     "world's habitat classes.")
+
+
+def mission_map(path, world) -> np.ndarray | None:
+    """``--semantic-map``: the map to fly on (None without one), saying what was filled in."""
+    if path is None:
+        return None
+    from ..experiments.mission_report import load_mission_map
+
+    Z, filled = load_mission_map(path, world)
+    console.print(f"semantic map {path}: {Z.shape[-1]} topics"
+                  + (f"; {filled:.1%} of the cells it never saw filled in by KNN extrapolation"
+                     if filled else ""))
+    return Z
+

@@ -7,7 +7,7 @@ from pathlib import Path
 import numpy as np
 import typer
 
-from ._common import console, parse_floats, parse_list, reporting
+from ._common import SEMANTIC_MAP_HELP, console, mission_map, parse_floats, parse_list, reporting
 
 fleet_app = typer.Typer(help="Several robots sharing labels, a map and the link to one "
                              "supervisor.", no_args_is_help=True)
@@ -34,9 +34,7 @@ def fleet_run(
     seed: int = typer.Option(0, help="Seed (start cells, query candidates)."),
     claims: bool = typer.Option(True, help=CLAIMS_HELP),
     split_survey: bool = typer.Option(True, help=SPLIT_HELP),
-    semantic_map: Path | None = typer.Option(None, help="Fly on this map from `map build "
-                                             "--world` (its topics) instead of the world's "
-                                             "habitat classes."),
+    semantic_map: Path | None = typer.Option(None, help=SEMANTIC_MAP_HELP),
     out: Path = typer.Option(Path("results/fleet-run"), "--out", "-o"),
 ) -> None:
     """Run one fleet mission beside the same robots flying the survey; write a report.
@@ -44,7 +42,7 @@ def fleet_run(
     Example: reefscout fleet run --robots 3 --sharing all --bandwidth-kbps 3.3
     """
     from ..experiments.fleet import write_fleet_report
-    from ..experiments.mission_report import load_mission_map, load_world
+    from ..experiments.mission_report import load_world
     from ..explore.mission import MissionConfig
     from ..fleet import FleetConfig, fleet_survey_baseline, run_fleet
 
@@ -52,12 +50,7 @@ def fleet_run(
     cfg = MissionConfig(duration_s=duration_s, selector=selector, predictor=predictor,
                         bandwidth_bps=bandwidth_kbps * 1000)
     fcfg = FleetConfig(robots, sharing, claims, split_survey)
-    Z = None
-    if semantic_map is not None:
-        Z, filled = load_mission_map(semantic_map, w)
-        console.print(f"semantic map {semantic_map}: {Z.shape[-1]} topics"
-                      + (f"; {filled:.1%} of the cells it never saw filled in by KNN "
-                         "extrapolation" if filled else ""))
+    Z = mission_map(semantic_map, w)
     with console.status(f"simulating {robots} robots"):
         res = run_fleet(w, cfg, fcfg, np.random.default_rng(seed), semantic_map=Z)
         base = fleet_survey_baseline(w, cfg, fcfg, np.random.default_rng(seed))

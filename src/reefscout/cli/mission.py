@@ -11,7 +11,9 @@ from ..errors import InputError
 from ._common import (
     IMAGE_TARGETS_HELP,
     PRIOR_HELP,
+    SEMANTIC_MAP_HELP,
     console,
+    mission_map,
     parse_floats,
     parse_list,
     parse_one,
@@ -36,9 +38,7 @@ def mission_run(
     seed: int = typer.Option(0, help="Mission seed (start cell, query candidates)."),
     prior: str | None = typer.Option(None, help=PRIOR_HELP),
     image_targets: str | None = typer.Option(None, help=IMAGE_TARGETS_HELP),
-    semantic_map: Path | None = typer.Option(None, help="Fly on this map from `map build "
-                                             "--world` (its topics) instead of the world's "
-                                             "habitat classes."),
+    semantic_map: Path | None = typer.Option(None, help=SEMANTIC_MAP_HELP),
     out: Path = typer.Option(Path("results/mission"), "--out", "-o"),
 ) -> None:
     """Run one mission beside the pre-planned survey and write a report (PNG + JSON log).
@@ -47,16 +47,11 @@ def mission_run(
 
     Example: reefscout mission run --world worlds/booby1 --semantic-map maps/booby1
     """
-    from ..experiments.mission_report import load_mission_map, load_world, write_mission_report
+    from ..experiments.mission_report import load_world, write_mission_report
     from ..explore.mission import MissionConfig, run_mission, survey_baseline
 
     w = load_world(world, world_seed)
-    Z = None
-    if semantic_map is not None:
-        Z, filled = load_mission_map(semantic_map, w)
-        console.print(f"semantic map {semantic_map}: {Z.shape[-1]} topics"
-                      + (f"; {filled:.1%} of the cells it never saw filled in by KNN "
-                         "extrapolation" if filled else ""))
+    Z = mission_map(semantic_map, w)
     cfg = MissionConfig(mission=mission, duration_s=duration_s, selector=selector,
                         predictor=predictor, bandwidth_bps=bandwidth_kbps * 1000,
                         prior=parse_prior(prior),
