@@ -29,6 +29,19 @@ def _answer_delivered(store: Store, mid: int) -> int:
     return n
 
 
+def finish_answering(sup: Supervisor, mid: int, answer, timeout: float = 120) -> list:
+    """Answer the delivered queries with ``answer(store, mid)`` until mission ``mid`` is over;
+    returns its stored queries."""
+    lm = sup.live[mid]
+    deadline = time.time() + timeout
+    while time.time() < deadline and not lm.mission.done:
+        answer(sup.store, mid)
+        time.sleep(0.01)
+    assert lm.mission.done
+    lm.thread.join(10)
+    return sup.store.queries(mid)
+
+
 def test_a_fleet_restarted_mid_mission_is_the_fleet_its_stamped_answers_replay(tmp_path):
     """Three robots, one person: answer as queries arrive, stop the server part way, answer
     one more while it is down, resume in a new server and finish.  Replaying the database's
@@ -55,13 +68,7 @@ def test_a_fleet_restarted_mid_mission_is_the_fleet_its_stamped_answers_replay(t
     assert down == 1
     assert b.resume() == [mid]
     lm = b.live[mid]
-    deadline = time.time() + 120
-    while time.time() < deadline and not lm.mission.done:
-        _answer_delivered(b.store, mid)
-        time.sleep(0.01)
-    assert lm.mission.done
-    lm.thread.join(10)
-    stored = b.store.queries(mid)
+    stored = finish_answering(b, mid, _answer_delivered)
     b.shutdown()
 
     store = Store(db)

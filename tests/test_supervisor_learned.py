@@ -16,6 +16,7 @@ from reefscout.supervisor.store import Store
 from reefscout.world.reef import generate_world
 
 from .test_supervisor import TOKEN
+from .test_supervisor_fleet import finish_answering
 
 
 def _answer_delivered(store: Store, mid: int) -> int:
@@ -52,13 +53,7 @@ def test_a_learned_mission_restarted_mid_way_replays_to_the_same_robot(tmp_path)
     b = Supervisor(db, token=TOKEN, speed=5000, images=False)
     assert b.resume() == [mid]
     lm = b.live[mid]
-    deadline = time.time() + 240
-    while time.time() < deadline and not lm.mission.done:
-        _answer_delivered(b.store, mid)
-        time.sleep(0.01)
-    assert lm.mission.done
-    lm.thread.join(10)
-    stored = b.store.queries(mid)
+    stored = finish_answering(b, mid, _answer_delivered, timeout=240)
     b.shutdown()
 
     # offline: the same seed, the same pipeline seeds, the stamped answers
