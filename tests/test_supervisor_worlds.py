@@ -13,7 +13,7 @@ from reefscout.supervisor.app import NewMission, Supervisor, UnknownWorldError, 
 from reefscout.world import save_world
 from reefscout.world.reef import PRESETS, generate_world, preset
 
-from .test_supervisor import TOKEN
+from .test_supervisor import TOKEN, needs_chromium, supervisor_page
 
 
 @pytest.fixture(scope="module")
@@ -116,3 +116,28 @@ def test_serve_refuses_a_missing_world_before_creating_a_database(tmp_path):
     r = CliRunner().invoke(app, ["serve", "--db", str(db), "--world", str(tmp_path / "atlantis")])
     assert isinstance(r.exception, InputError) and "neither a preset" in str(r.exception)
     assert not db.exists()
+
+
+@needs_chromium
+def test_the_page_starts_a_fleet_on_a_world_folder(tmp_path, lagoon):
+    """The page's new-mission form offers the server's worlds; starting a fleet of two on the
+    world folder shows it, and the server flies it on that folder."""
+    import httpx
+
+    _, folder = lagoon
+    with supervisor_page(tmp_path / "s.sqlite", "--world", str(folder),
+                         "--no-new-mission") as (srv, page):
+        page.wait_for_function("document.querySelectorAll('#nm-world option').length >= 4",
+                               timeout=30_000)
+        assert page.eval_on_selector_all("#nm-world option", "os => os.map(o => o.value)") \
+            == [*PRESETS, "lagoon"]
+        page.click("#new-mission summary")
+        page.select_option("#nm-world", "lagoon")
+        page.fill("#nm-robots", "2")
+        page.click("#nm-start")
+        page.wait_for_function("document.getElementById('robots').textContent.includes("
+                               "'2 robots')", timeout=60_000)
+        (m,) = httpx.get(f"{srv.url}/api/missions").json()
+        assert (m["world"], m["robots"]) == ("lagoon", 2)
+        st = httpx.get(f"{srv.url}/api/missions/{m['id']}/state").json()
+        assert st["grid"] == [14, 18] and len(st["robots"]) == 2
