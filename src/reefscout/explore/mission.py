@@ -618,14 +618,28 @@ class Mission:
         """The cells left of the hotspot coverage the robot is in the middle of, or None."""
         return _rest_of_segment(self.plan_cells, self.plan_segments, self.plan_i)
 
+    def _decide(self, t) -> None:
+        """Take labels, maybe send a query, maybe re-plan, at time ``t``."""
+        self.pending = self._take_labels(t) or self.pending  # a belief change to plan on
+        self._maybe_query(t)
+        self._replan(t)
+
+    def _arrive(self, cell, t) -> None:
+        """The robot enters ``cell`` at time ``t`` (``plan_i`` already past it if planned)."""
+        self.t = t
+        self.pos = cell
+        if not self.stage2:
+            self.idx = self.plan_i
+        self.path_cells.append(cell)
+        self.path_times.append(t)
+        self._observe(cell, t)
+
     def step(self) -> bool:
         """Take labels, maybe send a query, maybe re-plan, move one cell; False when over."""
         if self.done:
             return False
         t = self.t
-        self.pending = self._take_labels(t) or self.pending  # a belief change to plan on
-        self._maybe_query(t)
-        self._replan(t)
+        self._decide(t)
         if self.plan_i >= len(self.plan_cells):
             self.done = True
             return False
@@ -634,14 +648,8 @@ class Mission:
         if t + dt > self.cfg.duration_s:
             self.done = True
             return False
-        self.t = t + dt
-        self.pos = nxt
         self.plan_i += 1
-        if not self.stage2:
-            self.idx = self.plan_i
-        self.path_cells.append(nxt)
-        self.path_times.append(self.t)
-        self._observe(nxt, self.t)
+        self._arrive(nxt, t + dt)
         if self.cfg.mission == "sample" and self.idx >= self.t1_idx:
             _collect(self.sim, nxt, self.t, self.samples, self.found_t, self.cfg)
         return True

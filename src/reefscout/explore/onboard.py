@@ -172,18 +172,11 @@ class Explorer(Mission):
             hit = np.flatnonzero((ahead == cell).all(1))
             if len(hit):  # on the plan: the cells before it are passed
                 self.plan_i += int(hit[0]) + 1
-            self.pos = cell
-            if not self.stage2:
-                self.idx = self.plan_i
-            self.path_cells.append(cell)
-            self.path_times.append(t)
-            self._observe(cell, t)
+            self._arrive(cell, t)
         if t >= self.cfg.duration_s:
             self.done = True
             return False
-        self.pending = self._take_labels(t) or self.pending
-        self._maybe_query(t)
-        self._replan(t)
+        self._decide(t)
         if self.plan_i >= len(self.plan_cells):
             self.done = True
             return False
