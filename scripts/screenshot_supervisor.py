@@ -24,7 +24,7 @@ def main() -> None:
                 b = p.chromium.launch(executable_path=shutil.which("chromium"), headless=True,
                                       args=["--no-sandbox"])
                 page = b.new_page(viewport={"width": 1500, "height": 900})
-                page.goto(f"{srv.url}/?token={TOKEN}")
+                page.goto(f"{srv.url}/#token={TOKEN}")
                 for key in ("y", "n"):
                     page.wait_for_selector(".answer-interesting", timeout=60_000)
                     page.keyboard.press(key)

@@ -20,7 +20,7 @@ import pytest
 from reefscout.explore.mission import MissionConfig
 from reefscout.supervisor.app import NewMission, Supervisor, create_app
 
-TOKEN = "test-token-123"
+TOKEN = "test-token-0123456789"
 CHROMIUM = shutil.which("chromium") or "/usr/bin/chromium"
 
 
@@ -43,7 +43,7 @@ class Server:
         deadline = time.time() + 60
         while time.time() < deadline:
             try:
-                if httpx.get(self.url + "/api/missions", timeout=1).status_code == 200:
+                if get(self.url + "/api/missions", timeout=1).status_code == 200:
                     return
             except httpx.HTTPError:
                 time.sleep(0.2)
@@ -62,9 +62,11 @@ needs_chromium = pytest.mark.skipif(not Path(CHROMIUM).exists(), reason="Chromiu
 
 
 @contextmanager
-def supervisor_page(db: Path, *server_args: str):
+def supervisor_page(db: Path, *server_args: str, bypass_csp: bool = True):
     """``reefscout serve`` (:class:`Server`) with a headless Chromium page open on it, logged
-    in with the token: yields ``(server, page)``."""
+    in with the token: yields ``(server, page)``.  ``bypass_csp``: let Playwright's
+    ``wait_for_function`` evaluate its predicates (the page's own policy forbids string
+    evaluation); ``tests/test_supervisor_browser_security.py`` runs the page under it."""
     from playwright.sync_api import sync_playwright
 
     srv = Server(db, _free_port(), *server_args)
@@ -72,8 +74,9 @@ def supervisor_page(db: Path, *server_args: str):
         with sync_playwright() as p:
             browser = p.chromium.launch(executable_path=CHROMIUM, headless=True,
                                         args=["--no-sandbox"])
-            page = browser.new_page(viewport={"width": 1400, "height": 900})
-            page.goto(f"{srv.url}/?token={TOKEN}")
+            page = browser.new_page(viewport={"width": 1400, "height": 900},
+                                    bypass_csp=bypass_csp)
+            page.goto(f"{srv.url}/#token={TOKEN}")
             yield srv, page
             browser.close()
     finally:
@@ -84,10 +87,15 @@ def _auth():
     return {"Authorization": f"Bearer {TOKEN}"}
 
 
+def get(url: str, **kw) -> httpx.Response:
+    """``httpx.get`` with the server's token (every read needs it)."""
+    return httpx.get(url, headers=_auth(), **kw)
+
+
 def _wait_delivered(url, mid=1, timeout=60, exclude=()):
     deadline = time.time() + timeout
     while time.time() < deadline:
-        qs = httpx.get(f"{url}/api/missions/{mid}/queries").json()
+        qs = get(f"{url}/api/missions/{mid}/queries").json()
         d = [q for q in qs if q["status"] == "delivered" and q["idx"] not in exclude]
         if d:
             return d[0]
@@ -101,27 +109,36 @@ def api(tmp_path):
 
     sup = Supervisor(tmp_path / "s.sqlite", token=TOKEN, speed=100, images=False)
     mid = sup.create(NewMission(world="small", bandwidth_kbps=13.2, duration_s=900))
-    client = TestClient(create_app(sup))
+    client = TestClient(create_app(sup), headers=_auth())
     yield client, mid
     sup.shutdown()
 
 
 def test_api_rejects_unauthorised_and_malformed_requests(api):
+    from fastapi.testclient import TestClient
+
     c, mid = api
+    anon = TestClient(c.app)  # the same app, no token
     url = f"/api/missions/{mid}/queries/0/answer"
-    assert c.post(url, json={"label": "interesting"}).status_code == 401
-    assert c.post(url, json={"label": "interesting"},
-                  headers={"Authorization": "Bearer nope"}).status_code == 403
-    r = c.post(url, json={"label": "perhaps"}, headers=_auth())
+    assert anon.post(url, json={"label": "interesting"}).status_code == 401
+    assert anon.post(url, json={"label": "interesting"},
+                     headers={"Authorization": "Bearer nope"}).status_code == 403
+    r = c.post(url, json={"label": "perhaps"})
     assert r.status_code == 422 and "label" in r.text
-    assert c.post(url, content=b"{not json", headers=_auth() | {
+    assert c.post(url, content=b"{not json", headers={
         "Content-Type": "application/json"}).status_code == 422
-    assert c.post("/api/missions", json={"world": "atlantis"}, headers=_auth()).status_code == 422
+    assert c.post("/api/missions", json={"world": "atlantis"}).status_code == 422
     assert c.get("/api/missions/999/state").status_code == 404
-    assert c.post("/api/missions/1/pause").status_code == 401
-    # read-only views are open
+    assert anon.post("/api/missions/1/pause").status_code == 401
+    # reads need the token too
+    for path in ("/api/missions", f"/api/missions/{mid}/state", f"/api/missions/{mid}/queries",
+                 f"/api/missions/{mid}/layer/reward.png", f"/api/missions/{mid}/events",
+                 "/api/info", "/api/worlds", f"/api/missions/{mid}/queries/0/image"):
+        assert anon.get(path).status_code == 401, path
     assert c.get(f"/api/missions/{mid}/state").status_code == 200
     assert c.get(f"/api/missions/{mid}/layer/reward.png").headers["content-type"] == "image/png"
+    # the page itself is open (it asks for the token)
+    assert anon.get("/").status_code == 200 and anon.get("/page.js").status_code == 200
 
 
 def test_answer_only_delivered_queries_once(api):
@@ -134,8 +151,13 @@ def test_answer_only_delivered_queries_once(api):
         time.sleep(0.1)
     q = next(q for q in qs if q["status"] == "delivered")
     url = f"/api/missions/{mid}/queries/{q['idx']}/answer"
-    assert c.post(url, json={"label": "not", "who": "alice"}, headers=_auth()).status_code == 200
-    assert c.post(url, json={"label": "interesting"}, headers=_auth()).status_code == 409
+    assert c.post(url, json={"label": "not", "who": "alice"}).json() == {"ok": True,
+                                                                       "repeated": False}
+    # a retry after a lost reply is not an error; another label is
+    assert c.post(url, json={"label": "not", "who": "bob"}).json() == {"ok": True,
+                                                                     "repeated": True}
+    assert c.post(url, json={"label": "interesting"}).status_code == 409
+    assert c.post(url, json={"label": "unsure"}).status_code == 409
     stored = next(x for x in c.get(f"/api/missions/{mid}/queries").json() if x["idx"] == q["idx"])
     assert stored["label"] == 0 and stored["labeller"] == "alice"
 
@@ -154,7 +176,7 @@ def test_browser_answers_with_mouse_and_keyboard_and_the_plan_changes(tmp_path):
         page.keyboard.press("n")  # the keyboard
         page.wait_for_function(f"!document.querySelector('.card[data-idx=\"{second}\"]')",
                                timeout=30_000)
-        qs = {q["idx"]: q for q in httpx.get(f"{srv.url}/api/missions/1/queries").json()}
+        qs = {q["idx"]: q for q in get(f"{srv.url}/api/missions/1/queries").json()}
         assert qs[first]["label"] == 1 and qs[first]["labeller"] == "browser"
         assert qs[second]["label"] == 0
         # the robot plans on the labels: the page's plan counter moves on
@@ -181,24 +203,24 @@ def test_kill_9_restart_resumes_the_mission_with_every_label(tmp_path):
             assert r.status_code == 200
             answered[q["idx"]] = 1.0 if lab == "interesting" else 0.0
         time.sleep(1.0)
-        t_before = httpx.get(f"{srv.url}/api/missions/1/state").json()["t"]
+        t_before = get(f"{srv.url}/api/missions/1/state").json()["t"]
     finally:
         srv.kill()  # kill -9: no shutdown handlers run
     srv = Server(db, port)
     try:
         deadline = time.time() + 60
         while time.time() < deadline:
-            st = httpx.get(f"{srv.url}/api/missions/1/state").json()
+            st = get(f"{srv.url}/api/missions/1/state").json()
             if st["t"] > t_before and not st["replaying"]:
                 break
             time.sleep(0.3)
         assert st["t"] > t_before  # the mission continued from where it was
-        qs = {q["idx"]: q for q in httpx.get(f"{srv.url}/api/missions/1/queries").json()}
+        qs = {q["idx"]: q for q in get(f"{srv.url}/api/missions/1/queries").json()}
         for idx, y in answered.items():
             assert qs[idx]["label"] == y  # no label lost
-        assert len(httpx.get(f"{srv.url}/api/missions").json()) == 1  # resumed, not restarted
+        assert len(get(f"{srv.url}/api/missions").json()) == 1  # resumed, not restarted
         # the resumed robot has all three labels in its model
-        st = httpx.get(f"{srv.url}/api/missions/1/state").json()
+        st = get(f"{srv.url}/api/missions/1/state").json()
         prior = sum(MissionConfig().prior) * len(st["model"]["alpha"])
         assert sum(st["model"]["alpha"]) + sum(st["model"]["beta"]) >= prior + 3 - 1e-9
         q = _wait_delivered(srv.url, exclude=answered)
@@ -218,7 +240,7 @@ def test_twenty_concurrent_clients_lose_nothing(tmp_path):
     lock = threading.Lock()
 
     def client(i):
-        with httpx.Client(base_url=srv.url, timeout=10) as c:
+        with httpx.Client(base_url=srv.url, timeout=10, headers=_auth()) as c:
             rng = np.random.default_rng(i)
             while not stop.is_set():
                 t0 = time.perf_counter()
@@ -244,7 +266,7 @@ def test_twenty_concurrent_clients_lose_nothing(tmp_path):
 
     def streamer():
         try:
-            with httpx.Client(base_url=srv.url, timeout=None) as c, \
+            with httpx.Client(base_url=srv.url, timeout=None, headers=_auth()) as c, \
                     c.stream("GET", "/api/missions/1/events") as r:
                 for line in r.iter_lines():
                     if stop.is_set():
@@ -264,7 +286,7 @@ def test_twenty_concurrent_clients_lose_nothing(tmp_path):
         stop.set()
         for t in threads[:20]:
             t.join(30)
-        qs = {q["idx"]: q for q in httpx.get(f"{srv.url}/api/missions/1/queries").json()}
+        qs = {q["idx"]: q for q in get(f"{srv.url}/api/missions/1/queries").json()}
     finally:
         stop.set()
         srv.kill()

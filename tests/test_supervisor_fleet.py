@@ -16,7 +16,7 @@ from reefscout.supervisor.live import HumanSupervisor
 from reefscout.supervisor.store import Store
 from reefscout.world.reef import generate_world
 
-from .test_supervisor import TOKEN, needs_chromium, supervisor_page
+from .test_supervisor import TOKEN, get, needs_chromium, supervisor_page
 
 LABELS = (1, 0, None)  # by query id mod 3: interesting, not, unsure
 
@@ -154,10 +154,10 @@ def test_browser_shows_the_fleet_and_answers_a_robots_query(tmp_path):
         page.click(".answer-not")
         page.wait_for_function(f"!document.querySelector('.card[data-idx=\"{idx}\"]')",
                                timeout=30_000)
-        q = next(q for q in httpx.get(f"{srv.url}/api/missions/1/queries").json()
+        q = next(q for q in get(f"{srv.url}/api/missions/1/queries").json()
                  if q["idx"] == idx)
         assert (q["robot"], q["label"], q["labeller"]) == (robot, 0.0, "browser")
-        st = httpx.get(f"{srv.url}/api/missions/1/state").json()
+        st = get(f"{srv.url}/api/missions/1/state").json()
         assert len(st["robots"]) == 3 and st["fleet"]["sharing"] == "all"
         page.wait_for_function("document.getElementById('history').rows.length > 0",
                                timeout=30_000)

@@ -13,7 +13,7 @@ from reefscout.supervisor.app import NewMission, Supervisor, UnknownWorldError, 
 from reefscout.world import save_world
 from reefscout.world.reef import PRESETS, generate_world, preset
 
-from .test_supervisor import TOKEN, needs_chromium, supervisor_page
+from .test_supervisor import TOKEN, get, needs_chromium, supervisor_page
 
 
 @pytest.fixture(scope="module")
@@ -41,7 +41,7 @@ def test_a_world_folder_is_offered_by_name_and_flown_as_saved(tmp_path, lagoon):
     sup = Supervisor(tmp_path / "s.sqlite", token=TOKEN, speed=200, images=False)
     try:
         assert sup.add_world(folder) == "lagoon"
-        c = TestClient(create_app(sup))
+        c = TestClient(create_app(sup), headers={"Authorization": f"Bearer {TOKEN}"})
         assert c.get("/api/worlds").json() == [*PRESETS, "lagoon"]
         r = c.post("/api/missions", json={"world": "lagoon", "duration_s": 300},
                    headers={"Authorization": f"Bearer {TOKEN}"})
@@ -137,7 +137,7 @@ def test_the_page_starts_a_fleet_on_a_world_folder(tmp_path, lagoon):
         page.click("#nm-start")
         page.wait_for_function("document.getElementById('robots').textContent.includes("
                                "'2 robots')", timeout=60_000)
-        (m,) = httpx.get(f"{srv.url}/api/missions").json()
+        (m,) = get(f"{srv.url}/api/missions").json()
         assert (m["world"], m["robots"]) == ("lagoon", 2)
-        st = httpx.get(f"{srv.url}/api/missions/{m['id']}/state").json()
+        st = get(f"{srv.url}/api/missions/{m['id']}/state").json()
         assert st["grid"] == [14, 18] and len(st["robots"]) == 2

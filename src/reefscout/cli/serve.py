@@ -59,7 +59,14 @@ def serve(
     db: Path = typer.Option(Path("reefscout-supervisor.sqlite"), help="SQLite database."),
     speed: float = typer.Option(20.0, help="Simulated seconds per wall-clock second."),
     token: str | None = typer.Option(None, envvar="REEFSCOUT_TOKEN",
-                                     help="Labelling token (default: a new random one)."),
+                                     help="The server's token, >= 16 characters (default: a "
+                                     "new random one)."),
+    public_read: bool = typer.Option(False, "--public-read", help="Let anyone who can reach "
+                                     "the server read missions, maps and images without the "
+                                     "token (a wall display); answers still need it."),
+    allow_host: list[str] = typer.Option([], "--allow-host", help="Another Host name the page "
+                                         "may be opened under (repeatable); the loopback "
+                                         "names and --host are always allowed."),
     new_mission: bool = typer.Option(True, help="Start a mission if none is running."),
     robots: int = typer.Option(1, help="Robots in the new mission (a fleet answered by you; "
                                "1 to 8)."),
@@ -84,7 +91,14 @@ def serve(
     from pydantic import ValidationError
 
     from ..supervisor.app import NewMission, Supervisor, create_app
+    from ..supervisor.guard import LOOPBACK, MIN_TOKEN_CHARS, host_names
     from ..world.reef import PRESETS
+
+    if token is not None and len(token) < MIN_TOKEN_CHARS:
+        raise InputError(f"--token: {len(token)} characters; at least {MIN_TOKEN_CHARS} are "
+                         "needed (leave it out and the server makes a random one)")
+    if not 0 < port < 65536:
+        raise InputError(f"--port: {port} is not a TCP port (1-65535)")
 
     world_dir = None
     if world not in PRESETS:
@@ -109,13 +123,24 @@ def serve(
     except BaseException:
         sup.shutdown()
         raise
-    url = f"http://{host}:{port}/"
-    console.print(f"supervisor page: {url}?token={sup.token}\n"
-                  f"labelling token (shown once): {sup.token}\n"
+    shown = host if host not in ("0.0.0.0", "::") else "127.0.0.1"
+    url = f"http://{'[' + shown + ']' if ':' in shown else shown}:{port}/"
+    console.print(f"supervisor page: {url}#token={sup.token}\n"
+                  f"token (shown once; the page keeps it for its tab only): {sup.token}\n"
                   f"resumed missions: {resumed or 'none'}; database: {db}")
+    if host not in LOOPBACK:
+        console.print(
+            f"[bold red]WARNING: listening on {host}, beyond this machine's loopback.[/bold red]"
+            " Anyone on that network can reach the server; the token is all that stands "
+            "between them and your missions, and it crosses the network in plain HTTP. Put it "
+            "behind TLS (a reverse proxy) or an SSH tunnel, or bind 127.0.0.1.")
+    if public_read:
+        console.print("[yellow]--public-read: missions, maps, images and labellers' names "
+                      "are readable without the token.[/yellow]")
     for mid, why in sup.not_resumed.items():
         console.print(f"[yellow]mission {mid} not resumed: {why}[/yellow]")
+    app = create_app(sup, public_read=public_read, hosts=host_names(host, allow_host))
     try:
-        uvicorn.run(create_app(sup), host=host, port=port, log_level="warning")
+        uvicorn.run(app, host=host, port=port, log_level="warning")
     finally:
         sup.shutdown()

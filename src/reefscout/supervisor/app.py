@@ -1,8 +1,13 @@
 """The supervisor's web app (FastAPI): a page to watch missions and answer the robots' queries.
 
-Read-only views are open; labelling and control need the server's token
-(``Authorization: Bearer <token>``; 401 without one, 403 with a wrong one).  Request bodies are
-pydantic models, so malformed requests get 422 with the offending field named.
+Security model (:mod:`reefscout.supervisor.guard` does the checks before FastAPI reads a
+request): every API call, reads included, needs the server's token (``Authorization: Bearer
+<token>``; 401 without one, 403 with a wrong one), unless the server was started with
+``public_read`` (then reads are open, answers and control still need it); only requests whose
+``Host`` names this server are served; bodies over 64 kB are refused (413) unread.  Request
+bodies and path parameters are bounded pydantic models, so a malformed request gets 422 with
+the offending field named (never an echo of the input, never a 500).  Answers are idempotent:
+the same label again is 200, another label 409, and a finished mission takes none (409).
 """
 
 from __future__ import annotations
@@ -11,22 +16,27 @@ import asyncio
 import json
 import logging
 import secrets
+import threading
 from dataclasses import asdict
 from pathlib import Path
-from typing import Literal
+from typing import Annotated, Literal
 
 import cv2
 import numpy as np
-from fastapi import Depends, FastAPI, Header, HTTPException, Request, Response
+from fastapi import Depends, FastAPI, HTTPException, Request, Response
+from fastapi import Path as PathParam
+from fastapi.exceptions import RequestValidationError
 from fastapi.responses import HTMLResponse, StreamingResponse
-from pydantic import BaseModel, Field
+from fastapi.security import HTTPAuthorizationCredentials, HTTPBearer
+from pydantic import AfterValidator, BaseModel, ConfigDict, Field
 
-from ..errors import InputError
+from ..errors import ConfigError, InputError
 from ..explore.link import BANDWIDTHS_BPS
 from ..explore.mission import MissionConfig
 from ..fleet import FleetConfig
 from ..world.reef import PRESETS
-from .live import LiveMission
+from .guard import MAX_BODY_BYTES, MIN_TOKEN_CHARS, Guard, token_matches
+from .live import Busy, LiveMission
 from .store import Store
 
 __all__ = ["Supervisor", "UnknownWorldError", "create_app"]
@@ -37,25 +47,47 @@ log = logging.getLogger(__name__)
 class UnknownWorldError(InputError):
     """A mission names a world that is neither a preset nor one of the server's folders."""
 
-PAGE = Path(__file__).with_name("page.html")
+HERE = Path(__file__).parent
+#: the largest seed a mission takes (numpy seeds any size; SQLite stores 64-bit integers)
+MAX_SEED = 2**32 - 1
+#: the largest mission id or query index a path may name (SQLite's INTEGER is 64-bit)
+MAX_ID = 2**53
+
+
+def _text(v: str) -> str:
+    """A name shown to people: no control characters and no lone surrogates (which cannot be
+    stored as UTF-8)."""
+    if any(0xD800 <= ord(ch) <= 0xDFFF or (ord(ch) < 32 and ch not in "\t") or ord(ch) == 127
+           for ch in v):
+        raise ValueError("must be printable text (no control characters or lone surrogates)")
+    if not v.strip():
+        raise ValueError("must not be blank")
+    return v
+
+
+Name = Annotated[str, Field(min_length=1, max_length=64), AfterValidator(_text)]
+MissionId = Annotated[int, PathParam(ge=1, le=MAX_ID)]
+QueryIdx = Annotated[int, PathParam(ge=0, le=MAX_ID)]
 
 
 class Answer(BaseModel):
     """A supervisor's answer to one query."""
 
+    model_config = ConfigDict(extra="forbid")
     label: Literal["interesting", "not", "unsure"]
-    who: str = Field("supervisor", min_length=1, max_length=64)
+    who: Name = "supervisor"
 
 
 class NewMission(BaseModel):
-    name: str = Field("mission", min_length=1, max_length=64)
+    model_config = ConfigDict(extra="forbid")
+    name: Name = "mission"
     #: a preset (booby, tektite, small) or the name of a world folder the server was given
     #: (``Supervisor.add_world``, ``reefscout serve --world FOLDER``); ``GET /api/worlds``
-    world: str = Field("booby", min_length=1, max_length=64)
-    world_seed: int = Field(2023, ge=0)
-    seed: int = Field(0, ge=0)
-    bandwidth_kbps: float = Field(3.3, gt=0, le=1000)
-    duration_s: float = Field(1500.0, gt=0, le=20_000)
+    world: Name = "booby"
+    world_seed: int = Field(2023, ge=0, le=MAX_SEED)
+    seed: int = Field(0, ge=0, le=MAX_SEED)
+    bandwidth_kbps: float = Field(3.3, gt=0, le=1000, allow_inf_nan=False)
+    duration_s: float = Field(1500.0, gt=0, le=20_000, allow_inf_nan=False)
     selector: Literal["ebrm", "recent", "diversity", "every"] = "ebrm"
     #: several robots answered by one person (:mod:`reefscout.fleet`); 1: a single robot
     robots: int = Field(1, ge=1, le=8)
@@ -71,6 +103,12 @@ class Supervisor:
 
     def __init__(self, db: str | Path, *, token: str | None = None, speed: float = 20.0,
                  images: bool = True):
+        if token is not None and len(token) < MIN_TOKEN_CHARS:
+            raise ConfigError(f"the token has {len(token)} characters; at least "
+                              f"{MIN_TOKEN_CHARS} are needed (leave it out for a random one)")
+        if not speed > 0 or not np.isfinite(speed):
+            raise ConfigError(f"speed must be a positive number of simulated seconds per wall "
+                              f"second, got {speed}")
         self.store = Store(db)
         self.token = token or secrets.token_urlsafe(24)
         self.speed = float(speed)
@@ -108,10 +146,14 @@ class Supervisor:
         for row in self.store.missions():
             if row["status"] in ("running", "paused") and row["id"] not in self.live:
                 try:
+                    if "config_error" in row:
+                        raise InputError(row["config_error"])
                     lm = LiveMission(self.store, row["id"], speed=self.speed, images=self.images)
-                except InputError as e:
-                    log.warning("mission %s not resumed: %s", row["id"], e)
-                    self.not_resumed[row["id"]] = str(e)
+                except Exception as e:  # one damaged mission must not stop the others
+                    why = str(e) if isinstance(e, InputError) else \
+                        f"its stored configuration cannot be used ({type(e).__name__}: {e})"
+                    log.warning("mission %s not resumed: %s", row["id"], why)
+                    self.not_resumed[row["id"]] = why
                     continue
                 self.live[row["id"]] = lm.start()
                 ids.append(row["id"])
@@ -158,17 +200,73 @@ def _png(layer: np.ndarray, kind: str) -> bytes:
     return buf.tobytes()
 
 
-def create_app(sup: Supervisor) -> FastAPI:
-    app = FastAPI(title="reefscout supervisor",
-                  description="Answer the robots' image queries during a mission.")
+class StreamSlots:
+    """A cap on concurrent event streams, per client address and in total."""
 
-    def auth(authorization: str | None = Header(None)) -> None:
-        if not authorization or not authorization.startswith("Bearer "):
-            raise HTTPException(401, "labelling and control need the server's token: send "
-                                "'Authorization: Bearer <token>'",
+    def __init__(self, per_client: int = 4, total: int = 64):
+        self.per_client, self.total = per_client, total
+        self._by: dict[str, int] = {}
+        self._lock = threading.Lock()
+
+    def take(self, client: str) -> bool:
+        with self._lock:
+            if sum(self._by.values()) >= self.total or self._by.get(client, 0) >= \
+                    self.per_client:
+                return False
+            self._by[client] = self._by.get(client, 0) + 1
+            return True
+
+    def give(self, client: str) -> None:
+        with self._lock:
+            self._by[client] -= 1
+            if not self._by[client]:
+                del self._by[client]
+
+
+def _validation_errors(exc: RequestValidationError) -> list[dict]:
+    """Pydantic's errors without the offending input (which may be huge, NaN or not
+    encodable): where, what and the error type only."""
+    return [{"loc": [x if isinstance(x, int) else str(x) for x in e.get("loc", ())],
+             "msg": str(e.get("msg", "")), "type": str(e.get("type", ""))}
+            for e in exc.errors()]
+
+
+def create_app(sup: Supervisor, *, public_read: bool = False, hosts: set[str] | None = None,
+               max_body: int = MAX_BODY_BYTES, streams: StreamSlots | None = None,
+               stream_s: float = 600.0):
+    """The ASGI app: FastAPI behind :class:`~reefscout.supervisor.guard.Guard`.
+
+    Parameters
+    ----------
+    sup : the server's state
+    public_read : serve reads without the token (``serve --public-read``)
+    hosts : the ``Host`` names served (:func:`~reefscout.supervisor.guard.host_names`);
+        ``None``: any (for in-process clients)
+    max_body : request-size limit (bytes)
+    streams : the event-stream cap (default: 4 per client address, 64 in all)
+    stream_s : an event stream ends after this many seconds (the page reconnects), so a
+        slot is never held for ever
+    """
+    app = FastAPI(title="reefscout supervisor", docs_url=None, redoc_url=None,
+                  description="Answer the robots' image queries during a mission.")
+    app.state.supervisor = sup
+    slots = streams or StreamSlots()
+    bearer = HTTPBearer(auto_error=False, description="the token the server printed")
+
+    def auth(cred: HTTPAuthorizationCredentials | None = Depends(bearer)) -> None:
+        """Documents the scheme in the API schema; the guard has checked it already."""
+        if public_read and cred is None:
+            return
+        if cred is None:
+            raise HTTPException(401, "send 'Authorization: Bearer <token>'",
                                 headers={"WWW-Authenticate": "Bearer"})
-        if not secrets.compare_digest(authorization[7:], sup.token):
+        if not token_matches(cred.credentials, sup.token):
             raise HTTPException(403, "wrong token")
+
+    @app.exception_handler(RequestValidationError)
+    async def invalid(request: Request, exc: RequestValidationError) -> Response:
+        body = json.dumps({"detail": _validation_errors(exc)}, ensure_ascii=True)
+        return Response(body, status_code=422, media_type="application/json")
 
     def live(mid: int) -> LiveMission:
         lm = sup.live.get(mid)
@@ -178,18 +276,33 @@ def create_app(sup: Supervisor) -> FastAPI:
             raise HTTPException(409, f"mission {mid} is not running")
         return lm
 
-    @app.get("/", response_class=HTMLResponse)
-    def page() -> str:
-        return PAGE.read_text()
+    def static(name: str, media_type: str) -> Response:
+        return Response((HERE / name).read_bytes(), media_type=media_type,
+                        headers={"Cache-Control": "no-cache"})
 
-    @app.get("/api/missions")
+    @app.get("/", response_class=HTMLResponse, include_in_schema=False)
+    async def page() -> Response:
+        return static("page.html", "text/html; charset=utf-8")
+
+    @app.get("/page.js", include_in_schema=False)
+    async def page_js() -> Response:
+        return static("page.js", "text/javascript; charset=utf-8")
+
+    @app.get("/page.css", include_in_schema=False)
+    async def page_css() -> Response:
+        return static("page.css", "text/css; charset=utf-8")
+
+    reads = [Depends(auth)]
+
+    @app.get("/api/missions", dependencies=reads)
     def missions() -> list[dict]:
         return [{k: r[k] for k in ("id", "name", "world", "status", "sim_t", "found")}
-                | {"robots": r["config"].get("fleet", {}).get("n_robots", 1)}
+                | {"robots": r["config"].get("fleet", {}).get("n_robots", 1),
+                   "resuming": r["id"] in sup.live and sup.live[r["id"]].resuming}
                 for r in sup.store.missions()]
 
-    @app.get("/api/worlds")
-    def worlds() -> list[str]:
+    @app.get("/api/worlds", dependencies=reads)
+    async def worlds() -> list[str]:
         """The worlds a new mission may name: the presets, then the server's folders."""
         return sup.world_names()
 
@@ -200,68 +313,96 @@ def create_app(sup: Supervisor) -> FastAPI:
         except UnknownWorldError as e:
             raise HTTPException(422, str(e)) from None
 
-    @app.get("/api/missions/{mid}/state")
-    def state(mid: int) -> dict:
-        return live(mid).state()
+    @app.get("/api/missions/{mid}/state", dependencies=reads)
+    def state(mid: MissionId) -> Response:
+        """The mission now (a snapshot at most 0.2 s old; ``resuming`` while it replays after
+        a restart, with ``resume_progress``)."""
+        return Response(live(mid).state_json(), media_type="application/json",
+                        headers={"Cache-Control": "no-store"})
 
-    @app.get("/api/missions/{mid}/queries")
-    def queries(mid: int) -> list[dict]:
+    @app.get("/api/missions/{mid}/queries", dependencies=reads)
+    def queries(mid: MissionId) -> list[dict]:
         if sup.store.mission(mid) is None:
             raise HTTPException(404, f"no mission {mid}")
-        return sup.store.queries(mid)
+        return [q | {"value": None if q["value"] is None or not np.isfinite(q["value"])
+                     else q["value"]} for q in sup.store.queries(mid)]
 
-    @app.get("/api/missions/{mid}/queries/{idx}/image")
-    def image(mid: int, idx: int, kind: Literal["raw", "corrected"] = "raw") -> Response:
+    @app.get("/api/missions/{mid}/queries/{idx}/image", dependencies=reads)
+    def image(mid: MissionId, idx: QueryIdx,
+              kind: Literal["raw", "corrected"] = "raw") -> Response:
         data = sup.store.query_image(mid, idx, kind)
         if data is None:
             raise HTTPException(404, f"no image for query {idx} of mission {mid}")
         return Response(data, media_type="image/jpeg",
-                        headers={"Cache-Control": "max-age=3600"})
+                        headers={"Cache-Control": "private, max-age=3600"})
 
-    @app.get("/api/missions/{mid}/layer/{name}.png")
-    def layer(mid: int, name: Literal["reward", "semantic", "truth"]) -> Response:
-        return Response(_png(live(mid).layer(name), name), media_type="image/png",
-                        headers={"Cache-Control": "no-store"})
+    @app.get("/api/missions/{mid}/layer/{name}.png", dependencies=reads)
+    def layer(mid: MissionId, name: Literal["reward", "semantic", "truth"]) -> Response:
+        try:
+            data = _png(live(mid).layer(name), name)
+        except Busy as e:
+            raise HTTPException(503, str(e), headers={"Retry-After": "1"}) from None
+        return Response(data, media_type="image/png", headers={"Cache-Control": "no-store"})
 
     @app.post("/api/missions/{mid}/queries/{idx}/answer", dependencies=[Depends(auth)])
-    def answer(mid: int, idx: int, body: Answer) -> dict:
+    def answer(mid: MissionId, idx: QueryIdx, body: Answer) -> dict:
+        """Answer a delivered query.  Idempotent: the same label again returns 200 (with
+        ``repeated``); another label for an answered query, or any answer to a mission that
+        is over, is 409."""
         if sup.store.mission(mid) is None:
             raise HTTPException(404, f"no mission {mid}")
         label = {"interesting": 1, "not": 0, "unsure": None}[body.label]
-        if not sup.store.answer(mid, idx, label, body.who):
+        outcome = sup.store.answer_query(mid, idx, label, body.who)
+        if outcome == "conflict":
+            raise HTTPException(409, f"query {idx} was already answered with another label")
+        if outcome == "finished":
+            raise HTTPException(409, f"mission {mid} is over; it takes no more answers")
+        if outcome == "not-delivered":
             raise HTTPException(409, f"query {idx} is not awaiting an answer")
         lm = sup.live.get(mid)
-        if lm is not None:
+        if lm is not None and outcome == "new":
             lm.version += 1
-        return {"ok": True}
+        return {"ok": True, "repeated": outcome == "same"}
 
     @app.post("/api/missions/{mid}/pause", dependencies=[Depends(auth)])
-    def pause(mid: int) -> dict:
+    def pause(mid: MissionId) -> dict:
         live(mid).set_paused(True)
         return {"paused": True}
 
     @app.post("/api/missions/{mid}/resume", dependencies=[Depends(auth)])
-    def resume(mid: int) -> dict:
+    def resume(mid: MissionId) -> dict:
         live(mid).set_paused(False)
         return {"paused": False}
 
-    @app.get("/api/missions/{mid}/events")
-    async def events(mid: int, request: Request) -> StreamingResponse:
+    @app.get("/api/missions/{mid}/events", dependencies=reads)
+    async def events(mid: MissionId, request: Request) -> StreamingResponse:
+        """Server-sent events: the mission's summary whenever it changes (at most 4 streams
+        per client address and 64 in all; 429 past that)."""
         lm = live(mid)
+        client = request.client.host if request.client else "?"
+        if not slots.take(client):
+            raise HTTPException(429, "too many event streams open; close one (at most "
+                                f"{slots.per_client} per client, {slots.total} in all)",
+                                headers={"Retry-After": "5"})
 
         async def stream():
-            last = -1
-            while not await request.is_disconnected():
-                if lm.version != last:
-                    last = lm.version
-                    yield f"data: {json.dumps(lm.summary())}\n\n"
-                await asyncio.sleep(0.25)
+            last, end = -1, asyncio.get_running_loop().time() + stream_s
+            try:
+                while not await request.is_disconnected() and \
+                        asyncio.get_running_loop().time() < end:
+                    if lm.version != last:
+                        last = lm.version
+                        yield f"data: {json.dumps(lm.summary())}\n\n"
+                    await asyncio.sleep(0.25)
+            finally:
+                slots.give(client)
 
         return StreamingResponse(stream(), media_type="text/event-stream",
                                  headers={"Cache-Control": "no-store"})
 
-    @app.get("/api/info")
-    def info() -> dict:
-        return {"bandwidths_bps": BANDWIDTHS_BPS, "speed": sup.speed}
+    @app.get("/api/info", dependencies=reads)
+    async def info() -> dict:
+        return {"bandwidths_bps": BANDWIDTHS_BPS, "speed": sup.speed,
+                "public_read": public_read}
 
-    return app
+    return Guard(app, token=sup.token, hosts=hosts, public_read=public_read, max_body=max_body)

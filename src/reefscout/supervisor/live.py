@@ -2,12 +2,20 @@
 thread; its queries appear on the web page when their image has crossed the acoustic link, and
 the person's answers reach the robot at the simulated time they are read.
 
-Persistence and resumption: every query (with its rendered image), answer and plan is written to
-the :class:`~reefscout.supervisor.store.Store` as it happens, and each applied answer is stamped
-with the simulated time it took effect.  A mission is deterministic given its configuration,
-seed and those stamped answers, so after a restart (even ``kill -9``) it is rebuilt by replaying
-them at full speed up to the last persisted simulated time, then continues live; answers given
-while the server was down, or not yet applied, are applied on resumption.  No label is lost.
+Persistence and resumption: every query is written to the
+:class:`~reefscout.supervisor.store.Store` together with its rendered images, in one statement,
+as it happens (so no query is ever without its image); answers and plans likewise, and each
+applied answer is stamped with the simulated time it took effect.  A mission is deterministic
+given its configuration, seed and those stamped answers, so after a restart (even ``kill -9``)
+it is rebuilt by replaying them at full speed up to the last persisted simulated time, then
+continues live; answers given while the server was down, or not yet applied, are applied on
+resumption.  No label is lost, and a query stored by an older version without its image gets
+one on the replay.
+
+The replay runs on the mission's thread, taking the mission lock one step at a time; readers
+never wait for it: :meth:`LiveMission.state_json` serves a snapshot the mission thread
+publishes every :data:`SNAPSHOT_S` wall seconds (marked ``resuming``, with its progress,
+during a replay), and :meth:`LiveMission.layer` a cached map when the lock is busy.
 
 A mission whose configuration holds a ``fleet`` (:class:`~reefscout.fleet.FleetConfig` fields)
 is several robots answered by the one person: their queries share one numbering (the fleet's)
@@ -19,8 +27,8 @@ seeded from the mission's seed, so a restart replays them too.
 
 from __future__ import annotations
 
+import json
 import logging
-import queue
 import threading
 import time
 from collections import deque
@@ -33,9 +41,17 @@ from ..world.files import load_world
 from ..world.reef import generate_world
 from .store import Store
 
-__all__ = ["HumanSupervisor", "LiveMission"]
+__all__ = ["Busy", "HumanSupervisor", "LiveMission"]
 
 log = logging.getLogger(__name__)
+
+#: wall seconds between the state snapshots a mission thread publishes for readers
+SNAPSHOT_S = 0.2
+
+
+class Busy(RuntimeError):
+    """A view that needs the mission lock could not get it in time (the mission is replaying
+    or stepping) and has nothing cached yet; ask again shortly."""
 
 
 class HumanSupervisor:
@@ -123,18 +139,20 @@ class LiveMission:
             self.robots = self.mission.robots
         self._resume_to = float(row["sim_t"])
         self.thread = threading.Thread(target=self._run, name=f"mission-{mid}", daemon=True)
-        self._to_render: queue.Queue = queue.Queue()
-        self._renderer_thread = threading.Thread(target=self._render_loop,
-                                                 name=f"images-{mid}", daemon=True)
+        self._snap: tuple[float, int, bytes] | None = None  # (wall time, version, JSON)
+        self._layers: dict[str, tuple[int, np.ndarray]] = {}
+        self._publish()
 
     # -- events from the mission -----------------------------------------------------------
     def _on_event(self, ev: dict) -> None:
         kind = ev["type"]
         if kind == "query":
-            self.store.upsert_query(self.mid, ev)
-            if self.images and not self.supervisor.replaying and self.mission.t >= \
-                    self._resume_to:
-                self._to_render.put(dict(ev))  # rendered off the simulation thread
+            # the images go in with the query, so a query never exists without them; one
+            # already stored (a replay) keeps its images and is not rendered again
+            img = cor = None
+            if self.images and not self.store.has_images(self.mid, ev["id"]):
+                img, cor = self._render(ev["cell"])
+            self.store.upsert_query(self.mid, ev, img, cor)
         elif kind == "delivered":
             self.store.upsert_query(self.mid, self._query(ev["id"]))
         elif kind == "plan":
@@ -175,22 +193,21 @@ class LiveMission:
     # -- the thread ------------------------------------------------------------------------
     def start(self) -> LiveMission:
         self.thread.start()
-        self._renderer_thread.start()
         return self
 
-    def _render_loop(self) -> None:
-        """Render each query's image (as sent, and corrected) and store it with the query."""
-        while not self._stop.is_set():
-            try:
-                q = self._to_render.get(timeout=0.2)
-            except queue.Empty:
-                continue
-            try:
-                img, cor = self._render(q["cell"])
-                self.store.set_images(self.mid, q["id"], img, cor)
-                self.version += 1
-            except Exception:  # pragma: no cover - logged; the query stays answerable
-                log.exception("rendering the image of query %s failed", q["id"])
+    @property
+    def resuming(self) -> bool:
+        """Whether the mission is still replaying to where it was before the restart."""
+        return self.mission.t < self._resume_to and not self.mission.done
+
+    def _step(self) -> bool:
+        """One mission step under the lock, then a snapshot for readers if one is due."""
+        with self.lock:
+            alive = self.mission.step()
+            if self._snap is None or time.monotonic() - self._snap[0] >= SNAPSHOT_S \
+                    or not alive:
+                self._publish()
+        return alive
 
     def stop(self) -> None:
         """Stop the thread, keeping the simulated time reached (a restart replays to it)."""
@@ -204,17 +221,19 @@ class LiveMission:
     def _run(self) -> None:
         m = self.mission
         try:
-            with self.lock:  # fast replay after a restart
-                while m.t < self._resume_to and m.step():
-                    pass
+            # fast replay after a restart, one step at a time so that readers are never
+            # held up (they are served the snapshots _step publishes)
+            while m.t < self._resume_to and not self._stop.is_set() and self._step():
+                pass
+            with self.lock:
+                self._publish()
             last_persist = 0.0
             while not self._stop.is_set():
                 if self.paused:
-                    time.sleep(0.05)
+                    self._stop.wait(0.05)
                     continue
                 t0 = m.t
-                with self.lock:
-                    alive = m.step()
+                alive = self._step()
                 self.version += 1
                 now = time.monotonic()
                 if now - last_persist > 0.5 or not alive:
@@ -223,7 +242,7 @@ class LiveMission:
                 if not alive:
                     self.store.update_mission(self.mid, status="complete")
                     break
-                time.sleep(max(m.t - t0, 0.0) / self.speed)
+                self._stop.wait(max(m.t - t0, 0.0) / self.speed)
         except Exception:  # pragma: no cover - logged, mission marked
             log.exception("mission %s failed", self.mid)
             self.store.update_mission(self.mid, status="failed")
@@ -240,10 +259,33 @@ class LiveMission:
         return {"t": m.t, "found": self._n_found(), "version": self.version, "done": m.done,
                 "paused": self.paused, "n_plans": sum(len(r.plans) for r in self.robots)}
 
+    def _publish(self) -> None:
+        """Build the state snapshot readers get (call with the lock held)."""
+        self._snap = (time.monotonic(), self.version,
+                      json.dumps(self._build_state(), separators=(",", ":")).encode())
+
+    def state_json(self) -> bytes:
+        """The latest state snapshot as JSON bytes, without waiting for the mission: rebuilt
+        here only when it is out of date and the lock is free at once (a paused or idle
+        mission), otherwise the one the mission thread last published (at most
+        :data:`SNAPSHOT_S` old while it runs)."""
+        snap = self._snap
+        if snap[1] != self.version and time.monotonic() - snap[0] >= SNAPSHOT_S \
+                and self.lock.acquire(blocking=False):
+            try:
+                self._publish()
+            finally:
+                self.lock.release()
+        return self._snap[2]
+
     def state(self) -> dict:
-        """A JSON-able snapshot: time, per robot its position, path and plan (robot 0's also
-        at the top level), queries, the reward model and the link (robot 0's: the fleet's,
-        when it shares them)."""
+        """:meth:`state_json` as a dict: time, per robot its position, path and plan (robot
+        0's also at the top level), queries, the reward model and the link (robot 0's: the
+        fleet's, when it shares them), and whether the mission is ``resuming`` after a
+        restart (``resume_progress``: the fraction of the replay done)."""
+        return json.loads(self.state_json())
+
+    def _build_state(self) -> dict:
         with self.lock:
             m = self.mission
             first = self.robots[0]
@@ -277,19 +319,39 @@ class LiveMission:
                           "beta": first.model.beta.tolist()},
                 "link": {"bandwidth_bps": self.cfg.bandwidth_bps,
                          "transfer_s": link.transfer_s, "in_flight": in_flight},
-                "version": self.version,
+                "version": self.version, "resuming": self.resuming,
+                "resume_progress": 1.0 if not self.resuming else
+                round(m.t / max(self._resume_to, 1e-9), 4),
             }
 
-    def layer(self, name: str) -> np.ndarray:
+    def layer(self, name: str, *, wait_s: float = 0.05) -> np.ndarray:
         """``(R, C)`` float map for the page: ``reward`` (R_n), ``semantic`` (argmax of Z~) or
         ``truth`` (ground-truth habitats).  A fleet's are robot 0's map and model (the
-        fleet's when shared), before any robot leaves out the cells the others claimed."""
-        with self.lock:
-            if name == "truth":
-                return self.world.cell_labels.astype(float)
-            Zt, R = Mission.current_reward_map(self.robots[0])
-            if name == "semantic":
-                out = Zt.argmax(-1).astype(float)
-                out[Zt.sum(-1) == 0] = -1
-                return out
-            return R
+        fleet's when shared), before any robot leaves out the cells the others claimed.
+        When the mission lock is not free within ``wait_s`` seconds the last map made is
+        returned, or :class:`Busy` raised if there is none yet."""
+        if name == "truth":
+            return self.world.cell_labels.astype(float)
+        cached = self._layers.get(name)
+        if cached is not None and cached[0] == self.version:
+            return cached[1]
+        if not self.lock.acquire(timeout=wait_s):
+            if cached is None:
+                raise Busy(f"mission {self.mid} is busy "
+                           f"({'resuming' if self.resuming else 'stepping'}); try again")
+            return cached[1]
+        try:
+            version = self.version
+            out = self._layer(name)
+        finally:
+            self.lock.release()
+        self._layers[name] = (version, out)
+        return out
+
+    def _layer(self, name: str) -> np.ndarray:
+        Zt, R = Mission.current_reward_map(self.robots[0])
+        if name == "semantic":
+            out = Zt.argmax(-1).astype(float)
+            out[Zt.sum(-1) == 0] = -1
+            return out
+        return R

@@ -1,18 +1,34 @@
 """The supervisor's SQLite store (WAL): missions, queries with their images, labels (who,
 when) and plans.  Everything a restarted server needs to resume a mission is here: a mission
 is deterministic given its configuration, seed and the labels with the simulated time each was
-applied at, so resuming is a fast replay (:mod:`reefscout.supervisor.live`)."""
+applied at, so resuming is a fast replay (:mod:`reefscout.supervisor.live`).
+
+Safety: a new database file is created readable by its owner only (0600; SQLite gives its
+``-wal`` and ``-shm`` files the same mode); an existing one is checked (``PRAGMA
+quick_check``) before anything is written to it, and a damaged or foreign file is refused with
+:class:`~reefscout.errors.CorruptFileError`, never repaired or overwritten.  A query is stored
+with its images in one statement (:meth:`Store.upsert_query`), so no query exists without
+them.
+"""
 
 from __future__ import annotations
 
 import json
+import os
 import sqlite3
 import threading
 import time
 from pathlib import Path
-from typing import Any
+from typing import Any, Literal
 
-__all__ = ["Store"]
+from ..errors import CorruptFileError, InputError
+
+__all__ = ["AnswerOutcome", "Store"]
+
+#: what :meth:`Store.answer_query` did: ``new`` (stored), ``same`` (this label was already
+#: stored: a retried request), ``conflict`` (another label was), ``not-delivered`` (no such
+#: query, or not yet on the supervisor's screen), ``finished`` (the mission is over)
+AnswerOutcome = Literal["new", "same", "conflict", "not-delivered", "finished"]
 
 SCHEMA = """
 CREATE TABLE IF NOT EXISTS missions (
@@ -74,15 +90,45 @@ class Store:
 
     def __init__(self, path: str | Path):
         self.path = Path(path)
+        if self.path.is_dir():
+            raise InputError(f"database {self.path} is a folder; expected an SQLite file")
         self.path.parent.mkdir(parents=True, exist_ok=True)
+        if not self.path.exists():  # created by us, for our eyes only
+            os.close(os.open(self.path, os.O_CREAT | os.O_EXCL | os.O_WRONLY, 0o600))
         self._lock = threading.RLock()
         self._db = sqlite3.connect(self.path, check_same_thread=False, isolation_level=None,
                                    timeout=30)
         self._db.row_factory = sqlite3.Row
-        self._db.execute("PRAGMA journal_mode=WAL")
-        self._db.execute("PRAGMA synchronous=NORMAL")
-        self._db.executescript(SCHEMA)
-        self._migrate()
+        try:
+            self._check()
+            self._db.execute("PRAGMA journal_mode=WAL")
+            self._db.execute("PRAGMA synchronous=NORMAL")
+            self._db.executescript(SCHEMA)
+            self._migrate()
+        except BaseException:
+            self._db.close()
+            raise
+
+    def _check(self) -> None:
+        """Refuse a file that is not an intact SQLite database, before writing anything."""
+        if self.path.stat().st_size == 0:
+            return  # new (or empty): nothing to lose
+        try:
+            rows = [r[0] for r in self._db.execute("PRAGMA quick_check").fetchall()]
+            tables = {r[0] for r in self._db.execute(
+                "SELECT name FROM sqlite_master WHERE type = 'table'")}
+        except sqlite3.DatabaseError as e:
+            raise CorruptFileError(
+                f"database {self.path} is not a readable SQLite file ({e}); it was not "
+                "changed. Move it away (or pass another --db) to start afresh") from None
+        if rows != ["ok"]:
+            raise CorruptFileError(
+                f"database {self.path} is damaged (integrity check: {'; '.join(rows[:3])}); it "
+                "was not changed. Restore a backup, or move it away to start afresh")
+        if tables and "missions" not in tables:
+            raise CorruptFileError(
+                f"database {self.path} is an SQLite file of something else (tables "
+                f"{sorted(tables)[:5]}); it was not changed. Pass another --db")
 
     def _columns(self, table: str) -> set[str]:
         return {r["name"] for r in self._db.execute(f"PRAGMA table_info({table})")}
@@ -123,14 +169,27 @@ class Store:
                          (name, world, world_seed, seed, json.dumps(config), time.time()))
         return int(cur.lastrowid)
 
+    @staticmethod
+    def _mission_row(r: sqlite3.Row) -> dict:
+        """A mission row as a dict; a configuration that does not parse becomes ``{}`` with
+        the reason in ``config_error`` (the row is reported, not fatal to the others)."""
+        d = dict(r)
+        try:
+            d["config"] = json.loads(r["config"])
+            if not isinstance(d["config"], dict):
+                raise ValueError(f"expected a JSON object, got {type(d['config']).__name__}")
+        except (ValueError, TypeError) as e:
+            d["config"], d["config_error"] = {}, f"its stored configuration is unreadable ({e})"
+        return d
+
     def missions(self, status: str | None = None) -> list[dict]:
         sql = "SELECT * FROM missions" + (" WHERE status = ?" if status else "") + " ORDER BY id"
         rows = self._exec(sql, (status,) if status else ()).fetchall()
-        return [dict(r) | {"config": json.loads(r["config"])} for r in rows]
+        return [self._mission_row(r) for r in rows]
 
     def mission(self, mid: int) -> dict | None:
         r = self._exec("SELECT * FROM missions WHERE id = ?", (mid,)).fetchone()
-        return None if r is None else dict(r) | {"config": json.loads(r["config"])}
+        return None if r is None else self._mission_row(r)
 
     def update_mission(self, mid: int, **fields: Any) -> None:
         cols = ", ".join(f"{k} = ?" for k in fields)
@@ -167,6 +226,12 @@ class Store:
                           (mid,)).fetchall()
         return [dict(r) | {"z": json.loads(r["z"])} for r in rows]
 
+    def has_images(self, mid: int, idx: int) -> bool:
+        """Whether query ``idx`` is stored with its images."""
+        r = self._exec("SELECT image IS NOT NULL AND corrected IS NOT NULL FROM queries WHERE"
+                       " mission_id = ? AND idx = ?", (mid, idx)).fetchone()
+        return bool(r and r[0])
+
     def query_image(self, mid: int, idx: int, kind: str) -> bytes | None:
         col = "corrected" if kind == "corrected" else "image"
         r = self._exec(f"SELECT {col} FROM queries WHERE mission_id = ? AND idx = ?",
@@ -174,19 +239,37 @@ class Store:
         return None if r is None else r[0]
 
     def answer(self, mid: int, idx: int, label: int | None, labeller: str) -> bool:
-        """Record the supervisor's answer (``None``: unsure) for a delivered query; returns
-        False if the query does not exist, is not yet delivered or is already answered."""
+        """Record the supervisor's answer (``None``: unsure) for a delivered query; True only
+        if this call stored it (see :meth:`answer_query` for why not)."""
+        return self.answer_query(mid, idx, label, labeller) == "new"
+
+    def answer_query(self, mid: int, idx: int, label: int | None,
+                     labeller: str) -> AnswerOutcome:
+        """Record the supervisor's answer (``None``: unsure) for a delivered query of a
+        running or paused mission, atomically; returns what happened (:data:`AnswerOutcome`).
+        The same label again is ``same`` (a client retrying after a lost reply), not an
+        error; the stored labeller and time are kept."""
         with self._lock:
+            m = self._db.execute("SELECT status FROM missions WHERE id = ?", (mid,)).fetchone()
             r = self._db.execute("SELECT status, label, unsure FROM queries WHERE mission_id = ?"
                                  " AND idx = ?", (mid, idx)).fetchone()
-            if r is None or r["status"] != "delivered":
-                return False
+            if m is None or r is None:
+                return "not-delivered"
+            if r["status"] in ("answered", "unsure"):
+                stored = None if r["unsure"] else r["label"]
+                same = (stored is None) == (label is None) and (
+                    label is None or float(label) == stored)
+                return "same" if same else "conflict"
+            if m["status"] not in ("running", "paused"):
+                return "finished"
+            if r["status"] != "delivered":
+                return "not-delivered"
             self._db.execute("UPDATE queries SET label = ?, unsure = ?, labeller = ?,"
                              " answered_at = ?, status = ? WHERE mission_id = ? AND idx = ?",
                              (None if label is None else float(label), int(label is None),
                               labeller, time.time(), "unsure" if label is None else "answered",
                               mid, idx))
-            return True
+            return "new"
 
     def unapplied_answers(self, mid: int) -> list[dict]:
         """Answers the mission has not yet applied (no simulated time stamped)."""
