@@ -109,6 +109,7 @@ def api(tmp_path):
 
     sup = Supervisor(tmp_path / "s.sqlite", token=TOKEN, speed=100, images=False)
     mid = sup.create(NewMission(world="small", bandwidth_kbps=13.2, duration_s=900))
+    assert sup.live[mid].mission is not None  # built (on the mission's thread)
     client = TestClient(create_app(sup), headers=_auth())
     yield client, mid
     sup.shutdown()

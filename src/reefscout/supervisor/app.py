@@ -47,6 +47,10 @@ log = logging.getLogger(__name__)
 class UnknownWorldError(InputError):
     """A mission names a world that is neither a preset nor one of the server's folders."""
 
+
+class TooManyMissionsError(InputError):
+    """The server already runs :attr:`Supervisor.max_live` missions."""
+
 HERE = Path(__file__).parent
 #: the largest seed a mission takes (numpy seeds any size; SQLite stores 64-bit integers)
 MAX_SEED = 2**32 - 1
@@ -102,7 +106,7 @@ class Supervisor:
     """The server's state: the store and the live missions."""
 
     def __init__(self, db: str | Path, *, token: str | None = None, speed: float = 20.0,
-                 images: bool = True):
+                 images: bool = True, max_live: int = 16):
         if token is not None and len(token) < MIN_TOKEN_CHARS:
             raise ConfigError(f"the token has {len(token)} characters; at least "
                               f"{MIN_TOKEN_CHARS} are needed (leave it out for a random one)")
@@ -113,6 +117,8 @@ class Supervisor:
         self.token = token or secrets.token_urlsafe(24)
         self.speed = float(speed)
         self.images = images
+        #: at most this many missions run at once (each is a thread and its robots)
+        self.max_live = int(max_live)
         self.live: dict[int, LiveMission] = {}
         #: world folders missions may name, by name (besides the presets)
         self.worlds: dict[str, Path] = {}
@@ -148,7 +154,8 @@ class Supervisor:
                 try:
                     if "config_error" in row:
                         raise InputError(row["config_error"])
-                    lm = LiveMission(self.store, row["id"], speed=self.speed, images=self.images)
+                    lm = LiveMission(self.store, row["id"], speed=self.speed,
+                                     images=self.images).build()
                 except Exception as e:  # one damaged mission must not stop the others
                     why = str(e) if isinstance(e, InputError) else \
                         f"its stored configuration cannot be used ({type(e).__name__}: {e})"
@@ -172,7 +179,11 @@ class Supervisor:
             config["semantics"] = spec.semantics
         if spec.robots > 1:
             config["fleet"] = asdict(FleetConfig(spec.robots, spec.sharing))
+        if sum(not lm.done for lm in self.live.values()) >= self.max_live:
+            raise TooManyMissionsError(
+                f"{self.max_live} missions are running; pause or finish one first")
         mid = self.store.add_mission(spec.name, spec.world, spec.world_seed, spec.seed, config)
+        # built on its own thread: a learned fleet takes seconds to set up
         self.live[mid] = LiveMission(self.store, mid, speed=self.speed,
                                      images=self.images).start()
         return mid
@@ -198,6 +209,26 @@ def _png(layer: np.ndarray, kind: str) -> bytes:
         img[idx < 0] = 40
     _ok, buf = cv2.imencode(".png", img)
     return buf.tobytes()
+
+
+class Problem(BaseModel):
+    """Why a request was refused."""
+
+    detail: str | list[dict]
+
+
+#: the refusals any route may answer with (documented in the API schema)
+ERROR_RESPONSES = {
+    400: {"model": Problem, "description": "a malformed request header"},
+    401: {"model": Problem, "description": "no token"},
+    403: {"model": Problem, "description": "a wrong token"},
+    404: {"model": Problem, "description": "no such mission or query"},
+    409: {"model": Problem, "description": "the mission or query is not in a state for this"},
+    413: {"model": Problem, "description": f"a body over {MAX_BODY_BYTES} bytes"},
+    421: {"model": Problem, "description": "a Host header this server does not answer to"},
+    429: {"model": Problem, "description": "too many event streams"},
+    503: {"model": Problem, "description": "the mission is busy (resuming); try again"},
+}
 
 
 class StreamSlots:
@@ -248,7 +279,8 @@ def create_app(sup: Supervisor, *, public_read: bool = False, hosts: set[str] | 
         slot is never held for ever
     """
     app = FastAPI(title="reefscout supervisor", docs_url=None, redoc_url=None,
-                  description="Answer the robots' image queries during a mission.")
+                  description="Answer the robots' image queries during a mission.",
+                  responses=ERROR_RESPONSES)
     app.state.supervisor = sup
     slots = streams or StreamSlots()
     bearer = HTTPBearer(auto_error=False, description="the token the server printed")
@@ -310,10 +342,15 @@ def create_app(sup: Supervisor, *, public_read: bool = False, hosts: set[str] | 
     def new_mission(spec: NewMission) -> dict:
         try:
             return {"id": sup.create(spec)}
-        except UnknownWorldError as e:
-            raise HTTPException(422, str(e)) from None
+        except TooManyMissionsError as e:
+            raise HTTPException(429, str(e)) from None
+        except UnknownWorldError as e:  # shaped as any other invalid field
+            raise HTTPException(422, [{"loc": ["body", "world"], "msg": str(e),
+                                       "type": "value_error"}]) from None
 
-    @app.get("/api/missions/{mid}/state", dependencies=reads)
+    @app.get("/api/missions/{mid}/state", dependencies=reads, response_class=Response,
+             responses={200: {"content": {"application/json": {"schema": {"type": "object"}}},
+                              "description": "the mission's state"}})
     def state(mid: MissionId) -> Response:
         """The mission now (a snapshot at most 0.2 s old; ``resuming`` while it replays after
         a restart, with ``resume_progress``)."""
@@ -327,7 +364,9 @@ def create_app(sup: Supervisor, *, public_read: bool = False, hosts: set[str] | 
         return [q | {"value": None if q["value"] is None or not np.isfinite(q["value"])
                      else q["value"]} for q in sup.store.queries(mid)]
 
-    @app.get("/api/missions/{mid}/queries/{idx}/image", dependencies=reads)
+    @app.get("/api/missions/{mid}/queries/{idx}/image", dependencies=reads,
+             response_class=Response,
+             responses={200: {"content": {"image/jpeg": {}}, "description": "the image"}})
     def image(mid: MissionId, idx: QueryIdx,
               kind: Literal["raw", "corrected"] = "raw") -> Response:
         data = sup.store.query_image(mid, idx, kind)
@@ -336,10 +375,12 @@ def create_app(sup: Supervisor, *, public_read: bool = False, hosts: set[str] | 
         return Response(data, media_type="image/jpeg",
                         headers={"Cache-Control": "private, max-age=3600"})
 
-    @app.get("/api/missions/{mid}/layer/{name}.png", dependencies=reads)
+    @app.get("/api/missions/{mid}/layer/{name}.png", dependencies=reads,
+             response_class=Response,
+             responses={200: {"content": {"image/png": {}}, "description": "the map"}})
     def layer(mid: MissionId, name: Literal["reward", "semantic", "truth"]) -> Response:
         try:
-            data = _png(live(mid).layer(name), name)
+            data = _png(live(mid).layer(name, wait_s=0.05), name)
         except Busy as e:
             raise HTTPException(503, str(e), headers={"Retry-After": "1"}) from None
         return Response(data, media_type="image/png", headers={"Cache-Control": "no-store"})
@@ -374,7 +415,9 @@ def create_app(sup: Supervisor, *, public_read: bool = False, hosts: set[str] | 
         live(mid).set_paused(False)
         return {"paused": False}
 
-    @app.get("/api/missions/{mid}/events", dependencies=reads)
+    @app.get("/api/missions/{mid}/events", dependencies=reads, response_class=StreamingResponse,
+             responses={200: {"content": {"text/event-stream": {}},
+                              "description": "server-sent events"}})
     async def events(mid: MissionId, request: Request) -> StreamingResponse:
         """Server-sent events: the mission's summary whenever it changes (at most 4 streams
         per client address and 64 in all; 429 past that)."""

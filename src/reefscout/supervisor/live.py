@@ -99,7 +99,12 @@ def learned_semantics(world, seed: int, fleet_cfg: FleetConfig | None):
 
 
 class LiveMission:
-    """One mission run by a thread at ``speed`` simulated seconds per wall second."""
+    """One mission run by a thread at ``speed`` simulated seconds per wall second.
+
+    Construction only reads and checks the stored configuration; the world, the robots and
+    their perception pipelines (seconds of CPU for a learned fleet) are built by
+    :meth:`build`, which :meth:`start` runs on the mission's thread unless it was called
+    first.  Until then readers get a ``starting`` snapshot, and :attr:`mission` waits."""
 
     def __init__(self, store: Store, mid: int, *, speed: float = 20.0, images: bool = True):
         row = store.mission(mid)
@@ -108,16 +113,12 @@ class LiveMission:
         self.store, self.mid, self.speed = store, mid, float(speed)
         self.row = row
         conf = dict(row["config"])
-        world_dir = conf.pop("world_dir", None)
-        # a world folder given to the server (Supervisor.add_world), else a preset
-        self.world = (generate_world(row["world"], row["world_seed"]) if world_dir is None
-                      else load_world(world_dir))
+        self._world_dir = conf.pop("world_dir", None)
         fleet = conf.pop("fleet", None)
         self.semantics = conf.pop("semantics", "truth")
         self.cfg = MissionConfig(**{k: tuple(v) if isinstance(v, list) else v
                                     for k, v in conf.items()})
         self.fleet_cfg = None if fleet is None else FleetConfig(**fleet)
-        self.supervisor = HumanSupervisor(store, mid, live_from=float(row["sim_t"]))
         self.images = images
         self._renderer = None
         self._dsc = None
@@ -125,23 +126,62 @@ class LiveMission:
         self.version = 0
         self.paused = row["status"] == "paused"
         self._stop = threading.Event()
+        self._ready = threading.Event()
+        self._failed: str | None = None
+        self._mission: Mission | Fleet | None = None
+        self._resume_to = float(row["sim_t"])
+        self.thread = threading.Thread(target=self._run, name=f"mission-{mid}", daemon=True)
+        self._layers: dict[str, tuple[int, np.ndarray]] = {}
+        self._snap: tuple[float, int, bytes] = (time.monotonic(), -1, json.dumps({
+            "id": mid, "name": row["name"], "world": row["world"], "starting": True,
+            "t": float(row["sim_t"]), "duration_s": self.cfg.duration_s, "done": False,
+            "paused": self.paused, "resuming": self._resume_to > 0, "resume_progress": 0.0,
+            "version": -1}).encode())
+
+    def build(self) -> LiveMission:
+        """Make the world (a preset, or the folder given to the server) and the robots."""
+        if self._mission is not None:
+            return self
+        row = self.row
+        self.world = (generate_world(row["world"], row["world_seed"])
+                      if self._world_dir is None else load_world(self._world_dir))
+        self.supervisor = HumanSupervisor(self.store, self.mid, live_from=float(row["sim_t"]))
         rng = np.random.default_rng(row["seed"])
         source = learned_semantics(self.world, row["seed"], self.fleet_cfg) \
             if self.semantics == "learned" else None
         if self.fleet_cfg is None:
-            self.mission = Mission(self.world, self.cfg, rng, supervisor=self.supervisor,
-                                   observer=self._on_event, semantic_map=source)
-            self.robots = [self.mission]
+            mission = Mission(self.world, self.cfg, rng, supervisor=self.supervisor,
+                              observer=self._on_event, semantic_map=source)
+            self.robots = [mission]
         else:
-            self.mission = Fleet(self.world, self.cfg, self.fleet_cfg, rng,
-                                 supervisor=self.supervisor, observer=self._on_event,
-                                 semantic_map=source)
-            self.robots = self.mission.robots
-        self._resume_to = float(row["sim_t"])
-        self.thread = threading.Thread(target=self._run, name=f"mission-{mid}", daemon=True)
-        self._snap: tuple[float, int, bytes] | None = None  # (wall time, version, JSON)
-        self._layers: dict[str, tuple[int, np.ndarray]] = {}
-        self._publish()
+            mission = Fleet(self.world, self.cfg, self.fleet_cfg, rng,
+                            supervisor=self.supervisor, observer=self._on_event,
+                            semantic_map=source)
+            self.robots = mission.robots
+        self._mission = mission
+        with self.lock:
+            self._publish()
+        self._ready.set()
+        return self
+
+    @property
+    def ready(self) -> bool:
+        """Whether :meth:`build` has made the mission."""
+        return self._ready.is_set()
+
+    @property
+    def done(self) -> bool:
+        """Whether the mission is over (finished, failed, or its thread has ended)."""
+        m = self._mission
+        return self._failed is not None or (m is not None and m.done) or (
+            self.thread.ident is not None and not self.thread.is_alive())
+
+    @property
+    def mission(self) -> Mission | Fleet:
+        """The simulated mission (waits up to 5 minutes for :meth:`build`)."""
+        if not self._ready.wait(300):
+            raise RuntimeError(f"mission {self.mid} was not built: {self._failed or 'timeout'}")
+        return self._mission
 
     # -- events from the mission -----------------------------------------------------------
     def _on_event(self, ev: dict) -> None:
@@ -163,11 +203,11 @@ class LiveMission:
 
     def _query(self, qid: int) -> dict:
         """Query ``qid`` as it now stands (a fleet's: by its fleet id, with its robot)."""
-        m = self.mission
+        m = self._mission
         return m.query(qid) if isinstance(m, Fleet) else m.queries[qid]
 
     def _n_found(self) -> int:
-        m = self.mission
+        m = self._mission
         return m.n_found() if isinstance(m, Fleet) else len(m.found_t)
 
     def _render(self, cell) -> tuple[bytes, bytes]:
@@ -197,13 +237,17 @@ class LiveMission:
 
     @property
     def resuming(self) -> bool:
-        """Whether the mission is still replaying to where it was before the restart."""
-        return self.mission.t < self._resume_to and not self.mission.done
+        """Whether the mission is still replaying to where it was before the restart (or
+        not yet built, with somewhere to replay to)."""
+        m = self._mission
+        if m is None:
+            return self._resume_to > 0 and self._failed is None
+        return m.t < self._resume_to and not m.done
 
     def _step(self) -> bool:
         """One mission step under the lock, then a snapshot for readers if one is due."""
         with self.lock:
-            alive = self.mission.step()
+            alive = self._mission.step()
             if self._snap is None or time.monotonic() - self._snap[0] >= SNAPSHOT_S \
                     or not alive:
                 self._publish()
@@ -214,12 +258,21 @@ class LiveMission:
         self._stop.set()
         if self.thread.is_alive():
             self.thread.join(timeout=5)
-            if not self.thread.is_alive() and not self.mission.done:
-                self.store.update_mission(self.mid, sim_t=self.mission.t,
-                                          found=self._n_found())
+            m = self._mission
+            if not self.thread.is_alive() and m is not None and not m.done \
+                    and m.t >= self._resume_to:
+                self.store.update_mission(self.mid, sim_t=m.t, found=self._n_found())
 
     def _run(self) -> None:
-        m = self.mission
+        try:
+            self.build()
+        except Exception as e:  # pragma: no cover - logged, mission marked
+            self._failed = f"{type(e).__name__}: {e}"
+            log.exception("mission %s could not be built", self.mid)
+            self.store.update_mission(self.mid, status="failed")
+            self._ready.set()
+            return
+        m = self._mission
         try:
             # fast replay after a restart, one step at a time so that readers are never
             # held up (they are served the snapshots _step publishes)
@@ -255,7 +308,10 @@ class LiveMission:
     # -- views for the page -----------------------------------------------------------------
     def summary(self) -> dict:
         """The few fields the event stream sends; read without taking the mission lock."""
-        m = self.mission
+        m = self._mission
+        if m is None:
+            return {"t": self._resume_to, "found": 0, "version": self.version, "done": False,
+                    "paused": self.paused, "n_plans": 0, "starting": True}
         return {"t": m.t, "found": self._n_found(), "version": self.version, "done": m.done,
                 "paused": self.paused, "n_plans": sum(len(r.plans) for r in self.robots)}
 
@@ -270,7 +326,8 @@ class LiveMission:
         mission), otherwise the one the mission thread last published (at most
         :data:`SNAPSHOT_S` old while it runs)."""
         snap = self._snap
-        if snap[1] != self.version and time.monotonic() - snap[0] >= SNAPSHOT_S \
+        if self.ready and self._mission is not None and snap[1] != self.version \
+                and time.monotonic() - snap[0] >= SNAPSHOT_S \
                 and self.lock.acquire(blocking=False):
             try:
                 self._publish()
@@ -287,7 +344,7 @@ class LiveMission:
 
     def _build_state(self) -> dict:
         with self.lock:
-            m = self.mission
+            m = self._mission
             first = self.robots[0]
             link = first.link
             lo, hi = first.model.interval()
@@ -324,18 +381,23 @@ class LiveMission:
                 round(m.t / max(self._resume_to, 1e-9), 4),
             }
 
-    def layer(self, name: str, *, wait_s: float = 0.05) -> np.ndarray:
+    def layer(self, name: str, *, wait_s: float | None = None) -> np.ndarray:
         """``(R, C)`` float map for the page: ``reward`` (R_n), ``semantic`` (argmax of Z~) or
         ``truth`` (ground-truth habitats).  A fleet's are robot 0's map and model (the
         fleet's when shared), before any robot leaves out the cells the others claimed.
-        When the mission lock is not free within ``wait_s`` seconds the last map made is
-        returned, or :class:`Busy` raised if there is none yet."""
+        With ``wait_s`` (the web app's: 0.05 s), when the mission lock is not free within that
+        time the last map made is returned, or :class:`Busy` raised if there is none yet;
+        without, it waits for the lock."""
+        if wait_s is None:
+            self.mission  # noqa: B018 - waits for the build
+        elif not self.ready or self._mission is None:
+            raise Busy(f"mission {self.mid} is starting; try again")
         if name == "truth":
             return self.world.cell_labels.astype(float)
         cached = self._layers.get(name)
         if cached is not None and cached[0] == self.version:
             return cached[1]
-        if not self.lock.acquire(timeout=wait_s):
+        if not self.lock.acquire(timeout=-1 if wait_s is None else wait_s):
             if cached is None:
                 raise Busy(f"mission {self.mid} is busy "
                            f"({'resuming' if self.resuming else 'stepping'}); try again")

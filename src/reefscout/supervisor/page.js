@@ -96,7 +96,12 @@ let busy = false;
 async function refresh() {
   if (busy || mid === null) return; busy = true;
   try {
-    state = await getJSON(`/api/missions/${mid}/state`);
+    const st = await getJSON(`/api/missions/${mid}/state`);
+    if (st.starting) {  // the server is still building the world and its robots
+      $("status").textContent = `mission ${st.id} (${st.name}) is starting…`;
+      busy = false; setTimeout(refresh, 1000); return;
+    }
+    state = st;
     queries = await getJSON(`/api/missions/${mid}/queries`);
     $("sim-time").textContent = `${state.t.toFixed(0)} / ${state.duration_s.toFixed(0)} s` + (state.done ? " (done)" : state.paused ? " (paused)" : "");
     const res = $("resuming");
