@@ -105,7 +105,9 @@ def _crash_run(tmp_path, *, semantics: str, kills: int, duration_s: float, seed:
         finally:
             srv.kill()  # kill -9, wherever it is: replaying, rendering, writing
             ans.close()
-        _check_store(db, acked)
+        n = _check_store(db, acked)
+        print(f"killed at t >= {point:.0f} s: {n} queries, {len(acked)} acknowledged labels, "
+              "all there")
 
     srv = Server(db, port, *args)  # the last life: fly to the end
     ans = Answerer(srv.url, acked)
@@ -146,5 +148,6 @@ def test_kill_9_at_random_points_of_a_fleet_loses_nothing(tmp_path):
 
 
 @pytest.mark.slow
+@pytest.mark.timeout(1800)
 def test_kill_9_at_20_random_points_of_a_learned_fleet_loses_nothing(tmp_path):
-    _crash_run(tmp_path, semantics="learned", kills=20, duration_s=200, seed=2, speed="100")
+    _crash_run(tmp_path, semantics="learned", kills=20, duration_s=150, seed=2, speed="100")

@@ -26,6 +26,8 @@ def color_correct(
         False, help="Also write direct signal, backscatter, attenuation gain and parameters."),
     params: Path | None = typer.Option(None, help="Start from these parameters (JSON)."),
     device: str = typer.Option("cpu", help="torch device: cpu or cuda."),
+    threads: int = typer.Option(1, help="torch CPU threads (1: measured fastest beside other "
+                                "work; more only on an idle many-core machine)."),
     seed: int = typer.Option(0),
 ) -> None:
     """Correct one image with DeepSeeColor.
@@ -40,13 +42,14 @@ def color_correct(
 
     # refuse what would fail only after the fit
     iters = positive_int(iters, "--iters")
+    threads = positive_int(threads, "--threads")
     if not save_intermediates and out.suffix.lower() not in IMAGE_SUFFIXES:
         raise UnsupportedFormatError(f"-o {out}: expected an image file ending in "
                                      f"{', '.join(IMAGE_SUFFIXES)} (or a folder with "
                                      "--save-intermediates)")
     frame = load_frame(image, range_map, resample="nearest" if resample else None)
-    dsc = (DeepSeeColor.from_json(params, device=device) if params else
-           DeepSeeColor(device=device, rng=np.random.default_rng(seed)))
+    dsc = (DeepSeeColor.from_json(params, device=device, threads=threads) if params else
+           DeepSeeColor(device=device, rng=np.random.default_rng(seed), threads=threads))
     with progress_bar() as prog:
         task = prog.add_task("fitting", total=iters)
         dsc.fit(frame.image, frame.range_m, valid=frame.valid, iters=iters,

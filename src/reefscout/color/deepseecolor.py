@@ -25,6 +25,7 @@ from typing import Any
 import numpy as np
 import torch
 
+from .._threads import torch_threads
 from .._validate import positive_float, positive_int
 from ..errors import ConfigError, CorruptFileError, ShapeError, ValueRangeError
 from ..frame import Frame, range_validity
@@ -160,10 +161,18 @@ class DeepSeeColor:
     device : torch device for the parameter updates (``"cpu"``, ``"cuda"``)
     rng : Generator for the pixel subsamples (default: seeded 0, so runs are reproducible)
     init : optional :class:`~reefscout.world.water.WaterType` to start from
+    threads : torch intra-op threads for the updates and the correction (default 1: an
+        update works on a 16k-pixel subsample, and more threads only spin against each other
+        and the robot's other work; see :mod:`reefscout._threads`); ``None`` leaves torch's
+        setting as it is
     """
 
     def __init__(self, config: DSCConfig | None = None, *, device: str | torch.device = "cpu",
-                 rng: np.random.Generator | None = None, init: WaterType | None = None) -> None:
+                 rng: np.random.Generator | None = None, init: WaterType | None = None,
+                 threads: int | None = 1) -> None:
+        if threads is not None and (not isinstance(threads, int | np.integer) or threads < 1):
+            raise ConfigError(f"threads must be a positive integer or None, got {threads!r}")
+        self.threads = None if threads is None else int(threads)
         self.config = config or DSCConfig()
         self.device = torch.device(device)
         self.rng = rng if rng is not None else np.random.default_rng(0)
@@ -312,6 +321,11 @@ class DeepSeeColor:
     def _fit(self, frames: list[tuple[np.ndarray, ...]], iters: int, resample_every: int,
              progress: Any | None) -> DeepSeeColor:
         """:meth:`fit` on frames already validated by :func:`_prepare`."""
+        with torch_threads(self.threads):
+            return self._fit_pinned(frames, iters, resample_every, progress)
+
+    def _fit_pinned(self, frames: list[tuple[np.ndarray, ...]], iters: int,
+                    resample_every: int, progress: Any | None) -> DeepSeeColor:
         I, z, w, b = self._samples(frames)
         if self.n_updates == 0 and self._auto_init:
             self._init_backscatter(I, z, b)
@@ -371,10 +385,15 @@ class DeepSeeColor:
         """
         return self._correct(*_prepare(image, range_m, valid), intermediates=intermediates)
 
-    @torch.no_grad()
     def _correct(self, img: np.ndarray, r: np.ndarray, v: np.ndarray, *,
                  intermediates: bool) -> Correction:
         """:meth:`correct` on arrays already validated by :func:`_prepare`."""
+        with torch_threads(self.threads):
+            return self._correct_pinned(img, r, v, intermediates=intermediates)
+
+    @torch.no_grad()
+    def _correct_pinned(self, img: np.ndarray, r: np.ndarray, v: np.ndarray, *,
+                        intermediates: bool) -> Correction:
         cap = float(np.log(self.config.max_gain))
         if self.device.type == "cpu" and not intermediates:
             zv = r[v]

@@ -14,10 +14,10 @@ RGB-D frames from anywhere, a real vehicle's camera included (:mod:`reefscout.ex
 from __future__ import annotations
 
 import time
-from contextlib import contextmanager
 
 import numpy as np
 
+from .._threads import torch_threads
 from ..camera import CameraIntrinsics, Pose
 from ..frame import Frame
 from ..io.jpeg import encode_jpeg
@@ -25,19 +25,11 @@ from ..io.jpeg import encode_jpeg
 __all__ = ["FramePipeline", "PerceptionPipeline"]
 
 
-@contextmanager
 def _one_torch_thread():
     """Run torch single-threaded: its parallel reductions round differently with the thread
     count, and a mission is chaotic in its inputs, so the same seed would otherwise fly a
     different mission on a machine (or a process pool) with another number of threads."""
-    import torch
-
-    n = torch.get_num_threads()
-    torch.set_num_threads(1)
-    try:
-        yield
-    finally:
-        torch.set_num_threads(n)
+    return torch_threads(1)
 
 
 class FramePipeline:

@@ -351,9 +351,10 @@ def create_app(sup: Supervisor, *, public_read: bool = False, hosts: set[str] | 
     @app.get("/api/missions/{mid}/state", dependencies=reads, response_class=Response,
              responses={200: {"content": {"application/json": {"schema": {"type": "object"}}},
                               "description": "the mission's state"}})
-    def state(mid: MissionId) -> Response:
+    async def state(mid: MissionId) -> Response:
         """The mission now (a snapshot at most 0.2 s old; ``resuming`` while it replays after
-        a restart, with ``resume_progress``)."""
+        a restart, with ``resume_progress``).  Never waits for the mission (so it runs on
+        the event loop, not in the thread pool)."""
         return Response(live(mid).state_json(), media_type="application/json",
                         headers={"Cache-Control": "no-store"})
 

@@ -122,6 +122,7 @@ class LiveMission:
         self.images = images
         self._renderer = None
         self._dsc = None
+        self._render_lock = threading.Lock()
         self.lock = threading.RLock()
         self.version = 0
         self.paused = row["status"] == "paused"
@@ -211,7 +212,12 @@ class LiveMission:
         return m.n_found() if isinstance(m, Fleet) else len(m.found_t)
 
     def _render(self, cell) -> tuple[bytes, bytes]:
-        """The query image as sent (50 kB JPEG) and DeepSeeColor-corrected (JPEG)."""
+        """The query image as sent (50 kB JPEG) and DeepSeeColor-corrected (JPEG); one at a
+        time (the colour model is warm-started from query to query)."""
+        with self._render_lock:
+            return self._render_unlocked(cell)
+
+    def _render_unlocked(self, cell) -> tuple[bytes, bytes]:
         from ..camera import CameraIntrinsics, Pose
         from ..io.jpeg import encode_jpeg
 

@@ -1,0 +1,299 @@
+"""Supervisor server benchmarks (``reefscout serve`` in a subprocess, HTTP over loopback):
+
+1. **Replay**: a tektite mission of 3.3 simulated hours (13.2 kbit/s, every query answered) is
+   stopped and the server restarted; while it replays, 50 concurrent readers call
+   ``/api/info`` and ``/api/missions/1/state``.  p50 / p99 latency during the replay, against
+   the same readers on the same server once the replay is over (the baseline, same process).
+   Target: p99 <= 100 ms for both during the replay.
+2. **Load**: 12 robots (three 4-robot fleets) and 10 viewers (each polling state, queries and a
+   map layer, holding an event stream, and answering what is delivered) for
+   ``REEFSCOUT_BENCH_LOAD_S`` seconds (600 by default: the issue's 10 minutes); p50 / p99 per
+   endpoint; every acknowledged label checked in the database, and every query's image.
+
+Writes bench-results/supervisor/{results.csv, table.md, meta.json}.
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import socket
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+from pathlib import Path
+
+import httpx
+import numpy as np
+from rich.console import Console
+
+from bench_foundation import report
+from reefscout.supervisor.app import NewMission, Supervisor
+from reefscout.supervisor.store import Store
+
+OUT = Path("bench-results/supervisor")
+TOKEN = "bench-token-0123456789abcdef"
+AUTH = {"Authorization": f"Bearer {TOKEN}"}
+REPLAY_S = 12_000.0  # 3.3 simulated hours
+
+
+def _port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+class Serve:
+    def __init__(self, db: Path, *args: str):
+        self.port = _port()
+        self.url = f"http://127.0.0.1:{self.port}"
+        self.log = open(db.with_suffix(".log"), "ab")  # noqa: SIM115 - closed in kill()
+        self.proc = subprocess.Popen(
+            [sys.executable, "-m", "reefscout.cli", "serve", "--db", str(db), "--port",
+             str(self.port), "--token", TOKEN, "--no-new-mission", *args],
+            stdout=self.log, stderr=subprocess.STDOUT, start_new_session=True)
+        deadline = time.time() + 120
+        while time.time() < deadline:
+            try:
+                if httpx.get(self.url + "/api/info", headers=AUTH, timeout=1).is_success:
+                    return
+            except httpx.HTTPError:
+                time.sleep(0.1)
+        self.kill()
+        raise RuntimeError("the server did not start")
+
+    def kill(self) -> None:
+        if self.proc.poll() is None:
+            os.killpg(self.proc.pid, signal.SIGKILL)
+            self.proc.wait(10)
+        self.log.close()
+
+
+def _answer_all(store: Store, mid: int) -> int:
+    n = 0
+    for q in store.queries(mid):
+        if q["status"] == "delivered":
+            n += store.answer(mid, q["idx"], q["idx"] % 2, "bench")
+    return n
+
+
+def _readers(url: str, n: int, stop: threading.Event, lat: dict, period_s: float
+             ) -> threading.Thread:
+    """``n`` readers on one asyncio loop (a thread), each asking for ``/api/info`` then the
+    state every ``period_s`` seconds (0: as fast as answers come); latencies into ``lat``."""
+    import asyncio
+
+    async def reader(c, i):
+        await asyncio.sleep(period_s * i / n)  # spread out
+        while not stop.is_set():
+            t_next = time.perf_counter() + period_s
+            for p in ("/api/info", "/api/missions/1/state"):
+                t0 = time.perf_counter()
+                r = await c.get(p)
+                dt = time.perf_counter() - t0
+                lat[p].append((dt, r.status_code, r.json().get("resuming", False)
+                               if p.endswith("state") else None))
+            await asyncio.sleep(max(0.0, t_next - time.perf_counter()))
+
+    async def run():
+        limits = httpx.Limits(max_connections=n, max_keepalive_connections=n)
+        async with httpx.AsyncClient(base_url=url, headers=AUTH, timeout=30,
+                                     limits=limits) as c:
+            await asyncio.gather(*(reader(c, i) for i in range(n)))
+
+    t = threading.Thread(target=lambda: asyncio.run(run()), daemon=True)
+    t.start()
+    return t
+
+
+def _pct(xs, q) -> float:
+    return float(np.percentile(xs, q)) * 1e3 if xs else float("nan")
+
+
+def _flown_mission(tmp: Path) -> Path:
+    """A database holding a tektite mission flown to REPLAY_S with every query answered and
+    its images stored (as a live server stores them); kept in OUT for the next run."""
+    cached = OUT / "replay-base.sqlite"
+    db = tmp / "replay.sqlite"
+    if not cached.exists():
+        OUT.mkdir(parents=True, exist_ok=True)
+        sup = Supervisor(tmp / "base.sqlite", token=TOKEN, speed=1e6, images=True)
+        mid = sup.create(NewMission(world="tektite", world_seed=2023, bandwidth_kbps=13.2,
+                                    duration_s=REPLAY_S + 600))
+        lm = sup.live[mid]
+        t0 = time.perf_counter()
+        while lm.mission.t < REPLAY_S and not lm.done:
+            _answer_all(sup.store, mid)
+            time.sleep(0.01)
+        sup.shutdown()
+        print(f"mission flown to {Store(tmp / 'base.sqlite').mission(mid)['sim_t']:.0f} s in "
+              f"{time.perf_counter() - t0:.0f} s", flush=True)
+        import sqlite3
+
+        src = sqlite3.connect(tmp / "base.sqlite")
+        dst = sqlite3.connect(cached)
+        src.backup(dst)
+        src.close()
+        dst.close()
+    import shutil
+
+    shutil.copyfile(cached, db)
+    return db
+
+
+def bench_replay(tmp: Path) -> list[dict]:
+    db = _flown_mission(tmp)
+    sim_t = Store(db).mission(1)["sim_t"]
+    rows = []
+    for period_s, what in ((1.0, "50 page-like readers (1 Hz)"), (0.0, "50 readers flat out")):
+        shutil_db = tmp / f"replay-{period_s}.sqlite"
+        import shutil
+
+        shutil.copyfile(db, shutil_db)
+        srv = Serve(shutil_db, "--speed", "1")
+        try:
+            stop = threading.Event()
+            during = {"/api/info": [], "/api/missions/1/state": []}
+            t0 = time.perf_counter()
+            th = _readers(srv.url, 50, stop, during, period_s)
+            while True:
+                st = httpx.get(srv.url + "/api/missions/1/state", headers=AUTH,
+                               timeout=30).json()
+                if not st["resuming"]:
+                    break
+                time.sleep(0.5)
+            replay_wall = time.perf_counter() - t0
+            stop.set()
+            th.join(60)
+            after = {"/api/info": [], "/api/missions/1/state": []}
+            stop = threading.Event()
+            t1 = time.perf_counter()
+            th = _readers(srv.url, 50, stop, after, period_s)
+            time.sleep(10)
+            stop.set()
+            th.join(60)
+            after_wall = time.perf_counter() - t1
+        finally:
+            srv.kill()
+        n_resuming = sum(bool(res) for _, _, res in during["/api/missions/1/state"])
+        for p in during:
+            d = [dt for dt, code, _ in during[p] if code == 200]
+            a = [dt for dt, code, _ in after[p] if code == 200]
+            for q in (50, 99):
+                rows.append(dict(
+                    name=f"{p} p{q} during a {sim_t / 3600:.1f} h replay, {what}", unit="ms",
+                    value=_pct(d, q), baseline=f"after the replay {_pct(a, q):.1f} ms",
+                    ratio=f"{_pct(d, q) / max(_pct(a, q), 1e-9):.2f}x"
+                    + (" (target p99 <= 100 ms)" if q == 99 else "")))
+        n_d = sum(len(v) for v in during.values())
+        n_a = sum(len(v) for v in after.values())
+        rows.append(dict(name=f"replay of {sim_t:.0f} s under {what} (wall)", unit="s",
+                         value=replay_wall, baseline=f"{n_d / replay_wall:.0f} requests/s "
+                         f"during ({n_resuming} states said resuming), "
+                         f"{n_a / after_wall:.0f}/s after", ratio=""))
+    return rows
+
+
+def bench_load(tmp: Path, seconds: float) -> list[dict]:
+    db = tmp / "load.sqlite"
+    store = Store(db)
+    store.close()
+    srv = Serve(db, "--speed", "20")
+    acked: dict[tuple[int, int], int] = {}
+    lat: dict[str, list] = {}
+    errors: list = []
+    lock = threading.Lock()
+    stop = threading.Event()
+    try:
+        for i in range(3):
+            r = httpx.post(srv.url + "/api/missions", headers=AUTH, timeout=30, json={
+                "name": f"fleet {i}", "world": "booby", "robots": 4, "seed": i,
+                "bandwidth_kbps": 13.2, "duration_s": 20_000})
+            r.raise_for_status()
+
+        def timed(c, method, path, **kw):
+            t0 = time.perf_counter()
+            r = c.request(method, path, **kw)
+            key = path.split("?")[0]
+            for mid in (1, 2, 3):
+                key = key.replace(f"/missions/{mid}/", "/missions/{mid}/")
+            key = key.rsplit("/queries/", 1)[0] + "/queries/{idx}/..." if "/queries/" in key \
+                else key
+            with lock:
+                lat.setdefault(f"{method} {key}", []).append(time.perf_counter() - t0)
+            if r.status_code >= 500:
+                errors.append((path, r.status_code))
+            return r
+
+        def viewer(i):
+            mid = 1 + i % 3
+            rng = np.random.default_rng(i)
+            with httpx.Client(base_url=srv.url, headers=AUTH, timeout=30) as c:
+                while not stop.is_set():
+                    timed(c, "GET", f"/api/missions/{mid}/state")
+                    qs = timed(c, "GET", f"/api/missions/{mid}/queries").json()
+                    timed(c, "GET", f"/api/missions/{mid}/layer/reward.png")
+                    for q in [q for q in qs if q["status"] == "delivered"][:1]:
+                        timed(c, "GET", f"/api/missions/{mid}/queries/{q['idx']}/image")
+                        lab = ["interesting", "not"][int(rng.integers(2))]
+                        r = timed(c, "POST", f"/api/missions/{mid}/queries/{q['idx']}/answer",
+                                  json={"label": lab, "who": f"viewer{i}"})
+                        if r.status_code == 200 and not r.json()["repeated"]:
+                            with lock:
+                                acked[(mid, q["idx"])] = int(lab == "interesting")
+                    stop.wait(1.0)
+
+        def streamer(i):
+            mid = 1 + i % 3
+            while not stop.is_set():
+                try:
+                    with httpx.Client(base_url=srv.url, headers=AUTH, timeout=None) as c, \
+                            c.stream("GET", f"/api/missions/{mid}/events") as r:
+                        for _ in r.iter_lines():
+                            if stop.is_set():
+                                return
+                except httpx.HTTPError:
+                    if not stop.is_set():
+                        errors.append(("events", "broke"))
+
+        ts = [threading.Thread(target=viewer, args=(i,), daemon=True) for i in range(10)]
+        ts += [threading.Thread(target=streamer, args=(i,), daemon=True) for i in range(10)]
+        for t in ts:
+            t.start()
+        time.sleep(seconds)
+        stop.set()
+        for t in ts[:10]:
+            t.join(60)
+    finally:
+        srv.kill()
+    store = Store(db)
+    lost = sum(1 for (mid, idx), y in acked.items()
+               if store.queries(mid)[idx]["label"] != y)
+    no_image = sum(not store.has_images(mid, q["idx"]) for mid in (1, 2, 3)
+                   for q in store.queries(mid))
+    n_queries = sum(len(store.queries(mid)) for mid in (1, 2, 3))
+    rows = [dict(name=f"{k} p99 (12 robots, 10 viewers, {seconds:.0f} s)", unit="ms",
+                 value=_pct(v, 99), baseline=f"p50 {_pct(v, 50):.1f} ms, {len(v)} requests",
+                 ratio="") for k, v in sorted(lat.items())]
+    rows.append(dict(name="labels lost / acknowledged; queries without image / all; 5xx",
+                     unit="count", value=float(lost),
+                     baseline=f"{lost} / {len(acked)}; {no_image} / {n_queries}; "
+                     f"{len(errors)}", ratio="target 0 / 0 / 0"))
+    return rows
+
+
+def main() -> int:
+    console = Console()
+    seconds = float(os.environ.get("REEFSCOUT_BENCH_LOAD_S", "600"))
+    with tempfile.TemporaryDirectory() as d:
+        rows = bench_replay(Path(d))
+        rows += bench_load(Path(d), seconds)
+    report(rows, "reefscout supervisor server benchmarks", OUT,
+           {"replay_s": REPLAY_S, "load_s": seconds}, console)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
