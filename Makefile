@@ -27,11 +27,15 @@ demo: $(STAMP)
 	$(BIN)/reefscout demo --out $(DEMO)
 	@echo "demo report: $(DEMO)/report.md (mission.png, queries.png, log.json)"
 
+# two workers (pytest-xdist), one file each at a time: many tests wait on servers and
+# browsers, and every thread pool the code uses is pinned to one thread per worker
+PYTEST_PAR ?= -n 2 --dist loadfile
 test: $(STAMP)
-	$(BIN)/python -m pytest -q
+	NUMBA_NUM_THREADS=1 $(BIN)/python -m pytest -q $(PYTEST_PAR)
 
 test-all: $(STAMP)
-	HYPOTHESIS_PROFILE=explore $(BIN)/python -m pytest -q -m "slow or not slow"
+	NUMBA_NUM_THREADS=1 HYPOTHESIS_PROFILE=explore $(BIN)/python -m pytest -q $(PYTEST_PAR) \
+		-m "slow or not slow"
 
 bench: $(STAMP)
 	$(BIN)/python -m pip install -q rostpy  # the peer of benchmarks/bench_rostpy.py

@@ -49,7 +49,7 @@ class Serve:
     def __init__(self, db: Path, *args: str):
         self.port = _port()
         self.url = f"http://127.0.0.1:{self.port}"
-        self.log = open(db.with_suffix(".log"), "ab")  # noqa: SIM115 - closed in kill()
+        self.log = open(db.with_suffix(".log"), "ab")
         self.proc = subprocess.Popen(
             [sys.executable, "-m", "reefscout.cli", "serve", "--db", str(db), "--port",
              str(self.port), "--token", TOKEN, "--no-new-mission", *args],
@@ -93,8 +93,9 @@ def _readers(url: str, n: int, stop: threading.Event, lat: dict, period_s: float
                 t0 = time.perf_counter()
                 r = await c.get(p)
                 dt = time.perf_counter() - t0
-                lat[p].append((dt, r.status_code, r.json().get("resuming", False)
-                               if p.endswith("state") else None))
+                # not parsed: the readers share one thread, and parsing 36 kB states would
+                # delay the next answer's clock
+                lat[p].append((dt, r.status_code, b'"resuming":true' in r.content))
             await asyncio.sleep(max(0.0, t_next - time.perf_counter()))
 
     async def run():
@@ -204,6 +205,7 @@ def bench_load(tmp: Path, seconds: float) -> list[dict]:
     acked: dict[tuple[int, int], int] = {}
     lat: dict[str, list] = {}
     errors: list = []
+    busy: list = []
     lock = threading.Lock()
     stop = threading.Event()
     try:
@@ -223,7 +225,9 @@ def bench_load(tmp: Path, seconds: float) -> list[dict]:
                 else key
             with lock:
                 lat.setdefault(f"{method} {key}", []).append(time.perf_counter() - t0)
-            if r.status_code >= 500:
+            if r.status_code == 503:  # a map layer while the mission lock is busy: retry
+                busy.append(path)
+            elif r.status_code >= 500:
                 errors.append((path, r.status_code))
             return r
 
@@ -277,10 +281,11 @@ def bench_load(tmp: Path, seconds: float) -> list[dict]:
     rows = [dict(name=f"{k} p99 (12 robots, 10 viewers, {seconds:.0f} s)", unit="ms",
                  value=_pct(v, 99), baseline=f"p50 {_pct(v, 50):.1f} ms, {len(v)} requests",
                  ratio="") for k, v in sorted(lat.items())]
-    rows.append(dict(name="labels lost / acknowledged; queries without image / all; 5xx",
-                     unit="count", value=float(lost),
+    rows.append(dict(name="labels lost / acknowledged; queries without image / all; 5xx "
+                     "other than 503 busy", unit="count", value=float(lost),
                      baseline=f"{lost} / {len(acked)}; {no_image} / {n_queries}; "
-                     f"{len(errors)}", ratio="target 0 / 0 / 0"))
+                     f"{len(errors)} ({len(busy)} layer 503s: busy, retried by the page)",
+                     ratio="target 0 / 0 / 0"))
     return rows
 
 

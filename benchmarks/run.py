@@ -13,6 +13,7 @@ import bench_olp
 import bench_peers_olp
 import bench_rostpy
 import bench_semantics
+import bench_supervisor
 
 if __name__ == "__main__":
     rc = bench_foundation.main()
@@ -23,4 +24,5 @@ if __name__ == "__main__":
     rc |= bench_explore.main()
     rc |= bench_fusion.main()
     rc |= bench_rostpy.main()
+    rc |= bench_supervisor.main()
     sys.exit(rc)

@@ -102,6 +102,7 @@ def test_stratified_sample_is_unbiased_and_cheap(rng):
     assert counts.min() > 0  # every range window is represented, even the sparse far ones
 
 
+@pytest.mark.slow  # over 10 s: make test-all
 def test_backscatter_fit_recovers_truth_with_black_pixels(rng):
     """With truly black pixels at every range and no noise, the k -> inf optimum of Eq. (4.2.4)
     is the true B(z): the fit must find it to within the optimiser's tolerance."""

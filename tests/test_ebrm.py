@@ -24,6 +24,7 @@ def _check_published(res, pub):
         assert abs(r.mean - mean) < z * np.hypot(r.sem, se), (r.name, r.mean, r.sem)
 
 
+@pytest.mark.slow  # over 30 s: make test-all
 def test_bernoulli_ebrm_and_baselines_match_table_5_11_on_fewer_trials():
     res = run_trials(BernoulliBandit(10), [BayesEBRM, AnytimeEBRM, KGStar, VIDS], 1000, 300,
                      np.random.default_rng(511))

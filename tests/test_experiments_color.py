@@ -13,6 +13,7 @@ def _rows(folder):
         return list(csv.DictReader(fh))
 
 
+@pytest.mark.slow  # over 10 s: make test-all
 def test_quality_experiment(tmp_path):
     out = run_quality(tmp_path / "q", quick=True, seed=3)
     rows = _rows(out)
@@ -45,6 +46,7 @@ def test_timing_experiment(tmp_path):
     assert (out / "figures").is_dir() and any((out / "figures").iterdir())
 
 
+@pytest.mark.slow  # over 10 s: make test-all
 def test_real_experiment(tmp_path, shared_data):
     out = run_real(tmp_path / "r", quick=True)
     rows = _rows(out)

@@ -12,6 +12,7 @@ from reefscout.experiments.semantics import _margin_notes, growth_fit, run_mappi
 from reefscout.io import load_semantic_map
 
 
+@pytest.mark.slow  # over 10 s: make test-all
 def test_mapping_experiment_quick(tmp_path):
     out = run_mapping(tmp_path / "m", quick=True, seed=4)
     with (out / "results.csv").open() as fh:

@@ -778,6 +778,7 @@ print(hashlib.sha1(v.numpy().tobytes() + p.current().tobytes()).hexdigest())
 """
 
 
+@pytest.mark.slow  # over 10 s: make test-all
 def test_pipeline_does_not_depend_on_the_thread_count():
     """DeepSeeColor runs single-threaded inside the pipeline, so a mission seed gives the same
     colour model and map in a plain run (all cores) as in a single-threaded worker.  (Left to

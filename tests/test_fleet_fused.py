@@ -182,6 +182,7 @@ def test_a_fleet_of_two_full_perception_pipelines_flies_on_one_fused_map(world):
     assert fused.n_fusions >= 2 and res.found > 0
 
 
+@pytest.mark.slow  # over 30 s: make test-all
 def test_the_fleet_experiment_flies_learned_fused_and_unfused_robots_paired(tmp_path):
     """`reefscout fleet reproduce --sources truth,pipeline,pipeline-unfused`: a robot alone
     is flown once with its pipeline (nothing to fuse); every source flies the same starts and

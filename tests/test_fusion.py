@@ -172,6 +172,7 @@ def test_fuse_cli_on_saved_topic_models(tmp_path):
     assert bad.returncode == 2 and "sigma -1.0" in bad.stderr and "Traceback" not in bad.stderr
 
 
+@pytest.mark.slow  # over 10 s: make test-all
 def test_fusion_experiment_quick(tmp_path):
     import csv
 

@@ -81,6 +81,7 @@ def test_flying_the_waypoints_on_a_fixed_map_is_the_simulated_mission(world, sel
     assert sim.queries and all(q["label"] is not None for q in ex.queries[:-1])
 
 
+@pytest.mark.slow  # over 30 s: make test-all
 def test_frames_from_the_vehicle_give_the_pipeline_mission(world):
     """Frames rendered by the vehicle (the same camera, noise and seeds) through add_frame:
     the same topic map, queries and path as the simulated pipeline mission, and every query

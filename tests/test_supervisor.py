@@ -232,11 +232,12 @@ def test_kill_9_restart_resumes_the_mission_with_every_label(tmp_path):
 
 
 def test_twenty_concurrent_clients_lose_nothing(tmp_path):
-    """20 clients poll, stream events and race to answer for REEFSCOUT_LOAD_S seconds (60 by
-    default); every accepted answer is stored and p95 latency stays low."""
-    duration = float(os.environ.get("REEFSCOUT_LOAD_S", "60"))
+    """20 clients poll, stream events and race to answer for REEFSCOUT_LOAD_S seconds (20 by
+    default; benchmarks/bench_supervisor.py runs 10 minutes); every accepted answer is stored,
+    a repeated one is the stored label, and p95 latency stays low."""
+    duration = float(os.environ.get("REEFSCOUT_LOAD_S", "20"))
     srv = Server(tmp_path / "s.sqlite", _free_port(), "--speed", "200")
-    lat, errors, accepted = [], [], []
+    lat, errors, accepted, repeated = [], [], [], []
     stop = threading.Event()
     lock = threading.Lock()
 
@@ -254,9 +255,12 @@ def test_twenty_concurrent_clients_lose_nothing(tmp_path):
                         lab = ["interesting", "not"][int(rng.integers(2))]
                         r = c.post(f"/api/missions/1/queries/{q['idx']}/answer",
                                    json={"label": lab, "who": f"client{i}"}, headers=_auth())
-                        if r.status_code == 200:
+                        if r.status_code == 200 and not r.json()["repeated"]:
                             with lock:
                                 accepted.append((q["idx"], lab, f"client{i}"))
+                        elif r.status_code == 200:  # the label already stored, again
+                            with lock:
+                                repeated.append((q["idx"], lab))
                         elif r.status_code != 409:
                             errors.append(r.status_code)
                 except httpx.HTTPError as e:
@@ -297,6 +301,8 @@ def test_twenty_concurrent_clients_lose_nothing(tmp_path):
     for idx, lab, who in accepted:
         assert qs[idx]["label"] == (1.0 if lab == "interesting" else 0.0)
         assert qs[idx]["labeller"] == who
+    for idx, lab in repeated:  # idempotent: only ever the label that was stored
+        assert qs[idx]["label"] == (1.0 if lab == "interesting" else 0.0)
     p95 = float(np.percentile(lat, 95))
     print(f"\n20 clients x {duration:.0f} s: {len(lat)} requests, p95 latency {1e3 * p95:.0f} ms, "
           f"{len(accepted)} answers accepted")

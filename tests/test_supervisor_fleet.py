@@ -4,7 +4,6 @@ restart mid-mission, databases from before fleets, and a real browser."""
 import sqlite3
 import time
 
-import httpx
 import numpy as np
 from typer.testing import CliRunner
 

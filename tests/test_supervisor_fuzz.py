@@ -45,8 +45,8 @@ def _fuzz(schema, examples: int, token: bool, derandomize: bool) -> dict[str, in
     and validated; returns the number sent per operation (schemathesis' pytest plug-in does
     not run under this pytest, so the hypothesis tests are built here)."""
     sent: dict[str, int] = {}
-    for result in schema.get_all_operations():
-        op = result.ok()
+
+    def fuzz_one(op) -> None:
         label = op.label
         sent[label] = 0
 
@@ -58,6 +58,9 @@ def _fuzz(schema, examples: int, token: bool, derandomize: bool) -> dict[str, in
             case.call_and_validate(headers=_auth() if token else {}, **CHECKS)
 
         run()
+
+    for result in schema.get_all_operations():
+        fuzz_one(result.ok())
     return sent
 
 

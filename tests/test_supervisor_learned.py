@@ -27,6 +27,7 @@ def _answer_delivered(store: Store, mid: int) -> int:
     return n
 
 
+@pytest.mark.slow  # over 30 s: make test-all
 def test_a_learned_mission_restarted_mid_way_replays_to_the_same_robot(tmp_path):
     db = tmp_path / "s.sqlite"
     spec = NewMission(world="small", bandwidth_kbps=13.2, duration_s=500, seed=3,
@@ -73,6 +74,7 @@ def test_a_learned_mission_restarted_mid_way_replays_to_the_same_robot(tmp_path)
     np.testing.assert_allclose(replay.source.current(), lm.mission.source.current())
 
 
+@pytest.mark.slow  # over 10 s: make test-all
 def test_a_learned_fleet_flies_on_its_robots_fused_topics(tmp_path):
     sup = Supervisor(tmp_path / "s.sqlite", token=TOKEN, speed=300, images=False)
     try:

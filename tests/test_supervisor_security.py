@@ -249,6 +249,13 @@ def test_a_corrupt_database_is_refused_and_left_unchanged(tmp_path, damage):
     db.write_bytes(bytes(data))
     with pytest.raises(CorruptFileError, match="not changed"):
         Supervisor(db, token=TOKEN)
+    # the command line says so in one line (InputError -> exit code 2), no traceback
+    from typer.testing import CliRunner
+
+    from reefscout.cli import app
+
+    r = CliRunner().invoke(app, ["serve", "--db", str(db), "--token", TOKEN, "--port", "1"])
+    assert isinstance(r.exception, CorruptFileError)
     assert db.read_bytes() == bytes(data)
     assert not (tmp_path / "s.sqlite-wal").exists()
 

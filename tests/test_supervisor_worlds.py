@@ -122,7 +122,6 @@ def test_serve_refuses_a_missing_world_before_creating_a_database(tmp_path):
 def test_the_page_starts_a_fleet_on_a_world_folder(tmp_path, lagoon):
     """The page's new-mission form offers the server's worlds; starting a fleet of two on the
     world folder shows it, and the server flies it on that folder."""
-    import httpx
 
     _, folder = lagoon
     with supervisor_page(tmp_path / "s.sqlite", "--world", str(folder),

@@ -154,8 +154,10 @@ class Supervisor:
                 try:
                     if "config_error" in row:
                         raise InputError(row["config_error"])
+                    # the world now (a lost folder is reported here); the robots, their
+                    # pipelines and the replay on the mission's thread
                     lm = LiveMission(self.store, row["id"], speed=self.speed,
-                                     images=self.images).build()
+                                     images=self.images).load_world()
                 except Exception as e:  # one damaged mission must not stop the others
                     why = str(e) if isinstance(e, InputError) else \
                         f"its stored configuration cannot be used ({type(e).__name__}: {e})"

@@ -25,7 +25,8 @@ import json
 import socket
 from collections.abc import Iterable
 
-__all__ = ["CSP", "LOOPBACK", "MAX_BODY_BYTES", "MIN_TOKEN_CHARS", "Guard", "host_names", "token_matches"]
+__all__ = ["CSP", "LOOPBACK", "MAX_BODY_BYTES", "MIN_TOKEN_CHARS", "Guard", "host_names",
+           "token_matches"]
 
 #: the largest request body accepted (bytes); the API's bodies are a few hundred bytes
 MAX_BODY_BYTES = 64 * 1024

@@ -114,6 +114,7 @@ class LiveMission:
         self.row = row
         conf = dict(row["config"])
         self._world_dir = conf.pop("world_dir", None)
+        self._world = None  # made by load_world
         fleet = conf.pop("fleet", None)
         self.semantics = conf.pop("semantics", "truth")
         self.cfg = MissionConfig(**{k: tuple(v) if isinstance(v, list) else v
@@ -139,13 +140,30 @@ class LiveMission:
             "paused": self.paused, "resuming": self._resume_to > 0, "resume_progress": 0.0,
             "version": -1}).encode())
 
+    def load_world(self) -> LiveMission:
+        """Make the world: a preset, or the folder given to the server (a missing or broken
+        folder raises :class:`~reefscout.errors.InputError` here)."""
+        if self._world is None:
+            row = self.row
+            self._world = (generate_world(row["world"], row["world_seed"])
+                           if self._world_dir is None else load_world(self._world_dir))
+        return self
+
+    @property
+    def world(self):
+        """The mission's :class:`~reefscout.world.reef.World` (waits for :meth:`build` if it
+        has not been made yet)."""
+        if self._world is None:
+            self._ready.wait(300)
+        return self._world
+
     def build(self) -> LiveMission:
-        """Make the world (a preset, or the folder given to the server) and the robots."""
+        """Make the world (:meth:`load_world`) and the robots (with their perception
+        pipelines for a learned mission)."""
         if self._mission is not None:
             return self
         row = self.row
-        self.world = (generate_world(row["world"], row["world_seed"])
-                      if self._world_dir is None else load_world(self._world_dir))
+        self.load_world()
         self.supervisor = HumanSupervisor(self.store, self.mid, live_from=float(row["sim_t"]))
         rng = np.random.default_rng(row["seed"])
         source = learned_semantics(self.world, row["seed"], self.fleet_cfg) \
