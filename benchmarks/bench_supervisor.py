@@ -16,8 +16,10 @@ Writes bench-results/supervisor/{results.csv, table.md, meta.json}.
 from __future__ import annotations
 
 import os
+import shutil
 import signal
 import socket
+import sqlite3
 import subprocess
 import sys
 import tempfile
@@ -131,15 +133,11 @@ def _flown_mission(tmp: Path) -> Path:
         sup.shutdown()
         print(f"mission flown to {Store(tmp / 'base.sqlite').mission(mid)['sim_t']:.0f} s in "
               f"{time.perf_counter() - t0:.0f} s", flush=True)
-        import sqlite3
-
         src = sqlite3.connect(tmp / "base.sqlite")
         dst = sqlite3.connect(cached)
         src.backup(dst)
         src.close()
         dst.close()
-    import shutil
-
     shutil.copyfile(cached, db)
     return db
 
@@ -149,11 +147,9 @@ def bench_replay(tmp: Path) -> list[dict]:
     sim_t = Store(db).mission(1)["sim_t"]
     rows = []
     for period_s, what in ((1.0, "50 page-like readers (1 Hz)"), (0.0, "50 readers flat out")):
-        shutil_db = tmp / f"replay-{period_s}.sqlite"
-        import shutil
-
-        shutil.copyfile(db, shutil_db)
-        srv = Serve(shutil_db, "--speed", "1")
+        run_db = tmp / f"replay-{period_s}.sqlite"
+        shutil.copyfile(db, run_db)
+        srv = Serve(run_db, "--speed", "1")
         try:
             stop = threading.Event()
             during = {"/api/info": [], "/api/missions/1/state": []}

@@ -87,7 +87,10 @@ def _crash_run(tmp_path, *, semantics: str, kills: int, duration_s: float, seed:
     points = np.sort(rng.uniform(0.03, 0.97, kills)) * duration_s  # simulated seconds
     acked: dict[int, str] = {}
     args = ("--no-new-mission", "--speed", speed)
+    killed = 0
     for point in points:
+        if Store(db).mission(1)["status"] == "complete":
+            break  # flown to its end before this point (a slow machine): nothing to kill
         srv = Server(db, port, *args)
         ans = Answerer(srv.url, acked)
         try:
@@ -95,9 +98,10 @@ def _crash_run(tmp_path, *, semantics: str, kills: int, duration_s: float, seed:
             while time.time() < deadline:
                 try:
                     st = get(f"{srv.url}/api/missions/1/state", timeout=5).json()
-                except (httpx.HTTPError, ValueError):
-                    st = {}
-                if st.get("t", 0) >= point or st.get("done"):
+                    status = get(f"{srv.url}/api/missions", timeout=5).json()[0]["status"]
+                except (httpx.HTTPError, ValueError, KeyError, IndexError):
+                    st, status = {}, None
+                if st.get("t", 0) >= point or st.get("done") or status == "complete":
                     break
                 time.sleep(0.02)
             else:
@@ -105,10 +109,12 @@ def _crash_run(tmp_path, *, semantics: str, kills: int, duration_s: float, seed:
         finally:
             srv.kill()  # kill -9, wherever it is: replaying, rendering, writing
             ans.close()
+        killed += 1
         n = _check_store(db, acked)
         print(f"killed at t >= {point:.0f} s: {n} queries, {len(acked)} acknowledged labels, "
               "all there")
 
+    assert killed >= min(kills, 2), f"only {killed} of {kills} kills before the mission ended"
     srv = Server(db, port, *args)  # the last life: fly to the end
     ans = Answerer(srv.url, acked)
     try:
@@ -144,7 +150,8 @@ def _crash_run(tmp_path, *, semantics: str, kills: int, duration_s: float, seed:
 
 
 def test_kill_9_at_random_points_of_a_fleet_loses_nothing(tmp_path):
-    _crash_run(tmp_path, semantics="truth", kills=3, duration_s=600, seed=1, speed="100")
+    # a 3-robot fleet covers the small world in ~310 s: the kill points fall inside it
+    _crash_run(tmp_path, semantics="truth", kills=3, duration_s=300, seed=1, speed="100")
 
 
 @pytest.mark.slow

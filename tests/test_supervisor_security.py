@@ -4,6 +4,7 @@ authentication before parsing, security headers), bounded input with no 500s, th
 stream caps, query images that exist with their query, and a replay that blocks no reader."""
 
 import os
+import re
 import sqlite3
 import stat
 import time
@@ -58,8 +59,10 @@ def test_every_response_carries_the_security_headers(sup):
         assert "unsafe-inline" not in CSP
         assert r.headers["referrer-policy"] == "no-referrer"
         assert r.headers["x-frame-options"] == "DENY"
-    html = c.get("/").text
-    assert "<script>" not in html and " on" not in html.split("<body>")[1].split(">")[0]
+    html = c.get("/").text + c.get("/page.js").text
+    assert "<script>" not in html  # only <script src=...>: nothing inline
+    assert not re.search(r"\son[a-z]+\s*=", html), re.search(r"\son[a-z]+\s*=", html)
+    assert "innerHTML" not in html and "insertAdjacentHTML" not in html
     assert "style=" not in html  # a strict style-src: no inline styles either
 
 
@@ -351,7 +354,6 @@ def test_readers_are_served_while_a_mission_replays(tmp_path):
         assert progress and all(0 <= p < 1 for p in progress)
         assert progress == sorted(progress)
         assert all(m for _, _, m in during)
-        st = c.get(f"/api/missions/{mid}/state", headers=AUTH).json()
         _wait(lambda: not c.get(f"/api/missions/{mid}/state", headers=AUTH).json()["resuming"],
               timeout=5)
     finally:

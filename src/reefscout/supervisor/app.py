@@ -27,7 +27,7 @@ from fastapi import Depends, FastAPI, HTTPException, Request, Response
 from fastapi import Path as PathParam
 from fastapi.exceptions import RequestValidationError
 from fastapi.responses import HTMLResponse, StreamingResponse
-from fastapi.security import HTTPAuthorizationCredentials, HTTPBearer
+from fastapi.security import HTTPBearer
 from pydantic import AfterValidator, BaseModel, ConfigDict, Field
 
 from ..errors import ConfigError, InputError
@@ -35,7 +35,7 @@ from ..explore.link import BANDWIDTHS_BPS
 from ..explore.mission import MissionConfig
 from ..fleet import FleetConfig
 from ..world.reef import PRESETS
-from .guard import MAX_BODY_BYTES, MIN_TOKEN_CHARS, Guard, token_matches
+from .guard import MAX_BODY_BYTES, MIN_TOKEN_CHARS, Guard
 from .live import Busy, LiveMission
 from .store import Store
 
@@ -285,17 +285,9 @@ def create_app(sup: Supervisor, *, public_read: bool = False, hosts: set[str] | 
                   responses=ERROR_RESPONSES)
     app.state.supervisor = sup
     slots = streams or StreamSlots()
-    bearer = HTTPBearer(auto_error=False, description="the token the server printed")
-
-    def auth(cred: HTTPAuthorizationCredentials | None = Depends(bearer)) -> None:
-        """Documents the scheme in the API schema; the guard has checked it already."""
-        if public_read and cred is None:
-            return
-        if cred is None:
-            raise HTTPException(401, "send 'Authorization: Bearer <token>'",
-                                headers={"WWW-Authenticate": "Bearer"})
-        if not token_matches(cred.credentials, sup.token):
-            raise HTTPException(403, "wrong token")
+    # the guard checks the token before FastAPI sees a request; this only declares the
+    # scheme in the API schema (so clients and the fuzzer know to send it)
+    token = Depends(HTTPBearer(auto_error=False, description="the token the server printed"))
 
     @app.exception_handler(RequestValidationError)
     async def invalid(request: Request, exc: RequestValidationError) -> Response:
@@ -326,7 +318,7 @@ def create_app(sup: Supervisor, *, public_read: bool = False, hosts: set[str] | 
     async def page_css() -> Response:
         return static("page.css", "text/css; charset=utf-8")
 
-    reads = [Depends(auth)]
+    reads = [token]
 
     @app.get("/api/missions", dependencies=reads)
     def missions() -> list[dict]:
@@ -340,7 +332,7 @@ def create_app(sup: Supervisor, *, public_read: bool = False, hosts: set[str] | 
         """The worlds a new mission may name: the presets, then the server's folders."""
         return sup.world_names()
 
-    @app.post("/api/missions", dependencies=[Depends(auth)], status_code=201)
+    @app.post("/api/missions", dependencies=[token], status_code=201)
     def new_mission(spec: NewMission) -> dict:
         try:
             return {"id": sup.create(spec)}
@@ -388,7 +380,7 @@ def create_app(sup: Supervisor, *, public_read: bool = False, hosts: set[str] | 
             raise HTTPException(503, str(e), headers={"Retry-After": "1"}) from None
         return Response(data, media_type="image/png", headers={"Cache-Control": "no-store"})
 
-    @app.post("/api/missions/{mid}/queries/{idx}/answer", dependencies=[Depends(auth)])
+    @app.post("/api/missions/{mid}/queries/{idx}/answer", dependencies=[token])
     def answer(mid: MissionId, idx: QueryIdx, body: Answer) -> dict:
         """Answer a delivered query.  Idempotent: the same label again returns 200 (with
         ``repeated``); another label for an answered query, or any answer to a mission that
@@ -408,12 +400,12 @@ def create_app(sup: Supervisor, *, public_read: bool = False, hosts: set[str] | 
             lm.version += 1
         return {"ok": True, "repeated": outcome == "same"}
 
-    @app.post("/api/missions/{mid}/pause", dependencies=[Depends(auth)])
+    @app.post("/api/missions/{mid}/pause", dependencies=[token])
     def pause(mid: MissionId) -> dict:
         live(mid).set_paused(True)
         return {"paused": True}
 
-    @app.post("/api/missions/{mid}/resume", dependencies=[Depends(auth)])
+    @app.post("/api/missions/{mid}/resume", dependencies=[token])
     def resume(mid: MissionId) -> dict:
         live(mid).set_paused(False)
         return {"paused": False}

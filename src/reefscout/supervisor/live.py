@@ -272,8 +272,7 @@ class LiveMission:
         """One mission step under the lock, then a snapshot for readers if one is due."""
         with self.lock:
             alive = self._mission.step()
-            if self._snap is None or time.monotonic() - self._snap[0] >= SNAPSHOT_S \
-                    or not alive:
+            if time.monotonic() - self._snap[0] >= SNAPSHOT_S or not alive:
                 self._publish()
         return alive
 
@@ -350,7 +349,7 @@ class LiveMission:
         mission), otherwise the one the mission thread last published (at most
         :data:`SNAPSHOT_S` old while it runs)."""
         snap = self._snap
-        if self.ready and self._mission is not None and snap[1] != self.version \
+        if self._mission is not None and snap[1] != self.version \
                 and time.monotonic() - snap[0] >= SNAPSHOT_S \
                 and self.lock.acquire(blocking=False):
             try:
@@ -369,6 +368,7 @@ class LiveMission:
     def _build_state(self) -> dict:
         with self.lock:
             m = self._mission
+            resuming = self.resuming  # implies _resume_to > 0
             first = self.robots[0]
             link = first.link
             lo, hi = first.model.interval()
@@ -400,9 +400,8 @@ class LiveMission:
                           "beta": first.model.beta.tolist()},
                 "link": {"bandwidth_bps": self.cfg.bandwidth_bps,
                          "transfer_s": link.transfer_s, "in_flight": in_flight},
-                "version": self.version, "resuming": self.resuming,
-                "resume_progress": 1.0 if not self.resuming else
-                round(m.t / max(self._resume_to, 1e-9), 4),
+                "version": self.version, "resuming": resuming,
+                "resume_progress": round(m.t / self._resume_to, 4) if resuming else 1.0,
             }
 
     def layer(self, name: str, *, wait_s: float | None = None) -> np.ndarray:

@@ -212,12 +212,6 @@ class Store:
              json.dumps(q["z"]), None if q["value"] != q["value"] else q["value"], q["status"],
              image, corrected, int(q.get("robot", 0))))
 
-    def set_images(self, mid: int, idx: int, image: bytes, corrected: bytes) -> None:
-        """Attach a query's images (kept if already there); touches nothing else."""
-        self._exec("UPDATE queries SET image = COALESCE(image, ?),"
-                   " corrected = COALESCE(corrected, ?) WHERE mission_id = ? AND idx = ?",
-                   (image, corrected, mid, idx))
-
     def queries(self, mid: int, *, with_images: bool = False) -> list[dict]:
         cols = "*" if with_images else ("mission_id, idx, sent_s, arrival_s, cell_r, cell_c, z,"
                                         " value, status, label, unsure, labeller, answered_at,"
