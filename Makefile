@@ -5,7 +5,7 @@ BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed-stamp
 DEMO   ?= demo-output
 
-.PHONY: all install demo test test-all bench lint clean
+.PHONY: all install demo test test-all bench lint docs clean
 
 all: test
 
@@ -42,8 +42,14 @@ bench: $(STAMP)
 	$(BIN)/python -m pip install -q smpybandits bayesianbandits  # benchmarks/bench_peers_olp.py
 	$(BIN)/python benchmarks/run.py
 
+# the documentation site (MkDocs + mkdocstrings) into site/; --strict: a broken link, a missing
+# page or a docstring mkdocstrings cannot read fails the build
+docs: $(STAMP)
+	NO_MKDOCS_2_WARNING=1 $(BIN)/mkdocs build --strict --quiet
+	@echo "documentation: site/index.html"
+
 lint: $(STAMP)
 	$(BIN)/ruff check src tests benchmarks
 
 clean:
-	rm -rf $(DEMO) bench-results .pytest_cache .ruff_cache .hypothesis
+	rm -rf $(DEMO) bench-results site .pytest_cache .ruff_cache .hypothesis

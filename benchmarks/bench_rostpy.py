@@ -29,8 +29,8 @@ def main() -> int:
     except ImportError:
         console.print("rostpy is not installed (pip install rostpy): peer benchmark skipped")
         return 0
-    from reefscout.experiments.semantics import ami
     from reefscout.semantics import TopicModel, TopicModelConfig
+    from reefscout.semantics.metrics import ami
     from reefscout.world import Renderer, generate_world, survey_trajectory
 
     world = generate_world("booby", SEED)

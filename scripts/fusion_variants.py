@@ -16,9 +16,9 @@ from pathlib import Path
 import numpy as np
 
 from reefscout.experiments.fusion import GRID, METHODS, _robot_job, make_environment
-from reefscout.experiments.semantics import ami
 from reefscout.fusion import RobotMap, fuse
 from reefscout.parallel import run_jobs
+from reefscout.semantics.metrics import ami
 
 
 def robot_maps(frames: int, repeats: int, cache: Path):

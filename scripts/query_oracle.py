@@ -82,7 +82,7 @@ def _one(params, rng):
     rank = np.argsort(np.argsort(-np.asarray(score)))
     for j, c in enumerate(cands):
         cell = m.obs_cells[c]
-        info.append((found[c], int(m.sim.targets[cell]),
+        info.append((found[c], int(m.truth_targets[cell]),
                      int(np.argmax(world.fractions[cell])), int(rank[j])))
     return dict(survey=survey, cands=[found[c] for c in cands],
                 picks={k: found[v] for k, v in picks.items()}, info=info,

@@ -208,7 +208,8 @@ def test_pipeline_missions_are_paired_by_seed_and_summarised_from_their_rows(tmp
     the ground-truth source is the plain mission of that seed; the table's mean gain and
     interval are those of the per-mission rows."""
     from reefscout.experiments.pipeline_missions import run_pipeline_missions
-    from reefscout.explore.mission import MissionConfig, run_mission, survey_baseline
+    from reefscout.explore.mission import MissionConfig
+    from reefscout.explore.simulate import run_mission, survey_baseline
     from reefscout.world.reef import generate_world
 
     out = run_pipeline_missions(tmp_path / "p", seeds=3, first_seed=4, world="small",
@@ -248,7 +249,8 @@ def test_pipeline_missions_are_paired_by_seed_and_summarised_from_their_rows(tmp
 
 def test_mission_reproduce_cli_checks_its_worlds_and_bandwidths(tmp_path):
     from reefscout.errors import InputError
-    from reefscout.explore.mission import MissionConfig, run_mission
+    from reefscout.explore.mission import MissionConfig
+    from reefscout.explore.simulate import run_mission
     from reefscout.world.reef import generate_world
 
     res = runner.invoke(app, ["mission", "reproduce", "pipeline", "--worlds", "small",

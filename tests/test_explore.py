@@ -21,14 +21,13 @@ from reefscout.explore import (
     boustrophedon_cells,
 )
 from reefscout.explore.mission import (
-    Mission,
     MissionConfig,
-    _Sim,
-    run_mission,
+    dilate,
     survey_baseline,
 )
 from reefscout.explore.planner import chain, connect, path_length, reachable, two_opt
 from reefscout.explore.query import EBRMSelector, QueryContext
+from reefscout.explore.simulate import make_mission, run_mission
 from reefscout.explore.valuation import PlanValuation, SampleValuation, top_samples
 from reefscout.world.reef import generate_world
 
@@ -308,15 +307,18 @@ def small_world():
     return generate_world("small", 4)
 
 
+def _area(world, visited):
+    """The area of operations of a mission with the default length scale on ``visited``."""
+    return dilate(visited, max(1, round(MissionConfig().lengthscale_m / world.grid.cell_m)))
+
+
 def test_evoi_is_zero_when_no_label_can_change_the_plan(small_world):
     """With one class everywhere the reward map is a constant multiple of one field, so every
     counterfactual plan is the current plan."""
-    cfg = MissionConfig()
-    sim = _Sim(small_world, cfg, np.ones((*small_world.grid.shape, 1)))
     visited = np.zeros(small_world.grid.shape, bool)
     visited[:5, :5] = True
-    Zt = sim.extrapolate(np.ones((*visited.shape, 1)) * visited[..., None], visited)
-    val = PlanValuation(sim, Zt, visited, (2, 2), 40)
+    Zt = KNNExtrapolator(3)(np.ones((*visited.shape, 1)) * visited[..., None], visited)
+    val = PlanValuation(HotspotPlanner(), Zt, visited, (2, 2), 40, area=_area(small_world, visited))
     model = BetaConcentration(1)
     ctx = QueryContext(0.0, np.ones((3, 1)), np.ones(3, bool), model, val)
     assert EBRMSelector().evoi(ctx, np.ones(1)) == 0.0
@@ -392,14 +394,15 @@ def test_plan_value_counts_only_what_the_robot_reaches(small_world):
     """A plan that runs past the horizon (its last hotspot covered whole) is valued on its
     feasible prefix: the brute-force sum of the reward over the distinct cells reached."""
     k = small_world.n_classes
-    sim = _Sim(small_world, MissionConfig(), None)
     visited = np.zeros(small_world.grid.shape, bool)
     visited[::2, ::2] = True
-    Zt = sim.extrapolate(small_world.fractions * visited[..., None], visited)
+    Zt = KNNExtrapolator(3)(small_world.fractions * visited[..., None], visited)
     model = BetaConcentration(k)
-    full = PlanValuation(sim, Zt, visited, (1, 1), 1e6)._plan(model)
+    planner = HotspotPlanner()
+    area = _area(small_world, visited)
+    full = PlanValuation(planner, Zt, visited, (1, 1), 1e6, area=area)._plan(model)
     horizon = path_length(full.cells, (1, 1)) / 3
-    val = PlanValuation(sim, Zt, visited, (1, 1), horizon)
+    val = PlanValuation(planner, Zt, visited, (1, 1), horizon, area=area)
     plan = val._plan(model)
     assert path_length(plan.cells, (1, 1)) > horizon  # the case this test is about
     R = np.where(visited, 0.0, Zt @ model.mean)
@@ -410,14 +413,12 @@ def test_plan_value_counts_only_what_the_robot_reaches(small_world):
 
 
 def test_evoi_is_positive_when_a_label_changes_the_plan(small_world):
-    cfg = MissionConfig()
     k = small_world.n_classes
-    sim = _Sim(small_world, cfg, None)
     visited = np.zeros(small_world.grid.shape, bool)
     visited[::2, ::2] = True
     Z = small_world.fractions * visited[..., None]
-    Zt = sim.extrapolate(Z, visited)
-    val = PlanValuation(sim, Zt, visited, (1, 1), 30)
+    Zt = KNNExtrapolator(3)(Z, visited)
+    val = PlanValuation(HotspotPlanner(), Zt, visited, (1, 1), 30, area=_area(small_world, visited))
     model = BetaConcentration(k)
     ctx = QueryContext(0.0, np.eye(k), np.ones(k, bool), model, val)
     values = [EBRMSelector().evoi(ctx, np.eye(k)[j]) for j in range(k)]
@@ -447,9 +448,10 @@ def test_sample_valuation_matches_a_brute_force_greedy_selection(seed, m, left, 
     n = min(left, m)
     chosen = sorted(range(m), key=lambda i: -Zc[i] @ model.mean)[:n]  # brute force
     assert val.plan_value(model, other) == pytest.approx(sum(Zc[i] @ other.mean for i in chosen))
-    rho = rng.uniform(0, 1, (5, k))
+    u = rng.uniform(0.01, 0.99, (5, k))
+    rho = stats.beta(other.alpha, other.beta).ppf(u)  # the draws at those quantiles
     want = [sum(sorted(Zc @ r, reverse=True)[:n]) for r in rho]
-    np.testing.assert_allclose(val.best_values(rho), want, atol=1e-12)
+    np.testing.assert_allclose(val.best_values(other, u), want, atol=1e-9)
     assert val.plan_value(model, model) >= val.plan_value(other, model) - 1e-12
 
 
@@ -477,18 +479,17 @@ def test_sample_queries_are_valued_on_the_samples_their_label_can_still_change(s
     the current belief has not committed before then (checked by walking the path by hand)."""
     import math
 
-    from reefscout.explore.mission import Mission
 
     cfg = MissionConfig(mission="sample", duration_s=900, bandwidth_bps=6600, selector="ebrm",
                         sample_budget=40, value_at_arrival=True)
-    m = Mission(small_world, cfg, np.random.default_rng(3))
+    m = make_mission(small_world, cfg, np.random.default_rng(3))
     wait = 400_000 / 6600
     cell_s = small_world.grid.cell_m / cfg.speed_mps
     checked = 0
     while m.step():
         if m.idx < m.t1_idx or not m.link.idle(m.t) or m.samples == [] or checked > 2:
             continue
-        v = m._sample_valuation(m.t)
+        v = m._valuation(m.t)
         pos, t, first = m.pos, m.t, {}
         for c in m.stage1[m.idx:]:
             t += cell_s * math.hypot(c[0] - pos[0], c[1] - pos[1])
@@ -529,7 +530,7 @@ def test_same_seed_same_mission_and_log_is_consistent(small_world):
 
 def _plans_made_early(world, cfg, seed) -> tuple[int, int]:
     """(stage-2 plans, plans made while the previous plan still had cells ahead)."""
-    m = Mission(world, cfg, np.random.default_rng(seed))
+    m = make_mission(world, cfg, np.random.default_rng(seed))
     early = 0
     while True:
         n, ahead = len(m.plans), m.plan_i < len(m.plan_cells)
@@ -564,10 +565,9 @@ def test_sample_selection_respects_budget_and_waits_for_the_survey(small_world):
 def test_class_order_of_a_fixed_map_is_shuffled_and_changes_nothing_order_free(small_world):
     """Ground-truth semantics reach the robot in a random class order (as a topic model's
     would); a selector that ignores class indices (Most Recent) then runs the same mission."""
-    from reefscout.explore.mission import Mission
 
     kw = dict(duration_s=400, bandwidth_bps=6600, selector="recent")
-    on = Mission(small_world, MissionConfig(**kw), np.random.default_rng(3))
+    on = make_mission(small_world, MissionConfig(**kw), np.random.default_rng(3))
     Z, F = on.source.current(), small_world.fractions
     k = F.shape[-1]
     perm = [next(i for i in range(k) if np.array_equal(Z[..., j], F[..., i])) for j in range(k)]
@@ -603,11 +603,10 @@ def test_queries_are_valued_where_the_robot_will_be_when_their_label_arrives(sma
     import dataclasses
     import math
 
-    from reefscout.explore.mission import Mission
 
     cfg = MissionConfig(duration_s=1200, bandwidth_bps=6600, selector="recent",
                         value_at_arrival=True)
-    m = Mission(small_world, cfg, np.random.default_rng(5))
+    m = make_mission(small_world, cfg, np.random.default_rng(5))
     wait = 400_000 / 6600  # 60.6 s
     cell_s = small_world.grid.cell_m / cfg.speed_mps  # s per straight step
 

@@ -6,9 +6,10 @@ import numpy as np
 import pytest
 
 from reefscout.errors import ConfigError, InputError
-from reefscout.explore.mission import MissionConfig, run_mission, survey_baseline
+from reefscout.explore.mission import MissionConfig, dilate
 from reefscout.explore.query import QueryContext
 from reefscout.explore.reward import BetaConcentration
+from reefscout.explore.simulate import run_mission, survey_baseline
 from reefscout.explore.survey import rect_cells, survey_spec
 from reefscout.fleet import Fleet, FleetConfig, fleet_survey_baseline, run_fleet
 from reefscout.world.reef import generate_world
@@ -114,8 +115,8 @@ def test_ebrm_fleet_query_is_valued_by_the_sum_over_robots(world):
     values = []
 
     class Probe(Fleet):
-        def _ebrm_pick(self, t, team, ctxs):
-            pick = super()._ebrm_pick(t, team, ctxs)
+        def _team_pick(self, t, team, ctxs):
+            pick = super()._team_pick(t, team, ctxs)
             if pick is not None:
                 r, i, value, _ = pick
                 z = ctxs[r.i].z[i]
@@ -343,7 +344,7 @@ def test_with_one_map_a_robot_plans_only_in_the_piece_of_the_area_it_can_reach(w
     r.visited[8:11, 1:3] = True
     r.visited[8:11, 20:23] = True
     r.pos = (9, 2)
-    grown = r.sim.area(r.visited)
+    grown = dilate(r.visited, r.r_cells)
     assert grown[:, 1].any() and grown[:, 21].any() and not grown[:, 11].any()
     expect = _flood(grown, r.pos) if sharing == "all" else grown
     assert np.array_equal(r.area_of_operations(), expect)

@@ -7,7 +7,8 @@ import pytest
 
 from reefscout.camera import CameraIntrinsics, Pose
 from reefscout.errors import ConfigError, InputError
-from reefscout.explore.mission import Mission, MissionConfig, StaticSemantics, _step_time
+from reefscout.explore.config import step_time as _step_time
+from reefscout.explore.mission import Mission, MissionConfig, StaticSemantics
 from reefscout.explore.onboard import Explorer
 from reefscout.explore.pipeline import FramePipeline, PerceptionPipeline
 from reefscout.explore.survey import random_start

@@ -13,28 +13,14 @@ from typing import Any
 
 import numpy as np
 
-from ._validate import as_array, check_ndim, check_numeric
+from ._validate import as_array, check_ndim
 from .camera import CameraIntrinsics, Pose
 from .errors import DTypeError, ShapeError, ValueRangeError
+from .pixels import range_validity, resample_range, to_float_image
 
 __all__ = ["Frame", "FrameTruth", "range_validity"]
 
 
-def range_validity(range_m: Any, name: str = "range_m") -> tuple[np.ndarray, np.ndarray]:
-    """Split a range map into ``(range_m float32 (H, W), valid bool (H, W))``.
-
-    NaN, +-inf, zero and negative ranges are *invalid*: their mask entry is False and their
-    value is set to 0 so that no NaN propagates through arithmetic.  The caller's array is not
-    modified.
-    """
-    r = as_array(range_m, name)
-    check_numeric(r, name)
-    check_ndim(r, name, (2,), "a 2-D (H, W) range map in metres")
-    with np.errstate(over="ignore"):  # ranges beyond float32 (> 3e38 m) become inf: invalid
-        r = r.astype(np.float32, copy=True)
-    valid = np.isfinite(r) & (r > 0)
-    r[~valid] = 0.0
-    return r, valid
 
 
 @dataclass(frozen=True, eq=False)
@@ -112,9 +98,6 @@ class Frame:
         """Build a frame from a raw image (any dtype :func:`~reefscout.io.to_float_image`
         accepts) and a raw range map (NaN/inf/<=0 become invalid).  A size mismatch raises
         :class:`~reefscout.errors.ShapeError` unless ``resample="nearest"``."""
-        from .io.images import to_float_image
-        from .io.ranges import resample_range
-
         img = to_float_image(image, rgb=True)
         r, valid = range_validity(range_m)
         if r.shape != img.shape[:2]:

@@ -42,11 +42,11 @@ def fleet_run(
     Example: reefscout fleet run --robots 3 --sharing all --bandwidth-kbps 3.3
     """
     from ..experiments.fleet import write_fleet_report
-    from ..experiments.mission_report import load_world
     from ..explore.mission import MissionConfig
     from ..fleet import FleetConfig, fleet_survey_baseline, run_fleet
+    from ..world.files import open_world
 
-    w = load_world(world, world_seed)
+    w = open_world(world, world_seed)
     cfg = MissionConfig(duration_s=duration_s, selector=selector, predictor=predictor,
                         bandwidth_bps=bandwidth_kbps * 1000)
     fcfg = FleetConfig(robots, sharing, claims, split_survey)

@@ -74,7 +74,7 @@ def map_build(
     _map_png(smap, Path(str(out) + ".png"))
     msg = f"{model.n_topics} topics ({model.n_significant_topics()} with >= 1% of words)"
     if truth is not None:
-        from ..experiments.semantics import ami
+        from ..semantics.metrics import ami
 
         obs = smap.observed
         msg += f"; AMI against ground truth {ami(truth[obs], smap.labels()[obs]):.3f}"

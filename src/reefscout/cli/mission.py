@@ -47,10 +47,12 @@ def mission_run(
 
     Example: reefscout mission run --world worlds/booby1 --semantic-map maps/booby1
     """
-    from ..experiments.mission_report import load_world, write_mission_report
-    from ..explore.mission import MissionConfig, run_mission, survey_baseline
+    from ..experiments.mission_report import write_mission_report
+    from ..explore.mission import MissionConfig
+    from ..explore.simulate import run_mission, survey_baseline
+    from ..world.files import open_world
 
-    w = load_world(world, world_seed)
+    w = open_world(world, world_seed)
     Z = mission_map(semantic_map, w)
     cfg = MissionConfig(mission=mission, duration_s=duration_s, selector=selector,
                         predictor=predictor, bandwidth_bps=bandwidth_kbps * 1000,

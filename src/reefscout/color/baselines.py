@@ -28,7 +28,7 @@ import cv2
 import numpy as np
 from scipy.optimize import OptimizeWarning, curve_fit
 
-from ..world.water import WaterType
+from ..water import WaterType
 from .deepseecolor import Correction, _prepare
 
 __all__ = ["SeaThru", "SeaThruConfig", "contrast_stretch", "gray_world"]

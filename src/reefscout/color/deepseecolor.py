@@ -31,7 +31,7 @@ from ..errors import ConfigError, CorruptFileError, ShapeError, ValueRangeError
 from ..frame import Frame, range_validity
 from ..io.files import read_json, write_json
 from ..io.images import to_float_image
-from ..world.water import WaterType
+from ..water import WaterType
 from ._kernels import apply_lut
 from .losses import (
     backscatter_loss,
@@ -160,7 +160,7 @@ class DeepSeeColor:
     config : :class:`DSCConfig`
     device : torch device for the parameter updates (``"cpu"``, ``"cuda"``)
     rng : Generator for the pixel subsamples (default: seeded 0, so runs are reproducible)
-    init : optional :class:`~reefscout.world.water.WaterType` to start from
+    init : optional :class:`~reefscout.water.WaterType` to start from
     threads : torch intra-op threads for the updates and the correction (default 1: an
         update works on a 16k-pixel subsample, and more threads only spin against each other
         and the robot's other work; see :mod:`reefscout._threads`); ``None`` leaves torch's
@@ -197,7 +197,7 @@ class DeepSeeColor:
 
     # -- parameters ---------------------------------------------------------------------------
     def water(self) -> WaterType:
-        """The current parameters as a :class:`~reefscout.world.water.WaterType`."""
+        """The current parameters as a :class:`~reefscout.water.WaterType`."""
         with torch.no_grad():
             vals = {**self.bs.values(), **self.ac.values()}
             return WaterType(name="deepseecolor",

@@ -1,6 +1,6 @@
 """Test scenes with known truth for colour correction: any image as the true colour ``J``, a
 range map of an oblique view over a flat floor, gray patches near and far, and the formation
-model of a :class:`~reefscout.world.water.WaterType` with noise and quantisation."""
+model of a :class:`~reefscout.water.WaterType` with noise and quantisation."""
 
 from __future__ import annotations
 
@@ -11,7 +11,7 @@ import numpy as np
 
 from ..errors import ConfigError
 from ..io.images import to_float_image
-from ..world.water import WaterType, water_type
+from ..water import WaterType, water_type
 
 __all__ = ["Scene", "make_scene", "oblique_range"]
 

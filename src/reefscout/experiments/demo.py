@@ -11,8 +11,9 @@ from pathlib import Path
 import numpy as np
 
 from .._plot import pyplot
-from ..explore.mission import MissionConfig, run_mission, survey_baseline
+from ..explore.mission import MissionConfig
 from ..explore.pipeline import PerceptionPipeline
+from ..explore.simulate import run_mission, survey_baseline
 from ..io.jpeg import decode_jpeg
 from ..world.reef import generate_world
 from .mission_report import write_mission_report

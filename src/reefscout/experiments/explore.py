@@ -20,7 +20,8 @@ import numpy as np
 from .._plot import pyplot
 from ..errors import ConfigError
 from ..explore.link import BANDWIDTHS_BPS
-from ..explore.mission import MissionConfig, run_mission, survey_baseline
+from ..explore.mission import MissionConfig
+from ..explore.simulate import run_mission, survey_baseline
 from ..parallel import run_jobs
 from ..world.reef import generate_world
 from .output import ExperimentOutput, mean_half

@@ -23,8 +23,8 @@ from .._plot import pyplot
 from .._validate import positive_int
 from ..errors import ConfigError
 from ..parallel import run_jobs
+from ..semantics.metrics import ami
 from .output import ExperimentOutput
-from .semantics import ami
 
 __all__ = ["METHODS", "make_environment", "run_fusion"]
 

@@ -13,28 +13,12 @@ from pathlib import Path
 import numpy as np
 
 from .._plot import pyplot
-from ..errors import MissingFileError, ShapeError
+from ..errors import ShapeError
 from ..explore.mission import mission_targets
 from ..io.files import write_json
 from ..runinfo import run_metadata
 
-__all__ = ["load_mission_map", "load_world", "write_mission_report"]
-
-
-def load_world(name_or_folder: str, seed: int):
-    """A preset world generated with ``seed``, or a world saved by ``reefscout world
-    generate``."""
-    from ..world.reef import PRESETS, generate_world
-
-    if name_or_folder in PRESETS:
-        return generate_world(name_or_folder, seed)
-    path = Path(name_or_folder)
-    if not path.exists():
-        raise MissingFileError(f"world {name_or_folder!r} is neither a preset "
-                               f"{sorted(PRESETS)} nor an existing folder")
-    from ..world.files import load_world as _load
-
-    return _load(path)
+__all__ = ["load_mission_map", "write_mission_report"]
 
 
 def load_mission_map(path: str | Path, world) -> tuple[np.ndarray, float]:
@@ -69,7 +53,7 @@ def _final_maps(world, res, semantic_map):
     visited = np.zeros(world.grid.shape, bool)
     visited[res.path[:, 0], res.path[:, 1]] = True
     Zt = KNNExtrapolator()(Z * visited[..., None], visited)
-    R = Zt @ res.model.mean
+    R = res.model.predict(Zt)
     return Z, Zt, R
 
 
@@ -150,7 +134,7 @@ def write_mission_report(out: Path, world, cfg, res, base, *, seed: int,
            "survey_path": {"cells": base.path.tolist(), "t_s": base.times.tolist()},
            "samples": [list(map(int, c)) for c in res.samples],
            "survey_samples": [list(map(int, c)) for c in base.samples],
-           "model": {"alpha": res.model.alpha.tolist(), "beta": res.model.beta.tolist()}}
+           "model": res.model.to_dict()}
     write_json(out / "log.json", log)
     write_json(out / "meta.json", run_metadata(seed, {**asdict(cfg), **(inputs or {})},
                                                  experiment="mission"))

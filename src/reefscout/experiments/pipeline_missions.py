@@ -24,13 +24,14 @@ import numpy as np
 
 from .._plot import pyplot
 from ..errors import ConfigError
-from ..explore.mission import MissionConfig, run_mission, survey_baseline
+from ..explore.mission import MissionConfig
 from ..explore.pipeline import PerceptionPipeline
+from ..explore.simulate import run_mission, survey_baseline
 from ..parallel import run_jobs
+from ..semantics.metrics import ami
 from ..world.reef import generate_world
 from .explore import SELECTOR_NAMES, WORLD_SEED
 from .output import ExperimentOutput, mean_half
-from .semantics import ami
 
 __all__ = ["SOURCES", "learned_map_ami", "pipeline_mission", "run_pipeline_missions"]
 

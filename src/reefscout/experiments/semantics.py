@@ -11,18 +11,13 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from sklearn.metrics import adjusted_mutual_info_score
 
 from .._validate import positive_int
 from ..parallel import run_jobs
+from ..semantics.metrics import ami
 from .output import ExperimentOutput
 
 __all__ = ["ami", "growth_fit", "run_mapping", "survey_job"]
-
-
-def ami(truth: np.ndarray, labels: np.ndarray) -> float:
-    """Adjusted mutual information, Eq. (3.4.3), with the "max" normalisation."""
-    return float(adjusted_mutual_info_score(truth, labels, average_method="max"))
 
 
 def survey_job(params: dict[str, Any], rng: np.random.Generator) -> dict[str, Any]:

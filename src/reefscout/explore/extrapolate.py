@@ -161,12 +161,20 @@ def _weighted_mean(Z, keys, query, out):  # pragma: no cover - compiled
 
 
 class OracleExtrapolator:
-    """The complete semantic map, known in advance."""
+    """The complete semantic map, known in advance: ``Z_true (R, C, k)``, or a semantic source
+    (``current()``) whose whole map, as it stands at each call, is taken as known."""
 
     name = "Oracle"
 
-    def __init__(self, Z_true: np.ndarray):
-        self.Z_true = np.asarray(Z_true, np.float64)
+    def __init__(self, Z_true):
+        self._source = Z_true if hasattr(Z_true, "current") else None
+        self._Z = None if self._source is not None else np.asarray(Z_true, np.float64)
+
+    @property
+    def Z_true(self) -> np.ndarray:
+        if self._source is not None:
+            return np.asarray(self._source.current(), np.float64)
+        return self._Z
 
     def __call__(self, Z_obs: np.ndarray, observed: np.ndarray) -> np.ndarray:
         return self.Z_true

@@ -66,6 +66,8 @@ class FramePipeline:
         corrected thumbnail, by the cell it was taken of
     """
 
+    static = False  # the map is learned: it changes as frames arrive
+
     def __init__(self, grid, *, calibration_frames: int = 10, calibration_iters: int = 300,
                  refine_sweeps: int | None = 8, refine_s: float = 0.02, k_max: int = 8,
                  color_correct: bool = True, hard: bool = True,

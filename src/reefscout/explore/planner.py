@@ -419,9 +419,18 @@ class GreedyPlanner:
 
     name = "greedy"
 
-    def plan(self, R: np.ndarray, area: np.ndarray, pos, horizon: float) -> Plan:
+    def plan(self, R: np.ndarray, area: np.ndarray, pos, horizon: float, keep=None) -> Plan:
+        """As :meth:`HotspotPlanner.plan`; ``keep (n, 2)`` (the rest of a coverage under way)
+        is flown first, then the greedy steps from its end."""
         R = np.asarray(R, np.float64).copy()
         area = np.asarray(area, bool)
+        if R.shape != area.shape:
+            raise ShapeError(f"reward map {R.shape} and area {area.shape} differ")
+        keep = np.zeros((0, 2), int) if keep is None else np.asarray(keep, int).reshape(-1, 2)
+        if len(keep):
+            R[keep[:, 0], keep[:, 1]] = 0.0
+            rest = self.plan(R, area, keep[-1], horizon - len(keep))
+            return Plan(np.vstack([keep, rest.cells]))
         rows, cols = R.shape
         cur = tuple(int(v) for v in pos)
         path = []

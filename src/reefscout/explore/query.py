@@ -17,22 +17,13 @@ the observation to query, or ``None`` to skip.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Protocol
 
 import numpy as np
 
-from .reward import BetaConcentration
+from .protocols import RewardModel, Valuation
 
-__all__ = ["SELECTORS", "EBRMSelector", "EveryObs", "MostRecent", "QueryContext",
-           "QueryDecision", "SemanticDiversity", "make_selector"]
-
-
-class Valuation(Protocol):
-    def plan_value(self, model: BetaConcentration, evaluate: BetaConcentration) -> float:
-        """Plan with ``model``'s reward map, value the plan under ``evaluate``'s."""
-
-    def best_values(self, rho: np.ndarray) -> np.ndarray:
-        """Value of the rho-optimal plan for each concentration draw ``rho (S, k)``."""
+__all__ = ["EBRMSelector", "EveryObs", "MostRecent", "QueryContext", "QueryDecision",
+           "SemanticDiversity"]
 
 
 @dataclass
@@ -43,7 +34,7 @@ class QueryContext:
     t: float
     z: np.ndarray
     available: np.ndarray
-    model: BetaConcentration
+    model: RewardModel
     valuation: Valuation | None = None
     n_sent: int = 0
 
@@ -88,6 +79,7 @@ class MostRecent:
     """The most recent unlabelled image (uniformly spaced queries along the trajectory)."""
 
     name = "Most Recent Obs."
+    needs_valuation = False
 
     def select(self, ctx: QueryContext, rng: np.random.Generator) -> QueryDecision:
         return QueryDecision(_most_recent(ctx))
@@ -103,6 +95,7 @@ class SemanticDiversity:
     """Cycle through the classes, sending the best unlabelled exemplar of each in turn."""
 
     name = "Semantic Diversity"
+    needs_valuation = False
 
     def select(self, ctx: QueryContext, rng: np.random.Generator) -> QueryDecision:
         idx = np.flatnonzero(ctx.available)
@@ -119,6 +112,7 @@ class EBRMSelector:
     """AsympGreedy-EBRM query selection (Sec. 6.4.5)."""
 
     name = "EBRM"
+    needs_valuation = True
 
     def __init__(self, n_samples: int = 16, min_value: float = 0.0):
         self.n_samples = int(n_samples)
@@ -155,8 +149,7 @@ class EBRMSelector:
         under the asymptotic belief ``b^{mu, z}`` (common quantiles ``u``)."""
         mu = float(ctx.model.predict(z))
         tilde = ctx.model.updated(z, mu)
-        return max(base - float(ctx.valuation.best_values(tilde.sample(0, quantiles=u)).mean()),
-                   0.0)
+        return max(base - float(ctx.valuation.best_values(tilde, u).mean()), 0.0)
 
     def values(self, zs: list[np.ndarray], holders: list[QueryContext],
                rng: np.random.Generator) -> tuple[list[float], list[float]]:
@@ -168,8 +161,7 @@ class EBRMSelector:
             if ctx.valuation is None:
                 raise ValueError("EBRMSelector needs a valuation (plans) in the context")
         u = rng.random((self.n_samples, holders[0].model.k)).clip(1e-6, 1 - 1e-6)
-        bases = [float(c.valuation.best_values(c.model.sample(0, quantiles=u)).mean())
-                 for c in holders]
+        bases = [float(c.valuation.best_values(c.model, u).mean()) for c in holders]
         memo: dict = {}  # candidates with the same class distribution have the same values
         for z in zs:
             key = z.tobytes()
@@ -190,18 +182,23 @@ class EBRMSelector:
         chosen = cands[best] if score[best] > self.min_value else None
         return QueryDecision(chosen, cands, ev, av)
 
-
-SELECTORS = {"ebrm": EBRMSelector, "recent": MostRecent, "diversity": SemanticDiversity,
-             "every": EveryObs}
-
-
-def make_selector(name: str, **kw):
-    """A selector by its short name: ``ebrm``, ``recent``, ``diversity``, ``every``."""
-    from ..errors import ConfigError
-
-    try:
-        cls = SELECTORS[name]
-    except KeyError:
-        raise ConfigError(f"unknown query selector {name!r}; expected one of {list(SELECTORS)}"
-                          ) from None
-    return cls(**kw) if cls is EBRMSelector else cls()
+    def select_team(self, ctxs: list[QueryContext], rngs: list[np.random.Generator],
+                    holders: list[int]):
+        """Fleet EBRM (:class:`~.protocols.TeamQuerySelector`): candidates from every robot
+        with something to send (each its own Sec. 6.5.1 set, drawn from its generator),
+        valued by the sum over the robots ``holders`` (those holding the model; their
+        contexts carry valuations) of EVoI and of AVoI (:meth:`values`, quantiles from
+        ``rngs[0]``); Alg. 2's max of the two.  Returns ``(robot, index, value,
+        n_candidates)`` or None."""
+        cands = [(r, i) for r, ctx in enumerate(ctxs) if ctx.available.any()
+                 for i in self.candidates(ctx, rngs[r])]
+        if not cands:
+            return None
+        ev, av = self.values([ctxs[r].z[i] for r, i in cands], [ctxs[r] for r in holders],
+                             rngs[0])
+        score = np.maximum(ev, av)
+        best = int(np.argmax(score))
+        if score[best] <= self.min_value:
+            return None
+        r, i = cands[best]
+        return r, i, float(score[best]), len(cands)

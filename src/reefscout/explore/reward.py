@@ -19,6 +19,7 @@ import numpy as np
 
 from .._validate import positive_float
 from ..errors import ShapeError, ValueRangeError
+from ..olp.beta import beta_mean, beta_posterior
 
 __all__ = ["BetaConcentration", "LogisticReward"]
 
@@ -51,8 +52,22 @@ class BetaConcentration:
             self.beta = np.full(self.k, float(self.beta0))
 
     def copy(self) -> BetaConcentration:
-        return BetaConcentration(self.k, self.alpha0, self.beta0, self.alpha.copy(),
-                                 self.beta.copy())
+        return type(self)(self.k, self.alpha0, self.beta0, self.alpha.copy(), self.beta.copy())
+
+    def prior(self) -> BetaConcentration:
+        """The prior ``Beta(alpha0, beta0)`` on all ``k`` classes: no labels."""
+        return type(self)(self.k, self.alpha0, self.beta0)
+
+    def belief_key(self) -> bytes:
+        return self.alpha.tobytes() + self.beta.tobytes()
+
+    def sample_rewards(self, ZT: np.ndarray, u: np.ndarray) -> np.ndarray:
+        """``(S, M)``: ``rho_s^T z`` for concentration draws ``rho_s`` at quantiles ``u (S, k)``
+        and the cells ``ZT (k, M)``."""
+        return self.sample(0, quantiles=u) @ ZT
+
+    def to_dict(self) -> dict:
+        return {"alpha": self.alpha.tolist(), "beta": self.beta.tolist()}
 
     def grow(self, k: int) -> None:
         """Add classes (new topics) with the prior, keeping what was learned."""
@@ -64,7 +79,7 @@ class BetaConcentration:
     @property
     def mean(self) -> np.ndarray:
         """Posterior mean concentrations ``alpha / (alpha + beta)``, (k,)."""
-        return self.alpha / (self.alpha + self.beta)
+        return beta_mean(self.alpha, self.beta)
 
     def interval(self, level: float = 0.95) -> tuple[np.ndarray, np.ndarray]:
         """Equal-tailed credible interval of each concentration."""
@@ -79,8 +94,8 @@ class BetaConcentration:
         z = _as_z(z, self.k)
         if not 0.0 <= float(y) <= 1.0:
             raise ValueRangeError(f"label y = {y}; expected a value in [0, 1]")
-        self.alpha = self.alpha + float(y) * z
-        self.beta = self.beta + (1.0 - float(y)) * z
+        self.alpha, self.beta = beta_posterior(self.alpha, self.beta, float(y) * z,
+                                               (1.0 - float(y)) * z)
         return self
 
     def updated(self, z, y: float) -> BetaConcentration:
@@ -105,7 +120,8 @@ class BetaConcentration:
 
 @dataclass
 class LogisticReward:
-    """Bayesian logistic regression reward model (Eq. 6.4.2), Laplace approximation."""
+    """Bayesian logistic regression reward model (Eq. 6.4.2), Laplace approximation: the
+    posterior over the weights ``w (k,)`` is ``N(w_MAP, cov)``."""
 
     k: int
     prior_sd: float = 1.0
@@ -122,20 +138,41 @@ class LogisticReward:
             self.w = np.zeros(self.k)
             self.cov = self.prior_sd**2 * np.eye(self.k)
 
+    def copy(self) -> LogisticReward:
+        return type(self)(self.k, self.prior_sd, self.tol, self.max_iter, list(self.Phi),
+                          list(self.y), self.w.copy(), self.cov.copy())
+
+    def prior(self) -> LogisticReward:
+        return type(self)(self.k, self.prior_sd, self.tol, self.max_iter)
+
+    def grow(self, k: int) -> None:
+        """Add classes with zero weight at the prior (past examples have none of them)."""
+        if k > self.k:
+            n = k - self.k
+            self.Phi = [np.concatenate([z, np.zeros(n)]) for z in self.Phi]
+            self.w = np.concatenate([self.w, np.zeros(n)])
+            cov = self.prior_sd**2 * np.eye(k)
+            cov[:self.k, :self.k] = self.cov
+            self.cov, self.k = cov, k
+
     def update(self, z, y: float) -> LogisticReward:
         """Add a labelled example and refit the MAP weights and the Laplace covariance from
-        all examples (what 'training' costs in Fig. 6.12)."""
+        all examples (what 'training' costs in Fig. 6.12).  A fractional ``y`` in [0, 1] is a
+        soft label (the asymptotic belief of Eq. 6.4.24)."""
         from sklearn.linear_model import LogisticRegression
 
+        if not 0.0 <= float(y) <= 1.0:
+            raise ValueRangeError(f"label y = {y}; expected a value in [0, 1]")
         self.Phi.append(_as_z(z, self.k))
         self.y.append(float(y))
         X, t = np.array(self.Phi), np.array(self.y)
         prec0 = np.eye(self.k) / self.prior_sd**2
-        if 0 < t.sum() < len(t):  # both classes seen: the regularised MLE = the MAP
+        hard = np.all((t == 0) | (t == 1))
+        if hard and 0 < t.sum() < len(t):  # both classes seen: the regularised MLE = the MAP
             clf = LogisticRegression(C=self.prior_sd**2, fit_intercept=False, tol=self.tol,
                                      max_iter=self.max_iter)
             w = clf.fit(X, t.astype(int)).coef_[0]
-        else:  # one class only: a few Newton steps on the log posterior
+        else:  # one class only, or soft labels: Newton steps on the log posterior
             w = self.w.copy()
             for _ in range(25):
                 p = 1 / (1 + np.exp(-(X @ w)))
@@ -146,6 +183,9 @@ class LogisticReward:
         self.w, self.cov = w, np.linalg.inv(H)
         return self
 
+    def updated(self, z, y: float) -> LogisticReward:
+        return self.copy().update(z, y)
+
     def predict(self, Z: np.ndarray) -> np.ndarray:
         """Predictive ``P(y = 1 | z)`` with MacKay's probit approximation of the integral over
         the Laplace posterior."""
@@ -153,3 +193,30 @@ class LogisticReward:
         m = Z @ self.w
         v = np.einsum("...i,ij,...j->...", Z, self.cov, Z)
         return 1 / (1 + np.exp(-m / np.sqrt(1 + np.pi * v / 8)))
+
+    def belief_key(self) -> bytes:
+        return self.w.tobytes() + self.cov.tobytes()
+
+    def sample_rewards(self, ZT: np.ndarray, u: np.ndarray) -> np.ndarray:
+        """``(S, M)``: ``sigma(w_s^T z)`` for weight draws ``w_s = w + L Phi^-1(u_s)`` (``L``
+        the Cholesky factor of the Laplace covariance)."""
+        from scipy.special import ndtri
+
+        L = np.linalg.cholesky(self.cov)
+        W = self.w + ndtri(np.asarray(u, np.float64)) @ L.T  # (S, k)
+        return 1 / (1 + np.exp(-(W @ ZT)))
+
+    @property
+    def mean(self) -> np.ndarray:
+        return self.predict(np.eye(self.k))
+
+    def interval(self, level: float = 0.95) -> tuple[np.ndarray, np.ndarray]:
+        """Per class, ``sigma(w_k -+ q sd_k)`` with ``q`` the normal quantile of ``level``."""
+        from scipy.special import ndtri
+
+        q = ndtri(0.5 + level / 2)
+        sd = np.sqrt(np.diag(self.cov))
+        return 1 / (1 + np.exp(-(self.w - q * sd))), 1 / (1 + np.exp(-(self.w + q * sd)))
+
+    def to_dict(self) -> dict:
+        return {"w": self.w.tolist(), "cov": self.cov.tolist()}

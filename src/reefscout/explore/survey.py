@@ -14,7 +14,7 @@ import numpy as np
 from .planner import boustrophedon_cells, chain
 
 if TYPE_CHECKING:
-    from .mission import MissionConfig
+    from .config import MissionConfig
 
 __all__ = ["SURVEYS", "extend_survey", "random_start", "rect_cells", "survey_path",
            "survey_spec"]

@@ -28,17 +28,17 @@ class PlanValuation:
     """Target search: hotspot plans and their values at one query decision (Eqs.
     6.4.23-6.4.24), cached per model.
 
-    ``sim`` supplies the planner and the area of operations; ``Zt (R, C, k)`` is the
+    ``planner`` makes the plans (a :class:`~.protocols.Planner`); ``Zt (R, C, k)`` is the
     extrapolated semantic map, ``visited (R, C)`` the cells seen (by the time the label
     arrives), ``pos`` the robot's cell then, ``horizon`` the cells it can still fly, ``keep``
     the rest of the hotspot it will be covering (as :meth:`HotspotPlanner.plan`), ``area``
-    ``(R, C)`` bool the cells the plans may use (default: ``sim.area(visited)``)."""
+    ``(R, C)`` bool the cells the plans may use (the area of operations then)."""
 
-    def __init__(self, sim, Zt: np.ndarray, visited: np.ndarray, pos, horizon: float,
-                 keep: np.ndarray | None = None, area: np.ndarray | None = None):
-        self.sim, self.Zt, self.visited = sim, Zt, visited
+    def __init__(self, planner, Zt: np.ndarray, visited: np.ndarray, pos, horizon: float,
+                 keep: np.ndarray | None = None, *, area: np.ndarray):
+        self.planner, self.Zt, self.visited = planner, Zt, visited
         self.pos, self.horizon, self.keep = pos, horizon, keep  # keep: as HotspotPlanner.plan
-        self.area = sim.area(visited) if area is None else area
+        self.area = area
         self._plans: dict = {}
         self._flatT = np.ascontiguousarray(Zt[self.area & ~visited].T)  # (k, cells)
         self._rewards: dict = {}
@@ -46,20 +46,20 @@ class PlanValuation:
         self._h = max(int(horizon), 1)
 
     @staticmethod
-    def _key(model) -> tuple[bytes, bytes]:
+    def _key(model) -> bytes:
         """What plans, rewards and reached cells are cached by: the model's beliefs."""
-        return model.alpha.tobytes(), model.beta.tobytes()
+        return model.belief_key()
 
     def _reward(self, model):
         key = self._key(model)
         if key not in self._rewards:
-            self._rewards[key] = np.where(self.visited, 0.0, self.Zt @ model.mean)
+            self._rewards[key] = np.where(self.visited, 0.0, model.predict(self.Zt))
         return self._rewards[key]
 
     def _plan(self, model):
         key = self._key(model)
         if key not in self._plans:
-            self._plans[key] = self.sim.planner.plan(self._reward(model), self.area, self.pos,
+            self._plans[key] = self.planner.plan(self._reward(model), self.area, self.pos,
                                                      self.horizon, keep=self.keep)
         return self._plans[key]
 
@@ -79,12 +79,13 @@ class PlanValuation:
         idx = self._reached[key]
         return float(self._reward(evaluate).ravel()[idx].sum()) if len(idx) else 0.0
 
-    def best_values(self, rho: np.ndarray) -> np.ndarray:
-        """Top-``h`` reward sum per draw: the value of a rho-optimal plan that ignores travel
-        (an upper bound the hotspot planner approaches; cheap enough for many draws)."""
+    def best_values(self, model, u: np.ndarray) -> np.ndarray:
+        """Top-``h`` reward sum per draw of ``model`` at quantiles ``u (S, k)``: the value of
+        a reward-optimal plan that ignores travel (an upper bound the hotspot planner
+        approaches; cheap enough for many draws)."""
         if not self._flatT.shape[1]:
-            return np.zeros(len(rho))
-        v = rho @ self._flatT  # (S, cells)
+            return np.zeros(len(u))
+        v = model.sample_rewards(self._flatT, u)  # (S, cells)
         n = v.shape[1]
         h = min(self._h, n)
         return np.partition(v, n - h, axis=1)[:, n - h:].sum(1)
@@ -110,22 +111,22 @@ class SampleValuation:
 
     def _plan(self, model) -> np.ndarray:
         """Rows of ``cand`` that ``model``'s greedy selection samples."""
-        key = model.alpha.tobytes(), model.beta.tobytes()
+        key = model.belief_key()
         if key not in self._plans:
-            self._plans[key] = top_samples(self._Z @ model.mean, self.left)
+            self._plans[key] = top_samples(model.predict(self._Z), self.left)
         return self._plans[key]
 
     def plan_value(self, model, evaluate) -> float:
         """Expected reward under ``evaluate`` of the samples ``model`` would take."""
         idx = self._plan(model)
-        return float((self._Z[idx] @ evaluate.mean).sum()) if len(idx) else 0.0
+        return float(evaluate.predict(self._Z[idx]).sum()) if len(idx) else 0.0
 
-    def best_values(self, rho: np.ndarray) -> np.ndarray:
-        """``(S,)``: for each concentration draw ``rho (S, k)``, the reward of the ``left``
-        best cells (the rho-optimal sample plan, exactly)."""
-        rho = np.atleast_2d(rho)
+    def best_values(self, model, u: np.ndarray) -> np.ndarray:
+        """``(S,)``: for each of ``model``'s reward draws at quantiles ``u (S, k)``, the reward
+        of the ``left`` best cells (the optimal sample plan under that draw, exactly)."""
+        u = np.atleast_2d(u)
         n, h = len(self.cand), self.left
         if not h:
-            return np.zeros(len(rho))
-        v = rho @ self._Z.T  # (S, M)
+            return np.zeros(len(u))
+        v = model.sample_rewards(self._Z.T, u)  # (S, M)
         return np.partition(v, n - h, axis=1)[:, n - h:].sum(1)

@@ -29,6 +29,8 @@ class _RobotView:
     """Robot ``i``'s side of a :class:`FusedSemantics`: what a mission calls its semantic
     source (``k``, ``visit``, ``current``)."""
 
+    static = False
+
     def __init__(self, fused: FusedSemantics, i: int):
         self.fused, self.i = fused, i
         self.k = fused.k

@@ -35,6 +35,7 @@ import numpy as np
 from scipy import ndimage
 
 from ..errors import ConfigError
+from ..explore.components import make_reward_model
 from ..explore.link import AcousticLink
 from ..explore.mission import (
     Mission,
@@ -46,7 +47,7 @@ from ..explore.mission import (
     semantic_source,
     survey_from,
 )
-from ..explore.query import EBRMSelector, QueryContext
+from ..explore.query import QueryContext
 from ..explore.survey import random_start
 
 __all__ = ["SHARING", "Fleet", "FleetConfig", "FleetResult", "fleet_survey_baseline",
@@ -99,12 +100,12 @@ class _Robot(Mission):
     """A mission of the fleet: the fleet sends its queries and hands it its labels."""
 
     def __init__(self, fleet: Fleet, i: int, world, cfg: MissionConfig, start, g_sel,
-                 source, shared: SharedState) -> None:
+                 source, shared: SharedState, **parts) -> None:
         self.fleet, self.i = fleet, i
         self.new_label = False
         self._setup(world, cfg, start, g_sel, source, None,
                     lambda ev: fleet.emit({**ev, "robot": i}), shared=shared,
-                    strip=fleet.fcfg.strip(i))
+                    strip=fleet.fcfg.strip(i), **parts)
 
     def area_of_operations(self, visited: np.ndarray | None = None) -> np.ndarray:
         """With one map for the fleet, the area of operations ``X'_n`` (Sec. 6.4.4) is the
@@ -148,11 +149,18 @@ class Fleet:
     for the ground truth).  ``observer``
     is told of every event as a dict with the ``robot`` it concerns: ``query`` (the query,
     ``id`` its fleet id), ``delivered``, ``label`` (``id`` the fleet id) and each robot's
-    ``plan``."""
+    ``plan``.
+
+    ``selector``, ``planner`` and ``reward_model`` (at its prior) are the robots' parts, as
+    :class:`~reefscout.explore.mission.Mission` takes them (each robot gets the same
+    selector and planner; a reward model is copied for each robot that holds its own).  A
+    selector with ``select_team`` (:class:`~reefscout.explore.protocols.TeamQuerySelector`,
+    such as EBRM) chooses among all the robots' images on a shared link; others take
+    turns."""
 
     def __init__(self, world, cfg: MissionConfig, fleet: FleetConfig,
                  rng: np.random.Generator, *, semantic_map=None, supervisor=None,
-                 observer=None) -> None:
+                 observer=None, selector=None, planner=None, reward_model=None) -> None:
         if cfg.mission != "search":
             raise ConfigError(f"mission={cfg.mission!r}: a fleet flies target search only "
                               "('search')")
@@ -184,12 +192,13 @@ class Fleet:
         self.targets = mission_targets(world, cfg)
         self.supervisor = as_supervisor(supervisor, self.targets)
         self.emit = observer or (lambda event: None)
+        model = make_reward_model(cfg, k) if reward_model is None else reward_model
         if fleet.sharing == "none":  # time division of the one channel
             rcfg = replace(cfg, bandwidth_bps=cfg.bandwidth_bps / n)
-            states = [SharedState.alone(shape, k, rcfg) for _ in range(n)]
+            states = [SharedState.alone(shape, k, rcfg, model.copy()) for _ in range(n)]
         else:
             rcfg = cfg
-            one = SharedState.alone(shape, k, cfg)
+            one = SharedState.alone(shape, k, cfg, model)
             states = [one if fleet.sharing == "all" else
                       SharedState(one.model, np.zeros(shape, bool), np.zeros((*shape, k)),
                                   one.link) for _ in range(n)]
@@ -198,11 +207,12 @@ class Fleet:
         self._turn = 0  # whose query next, for the baselines
         self._t_labels = -np.inf
         for i, (start, g) in enumerate(draws):
-            self.robots.append(_Robot(self, i, world, rcfg, start, g, sources[i], states[i]))
+            self.robots.append(_Robot(self, i, world, rcfg, start, g, sources[i], states[i],
+                                      selector=selector, planner=planner))
         self._links = list({id(r.link): r.link for r in self.robots}.values())
         if fleet.sharing == "all":  # one map: one extrapolator keeps its neighbour lists
             for r in self.robots[1:]:
-                r.sim.extrapolate = self.robots[0].sim.extrapolate
+                r.extrapolate = self.robots[0].extrapolate
 
     @property
     def links(self) -> list[AcousticLink]:
@@ -254,8 +264,8 @@ class Fleet:
             r._refresh()
             ctxs[r.i] = QueryContext(t, r._obs_z(), r.available.copy(), r.model, None,
                                      sum(x.n_sent for x in team))
-        if isinstance(team[0].selector, EBRMSelector):
-            pick = self._ebrm_pick(t, team, ctxs)
+        if hasattr(team[0].selector, "select_team"):
+            pick = self._team_pick(t, team, ctxs)
         else:
             pick = self._turn_pick(team, ctxs)
         if pick is None:
@@ -284,26 +294,22 @@ class Fleet:
                 return r, dec.index, dec.value, len(dec.candidates)
         return None
 
-    def _ebrm_pick(self, t, team, ctxs):
-        """Fleet EBRM: candidates from every robot (Sec. 6.5.1's, each robot's own), valued
-        by the sum over robots holding the model of EVoI and of AVoI
-        (:meth:`~reefscout.explore.query.EBRMSelector.values`); Alg. 2's max of the two."""
-        sel: EBRMSelector = team[0].selector
-        cands = [(r, i) for r in team if r.available.any()
-                 for i in sel.candidates(ctxs[r.i], r._g_sel)]
-        if not cands:
+    def _team_pick(self, t, team, ctxs):
+        """The selector picks among every robot's images (``select_team``); the robots
+        holding the team's reward model get valuations if it needs them."""
+        holders = [j for j, r in enumerate(team) if r.model is team[0].model] \
+            if len(team) > 1 else [0]
+        if not any(r.available.any() for r in team):
             return None
-        holders = [r for r in team if r.model is team[0].model] if len(team) > 1 else team
-        for r in holders:
-            ctxs[r.i].valuation = r._valuation(t)
-        ev, av = sel.values([ctxs[r.i].z[i] for r, i in cands], [ctxs[r.i] for r in holders],
-                            team[0]._g_sel)
-        score = np.maximum(ev, av)
-        best = int(np.argmax(score))
-        if score[best] <= sel.min_value:
+        if team[0].selector.needs_valuation:
+            for j in holders:
+                ctxs[team[j].i].valuation = team[j]._valuation(t)
+        pick = team[0].selector.select_team([ctxs[r.i] for r in team],
+                                            [r._g_sel for r in team], holders)
+        if pick is None:
             return None
-        r, i = cands[best]
-        return r, i, float(score[best]), len(cands)
+        j, index, value, n_cands = pick
+        return team[j], index, value, n_cands
 
     def query(self, gid: int) -> dict:
         """The fleet's query ``gid`` as it now stands: its robot's record with ``id`` the
@@ -356,11 +362,10 @@ def fleet_finds(robots: list[MissionResult], targets: np.ndarray) -> list:
     return sorted(first.values())
 
 
-def run_fleet(world, cfg: MissionConfig, fleet: FleetConfig, rng: np.random.Generator, *,
-              semantic_map=None, supervisor=None, observer=None) -> FleetResult:
-    """Simulate a fleet mission to its end (see :class:`Fleet`)."""
-    f = Fleet(world, cfg, fleet, rng, semantic_map=semantic_map, supervisor=supervisor,
-              observer=observer)
+def run_fleet(world, cfg: MissionConfig, fleet: FleetConfig, rng: np.random.Generator,
+              **kw) -> FleetResult:
+    """Simulate a fleet mission to its end (see :class:`Fleet` for the parameters)."""
+    f = Fleet(world, cfg, fleet, rng, **kw)
     while f.step():
         pass
     return f.result()

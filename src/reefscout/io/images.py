@@ -15,14 +15,12 @@ from typing import Any
 import cv2
 import numpy as np
 
-from .._validate import as_array
 from ..errors import (
     CorruptFileError,
-    DTypeError,
-    ShapeError,
     UnsupportedFormatError,
     ValueRangeError,
 )
+from ..pixels import to_float_image
 from .files import check_file
 
 __all__ = ["IMAGE_SUFFIXES", "RAW_SUFFIXES", "load_image", "save_image", "to_float_image"]
@@ -31,42 +29,6 @@ IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".tif", ".tiff")
 RAW_SUFFIXES = (".dng", ".cr2", ".cr3", ".nef", ".arw", ".raf", ".orf", ".rw2", ".pef", ".srw")
 
 
-def to_float_image(image: Any, *, rgb: bool = True, name: str = "image") -> np.ndarray:
-    """Convert an image array to float32 in [0, 1].
-
-    Accepts ``(H, W)``, ``(H, W, 1)``, ``(H, W, 3)`` or ``(H, W, 4)`` arrays of uint8 (/255),
-    uint16 (/65535) or float (must already lie in [0, 1], finite).  With ``rgb=True`` grey is
-    replicated to 3 channels and alpha dropped; the result is always a new array.
-    """
-    arr = as_array(image, name)
-    if arr.ndim == 3 and arr.shape[2] in (1, 3, 4):
-        if arr.shape[2] == 1:
-            arr = arr[..., 0]
-        elif arr.shape[2] == 4:
-            arr = arr[..., :3]
-    elif arr.ndim != 2:
-        raise ShapeError(f"{name} has shape {arr.shape}; expected (H, W) grey or (H, W, 3) "
-                         "RGB (an alpha channel is allowed and dropped)")
-    if arr.shape[0] == 0 or arr.shape[1] == 0:
-        raise ShapeError(f"{name} has shape {arr.shape}; expected a non-empty image")
-    if arr.dtype == np.uint8:
-        out = arr.astype(np.float32) / np.float32(255)
-    elif arr.dtype == np.uint16:
-        out = arr.astype(np.float32) / np.float32(65535)
-    elif arr.dtype.kind == "f":
-        if not np.all(np.isfinite(arr)):
-            raise ValueRangeError(f"{name} contains NaN or inf; expected finite intensities")
-        lo, hi = float(arr.min()), float(arr.max())
-        if lo < -1e-6 or hi > 1 + 1e-6:
-            raise ValueRangeError(f"{name} has float values in [{lo:.4g}, {hi:.4g}]; expected "
-                                  "[0, 1] (scale it, or pass an integer image)")
-        out = np.clip(arr, 0, 1).astype(np.float32)
-    else:
-        raise DTypeError(f"{name} has dtype {arr.dtype}; expected uint8, uint16 or float in "
-                         "[0, 1]")
-    if rgb and out.ndim == 2:
-        out = np.repeat(out[..., None], 3, axis=2)
-    return out
 
 
 def load_image(path: str | Path, *, rgb: bool = True) -> np.ndarray:

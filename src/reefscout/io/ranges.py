@@ -14,7 +14,7 @@ import cv2
 import numpy as np
 
 from ..errors import CorruptFileError, DTypeError, ShapeError, UnsupportedFormatError
-from ..frame import range_validity
+from ..pixels import range_validity, resample_range
 from .files import check_file
 
 __all__ = ["RANGE_SUFFIXES", "load_range", "resample_range", "save_range"]
@@ -61,22 +61,6 @@ def load_range(path: str | Path) -> tuple[np.ndarray, np.ndarray]:
     return range_validity(r, str(p))
 
 
-def resample_range(range_m: np.ndarray, valid: np.ndarray, shape: tuple[int, int],
-                   method: str = "nearest") -> tuple[np.ndarray, np.ndarray]:
-    """Resample a range map and its mask to ``shape`` (H, W).
-
-    Only ``"nearest"`` is offered: interpolating range across an object edge invents surfaces
-    that do not exist.  Invalid pixels stay invalid.
-    """
-    if method != "nearest":
-        raise UnsupportedFormatError(f"resample method {method!r}; expected 'nearest'")
-    h, w = int(shape[0]), int(shape[1])
-    if h <= 0 or w <= 0:
-        raise ShapeError(f"target shape {shape}; expected positive (H, W)")
-    r = cv2.resize(range_m.astype(np.float32), (w, h), interpolation=cv2.INTER_NEAREST)
-    v = cv2.resize(valid.astype(np.uint8), (w, h), interpolation=cv2.INTER_NEAREST) > 0
-    r[~v] = 0.0
-    return r, v
 
 
 def save_range(path: str | Path, range_m: Any, valid: Any | None = None) -> Path:

@@ -14,6 +14,7 @@ import numpy as np
 from scipy.stats import norm
 
 from .bandits import BernoulliBandit, GaussianBandit
+from .beta import bernoulli_kg, beta_mean, beta_posterior
 from .expected_max import beta_expected_max, normal_expected_max
 
 __all__ = ["BanditBelief", "gaussian_kg"]
@@ -47,9 +48,8 @@ class BanditBelief:
     def __post_init__(self) -> None:
         p = self.problem
         if isinstance(p, BernoulliBandit):
-            self.alpha = p.a + self.s
-            self.beta = p.b + self.n - self.s
-            self.mean = self.alpha / (self.alpha + self.beta)
+            self.alpha, self.beta = beta_posterior(p.a, p.b, self.s, self.n - self.s)
+            self.mean = beta_mean(self.alpha, self.beta)
         elif isinstance(p, GaussianBandit):
             prec = 1 / p.s0**2 + self.n / p.noise_sd**2
             self.sd = 1 / np.sqrt(prec)
@@ -67,8 +67,6 @@ class BanditBelief:
         the knowledge gradient), (trials, K)."""
         p = self.problem
         if isinstance(p, BernoulliBandit):
-            from .policies import bernoulli_kg
-
             return np.maximum(bernoulli_kg(self.alpha, self.beta), 0.0)
         return gaussian_kg(self.mean, self.sd, p.noise_sd)
 

@@ -8,7 +8,9 @@ from __future__ import annotations
 
 import numpy as np
 
+from .bandit_risks import BanditBelief
 from .bandits import BernoulliBandit, GaussianBandit
+from .beta import bernoulli_kg
 
 __all__ = ["MOSS", "UCB1", "AnyMOSS", "Greedy", "KnowledgeGradient", "Policy",
            "ThompsonSampling", "bernoulli_kg"]
@@ -116,24 +118,6 @@ class MOSS(_UCB):
         return self._argmax(self._unplayed_first(idx))
 
 
-def bernoulli_kg(alpha: np.ndarray, beta: np.ndarray) -> np.ndarray:
-    """Knowledge gradient of one more pull of each arm of a Beta-Bernoulli bandit (Frazier et
-    al. 2008), closed form: ``E[max_j mu'_j] - max_j mu_j`` where only arm k's posterior mean
-    changes, to ``(alpha + 1) / (alpha + beta + 1)`` with probability ``alpha / (alpha + beta)``
-    and to ``alpha / (alpha + beta + 1)`` otherwise.  Shapes ``(..., K) -> (..., K)``."""
-    alpha = np.asarray(alpha, np.float64)
-    beta = np.asarray(beta, np.float64)
-    m = alpha / (alpha + beta)
-    K = m.shape[-1]
-    order = np.sort(m, axis=-1)
-    best, second = order[..., -1:], order[..., -2:-1] if K > 1 else np.full_like(m[..., :1],
-                                                                                -np.inf)
-    others = np.where(m == best, second, best)  # max over j != k (ties: the other best)
-    up = (alpha + 1) / (alpha + beta + 1)
-    down = alpha / (alpha + beta + 1)
-    return m * np.maximum(up, others) + (1 - m) * np.maximum(down, others) - np.maximum(m, others)
-
-
 class KnowledgeGradient(Greedy):
     """Online KG (Ryzhov, Powell & Frazier 2012): play ``argmax_k mu_k + (T - t) KG_k`` with
     the Beta-Bernoulli or the normal knowledge gradient."""
@@ -141,8 +125,6 @@ class KnowledgeGradient(Greedy):
     name = "KG"
 
     def select(self, t: int) -> np.ndarray:
-        from .bandit_risks import BanditBelief
-
         belief = BanditBelief(self.problem, self.n, self.s)
         return self._argmax(belief.mean + (self.horizon - t) * belief.expected_voi())
 

@@ -1,8 +1,18 @@
 """Unsupervised online semantic mapping: visual words, cells, a spatiotemporal topic model."""
 
+from .metrics import ami
 from .model import FrameReport, TopicModel, TopicModelConfig
 from .vocabulary import BinaryVocabulary, build_vocabulary, default_vocabulary
 from .words import WordExtractor, Words
 
-__all__ = ["BinaryVocabulary", "FrameReport", "TopicModel", "TopicModelConfig",
-           "WordExtractor", "Words", "build_vocabulary", "default_vocabulary"]
+__all__ = [
+           "BinaryVocabulary",
+           "FrameReport",
+           "TopicModel",
+           "TopicModelConfig",
+           "WordExtractor",
+           "Words",
+           "ami",
+           "build_vocabulary",
+           "default_vocabulary",
+]

@@ -36,6 +36,7 @@ from collections import deque
 import numpy as np
 
 from ..explore.mission import Mission, MissionConfig
+from ..explore.simulate import make_mission
 from ..fleet import Fleet, FleetConfig
 from ..world.files import load_world
 from ..world.reef import generate_world
@@ -169,7 +170,7 @@ class LiveMission:
         source = learned_semantics(self.world, row["seed"], self.fleet_cfg) \
             if self.semantics == "learned" else None
         if self.fleet_cfg is None:
-            mission = Mission(self.world, self.cfg, rng, supervisor=self.supervisor,
+            mission = make_mission(self.world, self.cfg, rng, supervisor=self.supervisor,
                               observer=self._on_event, semantic_map=source)
             self.robots = [mission]
         else:
@@ -396,8 +397,7 @@ class LiveMission:
                 "found": self._n_found(), "n_plans": sum(len(r.plans) for r in self.robots),
                 "stage": min(r["stage"] for r in robots),
                 "model": {"mean": first.model.mean.tolist(), "lo": lo.tolist(),
-                          "hi": hi.tolist(), "alpha": first.model.alpha.tolist(),
-                          "beta": first.model.beta.tolist()},
+                          "hi": hi.tolist(), **first.model.to_dict()},
                 "link": {"bandwidth_bps": self.cfg.bandwidth_bps,
                          "transfer_s": link.transfer_s, "in_flight": in_flight},
                 "version": self.version, "resuming": resuming,

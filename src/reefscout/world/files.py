@@ -9,9 +9,9 @@ import numpy as np
 from .. import __version__
 from ..errors import CorruptFileError, MissingFileError
 from ..io.files import load_npz, save_npz
-from .reef import ReefWorld, WorldConfig
+from .reef import PRESETS, ReefWorld, WorldConfig, generate_world
 
-__all__ = ["load_world", "save_world"]
+__all__ = ["load_world", "open_world", "save_world"]
 
 _ARRAYS = ("fine_labels", "elevation_m", "fractions", "concentration", "target_prob",
            "targets", "fan_xy", "fan_phase", "tint")
@@ -49,3 +49,15 @@ def load_world(folder: str | Path) -> ReefWorld:
         raise CorruptFileError(f"world in {folder}: fine raster {world.fine_labels.shape} does "
                                f"not match the {world.grid.shape} cell grid at factor {f}")
     return world
+
+
+def open_world(name_or_folder: str | Path, seed: int = 0) -> ReefWorld:
+    """A preset world (:data:`~reefscout.world.PRESETS`) generated with ``seed``, or a world
+    folder written by :func:`save_world` (``seed`` is then ignored: the folder holds its own)."""
+    if str(name_or_folder) in PRESETS:
+        return generate_world(str(name_or_folder), seed)
+    path = Path(name_or_folder)
+    if not path.exists():
+        raise MissingFileError(f"world {str(name_or_folder)!r} is neither a preset "
+                               f"{sorted(PRESETS)} nor an existing folder")
+    return load_world(path)

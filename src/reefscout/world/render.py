@@ -3,7 +3,7 @@
 For every pixel the renderer casts the camera ray onto the sea-floor height field, looks up the
 habitat class, texture, shading and targets there to get the true colour ``J``, then applies the
 underwater image formation model ``I = J A(z) + B(z)`` (Eqs. 4.1.1, 4.1.4, 4.1.5, 4.2.1, 4.2.6;
-:class:`~reefscout.world.water.WaterType`) with ``z`` the range along the ray, adds sensor noise
+:class:`~reefscout.water.WaterType`) with ``z`` the range along the ray, adds sensor noise
 (Gaussian read noise and signal-dependent shot noise) and quantises to 8 (or 16) bits.
 
 Rays that do not hit the sea floor (pointing up or beyond ``max_range_m``) see open water: their
@@ -22,10 +22,10 @@ from .._validate import positive_float
 from ..camera import CameraIntrinsics, Pose
 from ..errors import ConfigError
 from ..frame import Frame, FrameTruth
+from ..water import WaterType, water_type
 from ._kernels import cast_rays, fan_mask, form_and_sense, textured_albedo, wrap_coords
 from .reef import ReefWorld
 from .textures import make_tile, texture_spec
-from .water import WaterType, water_type
 
 __all__ = ["Renderer", "SensorNoise"]
 

@@ -18,8 +18,8 @@ from typing import Any
 
 import numpy as np
 
-from .._validate import as_array
-from ..errors import ConfigError, ShapeError
+from ._validate import as_array
+from .errors import ConfigError, ShapeError
 
 __all__ = ["WATER_TYPES", "WaterType", "water_type"]
 

@@ -1,0 +1,118 @@
+"""A mission's configuration and its result (Secs. 6.2.3, 6.5.1-6.5.2)."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .._validate import positive_float, positive_int
+from ..errors import ConfigError
+from .protocols import RewardModel
+
+__all__ = ["MissionConfig", "MissionResult", "step_time"]
+
+
+@dataclass(frozen=True)
+class MissionConfig:
+    """One mission; defaults are the thesis' (Sec. 6.5.1)."""
+
+    mission: str = "search"  # "search" (6.2.3) or "sample" (6.5.2)
+    duration_s: float = 1500.0  # T
+    speed_mps: float = 0.5
+    bandwidth_bps: float = 13_200.0
+    query_bits: float = 400_000.0  # 50 kB JPEG
+    selector: str = "ebrm"  # ebrm | recent | diversity | every (components.SELECTORS)
+    predictor: str = "knn"  # knn | oracle (components.EXTRAPOLATORS)
+    planner: str = "hotspot"  # hotspot | greedy (components.PLANNERS)
+    reward: str = "beta"  # beta | logistic (components.REWARD_MODELS)
+    lengthscale_m: float = 3.5  # r: the area of operations is X_n dilated by r (6.4.4)
+    #: re-plan the search path at least this often in stage 2 (s), as new observations change
+    #: the extrapolated map Z~; None (default): only when a label changes the beliefs or the plan
+    #: runs out, as Sec. 6.4.4 does.  Each re-plan restarts the hotspot coverage from a new
+    #: meta-trajectory; with few labels a 60 s period cost 8 points of gain at 0.825 kbit/s
+    #: (over 32 tektite-like worlds) by re-flying cells between hotspots
+    replan_s: float | None = None
+    resample_s: float = 60.0  # sample selection: re-plan the samples at least this often
+    #: on a re-plan mid-way through covering a hotspot, finish it first if it is still above
+    #: the new reward threshold (``HotspotPlanner.plan(keep=...)``), instead of leaving it
+    #: half-covered for a new meta-trajectory
+    finish_hotspots: bool = True
+    min_replan_s: float = 5.0  # ... and on a new label at most this often (fast links)
+    #: Beta(alpha0, beta0) on every class's target concentration (Eq. 6.4.4; the thesis gives
+    #: no values).  A sparse Beta(1, 9) ("targets are rare") is site-dependent for EBRM:
+    #: +7 to +22 points on booby at every bandwidth, -4.9 on tektite at 1.65 kbit/s (paired;
+    #: README, "Adaptive exploration"); the tables and targets are measured with the flat one
+    prior: tuple[float, float] = (1.0, 1.0)
+    coarse: tuple[float, float, int] | None = None  # (width m, height m, arms); None: preset
+    dense: tuple[float, float, int] | None = None
+    sample_budget: int = 150  # B (6.5.2)
+    baseline_sample_period_s: float = 10.0
+    min_query_value: float = 0.0
+    ebrm_samples: int = 16
+    #: value a query's label from the time it will arrive (Sec. 6.5.1: a 50 kB image takes 30 s
+    #: to 8 min), where the robot will be by then, instead of from the time it is sent
+    value_at_arrival: bool = False
+    #: ``(width m, height m)`` of an image footprint: a cell then holds a target when the sea
+    #: fans inside the image centred on it cover at least ``image_target_fraction`` of it, as
+    #: the thesis labelled its sites (Sec. 6.5.1: "more than 5 % of the pixels"); None: a cell
+    #: holds a target when a fan is in it (the world's own raster)
+    image_targets: tuple[float, float] | None = None
+    image_target_fraction: float = 0.05
+    #: a fixed map (ground truth) is shown to the robot with its classes in a random order per
+    #: mission, as a learned topic model would number them: the presets list sand first, and
+    #: Semantic Diversity's class cycle would otherwise query the least interesting classes
+    #: first by construction (a semantic *source* such as the live pipeline is never reordered)
+    shuffle_classes: bool = True
+    #: with a learned (changing) semantic map, rebuild the reward model from every answered
+    #: query on the image's *current* class distribution whenever the map is re-read, instead
+    #: of applying Eqs. (6.4.21)-(6.4.22) once with the distribution the image had when its
+    #: label arrived (topics drift as the model refines); a fixed map is unaffected
+    relabel: bool = False
+
+    def __post_init__(self) -> None:
+        if self.mission not in ("search", "sample"):
+            raise ConfigError(f"mission={self.mission!r}; expected 'search' or 'sample'")
+        from .components import check_names
+
+        check_names(self)
+        for name in ("duration_s", "speed_mps", "bandwidth_bps", "query_bits",
+                     "lengthscale_m", "resample_s", "baseline_sample_period_s"):
+            positive_float(getattr(self, name), name)
+        if self.replan_s is not None:
+            positive_float(self.replan_s, "replan_s")
+        positive_int(self.sample_budget, "sample_budget")
+        if self.image_targets is not None:
+            if len(self.image_targets) != 2:
+                raise ConfigError(f"image_targets={self.image_targets!r}; expected (width m, "
+                                  "height m)")
+            for v in self.image_targets:
+                positive_float(v, "image_targets")
+        if not 0 < self.image_target_fraction <= 1:
+            raise ConfigError(f"image_target_fraction={self.image_target_fraction}; expected "
+                              "0 < fraction <= 1")
+
+
+@dataclass
+class MissionResult:
+    """Outcome and log of one mission.  ``found``: distinct target cells observed (search) or
+    sampled (sample selection); ``found_t``: time (s) of each find; ``path``: visited cells in
+    order with ``times``; ``queries``: one dict per query (sent, arrival, cell, label, value);
+    ``plans``: one dict per re-plan."""
+
+    found: int
+    found_t: list
+    path: np.ndarray
+    times: np.ndarray
+    queries: list = field(default_factory=list)
+    plans: list = field(default_factory=list)
+    samples: list = field(default_factory=list)
+    model: RewardModel | None = None
+    config: dict = field(default_factory=dict)
+
+
+def step_time(a, b, cfg: MissionConfig, cell_m: float) -> float:
+    """Seconds to fly from cell ``a`` to cell ``b`` (8-connected: 1 or sqrt(2) cells of
+    ``cell_m`` metres) at ``cfg.speed_mps``."""
+    return math.hypot(b[0] - a[0], b[1] - a[1]) * cell_m / cfg.speed_mps

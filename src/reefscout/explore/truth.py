@@ -1,0 +1,69 @@
+"""The simulator's truth: which cells hold targets, and the simulated supervisor who answers
+from it (Sec. 6.5.1).  The robot never reads these; the simulator scores it with them."""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy import ndimage
+
+from .._validate import positive_float
+from ..errors import ConfigError
+from .config import MissionConfig
+
+__all__ = ["GroundTruthSupervisor", "as_supervisor", "image_scale_targets", "mission_targets"]
+
+
+def image_scale_targets(world, footprint_m: tuple[float, float], fraction: float = 0.05
+                        ) -> np.ndarray:
+    """``(R, C)`` bool: cells whose image (a ``footprint_m = (width, height)`` rectangle centred
+    on the cell, in whole cells, clipped to the site) has at least ``fraction`` of its area
+    covered by sea fans, each fan a disc of ``world.config.fan_radius_m`` in its target cell
+    (Sec. 6.5.1's labelling rule)."""
+    w, h = (positive_float(v, "image footprint") for v in footprint_m)
+    if not 0 < fraction <= 1:
+        raise ConfigError(f"fraction={fraction}; expected 0 < fraction <= 1")
+    cell = world.grid.cell_m
+    # the nearest odd number of cells, so that the window is centred on its cell
+    size = tuple(2 * max(0, round((v / cell - 1) / 2)) + 1 for v in (h, w))  # (rows, cols)
+    fans = ndimage.uniform_filter(np.asarray(world.targets, float), size, mode="constant")
+    area = ndimage.uniform_filter(np.ones(world.grid.shape), size, mode="constant")
+    cover = fans / area * (np.pi * world.config.fan_radius_m**2) / cell**2
+    return cover >= fraction - 1e-12
+
+
+def mission_targets(world, cfg: MissionConfig) -> np.ndarray:
+    """``(R, C)`` bool: the reward map R(x) a mission counts and its supervisor answers from:
+    the world's target cells, or the image-scale rule when ``cfg.image_targets`` is set."""
+    if cfg.image_targets is None:
+        return np.asarray(world.targets, bool)
+    return image_scale_targets(world, cfg.image_targets, cfg.image_target_fraction)
+
+
+
+class GroundTruthSupervisor:
+    """The simulated supervisor (Sec. 6.5.1): answers each query, as soon as its image has
+    arrived, with the ground truth ``R(x)`` (or ``answer(cell)`` if given)."""
+
+    def __init__(self, targets: np.ndarray, answer=None):
+        self.targets = np.asarray(targets, bool)
+        self.answer = answer
+        self._ready: list = []
+
+    def deliver(self, query: dict) -> None:
+        cell = tuple(query["cell"])
+        y = self.answer(cell) if self.answer else self.targets[cell]
+        self._ready.append((query["id"], float(y)))
+
+    def answers(self, t: float) -> list:
+        """``(query id, label)`` pairs answered by time ``t``; label ``None`` means unsure."""
+        out, self._ready = self._ready, []
+        return out
+
+
+def as_supervisor(supervisor, targets: np.ndarray):
+    """``supervisor`` if it has the protocol (``deliver``, ``answers``), else a
+    :class:`GroundTruthSupervisor` of ``targets (R, C)`` bool answering with ``supervisor(cell)``
+    when it is a plain callable, or the truth when it is None."""
+    if supervisor is None or (callable(supervisor) and not hasattr(supervisor, "deliver")):
+        return GroundTruthSupervisor(targets, supervisor)
+    return supervisor

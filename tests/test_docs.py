@@ -1,0 +1,49 @@
+"""The docs' code runs as written: every ```python block of the pages below, in order, in one
+namespace per page (a newcomer pastes them one after the other)."""
+
+import re
+from pathlib import Path
+
+import pytest
+
+DOCS = Path(__file__).parents[1] / "docs"
+
+
+def _blocks(page: Path) -> list[str]:
+    return re.findall(r"```python\n(.*?)```", page.read_text(), re.S)
+
+
+@pytest.mark.parametrize("page", ["extending.md"])
+def test_the_code_on_the_page_runs(page, capsys):
+    blocks = _blocks(DOCS / page)
+    assert blocks, f"{page} has no python blocks"
+    ns: dict = {"__name__": "__docs__"}
+    for i, code in enumerate(blocks):
+        exec(compile(code, f"{page}[block {i}]", "exec"), ns)
+    out = capsys.readouterr().out
+    assert "targets" in out
+
+
+def test_the_extending_examples_are_short_and_leave_explore_alone():
+    """The issue's promise: a query selector in under 50 lines, by following the page."""
+    selector = next(b for b in _blocks(DOCS / "extending.md") if "class MostUncertain" in b)
+    assert len(selector.strip().splitlines()) < 50
+    assert "reefscout.explore." not in selector.replace("from reefscout.explore import", "")
+
+
+@pytest.mark.slow
+def test_the_demo_page_states_what_the_demo_prints(tmp_path):
+    """docs/guide/demo.md's seed-0 line is the demo's own result (about a minute)."""
+    import json
+
+    from reefscout.experiments.demo import run_demo
+
+    text = (DOCS / "guide" / "demo.md").read_text()
+    m = re.search(r"\*\*(\d+) targets against (\d+) for the survey \(([-+]\d+\.\d) %\)\*\*",
+                  text)
+    assert m, "demo.md has no seed-0 result line"
+    run_demo(tmp_path, seed=0)
+    log = json.loads((tmp_path / "log.json").read_text())
+    found, base = log["found"], log["survey_found"]
+    assert (found, base) == (int(m.group(1)), int(m.group(2)))
+    assert f"{100 * (found - base) / base:+.1f}" == m.group(3)
