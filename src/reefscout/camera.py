@@ -98,6 +98,16 @@ class CameraIntrinsics:
         d /= np.linalg.norm(d, axis=-1, keepdims=True)
         return d.astype(dtype)
 
+    def z_to_range(self, z_m: Any) -> np.ndarray:
+        """Range along each pixel's ray ``(height, width)`` from z-depth ``z_m (height,
+        width)`` (the distance along the optical axis, what stereo and learned depth give):
+        ``range = z * |(u - cx) / fx, (v - cy) / fy, 1|``.  Non-finite or non-positive depths
+        stay as they are (invalid)."""
+        z = as_array(z_m, "z_m").astype(np.float32)
+        if z.shape != self.shape:
+            raise ShapeError(f"depth map is {z.shape} but the intrinsics are for {self.shape}")
+        return z / self.rays()[..., 2]
+
     def backproject(self, uv: Any, range_m: Any) -> np.ndarray:
         """Camera-frame points ``(..., 3)`` of pixels ``uv (..., 2)`` at ``range_m (...)``."""
         uv = as_array(uv, "uv").astype(np.float64)

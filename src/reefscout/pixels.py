@@ -15,7 +15,7 @@ import numpy as np
 from ._validate import as_array, check_ndim, check_numeric
 from .errors import DTypeError, ShapeError, UnsupportedFormatError, ValueRangeError
 
-__all__ = ["range_validity", "resample_range", "to_float_image"]
+__all__ = ["range_validity", "range_warnings", "resample_range", "to_float_image"]
 
 
 def to_float_image(image: Any, *, rgb: bool = True, name: str = "image") -> np.ndarray:
@@ -89,3 +89,29 @@ def resample_range(range_m: np.ndarray, valid: np.ndarray, shape: tuple[int, int
     v = cv2.resize(valid.astype(np.uint8), (w, h), interpolation=cv2.INTER_NEAREST) > 0
     r[~v] = 0.0
     return r, v
+
+
+#: beyond this a range map is implausible for imaging through water (light is gone by ~30 m)
+MAX_PLAUSIBLE_RANGE_M = 100.0
+
+
+def range_warnings(range_m: np.ndarray, valid: np.ndarray, name: str = "range map") -> list[str]:
+    """Plausibility warnings for a range map in metres (``range_validity``'s output): ranges
+    beyond :data:`MAX_PLAUSIBLE_RANGE_M` (millimetres given as metres?), all below 5 cm
+    (kilometres? a normalised depth?), or fewer than 10 % valid pixels."""
+    out = []
+    if not valid.any():
+        return [f"{name} has no valid pixel"]
+    r = range_m[valid]
+    hi, med = float(r.max()), float(np.median(r))
+    if hi > MAX_PLAUSIBLE_RANGE_M:
+        out.append(f"{name} reaches {hi:.4g} m (median {med:.4g} m), beyond the "
+                   f"{MAX_PLAUSIBLE_RANGE_M:g} m light travels through water: millimetres "
+                   "read as metres? (16-bit PNGs are read as mm; other formats as m)")
+    elif hi < 0.05:
+        out.append(f"{name} is below 5 cm everywhere (max {hi:.3g} m): a normalised or "
+                   "inverse depth rather than metres?")
+    frac = float(valid.mean())
+    if frac < 0.1:
+        out.append(f"{name} is valid on {frac:.1%} of its pixels only")
+    return out

@@ -27,6 +27,18 @@ __all__ = ["app", "main"]
 
 app = typer.Typer(help="reefscout: human-in-the-loop adaptive visual exploration for "
                        "underwater robots.", no_args_is_help=True, add_completion=False)
+def _version(value: bool) -> None:
+    if value:
+        typer.echo(f"reefscout {__version__}")
+        raise typer.Exit()
+
+
+@app.callback()
+def _root(version: bool = typer.Option(False, "--version", callback=_version, is_eager=True,
+                                       help="Print the version and exit.")) -> None:
+    """reefscout: human-in-the-loop adaptive visual exploration for underwater robots."""
+
+
 app.add_typer(world_app, name="world")
 app.add_typer(color_app, name="color")
 app.add_typer(map_app, name="map")
@@ -77,11 +89,17 @@ app.command()(serve)
 
 
 def main() -> None:
-    """Entry point: turns :class:`InputError` into a one-line message and exit code 2."""
+    """Entry point: turns :class:`InputError` and file-system errors (a missing file, a file
+    where a folder was expected, no permission) into a one-line message and exit code 2."""
     logging.basicConfig(level=logging.WARNING)
     try:
         app()
     except InputError as exc:
         console.print(f"[red]error:[/red] {escape(str(exc))}", soft_wrap=True)
+        sys.exit(2)
+    except OSError as exc:
+        where = f"{exc.filename}: " if exc.filename else ""
+        console.print(f"[red]error:[/red] {escape(where + (exc.strerror or str(exc)))}",
+                      soft_wrap=True)
         sys.exit(2)
 

@@ -160,3 +160,75 @@ def mission_map(path, world) -> np.ndarray | None:
                      if filled else ""))
     return Z
 
+
+
+@contextmanager
+def written_atomically(path, *, folder: bool = False) -> Iterator:
+    """Yield a temporary path beside ``path`` to write to; on success it replaces ``path``
+    (a folder's files are moved into ``path``, which may exist), on failure it is removed:
+    an interrupted or failed command leaves no half-written output behind."""
+    import os
+    import shutil
+    from pathlib import Path
+
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.stem}.partial-{os.getpid()}{path.suffix}")  # same suffix
+    if folder:
+        tmp.mkdir(exist_ok=True)
+    try:
+        yield tmp
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True) if tmp.is_dir() else tmp.unlink(missing_ok=True)
+        raise
+    if folder:
+        path.mkdir(exist_ok=True)
+        for f in tmp.iterdir():
+            os.replace(f, path / f.name)
+        tmp.rmdir()
+    else:
+        os.replace(tmp, path)
+
+
+_SIDE_WORDS = ("range", "depth", "dist", "distance", "image", "img", "rgb", "color", "colour")
+
+
+def pair_key(stem: str) -> str:
+    """A file stem without a range/depth/image word at either end (``depth_3047`` ->
+    ``3047``, ``3047_range`` -> ``3047``)."""
+    s = stem.lower()
+    for _ in range(2):
+        for w in _SIDE_WORDS:
+            s = re.sub(rf"^{w}[_\-. ]+|[_\-. ]+{w}$", "", s)
+    return s
+
+
+def pair_by_name(images: list, ranges: list) -> list[tuple]:
+    """Each image file with the range map of the same name: the same stem, or the same
+    once a range/depth/image word at either end is dropped (``3047.png`` with
+    ``3047.tif``, ``3047_range.tif`` or ``depth_3047.png``).  Raises :class:`InputError`
+    naming images without a range map, range maps without an image, and names that match
+    twice."""
+    def index(paths, what):
+        out: dict = {}
+        for p in paths:
+            k = pair_key(p.stem)
+            if k in out:
+                raise InputError(f"{what} {out[k].name} and {p.name} both match the name "
+                                 f"{k!r}; expected one per image")
+            out[k] = p
+        return out
+
+    im, rg = index(images, "images"), index(ranges, "range maps")
+    lonely = sorted(set(im) - set(rg))
+    spare = sorted(set(rg) - set(im))
+    if lonely or spare:
+        def show(keys, d):
+            return ", ".join(d[k].name for k in keys[:5]) + (" ..." if len(keys) > 5 else "")
+        raise InputError("images and range maps are paired by file name; "
+                         + (f"{len(lonely)} images have no range map ({show(lonely, im)})"
+                            if lonely else "")
+                         + ("; " if lonely and spare else "")
+                         + (f"{len(spare)} range maps have no image ({show(spare, rg)})"
+                            if spare else ""))
+    return [(p, rg[pair_key(p.stem)]) for p in sorted(images)]

@@ -8,10 +8,65 @@ import numpy as np
 import typer
 
 from ..errors import InputError
-from ._common import console, progress_bar, reporting
+from ._common import console, progress_bar
 
 color_app = typer.Typer(help="Underwater colour correction (DeepSeeColor, thesis ch. 4).",
                         no_args_is_help=True)
+
+
+DEPTH_KIND_HELP = ("What the range maps hold: 'range' (distance along each pixel's ray, what "
+                   "attenuation depends on; what reefscout writes) or 'z' (distance along the "
+                   "optical axis: stereo and learned depth; converted with --hfov).")
+
+
+def _check_dir(path: Path, what: str) -> None:
+    if not path.exists():
+        raise InputError(f"{what} {path} does not exist")
+    if not path.is_dir():
+        raise InputError(f"{what} {path} is a file; expected a folder")
+
+
+def _range(range_map: Path, *, depth_kind: str, hfov: float, warn: bool = True):
+    """``(range_m, valid)`` of a range map file (converted from z-depth when ``depth_kind ==
+    'z'``), refusing one without a valid pixel and warning about implausible ranges."""
+    from ..camera import CameraIntrinsics
+    from ..io import load_range
+    from ..pixels import range_warnings
+
+    r, valid = load_range(range_map)
+    if not valid.any():
+        raise InputError(f"range map {range_map} has no valid pixel (all NaN, zero or "
+                         "negative); expected ranges in metres")
+    if depth_kind == "z":
+        cam = CameraIntrinsics.from_fov(r.shape[1], r.shape[0], hfov)
+        r = np.where(valid, cam.z_to_range(r), 0.0).astype(np.float32)
+    if warn:
+        for w in range_warnings(r, valid, f"range map {range_map.name}"):
+            console.print(f"[yellow]warning:[/yellow] {w}")
+    return r, valid
+
+
+def _frame(image: Path, range_map: Path, *, resample: bool, depth_kind: str, hfov: float,
+           warn: bool = True):
+    """A :class:`~reefscout.frame.Frame` from an image file and its range map (see
+    :func:`_range`)."""
+    from ..frame import Frame
+    from ..io import load_image
+
+    img = load_image(image)
+    r, valid = _range(range_map, depth_kind=depth_kind, hfov=hfov, warn=warn)
+    return Frame.from_arrays(img, np.where(valid, r, np.nan),
+                             resample="nearest" if resample else None)
+
+
+def _depth_kind(depth_kind: str, hfov: float) -> str:
+    from .._validate import positive_float
+
+    if depth_kind not in ("range", "z"):
+        raise InputError(f"--depth-kind {depth_kind!r}; expected 'range' or 'z'")
+    if not 0 < positive_float(hfov, "--hfov") < 180:
+        raise InputError(f"--hfov {hfov}; expected a field of view in (0, 180) degrees")
+    return depth_kind
 
 
 @color_app.command("correct")
@@ -22,6 +77,8 @@ def color_correct(
                              "--save-intermediates."),
     iters: int = typer.Option(800, help="Parameter-update iterations."),
     resample: bool = typer.Option(False, help="Resample a range map of another size (nearest)."),
+    depth_kind: str = typer.Option("range", help=DEPTH_KIND_HELP),
+    hfov: float = typer.Option(60.0, help="Horizontal field of view (deg) for --depth-kind z."),
     save_intermediates: bool = typer.Option(
         False, help="Also write direct signal, backscatter, attenuation gain and parameters."),
     params: Path | None = typer.Option(None, help="Start from these parameters (JSON)."),
@@ -37,17 +94,21 @@ def color_correct(
     from .._validate import positive_int
     from ..color import DeepSeeColor
     from ..errors import UnsupportedFormatError
-    from ..io import load_frame, save_image
+    from ..io import save_image
     from ..io.images import IMAGE_SUFFIXES
+    from ._common import written_atomically
 
     # refuse what would fail only after the fit
     iters = positive_int(iters, "--iters")
     threads = positive_int(threads, "--threads")
+    _depth_kind(depth_kind, hfov)
     if not save_intermediates and out.suffix.lower() not in IMAGE_SUFFIXES:
         raise UnsupportedFormatError(f"-o {out}: expected an image file ending in "
                                      f"{', '.join(IMAGE_SUFFIXES)} (or a folder with "
                                      "--save-intermediates)")
-    frame = load_frame(image, range_map, resample="nearest" if resample else None)
+    if params is not None and not params.is_file():
+        raise InputError(f"--params {params} is not a file")
+    frame = _frame(image, range_map, resample=resample, depth_kind=depth_kind, hfov=hfov)
     dsc = (DeepSeeColor.from_json(params, device=device, threads=threads) if params else
            DeepSeeColor(device=device, rng=np.random.default_rng(seed), threads=threads))
     with progress_bar() as prog:
@@ -57,17 +118,20 @@ def color_correct(
     res = dsc.correct(frame.image, frame.range_m, valid=frame.valid,
                       intermediates=save_intermediates)
     if save_intermediates:
-        out.mkdir(parents=True, exist_ok=True)
-        save_image(out / "corrected.png", res.J)
-        save_image(out / "direct.png", np.clip(res.direct, 0, 1))
-        save_image(out / "backscatter.png", np.clip(res.backscatter, 0, 1))
-        g = np.log(res.gain) / np.log(dsc.config.max_gain)  # log scale: 1x -> 0, max -> 1
-        save_image(out / "attenuation_gain.png", np.clip(g, 0, 1))
-        dsc.to_json(out / "parameters.json")
-        console.print(f"wrote corrected, direct, backscatter, attenuation_gain and parameters "
-                      f"to {out}")
+        with written_atomically(out, folder=True) as tmp:
+            save_image(tmp / "corrected.png", res.J)
+            save_image(tmp / "direct.png", np.clip(res.direct, 0, 1))
+            save_image(tmp / "backscatter.png", np.clip(res.backscatter, 0, 1))
+            g = np.log(res.gain) / np.log(dsc.config.max_gain)  # log scale: 1x -> 0, max -> 1
+            save_image(tmp / "attenuation_gain.png", np.clip(g, 0, 1))
+            _scales_figure(tmp / "scales.png", res, dsc, frame)
+            dsc.to_json(tmp / "parameters.json")
+        console.print(f"wrote {out}/: corrected.png, direct.png, backscatter.png, "
+                      "attenuation_gain.png (log scale: black 1x, white the maximum gain), "
+                      "scales.png (the same with colour bars) and parameters.json")
     else:
-        save_image(out, res.J)
+        with written_atomically(out) as tmp:
+            save_image(tmp, res.J)
         console.print(f"wrote {out}")
     w = dsc.water()
     console.print(f"red gain at {frame.range_m[frame.valid].max():.1f} m: "
@@ -75,75 +139,92 @@ def color_correct(
                   f" lost pixels: {res.lost.any(-1).mean():.1%}")
 
 
+def _scales_figure(path: Path, res, dsc, frame) -> None:
+    """Backscatter and attenuation gain with colour bars (their units), and the range map in
+    metres."""
+    from .._plot import pyplot
+
+    plt = pyplot()
+    fig, ax = plt.subplots(1, 3, figsize=(15, 4))
+    im = ax[0].imshow(np.where(frame.valid, frame.range_m, np.nan), cmap="viridis")
+    fig.colorbar(im, ax=ax[0], label="range (m)")
+    im = ax[1].imshow(res.backscatter.mean(-1), cmap="magma", vmin=0)
+    fig.colorbar(im, ax=ax[1], label="backscatter (mean of R, G, B; image units 0-1)")
+    im = ax[2].imshow(res.gain[..., 0], cmap="inferno", vmin=1)
+    fig.colorbar(im, ax=ax[2], label="red attenuation gain (x)")
+    for a, t in zip(ax, ("range map", "backscatter B(z)", "gain 1 / A_red(z)"), strict=True):
+        a.set_title(t)
+        a.set_axis_off()
+    fig.tight_layout()
+    fig.savefig(path, dpi=90)
+    plt.close(fig)
+
+
 @color_app.command("stream")
 def color_stream(
     folder: Path = typer.Argument(..., help="A frame folder (reefscout world render), or a "
                                   "folder of images with --ranges."),
     out: Path = typer.Option(..., "--out", "-o", help="Folder for the corrected frames."),
-    ranges: Path | None = typer.Option(None, help="Folder of range maps, matched to the images "
-                                       "in sorted order."),
+    ranges: Path | None = typer.Option(None, help="Folder of range maps, paired with the "
+                                       "images by file name (3047.png with 3047.tif, "
+                                       "3047_range.tif or depth_3047.png)."),
     first_iters: int = typer.Option(500, help="Iterations on the first frame."),
     iters: int = typer.Option(5, help="Warm-started iterations on each later frame."),
     resample: bool = typer.Option(False, help="Resample range maps of another size."),
+    depth_kind: str = typer.Option("range", help=DEPTH_KIND_HELP),
+    hfov: float = typer.Option(60.0, help="Horizontal field of view (deg) for --depth-kind z."),
     device: str = typer.Option("cpu"),
 ) -> None:
     """Correct a sequence, warm-starting parameters and optimiser state frame to frame.
 
     Example: reefscout color stream frames/tektite1 -o corrected/ --iters 5
     """
+    from .._validate import positive_int
     from ..color import DeepSeeColor
-    from ..io import FrameFolder, load_frame, save_image
+    from ..io import FrameFolder, save_image
     from ..io.images import IMAGE_SUFFIXES
     from ..io.ranges import RANGE_SUFFIXES
+    from ._common import pair_by_name, pair_key, written_atomically
 
+    # everything that can be refused is refused before the first (slow) frame
+    first_iters = positive_int(first_iters, "--first-iters")
+    iters = positive_int(iters, "--iters")
+    _depth_kind(depth_kind, hfov)
+    _check_dir(folder, "frame folder")
     if (folder / "folder.json").exists():
         ff = FrameFolder(folder)
+        if not len(ff):
+            raise InputError(f"frame folder {folder} holds no frames")
         items = [(f"{i:06d}", (lambda i=i: ff[i])) for i in range(len(ff))]
     else:
         if ranges is None:
             raise InputError(f"{folder} is not a frame folder; pass --ranges DIR with one range "
                              "map per image")
-        imgs = sorted(p for p in folder.iterdir() if p.suffix.lower() in IMAGE_SUFFIXES)
-        rngs = sorted(p for p in ranges.iterdir() if p.suffix.lower() in RANGE_SUFFIXES)
-        if len(imgs) != len(rngs) or not imgs:
-            raise InputError(f"{len(imgs)} images in {folder} but {len(rngs)} range maps in "
-                             f"{ranges}; expected the same, non-zero number")
-        items = [(i.stem, (lambda i=i, r=r: load_frame(
-            i, r, resample="nearest" if resample else None))) for i, r in zip(imgs, rngs,
-                                                                                strict=True)]
-    out.mkdir(parents=True, exist_ok=True)
+        _check_dir(ranges, "--ranges")
+        files = sorted(folder.iterdir())
+        rngs = [p for p in sorted(ranges.iterdir()) if p.suffix.lower() in RANGE_SUFFIXES]
+        if ranges.resolve() == folder.resolve():  # one folder: range maps say so by name
+            rngs = [p for p in rngs if pair_key(p.stem) != p.stem.lower()]
+        imgs = [p for p in files if p.suffix.lower() in IMAGE_SUFFIXES and p not in rngs]
+        if not imgs:
+            raise InputError(f"no images ({', '.join(IMAGE_SUFFIXES)}) in {folder}")
+        pairs = pair_by_name(imgs, rngs)
+        with progress_bar() as prog:  # every range map checked before any correction
+            task = prog.add_task("checking range maps", total=len(pairs))
+            for _, r in pairs:
+                _range(r, depth_kind=depth_kind, hfov=hfov)
+                prog.advance(task)
+        items = [(i.stem, (lambda i=i, r=r: _frame(i, r, resample=resample,
+                                                   depth_kind=depth_kind, hfov=hfov,
+                                                   warn=False))) for i, r in pairs]
     dsc = DeepSeeColor(device=device)
-    with progress_bar() as prog:
+    with written_atomically(out, folder=True) as tmp, progress_bar() as prog:
         task = prog.add_task("correcting", total=len(items))
         for k, (name, get) in enumerate(items):
             f = get()
             dsc.fit(f.image, f.range_m, valid=f.valid, iters=first_iters if k == 0 else iters,
                     resample_every=50 if k == 0 else 0)
-            save_image(out / f"{name}.png", dsc.correct(f.image, f.range_m, valid=f.valid).J)
+            save_image(tmp / f"{name}.png", dsc.correct(f.image, f.range_m, valid=f.valid).J)
             prog.advance(task)
-    dsc.to_json(out / "parameters.json")
-    console.print(f"wrote {len(items)} corrected frames to {out}")
-
-
-@color_app.command("reproduce")
-def color_reproduce(
-    name: str = typer.Argument("all", help="timing, quality, real or all."),
-    out: Path = typer.Option(Path("results/color"), "--out", "-o"),
-    quick: bool = typer.Option(False, help="Small sizes for CI."),
-    seed: int = typer.Option(0),
-) -> None:
-    """Reproduce the colour experiments (Tables 4.1-4.3 style) into results folders.
-
-    Example: reefscout color reproduce quality --out results/color
-    """
-    from ..experiments.color import EXPERIMENTS
-
-    names = list(EXPERIMENTS) if name == "all" else [name]
-    for n in names:
-        if n not in EXPERIMENTS:
-            raise InputError(f"unknown experiment {n!r}; expected one of {list(EXPERIMENTS)} "
-                             "or all")
-        with reporting(f"color {n}") as say:
-            folder = EXPERIMENTS[n](out / n, seed=seed, quick=quick,
-                                    progress=lambda msg, n=n, say=say: say(f"color {n}: {msg}"))
-        console.print((folder / "table.md").read_text())
+        dsc.to_json(tmp / "parameters.json")
+    console.print(f"wrote {len(items)} corrected frames (NAME.png) and parameters.json to {out}")

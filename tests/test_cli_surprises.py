@@ -1,0 +1,134 @@
+"""The command line never surprises (issue #29): file problems are one-line errors, images
+pair with range maps by name, everything is refused before the work starts, a failed run
+leaves no output, implausible ranges are flagged and z-depth is converted."""
+
+import subprocess
+import sys
+
+import cv2
+import numpy as np
+import pytest
+from typer.testing import CliRunner
+
+from reefscout.camera import CameraIntrinsics
+from reefscout.cli import app
+from reefscout.cli._common import pair_by_name, written_atomically
+from reefscout.errors import InputError
+from reefscout.io import save_range
+
+runner = CliRunner()
+
+
+def _cli(*args):
+    return subprocess.run([sys.executable, "-m", "reefscout", *args], capture_output=True,
+                          text=True, timeout=120)
+
+
+def test_version_and_file_errors_without_tracebacks(tmp_path):
+    from reefscout import __version__
+
+    p = _cli("--version")
+    assert p.returncode == 0 and p.stdout.strip() == f"reefscout {__version__}"
+    (tmp_path / "a_file").write_text("x")
+    for args, why in ((["color", "stream", str(tmp_path / "nowhere"), "-o", str(tmp_path / "o")],
+                       "does not exist"),
+                      (["color", "stream", str(tmp_path), "--ranges", str(tmp_path / "a_file"),
+                        "-o", str(tmp_path / "o")], "is a file"),
+                      (["color", "correct", str(tmp_path / "no.png"), str(tmp_path / "no.tif"),
+                        "-o", str(tmp_path / "o.png")], "no.png")):
+        p = _cli(*args)
+        assert p.returncode == 2, p.stderr
+        assert "Traceback" not in p.stderr and why in p.stderr and "error:" in p.stderr
+
+
+def test_pairing_is_by_name_not_by_order(tmp_path):
+    imgs = [tmp_path / n for n in ("3047.png", "3374.png", "0001.png")]
+    rngs = [tmp_path / n for n in ("depth_3374.tif", "3047_range.tif", "0001.npy")]
+    pairs = pair_by_name(imgs, rngs)
+    assert [(a.name, b.name) for a, b in pairs] == [
+        ("0001.png", "0001.npy"), ("3047.png", "3047_range.tif"), ("3374.png", "depth_3374.tif")]
+    with pytest.raises(InputError, match=r"1 images have no range map .*3374\.png"):
+        pair_by_name(imgs, rngs[1:])
+    with pytest.raises(InputError, match="both match"):
+        pair_by_name(imgs, [*rngs, tmp_path / "range_0001.tif"])
+
+
+def test_written_atomically_leaves_nothing_on_failure(tmp_path):
+    out = tmp_path / "out"
+    with pytest.raises(RuntimeError), written_atomically(out, folder=True) as tmp:
+        (tmp / "half.png").write_bytes(b"x")
+        raise RuntimeError("interrupted")
+    assert list(tmp_path.iterdir()) == []
+    with written_atomically(tmp_path / "f.png") as tmp:
+        assert tmp.suffix == ".png"
+        tmp.write_bytes(b"done")
+    assert (tmp_path / "f.png").read_bytes() == b"done" and len(list(tmp_path.iterdir())) == 1
+
+
+def _scene(tmp_path, rng, n=2, *, ranges=None):
+    from reefscout.color.scenes import make_scene
+    from tests.test_color import smooth_colour_image
+
+    sc = make_scene(smooth_colour_image((48, 64), rng), "hard", rng)
+    (tmp_path / "imgs").mkdir()
+    (tmp_path / "rngs").mkdir()
+    for k in range(n):
+        cv2.imwrite(str(tmp_path / "imgs" / f"{k}.png"), (sc.image * 255).astype(np.uint8))
+        save_range(tmp_path / "rngs" / f"depth_{k}.tif",
+                   sc.range_m if ranges is None else ranges(k, sc.range_m))
+    return sc
+
+
+def test_stream_refuses_a_bad_range_map_before_any_frame_and_writes_nothing(tmp_path, rng):
+    _scene(tmp_path, rng, 3, ranges=lambda k, r: np.full_like(r, np.nan) if k == 2 else r)
+    res = runner.invoke(app, ["color", "stream", str(tmp_path / "imgs"), "--ranges",
+                              str(tmp_path / "rngs"), "-o", str(tmp_path / "s"),
+                              "--first-iters", "2000"])
+    assert res.exit_code != 0 and "depth_2.tif has no valid pixel" in str(res.exception)
+    assert "correcting" not in res.output  # refused in the check, before the slow first fit
+    assert not (tmp_path / "s").exists()
+    res = runner.invoke(app, ["color", "stream", str(tmp_path / "imgs"), "--ranges",
+                              str(tmp_path / "rngs"), "-o", str(tmp_path / "s"), "--iters", "-5"])
+    assert res.exit_code != 0 and "--iters" in str(res.exception)
+    assert not (tmp_path / "s").exists()
+
+
+def test_millimetres_given_as_metres_are_flagged(tmp_path, rng):
+    _scene(tmp_path, rng, 1, ranges=lambda k, r: r * 1000)
+    res = runner.invoke(app, ["color", "stream", str(tmp_path / "imgs"), "--ranges",
+                              str(tmp_path / "rngs"), "-o", str(tmp_path / "s"),
+                              "--first-iters", "5"])
+    assert res.exit_code == 0, res.output
+    assert "millimetres read as metres" in res.output.replace("\n", " ")
+    assert (tmp_path / "s" / "0.png").exists() and (tmp_path / "s" / "parameters.json").exists()
+    assert not list(tmp_path.glob(".s.partial*"))
+
+
+def test_z_depth_becomes_range_along_each_ray():
+    """Closed form: a flat floor at z = 2 m seen straight down has range 2 / cos(theta), theta
+    the ray's angle to the optical axis."""
+    cam = CameraIntrinsics.from_fov(9, 7, 70.0)
+    r = cam.z_to_range(np.full((7, 9), 2.0))
+    u = (np.arange(9) - cam.cx) / cam.fx
+    v = (np.arange(7) - cam.cy) / cam.fy
+    want = 2.0 * np.sqrt(1 + u[None] ** 2 + v[:, None] ** 2)
+    np.testing.assert_allclose(r, want, rtol=1e-6)
+    assert r[3, 4] == pytest.approx(2.0)
+
+
+def test_stream_with_z_depth_matches_stream_with_the_converted_range(tmp_path, rng):
+    sc = _scene(tmp_path, rng, 1)
+    cam = CameraIntrinsics.from_fov(64, 48, 60.0)
+    z = sc.range_m / np.maximum(cam.z_to_range(np.ones((48, 64))), 1e-9)  # range -> z
+    save_range(tmp_path / "rngs" / "depth_0.tif", z)
+    common = ["--first-iters", "10", "--ranges", str(tmp_path / "rngs")]
+    res = runner.invoke(app, ["color", "stream", str(tmp_path / "imgs"), "-o",
+                              str(tmp_path / "z"), "--depth-kind", "z", *common])
+    assert res.exit_code == 0, res.output
+    save_range(tmp_path / "rngs" / "depth_0.tif", sc.range_m)
+    res = runner.invoke(app, ["color", "stream", str(tmp_path / "imgs"), "-o",
+                              str(tmp_path / "r"), *common])
+    assert res.exit_code == 0, res.output
+    a = cv2.imread(str(tmp_path / "z" / "0.png")).astype(int)
+    b = cv2.imread(str(tmp_path / "r" / "0.png")).astype(int)
+    assert np.abs(a - b).max() <= 2  # float32 round trip of the conversion
