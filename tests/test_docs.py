@@ -4,6 +4,7 @@ namespace per page (a newcomer pastes them one after the other)."""
 import re
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 DOCS = Path(__file__).parents[1] / "docs"
@@ -47,3 +48,19 @@ def test_the_demo_page_states_what_the_demo_prints(tmp_path):
     found, base = log["found"], log["survey_found"]
     assert (found, base) == (int(m.group(1)), int(m.group(2)))
     assert f"{100 * (found - base) / base:+.1f}" == m.group(3)
+
+
+def test_the_run_jobs_snippet_runs_as_a_script(tmp_path):
+    """Pasted into a file and run, the parallel sweep works (local processes import the job
+    function from the script by name)."""
+    import subprocess
+    import sys
+
+    code = _blocks(DOCS / "guide" / "parallel.md")[0]
+    (tmp_path / "sweep.py").write_text(code)
+    p = subprocess.run([sys.executable, "sweep.py"], cwd=tmp_path, capture_output=True,
+                       text=True, timeout=300)
+    assert p.returncode == 0, p.stderr
+    means = [float(v) for v in p.stdout.split()]
+    assert len(means) == 8
+    np.testing.assert_allclose(means, np.linspace(0, 1, 8), atol=4 / np.sqrt(1000))  # 4 sd

@@ -65,6 +65,8 @@ def test_map_build_cli(tmp_path):
     smap = load_semantic_map(tmp_path / "map")
     assert smap.truth is not None and smap.observed.mean() > 0.5
     assert (tmp_path / "map.png").exists()
+    assert "map_model.npz" in res.output.replace("\n", "")  # the file `fuse maps` needs
+    assert (tmp_path / "map_model.npz").exists()
     assert np.all(smap.labels()[~smap.observed] == -1)
     res = runner.invoke(app, ["map", "build", "--out", str(tmp_path / "x")])
     assert res.exit_code != 0

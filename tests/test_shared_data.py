@@ -84,3 +84,39 @@ def test_topic_model_runs_on_every_real_frame(shared_data, tmp_path):
     assert all(float(r["labelled_fraction"]) > 0.9 for r in table)
     assert all(int(r["topics_in_frame"]) >= 1 for r in table)
     assert (out / "figures" / "segmentation.png").stat().st_size > 10_000
+
+
+def test_taglab_class_names_come_from_the_project(shared_data, tmp_path):
+    """Each colour of the exported label map is named by the TagLab project that made it
+    (the class colours of its annotations), and the CLI takes concentrations by name."""
+    import json
+
+    from typer.testing import CliRunner
+
+    from reefscout.cli import app
+    from reefscout.io import taglab_class_names
+    from reefscout.world import load_world
+
+    tag = shared_data / "taglab"
+    raster = load_label_raster(tag / "VOS_label.png")
+    names = taglab_class_names(tag / "small_annotated_area_project.json", raster)
+    doc = json.loads((tag / "small_annotated_area_project.json").read_text())
+    colours = {tuple(lab["fill"]): name for name, lab in doc["labels"].items()}
+    for c, name in zip(raster.colours, names, strict=True):
+        assert name == colours.get(tuple(int(v) for v in c), "background")
+    annotated = {a["class name"] for a in doc["images"][0]["annotations"]["regions"]}
+    assert set(names) - {"background"} <= annotated  # the classes drawn on this plot
+    assert names[0] == "background" and "Pocillopora" in names
+    res = CliRunner().invoke(app, ["world", "from-labels", str(tag / "VOS_label.png"),
+                                   "--project", str(tag / "small_annotated_area_project.json"),
+                                   "--pixel-m", "0.01", "--concentrations", "Pocillopora=0.3",
+                                   "--out", str(tmp_path / "w")])
+    assert res.exit_code == 0, res.output
+    w = load_world(tmp_path / "w")
+    by_name = {c.name: c.target_concentration for c in w.config.classes}
+    assert by_name["Pocillopora"] == 0.3 and by_name["Porite_massive"] == 0.02
+    res = CliRunner().invoke(app, ["world", "from-labels", str(tag / "VOS_label.png"),
+                                   "--project", str(tag / "small_annotated_area_project.json"),
+                                   "--pixel-m", "0.01", "--concentrations", "Acropora=0.3",
+                                   "--out", str(tmp_path / "x")])
+    assert res.exit_code != 0 and "Acropora" in str(res.exception)

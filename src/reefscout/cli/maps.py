@@ -78,24 +78,36 @@ def map_build(
 
         obs = smap.observed
         msg += f"; AMI against ground truth {ami(truth[obs], smap.labels()[obs]):.3f}"
-    console.print(f"wrote {out}.npz/.json/.png: {msg}")
+    console.print(f"wrote {out}.npz + .json (the map), {out}.png (a figure) and "
+                  f"{out}_model.npz + .json (the topic model, for `reefscout fuse maps`): {msg}")
 
 
 def _map_png(smap, path: Path) -> None:
+    """The map (and the ground truth) with a legend per topic/class, axes in metres."""
+    from matplotlib.patches import Patch
+
     from .._plot import pyplot
 
     plt = pyplot()
-
     n = 2 if smap.truth is not None else 1
-    fig, axes = plt.subplots(1, n, figsize=(5 * n, 4.5), squeeze=False)
+    fig, axes = plt.subplots(1, n, figsize=(6 * n, 4.8), squeeze=False)
     ext = smap.grid.extent_xy
-    axes[0, 0].imshow(np.ma.masked_less(smap.labels(), 0), origin="lower", extent=ext,
-                      cmap="tab20", interpolation="nearest")
-    axes[0, 0].set_title(f"topics ({smap.n_topics})")
+    panels = [(smap.labels(), "tab20", 20, f"topics ({smap.n_topics})",
+               smap.topic_names or [f"topic {k}" for k in range(smap.n_topics)])]
     if smap.truth is not None:
-        axes[0, 1].imshow(smap.truth, origin="lower", extent=ext, cmap="tab10",
-                          interpolation="nearest")
-        axes[0, 1].set_title("ground truth")
+        k = int(smap.truth.max()) + 1
+        panels.append((smap.truth, "tab10", 10, "ground truth",
+                       smap.class_names or [f"class {j}" for j in range(k)]))
+    for ax, (lab, cmap, nc, title, names) in zip(axes[0], panels, strict=True):
+        cm = plt.get_cmap(cmap)
+        ax.imshow(np.ma.masked_less(lab, 0), origin="lower", extent=ext, cmap=cmap, vmin=0,
+                  vmax=nc - 1, interpolation="nearest")
+        ax.set_title(title)
+        ax.set_xlabel("x (m)")
+        ax.set_ylabel("y (m)")
+        shown = [j for j in range(len(names)) if (lab == j).any()][:nc]
+        ax.legend(handles=[Patch(color=cm(j % nc), label=str(names[j])) for j in shown],
+                  loc="upper left", bbox_to_anchor=(1.0, 1.0), fontsize=7, frameon=False)
     fig.tight_layout()
     fig.savefig(path, dpi=100)
     plt.close(fig)

@@ -27,14 +27,17 @@ def olp_reproduce(
 
     Example: reefscout olp reproduce table-5.11 --trials 2000
     """
+    from .._validate import positive_int
     from ..experiments.olp import EXPERIMENTS, run_experiment
 
     if name not in EXPERIMENTS:
         raise InputError(f"unknown experiment {name!r}; expected one of {list(EXPERIMENTS)}")
+    if trials is not None:
+        positive_int(trials, "--trials")
     with reporting(f"olp {name}") as say:
         folder = run_experiment(name, out / name, seed=seed, trials=trials, quick=quick,
                                 cluster=cluster, progress=say)
-    console.print((folder / "table.md").read_text())
+    print((folder / "table.md").read_text())  # the result, on stdout (progress is on stderr)
     figs = sorted((folder / "figures").glob("*.png"))
-    if figs:
-        console.print(f"figures: {', '.join(str(f) for f in figs)}")
+    console.print(f"wrote {folder}/: table.md, results.csv, meta.json"
+                  + (f", figures/ ({', '.join(f.name for f in figs)})" if figs else ""))

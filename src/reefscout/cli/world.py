@@ -50,34 +50,69 @@ def world_from_labels_cmd(
     labels: Path = typer.Argument(..., help="Label image (grey indices or colour-coded RGB)."),
     out: Path = typer.Option(..., "--out", "-o"),
     pixel_m: float = typer.Option(..., help="Metres per label pixel in the world (rescales)."),
+    project: Path | None = typer.Option(None, help="The TagLab project (.json) the labels were "
+                                        "exported from: names the classes by their colours."),
     seed: int = typer.Option(1),
     concentrations: str = typer.Option(
-        "", help="Comma-separated target concentration per label value (default 0.02 each)."),
+        "", help="Target concentration per class: comma-separated values in label order, or "
+        "NAME=VALUE pairs (the others 0.02), e.g. 'Pocillopora=0.3'."),
 ) -> None:
     """Build a world whose habitat layout is a label raster, e.g. a TagLab map.
 
-    Example: reefscout world from-labels VOS_label.png --pixel-m 0.01 --out worlds/vos
+    Example: reefscout world from-labels VOS_label.png --project small_annotated_area_project.json
+    --pixel-m 0.01 --concentrations Pocillopora=0.3 --out worlds/vos
     """
-    from ..io import load_label_raster, write_json
+    from .._validate import positive_float
+    from ..io import load_label_raster, taglab_class_names, write_json
     from ..runinfo import run_metadata
     from ..world import HabitatClass, save_world, world_from_labels
     from ..world.preview import save_previews
 
+    pixel_m = positive_float(pixel_m, "--pixel-m")
     raster = load_label_raster(labels)
     k = raster.n_classes
-    conc = [float(c) for c in concentrations.split(",")] if concentrations else [0.02] * k
-    if len(conc) != k:
-        raise InputError(f"{len(conc)} concentrations for {k} label values; expected one each")
+    names = (taglab_class_names(project, raster) if project is not None
+             else [f"class{i}" for i in range(k)])
+    conc = _concentrations(concentrations, names)
     textures = ["sand", "reef", "rock", "seagrass", "anomaly"]
-    classes = [HabitatClass(f"class{i}", 0.0, 1.0, 0.3 * (i > 0), conc[i],
+    classes = [HabitatClass(names[i], 0.0, 1.0, 0.3 * (i > 0), conc[i],
                             textures[i % len(textures)]) for i in range(k)]
     world = world_from_labels(raster.labels[::-1], pixel_m, classes, seed,
                               name=labels.stem)  # image row 0 is north
     save_world(world, out)
     write_json(out / "meta.json", run_metadata(seed, {"labels": str(labels),
-                                                      "pixel_m": pixel_m,
+                                                      "project": str(project or ""),
+                                                      "pixel_m": pixel_m, "classes": names,
                                                       "concentrations": conc}))
     _print_world(world, out, save_previews(world, out / "previews"))
+
+
+def _concentrations(text: str, names: list[str]) -> list[float]:
+    """``--concentrations``: values in label order, or NAME=VALUE pairs (others 0.02)."""
+    k = len(names)
+    if not text.strip():
+        return [0.02] * k
+    items = [t.strip() for t in text.split(",") if t.strip()]
+    try:
+        if all("=" in t for t in items):
+            conc = [0.02] * k
+            for t in items:
+                name, v = (x.strip() for x in t.rsplit("=", 1))
+                if name not in names:
+                    raise InputError(f"--concentrations names {name!r}; the classes are "
+                                     f"{names}")
+                conc[names.index(name)] = float(v)
+        else:
+            conc = [float(t) for t in items]
+    except ValueError:
+        raise InputError(f"--concentrations {text!r}: expected numbers or NAME=VALUE "
+                         "pairs") from None
+    if len(conc) != k:
+        raise InputError(f"{len(conc)} concentrations for {k} classes {names}; expected one "
+                         "each, or NAME=VALUE pairs")
+    if not all(0 <= c <= 1 for c in conc):
+        raise InputError(f"--concentrations {conc}; expected values in [0, 1]")
+    return conc
 
 
 def _print_world(world, out: Path, files: list[Path]) -> None:

@@ -223,15 +223,18 @@ def write_fleet_report(out: Path, world, cfg: MissionConfig, fcfg: FleetConfig, 
     plt = pyplot()
     fig, axes = plt.subplots(1, 3, figsize=(16, 5))
     colours = plt.get_cmap("tab10")
+    grid = world.grid
     for ax, run, title in ((axes[0], res, "fleet"), (axes[1], base, "pre-planned survey")):
-        ax.imshow(targets, origin="lower", cmap="Greys", vmin=0, vmax=2.5)
+        ax.imshow(targets, origin="lower", cmap="Greys", vmin=0, vmax=2.5,
+                  extent=grid.extent_xy, interpolation="nearest")
         for i, r in enumerate(run.robots):
-            ax.plot(r.path[:, 1], r.path[:, 0], lw=0.8, color=colours(i % 10),
-                    label=f"robot {i}")
-            ax.plot(*r.path[0, ::-1], "o", color=colours(i % 10), ms=5)
+            xy = grid.cell_to_world(r.path)
+            ax.plot(xy[:, 0], xy[:, 1], lw=0.8, color=colours(i % 10), label=f"robot {i}")
+            ax.plot(*xy[0], "o", color=colours(i % 10), ms=5)
         for q in run.queries:
-            ax.plot(q["cell"][1], q["cell"][0], "x", color=colours(q["robot"] % 10), ms=6)
-        ax.set(title=f"{title}: {run.found} targets", xlabel="column", ylabel="row")
+            ax.plot(*grid.cell_to_world(np.asarray(q["cell"])), "x",
+                    color=colours(q["robot"] % 10), ms=6)
+        ax.set(title=f"{title}: {run.found} targets (grey)", xlabel="x (m)", ylabel="y (m)")
         ax.legend(fontsize=7, loc="upper right")
     for run, label in ((res, f"fleet ({fcfg.sharing})"), (base, "survey")):
         t = np.asarray(run.found_t, float)

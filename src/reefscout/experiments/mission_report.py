@@ -68,11 +68,12 @@ def write_mission_report(out: Path, world, cfg, res, base, *, seed: int,
     targets = mission_targets(world, cfg)  # what the mission counted
     plt = pyplot()
     fig, axes = plt.subplots(2, 3, figsize=(15, 9))
-    ext = dict(origin="lower", interpolation="nearest")
+    grid = world.grid
+    ext = dict(origin="lower", interpolation="nearest", extent=grid.extent_xy)
     ax = axes[0, 0]
     ax.imshow(world.cell_labels, cmap="tab10", vmin=0, vmax=9, **ext)
-    tr = np.argwhere(targets)
-    ax.scatter(tr[:, 1], tr[:, 0], s=2, c="k", label="targets")
+    tr = grid.cell_to_world(np.argwhere(targets)).reshape(-1, 2)
+    ax.scatter(tr[:, 0], tr[:, 1], s=2, c="k", label="targets")
     from matplotlib.patches import Patch
 
     cmap = plt.get_cmap("tab10")
@@ -82,14 +83,20 @@ def write_mission_report(out: Path, world, cfg, res, base, *, seed: int,
     ax.set_title("ground truth: habitats and targets")
     axes[0, 1].imshow(Zt.argmax(-1), cmap="tab10", vmin=0, vmax=9, **ext)
     axes[0, 1].set_title("robot's semantic map (observed + KNN extrapolation)")
+    for a in axes[0]:
+        a.set(xlabel="x (m)", ylabel="y (m)")
+    axes[1, 0].set(xlabel="x (m)", ylabel="y (m)")
     im = axes[0, 2].imshow(R, cmap="viridis", vmin=0, **ext)
-    fig.colorbar(im, ax=axes[0, 2], fraction=0.04)
+    fig.colorbar(im, ax=axes[0, 2], fraction=0.04, label="expected targets per cell")
     axes[0, 2].set_title("final reward map R(x) (Eq. 6.4.11)")
     ax = axes[1, 0]
     ax.imshow(targets, cmap="Greys", alpha=0.35, **ext)
-    ax.plot(base.path[:, 1], base.path[:, 0], color="0.5", lw=0.8, label="survey")
-    ax.plot(res.path[:, 1], res.path[:, 0], color="C3", lw=0.9, label="adaptive")
+    bxy, rxy = grid.cell_to_world(base.path), grid.cell_to_world(res.path)
+    ax.plot(bxy[:, 0], bxy[:, 1], color="0.5", lw=0.8, label="survey")
+    ax.plot(rxy[:, 0], rxy[:, 1], color="C3", lw=0.9, label="adaptive")
     q = np.array([qq["cell"] for qq in res.queries]).reshape(-1, 2)
+    if len(q):
+        q = grid.cell_to_world(q)[:, ::-1]  # (y, x): in the (row, col) order used below
     if len(q):
         lab = np.array([qq["label"] if qq["label"] is not None else -1 for qq in res.queries])
         for v, c, name in ((1, "gold", "query: interesting"), (0, "C0", "query: not"),

@@ -15,6 +15,7 @@ from pathlib import Path
 import numpy as np
 
 from .._plot import pyplot
+from .._validate import positive_int
 from ..errors import ConfigError
 from ..olp import (
     MOSS,
@@ -77,23 +78,34 @@ class Setting:
     post: int = 0
 
 
+#: set while a setting runs in this process (one chunk): told of the turns played
+_TURNS_PROGRESS = None
+
+
 def _chunk(params, rng):
     setting, n = params
     res = run_trials(setting.problem, [_policy(a) for a in setting.algorithms],
                      setting.horizon, n, rng,
                      means=None if setting.means is None else np.array(setting.means),
-                     checkpoints=setting.checkpoints, post=setting.post)
+                     checkpoints=setting.checkpoints, post=setting.post,
+                     progress=_TURNS_PROGRESS)
     return [(r.regret, r.seconds_per_decision, r.curves, r.turn_seconds) for r in res]
 
 
 def _run_setting(setting: Setting, seed: int, cluster, progress, chunk: int = 250
                  ) -> list[RegretSummary]:
+    global _TURNS_PROGRESS
     n = setting.trials
     sizes = [min(chunk, n - i) for i in range(0, n, chunk)]
-    out = run_jobs(_chunk, [(setting, c) for c in sizes], seed=seed, cluster=cluster,
-                   backend="process" if len(sizes) > 1 else "serial",
-                   progress=(lambda d, t: progress(f"{setting.label}: {d}/{t} chunks"))
-                   if progress else None)
+    if progress and len(sizes) == 1:  # one chunk runs here: report its turns instead
+        _TURNS_PROGRESS = lambda d, t: progress(f"{setting.label}: {d}/{t} turns")  # noqa: E731
+    try:
+        out = run_jobs(_chunk, [(setting, c) for c in sizes], seed=seed, cluster=cluster,
+                       backend="process" if len(sizes) > 1 else "serial",
+                       progress=(lambda d, t: progress(f"{setting.label}: {d}/{t} chunks"))
+                       if progress and len(sizes) > 1 else None)
+    finally:
+        _TURNS_PROGRESS = None
     summaries = []
     for k, name in enumerate(setting.algorithms):
         regret = np.concatenate([o[k][0] for o in out])
@@ -261,6 +273,8 @@ EXPERIMENTS = ("table-5.11", "table-5.12", "table-5.13", "table-5.14", "two-arm"
 def run_experiment(name: str, out: Path, *, seed: int = 0, trials: int | None = None,
                    quick: bool = False, cluster: str | None = None, progress=None) -> Path:
     """Run experiment ``name`` (one of :data:`EXPERIMENTS`) into ``out``; returns ``out``."""
+    if trials is not None:
+        positive_int(trials, "trials")  # before anything is written
     if name == "pricing":
         from .pricing import run_pricing
 

@@ -11,7 +11,7 @@ import numpy as np
 from ..errors import CorruptFileError, ShapeError
 from .files import check_file
 
-__all__ = ["LabelRaster", "load_label_raster"]
+__all__ = ["LabelRaster", "load_label_raster", "taglab_class_names"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -62,3 +62,44 @@ def load_label_raster(path: str | Path, *, min_fraction: float = 1e-4) -> LabelR
     remap = np.argmin(dist, axis=1)
     return LabelRaster(remap[inv].reshape(code.shape).astype(np.int32),
                        colours[kept].astype(np.uint8))
+
+
+def taglab_class_names(project: str | Path, raster: LabelRaster, *,
+                       background: str = "background", tol: float = 24.0) -> list[str]:
+    """Names of a colour-coded label raster's classes from its TagLab project (``.json``):
+    each index's colour is matched to the nearest class colour the project defines (its
+    ``labels`` and its annotations' ``class color``), within ``tol`` in RGB; colours that
+    match none (the background TagLab exports as black) are named ``background``."""
+    import json
+
+    p = check_file(project, "TagLab project")
+    try:
+        doc = json.loads(p.read_text())
+    except (UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise CorruptFileError(f"{p} is not a TagLab project (JSON): {exc}") from None
+    if not isinstance(doc, dict) or "labels" not in doc:
+        raise CorruptFileError(f"{p} has no 'labels'; expected a TagLab project file")
+    if raster.colours is None:
+        raise ShapeError("the label raster holds class indices, not colours; TagLab names "
+                         "are matched by colour")
+    table: dict[tuple, str] = {}
+    for name, lab in (doc.get("labels") or {}).items():
+        if isinstance(lab, dict) and isinstance(lab.get("fill"), list):
+            table.setdefault(tuple(int(v) for v in lab["fill"][:3]), str(lab.get("name", name)))
+    for im in doc.get("images") or []:
+        ann = im.get("annotations") or [] if isinstance(im, dict) else []
+        if isinstance(ann, dict):  # newer projects: {"regions": [...], "points": [...]}
+            ann = [a for v in ann.values() if isinstance(v, list) for a in v]
+        for a in ann:
+            if isinstance(a, dict) and isinstance(a.get("class color"), list) \
+                    and a.get("class name"):
+                table[tuple(int(v) for v in a["class color"][:3])] = str(a["class name"])
+    if not table:
+        raise CorruptFileError(f"{p} defines no class colours")
+    ref = np.array(list(table), float)
+    names = list(table.values())
+    out = []
+    for c in raster.colours.astype(float):
+        d = np.linalg.norm(ref - c, axis=1)
+        out.append(names[int(np.argmin(d))] if d.min() <= tol else background)
+    return out

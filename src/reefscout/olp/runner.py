@@ -97,22 +97,25 @@ def draw_trials(problem, horizon: int, n_trials: int, rng: np.random.Generator, 
 
 
 def run_trials(problem, policies, horizon: int, n_trials: int, rng: np.random.Generator, *,
-               means: np.ndarray | None = None, checkpoints=(), post: int = 0
-               ) -> list[RegretSummary]:
+               means: np.ndarray | None = None, checkpoints=(), post: int = 0,
+               progress=None) -> list[RegretSummary]:
     """Run each policy class in ``policies`` for ``horizon`` turns on ``n_trials`` trials that
     share hidden means and outcomes across policies.
 
     ``means``: fixed hidden means ``(K,)`` for every trial instead of draws from the prior
     (e.g. the clinical trial of Sec. 5.5.2).  ``checkpoints``: turns (1..horizon) at which to
     record the curves of :class:`RegretSummary`; ``post``: post-trial patients for the task
-    regret.
+    regret.  ``progress(done, total)``: told of the turns played over all policies (about a
+    hundred times in all).
     """
     mu, x, g_pol = draw_trials(problem, horizon, n_trials, rng, means=means)
     best = mu.max(1)
     rows = np.arange(n_trials)
     checkpoints = tuple(sorted({int(c) for c in checkpoints if 1 <= int(c) <= horizon}))
     out = []
-    for cls, g in zip(policies, g_pol.spawn(len(policies)), strict=True):
+    total = horizon * len(policies)
+    every = max(1, total // 100)
+    for j, (cls, g) in enumerate(zip(policies, g_pol.spawn(len(policies)), strict=True)):
         pol = cls(problem, n_trials, horizon, g)
         regret = np.zeros(n_trials)
         curves: dict[str, list] = {}
@@ -123,6 +126,8 @@ def run_trials(problem, policies, horizon: int, n_trials: int, rng: np.random.Ge
             pol.update(a, x[t - 1, rows, a].astype(np.float64))
             turn_s[t - 1] = time.perf_counter() - t0
             regret += best - mu[rows, a]
+            if progress is not None and (j * horizon + t) % every == 0:
+                progress(j * horizon + t, total)
             if t in checkpoints:
                 for k, v in _bai_metrics(problem, pol, mu, rows, post, regret).items():
                     curves.setdefault(k, []).append(v)
