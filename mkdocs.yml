@@ -57,6 +57,8 @@ nav:
       - guide/real-data.md
   - Extending: extending.md
   - Architecture: architecture.md
+  - Design notes: design-notes.md
+  - Benchmarks: benchmarks.md
   - Supervisor security: supervisor-security.md
   - API reference:
       - reference/protocols.md

@@ -6,6 +6,7 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 import bench_color
+import bench_color_cli
 import bench_explore
 import bench_foundation
 import bench_fusion
@@ -18,6 +19,7 @@ import bench_supervisor
 if __name__ == "__main__":
     rc = bench_foundation.main()
     rc |= bench_color.main()
+    rc |= bench_color_cli.main()
     rc |= bench_semantics.main()
     rc |= bench_olp.main()
     rc |= bench_peers_olp.main()

@@ -30,9 +30,8 @@ class MissionConfig:
     lengthscale_m: float = 3.5  # r: the area of operations is X_n dilated by r (6.4.4)
     #: re-plan the search path at least this often in stage 2 (s), as new observations change
     #: the extrapolated map Z~; None (default): only when a label changes the beliefs or the plan
-    #: runs out, as Sec. 6.4.4 does.  Each re-plan restarts the hotspot coverage from a new
-    #: meta-trajectory; with few labels a 60 s period cost 8 points of gain at 0.825 kbit/s
-    #: (over 32 tektite-like worlds) by re-flying cells between hotspots
+    #: runs out, as Sec. 6.4.4 does (each re-plan restarts the hotspot coverage; why the
+    #: default: docs/design-notes.md)
     replan_s: float | None = None
     resample_s: float = 60.0  # sample selection: re-plan the samples at least this often
     #: on a re-plan mid-way through covering a hotspot, finish it first if it is still above
@@ -41,9 +40,7 @@ class MissionConfig:
     finish_hotspots: bool = True
     min_replan_s: float = 5.0  # ... and on a new label at most this often (fast links)
     #: Beta(alpha0, beta0) on every class's target concentration (Eq. 6.4.4; the thesis gives
-    #: no values).  A sparse Beta(1, 9) ("targets are rare") is site-dependent for EBRM:
-    #: +7 to +22 points on booby at every bandwidth, -4.9 on tektite at 1.65 kbit/s (paired;
-    #: README, "Adaptive exploration"); the tables and targets are measured with the flat one
+    #: no values; docs/design-notes.md on the flat default)
     prior: tuple[float, float] = (1.0, 1.0)
     coarse: tuple[float, float, int] | None = None  # (width m, height m, arms); None: preset
     dense: tuple[float, float, int] | None = None

@@ -40,7 +40,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..errors import ConfigError, InputError, ValueRangeError
-from .mission import Mission, MissionConfig
+from .mission import Mission, MissionConfig, SharedState
 from .pipeline import FramePipeline
 
 __all__ = ["Explorer", "LabelInbox", "Site"]
@@ -102,10 +102,13 @@ class Explorer(Mission):
     observer : optional ``callable(event: dict)`` told of queries, deliveries, labels and
         plans, as :class:`Mission` tells it
     name : the site's name (the survey's size comes from ``cfg.coarse`` or from the grid)
+    selector, planner, extrapolator, reward_model : the robot's parts, as
+        :class:`~reefscout.explore.mission.Mission` takes them (default: those ``cfg`` names)
     """
 
     def __init__(self, grid, cfg: MissionConfig | None = None, *, rng: np.random.Generator,
-                 start_xy, semantics=None, observer=None, name: str = "site") -> None:
+                 start_xy, semantics=None, observer=None, name: str = "site", selector=None,
+                 planner=None, extrapolator=None, reward_model=None) -> None:
         cfg = cfg or MissionConfig()
         if cfg.mission != "search":
             raise ConfigError(f"mission={cfg.mission!r}: the onboard explorer flies target "
@@ -120,7 +123,10 @@ class Explorer(Mission):
         self.inbox = LabelInbox()
         self._outbox: list = []
         self._observer = observer
-        self._setup(site, cfg, start, g_sel, semantics, self.inbox, self._event)
+        shared = None if reward_model is None else SharedState.alone(
+            grid.shape, semantics.k, cfg, reward_model)
+        self._setup(site, cfg, start, g_sel, semantics, self.inbox, self._event, shared=shared,
+                    selector=selector, planner=planner, extrapolator=extrapolator)
 
     @staticmethod
     def _cell(grid, xy, name: str) -> tuple[int, int]:

@@ -40,9 +40,8 @@ class FramePipeline:
     ----------
     grid : the cells of the area mapped (:class:`~reefscout.grid.GridSpec`)
     calibration_frames, calibration_iters : DeepSeeColor is fitted on the first frames
-        (pooled) and then applied with frozen parameters; per-frame streaming updates let the
-        colour balance follow the frame content (sand vs reef) and made maps worse (the
-        semantics experiment of issue #4: AMI 0.27 vs 0.51)
+        (pooled) and then applied with frozen parameters (streaming updates made maps worse:
+        docs/design-notes.md)
     refine_sweeps : topic-model Gibbs refinement per frame as a fixed number of batches (the
         default, 8 as in ``reefscout map reproduce``: a simulation must give the same mission
         for the same seed), or ``None`` to refine for ``refine_s`` seconds of wall clock
@@ -53,13 +52,9 @@ class FramePipeline:
         the raw frames to the topic model (an ablation: ``reefscout mission reproduce
         pipeline --sources pipeline-raw``)
     hard : give the mission each mapped cell's most frequent topic as a one-hot vector (the
-        default) instead of its topic proportions.  The beta-concentration update (Eqs.
-        6.4.21-6.4.22) is exact for one-hot features, and a learned cell's proportions are far
-        softer than a ground-truth map's class fractions (mean largest share 0.64 vs 0.96):
-        with proportions each answer is smeared over several topics.  Measured (``reefscout
-        mission reproduce pipeline``, booby, 3.3 kbit/s, held-out seeds 20-49, while stage 2
-        still re-planned every 60 s): +27.3 % more targets than the survey one-hot, against
-        +1.2 % with proportions; one-hot with today's planner: +28.1 %
+        default) instead of its topic proportions (the beta-concentration update, Eqs.
+        6.4.21-6.4.22, is exact for one-hot features; the measurement behind the default is
+        in docs/design-notes.md)
     rng : generator for the topic sampler (and, in :class:`PerceptionPipeline`, the sensor
         noise: it is split in two, noise then topics)
     keep_images : keep each frame's JPEG (50 kB, the query image as the link carries it) and

@@ -54,12 +54,8 @@ class TopicModelConfig:
     min_topic_words : minimum evidence for a topic: after each refinement, topics holding
         fewer words are dissolved (their words are resampled among the others, no births) and
         their slots freed.  0 keeps every birth (the issue's formula alone, which fills
-        ``k_max`` with few-word topics within 10 frames).  30 (about 1.5 % of a frame's words)
-        was chosen on development worlds (booby, 3 seeds x 3 sampler seeds): the topic count
-        then grows like the log of the frames (7 -> 17 over 10 -> 100 frames) at the same AMI.
-        Much larger values can keep a habitat first seen in a sliver of a frame from ever
-        founding a topic (50 merged the two-texture test world into one topic).
-        See :meth:`TopicModel.prune`.
+        ``k_max`` with few-word topics within 10 frames); 30, about 1.5 % of a frame's words,
+        by measurement (docs/design-notes.md).  See :meth:`TopicModel.prune`.
     """
 
     alpha: float = 1.0
