@@ -87,4 +87,5 @@ def test_the_architecture_page_draws_the_real_graph(graph):
     drawn = set(re.findall(r"^\s*(\w+) --> (\w+)\s*$", block.group(1), re.M))
     real = package_edges(graph)
     assert drawn == real, (f"drawn but not imported: {sorted(drawn - real)}; imported but not "
-                           f"drawn: {sorted(real - drawn)}")
+                           f"drawn: {sorted(real - drawn)} (if the change is intended, redraw "
+                           "with `python scripts/architecture_graph.py`)")

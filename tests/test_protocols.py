@@ -27,15 +27,19 @@ from reefscout.explore.checks import (
     check_semantic_source,
     check_supervisor,
 )
+from reefscout.explore.hierarchical import HierarchicalBeta
 from reefscout.explore.onboard import LabelInbox
 from reefscout.explore.pipeline import FramePipeline
+from reefscout.explore.query import NoQueries
 from reefscout.explore.sources import StaticSemantics
 from reefscout.explore.truth import GroundTruthSupervisor
 from reefscout.grid import GridSpec
 
 
 @pytest.mark.parametrize("factory", [BetaConcentration, lambda k: BetaConcentration(k, 1, 9),
-                                     LogisticReward, lambda k: LogisticReward(k, prior_sd=3.0)])
+                                     LogisticReward, lambda k: LogisticReward(k, prior_sd=3.0),
+                                     HierarchicalBeta, lambda k: HierarchicalBeta(k, n_m=7,
+                                                                                  n_nu=3)])
 def test_reward_models_conform(factory):
     check_reward_model(factory)
 
@@ -52,7 +56,8 @@ def test_extrapolators_conform(factory):
 
 
 @pytest.mark.parametrize("selector", [EBRMSelector(), EBRMSelector(4, min_value=0.01),
-                                      MostRecent(), SemanticDiversity(), EveryObs()])
+                                      MostRecent(), SemanticDiversity(), EveryObs(),
+                                      NoQueries()])
 def test_query_selectors_conform(selector):
     check_query_selector(selector)
 

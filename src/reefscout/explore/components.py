@@ -10,8 +10,9 @@ from __future__ import annotations
 
 from ..errors import ConfigError
 from .extrapolate import KNNExtrapolator, OracleExtrapolator
+from .hierarchical import HierarchicalBeta
 from .planner import GreedyPlanner, HotspotPlanner
-from .query import EBRMSelector, EveryObs, MostRecent, SemanticDiversity
+from .query import EBRMSelector, EveryObs, MostRecent, NoQueries, SemanticDiversity
 from .reward import BetaConcentration, LogisticReward
 
 __all__ = ["EXTRAPOLATORS", "PLANNERS", "REWARD_MODELS", "SELECTORS", "check_names",
@@ -23,6 +24,7 @@ SELECTORS = {
     "recent": lambda cfg: MostRecent(),
     "diversity": lambda cfg: SemanticDiversity(),
     "every": lambda cfg: EveryObs(),
+    "none": lambda cfg: NoQueries(),
 }
 #: ``cfg.planner`` -> ``factory(cfg)``
 PLANNERS = {"hotspot": lambda cfg: HotspotPlanner(), "greedy": lambda cfg: GreedyPlanner()}
@@ -32,6 +34,7 @@ EXTRAPOLATORS = {"knn": lambda cfg, source: KNNExtrapolator(3),
                  "oracle": lambda cfg, source: OracleExtrapolator(source)}
 #: ``cfg.reward`` -> ``factory(cfg, k)``
 REWARD_MODELS = {"beta": lambda cfg, k: BetaConcentration(k, *cfg.prior),
+                 "hier": lambda cfg, k: HierarchicalBeta(k),
                  "logistic": lambda cfg, k: LogisticReward(k)}
 
 _TABLES = {"selector": SELECTORS, "planner": PLANNERS, "predictor": EXTRAPOLATORS,

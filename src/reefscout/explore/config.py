@@ -23,10 +23,10 @@ class MissionConfig:
     speed_mps: float = 0.5
     bandwidth_bps: float = 13_200.0
     query_bits: float = 400_000.0  # 50 kB JPEG
-    selector: str = "ebrm"  # ebrm | recent | diversity | every (components.SELECTORS)
+    selector: str = "ebrm"  # ebrm | recent | diversity | every | none (components.SELECTORS)
     predictor: str = "knn"  # knn | oracle (components.EXTRAPOLATORS)
     planner: str = "hotspot"  # hotspot | greedy (components.PLANNERS)
-    reward: str = "beta"  # beta | logistic (components.REWARD_MODELS)
+    reward: str = "beta"  # beta | hier | logistic (components.REWARD_MODELS)
     lengthscale_m: float = 3.5  # r: the area of operations is X_n dilated by r (6.4.4)
     #: re-plan the search path at least this often in stage 2 (s), as new observations change
     #: the extrapolated map Z~; None (default): only when a label changes the beliefs or the plan

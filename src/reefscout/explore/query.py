@@ -22,8 +22,8 @@ import numpy as np
 
 from .protocols import RewardModel, Valuation
 
-__all__ = ["EBRMSelector", "EveryObs", "MostRecent", "QueryContext", "QueryDecision",
-           "SemanticDiversity"]
+__all__ = ["EBRMSelector", "EveryObs", "MostRecent", "NoQueries", "QueryContext",
+           "QueryDecision", "SemanticDiversity"]
 
 
 @dataclass
@@ -89,6 +89,18 @@ class EveryObs(MostRecent):
     """Every observation is sent (the 396 kbit/s column)."""
 
     name = "Every Obs."
+
+
+class NoQueries:
+    """Never asks: the robot that gets no label (the baseline a selector must beat: by the
+    value-of-information argument a calibrated Bayesian robot should not, in expectation,
+    find fewer targets for being told something)."""
+
+    name = "No labels"
+    needs_valuation = False
+
+    def select(self, ctx: QueryContext, rng: np.random.Generator) -> QueryDecision:
+        return QueryDecision(None)
 
 
 class SemanticDiversity:

@@ -1,0 +1,176 @@
+"""A beta-concentration reward model whose prior is learned from the mission's own labels.
+
+The thesis' model (:class:`~.reward.BetaConcentration`, Eqs. 6.4.3-6.4.9) gives every class
+``k`` an independent ``rho_k ~ Beta(alpha0, beta0)`` with a fixed, hand-set prior; under the
+flat Beta(1, 1) a class never asked about has mean 0.5, far above any reef's rate of targets,
+so one likely "no" about a class sends the robot towards classes it knows nothing of.
+
+:class:`HierarchicalBeta` shares the prior instead: ``rho_k ~ Beta(m nu, (1 - m) nu)`` for
+every class, with the prior mean ``m`` and strength ``nu`` unknown and given a weak
+hyperprior (uniform over a grid in logit ``m`` and log ``nu``).  Every label, on any class,
+informs ``(m, nu)`` through the beta-binomial marginal likelihood of all classes' counts, and
+so the belief about the classes not yet asked about: "targets are rare" is learned, not
+assumed.  The posterior over the grid is exact (a finite mixture); each class's posterior is
+the mixture of ``Beta(m nu + s_k, (1 - m) nu + f_k)`` over the grid, and is handed to the
+planner and to EBRM as the Beta with the same mean and variance (moment matching, as the
+thesis' asymptotic belief of Eq. 6.4.24 does), so every part built for Beta beliefs works
+unchanged.  Counts are those of Eqs. (6.4.21)-(6.4.22): a label ``y`` on ``z`` adds ``y z``
+successes and ``(1 - y) z`` failures, exact for one-hot ``z``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy.special import betaln, logsumexp
+
+from .._validate import positive_int
+from ..errors import ConfigError, ValueRangeError
+from ..olp.beta import beta_mean
+from .reward import _as_z
+
+__all__ = ["HierarchicalBeta"]
+
+
+def _grid(m_range, nu_range, n_m, n_nu):
+    lo, hi = (np.log(v / (1 - v)) for v in m_range)
+    m = 1 / (1 + np.exp(-np.linspace(lo, hi, n_m)))
+    nu = np.exp(np.linspace(np.log(nu_range[0]), np.log(nu_range[1]), n_nu))
+    M, NU = np.meshgrid(m, nu, indexing="ij")
+    return (M * NU).ravel(), ((1 - M) * NU).ravel()
+
+
+@dataclass
+class HierarchicalBeta:
+    """Per-class target concentrations with a shared, learned Beta prior (see the module).
+
+    Parameters
+    ----------
+    k : number of classes
+    m_range : range of the prior mean ``m`` on the grid (uniform in logit ``m``)
+    nu_range : range of the prior strength ``nu = alpha + beta`` (uniform in log ``nu``)
+    n_m, n_nu : grid points along each
+    """
+
+    k: int
+    m_range: tuple[float, float] = (0.005, 0.95)
+    nu_range: tuple[float, float] = (0.5, 50.0)
+    n_m: int = 25
+    n_nu: int = 9
+    s: np.ndarray = field(default=None)  # type: ignore[assignment]
+    f: np.ndarray = field(default=None)  # type: ignore[assignment]
+
+    def __post_init__(self) -> None:
+        positive_int(self.k, "k")
+        positive_int(self.n_m, "n_m")
+        positive_int(self.n_nu, "n_nu")
+        lo, hi = self.m_range
+        if not 0 < lo < hi < 1:
+            raise ConfigError(f"m_range={self.m_range}; expected 0 < lo < hi < 1")
+        lo, hi = self.nu_range
+        if not 0 < lo < hi:
+            raise ConfigError(f"nu_range={self.nu_range}; expected 0 < lo < hi")
+        self.s = np.zeros(self.k) if self.s is None else np.asarray(self.s, float).copy()
+        self.f = np.zeros(self.k) if self.f is None else np.asarray(self.f, float).copy()
+        self._a, self._b = _grid(self.m_range, self.nu_range, self.n_m, self.n_nu)
+        self._cache = None
+
+    # -- the posterior ---------------------------------------------------------------------
+    def _post(self):
+        """``(log weights (G,), alpha (k,), beta (k,))``: the grid posterior and each class's
+        moment-matched Beta."""
+        if self._cache is not None:
+            return self._cache
+        a, b = self._a[:, None], self._b[:, None]  # (G, 1)
+        s, f = self.s[None], self.f[None]  # (1, k)
+        logw = (betaln(a + s, b + f) - betaln(a, b)).sum(1)  # uniform hyperprior on the grid
+        logw -= logsumexp(logw)
+        w = np.exp(logw)[:, None]
+        n = a + b + s + f
+        m1 = (a + s) / n  # E[rho_k | grid point]
+        m2 = m1 * (a + s + 1) / (n + 1)  # E[rho_k^2 | grid point]
+        mean = (w * m1).sum(0)
+        var = np.maximum((w * m2).sum(0) - mean**2, 1e-12)
+        kappa = np.maximum(mean * (1 - mean) / var - 1, 1e-6)
+        self._cache = (logw, mean * kappa, (1 - mean) * kappa)
+        return self._cache
+
+    @property
+    def alpha(self) -> np.ndarray:
+        """``(k,)`` moment-matched Beta parameters of each class's posterior."""
+        return self._post()[1]
+
+    @property
+    def beta(self) -> np.ndarray:
+        return self._post()[2]
+
+    @property
+    def mean(self) -> np.ndarray:
+        """``(k,)`` posterior mean concentration of each class (exact)."""
+        return beta_mean(self.alpha, self.beta)
+
+    def prior_mean(self) -> float:
+        """The posterior mean of the shared prior mean ``m``: what a class never asked about
+        is believed to hold now."""
+        logw = self._post()[0]
+        return float(np.exp(logw) @ (self._a / (self._a + self._b)))
+
+    # -- the RewardModel protocol ----------------------------------------------------------
+    def predict(self, Z: np.ndarray) -> np.ndarray:
+        return np.asarray(Z, np.float64) @ self.mean
+
+    def update(self, z, y: float) -> HierarchicalBeta:
+        z = _as_z(z, self.k)
+        if not 0.0 <= float(y) <= 1.0:
+            raise ValueRangeError(f"label y = {y}; expected a value in [0, 1]")
+        self.s = self.s + float(y) * z
+        self.f = self.f + (1.0 - float(y)) * z
+        self._cache = None
+        return self
+
+    def updated(self, z, y: float) -> HierarchicalBeta:
+        return self.copy().update(z, y)
+
+    def copy(self) -> HierarchicalBeta:
+        out = type(self)(self.k, self.m_range, self.nu_range, self.n_m, self.n_nu, self.s,
+                         self.f)
+        out._cache = self._cache
+        return out
+
+    def prior(self) -> HierarchicalBeta:
+        return type(self)(self.k, self.m_range, self.nu_range, self.n_m, self.n_nu)
+
+    def grow(self, k: int) -> None:
+        if k > self.k:
+            self.s = np.concatenate([self.s, np.zeros(k - self.k)])
+            self.f = np.concatenate([self.f, np.zeros(k - self.k)])
+            self.k = k
+            self._cache = None
+
+    def belief_key(self) -> bytes:
+        return self.s.tobytes() + self.f.tobytes()
+
+    def sample(self, n: int, rng: np.random.Generator | None = None, *,
+               quantiles: np.ndarray | None = None) -> np.ndarray:
+        """``(n, k)`` draws from the moment-matched per-class Betas (at ``quantiles``)."""
+        if quantiles is not None:
+            from scipy.special import betaincinv
+
+            return betaincinv(self.alpha, self.beta, quantiles)
+        rng = rng or np.random.default_rng()
+        return rng.beta(self.alpha, self.beta, (n, self.k))
+
+    def sample_rewards(self, ZT: np.ndarray, u: np.ndarray) -> np.ndarray:
+        return self.sample(0, quantiles=u) @ ZT
+
+    def interval(self, level: float = 0.95) -> tuple[np.ndarray, np.ndarray]:
+        from scipy.stats import beta
+
+        q = (1 - level) / 2
+        return beta.ppf(q, self.alpha, self.beta), beta.ppf(1 - q, self.alpha, self.beta)
+
+    def to_dict(self) -> dict:
+        return {"alpha": self.alpha.tolist(), "beta": self.beta.tolist(),
+                "successes": self.s.tolist(), "failures": self.f.tolist(),
+                "prior_mean": self.prior_mean()}

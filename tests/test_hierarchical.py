@@ -1,0 +1,63 @@
+"""The hierarchical beta-concentration model against numerical Bayes on its grid."""
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from scipy import stats
+
+from reefscout.explore.hierarchical import HierarchicalBeta
+from reefscout.explore.reward import BetaConcentration
+
+
+def _brute(model, k):
+    """Posterior mean and variance of class ``k`` by quadrature (Gauss-Legendre on [0, 1],
+    400 nodes: the grid's Betas have alpha, beta >= 1, so the integrands are smooth): grid
+    weights from each class's marginal likelihood integral, then the mixture's moments."""
+    x, wq = np.polynomial.legendre.leggauss(400)
+    r, wq = (x + 1) / 2, wq / 2
+    pdf = stats.beta(model._a[:, None], model._b[:, None]).pdf(r[None])  # (G, nodes)
+    like = [(pdf * r ** model.s[j] * (1 - r) ** model.f[j]) @ wq for j in range(model.k)]
+    w = np.prod(like, axis=0)
+    w /= w.sum()
+    own = pdf * r ** model.s[k] * (1 - r) ** model.f[k]
+    z, m1, m2 = own @ wq, (own * r) @ wq, (own * r**2) @ wq
+    mean = (w * m1 / z).sum()
+    return mean, (w * m2 / z).sum() - mean**2
+
+
+@given(st.lists(st.tuples(st.integers(0, 2), st.sampled_from([0.0, 1.0])), max_size=6))
+@settings(max_examples=40, deadline=None)
+def test_posterior_moments_match_numerical_bayes(labels):
+    m = HierarchicalBeta(3, m_range=(0.2, 0.8), nu_range=(5.0, 20.0), n_m=5, n_nu=3)
+    for k, y in labels:
+        m.update(np.eye(3)[k], y)
+    for k in range(3):
+        mean, var = _brute(m, k)
+        assert m.mean[k] == pytest.approx(mean, rel=1e-6, abs=1e-9)
+        a, b = m.alpha[k], m.beta[k]  # the moment-matched Beta has the mixture's moments
+        assert a * b / ((a + b) ** 2 * (a + b + 1)) == pytest.approx(var, rel=1e-5, abs=1e-9)
+
+
+def test_no_about_some_classes_lowers_the_belief_about_the_others():
+    """What the thesis' fixed prior cannot do: answers about reef and sand teach the model
+    that targets are rare, so the class never asked about drops too (monotonically), while
+    under Beta(1, 1) it stays at 1/2."""
+    hier, flat = HierarchicalBeta(4), BetaConcentration(4)
+    before = [hier.mean[3]]
+    for k in (0, 1, 2, 0, 1, 2):
+        hier.update(np.eye(4)[k], 0.0)
+        flat.update(np.eye(4)[k], 0.0)
+        before.append(hier.mean[3])
+    assert np.all(np.diff(before) < 0) and before[-1] < 0.15
+    assert flat.mean[3] == 0.5
+    # and the class asked about stays below the unasked one (it has direct evidence)
+    assert hier.mean[0] < hier.mean[3]
+
+
+def test_a_yes_raises_its_class_above_the_others():
+    m = HierarchicalBeta(3)
+    for _ in range(3):
+        m.update(np.eye(3)[0], 0.0)
+    m.update(np.eye(3)[2], 1.0)
+    assert m.mean[2] > m.mean[1] > m.mean[0]
