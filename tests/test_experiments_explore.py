@@ -17,15 +17,18 @@ from reefscout.experiments.explore import (
     run_runtime,
     run_tables,
 )
+from reefscout.explore.config import CAMERA_FOOTPRINT_M, MissionConfig
 
 runner = CliRunner()
 
 
 def test_tables_quick_writes_paired_results(tmp_path):
-    cells = [TableCell("small", "knn", "search", "recent", 13_200.0),
+    cells = [TableCell("small", "knn", "search", "recent", 13_200.0, image_targets=None),
              TableCell("small", "oracle", "sample", "diversity", 3_300.0, (0.5, 2.0), (2.9, 2.2))]
     assert cells[1].config().prior == (0.5, 2.0) and cells[0].config().prior == (1.0, 1.0)
     assert cells[1].config().image_targets == (2.9, 2.2) and cells[0].config().image_targets is None
+    assert TableCell("small", "knn", "search", "recent", 1.0).image_targets == \
+        MissionConfig().image_targets  # the image rule by default
     out = run_tables(tmp_path / "t", cells=cells, missions=3, seed=1, chunk=2, world_seed=5,
                      n_worlds=2)
     with (out / "results.csv").open() as fh:
@@ -266,7 +269,8 @@ def test_mission_reproduce_cli_checks_its_worlds_and_bandwidths(tmp_path):
                               str(tmp_path / "s")])
     assert res.exit_code == 0, res.output
     params = json.loads((tmp_path / "s" / "pipeline" / "meta.json").read_text())["parameters"]
-    assert params["pipeline"] == {"hard": False} and params["mission"] == {"prior": [1, 1]}
+    assert params["pipeline"] == {"hard": False}
+    assert params["mission"] == {"prior": [1, 1], "image_targets": list(CAMERA_FOOTPRINT_M)}
     # the prior reaches the missions: the truth source flies exactly run_mission's mission
     res = runner.invoke(app, ["mission", "reproduce", "pipeline", "--worlds", "small",
                               "--missions", "2", "--sources", "truth", "--prior", "1,9",
@@ -274,7 +278,7 @@ def test_mission_reproduce_cli_checks_its_worlds_and_bandwidths(tmp_path):
     assert res.exit_code == 0, res.output
     folder = tmp_path / "p" / "pipeline"
     assert json.loads((folder / "meta.json").read_text())["parameters"]["mission"] == {
-        "prior": [1, 9]}
+        "prior": [1, 9], "image_targets": list(CAMERA_FOOTPRINT_M)}
     with (folder / "missions.csv").open() as fh:
         found = [int(r["found"]) for r in csv.DictReader(fh)]
     world = generate_world("small", 2023)

@@ -23,6 +23,7 @@ from reefscout.explore import (
 from reefscout.explore.mission import (
     MissionConfig,
     dilate,
+    mission_targets,
     survey_baseline,
 )
 from reefscout.explore.planner import chain, connect, path_length, reachable, two_opt
@@ -519,7 +520,8 @@ def test_same_seed_same_mission_and_log_is_consistent(small_world):
     assert [q["cell"] for q in a.queries] == [q["cell"] for q in b.queries]
     for q in a.queries:  # link timing in the log
         assert q["arrival_s"] - q["sent_s"] == pytest.approx(400_000 / 6600)
-    assert all(q["label"] == float(small_world.targets[q["cell"]]) for q in a.queries
+    truth = mission_targets(small_world, cfg)  # the image rule: what the supervisor sees
+    assert all(q["label"] == float(truth[q["cell"]]) for q in a.queries
                if q["label"] is not None)
     assert np.all(np.diff(a.times) > 0) and a.times[-1] <= cfg.duration_s
     steps = np.abs(np.diff(a.path, axis=0)).max(1)

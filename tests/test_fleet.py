@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from reefscout.errors import ConfigError, InputError
-from reefscout.explore.mission import MissionConfig, dilate
+from reefscout.explore.mission import MissionConfig, dilate, mission_targets
 from reefscout.explore.query import QueryContext
 from reefscout.explore.reward import BetaConcentration
 from reefscout.explore.simulate import run_mission, survey_baseline
@@ -50,8 +50,14 @@ def shared_run(world):
     return cfg, run_fleet(world, cfg, FleetConfig(3, "all"), np.random.default_rng(1))
 
 
+def _truth(world):
+    """What the missions count and the simulated supervisor answers (the image rule)."""
+    return mission_targets(world, _cfg())
+
+
 def _target_cells(world, res):
-    return {c for r in res.robots for c in map(tuple, r.path) if world.targets[c]}
+    truth = _truth(world)
+    return {c for r in res.robots for c in map(tuple, r.path) if truth[c]}
 
 
 def test_a_shared_map_counts_every_target_once(world, shared_run):
@@ -81,7 +87,7 @@ def test_one_query_is_in_flight_for_the_whole_fleet(world, sharing):
     for a, b in itertools.pairwise(q):
         assert b["sent_s"] >= a["arrival_s"] - 1e-9
     assert all(x["arrival_s"] - x["sent_s"] == pytest.approx(transfer) for x in q)
-    assert all(x["label"] == float(world.targets[x["cell"]]) for x in q
+    assert all(x["label"] == float(_truth(world)[x["cell"]]) for x in q
                if x["label"] is not None)
 
 
@@ -295,7 +301,7 @@ def test_a_crowded_fleet_sends_only_its_robots_own_images(world, selector):
     while f.step():
         pass
     res = f.result()
-    assert res.found == int(world.targets.sum())
+    assert res.found == int(_truth(world).sum())
     for r in f.robots:
         own = set(r.obs_cells)
         assert all(q["cell"] in own for q in r.queries)

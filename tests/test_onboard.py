@@ -8,7 +8,7 @@ import pytest
 from reefscout.camera import CameraIntrinsics, Pose
 from reefscout.errors import ConfigError, InputError
 from reefscout.explore.config import step_time as _step_time
-from reefscout.explore.mission import Mission, MissionConfig, StaticSemantics
+from reefscout.explore.mission import Mission, MissionConfig, StaticSemantics, mission_targets
 from reefscout.explore.onboard import Explorer
 from reefscout.explore.pipeline import FramePipeline, PerceptionPipeline
 from reefscout.explore.survey import random_start
@@ -51,7 +51,7 @@ def _labels_from(world, box):
     def observer(ev):
         if ev["type"] == "delivered":
             q = box[0].queries[ev["id"]]
-            box[0].label(ev["id"], int(world.targets[tuple(q["cell"])]))
+            box[0].label(ev["id"], int(mission_targets(world, box[0].cfg)[tuple(q["cell"])]))
 
     return observer
 

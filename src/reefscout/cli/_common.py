@@ -96,9 +96,24 @@ def parse_list(text: str, allowed, what: str) -> list:
 
 PRIOR_HELP = ("alpha0,beta0 of the Beta prior on every class's target concentration "
                "(Eqs. 6.4.4-6.4.6); default 1,1 (flat).")
-IMAGE_TARGETS_HELP = ("W,H: image footprint in m; a cell is a target when sea fans cover "
-                       ">= 5 % of its image (the thesis' labels, Sec. 6.5.1), e.g. 2.9,2.2 "
-                       "(2.5 m altitude, 60 deg FOV).")
+IMAGE_TARGETS_HELP = ("What the simulated supervisor answers and the score counts: W,H (m) "
+                       "of the image footprint, a location being a target when sea fans cover "
+                       ">= 5 % of its image (the thesis' labels, Sec. 6.5.1); default the "
+                       "camera's 2.887,2.165 (2.5 m altitude, 60 deg FOV); 'cell': a fan in "
+                       "the cell itself.")
+
+
+def parse_targets(text: str | None):
+    """``--image-targets``: None -> the camera's footprint (the default); ``cell`` -> the cell
+    rule (None in :class:`~reefscout.explore.config.MissionConfig`); ``W,H`` -> that
+    footprint."""
+    from ..explore.config import CAMERA_FOOTPRINT_M
+
+    if text is None:
+        return CAMERA_FOOTPRINT_M
+    if text.strip().lower() == "cell":
+        return None
+    return parse_pair(text, "image footprint", "2.9,2.2 or cell")
 
 
 def parse_floats(text: str, what: str) -> list[float]:

@@ -17,8 +17,8 @@ from ._common import (
     parse_floats,
     parse_list,
     parse_one,
-    parse_pair,
     parse_prior,
+    parse_targets,
     reporting,
 )
 
@@ -57,7 +57,7 @@ def mission_run(
     cfg = MissionConfig(mission=mission, duration_s=duration_s, selector=selector,
                         predictor=predictor, bandwidth_bps=bandwidth_kbps * 1000,
                         prior=parse_prior(prior),
-                        image_targets=parse_pair(image_targets, "image footprint", "2.9,2.2"))
+                        image_targets=parse_targets(image_targets))
     with console.status("simulating the mission"):
         res = run_mission(w, cfg, np.random.default_rng(seed), semantic_map=Z)
         base = survey_baseline(w, cfg, np.random.default_rng(seed))
@@ -135,8 +135,7 @@ def mission_reproduce(
                             parse_list(selectors or "ebrm,recent,diversity",
                                         ("ebrm", "recent", "diversity"), "selectors"),
                             bws, every=every, prior=parse_prior(prior),
-                            image_targets=parse_pair(image_targets, "image footprint",
-                                                      "2.9,2.2"))
+                            image_targets=parse_targets(image_targets))
         n = missions or (8 if quick else 1500)
         with reporting("missions") as say:
             folder = run_tables(out / "tables", cells=cells, missions=n, seed=seed,
@@ -157,9 +156,7 @@ def mission_reproduce(
             raise InputError("--n-worlds applies to tables; the pipeline missions fly one "
                              "world (pick it with --world-seed)")
         mission = {"prior": parse_prior(prior)}
-        targets_rule = parse_pair(image_targets, "image footprint", "2.9,2.2")
-        if targets_rule is not None:
-            mission["image_targets"] = targets_rule
+        mission["image_targets"] = parse_targets(image_targets)
         with reporting("missions") as say:
             folder = run_pipeline_missions(
                 out / "pipeline", seeds=missions or (2 if quick else 20), first_seed=seed,

@@ -88,7 +88,8 @@ class TableCell:
     selector: str
     bandwidth_bps: float
     prior: tuple[float, float] = MissionConfig.prior  # Beta(alpha0, beta0) per class
-    image_targets: tuple[float, float] | None = None  # image-scale targets (Sec. 6.5.1)
+    #: what is labelled and counted: the image footprint (m) of Sec. 6.5.1, None the cell rule
+    image_targets: tuple[float, float] | None = MissionConfig.image_targets
 
     def config(self) -> MissionConfig:
         _, kind, duration = MISSIONS[self.mission]
@@ -101,7 +102,8 @@ def table_cells(worlds=("booby", "tektite"), predictors=("knn", "oracle"),
                 missions=tuple(MISSIONS), selectors=("ebrm", "recent", "diversity"),
                 bandwidths=BANDWIDTHS_BPS[1:], every: bool = True,
                 prior: tuple[float, float] = MissionConfig.prior,
-                image_targets: tuple[float, float] | None = None) -> list[TableCell]:
+                image_targets: tuple[float, float] | None = MissionConfig.image_targets
+                ) -> list[TableCell]:
     """The cells of Tables 6.1-6.2 (optionally a subset), all with the reward prior
     ``Beta(*prior)`` and, if given, image-scale targets of that footprint (m)."""
     prior = (float(prior[0]), float(prior[1]))

@@ -11,7 +11,14 @@ from .._validate import positive_float, positive_int
 from ..errors import ConfigError
 from .protocols import RewardModel
 
-__all__ = ["MissionConfig", "MissionResult", "step_time"]
+__all__ = ["CAMERA_FOOTPRINT_M", "MissionConfig", "MissionResult", "step_time"]
+
+#: ``(width, height)`` in metres of what the simulated camera sees of the sea floor: a 4:3
+#: image with a 60 degree horizontal field of view from the thesis' 2.5 m altitude (the
+#: perception pipeline renders exactly this).  The simulated supervisor labels the image by
+#: what it shows (Sec. 6.5.1), so this is the default labelling footprint.
+CAMERA_FOOTPRINT_M = (round(2 * 2.5 * math.tan(math.radians(30.0)), 3),
+                      round(2 * 2.5 * math.tan(math.radians(30.0)) * 0.75, 3))
 
 
 @dataclass(frozen=True)
@@ -51,11 +58,13 @@ class MissionConfig:
     #: value a query's label from the time it will arrive (Sec. 6.5.1: a 50 kB image takes 30 s
     #: to 8 min), where the robot will be by then, instead of from the time it is sent
     value_at_arrival: bool = False
-    #: ``(width m, height m)`` of an image footprint: a cell then holds a target when the sea
-    #: fans inside the image centred on it cover at least ``image_target_fraction`` of it, as
-    #: the thesis labelled its sites (Sec. 6.5.1: "more than 5 % of the pixels"); None: a cell
-    #: holds a target when a fan is in it (the world's own raster)
-    image_targets: tuple[float, float] | None = None
+    #: ``(width m, height m)`` of the image footprint the supervisor labels: a location holds
+    #: a target when the sea fans inside the image centred on it cover at least
+    #: ``image_target_fraction`` of it, as the thesis labelled its sites (Sec. 6.5.1: "more
+    #: than 5 % of the pixels"); the default is the simulated camera's footprint, so an answer
+    #: says what the image sent shows.  None: the cell rule (a cell holds a target when a fan
+    #: is in it: the world's own raster), the first wave's default
+    image_targets: tuple[float, float] | None = CAMERA_FOOTPRINT_M
     image_target_fraction: float = 0.05
     #: a fixed map (ground truth) is shown to the robot with its classes in a random order per
     #: mission, as a learned topic model would number them: the presets list sand first, and
