@@ -72,8 +72,10 @@ def mission_run(
 @mission_app.command("reproduce")
 def mission_reproduce(
     what: str = typer.Argument("tables", help="tables (Tables 6.1-6.2), runtime (Figs. "
-                               "6.12-6.13) or pipeline (full-pipeline missions over seeds "
-                               "against ground-truth semantics)."),
+                               "6.12-6.13), pipeline (full-pipeline missions over seeds "
+                               "against ground-truth semantics) or labels (each selector and "
+                               "reward model against the robot without labels, over a family "
+                               "of worlds)."),
     out: Path = typer.Option(Path("results/explore"), "--out", "-o"),
     missions: int | None = typer.Option(None, help="Missions per table cell (thesis: 1500); "
                                         "for pipeline the number of seeds (default 20)."),
@@ -104,6 +106,13 @@ def mission_reproduce(
     n_worlds: int = typer.Option(1, help="Fly each cell's missions over this many worlds "
                                  "(seeds world-seed, world-seed + 1, ...) instead of one."),
     image_targets: str | None = typer.Option(None, help=IMAGE_TARGETS_HELP),
+    family_seeds: str = typer.Option("heldout", help="labels only: the worlds, 'dev' (seeds "
+                                     "100-131, for choosing), 'heldout' (7000-7031, for "
+                                     "reporting) or FIRST,COUNT."),
+    rewards: str = typer.Option("beta,hier", help="labels only: reward models (beta = the "
+                                "thesis' fixed prior, hier = the learned shared prior)."),
+    variation: float = typer.Option(0.0, help="labels only: concentration variation across "
+                                    "the site (the world's concentration_variation)."),
     cluster: str | None = typer.Option(None, help="Dask scheduler address."),
     fresh: bool = typer.Option(False, "--fresh", help="tables: discard the finished "
                                "missions kept in OUT/tables/jobs.sqlite (an interrupted run "
@@ -163,7 +172,32 @@ def mission_reproduce(
                 world=world, world_seed=ws, bandwidth_kbps=kbps, selector=selector,
                 sources=parse_list(sources, SOURCES, "sources"), cluster=cluster,
                 mission=mission, pipeline={"hard": hard}, progress=say)
+    elif what == "labels":
+        from ..experiments.labels import DEV_SEEDS, HELDOUT_SEEDS, default_arms, run_labels
+
+        family = parse_one(worlds or "tektite", ("booby", "tektite", "small"), "world")
+        if family_seeds in ("dev", "heldout"):
+            ws_list = DEV_SEEDS if family_seeds == "dev" else HELDOUT_SEEDS
+        else:
+            first, count = parse_floats(family_seeds, "--family-seeds FIRST,COUNT")
+            ws_list = tuple(range(int(first), int(first) + int(count)))
+        if not 0 <= variation <= 3:
+            raise InputError(f"--variation {variation}; expected 0 .. 3")
+        arms = default_arms(
+            tuple(b * 1000 for b in parse_floats(bandwidths_kbps or "13.2,1.65,0.825",
+                                                  "bandwidths (kbit/s)")),
+            tuple(parse_list(selectors or "ebrm,recent,diversity",
+                             ("ebrm", "recent", "diversity"), "selectors")),
+            tuple(parse_list(rewards, ("beta", "hier", "logistic"), "reward models")))
+        mission = {"prior": parse_prior(prior), "image_targets": parse_targets(image_targets)}
+        with reporting("worlds") as say:
+            name = f"labels-{family}" + (f"-v{variation:g}" if variation else "")
+            folder = run_labels(out / name,
+                                family=family, seeds=ws_list, variation=variation,
+                                missions_per_world=missions or (1 if quick else 2),
+                                arms=arms, seed=seed, mission=mission, cluster=cluster,
+                                progress=say)
     else:
-        raise InputError(f"unknown target {what!r}; expected 'tables', 'runtime' or "
+        raise InputError(f"unknown target {what!r}; expected 'tables', 'runtime', 'labels' or "
                          "'pipeline'")
     console.print((folder / "table.md").read_text())
