@@ -1,0 +1,67 @@
+"""Issue #28's measurement: the robot without labels, and the labels experiment's pairing."""
+
+import csv
+import json
+
+import numpy as np
+from typer.testing import CliRunner
+
+from reefscout.cli import app
+from reefscout.explore import MissionConfig, run_mission
+from reefscout.world import generate_world
+
+
+class _Unsure:
+    """A supervisor who never knows: every answer is None (no update)."""
+
+    def __init__(self):
+        self.q = []
+
+    def deliver(self, query):
+        self.q.append(query["id"])
+
+    def answers(self, t):
+        out, self.q = [(i, None) for i in self.q], []
+        return out
+
+
+def test_the_no_label_robot_flies_as_a_robot_whose_answers_never_come():
+    """Queries alone change nothing a robot does: without labels (selector 'none') the path
+    is that of an EBRM robot whose supervisor answers every query 'unsure'."""
+    world = generate_world("small", 11)
+    cfg = MissionConfig(duration_s=600.0, bandwidth_bps=6_600.0)
+    none = run_mission(world, MissionConfig(**{**cfg.__dict__, "selector": "none"}),
+                       np.random.default_rng(3))
+    unsure = run_mission(world, cfg, np.random.default_rng(3), supervisor=_Unsure())
+    assert none.queries == [] and len(unsure.queries) > 3
+    assert all(q["status"] == "unsure" for q in unsure.queries if "label_s" in q)
+    np.testing.assert_array_equal(none.path, unsure.path)
+    assert none.found == unsure.found
+
+
+def test_labels_experiment_pairs_every_arm_with_the_survey_and_the_no_label_robot(tmp_path):
+    res = CliRunner().invoke(app, ["mission", "reproduce", "labels", "--worlds", "small",
+                                   "--family-seeds", "5,3", "--missions", "2",
+                                   "--bandwidths-kbps", "6.6", "--selectors", "ebrm,recent",
+                                   "--rewards", "beta", "-o", str(tmp_path)])
+    assert res.exit_code == 0, res.output
+    folder = tmp_path / "labels-small"
+    rows = {r["arm"]: r for r in csv.DictReader((folder / "results.csv").open())}
+    assert set(rows) == {"no labels", "ebrm/beta@6.6", "recent/beta@6.6"}
+    with (folder / "missions.csv").open() as fh:
+        per = list(csv.DictReader(fh))
+    assert len(per) == 6 and {int(r["world_seed"]) for r in per} == {5, 6, 7}
+    survey = np.array([float(r["survey"]) for r in per])
+    for arm, row in rows.items():  # the gain is the per-world mean of the paired gains
+        found = np.array([float(r[arm]) for r in per]).reshape(3, 2)
+        g = (100 * (found - survey.reshape(3, 2)) / survey.mean()).mean(1)
+        assert abs(float(row["gain_pct"]) - g.mean()) < 1e-9
+    e = np.array([float(r["ebrm/beta@6.6"]) for r in per]).reshape(3, 2)
+    n = np.array([float(r["no labels"]) for r in per]).reshape(3, 2)
+    d = (100 * (e - n) / survey.mean()).mean(1)
+    assert abs(float(rows["ebrm/beta@6.6"]["vs_no_labels"]) - d.mean()) < 1e-9
+    assert abs(float(rows["ebrm/beta@6.6"]["vs_recent"])
+               - (float(rows["ebrm/beta@6.6"]["gain_pct"])
+                  - float(rows["recent/beta@6.6"]["gain_pct"]))) < 1e-9
+    meta = json.loads((folder / "meta.json").read_text())
+    assert meta["parameters"]["world_seeds"] == [5, 6, 7] and meta["seed"] == 0
