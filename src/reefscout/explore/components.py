@@ -20,7 +20,8 @@ __all__ = ["EXTRAPOLATORS", "PLANNERS", "REWARD_MODELS", "SELECTORS", "check_nam
 
 #: ``cfg.selector`` -> ``factory(cfg)``
 SELECTORS = {
-    "ebrm": lambda cfg: EBRMSelector(cfg.ebrm_samples, cfg.min_query_value),
+    "ebrm": lambda cfg: EBRMSelector(cfg.ebrm_samples, cfg.min_query_value,
+                                     cfg.exemplar_ties),
     "recent": lambda cfg: MostRecent(),
     "diversity": lambda cfg: SemanticDiversity(),
     "every": lambda cfg: EveryObs(),

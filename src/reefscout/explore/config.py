@@ -55,6 +55,8 @@ class MissionConfig:
     baseline_sample_period_s: float = 10.0
     min_query_value: float = 0.0
     ebrm_samples: int = 16
+    #: EBRM's class exemplars among equal shares: the first seen or the most recent
+    exemplar_ties: str = "first"
     #: value a query's label from the time it will arrive (Sec. 6.5.1: a 50 kB image takes 30 s
     #: to 8 min), where the robot will be by then, instead of from the time it is sent
     value_at_arrival: bool = False
@@ -66,6 +68,11 @@ class MissionConfig:
     #: is in it: the world's own raster), the first wave's default
     image_targets: tuple[float, float] | None = CAMERA_FOOTPRINT_M
     image_target_fraction: float = 0.05
+    #: with a fixed semantic map and the image rule: the robot observes at each cell the class
+    #: distribution of the image footprint centred on it (what its camera sees and what the
+    #: answer is about), not of the cell alone; a learned source's map is made from the
+    #: images already and is never smoothed
+    image_features: bool = False
     #: a fixed map (ground truth) is shown to the robot with its classes in a random order per
     #: mission, as a learned topic model would number them: the presets list sand first, and
     #: Semantic Diversity's class cycle would otherwise query the least interesting classes
@@ -83,6 +90,9 @@ class MissionConfig:
         from .components import check_names
 
         check_names(self)
+        if self.exemplar_ties not in ("first", "recent"):
+            raise ConfigError(f"exemplar_ties={self.exemplar_ties!r}; expected 'first' or "
+                              "'recent'")
         for name in ("duration_s", "speed_mps", "bandwidth_bps", "query_bits",
                      "lengthscale_m", "resample_s", "baseline_sample_period_s"):
             positive_float(getattr(self, name), name)

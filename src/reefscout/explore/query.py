@@ -57,14 +57,18 @@ class QueryDecision:
         return max(self.evoi[i], self.avoi[i])
 
 
-def _exemplars(ctx: QueryContext) -> list[int]:
-    """Per class, the available observation with the largest share of that class."""
+def _exemplars(ctx: QueryContext, ties: str = "first") -> list[int]:
+    """Per class, the available observation with the largest share of that class; among
+    equal shares (common: one-hot maps) the first seen (``ties="first"``) or the most recent
+    (``"recent"``)."""
     idx = np.flatnonzero(ctx.available)
     out: list[int] = []
     if not len(idx):
         return out
     for k in np.flatnonzero(ctx.z.max(0) > 0.05):  # classes in use
-        j = int(idx[np.argmax(ctx.z[idx, k])])
+        col = ctx.z[idx, k]
+        j = int(idx[np.argmax(col)] if ties == "first"
+                else idx[len(col) - 1 - np.argmax(col[::-1])])
         if ctx.z[j, k] > 0 and j not in out:
             out.append(j)
     return out
@@ -126,14 +130,19 @@ class EBRMSelector:
     name = "EBRM"
     needs_valuation = True
 
-    def __init__(self, n_samples: int = 16, min_value: float = 0.0):
+    def __init__(self, n_samples: int = 16, min_value: float = 0.0, ties: str = "first"):
         self.n_samples = int(n_samples)
         self.min_value = float(min_value)
+        if ties not in ("first", "recent"):
+            from ..errors import ConfigError
+
+            raise ConfigError(f"ties={ties!r}; expected 'first' or 'recent'")
+        self.ties = ties
 
     def candidates(self, ctx: QueryContext, rng: np.random.Generator) -> list[int]:
         """kappa exemplars, the most recent, kappa - 1 random (Sec. 6.5.1)."""
         kappa = max(int((ctx.z.max(0) > 0.05).sum()), 1)  # classes in use
-        cands = _exemplars(ctx)
+        cands = _exemplars(ctx, self.ties)
         recent = _most_recent(ctx)
         if recent is not None and recent not in cands:
             cands.append(recent)

@@ -30,10 +30,15 @@ class StaticSemantics:
 def semantic_source(world, cfg: MissionConfig, semantic_map, rng: np.random.Generator):
     """A mission's semantic source: ``semantic_map`` itself if it is one (has ``current``),
     else a fixed map (default: the world's class fractions) with its classes in an order
-    drawn from ``rng`` when ``cfg.shuffle_classes``."""
+    drawn from ``rng`` when ``cfg.shuffle_classes``, averaged over the image footprint when
+    ``cfg.image_features``."""
     if hasattr(semantic_map, "current"):
         return semantic_map
     Z = np.asarray(world.fractions if semantic_map is None else semantic_map)
     if cfg.shuffle_classes:  # drawn after the start cell: baselines keep their start
         Z = Z[..., rng.permutation(Z.shape[-1])]
+    if cfg.image_features and cfg.image_targets is not None:
+        from .truth import footprint_cells, footprint_mean
+
+        Z = footprint_mean(Z, footprint_cells(cfg.image_targets, world.grid.cell_m))
     return StaticSemantics(Z)

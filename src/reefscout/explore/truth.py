@@ -10,7 +10,25 @@ from .._validate import positive_float
 from ..errors import ConfigError
 from .config import MissionConfig
 
-__all__ = ["GroundTruthSupervisor", "as_supervisor", "image_scale_targets", "mission_targets"]
+__all__ = ["GroundTruthSupervisor", "as_supervisor", "footprint_cells", "footprint_mean",
+           "image_scale_targets", "mission_targets"]
+
+
+def footprint_cells(footprint_m: tuple[float, float], cell_m: float) -> tuple[int, int]:
+    """``(rows, cols)``: an image footprint ``(width, height)`` m in whole cells, the nearest
+    odd numbers (so that the window is centred on its cell)."""
+    w, h = footprint_m
+    return tuple(2 * max(0, round((v / cell_m - 1) / 2)) + 1 for v in (h, w))
+
+
+def footprint_mean(A: np.ndarray, size: tuple[int, int]) -> np.ndarray:
+    """The mean of ``A (R, C, ...)`` over the footprint window ``size`` centred on each cell,
+    clipped to the site (the window's part outside it does not count)."""
+    A = np.asarray(A, np.float64)
+    full = size + (1,) * (A.ndim - 2)
+    num = ndimage.uniform_filter(A, full, mode="constant")
+    den = ndimage.uniform_filter(np.ones(A.shape[:2]), size, mode="constant")
+    return num / den.reshape(den.shape + (1,) * (A.ndim - 2))
 
 
 def image_scale_targets(world, footprint_m: tuple[float, float], fraction: float = 0.05
@@ -23,11 +41,9 @@ def image_scale_targets(world, footprint_m: tuple[float, float], fraction: float
     if not 0 < fraction <= 1:
         raise ConfigError(f"fraction={fraction}; expected 0 < fraction <= 1")
     cell = world.grid.cell_m
-    # the nearest odd number of cells, so that the window is centred on its cell
-    size = tuple(2 * max(0, round((v / cell - 1) / 2)) + 1 for v in (h, w))  # (rows, cols)
-    fans = ndimage.uniform_filter(np.asarray(world.targets, float), size, mode="constant")
-    area = ndimage.uniform_filter(np.ones(world.grid.shape), size, mode="constant")
-    cover = fans / area * (np.pi * world.config.fan_radius_m**2) / cell**2
+    size = footprint_cells((w, h), cell)
+    cover = footprint_mean(np.asarray(world.targets, float), size) \
+        * (np.pi * world.config.fan_radius_m**2) / cell**2
     return cover >= fraction - 1e-12
 
 
