@@ -65,3 +65,22 @@ def test_labels_experiment_pairs_every_arm_with_the_survey_and_the_no_label_robo
                   - float(rows["recent/beta@6.6"]["gain_pct"]))) < 1e-9
     meta = json.loads((folder / "meta.json").read_text())
     assert meta["parameters"]["world_seeds"] == [5, 6, 7] and meta["seed"] == 0
+
+
+def test_every_arm_flies_the_mission_it_would_fly_alone(tmp_path):
+    """Pairing must not leak: an arm's missions in the experiment are exactly run_mission's
+    with the mission's seed sequence, whatever arms ran before it on the same world (a
+    Generator's spawn() advances a shared SeedSequence)."""
+    from reefscout.experiments.labels import Arm, run_labels
+
+    arms = [Arm("none", "beta", 6600.0), Arm("recent", "beta", 6600.0),
+            Arm("ebrm", "beta", 6600.0)]
+    folder = run_labels(tmp_path / "l", family="small", seeds=(5, 6), missions_per_world=2,
+                        arms=arms, mission={"duration_s": 500.0})
+    per = list(csv.DictReader((folder / "missions.csv").open()))
+    for r in per:
+        ws, i = int(r["world_seed"]), int(r["mission"])
+        alone = run_mission(generate_world("small", ws),
+                            MissionConfig(duration_s=500.0, bandwidth_bps=6600.0),
+                            np.random.default_rng(np.random.SeedSequence(0, spawn_key=(ws, i))))
+        assert int(r["ebrm/beta@6.6"]) == alone.found

@@ -72,14 +72,16 @@ def _job(params, rng):
     world = _world(family, variation, ws)
     out: dict = {"survey": [], "seconds": {}}
     for i in range(n):
-        g = np.random.SeedSequence(seed, spawn_key=(ws, i))
+        def rng(i=i):  # a fresh sequence per arm: a Generator's spawn() advances its sequence
+            return np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(ws, i)))
+
         cfg = MissionConfig(**base_cfg)
-        out["survey"].append(survey_baseline(world, cfg, np.random.default_rng(g)).found)
+        out["survey"].append(survey_baseline(world, cfg, rng()).found)
         for arm in arms:
             c = MissionConfig(**{**base_cfg, "selector": arm.selector, "reward": arm.reward,
                                  "bandwidth_bps": arm.bandwidth_bps})
             t0 = time.perf_counter()
-            res = run_mission(world, c, np.random.default_rng(g))
+            res = run_mission(world, c, rng())
             out.setdefault(arm.label, []).append(res.found)
             out["seconds"][arm.label] = out["seconds"].get(arm.label, 0.0) + \
                 time.perf_counter() - t0
