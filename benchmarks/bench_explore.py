@@ -48,9 +48,17 @@ def _smooth_classes(shape, k, rng) -> np.ndarray:
 
 
 def _ebrm_decision(world, rng) -> list[dict]:
-    """A mission on an 8-class map run into stage 2, then one decision over 16 candidates."""
+    """A mission on an 8-class map run into stage 2, then one decision over 16 candidates,
+    with the thesis' reward model and with the hierarchical one (issue #28: <= 0.1 s)."""
     Z = _smooth_classes(world.grid.shape, 8, rng)
-    cfg = MissionConfig(bandwidth_bps=825.0)  # few queries, so many unlabelled candidates
+    rows = []
+    for reward in ("beta", "hier"):
+        rows += _ebrm_decision_with(world, Z, reward)
+    return rows
+
+
+def _ebrm_decision_with(world, Z, reward) -> list[dict]:
+    cfg = MissionConfig(bandwidth_bps=825.0, reward=reward)  # few queries: many candidates
     m = Mission(world, cfg, np.random.default_rng(SEED), semantic_map=Z)
     while m.t < 800 and m.step():
         pass
@@ -64,8 +72,8 @@ def _ebrm_decision(world, rng) -> list[dict]:
 
     dt = timeit(decide, 5)
     return [dict(name=f"EBRM query decision, {n_cand} candidates (2 kappa, kappa = 8), "
-                      "120 x 90", value=dt, unit="s", baseline="target 0.5 s",
-                 ratio=f"{dt / 0.5:.2f}x target")]
+                      f"120 x 90, reward model {reward}", value=dt, unit="s",
+                 baseline="target 0.1 s (issue #28)", ratio=f"{dt / 0.1:.2f}x target")]
 
 
 def _scratch_knn(Z, observed, nu=3):
