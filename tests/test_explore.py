@@ -725,7 +725,7 @@ def test_relabel_rebuilds_the_reward_model_on_the_current_map(small_world):
     """``relabel``: the final beliefs are the prior plus every answer on the image's class
     distribution *now* (Eqs. 6.4.21-6.4.22 re-applied); without it, answers keep the class the
     image had when the label came.  A fixed map gives the same mission either way."""
-    base = dict(duration_s=600.0, bandwidth_bps=13_200.0, selector="recent")
+    base = dict(duration_s=600.0, bandwidth_bps=13_200.0, selector="recent", reward="beta")
     res = {}
     for relabel in (False, True):
         src = _SwitchingMap(small_world.grid.shape, 250.0)

@@ -46,7 +46,7 @@ def test_a_fleet_of_one_is_the_single_robot_mission(world, selector):
 
 @pytest.fixture(scope="module")
 def shared_run(world):
-    cfg = _cfg(selector="ebrm")
+    cfg = _cfg(selector="ebrm", reward="beta")  # the thesis' update, checked below
     return cfg, run_fleet(world, cfg, FleetConfig(3, "all"), np.random.default_rng(1))
 
 

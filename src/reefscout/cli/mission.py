@@ -11,6 +11,7 @@ from ..errors import InputError
 from ._common import (
     IMAGE_TARGETS_HELP,
     PRIOR_HELP,
+    REWARD_HELP,
     SEMANTIC_MAP_HELP,
     console,
     mission_map,
@@ -18,6 +19,7 @@ from ._common import (
     parse_list,
     parse_one,
     parse_prior,
+    parse_reward,
     parse_targets,
     reporting,
 )
@@ -36,6 +38,7 @@ def mission_run(
     bandwidth_kbps: float = typer.Option(3.3, help="Acoustic link bandwidth in kbit/s."),
     predictor: str = typer.Option("knn", help="knn or oracle."),
     seed: int = typer.Option(0, help="Mission seed (start cell, query candidates)."),
+    reward: str = typer.Option("hier", help=REWARD_HELP),
     prior: str | None = typer.Option(None, help=PRIOR_HELP),
     image_targets: str | None = typer.Option(None, help=IMAGE_TARGETS_HELP),
     semantic_map: Path | None = typer.Option(None, help=SEMANTIC_MAP_HELP),
@@ -52,11 +55,12 @@ def mission_run(
     from ..explore.simulate import run_mission, survey_baseline
     from ..world.files import open_world
 
+    reward, prior_ab = parse_reward(reward, prior)
     w = open_world(world, world_seed)
     Z = mission_map(semantic_map, w)
     cfg = MissionConfig(mission=mission, duration_s=duration_s, selector=selector,
                         predictor=predictor, bandwidth_bps=bandwidth_kbps * 1000,
-                        prior=parse_prior(prior),
+                        reward=reward, prior=prior_ab,
                         image_targets=parse_targets(image_targets))
     with console.status("simulating the mission"):
         res = run_mission(w, cfg, np.random.default_rng(seed), semantic_map=Z)
@@ -100,6 +104,7 @@ def mission_reproduce(
                               "each cell's most frequent topic (one-hot) or its topic "
                               "proportions."),
     seed: int = typer.Option(0, help="Base seed (pipeline: the first mission seed)."),
+    reward: str = typer.Option("hier", help=REWARD_HELP + " (tables, pipeline)"),
     prior: str | None = typer.Option(None, help=PRIOR_HELP),
     world_seed: int | None = typer.Option(None, help="Seed of the synthetic worlds "
                                           "(default 2023, the thesis' survey year)."),
@@ -143,7 +148,8 @@ def mission_reproduce(
                             parse_list(kinds, tuple(MISSIONS), "mission kinds"),
                             parse_list(selectors or "ebrm,recent,diversity",
                                         ("ebrm", "recent", "diversity"), "selectors"),
-                            bws, every=every, prior=parse_prior(prior),
+                            bws, every=every, prior=parse_reward(reward, prior)[1],
+                            reward=parse_reward(reward, prior)[0],
                             image_targets=parse_targets(image_targets))
         n = missions or (8 if quick else 1500)
         with reporting("missions") as say:
@@ -164,7 +170,8 @@ def mission_reproduce(
         if n_worlds != 1:
             raise InputError("--n-worlds applies to tables; the pipeline missions fly one "
                              "world (pick it with --world-seed)")
-        mission = {"prior": parse_prior(prior)}
+        rw, prior_ab = parse_reward(reward, prior)
+        mission = {"reward": rw, "prior": prior_ab}
         mission["image_targets"] = parse_targets(image_targets)
         with reporting("missions") as say:
             folder = run_pipeline_missions(
@@ -189,6 +196,9 @@ def mission_reproduce(
             tuple(parse_list(selectors or "ebrm,recent,diversity",
                              ("ebrm", "recent", "diversity"), "selectors")),
             tuple(parse_list(rewards, ("beta", "hier", "logistic"), "reward models")))
+        if prior is not None and "beta" not in rewards:
+            raise InputError("--prior is the fixed prior of the beta reward model; add beta "
+                             "to --rewards")
         mission = {"prior": parse_prior(prior), "image_targets": parse_targets(image_targets)}
         with reporting("worlds") as say:
             name = f"labels-{family}" + (f"-v{variation:g}" if variation else "")

@@ -90,20 +90,22 @@ class TableCell:
     prior: tuple[float, float] = MissionConfig.prior  # Beta(alpha0, beta0) per class
     #: what is labelled and counted: the image footprint (m) of Sec. 6.5.1, None the cell rule
     image_targets: tuple[float, float] | None = MissionConfig.image_targets
+    reward: str = MissionConfig.reward  # the reward model (MissionConfig.reward)
 
     def config(self) -> MissionConfig:
         _, kind, duration = MISSIONS[self.mission]
         return MissionConfig(mission=kind, duration_s=duration, selector=self.selector,
                              predictor=self.predictor, bandwidth_bps=self.bandwidth_bps,
-                             prior=self.prior, image_targets=self.image_targets)
+                             prior=self.prior, image_targets=self.image_targets,
+                             reward=self.reward)
 
 
 def table_cells(worlds=("booby", "tektite"), predictors=("knn", "oracle"),
                 missions=tuple(MISSIONS), selectors=("ebrm", "recent", "diversity"),
                 bandwidths=BANDWIDTHS_BPS[1:], every: bool = True,
                 prior: tuple[float, float] = MissionConfig.prior,
-                image_targets: tuple[float, float] | None = MissionConfig.image_targets
-                ) -> list[TableCell]:
+                image_targets: tuple[float, float] | None = MissionConfig.image_targets,
+                reward: str = MissionConfig.reward) -> list[TableCell]:
     """The cells of Tables 6.1-6.2 (optionally a subset), all with the reward prior
     ``Beta(*prior)`` and, if given, image-scale targets of that footprint (m)."""
     prior = (float(prior[0]), float(prior[1]))
@@ -113,8 +115,9 @@ def table_cells(worlds=("booby", "tektite"), predictors=("knn", "oracle"),
         for p in predictors:
             for m in missions:
                 if every:
-                    cells.append(TableCell(w, p, m, "every", BANDWIDTHS_BPS[0], prior, it))
-                cells += [TableCell(w, p, m, s, b, prior, it) for s in selectors
+                    cells.append(TableCell(w, p, m, "every", BANDWIDTHS_BPS[0], prior, it,
+                                           reward))
+                cells += [TableCell(w, p, m, s, b, prior, it, reward) for s in selectors
                           for b in bandwidths]
     return cells
 
@@ -191,7 +194,8 @@ def run_tables(out: Path, *, cells: list[TableCell] | None = None, missions: int
         # over the worlds' mean increases (missions on one world are not independent draws)
         _, half = mean_half(inc if n_worlds == 1 else
                             [inc[world_of == w].mean() for w in np.unique(world_of)])
-        prior = f"Beta({c.prior[0]:g}, {c.prior[1]:g})"
+        prior = (f"Beta({c.prior[0]:g}, {c.prior[1]:g})" if c.reward == "beta"
+                 else c.reward)
         rule = ("cell" if c.image_targets is None else
                 "image {:g} x {:g} m".format(*c.image_targets))
         per_mission += [dict(world=c.world, predictor=c.predictor, mission=c.mission,

@@ -75,11 +75,14 @@ def _job(params, rng):
         def rng(i=i):  # a fresh sequence per arm: a Generator's spawn() advances its sequence
             return np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(ws, i)))
 
-        cfg = MissionConfig(**base_cfg)
+        cfg = MissionConfig(**{**base_cfg, "reward": "beta"})
         out["survey"].append(survey_baseline(world, cfg, rng()).found)
         for arm in arms:
             c = MissionConfig(**{**base_cfg, "selector": arm.selector, "reward": arm.reward,
-                                 "bandwidth_bps": arm.bandwidth_bps})
+                                 "bandwidth_bps": arm.bandwidth_bps,
+                                 # a fixed prior is the beta model's only
+                                 "prior": base_cfg.get("prior", (1.0, 1.0))
+                                 if arm.reward == "beta" else (1.0, 1.0)})
             t0 = time.perf_counter()
             res = run_mission(world, c, rng())
             out.setdefault(arm.label, []).append(res.found)
@@ -103,7 +106,7 @@ def run_labels(out: Path, *, family: str = "tektite", seeds=HELDOUT_SEEDS,
     if missions_per_world < 1:
         raise ConfigError(f"missions_per_world={missions_per_world}; expected >= 1")
     base_cfg = {"duration_s": 1500.0, **(mission or {})}
-    MissionConfig(**base_cfg)  # refuse a bad configuration before flying anything
+    MissionConfig(**{**base_cfg, "reward": "beta"})  # refuse a bad one before flying
     jobs = [(family, float(variation), ws, tuple(arms), missions_per_world, seed, base_cfg)
             for ws in seeds]
     exp = ExperimentOutput(out, "explore-labels", seed, {

@@ -33,7 +33,10 @@ class MissionConfig:
     selector: str = "ebrm"  # ebrm | recent | diversity | every | none (components.SELECTORS)
     predictor: str = "knn"  # knn | oracle (components.EXTRAPOLATORS)
     planner: str = "hotspot"  # hotspot | greedy (components.PLANNERS)
-    reward: str = "beta"  # beta | hier | logistic (components.REWARD_MODELS)
+    #: the reward model (components.REWARD_MODELS): "hier" (default, chosen on development
+    #: worlds: docs/design-notes.md) learns the classes' shared prior from every label;
+    #: "beta" is the thesis' model with the fixed ``prior``; "logistic" Fig. 6.12's baseline
+    reward: str = "hier"
     lengthscale_m: float = 3.5  # r: the area of operations is X_n dilated by r (6.4.4)
     #: re-plan the search path at least this often in stage 2 (s), as new observations change
     #: the extrapolated map Z~; None (default): only when a label changes the beliefs or the plan
@@ -90,6 +93,10 @@ class MissionConfig:
         from .components import check_names
 
         check_names(self)
+        if self.reward != "beta" and tuple(self.prior) != (1.0, 1.0):
+            raise ConfigError(f"prior={tuple(self.prior)} sets the thesis' fixed Beta prior, "
+                              f"which reward={self.reward!r} does not use (hier learns its "
+                              "prior); pass reward='beta' with it")
         if self.exemplar_ties not in ("first", "recent"):
             raise ConfigError(f"exemplar_ties={self.exemplar_ties!r}; expected 'first' or "
                               "'recent'")
