@@ -57,6 +57,7 @@ nav:
       - guide/real-data.md
   - Extending: extending.md
   - Architecture: architecture.md
+  - Do labels pay?: labels.md
   - Design notes: design-notes.md
   - Benchmarks: benchmarks.md
   - Supervisor security: supervisor-security.md
