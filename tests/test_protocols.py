@@ -143,3 +143,42 @@ def test_injected_parts_replace_the_configured_ones():
         pass
     assert m.plans and m.queries
     assert all(q["n_candidates"] == 0 for q in m.queries)  # MostRecent values no candidates
+
+
+def test_the_supervisor_server_flies_the_parts_it_is_given(tmp_path):
+    """Supervisor(parts=...) builds every mission's robots from the callable, single robots
+    and fleets alike, and again on resume."""
+    from reefscout.supervisor import Supervisor
+    from reefscout.supervisor.app import NewMission
+
+    made = []
+
+    def parts(cfg):
+        made.append(cfg.bandwidth_bps)
+        return {"selector": MostRecent(), "planner": GreedyPlanner()}
+
+    sup = Supervisor(tmp_path / "s.sqlite", token="test-token-0123456789", speed=100,
+                     images=False, parts=parts)
+    one = sup.create(NewMission(world="small", bandwidth_kbps=13.2, duration_s=300))
+    fleet = sup.create(NewMission(world="small", bandwidth_kbps=13.2, duration_s=300,
+                                  robots=2))
+    try:
+        for mid in (one, fleet):
+            robots = sup.live[mid].robots if sup.live[mid].mission is not None else []
+            assert robots and all(isinstance(r.selector, MostRecent)
+                                  and isinstance(r.planner, GreedyPlanner) for r in robots)
+        assert made == [13_200.0, 13_200.0]
+    finally:
+        sup.shutdown()
+    again = Supervisor(tmp_path / "s.sqlite", token="test-token-0123456789", speed=100,
+                       images=False, parts=parts)
+    try:
+        resumed = again.resume()
+        for mid in resumed:
+            assert again.live[mid].mission is not None  # waits for the mission's thread
+            assert all(isinstance(r.selector, MostRecent) for r in again.live[mid].robots)
+        assert set(resumed) == {one, fleet} and len(made) == 4
+    finally:
+        again.shutdown()
+    with pytest.raises(Exception, match="callable"):
+        Supervisor(tmp_path / "t.sqlite", token="test-token-0123456789", parts=42)

@@ -103,16 +103,25 @@ class NewMission(BaseModel):
 
 
 class Supervisor:
-    """The server's state: the store and the live missions."""
+    """The server's state: the store and the live missions.
+
+    ``parts``: optional ``callable(cfg: MissionConfig) -> dict`` of the robots' parts
+    (``selector``, ``planner``, ``reward_model`` and, for single robots, ``extrapolator``;
+    see :mod:`reefscout.explore.protocols`) for every mission this server runs, instead of
+    the ones the configuration names; called afresh for each mission and on each resume, so
+    a restarted server rebuilds the same robots."""
 
     def __init__(self, db: str | Path, *, token: str | None = None, speed: float = 20.0,
-                 images: bool = True, max_live: int = 16):
+                 images: bool = True, max_live: int = 16, parts=None):
         if token is not None and len(token) < MIN_TOKEN_CHARS:
             raise ConfigError(f"the token has {len(token)} characters; at least "
                               f"{MIN_TOKEN_CHARS} are needed (leave it out for a random one)")
         if not speed > 0 or not np.isfinite(speed):
             raise ConfigError(f"speed must be a positive number of simulated seconds per wall "
                               f"second, got {speed}")
+        if parts is not None and not callable(parts):
+            raise ConfigError("parts must be a callable(cfg) -> dict of the robots' parts")
+        self.parts = parts
         self.store = Store(db)
         self.token = token or secrets.token_urlsafe(24)
         self.speed = float(speed)
@@ -157,7 +166,7 @@ class Supervisor:
                     # the world now (a lost folder is reported here); the robots, their
                     # pipelines and the replay on the mission's thread
                     lm = LiveMission(self.store, row["id"], speed=self.speed,
-                                     images=self.images).load_world()
+                                     images=self.images, parts=self.parts).load_world()
                 except Exception as e:  # one damaged mission must not stop the others
                     why = str(e) if isinstance(e, InputError) else \
                         f"its stored configuration cannot be used ({type(e).__name__}: {e})"
@@ -187,7 +196,7 @@ class Supervisor:
         mid = self.store.add_mission(spec.name, spec.world, spec.world_seed, spec.seed, config)
         # built on its own thread: a learned fleet takes seconds to set up
         self.live[mid] = LiveMission(self.store, mid, speed=self.speed,
-                                     images=self.images).start()
+                                     images=self.images, parts=self.parts).start()
         return mid
 
     def shutdown(self) -> None:

@@ -107,8 +107,10 @@ class LiveMission:
     :meth:`build`, which :meth:`start` runs on the mission's thread unless it was called
     first.  Until then readers get a ``starting`` snapshot, and :attr:`mission` waits."""
 
-    def __init__(self, store: Store, mid: int, *, speed: float = 20.0, images: bool = True):
+    def __init__(self, store: Store, mid: int, *, speed: float = 20.0, images: bool = True,
+                 parts=None):
         row = store.mission(mid)
+        self.parts = parts  # callable(cfg) -> the robots' parts, or None (cfg's own)
         if row is None:
             raise KeyError(f"no mission {mid}")
         self.store, self.mid, self.speed = store, mid, float(speed)
@@ -169,14 +171,16 @@ class LiveMission:
         rng = np.random.default_rng(row["seed"])
         source = learned_semantics(self.world, row["seed"], self.fleet_cfg) \
             if self.semantics == "learned" else None
+        parts = dict(self.parts(self.cfg)) if self.parts is not None else {}
         if self.fleet_cfg is None:
             mission = make_mission(self.world, self.cfg, rng, supervisor=self.supervisor,
-                              observer=self._on_event, semantic_map=source)
+                                   observer=self._on_event, semantic_map=source, **parts)
             self.robots = [mission]
         else:
+            parts.pop("extrapolator", None)  # a fleet's robots share the cfg's one
             mission = Fleet(self.world, self.cfg, self.fleet_cfg, rng,
                             supervisor=self.supervisor, observer=self._on_event,
-                            semantic_map=source)
+                            semantic_map=source, **parts)
             self.robots = mission.robots
         self._mission = mission
         with self.lock:
