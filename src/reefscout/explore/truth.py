@@ -28,7 +28,10 @@ def footprint_mean(A: np.ndarray, size: tuple[int, int]) -> np.ndarray:
     full = size + (1,) * (A.ndim - 2)
     num = ndimage.uniform_filter(A, full, mode="constant")
     den = ndimage.uniform_filter(np.ones(A.shape[:2]), size, mode="constant")
-    return num / den.reshape(den.shape + (1,) * (A.ndim - 2))
+    out = num / den.reshape(den.shape + (1,) * (A.ndim - 2))
+    # the filter's running sums leave rounding residues of either sign: a mean of
+    # non-negative values is non-negative
+    return np.maximum(out, 0.0) if (A >= 0).all() else out
 
 
 def image_scale_targets(world, footprint_m: tuple[float, float], fraction: float = 0.05
