@@ -73,9 +73,10 @@ class MissionConfig:
     image_target_fraction: float = 0.05
     #: with a fixed semantic map and the image rule: the robot observes at each cell the class
     #: distribution of the image footprint centred on it (what its camera sees and what the
-    #: answer is about), not of the cell alone; a learned source's map is made from the
-    #: images already and is never smoothed
-    image_features: bool = False
+    #: answer is about), not of the cell alone, so that a label and the observation it updates
+    #: describe the same image (docs/labels.md); a learned source's map is made from the
+    #: images already and is never smoothed.  False: the cell's own distribution
+    image_features: bool = True
     #: a fixed map (ground truth) is shown to the robot with its classes in a random order per
     #: mission, as a learned topic model would number them: the presets list sand first, and
     #: Semantic Diversity's class cycle would otherwise query the least interesting classes
