@@ -23,8 +23,10 @@ runner = CliRunner()
 
 
 def test_tables_quick_writes_paired_results(tmp_path):
-    cells = [TableCell("small", "knn", "search", "recent", 13_200.0, image_targets=None),
-             TableCell("small", "oracle", "sample", "diversity", 3_300.0, (0.5, 2.0), (2.9, 2.2))]
+    cells = [TableCell("small", "knn", "search", "recent", 13_200.0, image_targets=None,
+                       reward="beta"),
+             TableCell("small", "oracle", "sample", "diversity", 3_300.0, (0.5, 2.0), (2.9, 2.2),
+                       reward="beta")]
     assert cells[1].config().prior == (0.5, 2.0) and cells[0].config().prior == (1.0, 1.0)
     assert cells[1].config().image_targets == (2.9, 2.2) and cells[0].config().image_targets is None
     assert TableCell("small", "knn", "search", "recent", 1.0).image_targets == \
@@ -134,7 +136,7 @@ def test_mission_run_cli_writes_a_report(tmp_path):
     assert (tmp_path / "m" / "mission.png").stat().st_size > 10_000
     assert "Query log" in (tmp_path / "m" / "report.md").read_text()
     res = runner.invoke(app, ["mission", "run", "--world", "small", "--duration-s", "300",
-                              "--image-targets", "2.9,2.2", "--prior", "1,3",
+                              "--image-targets", "2.9,2.2", "--reward", "beta", "--prior", "1,3",
                               "--out", str(tmp_path / "i")])
     assert res.exit_code == 0, res.output
     cfg = json.loads((tmp_path / "i" / "log.json").read_text())["config"]
@@ -270,19 +272,22 @@ def test_mission_reproduce_cli_checks_its_worlds_and_bandwidths(tmp_path):
     assert res.exit_code == 0, res.output
     params = json.loads((tmp_path / "s" / "pipeline" / "meta.json").read_text())["parameters"]
     assert params["pipeline"] == {"hard": False}
-    assert params["mission"] == {"prior": [1, 1], "image_targets": list(CAMERA_FOOTPRINT_M)}
+    assert params["mission"] == {"reward": "beta", "prior": [1, 1],
+                                 "image_targets": list(CAMERA_FOOTPRINT_M)}
     # the prior reaches the missions: the truth source flies exactly run_mission's mission
     res = runner.invoke(app, ["mission", "reproduce", "pipeline", "--worlds", "small",
-                              "--missions", "2", "--sources", "truth", "--prior", "1,9",
+                              "--missions", "2", "--sources", "truth", "--reward", "beta",
+                              "--prior", "1,9",
                               "--bandwidths-kbps", "6.6", "-o", str(tmp_path / "p")])
     assert res.exit_code == 0, res.output
     folder = tmp_path / "p" / "pipeline"
     assert json.loads((folder / "meta.json").read_text())["parameters"]["mission"] == {
-        "prior": [1, 9], "image_targets": list(CAMERA_FOOTPRINT_M)}
+        "reward": "beta", "prior": [1, 9], "image_targets": list(CAMERA_FOOTPRINT_M)}
     with (folder / "missions.csv").open() as fh:
         found = [int(r["found"]) for r in csv.DictReader(fh)]
     world = generate_world("small", 2023)
-    assert found == [run_mission(world, MissionConfig(bandwidth_bps=6_600.0, prior=(1.0, 9.0)),
+    assert found == [run_mission(world, MissionConfig(bandwidth_bps=6_600.0, reward="beta",
+                                                      prior=(1.0, 9.0)),
                                  np.random.default_rng(s)).found for s in (0, 1)]
     for args, match in ((["--bandwidths-kbps", "3.3,1.65"], "exactly one"),
                         (["--worlds", "booby,tektite"], "exactly one"),

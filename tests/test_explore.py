@@ -568,7 +568,8 @@ def test_class_order_of_a_fixed_map_is_shuffled_and_changes_nothing_order_free(s
     """Ground-truth semantics reach the robot in a random class order (as a topic model's
     would); a selector that ignores class indices (Most Recent) then runs the same mission."""
 
-    kw = dict(duration_s=400, bandwidth_bps=6600, selector="recent")
+    kw = dict(duration_s=400, bandwidth_bps=6600, selector="recent",
+              image_features=False)  # the map as it is, to find its class order in
     on = make_mission(small_world, MissionConfig(**kw), np.random.default_rng(3))
     Z, F = on.source.current(), small_world.fractions
     k = F.shape[-1]

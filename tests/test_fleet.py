@@ -311,7 +311,8 @@ def test_a_crowded_fleet_sends_only_its_robots_own_images(world, selector):
 def test_a_robot_without_images_of_its_own_leaves_the_query_to_the_others(world, selector):
     """A robot whose every cell another robot saw first has no image to offer (its list of
     observations is empty); the fleet's choice goes on without it."""
-    f = Fleet(world, _cfg(selector=selector), FleetConfig(2, "all"), np.random.default_rng(0))
+    f = Fleet(world, _cfg(selector=selector, image_features=False), FleetConfig(2, "all"),
+              np.random.default_rng(0))
     a, b = f.robots
     for _ in range(40):
         f.step()

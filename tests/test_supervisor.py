@@ -17,6 +17,7 @@ import httpx
 import numpy as np
 import pytest
 
+from reefscout.explore.mission import MissionConfig
 from reefscout.supervisor.app import NewMission, Supervisor, create_app
 
 TOKEN = "test-token-0123456789"
@@ -221,8 +222,8 @@ def test_kill_9_restart_resumes_the_mission_with_every_label(tmp_path):
         assert len(get(f"{srv.url}/api/missions").json()) == 1  # resumed, not restarted
         # the resumed robot has all three labels in its model
         st = get(f"{srv.url}/api/missions/1/state").json()
-        counts = st["model"]["successes"] + st["model"]["failures"]  # the learned-prior model
-        assert sum(counts) >= 3 - 1e-9
+        prior = sum(MissionConfig().prior) * len(st["model"]["alpha"])
+        assert sum(st["model"]["alpha"]) + sum(st["model"]["beta"]) >= prior + 3 - 1e-9
         q = _wait_delivered(srv.url, exclude=answered)
         assert httpx.post(f"{srv.url}/api/missions/1/queries/{q['idx']}/answer",
                           json={"label": "unsure"}, headers=_auth()).status_code == 200

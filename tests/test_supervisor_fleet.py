@@ -47,7 +47,9 @@ def test_a_fleet_restarted_mid_mission_is_the_fleet_its_stamped_answers_replay(t
     stamped answers offline flies the same three paths and the same queries: nothing the
     person said was lost or applied at another time, and every stored query names its robot."""
     db = tmp_path / "s.sqlite"
-    spec = NewMission(world="small", bandwidth_kbps=13.2, duration_s=600, robots=3, seed=5)
+    # Most Recent: the robots take turns, so every robot's queries are in the replay
+    spec = NewMission(world="small", bandwidth_kbps=13.2, duration_s=600, robots=3, seed=5,
+                      selector="recent")
     a = Supervisor(db, token=TOKEN, speed=150, images=False)
     mid = a.create(spec)
     deadline, answered = time.time() + 60, 0
@@ -72,7 +74,7 @@ def test_a_fleet_restarted_mid_mission_is_the_fleet_its_stamped_answers_replay(t
 
     store = Store(db)
     world = generate_world("small", spec.world_seed)
-    cfg = MissionConfig(duration_s=600.0, bandwidth_bps=13_200.0)
+    cfg = MissionConfig(duration_s=600.0, bandwidth_bps=13_200.0, selector="recent")
     replay = Fleet(world, cfg, FleetConfig(3, "all"), np.random.default_rng(spec.seed),
                    supervisor=HumanSupervisor(store, mid, live_from=np.inf))
     while replay.step():

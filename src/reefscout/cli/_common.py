@@ -96,17 +96,18 @@ def parse_list(text: str, allowed, what: str) -> list:
 
 PRIOR_HELP = ("alpha0,beta0 of the thesis' fixed Beta prior on every class's target "
               "concentration (Eqs. 6.4.4-6.4.6; with --reward beta); default 1,1 (flat).")
-REWARD_HELP = ("Reward model: hier (default: a prior shared by the classes, learned from every "
-               "label), beta (the thesis' fixed prior, see --prior) or logistic.")
+REWARD_HELP = ("Reward model: beta (default: the thesis' fixed prior, see --prior), hier (a "
+               "prior shared by the classes, learned from every label) or logistic.")
 
 
 def parse_reward(reward: str, prior: str | None) -> tuple[str, tuple[float, float]]:
     """``(--reward, --prior)`` checked together: a prior is the beta model's."""
     reward = parse_one(reward, ("hier", "beta", "logistic"), "--reward")
+    prior_ab = parse_prior(prior)  # a malformed prior is refused as such first
     if prior is not None and reward != "beta":
         raise InputError(f"--prior {prior} is the thesis' fixed prior of --reward beta; "
                          f"--reward {reward} does not use it")
-    return reward, parse_prior(prior)
+    return reward, prior_ab
 IMAGE_TARGETS_HELP = ("What the simulated supervisor answers and the score counts: W,H (m) "
                        "of the image footprint, a location being a target when sea fans cover "
                        ">= 5 % of its image (the thesis' labels, Sec. 6.5.1); default the "

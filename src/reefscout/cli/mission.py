@@ -38,7 +38,7 @@ def mission_run(
     bandwidth_kbps: float = typer.Option(3.3, help="Acoustic link bandwidth in kbit/s."),
     predictor: str = typer.Option("knn", help="knn or oracle."),
     seed: int = typer.Option(0, help="Mission seed (start cell, query candidates)."),
-    reward: str = typer.Option("hier", help=REWARD_HELP),
+    reward: str = typer.Option("beta", help=REWARD_HELP),
     prior: str | None = typer.Option(None, help=PRIOR_HELP),
     image_targets: str | None = typer.Option(None, help=IMAGE_TARGETS_HELP),
     semantic_map: Path | None = typer.Option(None, help=SEMANTIC_MAP_HELP),
@@ -104,7 +104,7 @@ def mission_reproduce(
                               "each cell's most frequent topic (one-hot) or its topic "
                               "proportions."),
     seed: int = typer.Option(0, help="Base seed (pipeline: the first mission seed)."),
-    reward: str = typer.Option("hier", help=REWARD_HELP + " (tables, pipeline)"),
+    reward: str = typer.Option("beta", help=REWARD_HELP + " (tables, pipeline)"),
     prior: str | None = typer.Option(None, help=PRIOR_HELP),
     world_seed: int | None = typer.Option(None, help="Seed of the synthetic worlds "
                                           "(default 2023, the thesis' survey year)."),

@@ -33,10 +33,12 @@ class MissionConfig:
     selector: str = "ebrm"  # ebrm | recent | diversity | every | none (components.SELECTORS)
     predictor: str = "knn"  # knn | oracle (components.EXTRAPOLATORS)
     planner: str = "hotspot"  # hotspot | greedy (components.PLANNERS)
-    #: the reward model (components.REWARD_MODELS): "hier" (default, chosen on development
-    #: worlds: docs/design-notes.md) learns the classes' shared prior from every label;
-    #: "beta" is the thesis' model with the fixed ``prior``; "logistic" Fig. 6.12's baseline
-    reward: str = "hier"
+    #: the reward model (components.REWARD_MODELS): "beta" (default) is the thesis' model with
+    #: the fixed ``prior``; "hier" learns the classes' shared prior from every label (better on
+    #: development and held-out worlds, docs/labels.md, but not yet the default: a supervisor
+    #: mission resumed after kill -9 with it diverged from its uninterrupted replay in
+    #: tests/test_supervisor_crash.py, a cause not found yet); "logistic" Fig. 6.12's baseline
+    reward: str = "beta"
     lengthscale_m: float = 3.5  # r: the area of operations is X_n dilated by r (6.4.4)
     #: re-plan the search path at least this often in stage 2 (s), as new observations change
     #: the extrapolated map Z~; None (default): only when a label changes the beliefs or the plan
@@ -75,8 +77,12 @@ class MissionConfig:
     #: distribution of the image footprint centred on it (what its camera sees and what the
     #: answer is about), not of the cell alone, so that a label and the observation it updates
     #: describe the same image (docs/labels.md); a learned source's map is made from the
-    #: images already and is never smoothed.  False: the cell's own distribution
-    image_features: bool = True
+    #: images already and is never smoothed.  False (the default for now): the cell's own
+    #: distribution.  True gains 12-42 points on the development worlds (docs/labels.md) but a
+    #: supervisor mission resumed after kill -9 then diverges from its uninterrupted replay
+    #: (tests/test_supervisor_crash.py), not yet understood; it becomes the default when that
+    #: is fixed
+    image_features: bool = False
     #: a fixed map (ground truth) is shown to the robot with its classes in a random order per
     #: mission, as a learned topic model would number them: the presets list sand first, and
     #: Semantic Diversity's class cycle would otherwise query the least interesting classes

@@ -80,10 +80,13 @@ class HierarchicalBeta:
     def _post(self):
         """``(log weights (G,), alpha (k,), beta (k,))``: the grid posterior and each class's
         moment-matched Beta."""
-        if self._cache is not None:
-            return self._cache
+        s, f = self.s, self.f  # read once: another thread may update the model meanwhile
+        key = s.tobytes() + f.tobytes()
+        cache = self._cache
+        if cache is not None and cache[0] == key:
+            return cache[1]
         a, b = self._a[:, None], self._b[:, None]  # (G, 1)
-        s, f = self.s[None], self.f[None]  # (1, k)
+        s, f = s[None], f[None]  # (1, k)
         logw = (betaln(a + s, b + f) - betaln(a, b)).sum(1)  # uniform hyperprior on the grid
         logw -= logsumexp(logw)
         w = np.exp(logw)[:, None]
@@ -93,8 +96,11 @@ class HierarchicalBeta:
         mean = (w * m1).sum(0)
         var = np.maximum((w * m2).sum(0) - mean**2, 1e-12)
         kappa = np.maximum(mean * (1 - mean) / var - 1, 1e-6)
-        self._cache = (logw, mean * kappa, (1 - mean) * kappa)
-        return self._cache
+        out = (logw, mean * kappa, (1 - mean) * kappa)
+        # kept with the counts it is for: a reader on another thread (the supervisor's page)
+        # that computed it from counts since updated cannot leave a stale posterior behind
+        self._cache = (key, out)
+        return out
 
     @property
     def alpha(self) -> np.ndarray:
