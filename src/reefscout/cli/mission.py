@@ -137,6 +137,7 @@ def mission_reproduce(
     from ..experiments.explore import MISSIONS, WORLD_SEED, run_runtime, run_tables, table_cells
 
     ws = WORLD_SEED if world_seed is None else world_seed
+    rw, prior_ab = parse_reward(reward, prior)  # refused before any work
     if what == "runtime":
         folder = run_runtime(out / "runtime", seed=seed)
     elif what == "tables":
@@ -148,8 +149,7 @@ def mission_reproduce(
                             parse_list(kinds, tuple(MISSIONS), "mission kinds"),
                             parse_list(selectors or "ebrm,recent,diversity",
                                         ("ebrm", "recent", "diversity"), "selectors"),
-                            bws, every=every, prior=parse_reward(reward, prior)[1],
-                            reward=parse_reward(reward, prior)[0],
+                            bws, every=every, prior=prior_ab, reward=rw,
                             image_targets=parse_targets(image_targets))
         n = missions or (8 if quick else 1500)
         with reporting("missions") as say:
@@ -170,7 +170,6 @@ def mission_reproduce(
         if n_worlds != 1:
             raise InputError("--n-worlds applies to tables; the pipeline missions fly one "
                              "world (pick it with --world-seed)")
-        rw, prior_ab = parse_reward(reward, prior)
         mission = {"reward": rw, "prior": prior_ab}
         mission["image_targets"] = parse_targets(image_targets)
         with reporting("missions") as say:

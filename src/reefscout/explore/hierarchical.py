@@ -27,8 +27,7 @@ from scipy.special import betaln, logsumexp
 
 from .._validate import positive_int
 from ..errors import ConfigError, ValueRangeError
-from ..olp.beta import beta_mean
-from .reward import _as_z
+from .reward import BetaBelief, _as_z
 
 __all__ = ["HierarchicalBeta"]
 
@@ -42,7 +41,7 @@ def _grid(m_range, nu_range, n_m, n_nu):
 
 
 @dataclass
-class HierarchicalBeta:
+class HierarchicalBeta(BetaBelief):
     """Per-class target concentrations with a shared, learned Beta prior (see the module).
 
     Parameters
@@ -111,11 +110,6 @@ class HierarchicalBeta:
     def beta(self) -> np.ndarray:
         return self._post()[2]
 
-    @property
-    def mean(self) -> np.ndarray:
-        """``(k,)`` posterior mean concentration of each class (exact)."""
-        return beta_mean(self.alpha, self.beta)
-
     def prior_mean(self) -> float:
         """The posterior mean of the shared prior mean ``m``: what a class never asked about
         is believed to hold now."""
@@ -123,9 +117,6 @@ class HierarchicalBeta:
         return float(np.exp(logw) @ (self._a / (self._a + self._b)))
 
     # -- the RewardModel protocol ----------------------------------------------------------
-    def predict(self, Z: np.ndarray) -> np.ndarray:
-        return np.asarray(Z, np.float64) @ self.mean
-
     def update(self, z, y: float) -> HierarchicalBeta:
         z = _as_z(z, self.k)
         if not 0.0 <= float(y) <= 1.0:
@@ -156,25 +147,6 @@ class HierarchicalBeta:
 
     def belief_key(self) -> bytes:
         return self.s.tobytes() + self.f.tobytes()
-
-    def sample(self, n: int, rng: np.random.Generator | None = None, *,
-               quantiles: np.ndarray | None = None) -> np.ndarray:
-        """``(n, k)`` draws from the moment-matched per-class Betas (at ``quantiles``)."""
-        if quantiles is not None:
-            from scipy.special import betaincinv
-
-            return betaincinv(self.alpha, self.beta, quantiles)
-        rng = rng or np.random.default_rng()
-        return rng.beta(self.alpha, self.beta, (n, self.k))
-
-    def sample_rewards(self, ZT: np.ndarray, u: np.ndarray) -> np.ndarray:
-        return self.sample(0, quantiles=u) @ ZT
-
-    def interval(self, level: float = 0.95) -> tuple[np.ndarray, np.ndarray]:
-        from scipy.stats import beta
-
-        q = (1 - level) / 2
-        return beta.ppf(q, self.alpha, self.beta), beta.ppf(1 - q, self.alpha, self.beta)
 
     def to_dict(self) -> dict:
         return {"alpha": self.alpha.tolist(), "beta": self.beta.tolist(),

@@ -21,7 +21,7 @@ from .._validate import positive_float
 from ..errors import ShapeError, ValueRangeError
 from ..olp.beta import beta_mean, beta_posterior
 
-__all__ = ["BetaConcentration", "LogisticReward"]
+__all__ = ["BetaBelief", "BetaConcentration", "LogisticReward"]
 
 
 def _as_z(z, k: int) -> np.ndarray:
@@ -33,8 +33,47 @@ def _as_z(z, k: int) -> np.ndarray:
     return z
 
 
+class BetaBelief:
+    """What a belief of independent per-class ``Beta(alpha_k, beta_k)`` concentrations
+    answers, from its ``alpha``, ``beta`` (k,) and ``k``: shared by
+    :class:`BetaConcentration` and :class:`~.hierarchical.HierarchicalBeta` (whose
+    per-class posteriors are moment-matched Betas)."""
+
+    @property
+    def mean(self) -> np.ndarray:
+        """Posterior mean concentrations ``alpha / (alpha + beta)``, (k,)."""
+        return beta_mean(self.alpha, self.beta)
+
+    def interval(self, level: float = 0.95) -> tuple[np.ndarray, np.ndarray]:
+        """Equal-tailed credible interval of each concentration."""
+        from scipy.stats import beta
+
+        q = (1 - level) / 2
+        return beta.ppf(q, self.alpha, self.beta), beta.ppf(1 - q, self.alpha, self.beta)
+
+    def predict(self, Z: np.ndarray) -> np.ndarray:
+        """Expected reward ``mean^T z`` (Eq. 6.4.9) for ``Z (..., k)``."""
+        return np.asarray(Z, np.float64) @ self.mean
+
+    def sample(self, n: int, rng: np.random.Generator | None = None, *,
+               quantiles: np.ndarray | None = None) -> np.ndarray:
+        """``(n, k)`` concentration draws; with ``quantiles (n, k)`` in (0, 1) the draws are
+        those quantiles of the posterior (common random numbers across beliefs)."""
+        if quantiles is not None:
+            from scipy.special import betaincinv
+
+            return betaincinv(self.alpha, self.beta, quantiles)
+        rng = rng or np.random.default_rng()
+        return rng.beta(self.alpha, self.beta, (n, self.k))
+
+    def sample_rewards(self, ZT: np.ndarray, u: np.ndarray) -> np.ndarray:
+        """``(S, M)``: ``rho_s^T z`` for concentration draws ``rho_s`` at quantiles ``u (S, k)``
+        and the cells ``ZT (k, M)``."""
+        return self.sample(0, quantiles=u) @ ZT
+
+
 @dataclass
-class BetaConcentration:
+class BetaConcentration(BetaBelief):
     """Beta-concentration reward model over ``k`` classes, prior ``Beta(alpha0, beta0)``."""
 
     k: int
@@ -61,11 +100,6 @@ class BetaConcentration:
     def belief_key(self) -> bytes:
         return self.alpha.tobytes() + self.beta.tobytes()
 
-    def sample_rewards(self, ZT: np.ndarray, u: np.ndarray) -> np.ndarray:
-        """``(S, M)``: ``rho_s^T z`` for concentration draws ``rho_s`` at quantiles ``u (S, k)``
-        and the cells ``ZT (k, M)``."""
-        return self.sample(0, quantiles=u) @ ZT
-
     def to_dict(self) -> dict:
         return {"alpha": self.alpha.tolist(), "beta": self.beta.tolist()}
 
@@ -75,18 +109,6 @@ class BetaConcentration:
             self.alpha = np.concatenate([self.alpha, np.full(k - self.k, self.alpha0)])
             self.beta = np.concatenate([self.beta, np.full(k - self.k, self.beta0)])
             self.k = k
-
-    @property
-    def mean(self) -> np.ndarray:
-        """Posterior mean concentrations ``alpha / (alpha + beta)``, (k,)."""
-        return beta_mean(self.alpha, self.beta)
-
-    def interval(self, level: float = 0.95) -> tuple[np.ndarray, np.ndarray]:
-        """Equal-tailed credible interval of each concentration."""
-        from scipy.stats import beta
-
-        q = (1 - level) / 2
-        return beta.ppf(q, self.alpha, self.beta), beta.ppf(1 - q, self.alpha, self.beta)
 
     def update(self, z, y: float) -> BetaConcentration:
         """Eqs. (6.4.21)-(6.4.22) in place; ``y`` in [0, 1] (fractional for the asymptotic
@@ -101,22 +123,6 @@ class BetaConcentration:
     def updated(self, z, y: float) -> BetaConcentration:
         """The counterfactual posterior after label ``y`` on ``z`` (a copy)."""
         return self.copy().update(z, y)
-
-    def predict(self, Z: np.ndarray) -> np.ndarray:
-        """Expected reward ``mean^T z`` (Eq. 6.4.9) for ``Z (..., k)``."""
-        return np.asarray(Z, np.float64) @ self.mean
-
-    def sample(self, n: int, rng: np.random.Generator | None = None, *,
-               quantiles: np.ndarray | None = None) -> np.ndarray:
-        """``(n, k)`` concentration draws; with ``quantiles (n, k)`` in (0, 1) the draws are
-        those quantiles of the posterior (common random numbers across beliefs)."""
-        if quantiles is not None:
-            from scipy.special import betaincinv
-
-            return betaincinv(self.alpha, self.beta, quantiles)
-        rng = rng or np.random.default_rng()
-        return rng.beta(self.alpha, self.beta, (n, self.k))
-
 
 @dataclass
 class LogisticReward:

@@ -299,8 +299,6 @@ class Fleet:
         holding the team's reward model get valuations if it needs them."""
         holders = [j for j, r in enumerate(team) if r.model is team[0].model] \
             if len(team) > 1 else [0]
-        if not any(r.available.any() for r in team):
-            return None
         if team[0].selector.needs_valuation:
             for j in holders:
                 ctxs[team[j].i].valuation = team[j]._valuation(t)
