@@ -1,0 +1,516 @@
+"""Posed RGB-D frames from ROS bags: ROS 1 ``.bag``, ROS 2 folders (``.db3`` or ``.mcap``
+storage), read through ``rosbags``' :class:`~rosbags.highlevel.AnyReader` (no ROS install).
+
+What is read (topics auto-detected by message type where there is one candidate, else chosen by
+option; an error lists what the bag holds):
+
+* images: ``sensor_msgs/Image`` or ``CompressedImage`` (:mod:`reefscout.field.ros_images`);
+* depth: a ``sensor_msgs/Image`` in 32FC1 (m) or 16UC1 (mm), a z-depth by REP 118 (converted
+  to range along each ray, :meth:`~reefscout.camera.CameraIntrinsics.z_to_range`; ``depth_kind=
+  "range"`` if it already is one), matched to the image with the nearest header stamp within
+  ``sync_s``; or, with no depth, an altitude (``sensor_msgs/Range``) and a flat sea floor;
+* ``sensor_msgs/CameraInfo`` for intrinsics and distortion (undistorted with OpenCV), or
+  ``hfov_deg`` for an ideal pinhole;
+* poses: ``nav_msgs/Odometry``, ``geometry_msgs/PoseStamped`` or ``PoseWithCovarianceStamped``,
+  or the ``/tf`` + ``/tf_static`` tree to the image's frame.  The body -> camera transform comes
+  from ``/tf_static`` when it links the two frames, else from ``mount``: ``"optical"`` (the
+  pose is the camera's optical frame) or ``"down"`` (a REP 103 body, x forward, y left, z up,
+  with the camera looking straight down, image top forward).
+
+Poses are interpolated to each image's header stamp (:class:`~reefscout.field.poses.PoseTrack`)
+within ``tolerance_s``.  Images without a pose or a depth match are counted in
+:attr:`BagSource.report` and skipped, never used with a guess.  The bag is streamed: one pass
+over the navigation topics (small), one over the camera topics; images are decoded only when
+they become frames.  World frame: the pose topics' (ENU by REP 103: x east, y north, z up).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+from contextlib import contextmanager
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ..camera import CameraIntrinsics, Pose
+from ..errors import ConfigError, CorruptFileError, InputError, MissingFileError
+from ..frame import Frame
+from .camera_model import CameraModel
+from .geo import GeoFrame
+from .poses import PoseTrack
+from .ros_images import decode_compressed, decode_depth, decode_image, is_depth_encoding
+
+__all__ = ["BagSource", "ReadReport", "open_bag"]
+
+IMAGE = "sensor_msgs/msg/Image"
+COMPRESSED = "sensor_msgs/msg/CompressedImage"
+INFO = "sensor_msgs/msg/CameraInfo"
+RANGE = "sensor_msgs/msg/Range"
+ODOM = "nav_msgs/msg/Odometry"
+POSE = "geometry_msgs/msg/PoseStamped"
+POSE_COV = "geometry_msgs/msg/PoseWithCovarianceStamped"
+TF = "tf2_msgs/msg/TFMessage"
+POSE_TYPES = (ODOM, POSE, POSE_COV)
+
+# body (REP 103: x forward, y left, z up) -> camera looking down, image top forward
+R_BODY_CAM_DOWN = np.array([[0.0, -1.0, 0.0], [-1.0, 0.0, 0.0], [0.0, 0.0, -1.0]])
+
+
+@dataclass
+class ReadReport:
+    """Counts of what a reader saw, used and skipped (and why)."""
+
+    images: int = 0
+    frames: int = 0
+    skipped: dict[str, int] = field(default_factory=dict)
+    notes: list[str] = field(default_factory=list)
+    t0_s: float | None = None
+
+    def skip(self, why: str) -> None:
+        self.skipped[why] = self.skipped.get(why, 0) + 1
+
+    def summary(self) -> str:
+        s = f"{self.frames} frames from {self.images} images"
+        if self.skipped:
+            s += "; skipped: " + ", ".join(f"{n} {why}" for why, n in sorted(self.skipped.items()))
+        return s
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"images": self.images, "frames": self.frames, "skipped": dict(self.skipped),
+                "notes": list(self.notes), "t0_s": self.t0_s}
+
+
+def _stamp(msg: Any) -> float:
+    st = msg.header.stamp
+    return float(st.sec) + 1e-9 * float(st.nanosec)
+
+
+def _pose_of(p: Any) -> tuple[np.ndarray, np.ndarray]:
+    return (np.array([p.position.x, p.position.y, p.position.z], dtype=np.float64),
+            np.array([p.orientation.x, p.orientation.y, p.orientation.z, p.orientation.w],
+                     dtype=np.float64))
+
+
+def _tf_of(t: Any) -> tuple[np.ndarray, np.ndarray]:
+    tr, q = t.transform.translation, t.transform.rotation
+    return (np.array([tr.x, tr.y, tr.z], dtype=np.float64),
+            np.array([q.x, q.y, q.z, q.w], dtype=np.float64))
+
+
+def _as_pose(pos: np.ndarray, q: np.ndarray) -> Pose:
+    from scipy.spatial.transform import Rotation
+
+    n = np.linalg.norm(q)
+    if not np.isfinite(n) or n < 1e-9 or not np.all(np.isfinite(pos)):
+        raise CorruptFileError("a static transform has NaN or a zero quaternion")
+    R = Rotation.from_quat(q / n).as_matrix()
+    u, _, vt = np.linalg.svd(R)
+    return Pose(u @ vt, pos)
+
+
+@contextmanager
+def open_bag(path: str | Path) -> Iterator[Any]:
+    """``with open_bag(path) as reader``: an open :class:`rosbags.highlevel.AnyReader`, with
+    clear errors for a missing, truncated or corrupt bag."""
+    from rosbags.highlevel import AnyReader, AnyReaderError
+
+    p = Path(path)
+    if not p.exists():
+        raise MissingFileError(f"bag {p} does not exist")
+    if p.is_file() and p.suffix.lower() in (".db3", ".mcap") and (p.parent / "metadata.yaml"
+                                                                  ).exists():
+        p = p.parent  # a ROS 2 bag's storage file: open its folder
+    if p.is_file() and p.suffix.lower() != ".bag":
+        raise InputError(f"{p} is not a ROS 1 .bag file; a ROS 2 bag is the folder holding "
+                         "metadata.yaml and the .db3/.mcap storage")
+    if p.is_file() and p.stat().st_size == 0:
+        raise CorruptFileError(f"bag {p} is empty")
+    reader = AnyReader([p])
+    try:
+        reader.open()
+    except (AnyReaderError, Exception) as exc:  # rosbags raises several types for bad files
+        raise CorruptFileError(f"bag {p} could not be opened: {exc} (truncated or corrupt?)"
+                               ) from None
+    try:
+        yield reader
+    finally:
+        reader.close()
+
+
+class BagSource:
+    """Frames of one camera from a ROS bag; iterate for :class:`~reefscout.frame.Frame`\\ s.
+
+    Parameters
+    ----------
+    path : a ROS 1 ``.bag`` file or a ROS 2 bag folder
+    image_topic, depth_topic, info_topic, pose_topic, altitude_topic : topic names (auto by
+        message type when ``None``; ``pose_topic="/tf"`` for the transform tree)
+    camera_frame : the camera's TF frame (default: the images' ``header.frame_id``)
+    hfov_deg : horizontal field of view for an ideal pinhole when there is no CameraInfo
+    depth_kind : ``"z"`` (REP 118 depth images) or ``"range"``
+    mount : body -> camera when no static transform links them: ``"optical"`` or ``"down"``
+    tolerance_s : largest gap to a navigation sample at which a pose is still interpolated
+    sync_s : largest stamp difference between an image and its depth image
+    stride : use every ``stride``-th image; max_frames : stop after this many frames
+    resample : ``"nearest"`` to resample a depth image of another size onto the image
+    """
+
+    def __init__(self, path: str | Path, *, image_topic: str | None = None,
+                 depth_topic: str | None = None, info_topic: str | None = None,
+                 pose_topic: str | None = None, altitude_topic: str | None = None,
+                 camera_frame: str | None = None, hfov_deg: float | None = None,
+                 depth_kind: str = "z", mount: str = "optical", tolerance_s: float = 0.1,
+                 sync_s: float = 0.02, stride: int = 1, max_frames: int | None = None,
+                 resample: str | None = None) -> None:
+        self.path = Path(path)
+        if depth_kind not in ("z", "range"):
+            raise ConfigError(f"depth_kind={depth_kind!r}; expected 'z' or 'range'")
+        if mount not in ("optical", "down"):
+            raise ConfigError(f"mount={mount!r}; expected 'optical' or 'down'")
+        if int(stride) < 1:
+            raise ConfigError(f"stride={stride}; expected an integer >= 1")
+        self.depth_kind, self.mount = depth_kind, mount
+        self.tolerance_s, self.sync_s = float(tolerance_s), float(sync_s)
+        self.stride, self.max_frames = int(stride), max_frames
+        self.hfov_deg, self.resample = hfov_deg, resample
+        self.camera_frame = camera_frame
+        self.geo = GeoFrame.local()
+        self.report = ReadReport()
+        with open_bag(self.path) as reader:
+            self.topic_types = {c.topic: c.msgtype for c in reader.connections}
+            self.topic_counts = {t: i.msgcount for t, i in reader.topics.items()}
+            self.image_topic = self._choose(image_topic, (IMAGE, COMPRESSED), "image",
+                                            reader, want_depth=False)
+            self.depth_topic = self._choose(depth_topic, (IMAGE, COMPRESSED), "depth", reader,
+                                            want_depth=True, required=False)
+            self.info_topic = self._choose(info_topic, (INFO,), "camera info", reader,
+                                           required=False, near=self.image_topic)
+            if pose_topic is None and not self._of_types(POSE_TYPES) and TF in \
+                    self.topic_types.values():
+                pose_topic = "/tf"
+            self.pose_topic = pose_topic if pose_topic == "/tf" else self._choose(
+                pose_topic, POSE_TYPES, "pose", reader)
+            self.altitude_topic = None
+            if self.depth_topic is None:
+                self.altitude_topic = self._choose(altitude_topic, (RANGE,), "altitude", reader,
+                                                   required=False)
+                if self.altitude_topic is None:
+                    raise InputError(
+                        f"{self.path} has no depth image topic and no altitude "
+                        "(sensor_msgs/Range) topic; expected one of them for range"
+                        + self._holds())
+            if self.info_topic is None and hfov_deg is None:
+                raise InputError(f"{self.path} has no sensor_msgs/CameraInfo topic and no "
+                                 "hfov_deg was given; expected one of them for the camera "
+                                 "intrinsics (--hfov on the command line)" + self._holds())
+            self._camera = None
+            if self.info_topic is not None:  # intrinsics are taken as constant over the bag
+                self._camera = CameraModel.from_camera_info(self._first(reader, self.info_topic))
+            self._read_navigation(reader)
+
+    # -- topics -------------------------------------------------------------------------------
+    def _holds(self) -> str:
+        lines = [f"  {t}  {ty}  ({self.topic_counts.get(t, 0)} messages)"
+                 for t, ty in sorted(self.topic_types.items())]
+        return "; the bag holds:\n" + "\n".join(lines)
+
+    def _of_types(self, types: tuple[str, ...]) -> list[str]:
+        return sorted(t for t, ty in self.topic_types.items() if ty in types)
+
+    def _first(self, reader, topic: str) -> Any:
+        conns = [c for c in reader.connections if c.topic == topic]
+        for conn, _, raw in reader.messages(connections=conns):
+            return reader.deserialize(raw, conn.msgtype)
+        return None
+
+    def _is_depth_topic(self, reader, topic: str) -> bool:
+        ty = self.topic_types[topic]
+        if ty == COMPRESSED:
+            msg = self._first(reader, topic)
+            return msg is not None and "compresseddepth" in str(msg.format).lower()
+        msg = self._first(reader, topic)
+        return msg is not None and is_depth_encoding(str(msg.encoding))
+
+    def _choose(self, given: str | None, types: tuple[str, ...], what: str, reader, *,
+                required: bool = True, want_depth: bool | None = None,
+                near: str | None = None) -> str | None:
+        if given is not None:
+            if given not in self.topic_types:
+                raise InputError(f"{what} topic {given!r} is not in {self.path}" + self._holds())
+            if self.topic_types[given] not in types:
+                raise InputError(f"{what} topic {given!r} is {self.topic_types[given]}; "
+                                 f"expected {' or '.join(types)}")
+            return given
+        cands = [t for t in self._of_types(types) if self.topic_counts.get(t, 0) > 0]
+        if want_depth is not None:
+            cands = [t for t in cands if self._is_depth_topic(reader, t) == want_depth]
+        if near is not None and len(cands) > 1:  # the camera info beside the image topic
+            ns = near.rsplit("/", 1)[0]
+            same = [t for t in cands if t.rsplit("/", 1)[0] == ns]
+            cands = same or cands
+        if len(cands) == 1:
+            return cands[0]
+        if not cands:
+            if required:
+                raise InputError(f"{self.path} has no {what} topic ({' or '.join(types)})"
+                                 + self._holds())
+            return None
+        raise InputError(f"{self.path} has several {what} topics ({', '.join(cands)}); choose "
+                         f"one by option (--{what.replace(' ', '-')}-topic)")
+
+    # -- navigation ---------------------------------------------------------------------------
+    def _read_navigation(self, reader) -> None:
+        """Read the pose (and altitude) topics once: they are small beside the images."""
+        static: dict[str, tuple[str, Pose]] = {}
+        dyn: dict[str, tuple[str, list]] = {}
+        samples: list[tuple[float, np.ndarray, np.ndarray]] = []
+        alt: list[tuple[float, float]] = []
+        self._body_frame = None
+        want = {self.pose_topic, "/tf_static"} | ({"/tf"} if self.pose_topic == "/tf" else set())
+        if self.altitude_topic:
+            want.add(self.altitude_topic)
+        conns = [c for c in reader.connections if c.topic in want]
+        for conn, _, raw in reader.messages(connections=conns):
+            msg = reader.deserialize(raw, conn.msgtype)
+            if conn.msgtype == TF:
+                for t in msg.transforms:
+                    pos, q = _tf_of(t)
+                    child, parent = t.child_frame_id.strip("/"), t.header.frame_id.strip("/")
+                    if conn.topic == "/tf_static":
+                        static[child] = (parent, _as_pose(pos, q))
+                    elif conn.topic == "/tf":
+                        dyn.setdefault(child, (parent, []))[1].append((_stamp(t), pos, q))
+            elif conn.topic == self.altitude_topic:
+                alt.append((_stamp(msg), float(msg.range)))
+            else:
+                p = msg.pose.pose if conn.msgtype in (ODOM, POSE_COV) else msg.pose
+                pos, q = _pose_of(p)
+                samples.append((_stamp(msg), pos, q))
+                if conn.msgtype == ODOM and msg.child_frame_id:
+                    self._body_frame = msg.child_frame_id.strip("/")
+        self._static = static
+        self._tf_tracks = {c: (par, self._track(v, f"/tf {par} -> {c}"))
+                           for c, (par, v) in dyn.items()}
+        self._track_nav = None
+        if self.pose_topic != "/tf":
+            if not samples:
+                raise InputError(f"pose topic {self.pose_topic} has no messages")
+            self._track_nav = self._track(samples, self.pose_topic)
+        self._alt = None
+        if self.altitude_topic:
+            if not alt:
+                raise InputError(f"altitude topic {self.altitude_topic} has no messages")
+            a = np.array(alt)
+            order = np.argsort(a[:, 0], kind="stable")
+            self._alt = a[order]
+
+    def _track(self, samples: list, name: str) -> PoseTrack:
+        t = np.array([s[0] for s in samples])
+        tr = PoseTrack(t, np.stack([s[1] for s in samples]), np.stack([s[2] for s in samples]),
+                       tolerance_s=self.tolerance_s, name=name)
+        if tr.report.duplicates:
+            self.report.notes.append(f"{name}: {tr.report.duplicates} samples with a duplicate "
+                                     "stamp dropped (the first kept)")
+        if tr.report.non_finite:
+            self.report.notes.append(f"{name}: {tr.report.non_finite} samples with NaN/inf "
+                                     "dropped")
+        return tr
+
+    def _chain(self, frame: str, t: float, stop: str | None = None) -> Pose | None:
+        """Transform ``frame`` -> root of the TF tree (or -> ``stop``) at ``t``; ``None`` if a
+        dynamic link has no sample near ``t``."""
+        T = Pose()
+        seen = set()
+        while frame != stop and frame not in seen:
+            seen.add(frame)
+            if frame in self._static:
+                parent, P = self._static[frame]
+            elif frame in self._tf_tracks:
+                parent, tr = self._tf_tracks[frame]
+                P = tr.at(t)
+                if P is None:
+                    return None
+            else:
+                break
+            T = P @ T
+            frame = parent
+        if stop is not None and frame != stop:
+            return None
+        return T
+
+    def _links(self, child: str, parent: str) -> bool:
+        """Whether ``/tf_static`` links ``child`` up to ``parent``."""
+        f, seen = child, set()
+        while f in self._static and f not in seen:
+            seen.add(f)
+            f = self._static[f][0]
+            if f == parent:
+                return True
+        return False
+
+    def camera_pose(self, t: float, camera_frame: str) -> Pose | None:
+        """Camera -> world at ``t``, or ``None`` outside the navigation's tolerance."""
+        if self.pose_topic == "/tf":
+            if camera_frame not in self._static and camera_frame not in self._tf_tracks:
+                known = sorted(set(self._static) | set(self._tf_tracks))
+                raise InputError(f"the TF tree has no frame {camera_frame!r} (the images' "
+                                 f"frame_id); frames: {known}; choose one with --camera-frame")
+            return self._chain(camera_frame, t)
+        body = self._track_nav.at(t)
+        if body is None:
+            return None
+        if self._body_frame and camera_frame and self._links(camera_frame, self._body_frame):
+            return body @ self._chain(camera_frame, t, stop=self._body_frame)
+        if self.mount == "down":
+            return body @ Pose(R_BODY_CAM_DOWN, np.zeros(3))
+        return body
+
+    # -- frames -------------------------------------------------------------------------------
+    def info(self) -> dict[str, Any]:
+        """Topics, counts, rates and the time span (for ``reefscout survey info``)."""
+        with open_bag(self.path) as reader:
+            span = (reader.start_time * 1e-9, reader.end_time * 1e-9)
+        topics = {}
+        for t, ty in sorted(self.topic_types.items()):
+            n = self.topic_counts.get(t, 0)
+            dur = max(span[1] - span[0], 1e-9)
+            topics[t] = {"type": ty, "messages": n, "rate_hz": round(n / dur, 3)}
+        nav = self._track_nav
+        extent = None
+        if nav is not None:
+            lo, hi = nav.positions_m.min(0), nav.positions_m.max(0)
+            extent = {"x_m": [float(lo[0]), float(hi[0])], "y_m": [float(lo[1]), float(hi[1])],
+                      "z_m": [float(lo[2]), float(hi[2])]}
+        return {"source": str(self.path), "kind": "ROS bag", "start_s": span[0], "end_s": span[1],
+                "duration_s": span[1] - span[0], "topics": topics,
+                "chosen": {"image": self.image_topic, "depth": self.depth_topic,
+                           "camera_info": self.info_topic, "pose": self.pose_topic,
+                           "altitude": self.altitude_topic},
+                "extent": extent, "notes": list(self.report.notes)}
+
+    def __len__(self) -> int:
+        """Images on the image topic after ``stride`` (an upper bound on the frames)."""
+        n = -(-self.topic_counts.get(self.image_topic, 0) // self.stride)
+        return n if self.max_frames is None else min(n, int(self.max_frames))
+
+    def __iter__(self) -> Iterator[Frame]:
+        self.report = ReadReport(notes=list(self.report.notes))
+        with open_bag(self.path) as reader:
+            topics = {self.image_topic, self.depth_topic} - {None}
+            conns = [c for c in reader.connections if c.topic in topics]
+            camera = self._camera
+            pending: list[tuple[float, Any, str]] = []  # images waiting for their depth
+            depths: list[tuple[float, Any]] = []
+            n_img = 0
+            last_t = -np.inf
+            for conn, _, raw in reader.messages(connections=conns):
+                try:
+                    msg = reader.deserialize(raw, conn.msgtype)
+                except Exception as exc:  # a message the type system cannot read
+                    self.report.skip("undecodable messages")
+                    if len(self.report.notes) < 20:
+                        self.report.notes.append(f"{conn.topic}: {exc}")
+                    continue
+                t = _stamp(msg)
+                if conn.topic == self.depth_topic:
+                    depths.append((t, msg))
+                else:
+                    self.report.images += 1
+                    n_img += 1
+                    if (n_img - 1) % self.stride:
+                        continue
+                    if t < last_t:
+                        self.report.skip("images stamped before the previous one")
+                        continue
+                    if t == last_t:
+                        self.report.skip("images with a duplicate stamp")
+                        continue
+                    last_t = t
+                    pending.append((t, msg, msg.header.frame_id.strip("/")))
+                for out in self._ready(pending, depths, camera, final=False):
+                    yield out
+                    if self.max_frames is not None and self.report.frames >= self.max_frames:
+                        return
+            for out in self._ready(pending, depths, camera, final=True):
+                yield out
+                if self.max_frames is not None and self.report.frames >= self.max_frames:
+                    return
+
+    def _ready(self, pending: list, depths: list, camera, *, final: bool) -> Iterator[Frame]:
+        """Frames for the pending images whose depth is matched (or can no longer be)."""
+        newest = depths[-1][0] if depths else -np.inf
+        while pending:
+            t, msg, fid = pending[0]
+            depth = None
+            if self.depth_topic is not None:
+                if depths:
+                    j = int(np.argmin([abs(d[0] - t) for d in depths]))
+                    if abs(depths[j][0] - t) <= self.sync_s:
+                        depth = depths[j][1]
+                if depth is None and not final and newest <= t + self.sync_s:
+                    return  # its depth may still come
+            pending.pop(0)
+            # depth images far older than what is pending can no longer match: drop them
+            horizon = (pending[0][0] if pending else t) - self.sync_s
+            while depths and depths[0][0] < horizon and len(depths) > 1:
+                depths.pop(0)
+            if self.depth_topic is not None and depth is None:
+                self.report.skip("images without a depth image within sync_s")
+                continue
+            frame = self._frame(t, msg, fid, depth, camera)
+            if frame is not None:
+                self.report.frames += 1
+                yield frame
+
+    def _frame(self, t: float, msg: Any, fid: str, depth: Any, camera) -> Frame | None:
+        pose = self.camera_pose(t, self.camera_frame or fid)
+        if pose is None:
+            self.report.skip("images without a pose within tolerance_s")
+            return None
+        rgb = decode_compressed(msg) if hasattr(msg, "format") else decode_image(msg)
+        if camera is None:
+            h, w = rgb.shape[:2]
+            camera = CameraModel.pinhole(CameraIntrinsics.from_fov(w, h, self.hfov_deg))
+        if rgb.shape[:2] != camera.intrinsics.shape:
+            raise CorruptFileError(f"image at {t:.3f} s is {rgb.shape[:2]} but CameraInfo is for "
+                                   f"{camera.intrinsics.shape}")
+        rgb = camera.undistort(rgb)
+        K = camera.intrinsics
+        if depth is not None:
+            d = decode_compressed(depth, depth=True) if hasattr(depth, "format") \
+                else decode_depth(depth)
+            if d.shape != rgb.shape[:2] and self.resample is None:
+                raise InputError(f"depth image is {d.shape} but the image is {rgb.shape[:2]}; "
+                                 "expected registered depth (or resample='nearest', "
+                                 "--resample nearest)")
+            if d.shape == rgb.shape[:2]:
+                d = camera.undistort(d, nearest=True)
+                if self.depth_kind == "z":
+                    d = K.z_to_range(d)
+        else:
+            d = self._flat_floor_range(t, pose, K)
+            if d is None:
+                self.report.skip("images without an altitude within tolerance_s")
+                return None
+        if self.report.t0_s is None:
+            self.report.t0_s = t
+        return Frame.from_arrays(rgb, d, pose=pose, intrinsics=K,
+                                 timestamp_s=t - self.report.t0_s, resample=self.resample)
+
+    def _flat_floor_range(self, t: float, pose: Pose, K: CameraIntrinsics) -> np.ndarray | None:
+        a = self._alt
+        if t < a[0, 0] - self.tolerance_s or t > a[-1, 0] + self.tolerance_s:
+            return None
+        i = int(np.searchsorted(a[:, 0], t))
+        near = min(abs(a[min(i, len(a) - 1), 0] - t), abs(a[max(i - 1, 0), 0] - t))
+        if near > self.tolerance_s:
+            return None
+        h = float(np.interp(t, a[:, 0], a[:, 1]))
+        if not np.isfinite(h) or h <= 0:
+            return None
+        down = -(K.rays(np.float64) @ pose.rotation.T)[..., 2]  # ray's downward component
+        with np.errstate(divide="ignore"):
+            r = np.where(down > 1e-3, h / down, 0.0)
+        return r.astype(np.float32)
