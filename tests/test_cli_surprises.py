@@ -12,9 +12,10 @@ from typer.testing import CliRunner
 
 from reefscout.camera import CameraIntrinsics
 from reefscout.cli import app
-from reefscout.cli._common import pair_by_name, written_atomically
+from reefscout.cli._common import written_atomically
 from reefscout.errors import InputError
 from reefscout.io import save_range
+from reefscout.io.pairing import pair_by_name
 
 runner = CliRunner()
 

@@ -183,8 +183,9 @@ def color_stream(
     from ..color import DeepSeeColor
     from ..io import FrameFolder, save_image
     from ..io.images import IMAGE_SUFFIXES
+    from ..io.pairing import pair_by_name, pair_key
     from ..io.ranges import RANGE_SUFFIXES
-    from ._common import pair_by_name, pair_key, written_atomically
+    from ._common import written_atomically
 
     # everything that can be refused is refused before the first (slow) frame
     first_iters = positive_int(first_iters, "--first-iters")

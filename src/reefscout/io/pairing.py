@@ -1,0 +1,54 @@
+"""Pairing images with their range maps by file name (``3047.png`` with ``3047.tif``,
+``3047_range.tif`` or ``depth_3047.png``), never by sorted order."""
+
+from __future__ import annotations
+
+import re
+
+from ..errors import InputError
+
+__all__ = ["pair_by_name", "pair_key"]
+
+
+_SIDE_WORDS = ("range", "depth", "dist", "distance", "image", "img", "rgb", "color", "colour")
+
+
+def pair_key(stem: str) -> str:
+    """A file stem without a range/depth/image word at either end (``depth_3047`` ->
+    ``3047``, ``3047_range`` -> ``3047``)."""
+    s = stem.lower()
+    for _ in range(2):
+        for w in _SIDE_WORDS:
+            s = re.sub(rf"^{w}[_\-. ]+|[_\-. ]+{w}$", "", s)
+    return s
+
+
+def pair_by_name(images: list, ranges: list) -> list[tuple]:
+    """Each image file with the range map of the same name: the same stem, or the same
+    once a range/depth/image word at either end is dropped (``3047.png`` with
+    ``3047.tif``, ``3047_range.tif`` or ``depth_3047.png``).  Raises :class:`InputError`
+    naming images without a range map, range maps without an image, and names that match
+    twice."""
+    def index(paths, what):
+        out: dict = {}
+        for p in paths:
+            k = pair_key(p.stem)
+            if k in out:
+                raise InputError(f"{what} {out[k].name} and {p.name} both match the name "
+                                 f"{k!r}; expected one per image")
+            out[k] = p
+        return out
+
+    im, rg = index(images, "images"), index(ranges, "range maps")
+    lonely = sorted(set(im) - set(rg))
+    spare = sorted(set(rg) - set(im))
+    if lonely or spare:
+        def show(keys, d):
+            return ", ".join(d[k].name for k in keys[:5]) + (" ..." if len(keys) > 5 else "")
+        raise InputError("images and range maps are paired by file name; "
+                         + (f"{len(lonely)} images have no range map ({show(lonely, im)})"
+                            if lonely else "")
+                         + ("; " if lonely and spare else "")
+                         + (f"{len(spare)} range maps have no image ({show(spare, rg)})"
+                            if spare else ""))
+    return [(p, rg[pair_key(p.stem)]) for p in sorted(images)]
