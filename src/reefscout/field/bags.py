@@ -139,6 +139,22 @@ def open_bag(path: str | Path) -> Iterator[Any]:
         reader.close()
 
 
+def _guarded(messages: Iterator, path: Path, report: ReadReport) -> Iterator:
+    """``messages`` with a storage error part-way (a truncated recording) turned into a
+    :class:`~reefscout.errors.CorruptFileError` that says how far the bag was read."""
+    it = iter(messages)
+    while True:
+        try:
+            item = next(it)
+        except StopIteration:
+            return
+        except Exception as exc:
+            raise CorruptFileError(f"bag {path} broke off after {report.images} images "
+                                   f"({exc.__class__.__name__}: {exc}); it is truncated or "
+                                   "corrupt") from None
+        yield item
+
+
 class BagSource:
     """Frames of one camera from a ROS bag; iterate for :class:`~reefscout.frame.Frame`\\ s.
 
@@ -405,7 +421,8 @@ class BagSource:
             depths: list[tuple[float, Any]] = []
             n_img = 0
             last_t = -np.inf
-            for conn, _, raw in reader.messages(connections=conns):
+            for conn, _, raw in _guarded(reader.messages(connections=conns), self.path,
+                                         self.report):
                 try:
                     msg = reader.deserialize(raw, conn.msgtype)
                 except Exception as exc:  # a message the type system cannot read

@@ -1,0 +1,373 @@
+"""Field readers: a rendered survey written as ROS 1, ROS 2 db3 and ROS 2 MCAP bags (with
+``rosbags``' writers) and as an image folder + navigation CSV reads back to the same frames
+(lossless encodings byte for byte, JPEG and millimetres within their error) and, lossless, to
+the same semantic map as the frames in memory; every bad input gets a clear error or a counted
+skip."""
+
+from __future__ import annotations
+
+import math
+
+import cv2
+import numpy as np
+import pytest
+from scipy.spatial.transform import Rotation
+
+from reefscout.camera import CameraIntrinsics, Pose
+from reefscout.errors import CorruptFileError, InputError, UnsupportedFormatError, ValueRangeError
+from reefscout.field import BagSource, GeoFrame, PoseTrack, write_bag
+from reefscout.field.camera_model import CameraModel, load_camera_file
+from reefscout.field.navcsv import NavFolderSource, vehicle_camera_rotation, write_nav_folder
+from reefscout.field.ros_images import decode_depth, decode_image
+from reefscout.frame import Frame
+
+K = CameraIntrinsics.from_fov(96, 72, 60)
+
+
+@pytest.fixture(scope="module")
+def survey(small_world):
+    from reefscout.world import Renderer, survey_trajectory
+
+    r = Renderer(small_world, "coastal", K)
+    tr = survey_trajectory(small_world, 10)
+    g = np.random.default_rng(3)
+    return [r.render(tr.pose(i), g, float(tr.t_s[i])) for i in range(len(tr))]
+
+
+def _q8(img):
+    return (np.round(img * 255) / np.float32(255)).astype(np.float32)
+
+
+def _bag_path(tmp_path, fmt):
+    return tmp_path / ("survey.bag" if fmt == "ros1" else "survey")
+
+
+@pytest.mark.parametrize("fmt", ["ros1", "ros2-db3", "ros2-mcap"])
+@pytest.mark.parametrize("pose", ["odometry", "pose", "tf"])
+def test_lossless_bags_read_back_byte_for_byte(tmp_path, survey, fmt, pose):
+    p = write_bag(survey, _bag_path(tmp_path, fmt), format=fmt, pose=pose, depth_kind="range")
+    src = BagSource(p, depth_kind="range")
+    got = list(src)
+    assert src.report.frames == len(survey) and not src.report.skipped
+    for a, b in zip(survey, got, strict=True):
+        assert np.array_equal(_q8(a.image), b.image)
+        assert np.array_equal(np.where(a.valid, a.range_m, 0), b.range_m)
+        assert np.array_equal(a.valid, b.valid)
+        np.testing.assert_allclose(b.pose.as_matrix(), a.pose.as_matrix(), atol=1e-12)
+        assert b.intrinsics == a.intrinsics
+        # stamps are nanoseconds: within 1 ns plus the float64 rounding of 1.7e9 s
+        assert abs((b.timestamp_s - got[0].timestamp_s)
+                   - (a.timestamp_s - survey[0].timestamp_s)) < 1e-6
+
+
+def test_z_depth_and_millimetres_and_jpeg_within_their_error(tmp_path, survey):
+    p = write_bag(survey, tmp_path / "z", format="ros2-db3", depth="16UC1", image="jpeg")
+    got = list(BagSource(p))  # REP 118 z-depth in millimetres, converted back to range
+    assert len(got) == len(survey)
+    for a, b in zip(survey, got, strict=True):
+        ok = a.valid & b.valid
+        assert np.array_equal(a.valid & (a.range_m < 65.0), b.valid)
+        # 16UC1 rounds z to 0.5 mm; range = z / cos(ray) adds at most 1/cos(half-diagonal)
+        assert np.abs(a.range_m[ok] - b.range_m[ok]).max() <= 0.0005 / 0.8 + 1e-6
+        assert np.abs(a.image - b.image).mean() < 0.02  # JPEG quality 95
+
+
+def test_image_folder_and_csv_round_trip_local_and_latlon(tmp_path, survey):
+    d = write_nav_folder(survey, tmp_path / "local")
+    src = NavFolderSource(d / "images", d / "nav.csv", ranges=d / "ranges", hfov_deg=60)
+    for a, b in zip(survey, src, strict=True):
+        assert np.array_equal(_q8(a.image), b.image)
+        assert np.array_equal(np.where(a.valid, a.range_m, 0), b.range_m)
+        np.testing.assert_allclose(b.pose.as_matrix(), a.pose.as_matrix(), atol=1e-9)
+    geo = GeoFrame.for_latlon([17.7510], [-64.7080])  # St. Croix, UTM zone 20 N
+    assert geo.crs == "EPSG:32620"
+    d = write_nav_folder(survey, tmp_path / "ll", geo=geo)
+    src = NavFolderSource(d / "images", d / "nav.csv", ranges=d / "ranges", hfov_deg=60)
+    assert src.geo.crs == "EPSG:32620"
+    for a, b in zip(survey, src, strict=True):  # within 1 cm in the map projection
+        ea = geo.to_projected(a.pose.translation[:2])
+        eb = src.geo.to_projected(b.pose.translation[:2])
+        assert np.abs(ea - eb).max() < 0.01
+        np.testing.assert_allclose(b.pose.rotation, a.pose.rotation, atol=1e-9)
+
+
+def test_lossless_bag_gives_the_in_memory_semantic_map_byte_for_byte(tmp_path, survey,
+                                                                      small_world):
+    from reefscout.semantics import TopicModel
+
+    def build(frames):
+        m = TopicModel(small_world.grid, rng=np.random.default_rng(5))
+        for f in frames:
+            m.observe(f)
+            m.refine(max_sweeps=3)
+        return m.semantic_map()
+
+    quantised = [Frame(_q8(f.image), f.range_m, f.valid, f.pose, f.intrinsics, f.timestamp_s)
+                 for f in survey]
+    p = write_bag(survey, tmp_path / "m", format="ros2-mcap", depth_kind="range")
+    a, b = build(quantised), build(BagSource(p, depth_kind="range"))
+    assert np.array_equal(a.topic_probs, b.topic_probs)
+    assert np.array_equal(a.observed, b.observed)
+
+
+# -- pose tracks --------------------------------------------------------------------------
+
+
+def test_pose_track_interpolates_linearly_and_by_slerp():
+    q = Rotation.from_euler("z", [[0.0], [90.0]], degrees=True).as_quat()
+    tr = PoseTrack([0.0, 2.0], [[0, 0, 0], [2, 4, -6]], q, tolerance_s=1.0)
+    p = tr.at(0.5)
+    np.testing.assert_allclose(p.translation, [0.5, 1.0, -1.5])
+    # a quarter of the way along a 90 degree turn about z: 22.5 degrees (closed form)
+    np.testing.assert_allclose(p.rotation, Rotation.from_euler("z", 22.5, degrees=True)
+                               .as_matrix(), atol=1e-12)
+    assert tr.at(-0.01) is None and tr.at(2.01) is None  # outside the track
+    narrow = PoseTrack([0.0, 2.0], [[0, 0, 0]] * 2, q, tolerance_s=0.5)
+    assert narrow.at(1.0) is None and narrow.at(0.4) is not None  # 1 s from either sample
+
+
+def test_pose_track_drops_duplicates_and_nan_and_refuses_time_going_backwards():
+    q = np.tile([0, 0, 0, 1.0], (4, 1))
+    tr = PoseTrack([0, 1, 1, 2], [[0, 0, 0], [1, 0, 0], [9, 9, 9], [2, 0, 0]], q)
+    assert tr.report.duplicates == 1 and len(tr) == 3
+    np.testing.assert_allclose(tr.at(1.0).translation, [1, 0, 0])  # the first kept
+    tr = PoseTrack([0, 1, 2], [[0, 0, 0], [np.nan, 0, 0], [2, 0, 0]], q[:3])
+    assert tr.report.non_finite == 1 and len(tr) == 2
+    with pytest.raises(ValueRangeError, match="backwards at sample 2"):
+        PoseTrack([0, 2, 1], [[0, 0, 0]] * 3, q[:3])
+
+
+# -- decoding -----------------------------------------------------------------------------
+
+
+class _Msg:
+    def __init__(self, **kw):
+        self.__dict__.update(kw)
+
+
+def test_bayer_mosaic_of_a_constant_colour_demosaics_to_that_colour():
+    rgb = np.array([200, 120, 40], dtype=np.uint8)
+    h, w = 16, 20
+    for pattern, (r0, r1) in {"rggb": ("RG", "GB"), "bggr": ("BG", "GR"),
+                              "gbrg": ("GB", "RG"), "grbg": ("GR", "BG")}.items():
+        mosaic = np.zeros((h, w), np.uint8)
+        ch = {"R": 0, "G": 1, "B": 2}
+        for y in range(h):
+            row = r0 if y % 2 == 0 else r1
+            for x in range(w):
+                mosaic[y, x] = rgb[ch[row[x % 2]]]
+        out = decode_image(_Msg(height=h, width=w, step=w, encoding=f"bayer_{pattern}8",
+                                is_bigendian=0, data=mosaic.reshape(-1)))
+        assert np.abs(out[2:-2, 2:-2].astype(int) - rgb).max() <= 1, pattern
+
+
+def test_row_padding_and_big_endian_depth():
+    depth = np.array([[1.5, 2.0, 0.0], [np.nan, 3.25, 4.0]], np.float32)
+    data = np.zeros((2, 16), np.uint8)  # step 16 bytes for 3 float32 pixels (4 padding)
+    data[:, :12] = depth.astype(">f4").view(np.uint8).reshape(2, 12)
+    out = decode_depth(_Msg(height=2, width=3, step=16, encoding="32FC1", is_bigendian=1,
+                            data=data.reshape(-1)))
+    np.testing.assert_array_equal(out, depth)
+    mm = np.array([[1500, 0]], "<u2")
+    out = decode_depth(_Msg(height=1, width=2, step=4, encoding="16UC1", is_bigendian=0,
+                            data=mm.view(np.uint8).reshape(-1)))
+    np.testing.assert_array_equal(out, [[1.5, 0.0]])
+    with pytest.raises(UnsupportedFormatError, match="yuv422"):
+        decode_image(_Msg(height=1, width=1, step=2, encoding="yuv422", data=np.zeros(2)))
+    with pytest.raises(CorruptFileError, match="truncated"):
+        decode_image(_Msg(height=4, width=4, step=12, encoding="rgb8", data=np.zeros(10)))
+
+
+# -- camera calibration files -------------------------------------------------------------
+
+
+ROS_YAML = """image_width: 96
+image_height: 72
+camera_name: down
+camera_matrix:
+  rows: 3
+  cols: 3
+  data: [83.1, 0, 47.5, 0, 83.1, 35.5, 0, 0, 1]
+distortion_model: plumb_bob
+distortion_coefficients:
+  rows: 1
+  cols: 5
+  data: [-0.2, 0.05, 0, 0, 0]
+"""
+
+
+def test_camera_files_ros_and_opencv(tmp_path):
+    p = tmp_path / "cam.yaml"
+    p.write_text(ROS_YAML)
+    cam = load_camera_file(p)
+    assert (cam.intrinsics.width, cam.intrinsics.fx, cam.intrinsics.cy) == (96, 83.1, 35.5)
+    np.testing.assert_allclose(cam.distortion, [-0.2, 0.05, 0, 0, 0])
+    fs = cv2.FileStorage(str(tmp_path / "cv.yml"), cv2.FILE_STORAGE_WRITE)
+    fs.write("image_width", 96)
+    fs.write("image_height", 72)
+    fs.write("camera_matrix", cam.intrinsics.K)
+    fs.write("distortion_coefficients", cam.distortion.reshape(1, -1))
+    fs.release()
+    cv = load_camera_file(tmp_path / "cv.yml")
+    assert cv.intrinsics == cam.intrinsics
+    np.testing.assert_allclose(cv.distortion, cam.distortion)
+    (tmp_path / "bad.yaml").write_text("image_width: 96\n")
+    with pytest.raises(CorruptFileError, match="camera_matrix"):
+        load_camera_file(tmp_path / "bad.yaml")
+
+
+def test_undistortion_moves_a_point_to_its_pinhole_position():
+    cam = CameraModel(K, np.array([-0.25, 0.08, 0, 0, 0]))
+    uv_true = np.array([80.0, 60.0])  # where a pinhole camera would see the point
+    ray = np.array([(uv_true[0] - K.cx) / K.fx, (uv_true[1] - K.cy) / K.fy, 1.0])
+    uv_dist, _ = cv2.projectPoints(ray[None], np.zeros(3), np.zeros(3), K.K, cam.distortion)
+    img = np.zeros((72, 96), np.float32)
+    u, v = np.round(uv_dist.reshape(2)).astype(int)
+    img[v - 1:v + 2, u - 1:u + 2] = 1.0
+    und = cam.undistort(img)
+    cy, cx = np.argwhere(und > 0.5).mean(0)
+    assert abs(cx - uv_true[0]) < 1.5 and abs(cy - uv_true[1]) < 1.5
+    assert CameraModel.pinhole(K).undistort(img) is img
+
+
+# -- geodesy ------------------------------------------------------------------------------
+
+
+def test_latlon_round_trip_within_a_centimetre():
+    lat = 17.75 + np.linspace(0, 0.002, 7)
+    lon = -64.70 + np.linspace(0, 0.003, 7)
+    geo = GeoFrame.for_latlon(lat, lon)
+    xy = geo.to_local(lat, lon)
+    back = geo.to_latlon(xy)
+    # 1 cm is ~9e-8 degrees of latitude
+    assert np.abs(back[:, 0] - lat).max() < 9e-8 and np.abs(back[:, 1] - lon).max() < 9e-8
+    # 0.002 degrees of latitude is ~221 m north (WGS 84 meridian arc at 17.75 N: 110.7 km/deg)
+    assert abs((xy[-1, 1] - xy[0, 1]) - 0.002 * 110_700) < 5.0
+    with pytest.raises(ValueRangeError, match="swapped"):
+        GeoFrame.for_latlon(lon * 0 - 164.7, lat)
+
+
+def test_vehicle_attitude_gives_the_down_camera():
+    np.testing.assert_allclose(vehicle_camera_rotation(0.0), Pose.look_down(0, 0, 0).rotation,
+                               atol=1e-12)
+    # heading east (90 degrees clockwise from north): image top east, image x axis south
+    R = vehicle_camera_rotation(math.pi / 2)
+    np.testing.assert_allclose(R[:, 0], [0, -1, 0], atol=1e-12)
+    np.testing.assert_allclose(R[:, 1], [-1, 0, 0], atol=1e-12)  # image down = west
+
+
+# -- bad input ----------------------------------------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def good_bag(tmp_path_factory, survey):
+    return write_bag(survey, tmp_path_factory.mktemp("b") / "s.bag", format="ros1")
+
+
+def test_truncated_and_empty_bags_are_refused(tmp_path, good_bag):
+    data = good_bag.read_bytes()
+    (tmp_path / "cut.bag").write_bytes(data[:len(data) // 2])
+    with pytest.raises(CorruptFileError, match=r"cut\.bag"):
+        list(BagSource(tmp_path / "cut.bag"))
+    (tmp_path / "empty.bag").write_bytes(b"")
+    with pytest.raises(CorruptFileError, match="empty"):
+        BagSource(tmp_path / "empty.bag")
+    (tmp_path / "junk.bag").write_bytes(b"not a bag at all" * 10)
+    with pytest.raises(CorruptFileError):
+        BagSource(tmp_path / "junk.bag")
+
+
+def test_missing_topics_and_camera_list_what_the_bag_holds(tmp_path, good_bag):
+    with pytest.raises(InputError, match=r"(?s)/nope.*is not in.*/camera/image"):
+        BagSource(good_bag, image_topic="/nope")
+    with pytest.raises(InputError, match="CameraInfo"):
+        BagSource(good_bag, info_topic="/odom")
+
+
+def test_no_camera_info_and_no_hfov(tmp_path, survey):
+    from rosbags.rosbag1 import Reader, Writer
+
+    src = write_bag(survey, tmp_path / "a.bag", format="ros1")
+    dst = tmp_path / "noinfo.bag"
+    with Reader(src) as r, Writer(dst) as w:  # the same bag without its camera_info topic
+        conns = {}
+        for c in r.connections:
+            if c.topic != "/camera/camera_info":
+                conns[c.id] = w.add_connection(c.topic, c.msgtype, msgdef=c.msgdef.data,
+                                               md5sum=c.digest)
+        for c, t, raw in r.messages():
+            if c.id in conns:
+                w.write(conns[c.id], t, raw)
+    with pytest.raises(InputError, match=r"no sensor_msgs/CameraInfo.*hfov"):
+        BagSource(dst)
+    assert len(list(BagSource(dst, hfov_deg=60.0))) == len(survey)
+
+
+def test_images_outside_the_navigation_are_counted_not_guessed(tmp_path, survey):
+    late = [Frame(f.image, f.range_m, f.valid, f.pose, f.intrinsics, f.timestamp_s, None)
+            for f in survey]
+    p = write_bag(late, tmp_path / "x.bag", format="ros1")
+    src = BagSource(p, tolerance_s=1e-3)
+    assert len(list(src)) == len(survey)
+    # poses only for the first half: the rest are skipped and counted
+    from rosbags.rosbag1 import Reader, Writer
+
+    dst = tmp_path / "half.bag"
+    t_mid = None
+    with Reader(p) as r, Writer(dst) as w:
+        conns = {c.id: w.add_connection(c.topic, c.msgtype, msgdef=c.msgdef.data,
+                                        md5sum=c.digest) for c in r.connections}
+        stamps = sorted({t for c, t, _ in r.messages() if c.topic == "/odom"})
+        t_mid = stamps[len(stamps) // 2 - 1]
+        for c, t, raw in r.messages():
+            if c.topic != "/odom" or t <= t_mid:
+                w.write(conns[c.id], t, raw)
+    src = BagSource(dst, tolerance_s=1e-3)
+    n = len(list(src))
+    assert n == len(survey) // 2
+    assert src.report.skipped == {"images without a pose within tolerance_s": len(survey) - n}
+
+
+def test_csv_problems_name_the_problem(tmp_path, survey):
+    d = write_nav_folder(survey[:3], tmp_path / "f")
+    text = (d / "nav.csv").read_text().splitlines()
+    (d / "swapped.csv").write_text("\n".join(
+        ["image,time,lon,lat,depth"] + [f"{r.split(',')[0]},{i},17.75,-164.7,5"
+                                        for i, r in enumerate(text[1:])]))
+    with pytest.raises(ValueRangeError, match="swapped"):
+        NavFolderSource(d / "images", d / "swapped.csv", ranges=d / "ranges", hfov_deg=60)
+    (d / "other.csv").write_text("image,time,x,y,depth\nzz1.png,0,0,0,1\nzz2.png,1,0,0,1\n")
+    with pytest.raises(InputError, match="does not match the images"):
+        NavFolderSource(d / "images", d / "other.csv", ranges=d / "ranges", hfov_deg=60)
+    (d / "nopos.csv").write_text("image,time,depth\n000000.png,0,1\n")
+    with pytest.raises(InputError, match="no position columns"):
+        NavFolderSource(d / "images", d / "nopos.csv", ranges=d / "ranges", hfov_deg=60)
+    (d / "ragged.csv").write_text(text[0] + "\n" + text[1] + ",extra\n")
+    with pytest.raises(CorruptFileError, match="line 2"):
+        NavFolderSource(d / "images", d / "ragged.csv", ranges=d / "ranges", hfov_deg=60)
+    back = [text[0], text[2], text[1], text[3]]  # row 2 is earlier than row 1
+    (d / "back.csv").write_text("\n".join(back))
+    src = NavFolderSource(d / "images", d / "back.csv", ranges=d / "ranges", hfov_deg=60)
+    assert len(list(src)) == 2
+    assert src.report.skipped == {"rows whose time does not increase": 1}
+    with pytest.raises(InputError, match="hfov"):
+        NavFolderSource(d / "images", d / "nav.csv", ranges=d / "ranges")
+
+
+def test_altitude_gives_flat_floor_range_in_closed_form(tmp_path, survey):
+    d = write_nav_folder(survey[:2], tmp_path / "alt")
+    rows = (d / "nav.csv").read_text().splitlines()
+    (d / "alt.csv").write_text("\n".join([rows[0] + ",altitude"] + [r + ",2.0" for r in rows[1:]]))
+    src = NavFolderSource(d / "images", d / "alt.csv", hfov_deg=60)
+    f = next(iter(src))
+    # level camera: range = altitude / cos(angle of the ray to the optical axis)
+    np.testing.assert_allclose(f.range_m, 2.0 / K.rays(np.float64)[..., 2], rtol=1e-5)
+
+
+def test_truncated_ros2_mcap_recording_is_refused_or_read_to_where_it_breaks(tmp_path, survey):
+    p = write_bag(survey, tmp_path / "m", format="ros2-mcap")
+    (storage,) = p.glob("*.mcap")
+    data = storage.read_bytes()
+    storage.write_bytes(data[:len(data) * 6 // 10])
+    with pytest.raises(CorruptFileError, match=r"m\b"):
+        list(BagSource(p))
