@@ -61,6 +61,14 @@ class GeoFrame:
         e, n = cls(crs)._to_proj(lat[:1], lon[:1])
         return cls(crs, (math.floor(e[0] / 100) * 100.0, math.floor(n[0] / 100) * 100.0))
 
+    @classmethod
+    def at_origin(cls, lat_deg: float, lon_deg: float) -> GeoFrame:
+        """The UTM frame whose local origin ``(0, 0)`` is exactly at ``lat_deg``, ``lon_deg``:
+        for a survey navigated in local metres from a known start point."""
+        zone = cls.for_latlon([lat_deg], [lon_deg])
+        e, n = zone._to_proj(np.array([lat_deg]), np.array([lon_deg]))
+        return cls(zone.crs, (float(e[0]), float(n[0])))
+
     def _to_proj(self, lat: np.ndarray, lon: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         from pyproj import Transformer
 
