@@ -15,7 +15,7 @@ from scipy.sparse.csgraph import connected_components
 #: import each other
 LAYERS = [
     ("__main__",), ("cli",), ("supervisor",), ("experiments",), ("fleet",), ("explore",),
-    ("color", "semantics", "fusion", "olp", "world"), ("io",),
+    ("color", "semantics", "fusion", "olp", "world", "field"), ("io",),
     ("frame", "trajectory", "semantic_map"), ("camera", "grid", "water", "pixels"),
     ["_plot", "_threads", "_validate", "data", "parallel", "runinfo", "checkpoint", "errors"],
 ]

@@ -21,6 +21,7 @@ from .maps import map_app
 from .mission import mission_app
 from .olp import olp_app
 from .serve import demo, serve
+from .survey import survey_app
 from .world import world_app
 
 __all__ = ["app", "main"]
@@ -46,6 +47,7 @@ app.add_typer(olp_app, name="olp")
 app.add_typer(fuse_app, name="fuse")
 app.add_typer(mission_app, name="mission")
 app.add_typer(fleet_app, name="fleet")
+app.add_typer(survey_app, name="survey")
 
 
 @app.command()

@@ -71,7 +71,9 @@ def map_build(
     smap = model.semantic_map(truth, names)
     save_semantic_map(out, smap)
     model.save(Path(str(out) + "_model"))
-    _map_png(smap, Path(str(out) + ".png"))
+    from ..experiments.map_figure import map_figure
+
+    map_figure(smap, Path(str(out) + ".png"))
     msg = f"{model.n_topics} topics ({model.n_significant_topics()} with >= 1% of words)"
     if truth is not None:
         from ..semantics.metrics import ami
@@ -80,37 +82,6 @@ def map_build(
         msg += f"; AMI against ground truth {ami(truth[obs], smap.labels()[obs]):.3f}"
     console.print(f"wrote {out}.npz + .json (the map), {out}.png (a figure) and "
                   f"{out}_model.npz + .json (the topic model, for `reefscout fuse maps`): {msg}")
-
-
-def _map_png(smap, path: Path) -> None:
-    """The map (and the ground truth) with a legend per topic/class, axes in metres."""
-    from matplotlib.patches import Patch
-
-    from .._plot import pyplot
-
-    plt = pyplot()
-    n = 2 if smap.truth is not None else 1
-    fig, axes = plt.subplots(1, n, figsize=(6 * n, 4.8), squeeze=False)
-    ext = smap.grid.extent_xy
-    panels = [(smap.labels(), "tab20", 20, f"topics ({smap.n_topics})",
-               smap.topic_names or [f"topic {k}" for k in range(smap.n_topics)])]
-    if smap.truth is not None:
-        k = int(smap.truth.max()) + 1
-        panels.append((smap.truth, "tab10", 10, "ground truth",
-                       smap.class_names or [f"class {j}" for j in range(k)]))
-    for ax, (lab, cmap, nc, title, names) in zip(axes[0], panels, strict=True):
-        cm = plt.get_cmap(cmap)
-        ax.imshow(np.ma.masked_less(lab, 0), origin="lower", extent=ext, cmap=cmap, vmin=0,
-                  vmax=nc - 1, interpolation="nearest")
-        ax.set_title(title)
-        ax.set_xlabel("x (m)")
-        ax.set_ylabel("y (m)")
-        shown = [j for j in range(len(names)) if (lab == j).any()][:nc]
-        ax.legend(handles=[Patch(color=cm(j % nc), label=str(names[j])) for j in shown],
-                  loc="upper left", bbox_to_anchor=(1.0, 1.0), fontsize=7, frameon=False)
-    fig.tight_layout()
-    fig.savefig(path, dpi=100)
-    plt.close(fig)
 
 
 @map_app.command("reproduce")

@@ -406,6 +406,16 @@ class BagSource:
                            "altitude": self.altitude_topic},
                 "extent": extent, "notes": list(self.report.notes)}
 
+    def positions_m(self) -> np.ndarray:
+        """``(N, 3)`` navigation positions (m), for the survey's extent."""
+        if self._track_nav is not None:
+            return self._track_nav.positions_m
+        tracks = [tr.positions_m for _, tr in self._tf_tracks.values()]
+        if not tracks:
+            raise InputError(f"{self.path}: the TF tree has no moving frame; expected the "
+                             "vehicle's pose on /tf")
+        return np.concatenate(tracks)
+
     def __len__(self) -> int:
         """Images on the image topic after ``stride`` (an upper bound on the frames)."""
         n = -(-self.topic_counts.get(self.image_topic, 0) // self.stride)

@@ -7,8 +7,8 @@ Channels (all in the ``map`` frame, x east, y north, metres):
 ==================  =====================  =================================================
 topic               schema                 what
 ==================  =====================  =================================================
-``/camera/raw``     ``foxglove.RawImage``  each frame as measured (rgb8)
-``/camera/color``   ``foxglove.RawImage``  each frame after DeepSeeColor (when given)
+``/camera/raw``     ``foxglove.CompressedImage`` each frame as measured (JPEG)
+``/camera/color``   ``foxglove.CompressedImage`` each frame after DeepSeeColor (when given)
 ``/camera/pose``    ``foxglove.PoseInFrame`` the camera pose
 ``/tf``             ``foxglove.FrameTransforms`` ``map`` -> ``camera``
 ``/map/topics``     ``foxglove.Grid``      the semantic map: ``topic`` (uint8, 255 unseen)
@@ -48,14 +48,18 @@ class FoxgloveLog:
     path : an ``.mcap`` file to write (temporary name, renamed on :meth:`close`), or None
     port : serve the same channels on a Foxglove WebSocket at ``host:port``, or None
     t0_s : added to the times given (seconds), so that logs carry real clock stamps
+    image_width : images wider than this are downscaled for the log (px; None keeps them)
+    jpeg_quality : JPEG quality of the logged images
     """
 
     def __init__(self, path: str | Path | None = None, *, port: int | None = None,
-                 host: str = "127.0.0.1", t0_s: float = 0.0, name: str = "reefscout") -> None:
+                 host: str = "127.0.0.1", t0_s: float = 0.0, name: str = "reefscout",
+                 image_width: int | None = 640, jpeg_quality: int = 85) -> None:
         import foxglove
         from foxglove import channels as ch
 
         self.t0_s = float(t0_s)
+        self.image_width, self.jpeg_quality = image_width, int(jpeg_quality)
         self.ctx = foxglove.Context()
         self.path = None if path is None else Path(path)
         self._writer = self._server = None
@@ -65,8 +69,8 @@ class FoxgloveLog:
             if self._tmp.exists():
                 self._tmp.unlink()
             self._writer = foxglove.open_mcap(self._tmp, context=self.ctx)
-        self.raw = ch.RawImageChannel("/camera/raw", context=self.ctx)
-        self.color = ch.RawImageChannel("/camera/color", context=self.ctx)
+        self.raw = ch.CompressedImageChannel("/camera/raw", context=self.ctx)
+        self.color = ch.CompressedImageChannel("/camera/color", context=self.ctx)
         self.pose = ch.PoseInFrameChannel("/camera/pose", context=self.ctx)
         self.tf = ch.FrameTransformsChannel("/tf", context=self.ctx)
         self.grid = ch.GridChannel("/map/topics", context=self.ctx)
@@ -100,13 +104,18 @@ class FoxgloveLog:
                                             w=float(q[3])))
 
     def _image(self, img: np.ndarray, t_s: float):
-        from foxglove.messages import RawImage
+        import cv2
+        from foxglove.messages import CompressedImage
 
-        u8 = np.ascontiguousarray(np.clip(np.round(np.asarray(img) * 255), 0, 255)
-                                  .astype(np.uint8))
-        h, w = u8.shape[:2]
-        return RawImage(timestamp=self._stamp(t_s), frame_id="camera", width=w, height=h,
-                        encoding="rgb8", step=w * 3, data=u8.tobytes())
+        u8 = np.clip(np.round(np.asarray(img) * 255), 0, 255).astype(np.uint8)
+        if self.image_width is not None and u8.shape[1] > self.image_width:
+            f = self.image_width / u8.shape[1]
+            u8 = cv2.resize(u8, (self.image_width, max(1, round(u8.shape[0] * f))),
+                            interpolation=cv2.INTER_AREA)
+        _ok, buf = cv2.imencode(".jpg", cv2.cvtColor(u8, cv2.COLOR_RGB2BGR),
+                                [cv2.IMWRITE_JPEG_QUALITY, self.jpeg_quality])
+        return CompressedImage(timestamp=self._stamp(t_s), frame_id="camera",
+                               data=buf.tobytes(), format="jpeg")
 
     def log_frame(self, frame, corrected: np.ndarray | None = None) -> None:
         """A :class:`~reefscout.frame.Frame` (image, pose) and optionally its corrected image."""

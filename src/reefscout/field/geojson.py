@@ -21,10 +21,12 @@ import numpy as np
 from ..grid import GridSpec
 from .geo import GeoFrame
 
-__all__ = ["mission_features", "write_geojson"]
+__all__ = ["coordinates", "mission_features", "write_geojson"]
 
 
-def _coords(xy: np.ndarray, geo: GeoFrame) -> list[list[float]]:
+def coordinates(xy: np.ndarray, geo: GeoFrame) -> list[list[float]]:
+    """GeoJSON positions of local points ``xy (N, 2)``: ``[lon, lat]`` with a geographic
+    reference, else ``[x, y]`` metres."""
     xy = np.asarray(xy, dtype=np.float64).reshape(-1, 2)
     if geo.is_geographic:
         ll = geo.to_latlon(xy)
@@ -56,10 +58,10 @@ def mission_features(grid: GridSpec, geo: GeoFrame | None = None, *, path_cells=
         if len(c) >= 2:
             feats.append({"type": "Feature", "properties": {"kind": kind, **props},
                           "geometry": {"type": "LineString",
-                                       "coordinates": _coords(grid.cell_to_world(c), geo)}})
+                                       "coordinates": coordinates(grid.cell_to_world(c), geo)}})
 
     def point(cell, kind, **props):
-        (xy,) = _coords(grid.cell_to_world(np.asarray(cell).reshape(1, 2)), geo)
+        (xy,) = coordinates(grid.cell_to_world(np.asarray(cell).reshape(1, 2)), geo)
         feats.append({"type": "Feature", "properties": {"kind": kind, **_clean(props)},
                       "geometry": {"type": "Point", "coordinates": xy}})
 

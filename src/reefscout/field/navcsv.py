@@ -285,6 +285,10 @@ class NavFolderSource:
         n = len(self._rows)
         return n if self.max_frames is None else min(n, int(self.max_frames))
 
+    def positions_m(self) -> np.ndarray:
+        """``(N, 3)`` navigation positions (m, local frame), for the survey's extent."""
+        return self._pos[np.all(np.isfinite(self._pos), axis=1)]
+
     def info(self) -> dict[str, Any]:
         x, y, z = self._pos.T
         fin = np.all(np.isfinite(self._pos), axis=1)

@@ -1,0 +1,214 @@
+"""``reefscout survey map``: a real survey (bag, or images + navigation) through DeepSeeColor
+and the online topic model into a semantic map, with its exports.
+
+The frames stream from the reader (:func:`reefscout.field.open_survey`); the colour model is
+fitted once on the first ``calibration_frames`` frames (pooled) and then applied frozen, as
+:class:`~reefscout.explore.pipeline.FramePipeline` does; every frame is corrected, added to
+the topic model and refined by ``sweeps`` Gibbs batches (the same map for the same seed on any
+machine).  Every ``checkpoint_every`` frames the state (topic model, colour model, sampler
+state, frames done) is saved under ``OUT/.checkpoint``; a run started again with the same
+source and parameters resumes there and gives the map an uninterrupted run gives.
+
+Outputs in ``OUT``: ``map.npz``/``.json`` (the semantic map), ``map_model.npz`` (the topic
+model, for ``reefscout fuse maps``), ``map.png``, ``previews.png`` (raw and corrected frames),
+``map_topics.tif``/``map_probs.tif``/``map_perplexity.tif`` (GeoTIFF), ``track.geojson``,
+``survey.mcap`` (Foxglove: images, poses, the map), ``water.json`` (the fitted colour model)
+and ``meta.json`` (seed, version, parameters, source, what was read and skipped).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import shutil
+import time
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .._threads import torch_threads
+from ..errors import InputError
+from ..frame import Frame
+from ..grid import GridSpec
+from ..io.files import write_json
+from ..runinfo import run_metadata
+
+__all__ = ["map_survey", "survey_grid"]
+
+
+def survey_grid(positions_m: np.ndarray, cell_m: float = 0.5, margin_m: float = 4.0
+                ) -> GridSpec:
+    """The grid over the navigation's extent plus ``margin_m`` (the camera's footprint)."""
+    xy = np.asarray(positions_m, dtype=np.float64)[:, :2]
+    xy = xy[np.all(np.isfinite(xy), axis=1)]
+    if not len(xy):
+        raise InputError("the survey has no finite navigation positions")
+    lo = np.floor((xy.min(0) - margin_m) / cell_m) * cell_m
+    hi = xy.max(0) + margin_m
+    return GridSpec.from_extent(max(hi[0] - lo[0], cell_m), max(hi[1] - lo[1], cell_m),
+                                cell_m, (float(lo[0]), float(lo[1])))
+
+
+def _key(source_info: dict[str, Any], params: dict[str, Any]) -> str:
+    blob = json.dumps({"source": source_info.get("source"), "params": params}, sort_keys=True,
+                      default=str)
+    return hashlib.sha256(blob.encode()).hexdigest()[:16]
+
+
+def map_survey(source, out: str | Path, *, cell_m: float = 0.5, calibration_frames: int = 10,
+               calibration_iters: int = 300, sweeps: int = 8, k_max: int = 8,
+               color_correct: bool = True, seed: int = 0, checkpoint_every: int = 100,
+               mcap: bool = True, geo=None, progress: Callable[[int, int], None] | None = None,
+               stop_after: int | None = None) -> Path:
+    """Map ``source`` (an :func:`~reefscout.field.open_survey` reader) into ``out``.
+
+    ``geo``: the survey's :class:`~reefscout.field.geo.GeoFrame` for the exports (default the
+    reader's); ``progress(done, total)`` after each frame; ``stop_after``: stop (with a
+    checkpoint) after this many frames, as an interruption would (for tests).
+    """
+    from ..color import DeepSeeColor
+    from ..field.foxglove_out import FoxgloveLog
+    from ..field.geojson import coordinates, write_geojson
+    from ..field.geotiff import write_map_geotiffs
+    from ..io import save_semantic_map
+    from ..semantics import TopicModel, TopicModelConfig
+
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    geo = geo or source.geo
+    grid = survey_grid(source.positions_m(), cell_m)
+    params = {"cell_m": cell_m, "calibration_frames": calibration_frames,
+              "calibration_iters": calibration_iters, "sweeps": sweeps, "k_max": k_max,
+              "color_correct": color_correct, "seed": seed, "grid": grid.to_dict()}
+    info = source.info()
+    ck = out / ".checkpoint"
+    key = _key(info, params)
+    done, dsc, model = 0, None, None
+    rng = np.random.default_rng(seed)
+    if (ck / "state.json").exists():
+        state = json.loads((ck / "state.json").read_text())
+        if state.get("key") == key:
+            rng.bit_generator.state = state["rng"]
+            model = TopicModel.load(ck / "model", rng=rng)
+            dsc = DeepSeeColor.from_json(ck / "water.json") if state["calibrated"] else None
+            done = int(state["done"])
+        else:
+            shutil.rmtree(ck)
+    if model is None:
+        model = TopicModel(grid, TopicModelConfig(k_max=k_max), rng=rng)
+    total = len(source)
+    calib: list[Frame] = []
+    track: list[np.ndarray] = []
+    previews: list[tuple[np.ndarray, np.ndarray]] = []
+    log = FoxgloveLog(out / "survey.mcap", t0_s=0.0) if mcap and done == 0 else None
+    seconds = {"read": 0.0, "color": 0.0, "topics": 0.0}
+    n, t_last = 0, 0.0
+
+    def checkpoint() -> None:
+        tmp = out / ".checkpoint.partial"
+        shutil.rmtree(tmp, ignore_errors=True)
+        tmp.mkdir()
+        model.save(tmp / "model")
+        if dsc is not None:
+            dsc.to_json(tmp / "water.json")
+        write_json(tmp / "state.json", {"key": key, "done": n, "calibrated": dsc is not None,
+                                        "rng": rng.bit_generator.state})
+        shutil.rmtree(ck, ignore_errors=True)
+        os.replace(tmp, ck)
+
+    def add(f: Frame) -> None:
+        t1 = time.perf_counter()
+        if color_correct:
+            with torch_threads(1):
+                J = np.clip(dsc.correct(f.image, f.range_m, valid=f.valid).J, 0, 1)
+            J = J.astype(np.float32)
+        else:
+            J = f.image
+        t2 = time.perf_counter()
+        model.observe(Frame(J, f.range_m, f.valid, f.pose, f.intrinsics, f.timestamp_s))
+        model.refine(max_sweeps=sweeps)
+        seconds["color"] += t2 - t1
+        seconds["topics"] += time.perf_counter() - t2
+        if log is not None:
+            log.log_frame(f, J if color_correct else None)
+        if len(previews) < 4 and n % max(total // 4, 1) == 0:
+            previews.append((f.image[::4, ::4].copy(), J[::4, ::4].copy()))
+
+    t_read = time.perf_counter()
+    try:
+        for f in source:
+            seconds["read"] += time.perf_counter() - t_read
+            n += 1
+            track.append(f.pose.translation.copy())
+            t_last = f.timestamp_s
+            if n <= done:  # resuming: frames already in the checkpointed model
+                t_read = time.perf_counter()
+                continue
+            if color_correct and dsc is None:
+                calib.append(f)
+                if len(calib) >= calibration_frames or n == total:
+                    dsc = _calibrate(calib, calibration_iters)
+                    for g in calib:
+                        add(g)
+                    calib = []
+            else:
+                add(f)
+            if progress:
+                progress(n, total)
+            if dsc is not None or not color_correct:
+                if n % checkpoint_every == 0:
+                    checkpoint()
+                if stop_after is not None and n >= stop_after:
+                    checkpoint()
+                    if log is not None:
+                        log.__exit__(RuntimeError, None, None)
+                    return out
+            t_read = time.perf_counter()
+        if calib:  # fewer frames than the calibration wants: fit on what there is
+            dsc = _calibrate(calib, calibration_iters)
+            for g in calib:
+                add(g)
+    except BaseException:
+        if log is not None:
+            log.__exit__(RuntimeError, None, None)
+        raise
+    if n == 0:
+        raise InputError(f"no usable frames in {info.get('source')}: "
+                         f"{source.report.summary()}")
+    smap = model.semantic_map()
+    if log is not None:
+        log.log_map(grid, smap.labels(), t_last)
+        log.close()
+    save_semantic_map(out / "map", smap)
+    model.save(out / "map_model")
+    if dsc is not None:
+        dsc.to_json(out / "water.json")
+    write_map_geotiffs(smap, out / "map", geo, perplexity=model.cell_perplexity())
+    feats = [{"type": "Feature", "properties": {"kind": "survey track", "frames": n},
+              "geometry": {"type": "LineString",
+                           "coordinates": coordinates(np.array(track)[:, :2], geo)}}]
+    write_geojson(out / "track.geojson", feats, geo)
+    from .map_figure import map_figure, preview_figure
+
+    map_figure(smap, out / "map.png")
+    if previews:
+        preview_figure(previews, out / "previews.png")
+    meta = run_metadata(seed, params, source=info, read=source.report.to_dict(),
+                        geo=geo.to_dict(), frames=n, seconds=seconds,
+                        topics=model.n_topics)
+    write_json(out / "meta.json", meta)
+    shutil.rmtree(ck, ignore_errors=True)
+    return out
+
+
+def _calibrate(frames: list[Frame], iters: int):
+    from ..color import DeepSeeColor
+
+    dsc = DeepSeeColor()
+    with torch_threads(1):
+        dsc.fit([f.image for f in frames], [f.range_m for f in frames], iters=iters,
+                valid=[f.valid for f in frames])
+    return dsc
