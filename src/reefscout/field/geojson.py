@@ -41,6 +41,8 @@ def _clean(v: Any) -> Any:
         return _clean(v.item())
     if isinstance(v, tuple | list):
         return [_clean(x) for x in v]
+    if isinstance(v, dict):
+        return {k: _clean(x) for k, x in v.items()}
     return v
 
 
