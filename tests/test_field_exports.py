@@ -233,3 +233,36 @@ def test_survey_map_resumes_to_the_uninterrupted_map(tmp_path, frames):
     for name in ("map_topics.tif", "map_probs.tif", "map_perplexity.tif", "track.geojson",
                  "map.png", "water.json"):
         assert (done / name).stat().st_size > 0, name
+
+
+def _first_message(ws, cid: int, sub: int, poke=None, tries: int = 100) -> bytes:
+    ws.send(json.dumps({"op": "subscribe", "subscriptions": [{"id": sub, "channelId": cid}]}))
+    for _ in range(tries):
+        if poke is not None:
+            poke()
+        try:
+            msg = ws.recv(timeout=0.2)
+        except TimeoutError:
+            continue
+        if isinstance(msg, bytes):
+            return msg
+    raise AssertionError("no message on the subscription")
+
+
+def test_serve_shows_a_live_mission_on_foxglove(tmp_path):
+    from websockets.sync.client import connect
+
+    from reefscout.supervisor.app import NewMission, Supervisor
+
+    with FoxgloveLog(port=0) as log:
+        sup = Supervisor(tmp_path / "s.sqlite", speed=2000.0, images=False, foxglove=log)
+        try:
+            with connect(f"ws://127.0.0.1:{log.port}", subprotocols=["foxglove.sdk.v1"],
+                         open_timeout=10) as ws:
+                json.loads(ws.recv(timeout=10))
+                chans = {c["topic"]: c["id"] for c in json.loads(ws.recv(timeout=10))["channels"]}
+                sup.create(NewMission(name="m", world="small", bandwidth_kbps=13.2))
+                msg = _first_message(ws, chans["/mission/path"], 3)
+                assert msg[0] == 1 and int.from_bytes(msg[1:5], "little") == 3
+        finally:
+            sup.shutdown()

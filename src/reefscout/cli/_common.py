@@ -215,3 +215,17 @@ def written_atomically(path, *, folder: bool = False) -> Iterator:
         tmp.rmdir()
     else:
         os.replace(tmp, path)
+
+
+def parse_origin(text: str | None):
+    """``--origin LAT,LON``: the :class:`~reefscout.field.geo.GeoFrame` with its local origin
+    there (None without one)."""
+    from ..field.geo import GeoFrame
+
+    if text is None:
+        return None
+    try:
+        lat, lon = (float(v) for v in text.split(","))
+    except ValueError:
+        raise InputError(f"--origin {text!r}; expected LAT,LON in decimal degrees") from None
+    return GeoFrame.at_origin(lat, lon)

@@ -18,6 +18,7 @@ from ._common import (
     parse_floats,
     parse_list,
     parse_one,
+    parse_origin,
     parse_prior,
     parse_reward,
     parse_targets,
@@ -42,9 +43,20 @@ def mission_run(
     prior: str | None = typer.Option(None, help=PRIOR_HELP),
     image_targets: str | None = typer.Option(None, help=IMAGE_TARGETS_HELP),
     semantic_map: Path | None = typer.Option(None, help=SEMANTIC_MAP_HELP),
+    origin: str | None = typer.Option(None, help="LAT,LON of the world's origin (0, 0): "
+                                      "georeferences mission.geojson and writes the last plan "
+                                      "as a vehicle mission (plan.plan, plan.waypoints)."),
+    depth_m: float | None = typer.Option(None, help="Vehicle depth (m) for plan.plan / "
+                                         "plan.waypoints (default 2.5 m above the mean "
+                                         "sea floor)."),
+    foxglove: int | None = typer.Option(None, help="Serve the mission live on a Foxglove "
+                                        "WebSocket on this port (127.0.0.1; 0 picks one)."),
+    mcap: bool = typer.Option(True, "--mcap/--no-mcap", help="Write mission.mcap for "
+                              "Foxglove."),
     out: Path = typer.Option(Path("results/mission"), "--out", "-o"),
 ) -> None:
-    """Run one mission beside the pre-planned survey and write a report (PNG + JSON log).
+    """Run one mission beside the pre-planned survey and write a report (PNG + JSON log,
+    mission.geojson, mission.mcap for Foxglove).
 
     Example: reefscout mission run --world tektite --bandwidth-kbps 1.65 --selector ebrm
 
@@ -52,7 +64,7 @@ def mission_run(
     """
     from ..experiments.mission_report import write_mission_report
     from ..explore.mission import MissionConfig
-    from ..explore.simulate import run_mission, survey_baseline
+    from ..explore.simulate import survey_baseline
     from ..world.files import open_world
 
     reward, prior_ab = parse_reward(reward, prior)
@@ -62,12 +74,34 @@ def mission_run(
                         predictor=predictor, bandwidth_bps=bandwidth_kbps * 1000,
                         reward=reward, prior=prior_ab,
                         image_targets=parse_targets(image_targets))
-    with console.status("simulating the mission"):
-        res = run_mission(w, cfg, np.random.default_rng(seed), semantic_map=Z)
-        base = survey_baseline(w, cfg, np.random.default_rng(seed))
+    geo = parse_origin(origin)
+    if depth_m is not None and (not np.isfinite(depth_m) or depth_m < 0):
+        raise InputError(f"--depth-m {depth_m}; expected a depth >= 0 m")
+    from ..experiments.mission_exports import fly_recorded, write_mission_exports
+    from ..field.foxglove_out import FoxgloveLog
+
+    out.mkdir(parents=True, exist_ok=True)
+    log = FoxgloveLog(out / "mission.mcap" if mcap else None, port=foxglove) \
+        if (mcap or foxglove is not None) else None
+    if log is not None and log.port is not None:
+        console.print(f"Foxglove: open ws://127.0.0.1:{log.port} in Foxglove (Open "
+                      "connection -> Foxglove WebSocket)")
+    try:
+        with console.status("simulating the mission"):
+            res, rec = fly_recorded(w, cfg, np.random.default_rng(seed), semantic_map=Z,
+                                    log=log)
+            base = survey_baseline(w, cfg, np.random.default_rng(seed))
+    except BaseException:
+        if log is not None:
+            log.__exit__(RuntimeError, None, None)
+        raise
+    if log is not None:
+        log.close()
     folder = write_mission_report(out, w, cfg, res, base, seed=seed, semantic_map=Z,
                                   inputs={"world": world, "world_seed": world_seed,
-                                          "semantic_map": semantic_map and str(semantic_map)})
+                                          "semantic_map": semantic_map and str(semantic_map),
+                                          "origin": origin})
+    write_mission_exports(folder, w, cfg, res, rec, geo=geo, depth_m=depth_m)
     gain = 100 * (res.found - base.found) / max(base.found, 1)
     console.print(f"targets: adaptive {res.found}, survey {base.found} ({gain:+.1f} %); "
                   f"{len(res.queries)} queries; report in {folder}")

@@ -75,6 +75,8 @@ def serve(
     semantics: str = typer.Option("truth", help="What the robots know of the habitats: 'truth' "
                                   "(the world's classes) or 'learned' (topics of their own "
                                   "perception pipelines; ~20 s of CPU per robot-mission)."),
+    foxglove: int | None = typer.Option(None, help="Also show the missions live on a Foxglove "
+                                        "WebSocket on this port (on --host)."),
 ) -> None:
     """Serve the supervisor's web page: watch missions and answer the robots' queries.
 
@@ -113,7 +115,16 @@ def serve(
     except ValidationError as e:
         raise InputError("; ".join(f"--{'-'.join(map(str, err['loc'])).replace('_', '-')}: "
                                    f"{err['msg']}" for err in e.errors())) from None
-    sup = Supervisor(db, token=token, speed=speed)
+    if foxglove is not None and not 0 <= foxglove < 65536:
+        raise InputError(f"--foxglove: {foxglove} is not a TCP port (0-65535)")
+    fox = None
+    if foxglove is not None:
+        from ..field.foxglove_out import FoxgloveLog
+
+        fox = FoxgloveLog(port=foxglove, host=host)
+        console.print(f"Foxglove: ws://{host}:{fox.port} (Open connection -> Foxglove "
+                      "WebSocket)")
+    sup = Supervisor(db, token=token, speed=speed, foxglove=fox)
     try:
         if world_dir is not None:
             sup.add_world(world_dir, world)
@@ -122,6 +133,8 @@ def serve(
             sup.create(spec)
     except BaseException:
         sup.shutdown()
+        if fox is not None:
+            fox.close()
         raise
     shown = host if host not in ("0.0.0.0", "::") else "127.0.0.1"
     url = f"http://{'[' + shown + ']' if ':' in shown else shown}:{port}/"
@@ -144,3 +157,5 @@ def serve(
         uvicorn.run(app, host=host, port=port, log_level="warning")
     finally:
         sup.shutdown()
+        if fox is not None:
+            fox.close()

@@ -9,7 +9,7 @@ from pathlib import Path
 import typer
 
 from ..errors import InputError
-from ._common import console, progress_bar
+from ._common import console, parse_origin, progress_bar
 
 survey_app = typer.Typer(help="Your own survey: ROS 1/2 bags, or an image folder with a "
                          "navigation CSV.", no_args_is_help=True)
@@ -29,18 +29,6 @@ def _columns(items: list[str] | None) -> dict[str, str] | None:
                              "heading=Yaw_deg")
         out[role.strip()] = name.strip()
     return out
-
-
-def _origin(text: str | None):
-    from ..field.geo import GeoFrame
-
-    if text is None:
-        return None
-    try:
-        lat, lon = (float(v) for v in text.split(","))
-    except ValueError:
-        raise InputError(f"--origin {text!r}; expected LAT,LON in decimal degrees") from None
-    return GeoFrame.at_origin(lat, lon)
 
 
 def _open(source: Path, nav, ranges, camera, hfov, image_topic, depth_topic, info_topic,
@@ -172,7 +160,7 @@ def survey_map(
     src = _open(source, nav, ranges, camera, hfov, image_topic, depth_topic, info_topic,
                 pose_topic, altitude_topic, camera_frame, depth_kind, mount, tolerance, stride,
                 max_frames, column)
-    geo = _origin(origin)
+    geo = parse_origin(origin)
     if geo is not None and src.geo.is_geographic:
         raise InputError("--origin is for surveys navigated in metres; this one has "
                          "latitude/longitude")

@@ -187,11 +187,11 @@ class FoxgloveLog:
                                                            a=rgba[3]))])
         channel.log(SceneUpdate(entities=[ent]), log_time=_ns(self.t0_s + t_s))
 
-    def log_path(self, xy: np.ndarray, t_s: float, z: float = 0.0) -> None:
-        """The path flown so far, ``xy (N, 2)`` metres."""
+    def log_path(self, xy: np.ndarray, t_s: float, z: float = 0.0, robot: int = 0) -> None:
+        """The path flown so far, ``xy (N, 2)`` metres (entity ``path`` or ``path-ROBOT``)."""
         xy = np.asarray(xy, dtype=np.float64).reshape(-1, 2)
-        self._line(self.path_ch, "path", np.column_stack([xy, np.full(len(xy), z)]), t_s,
-                   (0.9, 0.2, 0.2, 1.0))
+        self._line(self.path_ch, "path" if robot == 0 else f"path-{robot}",
+                   np.column_stack([xy, np.full(len(xy), z)]), t_s, (0.9, 0.2, 0.2, 1.0))
 
     def log_plan(self, xy: np.ndarray, t_s: float, z: float = 0.0) -> None:
         xy = np.asarray(xy, dtype=np.float64).reshape(-1, 2)

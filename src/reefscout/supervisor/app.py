@@ -112,7 +112,7 @@ class Supervisor:
     a restarted server rebuilds the same robots."""
 
     def __init__(self, db: str | Path, *, token: str | None = None, speed: float = 20.0,
-                 images: bool = True, max_live: int = 16, parts=None):
+                 images: bool = True, max_live: int = 16, parts=None, foxglove=None):
         if token is not None and len(token) < MIN_TOKEN_CHARS:
             raise ConfigError(f"the token has {len(token)} characters; at least "
                               f"{MIN_TOKEN_CHARS} are needed (leave it out for a random one)")
@@ -122,6 +122,8 @@ class Supervisor:
         if parts is not None and not callable(parts):
             raise ConfigError("parts must be a callable(cfg) -> dict of the robots' parts")
         self.parts = parts
+        #: a :class:`~reefscout.field.foxglove_out.FoxgloveLog` the missions are shown on
+        self.foxglove = foxglove
         self.store = Store(db)
         self.token = token or secrets.token_urlsafe(24)
         self.speed = float(speed)
@@ -166,7 +168,8 @@ class Supervisor:
                     # the world now (a lost folder is reported here); the robots, their
                     # pipelines and the replay on the mission's thread
                     lm = LiveMission(self.store, row["id"], speed=self.speed,
-                                     images=self.images, parts=self.parts).load_world()
+                                     images=self.images, parts=self.parts,
+                                     foxglove=self.foxglove).load_world()
                 except Exception as e:  # one damaged mission must not stop the others
                     why = str(e) if isinstance(e, InputError) else \
                         f"its stored configuration cannot be used ({type(e).__name__}: {e})"
@@ -196,7 +199,8 @@ class Supervisor:
         mid = self.store.add_mission(spec.name, spec.world, spec.world_seed, spec.seed, config)
         # built on its own thread: a learned fleet takes seconds to set up
         self.live[mid] = LiveMission(self.store, mid, speed=self.speed,
-                                     images=self.images, parts=self.parts).start()
+                                     images=self.images, parts=self.parts,
+                                     foxglove=self.foxglove).start()
         return mid
 
     def shutdown(self) -> None:

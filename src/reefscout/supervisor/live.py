@@ -108,8 +108,11 @@ class LiveMission:
     first.  Until then readers get a ``starting`` snapshot, and :attr:`mission` waits."""
 
     def __init__(self, store: Store, mid: int, *, speed: float = 20.0, images: bool = True,
-                 parts=None):
+                 parts=None, foxglove=None):
         row = store.mission(mid)
+        self.foxglove = foxglove  # a FoxgloveLog to show the mission on, or None
+        self._fox = None
+        self._n_steps = 0
         self.parts = parts  # callable(cfg) -> the robots' parts, or None (cfg's own)
         if row is None:
             raise KeyError(f"no mission {mid}")
@@ -183,6 +186,8 @@ class LiveMission:
                             semantic_map=source, **parts)
             self.robots = mission.robots
         self._mission = mission
+        if self.foxglove is not None:
+            self._fox = self.foxglove.observer(self.world.grid)
         with self.lock:
             self._publish()
         self._ready.set()
@@ -223,6 +228,8 @@ class LiveMission:
             self.store.add_plan(self.mid, ev["t"], len(ev["hotspots"]), float(ev["threshold"]),
                                 ev["cells"][:: max(1, len(ev["cells"]) // 400)].tolist(),
                                 robot=ev.get("robot", 0))
+        if self._fox is not None:
+            self._fox(ev)
         self.version += 1
 
     def _query(self, qid: int) -> dict:
@@ -279,6 +286,13 @@ class LiveMission:
             alive = self._mission.step()
             if time.monotonic() - self._snap[0] >= SNAPSHOT_S or not alive:
                 self._publish()
+            self._n_steps += 1
+            if self.foxglove is not None and (self._n_steps % 10 == 0 or not alive):
+                grid = self.world.grid
+                for i, r in enumerate(self.robots):
+                    if r.path_cells:
+                        self.foxglove.log_path(grid.cell_to_world(np.array(r.path_cells)),
+                                               self._mission.t, robot=i)
         return alive
 
     def stop(self) -> None:
