@@ -55,6 +55,7 @@ nav:
       - guide/demo.md
       - guide/parallel.md
       - guide/real-data.md
+      - guide/field.md
   - Extending: extending.md
   - Architecture: architecture.md
   - Do labels pay?: labels.md
@@ -65,6 +66,7 @@ nav:
       - reference/protocols.md
       - reference/core.md
       - reference/io.md
+      - reference/field.md
       - reference/world.md
       - reference/color.md
       - reference/semantics.md

@@ -75,6 +75,10 @@ def mission_run(
                         reward=reward, prior=prior_ab,
                         image_targets=parse_targets(image_targets))
     geo = parse_origin(origin)
+    if geo is None and (w.meta or {}).get("geo"):  # a world from a georeferenced survey
+        from ..field.geo import GeoFrame
+
+        geo = GeoFrame.from_dict(w.meta["geo"])
     if depth_m is not None and (not np.isfinite(depth_m) or depth_m < 0):
         raise InputError(f"--depth-m {depth_m}; expected a depth >= 0 m")
     from ..experiments.mission_exports import fly_recorded, write_mission_exports

@@ -87,6 +87,69 @@ def world_from_labels_cmd(
     _print_world(world, out, save_previews(world, out / "previews"))
 
 
+@world_app.command("from-map")
+def world_from_map_cmd(
+    semantic_map: Path = typer.Argument(..., help="A semantic map (MAP.npz from `survey map` "
+                                        "or `map build`)."),
+    out: Path = typer.Option(..., "--out", "-o"),
+    concentrations: str = typer.Option(
+        "", help="Target concentration per topic: comma-separated values in topic order, or "
+        "NAME=VALUE pairs (the others 0.02), e.g. 'topic3=0.25'."),
+    seed: int = typer.Option(1),
+) -> None:
+    """A world whose habitats are a surveyed map's topics, on the map's own grid, so that
+    `mission run --world OUT --semantic-map MAP` simulates adaptive missions on your site.
+    Cells the survey never saw take the nearest seen cell's topic; targets are drawn per
+    topic at the concentrations given.  The survey's geographic reference goes with it.
+
+    Example: reefscout world from-map maps/dive/map --concentrations topic2=0.3 -o worlds/dive
+    """
+    import dataclasses
+    import json
+
+    from scipy import ndimage
+
+    from ..field.geo import GeoFrame
+    from ..io import load_semantic_map, write_json
+    from ..runinfo import run_metadata
+    from ..world import HabitatClass, save_world, world_from_labels
+    from ..world.preview import save_previews
+
+    smap = load_semantic_map(semantic_map)
+    if not smap.observed.any():
+        raise InputError(f"semantic map {semantic_map} observed no cell")
+    lab = smap.labels()
+    _, (ri, ci) = ndimage.distance_transform_edt(~smap.observed, return_indices=True)
+    lab = lab[ri, ci]  # unobserved cells: the nearest observed cell's topic
+    used = np.unique(lab)
+    names = list(smap.topic_names or [f"topic {k}" for k in range(smap.n_topics)])
+    conc = _concentrations(concentrations, names)
+    absent = [names[k] for k in range(len(names)) if conc[k] != 0.02 and k not in used]
+    if absent:
+        raise InputError(f"--concentrations names {absent}, which label no cell of the map; "
+                         f"the topics on it are {[names[k] for k in used]}")
+    textures = ["sand", "reef", "rock", "seagrass", "anomaly"]
+    remap = np.full(smap.n_topics, -1)
+    remap[used] = np.arange(len(used))
+    classes = [HabitatClass(names[k], 0.0, 1.0, 0.3 * (i > 0), conc[k],
+                            textures[i % len(textures)]) for i, k in enumerate(used)]
+    g = smap.grid
+    world = world_from_labels(remap[lab], g.cell_m, classes, seed, name=Path(out).name,
+                              cell_m=g.cell_m)
+    meta_path = Path(str(semantic_map)).with_suffix("").parent / "meta.json"
+    geo = GeoFrame.local()
+    if meta_path.exists():
+        geo = GeoFrame.from_dict(json.loads(meta_path.read_text()).get("geo"))
+    world = dataclasses.replace(world, origin_xy=tuple(g.origin_xy),
+                                meta={**world.meta, "geo": geo.to_dict(),
+                                      "semantic_map": str(semantic_map)})
+    save_world(world, out)
+    write_json(out / "meta.json", run_metadata(seed, {"semantic_map": str(semantic_map),
+                                                      "classes": [c.name for c in classes],
+                                                      "concentrations": conc}))
+    _print_world(world, out, save_previews(world, out / "previews"))
+
+
 def _concentrations(text: str, names: list[str]) -> list[float]:
     """``--concentrations``: values in label order, or NAME=VALUE pairs (others 0.02)."""
     k = len(names)
@@ -104,6 +167,8 @@ def _concentrations(text: str, names: list[str]) -> list[float]:
                 conc[names.index(name)] = float(v)
         else:
             conc = [float(t) for t in items]
+    except InputError:
+        raise
     except ValueError:
         raise InputError(f"--concentrations {text!r}: expected numbers or NAME=VALUE "
                          "pairs") from None

@@ -35,11 +35,11 @@ LOCAL_WKT = ('LOCAL_CS["reefscout local frame (x east, y north, metres)",'
 def grid_transform(grid: GridSpec, geo: GeoFrame):
     """The :class:`affine.Affine` from (col, row) of a north-up raster of ``grid`` to map
     coordinates (easting, northing)."""
-    from rasterio.transform import from_origin
+    from affine import Affine
 
     x0, y0 = grid.origin_xy
     e0, n0 = geo.origin_en
-    return from_origin(e0 + x0, n0 + y0 + grid.height_m, grid.cell_m, grid.cell_m)
+    return Affine(grid.cell_m, 0.0, e0 + x0, 0.0, -grid.cell_m, n0 + y0 + grid.height_m)
 
 
 def _crs(geo: GeoFrame):
