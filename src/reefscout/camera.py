@@ -19,6 +19,7 @@ gives the unit rays that convert between them.
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass, field
 from typing import Any
@@ -106,7 +107,7 @@ class CameraIntrinsics:
         z = as_array(z_m, "z_m").astype(np.float32)
         if z.shape != self.shape:
             raise ShapeError(f"depth map is {z.shape} but the intrinsics are for {self.shape}")
-        return z / self.rays()[..., 2]
+        return z / _ray_z(self)
 
     def backproject(self, uv: Any, range_m: Any) -> np.ndarray:
         """Camera-frame points ``(..., 3)`` of pixels ``uv (..., 2)`` at ``range_m (...)``."""
@@ -140,6 +141,15 @@ class CameraIntrinsics:
         except KeyError as exc:
             raise ConfigError(f"camera intrinsics {d!r} lack {exc}; expected width, height, "
                               "fx, fy, cx, cy") from None
+
+
+@functools.lru_cache(maxsize=8)
+def _ray_z(K: CameraIntrinsics) -> np.ndarray:
+    """The optical-axis component of every pixel's unit ray (read-only, cached per camera: a
+    stream converts every depth image of one camera with it)."""
+    rz = K.rays(np.float32)[..., 2].copy()
+    rz.setflags(write=False)
+    return rz
 
 
 # The rotation taking camera axes to world axes for a camera looking straight down, heading 0.

@@ -61,13 +61,18 @@ def _key(source_info: dict[str, Any], params: dict[str, Any]) -> str:
 def map_survey(source, out: str | Path, *, cell_m: float = 0.5, calibration_frames: int = 10,
                calibration_iters: int = 300, sweeps: int = 8, k_max: int = 8,
                color_correct: bool = True, seed: int = 0, checkpoint_every: int = 100,
-               mcap: bool = True, geo=None, progress: Callable[[int, int], None] | None = None,
+               mcap: bool = True, geo=None, work_width: int | None = 640,
+               progress: Callable[[int, int], None] | None = None,
                stop_after: int | None = None) -> Path:
     """Map ``source`` (an :func:`~reefscout.field.open_survey` reader) into ``out``.
 
     ``geo``: the survey's :class:`~reefscout.field.geo.GeoFrame` for the exports (default the
-    reader's); ``progress(done, total)`` after each frame; ``stop_after``: stop (with a
-    checkpoint) after this many frames, as an interruption would (for tests).
+    reader's); ``work_width``: frames wider than this many pixels are downscaled (image by
+    area, range by nearest neighbour, intrinsics with them) before colour correction and
+    mapping, ``None`` to keep them (the words and the colour fit need no more than ~640 px,
+    and the time per frame falls with the pixels); ``progress(done, total)`` after each
+    frame; ``stop_after``: stop (with a checkpoint) after this many frames, as an
+    interruption would (for tests).
     """
     from ..color import DeepSeeColor
     from ..field.foxglove_out import FoxgloveLog
@@ -82,7 +87,8 @@ def map_survey(source, out: str | Path, *, cell_m: float = 0.5, calibration_fram
     grid = survey_grid(source.positions_m(), cell_m)
     params = {"cell_m": cell_m, "calibration_frames": calibration_frames,
               "calibration_iters": calibration_iters, "sweeps": sweeps, "k_max": k_max,
-              "color_correct": color_correct, "seed": seed, "grid": grid.to_dict()}
+              "color_correct": color_correct, "seed": seed, "grid": grid.to_dict(),
+              "work_width": work_width}
     info = source.info()
     ck = out / ".checkpoint"
     key = _key(info, params)
@@ -104,7 +110,7 @@ def map_survey(source, out: str | Path, *, cell_m: float = 0.5, calibration_fram
     track: list[np.ndarray] = []
     previews: list[tuple[np.ndarray, np.ndarray]] = []
     log = FoxgloveLog(out / "survey.mcap", t0_s=0.0) if mcap and done == 0 else None
-    seconds = {"read": 0.0, "color": 0.0, "topics": 0.0}
+    seconds = {"read": 0.0, "color": 0.0, "topics": 0.0, "log": 0.0}
     n, t_last = 0, 0.0
 
     def checkpoint() -> None:
@@ -133,13 +139,16 @@ def map_survey(source, out: str | Path, *, cell_m: float = 0.5, calibration_fram
         seconds["color"] += t2 - t1
         seconds["topics"] += time.perf_counter() - t2
         if log is not None:
+            t3 = time.perf_counter()
             log.log_frame(f, J if color_correct else None)
+            seconds["log"] += time.perf_counter() - t3
         if len(previews) < 4 and n % max(total // 4, 1) == 0:
             previews.append((f.image[::4, ::4].copy(), J[::4, ::4].copy()))
 
     t_read = time.perf_counter()
     try:
         for f in source:
+            f = _at_width(f, work_width)
             seconds["read"] += time.perf_counter() - t_read
             n += 1
             track.append(f.pose.translation.copy())
@@ -202,6 +211,21 @@ def map_survey(source, out: str | Path, *, cell_m: float = 0.5, calibration_fram
     write_json(out / "meta.json", meta)
     shutil.rmtree(ck, ignore_errors=True)
     return out
+
+
+def _at_width(f: Frame, width: int | None) -> Frame:
+    """``f`` downscaled to ``width`` pixels wide (if wider)."""
+    import cv2
+
+    w = f.shape[1]
+    if width is None or w <= width:
+        return f
+    K = f.intrinsics.scaled(width / w)
+    size = (K.width, K.height)
+    img = np.clip(cv2.resize(f.image, size, interpolation=cv2.INTER_AREA), 0, 1)
+    r = cv2.resize(np.where(f.valid, f.range_m, 0).astype(np.float32), size,
+                   interpolation=cv2.INTER_NEAREST)
+    return Frame(img.astype(np.float32), r, r > 0, f.pose, K, f.timestamp_s)
 
 
 def _calibrate(frames: list[Frame], iters: int):
