@@ -201,12 +201,90 @@ def _fleet(world) -> list[dict]:
     return rows
 
 
+def _large_map(R: int, C: int, rng) -> tuple[dict, float]:
+    """One map size of :func:`_large_maps`: ``({knn, plan, dec}: seconds, map MB)``."""
+    from reefscout.explore.components import make_reward_model, make_selector
+    from reefscout.explore.extrapolate import KNNExtrapolator
+    from reefscout.explore.mission import dilate
+    from reefscout.explore.valuation import PlanValuation
+
+    cfg = MissionConfig()
+    Z = _smooth_classes((R, C), 8, rng)
+    width = min(C, 250)
+    order = [(r, c if (r // 6) % 2 == 0 else width - 1 - c)
+             for r in range(0, R, 6) for c in range(width)]
+    seen = np.zeros((R, C), bool)
+    seen[tuple(np.array(order[:1500]).T)] = True
+    knn = KNNExtrapolator(3)
+    knn(Z, seen)
+    steps = iter(range(1500, len(order) - 5, 5))
+
+    def grow():
+        i = next(steps)
+        obs = seen.copy()
+        obs[tuple(np.array(order[1500:i + 5]).T)] = True
+        return knn(Z, obs)
+
+    grow()  # compiled
+    t_knn = timeit(grow, 10)
+    Zt = KNNExtrapolator(3)(Z, seen)
+    area = dilate(seen, round(cfg.lengthscale_m / 0.5))
+    model = make_reward_model(cfg, 8)
+    idx = np.flatnonzero(seen.ravel())
+    for j in idx[:: max(len(idx) // 6, 1)][:6]:  # six answered queries
+        model.update(Z.reshape(-1, 8)[j], float(j % 3 == 0))
+    Rmap = np.where(seen, 0.0, model.predict(Zt))
+    pos = tuple(np.argwhere(seen)[-1])
+    hot = HotspotPlanner()
+    hot.plan(Rmap, area, pos, 1200)
+    t_plan = timeit(lambda: hot.plan(Rmap, area, pos, 1200), 10)
+    sel = make_selector(cfg)
+    z_obs = Z[seen]
+    avail = np.ones(len(z_obs), bool)
+
+    def decide():
+        val = PlanValuation(hot, Zt, seen, pos, 1200.0, area=area)
+        sel.select(QueryContext(800.0, z_obs, avail, model, val, 6), np.random.default_rng(0))
+
+    decide()
+    t_dec = timeit(decide, 3)
+    mb = sum(a.nbytes for a in (Z, Zt, Rmap, seen, area)) / 2**20
+    return {"knn": t_knn, "plan": t_plan, "dec": t_dec}, mb
+
+
+def _large_maps(rng, sizes=((90, 120), (250, 250), (500, 500), (1000, 1000))) -> list[dict]:
+    """Real sites are large (issue #25): the parts of one decision on maps from 120 x 90 to
+    1000 x 1000 cells (500 m at 0.5 m), 8 classes, KNN extrapolation.  What a mission has seen
+    is what it can fly: a 1500-cell lawnmower (rows 6 cells apart) in one corner, whatever the
+    map's size; the area of operations is that grown by r = 3.5 m (Sec. 6.4.4).  Timed: a
+    KNN extrapolation update with 5 new cells, a hotspot plan over the area (horizon 1200
+    cells), and one EBRM query decision (16 samples, the default) with a fresh valuation
+    (:class:`PlanValuation`); memory is the map arrays a mission holds (Z, Zt, R, masks)."""
+    rows, first = [], None
+    what = {"knn": ("KNN extrapolation update, 5 new cells", 0.010, "ms"),
+            "plan": ("hotspot plan, horizon 1200 cells", 0.050, "ms"),
+            "dec": ("EBRM query decision (16 samples, fresh valuation)", 1.0, "s")}
+    for R, C in sizes:
+        t, mb = _large_map(R, C, rng)
+        first = first or t
+        for k, (name, target, unit) in what.items():
+            sc = 1e3 if unit == "ms" else 1.0
+            rows.append(dict(name=f"{name}, {C} x {R} cells (1500 seen; map arrays {mb:.0f} "
+                                  "MB)", value=t[k] * sc, unit=unit,
+                             baseline=f"{sizes[0][1]} x {sizes[0][0]}: {first[k] * sc:.3g} "
+                                      f"{unit}",
+                             ratio=f"{t[k] / first[k]:.1f}x the small map; "
+                                   f"{t[k] / target:.2f}x target {target * sc:g} {unit}"))
+    return rows
+
+
 def main() -> int:
     console = Console()
     rng = np.random.default_rng(SEED)
     world = generate_world("tektite", 2023)
     rows = _planners(world, rng) + _extrapolation(world, rng) + _ebrm_decision(world, rng)
     rows += _reward_models(rng)
+    rows += _large_maps(rng)
     rows += _fleet(world)
     rows += _table_cell()
     report(rows, "reefscout exploration benchmarks", OUT, {"world": "tektite 2023"}, console)

@@ -152,6 +152,25 @@ def generic_loop(path: Path) -> tuple[float, int]:
     return time.perf_counter() - t0, n
 
 
+def generic_decoding(path: Path) -> tuple[float, int]:
+    """rosbags' generic loop that also decodes what a frame needs, as a script that wants
+    images must: every message deserialised, every image (both cameras) JPEG-decoded, every
+    depth image viewed as float32."""
+    from rosbags.highlevel import AnyReader
+
+    t0 = time.perf_counter()
+    n = 0
+    with AnyReader([path]) as r:
+        for conn, _, raw in r.messages():
+            msg = r.deserialize(raw, conn.msgtype)
+            if conn.msgtype == "sensor_msgs/msg/CompressedImage":
+                cv2.imdecode(np.asarray(msg.data), cv2.IMREAD_COLOR)
+                n += conn.topic == "/camera/image/compressed"
+            elif conn.msgtype == "sensor_msgs/msg/Image":
+                np.asarray(msg.data).view("<f4").reshape(msg.height, msg.width)
+    return time.perf_counter() - t0, n
+
+
 def ours(path: Path) -> tuple[float, int]:
     """reefscout's reader to decoded, posed RGB-D frames."""
     from reefscout.field import BagSource
@@ -206,11 +225,14 @@ def main() -> int:
         for name, bag in (("full dive bag (+ IMU 100 Hz, stereo right)", full),
                           ("bag of the needed topics only", lean)):
             tg, ng = generic_loop(bag)
+            td, nd = generic_decoding(bag)
             to, no = ours(bag)
             rows.append(dict(name=f"read 1000 frames 1280x960, {name}: reefscout frames/s "
                                   "(decoded, posed RGB-D)", value=no / to, unit="frames/s",
-                             baseline=f"rosbags deserialise-everything {ng / tg:.1f} frames/s",
-                             ratio=f"{(no / to) / (ng / tg):.2f}x (target >= 3x)"))
+                             baseline=f"rosbags deserialise-everything {ng / tg:.1f} frames/s "
+                                      f"(no decoding); the same + decoding {nd / td:.1f}",
+                             ratio=f"{(no / to) / (ng / tg):.2f}x the first (target >= 3x); "
+                                   f"{(no / to) / (nd / td):.2f}x the second"))
         runs = {}
         for busy in (False, True):
             r = survey_map_child(lean, tmp / f"map{int(busy)}", busy=busy)

@@ -371,3 +371,85 @@ def test_truncated_ros2_mcap_recording_is_refused_or_read_to_where_it_breaks(tmp
     storage.write_bytes(data[:len(data) * 6 // 10])
     with pytest.raises(CorruptFileError, match=r"m\b"):
         list(BagSource(p))
+
+
+def _rewrite(src, dst, fn):
+    """Copy ROS 1 bag ``src`` to ``dst``, passing each deserialised message through
+    ``fn(topic, msg, t_ns) -> (msg, t_ns) | None`` (None drops it)."""
+    from rosbags.rosbag1 import Reader, Writer
+    from rosbags.typesys import Stores, get_typestore
+
+    ts = get_typestore(Stores.ROS1_NOETIC)
+    with Reader(src) as r, Writer(dst) as w:
+        conns = {c.id: w.add_connection(c.topic, c.msgtype, msgdef=c.msgdef.data,
+                                        md5sum=c.digest) for c in r.connections}
+        for c, t, raw in r.messages():
+            out = fn(c.topic, ts.deserialize_ros1(raw, c.msgtype), t)
+            if out is not None:
+                msg, t2 = out
+                w.write(conns[c.id], t2, ts.serialize_ros1(msg, c.msgtype))
+    return dst
+
+
+def test_bag_navigation_with_nan_and_going_backwards(tmp_path, good_bag, survey):
+    n = {"odom": 0}
+
+    def nan_pose(topic, msg, t):
+        if topic == "/odom":
+            n["odom"] += 1
+            if n["odom"] == 3:
+                msg.pose.pose.position.x = float("nan")
+        return msg, t
+
+    src = BagSource(_rewrite(good_bag, tmp_path / "nan.bag", nan_pose), tolerance_s=1e-3)
+    assert any("1 samples with NaN" in note for note in src.report.notes)
+    got = list(src)  # the image at the NaN sample has no pose within 1 ms: counted
+    assert len(got) == len(survey) - 1
+    assert src.report.skipped == {"images without a pose within tolerance_s": 1}
+
+    stamps = []
+
+    def backwards(topic, msg, t):
+        if topic == "/odom":
+            stamps.append(msg.header.stamp)
+            if len(stamps) == 4:  # the 4th pose is stamped before the 3rd
+                msg.header.stamp = stamps[1]
+        return msg, t
+
+    with pytest.raises(ValueRangeError, match="time goes backwards at sample 3"):
+        BagSource(_rewrite(good_bag, tmp_path / "back.bag", backwards))
+
+
+def test_duplicate_and_backward_image_stamps_are_counted(tmp_path, good_bag, survey):
+    seen = []
+
+    def dup(topic, msg, t):
+        if topic in ("/camera/image", "/camera/depth"):
+            if topic == "/camera/image":
+                seen.append(msg.header.stamp)
+            k = len(seen)
+            if k == 5:  # the 5th image (and its depth) repeats the 4th's stamp
+                msg.header.stamp = seen[3]
+        return msg, t
+
+    src = BagSource(_rewrite(good_bag, tmp_path / "dup.bag", dup))
+    assert len(list(src)) == len(survey) - 1
+    assert src.report.skipped == {"images with a duplicate stamp": 1}
+
+
+def test_unknown_image_encoding_names_it(tmp_path, good_bag):
+    def yuv(topic, msg, t):
+        if topic == "/camera/image":
+            msg.encoding = "yuv422"
+        return msg, t
+
+    with pytest.raises(UnsupportedFormatError, match="yuv422"):
+        list(BagSource(_rewrite(good_bag, tmp_path / "yuv.bag", yuv)))
+
+
+def test_missing_depth_topic_without_altitude(tmp_path, good_bag):
+    def no_depth(topic, msg, t):
+        return None if topic == "/camera/depth" else (msg, t)
+
+    with pytest.raises(InputError, match="no depth image topic and no altitude"):
+        BagSource(_rewrite(good_bag, tmp_path / "nod.bag", no_depth))

@@ -143,6 +143,16 @@ def test_counts_and_outputs_stay_consistent(two_texture_run, tmp_path):
     assert len(m.topic_history) == len(reports) and max(m.topic_history) <= m.config.k_max
     cp = m.cell_perplexity()
     assert cp.shape == w.grid.shape and np.all(cp[np.isfinite(cp)] >= 1)
+    # against the definition word by word: exp(-mean log p(w | cell)) over each cell's words
+    ids, cells = m.word[: m.n_words], m.cell[: m.n_words]
+    th = m._theta(cells)
+    phi = (m.nkw[:, ids].T + m.config.beta) / (m.nk + m.V * m.config.beta)
+    logp = np.log((th * phi).sum(1))
+    flat = w.grid.ravel(m.cell_rc[cells])
+    ref = np.full(w.grid.n_cells, np.nan)
+    for c in np.unique(flat):
+        ref[c] = np.exp(-logp[flat == c].mean())
+    np.testing.assert_allclose(cp.reshape(-1), ref, rtol=1e-12)
     # surprise: the first frame is a pure guess (perplexity = V), later frames less surprising
     assert reports[0].perplexity == pytest.approx(m.V, rel=0.5)
     assert np.nanmedian([r.perplexity for r in reports[-10:]]) < reports[0].perplexity

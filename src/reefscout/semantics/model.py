@@ -400,9 +400,17 @@ class TopicModel:
         if self.n_words == 0:
             return out
         ids, cells = self.word[: self.n_words], self.cell[: self.n_words]
-        th = self._theta(cells)
-        phi = (self.nkw[:, ids].T + self.config.beta) / (self.nk + self.V * self.config.beta)
-        logp = np.log((th * phi).sum(1))
+        # theta per cell once, then per word in chunks: temporaries stay bounded however
+        # many words the model holds (per word it would be (words, neighbours, K))
+        step = 1 << 16
+        th_c = np.concatenate([self._theta(np.arange(a, min(a + step, self.n_cells)))
+                               for a in range(0, self.n_cells, step)])
+        denom = self.nk + self.V * self.config.beta
+        logp = np.empty(len(ids))
+        for a in range(0, len(ids), step):
+            w, c = ids[a:a + step], cells[a:a + step]
+            phi = (self.nkw[:, w].T + self.config.beta) / denom
+            logp[a:a + step] = np.log((th_c[c] * phi).sum(1))
         flat = self.grid.ravel(self.cell_rc[cells])
         s = np.bincount(flat, logp, minlength=self.grid.n_cells)
         n = np.bincount(flat, minlength=self.grid.n_cells)
