@@ -8,6 +8,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 import bench_color
 import bench_color_cli
 import bench_explore
+import bench_field
 import bench_foundation
 import bench_fusion
 import bench_olp
@@ -24,6 +25,7 @@ if __name__ == "__main__":
     rc |= bench_olp.main()
     rc |= bench_peers_olp.main()
     rc |= bench_explore.main()
+    rc |= bench_field.main()
     rc |= bench_fusion.main()
     rc |= bench_rostpy.main()
     rc |= bench_supervisor.main()

@@ -52,19 +52,23 @@ class KNNExtrapolator:
         if Z_obs.ndim != 3 or Z_obs.shape[:2] != observed.shape:
             raise ShapeError(f"map {Z_obs.shape} is not (R, C, K) over the observed mask "
                              f"{observed.shape}")
-        out = Z_obs * observed[..., None]
         if not observed.any() or observed.all():
-            return out
-        query = np.flatnonzero(~observed.ravel())
-        keys = self._neighbours(observed, query)
-        _weighted_mean(np.ascontiguousarray(Z_obs.reshape(observed.size, -1)), keys, query,
-                       out.reshape(observed.size, -1))
+            return Z_obs * observed[..., None]
+        flat = observed.ravel()
+        query = np.flatnonzero(~flat)
+        new = self._neighbours(observed, query)
+        out = np.empty_like(Z_obs)
+        # one pass over the map: observed cells copied, the others' nearest lists merged with
+        # the few new cells and their weighted mean taken (memory-bound on large maps)
+        _merge_and_mean(np.ascontiguousarray(Z_obs.reshape(observed.size, -1)), flat,
+                        self._keys, new, observed.shape[1], out.reshape(observed.size, -1))
         return out
 
     def _neighbours(self, observed: np.ndarray, query: np.ndarray) -> np.ndarray:
-        """``(cells, nu)`` sorted keys ``d2 * cells + index`` of the nearest observed cells of
-        each cell in ``query`` (``_NONE`` where fewer exist), updated from the last call when
-        ``observed`` only grew."""
+        """Update ``self._keys``, ``(cells, nu)`` sorted keys ``d2 * cells + index`` of the
+        nearest observed cells of each cell in ``query`` (``_NONE`` where fewer exist), from
+        the last call when ``observed`` only grew; returns the new cells still to be merged
+        (a few: :func:`_merge_and_mean` merges them in its pass; many went through a tree)."""
         if (self._mask is None or self._mask.shape != observed.shape
                 or (self._mask & ~observed).any()):
             self._mask = np.zeros_like(observed)
@@ -72,10 +76,9 @@ class KNNExtrapolator:
         new = np.flatnonzero((observed & ~self._mask).ravel())
         if len(new) >= self._TREE_MIN:
             self._merge_from_tree(query, new, observed.shape[1])
-        elif len(new):
-            _merge_nearest(self._keys, query, new, observed.shape[1])
+            new = new[:0]
         self._mask = observed.copy()
-        return self._keys
+        return new
 
     def _merge_from_tree(self, query: np.ndarray, new: np.ndarray, ncols: int) -> None:
         """Merge many new cells through a KD-tree over them: its ``nu + extra`` nearest of
@@ -140,12 +143,24 @@ def _merge_sorted(keys, query, cand):  # pragma: no cover - compiled
 
 
 @numba.njit(cache=True)
-def _weighted_mean(Z, keys, query, out):  # pragma: no cover - compiled
-    """``out[q] = sum_j w_j Z[p_j] / sum_j w_j`` over the neighbours ``p_j`` of each ``q`` in
-    ``query``, ``w = 1 / d2`` (Eq. 6.4.10); ``out[q]`` must be zero on entry."""
+def _merge_and_mean(Z, observed, keys, new, ncols, out):  # pragma: no cover - compiled
+    """Every cell in one pass: an observed cell's row of ``out`` is its ``Z``; another's
+    nearest list ``keys[q]`` takes in the cells of ``new`` and its row is the weighted mean
+    of its neighbours, ``w = 1 / d2`` (Eq. 6.4.10), summed in the order of the list."""
     n, nu = keys.shape
-    for qi in range(len(query)):
-        q = query[qi]
+    K = Z.shape[1]
+    for q in range(n):
+        if observed[q]:
+            for k in range(K):
+                out[q, k] = Z[q, k]
+            continue
+        qr, qc = q // ncols, q % ncols
+        for j in range(len(new)):
+            p = new[j]
+            dr, dc = qr - p // ncols, qc - p % ncols
+            _insert(keys, q, (dr * dr + dc * dc) * n + p)
+        for k in range(K):
+            out[q, k] = 0.0
         total = 0.0
         for j in range(nu):
             key = keys[q, j]
@@ -154,9 +169,9 @@ def _weighted_mean(Z, keys, query, out):  # pragma: no cover - compiled
             d2 = key // n
             w = 1.0 / d2
             total += w
-            for k in range(Z.shape[1]):
+            for k in range(K):
                 out[q, k] += w * Z[key - d2 * n, k]
-        for k in range(Z.shape[1]):
+        for k in range(K):
             out[q, k] /= total
 
 
