@@ -10,6 +10,7 @@ from typer.testing import CliRunner
 
 from reefscout.checkpoint import JobStore, source_fingerprint
 from reefscout.cli import app
+from reefscout.errors import InputError
 from reefscout.io import FrameFolder
 from reefscout.world import load_world
 
@@ -56,34 +57,40 @@ def test_from_labels(tmp_path):
 
 
 def test_bad_input_gives_a_message_and_exit_code_2(tmp_path):
+    """The entry point turns an InputError into one line and exit code 2 (checked through a
+    real process once); every other bad input here must raise an InputError that says what
+    is wrong, before any work (checked in-process: a process per case costs ~2.5 s)."""
     cmd = [sys.executable, "-m", "reefscout.cli"]
     p = subprocess.run([*cmd, "world", "render", str(tmp_path / "missing"), "--out",
                         str(tmp_path / "o")], capture_output=True, text=True)
     assert p.returncode == 2
     assert "does not exist" in p.stderr and "Traceback" not in p.stderr
-    p = subprocess.run([*cmd, "world", "generate", "--preset", "atlantis", "--out",
-                        str(tmp_path / "o")], capture_output=True, text=True)
-    assert p.returncode == 2 and "unknown world preset" in p.stderr
-    for c in (cmd, [sys.executable, "-m", "reefscout"]):  # python -m reefscout works too
-        p = subprocess.run([*c, "info"], capture_output=True, text=True)
-        assert p.returncode == 0 and "reefscout" in p.stdout
+    p = subprocess.run([sys.executable, "-m", "reefscout", "info"], capture_output=True,
+                       text=True)  # python -m reefscout works too
+    assert p.returncode == 0 and "reefscout" in p.stdout
+
+    def error(*args) -> str:
+        res = runner.invoke(app, list(args))
+        assert isinstance(res.exception, InputError), (args, res.output, res.exception)
+        return str(res.exception)
+
+    assert "unknown world preset" in error("world", "generate", "--preset", "atlantis",
+                                           "--out", str(tmp_path / "o"))
     for prior, msg in (("0,1", "expected two finite numbers > 0"), ("1", "not recognised")):
-        p = subprocess.run([*cmd, "mission", "run", "--world", "small", "--prior", prior,
-                            "--out", str(tmp_path / "m")], capture_output=True, text=True)
-        assert p.returncode == 2 and msg in p.stderr and "Traceback" not in p.stderr
-    p = subprocess.run([*cmd, "mission", "reproduce", "tables", "--image-targets", "3",
-                        "--out", str(tmp_path / "r")], capture_output=True, text=True)
-    assert p.returncode == 2 and "image footprint" in p.stderr and "Traceback" not in p.stderr
+        assert msg in error("mission", "run", "--world", "small", "--prior", prior, "--out",
+                            str(tmp_path / "m"))
+    assert "image footprint" in error("mission", "reproduce", "tables", "--image-targets", "3",
+                                      "--out", str(tmp_path / "r"))
     # a checkpoint of other code: a message naming the way out; --fresh starts again
     JobStore(tmp_path / "t" / "tables" / "jobs.sqlite", fingerprint="2" * 64).close()
-    tables = [*cmd, "mission", "reproduce", "tables", "--worlds", "small", "--predictors",
+    tables = ["mission", "reproduce", "tables", "--worlds", "small", "--predictors",
               "oracle", "--kinds", "search", "--selectors", "recent", "--bandwidths-kbps", "13.2",
               "--no-every", "--missions", "2", "--out", str(tmp_path / "t")]
-    p = subprocess.run(tables, capture_output=True, text=True)
-    assert p.returncode == 2 and "other reefscout code" in p.stderr and "--fresh" in p.stderr
-    assert "Traceback" not in p.stderr
-    p = subprocess.run([*tables, "--fresh"], capture_output=True, text=True)
-    assert p.returncode == 0 and (tmp_path / "t" / "tables" / "results.csv").exists()
+    msg = error(*tables)
+    assert "other reefscout code" in msg and "--fresh" in msg
+    res = runner.invoke(app, [*tables, "--fresh"])
+    assert res.exit_code == 0, res.output
+    assert (tmp_path / "t" / "tables" / "results.csv").exists()
 
 
 def test_color_commands(tmp_path, rng):
