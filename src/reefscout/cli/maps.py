@@ -84,6 +84,67 @@ def map_build(
                   f"{out}_model.npz + .json (the topic model, for `reefscout fuse maps`): {msg}")
 
 
+@map_app.command("segment")
+def map_segment(
+    images: list[Path] = typer.Argument(..., help="Photos (PNG/JPEG/TIFF)."),
+    out: Path = typer.Option(..., "--out", "-o", help="Output folder."),
+    labels: list[Path] | None = typer.Option(None, "--labels", help="Human label masks, paired "
+                                             "with the photos by name (grey class indices or "
+                                             "colour-coded); repeatable, or a folder."),
+    width: int = typer.Option(480, help="Photos are resized to this many pixels wide."),
+    cell_m: float = typer.Option(0.08, help="Cell size (m) of the assumed 2 m, 60 degree view."),
+    seed: int = typer.Option(0),
+) -> None:
+    """Score the topic model on your own photos: each photo mapped alone (a 60 degree camera 2 m
+    above a flat floor), an overlay per photo beside k-means (CIELAB) and LDA on the same
+    cells, and with label masks the AMI of each against them.
+
+    Example: reefscout map segment photos/*.jpg --labels masks/ -o results/segment
+    """
+    from .._validate import positive_float, positive_int
+    from ..experiments.output import ExperimentOutput, mean_half
+    from ..experiments.segment import overlay_figure, segment_image
+    from ..io import load_image, load_label_raster
+    from ..io.images import IMAGE_SUFFIXES
+    from ..io.pairing import pair_by_name
+
+    positive_int(width, "--width")
+    positive_float(cell_m, "--cell-m")
+    for p in images:
+        if not p.is_file():
+            raise InputError(f"{p} is not an image file")
+    masks: dict = {}
+    if labels:
+        files = [f for p in labels for f in (sorted(p.iterdir()) if p.is_dir() else [p])
+                 if f.suffix.lower() in IMAGE_SUFFIXES]
+        masks = dict(pair_by_name(list(images), files, what="label mask", every_image=False))
+    exp = ExperimentOutput(out, "map-segment", seed, {"width": width, "cell_m": cell_m,
+                                                      "images": [str(p) for p in images]})
+    with progress_bar() as prog:
+        task = prog.add_task("segmenting", total=len(images))
+        for p in images:
+            mask = load_label_raster(masks[p]).labels if p in masks else None
+            res = segment_image(load_image(p), mask, seed=seed, width=width, cell_m=cell_m)
+            overlay_figure(p.name, res, exp.figure_path(f"{p.stem}_overlay.png"))
+            exp.add(image=p.name, topics=len(np.unique(res.topics[res.topics >= 0])),
+                    words=res.n_words, **{f"AMI {k}": v for k, v in res.ami.items()})
+            prog.advance(task)
+    rows = exp.rows
+    notes = "One fresh topic model per photo (issue #26's protocol); baselines on its cells."
+    if masks and rows:
+        summary = []
+        for k in ("topic model", "k-means (CIELAB)", "LDA"):
+            vals = [r[f"AMI {k}"] for r in rows if r[f"AMI {k}"] is not None]
+            if not vals:
+                continue
+            m, half = mean_half(vals)
+            summary.append(f"{k} {m:.3f}" + (f" +- {half:.3f}" if len(vals) > 1 else ""))
+        notes += (f" Mean AMI over {len(vals)} labelled photos (+- the 95 % interval): "
+                  + "; ".join(summary) + ".")
+    folder = exp.save("Segmentation of photos", notes=notes)
+    console.print((folder / "table.md").read_text())
+
+
 @map_app.command("reproduce")
 def map_reproduce(
     out: Path = typer.Option(Path("results/semantics/mapping"), "--out", "-o"),

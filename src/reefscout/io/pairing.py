@@ -10,7 +10,8 @@ from ..errors import InputError
 __all__ = ["pair_by_name", "pair_key"]
 
 
-_SIDE_WORDS = ("range", "depth", "dist", "distance", "image", "img", "rgb", "color", "colour")
+_SIDE_WORDS = ("range", "depth", "dist", "distance", "image", "img", "rgb", "color", "colour",
+               "label", "labels", "mask", "masks", "gt")
 
 
 def pair_key(stem: str) -> str:
@@ -23,32 +24,33 @@ def pair_key(stem: str) -> str:
     return s
 
 
-def pair_by_name(images: list, ranges: list) -> list[tuple]:
-    """Each image file with the range map of the same name: the same stem, or the same
-    once a range/depth/image word at either end is dropped (``3047.png`` with
-    ``3047.tif``, ``3047_range.tif`` or ``depth_3047.png``).  Raises :class:`InputError`
-    naming images without a range map, range maps without an image, and names that match
-    twice."""
-    def index(paths, what):
+def pair_by_name(images: list, ranges: list, *, what: str = "range map",
+                 every_image: bool = True) -> list[tuple]:
+    """Each image file with the range map (or other ``what``) of the same name: the same
+    stem, or the same once a range/depth/image/label word at either end is dropped
+    (``3047.png`` with ``3047.tif``, ``3047_range.tif`` or ``depth_3047.png``).  Raises
+    :class:`InputError` naming images without one (unless ``every_image`` is False: they are
+    left out), files without an image, and names that match twice."""
+    def index(paths, kind):
         out: dict = {}
         for p in paths:
             k = pair_key(p.stem)
             if k in out:
-                raise InputError(f"{what} {out[k].name} and {p.name} both match the name "
+                raise InputError(f"{kind} {out[k].name} and {p.name} both match the name "
                                  f"{k!r}; expected one per image")
             out[k] = p
         return out
 
-    im, rg = index(images, "images"), index(ranges, "range maps")
-    lonely = sorted(set(im) - set(rg))
+    im, rg = index(images, "images"), index(ranges, what + "s")
+    lonely = sorted(set(im) - set(rg)) if every_image else []
     spare = sorted(set(rg) - set(im))
     if lonely or spare:
         def show(keys, d):
             return ", ".join(d[k].name for k in keys[:5]) + (" ..." if len(keys) > 5 else "")
-        raise InputError("images and range maps are paired by file name; "
-                         + (f"{len(lonely)} images have no range map ({show(lonely, im)})"
+        raise InputError(f"images and {what}s are paired by file name; "
+                         + (f"{len(lonely)} images have no {what} ({show(lonely, im)})"
                             if lonely else "")
                          + ("; " if lonely and spare else "")
-                         + (f"{len(spare)} range maps have no image ({show(spare, rg)})"
+                         + (f"{len(spare)} {what}s have no image ({show(spare, rg)})"
                             if spare else ""))
-    return [(p, rg[pair_key(p.stem)]) for p in sorted(images)]
+    return [(p, rg[pair_key(p.stem)]) for p in sorted(images) if pair_key(p.stem) in rg]

@@ -1,0 +1,60 @@
+"""``map segment``: the protocol's pixel maps and scores, against recomputation and a photo
+whose classes are two flat colours (k-means on cell colour must find them)."""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+import pytest
+from typer.testing import CliRunner
+
+from reefscout.cli import app
+from reefscout.errors import InputError
+from reefscout.experiments.segment import segment_image
+from reefscout.semantics.metrics import ami
+
+
+def _two_colour_photo(rng, h=240, w=320):
+    """Left: sand-coloured noise; right: purple noise; the mask says which."""
+    img = np.empty((h, w, 3), np.float32)
+    img[:, : w // 2] = (0.75, 0.65, 0.45)
+    img[:, w // 2:] = (0.45, 0.25, 0.55)
+    img += rng.normal(0, 0.03, img.shape).astype(np.float32)
+    mask = np.zeros((h, w), np.int32)
+    mask[:, w // 2:] = 1
+    return np.clip(img, 0, 1), mask
+
+
+def test_scores_are_the_ami_of_the_maps_returned_and_colour_finds_two_colours(rng):
+    img, mask = _two_colour_photo(rng)
+    res = segment_image(img, mask, seed=0, width=160)
+    assert res.topics.shape == res.kmeans.shape == res.lda.shape == res.mask.shape
+    assert res.image.shape[1] == 160
+    for name, pred in (("topic model", res.topics), ("k-means (CIELAB)", res.kmeans),
+                       ("LDA", res.lda)):
+        ok = pred >= 0
+        assert ok.mean() > 0.95  # every pixel of the flat-floor view lands in a cell
+        assert res.ami[name] == pytest.approx(ami(res.mask[ok], pred[ok]))
+    # cells straddling the boundary mix the two colours: k-means is near-perfect, not exact
+    assert res.ami["k-means (CIELAB)"] > 0.8
+    assert segment_image(img, None, width=160).ami["topic model"] is None
+
+
+def test_map_segment_command_pairs_masks_by_name(tmp_path, rng):
+    img, mask = _two_colour_photo(rng)
+    cv2.imwrite(str(tmp_path / "a.png"), (img[..., ::-1] * 255).astype(np.uint8))
+    cv2.imwrite(str(tmp_path / "b.png"), (img[:, ::-1, ::-1] * 255).astype(np.uint8))
+    (tmp_path / "m").mkdir()
+    cv2.imwrite(str(tmp_path / "m" / "a_label.png"), mask.astype(np.uint8))
+    runner = CliRunner()
+    res = runner.invoke(app, ["map", "segment", str(tmp_path / "a.png"), str(tmp_path / "b.png"),
+                              "--labels", str(tmp_path / "m"), "--width", "160", "-o",
+                              str(tmp_path / "out")])
+    assert res.exit_code == 0, res.output
+    table = (tmp_path / "out" / "table.md").read_text()
+    assert "a.png" in table and "b.png" in table and "Mean AMI over 1 labelled" in table
+    assert (tmp_path / "out" / "figures" / "a_overlay.png").stat().st_size > 1000
+    cv2.imwrite(str(tmp_path / "m" / "c_label.png"), mask.astype(np.uint8))
+    res = runner.invoke(app, ["map", "segment", str(tmp_path / "a.png"), "--labels",
+                              str(tmp_path / "m"), "-o", str(tmp_path / "o2")])
+    assert isinstance(res.exception, InputError) and "c_label.png" in str(res.exception)
