@@ -453,3 +453,34 @@ def test_missing_depth_topic_without_altitude(tmp_path, good_bag):
 
     with pytest.raises(InputError, match="no depth image topic and no altitude"):
         BagSource(_rewrite(good_bag, tmp_path / "nod.bag", no_depth))
+
+
+def test_bag_altitude_gives_flat_floor_range(tmp_path, good_bag, survey):
+    """No depth image: a sensor_msgs/Range altitude and a flat floor give the range in closed
+    form (a level camera at altitude h sees range h / cos of each ray's angle)."""
+    from rosbags.rosbag1 import Reader, Writer
+    from rosbags.typesys import Stores, get_typestore
+
+    ts = get_typestore(Stores.ROS1_NOETIC)
+    T = ts.types
+    dst = tmp_path / "alt.bag"
+    with Reader(good_bag) as r, Writer(dst) as w:
+        conns = {c.id: w.add_connection(c.topic, c.msgtype, msgdef=c.msgdef.data,
+                                        md5sum=c.digest)
+                 for c in r.connections if c.topic != "/camera/depth"}
+        c_alt = w.add_connection("/altitude", "sensor_msgs/msg/Range", typestore=ts)
+        for c, t, raw in r.messages():
+            if c.id in conns:
+                w.write(conns[c.id], t, raw)
+            if c.topic == "/odom":
+                odo = ts.deserialize_ros1(raw, c.msgtype)
+                msg = T["sensor_msgs/msg/Range"](header=odo.header, radiation_type=1,
+                                                 field_of_view=0.1, min_range=0.1,
+                                                 max_range=50.0, range=3.0)
+                w.write(c_alt, t, ts.serialize_ros1(msg, "sensor_msgs/msg/Range"))
+    src = BagSource(dst)
+    assert src.depth_topic is None and src.altitude_topic == "/altitude"
+    frames = list(src)
+    assert len(frames) == len(survey)
+    down = -(K.rays(np.float64) @ frames[0].pose.rotation.T)[..., 2]
+    np.testing.assert_allclose(frames[0].range_m, 3.0 / down, rtol=1e-5)
