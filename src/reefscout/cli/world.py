@@ -87,6 +87,115 @@ def world_from_labels_cmd(
     _print_world(world, out, save_previews(world, out / "previews"))
 
 
+@world_app.command("from-mosaic")
+def world_from_mosaic_cmd(
+    mosaic: Path = typer.Argument(..., help="The orthomosaic (PNG/JPEG/TIFF, or a GeoTIFF "
+                                  "whose transform gives the pixel size)."),
+    labels: Path = typer.Argument(..., help="Its label raster, the same extent (grey class "
+                                  "indices, colour-coded, or a GeoTIFF)."),
+    out: Path = typer.Option(..., "--out", "-o"),
+    pixel_m: float | None = typer.Option(None, help="Metres per mosaic pixel in the world "
+                                         "(rescales; default: the GeoTIFF's)."),
+    target_class: str = typer.Option(..., help="The label class that is the target (name, "
+                                     "with --project, or index)."),
+    project: Path | None = typer.Option(None, help="The TagLab project (.json) naming the "
+                                        "classes by their colours."),
+    cell_fraction: float = typer.Option(0.05, help="A cell is a target where the class covers "
+                                        "at least this fraction of it."),
+    seed: int = typer.Option(1, help="Seed of the relief (the bathymetry under the mosaic)."),
+) -> None:
+    """A photo-textured world: the sea floor's colour is a real orthomosaic (the water model on
+    top), its habitats and targets the human labels, so that missions see real reef texture.
+
+    Example: reefscout world from-mosaic 2014_RGB_cropped_2.png 2014_crop_label.png
+    --pixel-m 0.03 --target-class 1 -o worlds/plot2014
+    """
+    import dataclasses
+
+    import cv2
+
+    from .._validate import positive_float, probability
+    from ..io import load_image, load_label_raster, taglab_class_names, write_json
+    from ..runinfo import run_metadata
+    from ..world import HabitatClass, save_world, world_from_labels
+    from ..world.preview import save_previews
+
+    rgb, geo_px = _read_mosaic(mosaic, load_image)
+    raster = _read_labels(labels, load_label_raster)
+    lab = raster.labels
+    if lab.shape != rgb.shape[:2]:
+        ra, rb = lab.shape[1] / lab.shape[0], rgb.shape[1] / rgb.shape[0]
+        if abs(ra / rb - 1) > 0.01:
+            raise InputError(f"labels {lab.shape[1]}x{lab.shape[0]} and mosaic "
+                             f"{rgb.shape[1]}x{rgb.shape[0]} do not cover the same extent")
+        lab = cv2.resize(lab.astype(np.int32), (rgb.shape[1], rgb.shape[0]),
+                         interpolation=cv2.INTER_NEAREST)
+    if pixel_m is None:
+        if geo_px is None:
+            raise InputError(f"{mosaic} carries no pixel size; give --pixel-m")
+        pixel_m = geo_px
+    pixel_m = positive_float(pixel_m, "--pixel-m")
+    cell_fraction = probability(cell_fraction, "--cell-fraction")
+    k = int(lab.max()) + 1
+    names = (taglab_class_names(project, raster) if project is not None
+             else [f"class{i}" for i in range(k)])
+    if target_class in names:
+        tc = names.index(target_class)
+    elif target_class.isdigit() and int(target_class) < k:
+        tc = int(target_class)
+    else:
+        raise InputError(f"--target-class {target_class!r}; the classes are {names} "
+                         f"(or 0..{k - 1})")
+    textures = ["sand", "reef", "rock", "seagrass", "anomaly"]
+    classes = [HabitatClass(names[i], 0.0, 1.0, 0.3 * (i > 0), 0.0, textures[i % 5])
+               for i in range(k)]
+    world = world_from_labels(lab[::-1], pixel_m, classes, seed, name=mosaic.stem)
+    frac = world.fractions[..., tc]
+    albedo = np.clip(np.round(rgb[::-1] * 255), 0, 255).astype(np.uint8)  # row 0 south
+    world = dataclasses.replace(
+        world, albedo=albedo, albedo_m=pixel_m, targets=frac >= cell_fraction,
+        target_prob=frac.astype(np.float32),
+        meta={**world.meta, "target_class": tc, "mosaic": str(mosaic), "labels": str(labels)})
+    save_world(world, out)
+    write_json(out / "meta.json", run_metadata(seed, {
+        "mosaic": str(mosaic), "labels": str(labels), "pixel_m": pixel_m, "classes": names,
+        "target_class": names[tc], "cell_fraction": cell_fraction}))
+    _print_world(world, out, save_previews(world, out / "previews"))
+
+
+def _read_mosaic(path: Path, load_image):
+    """``(rgb float (H, W, 3), pixel size in m or None)``: a GeoTIFF through rasterio (its
+    transform gives the size), anything else as an image."""
+    if path.suffix.lower() in (".tif", ".tiff"):
+        import rasterio
+
+        try:
+            with rasterio.open(path) as src:
+                if src.crs is not None and src.count >= 3:
+                    arr = np.moveaxis(src.read([1, 2, 3]), 0, -1)
+                    scale = 255.0 if arr.dtype == np.uint8 else float(np.iinfo(arr.dtype).max) \
+                        if arr.dtype.kind == "u" else 1.0
+                    return (arr / scale).astype(np.float32), abs(float(src.transform.a))
+        except rasterio.errors.RasterioIOError:
+            pass
+    return load_image(path), None
+
+
+def _read_labels(path: Path, load_label_raster):
+    if path.suffix.lower() in (".tif", ".tiff"):
+        import rasterio
+
+        from ..io.labels import LabelRaster
+
+        try:
+            with rasterio.open(path) as src:
+                if src.crs is not None:
+                    return LabelRaster(src.read(1).astype(np.int32), None)
+        except rasterio.errors.RasterioIOError:
+            pass
+    return load_label_raster(path)
+
+
 @world_app.command("from-map")
 def world_from_map_cmd(
     semantic_map: Path = typer.Argument(..., help="A semantic map (MAP.npz from `survey map` "

@@ -39,12 +39,16 @@ def image_scale_targets(world, footprint_m: tuple[float, float], fraction: float
     """``(R, C)`` bool: cells whose image (a ``footprint_m = (width, height)`` rectangle centred
     on the cell, in whole cells, clipped to the site) has at least ``fraction`` of its area
     covered by sea fans, each fan a disc of ``world.config.fan_radius_m`` in its target cell
-    (Sec. 6.5.1's labelling rule)."""
+    (Sec. 6.5.1's labelling rule); in a world whose targets are a labelled class
+    (``world.meta["target_class"]``), by that class."""
     w, h = (positive_float(v, "image footprint") for v in footprint_m)
     if not 0 < fraction <= 1:
         raise ConfigError(f"fraction={fraction}; expected 0 < fraction <= 1")
     cell = world.grid.cell_m
     size = footprint_cells((w, h), cell)
+    tc = (world.meta or {}).get("target_class")
+    if tc is not None:  # a labelled class is the target (world from-mosaic): its area
+        return footprint_mean(world.fractions[..., int(tc)], size) >= fraction - 1e-12
     cover = footprint_mean(np.asarray(world.targets, float), size) \
         * (np.pi * world.config.fan_radius_m**2) / cell**2
     return cover >= fraction - 1e-12

@@ -21,7 +21,10 @@ def save_world(world: ReefWorld, folder: str | Path) -> Path:
     """Write the world into ``folder`` (created if needed); returns the sidecar path."""
     folder = Path(folder)
     arrays = {k: np.asarray(getattr(world, k)) for k in _ARRAYS}
+    if world.albedo is not None:
+        arrays["albedo"] = np.asarray(world.albedo, np.uint8)
     meta = {"config": world.config.to_dict(), "seed": world.seed,
+            **({"albedo_m": float(world.albedo_m)} if world.albedo is not None else {}),
             "origin_xy": list(world.origin_xy), "reefscout_version": __version__,
             "grid": world.grid.to_dict(), "n_targets": int(world.targets.sum()),
             **({"meta": world.meta} if world.meta else {})}
@@ -41,7 +44,8 @@ def load_world(folder: str | Path) -> ReefWorld:
         config = WorldConfig.from_dict(meta["config"])
         world = ReefWorld(config=config, seed=meta.get("seed"),
                           origin_xy=tuple(meta.get("origin_xy", (0.0, 0.0))),
-                          meta=meta.get("meta", {}), **{k: arrays[k] for k in _ARRAYS})
+                          meta=meta.get("meta", {}), albedo=arrays.get("albedo"),
+                          albedo_m=meta.get("albedo_m"), **{k: arrays[k] for k in _ARRAYS})
     except KeyError as exc:
         raise CorruptFileError(f"world in {folder} lacks {exc}") from None
     f = config.fine_factor

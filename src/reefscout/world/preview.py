@@ -51,7 +51,11 @@ def save_previews(world: ReefWorld, folder: str | Path, *, dpi: int = 110) -> li
               vmax=len(names) - 0.5, interpolation="nearest", alpha=0.55)
     if len(world.fan_xy):
         ax.scatter(world.fan_xy[:, 0], world.fan_xy[:, 1], s=5, c="#5010a0", label="target")
-    ax.legend(loc="upper right", fontsize=8)
+    else:  # targets are cells (a labelled class): mark the target cells
+        txy = world.grid.cell_to_world(np.argwhere(world.targets)).reshape(-1, 2)
+        ax.scatter(txy[:, 0], txy[:, 1], s=3, c="#5010a0", marker="s", label="target cell")
+    if len(world.fan_xy) or world.targets.any():
+        ax.legend(loc="upper right", fontsize=8)
     finish(fig, ax, "targets.png", f"{int(world.targets.sum())} targets of interest")
 
     fig, ax = plt.subplots(figsize=(7, 6))

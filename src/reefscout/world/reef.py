@@ -155,6 +155,11 @@ class ReefWorld:
     tint: np.ndarray
     origin_xy: tuple[float, float] = (0.0, 0.0)
     meta: dict[str, Any] = field(default_factory=dict)
+    #: a photo-textured world's sea-floor true colour: (H, W, 3) uint8 RGB, row 0 at the
+    #: south edge, ``albedo_m`` metres per pixel from ``origin_xy`` (a real orthomosaic:
+    #: ``reefscout world from-mosaic``); None for procedural textures
+    albedo: np.ndarray | None = None
+    albedo_m: float | None = None
 
     @property
     def grid(self) -> GridSpec:

@@ -95,6 +95,7 @@ class Renderer:
                               ) * np.float32(0.6)
         self._params = {k: np.asarray(v, np.float32) for k, v in self.water.to_dict().items()
                         if k != "name"}
+        self._albedo = None  # a photo-textured world's mosaic as float, made at first use
 
     # ------------------------------------------------------------------------------------------
     def render(self, pose: Pose, rng: np.random.Generator, timestamp_s: float = 0.0) -> Frame:
@@ -137,9 +138,21 @@ class Renderer:
                          borderMode=cv2.BORDER_REPLICATE)
         fan = fan_mask(px, py, valid, self._fans_near(px[valid], py[valid]))
         outside = lab == 255
-        J = textured_albedo(self._tiles, np.where(outside, np.uint8(0), lab), fan, valid,
-                            px, py, self.texture_m, tint, shade)
+        if w.albedo is not None:  # a real orthomosaic: its colour, shaded by the relief
+            if self._albedo is None:
+                self._albedo = w.albedo.astype(np.float32) / np.float32(255)
+            a = np.float32(w.albedo_m)
+            J = cv2.remap(self._albedo, (px - x0) / a - 0.5, (py - y0) / a - 0.5,
+                          cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+            J = np.clip(J * shade[..., None], 0, 1) * valid[..., None]
+            J = np.where(fan[..., None], self._tiles[-1, 0, 0], J).astype(np.float32)
+        else:
+            J = textured_albedo(self._tiles, np.where(outside, np.uint8(0), lab), fan, valid,
+                                px, py, self.texture_m, tint, shade)
         labels = np.where(valid & ~outside, lab.astype(np.int16), np.int16(-1))
+        tc = w.meta.get("target_class")
+        if tc is not None:  # targets are a human-labelled class (world from-mosaic)
+            fan = labels == int(tc)
         return J, t, valid, labels, fan
 
     def _local_bounds(self, d: np.ndarray, cx: float, cy: float, cz: float

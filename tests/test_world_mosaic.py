@@ -1,0 +1,76 @@
+"""Photo-textured worlds (``world from-mosaic``): the renderer's true colour is the mosaic's
+(shaded by the relief), targets are a labelled class, and the world survives a save/load."""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+from typer.testing import CliRunner
+
+from reefscout.camera import CameraIntrinsics, Pose
+from reefscout.cli import app
+from reefscout.explore.config import CAMERA_FOOTPRINT_M
+from reefscout.explore.truth import footprint_cells, footprint_mean, image_scale_targets
+from reefscout.world import Renderer, load_world
+
+RED, BLUE = (200, 60, 40), (40, 80, 190)
+
+
+def _mosaic(tmp_path):
+    """A 12 m x 8 m site at 2 cm/px: west half red (class 0), east half blue (class 1)."""
+    h, w = 400, 600
+    rgb = np.zeros((h, w, 3), np.uint8)
+    rgb[:, : w // 2] = RED
+    rgb[:, w // 2:] = BLUE
+    lab = np.zeros((h, w), np.uint8)
+    lab[:, w // 2:] = 1
+    cv2.imwrite(str(tmp_path / "m.png"), rgb[..., ::-1])
+    cv2.imwrite(str(tmp_path / "l.png"), lab)
+    return rgb, lab
+
+
+def test_from_mosaic_renders_the_mosaic_and_targets_the_labelled_class(tmp_path):
+    _mosaic(tmp_path)
+    res = CliRunner().invoke(app, ["world", "from-mosaic", str(tmp_path / "m.png"),
+                                   str(tmp_path / "l.png"), "--pixel-m", "0.02",
+                                   "--target-class", "1", "-o", str(tmp_path / "w")])
+    assert res.exit_code == 0, res.output
+    w = load_world(tmp_path / "w")
+    assert w.albedo.shape == (400, 600, 3) and w.albedo_m == 0.02
+    assert w.grid.shape == (16, 24)
+    assert w.targets[:, 12:].all() and not w.targets[:, :12].any()  # the east half
+    r = Renderer(w, "clear", CameraIntrinsics.from_fov(64, 48, 60))
+    for x, colour in ((2.5, RED), (9.5, BLUE)):
+        z = float(w.seafloor_z(np.array([[x, 4.0]]))[0]) + 2.0
+        f = r.render(Pose.look_down(x, 4.0, z), np.random.default_rng(0))
+        J = f.truth.J[f.valid]
+        # J = mosaic colour x relief shade (a scalar per pixel): the channel ratios are the
+        # mosaic's
+        c = np.array(colour, float)
+        np.testing.assert_allclose(np.median(J[:, 0] / J[:, 2]), c[0] / c[2], rtol=0.02)
+        np.testing.assert_allclose(np.median(J[:, 1] / J[:, 2]), c[1] / c[2], rtol=0.02)
+        assert f.truth.target_mask[f.valid].all() == (colour == BLUE)
+    # the thesis' image-scale rule counts the class's area under each footprint
+    size = footprint_cells(CAMERA_FOOTPRINT_M, w.grid.cell_m)
+    expect = footprint_mean(w.fractions[..., 1], size) >= 0.05 - 1e-12
+    np.testing.assert_array_equal(image_scale_targets(w, CAMERA_FOOTPRINT_M), expect)
+
+
+def test_from_mosaic_refuses_mismatched_extents_and_unknown_classes(tmp_path):
+    from reefscout.errors import InputError
+
+    _mosaic(tmp_path)
+    cv2.imwrite(str(tmp_path / "l2.png"), np.zeros((100, 100), np.uint8))
+    runner = CliRunner()
+    res = runner.invoke(app, ["world", "from-mosaic", str(tmp_path / "m.png"),
+                              str(tmp_path / "l2.png"), "--pixel-m", "0.02", "--target-class",
+                              "0", "-o", str(tmp_path / "w")])
+    assert isinstance(res.exception, InputError) and "same extent" in str(res.exception)
+    res = runner.invoke(app, ["world", "from-mosaic", str(tmp_path / "m.png"),
+                              str(tmp_path / "l.png"), "--pixel-m", "0.02", "--target-class",
+                              "seafan", "-o", str(tmp_path / "w")])
+    assert isinstance(res.exception, InputError) and "class0" in str(res.exception)
+    res = runner.invoke(app, ["world", "from-mosaic", str(tmp_path / "m.png"),
+                              str(tmp_path / "l.png"), "--target-class", "1", "-o",
+                              str(tmp_path / "w")])
+    assert isinstance(res.exception, InputError) and "--pixel-m" in str(res.exception)
