@@ -74,3 +74,13 @@ def test_from_mosaic_refuses_mismatched_extents_and_unknown_classes(tmp_path):
                               str(tmp_path / "l.png"), "--target-class", "1", "-o",
                               str(tmp_path / "w")])
     assert isinstance(res.exception, InputError) and "--pixel-m" in str(res.exception)
+
+
+def test_the_taglab_photo_world_of_the_shared_data(shared_data):
+    from reefscout.experiments.demo import demo_world
+
+    w = demo_world("photo")
+    assert w.albedo.shape == (1000, 1000, 3) and w.albedo_m == 0.03
+    assert w.grid.shape == (60, 60) and w.meta["target_class"] == 1
+    # the label map's class 1 covers 5.3 % of the crop (counted from the PNG)
+    assert abs(w.fractions[..., 1].mean() - 0.0526) < 0.002

@@ -110,33 +110,19 @@ def world_from_mosaic_cmd(
     Example: reefscout world from-mosaic 2014_RGB_cropped_2.png 2014_crop_label.png
     --pixel-m 0.03 --target-class 1 -o worlds/plot2014
     """
-    import dataclasses
-
-    import cv2
-
-    from .._validate import positive_float, probability
     from ..io import load_image, load_label_raster, taglab_class_names, write_json
     from ..runinfo import run_metadata
-    from ..world import HabitatClass, save_world, world_from_labels
+    from ..world import save_world
+    from ..world.mosaic import world_from_mosaic
     from ..world.preview import save_previews
 
     rgb, geo_px = _read_mosaic(mosaic, load_image)
     raster = _read_labels(labels, load_label_raster)
-    lab = raster.labels
-    if lab.shape != rgb.shape[:2]:
-        ra, rb = lab.shape[1] / lab.shape[0], rgb.shape[1] / rgb.shape[0]
-        if abs(ra / rb - 1) > 0.01:
-            raise InputError(f"labels {lab.shape[1]}x{lab.shape[0]} and mosaic "
-                             f"{rgb.shape[1]}x{rgb.shape[0]} do not cover the same extent")
-        lab = cv2.resize(lab.astype(np.int32), (rgb.shape[1], rgb.shape[0]),
-                         interpolation=cv2.INTER_NEAREST)
     if pixel_m is None:
         if geo_px is None:
             raise InputError(f"{mosaic} carries no pixel size; give --pixel-m")
         pixel_m = geo_px
-    pixel_m = positive_float(pixel_m, "--pixel-m")
-    cell_fraction = probability(cell_fraction, "--cell-fraction")
-    k = int(lab.max()) + 1
+    k = raster.n_classes
     names = (taglab_class_names(project, raster) if project is not None
              else [f"class{i}" for i in range(k)])
     if target_class in names:
@@ -146,16 +132,9 @@ def world_from_mosaic_cmd(
     else:
         raise InputError(f"--target-class {target_class!r}; the classes are {names} "
                          f"(or 0..{k - 1})")
-    textures = ["sand", "reef", "rock", "seagrass", "anomaly"]
-    classes = [HabitatClass(names[i], 0.0, 1.0, 0.3 * (i > 0), 0.0, textures[i % 5])
-               for i in range(k)]
-    world = world_from_labels(lab[::-1], pixel_m, classes, seed, name=mosaic.stem)
-    frac = world.fractions[..., tc]
-    albedo = np.clip(np.round(rgb[::-1] * 255), 0, 255).astype(np.uint8)  # row 0 south
-    world = dataclasses.replace(
-        world, albedo=albedo, albedo_m=pixel_m, targets=frac >= cell_fraction,
-        target_prob=frac.astype(np.float32),
-        meta={**world.meta, "target_class": tc, "mosaic": str(mosaic), "labels": str(labels)})
+    world = world_from_mosaic(rgb, raster.labels, pixel_m, tc, names=names, seed=seed,
+                              cell_fraction=cell_fraction, name=mosaic.stem)
+    world.meta.update(mosaic=str(mosaic), labels=str(labels))
     save_world(world, out)
     write_json(out / "meta.json", run_metadata(seed, {
         "mosaic": str(mosaic), "labels": str(labels), "pixel_m": pixel_m, "classes": names,

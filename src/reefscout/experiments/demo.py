@@ -38,11 +38,28 @@ class _Progress:
         return self.pipe.current()
 
 
+def demo_world(name: str):
+    """A preset (seed 2023), or ``"photo"``: the TagLab 2014 plot's orthomosaic and labels in
+    ../shared/data as a 30 m photo-textured site (:mod:`reefscout.world.mosaic`)."""
+    if name != "photo":
+        return generate_world(name, 2023)
+    from ..data import shared_data_dir
+    from ..errors import MissingFileError
+    from ..world.mosaic import taglab_2014_photo_world
+
+    d = shared_data_dir()
+    if d is None:
+        raise MissingFileError("--world photo needs the TagLab mosaic in ../shared/data (or "
+                               "$REEFSCOUT_DATA); make your own with `reefscout world "
+                               "from-mosaic`")
+    return taglab_2014_photo_world(d)
+
+
 def run_demo(out: Path, *, seed: int = 0, world: str = "booby", duration_s: float = 1500.0,
              bandwidth_kbps: float = 3.3, selector: str = "ebrm", progress=None) -> dict:
     """Run the demo into ``out``; returns a summary dict (also in ``out/report.md``)."""
     t_start = time.perf_counter()
-    w = generate_world(world, 2023)
+    w = demo_world(world)
     cfg = MissionConfig(duration_s=duration_s, bandwidth_bps=bandwidth_kbps * 1000,
                         selector=selector)
     pipe = PerceptionPipeline(w, rng=np.random.default_rng([seed, 1]))
