@@ -46,7 +46,7 @@ def image_scale_targets(world, footprint_m: tuple[float, float], fraction: float
         raise ConfigError(f"fraction={fraction}; expected 0 < fraction <= 1")
     cell = world.grid.cell_m
     size = footprint_cells((w, h), cell)
-    tc = (world.meta or {}).get("target_class")
+    tc = (getattr(world, "meta", None) or {}).get("target_class")
     if tc is not None:  # a labelled class is the target (world from-mosaic): its area
         return footprint_mean(world.fractions[..., int(tc)], size) >= fraction - 1e-12
     cover = footprint_mean(np.asarray(world.targets, float), size) \
