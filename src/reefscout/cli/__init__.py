@@ -22,6 +22,7 @@ from .mission import mission_app
 from .olp import olp_app
 from .serve import demo, serve
 from .survey import survey_app
+from .vocab import vocab_app
 from .world import world_app
 
 __all__ = ["app", "main"]
@@ -48,6 +49,7 @@ app.add_typer(fuse_app, name="fuse")
 app.add_typer(mission_app, name="mission")
 app.add_typer(fleet_app, name="fleet")
 app.add_typer(survey_app, name="survey")
+app.add_typer(vocab_app, name="vocab")
 
 
 @app.command()

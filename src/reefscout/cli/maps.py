@@ -26,6 +26,8 @@ def map_build(
     sweeps: int | None = typer.Option(None, help="Refine a fixed number of batches per frame "
                                       "instead of --budget seconds: the same map for the "
                                       "same seed on any machine."),
+    vocab: Path | None = typer.Option(None, help="ORB vocabulary (`reefscout vocab build`; "
+                                      "default the shipped one)."),
     seed: int = typer.Option(0),
 ) -> None:
     """Build a semantic map online from a world survey or a frame folder.
@@ -61,7 +63,11 @@ def map_build(
             lo, hi = xy.min(0) - 4.0, xy.max(0) + 4.0
             grid = GridSpec.from_extent(*(hi - lo), 0.5, tuple(lo))
         source = [(lambda i=i: ff[i]) for i in range(len(ff))]
-    model = TopicModel(grid, rng=np.random.default_rng(seed))
+    from ..semantics.vocabulary import load_vocabulary
+    from ..semantics.words import WordExtractor
+
+    model = TopicModel(grid, rng=np.random.default_rng(seed),
+                       extractor=WordExtractor(load_vocabulary(vocab)) if vocab else None)
     with progress_bar() as prog:
         task = prog.add_task("mapping", total=len(source))
         for get in source:
@@ -93,6 +99,8 @@ def map_segment(
                                              "colour-coded); repeatable, or a folder."),
     width: int = typer.Option(480, help="Photos are resized to this many pixels wide."),
     cell_m: float = typer.Option(0.08, help="Cell size (m) of the assumed 2 m, 60 degree view."),
+    vocab: Path | None = typer.Option(None, help="ORB vocabulary (`reefscout vocab build`; "
+                                      "default the shipped one)."),
     seed: int = typer.Option(0),
 ) -> None:
     """Score the topic model on your own photos: each photo mapped alone (a 60 degree camera 2 m
@@ -107,8 +115,10 @@ def map_segment(
     from ..io import load_image, load_label_raster
     from ..io.images import IMAGE_SUFFIXES
     from ..io.pairing import pair_by_name
+    from ..semantics.vocabulary import load_vocabulary
 
     positive_int(width, "--width")
+    vocabulary = load_vocabulary(vocab)
     positive_float(cell_m, "--cell-m")
     for p in images:
         if not p.is_file():
@@ -119,12 +129,14 @@ def map_segment(
                  if f.suffix.lower() in IMAGE_SUFFIXES]
         masks = dict(pair_by_name(list(images), files, what="label mask", every_image=False))
     exp = ExperimentOutput(out, "map-segment", seed, {"width": width, "cell_m": cell_m,
-                                                      "images": [str(p) for p in images]})
+                                                      "images": [str(p) for p in images],
+                                                      "vocab": vocab and str(vocab)})
     with progress_bar() as prog:
         task = prog.add_task("segmenting", total=len(images))
         for p in images:
             mask = load_label_raster(masks[p]).labels if p in masks else None
-            res = segment_image(load_image(p), mask, seed=seed, width=width, cell_m=cell_m)
+            res = segment_image(load_image(p), mask, seed=seed, width=width, cell_m=cell_m,
+                                vocabulary=vocabulary)
             overlay_figure(p.name, res, exp.figure_path(f"{p.stem}_overlay.png"))
             exp.add(image=p.name, topics=len(np.unique(res.topics[res.topics >= 0])),
                     words=res.n_words, **{f"AMI {k}": v for k, v in res.ami.items()})

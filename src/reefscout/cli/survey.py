@@ -147,6 +147,8 @@ def survey_map(
                                       "navigated in metres (georeferences the exports)."),
     mcap: bool = typer.Option(True, "--mcap/--no-mcap", help="Write survey.mcap for "
                               "Foxglove."),
+    vocab: Path | None = typer.Option(None, help="ORB vocabulary (`reefscout vocab build`; "
+                                      "default the shipped one)."),
     seed: int = typer.Option(0),
 ) -> None:
     """Map a survey: DeepSeeColor and the online topic model over every frame; writes the
@@ -156,6 +158,7 @@ def survey_map(
     Example: reefscout survey map dive.bag -o maps/dive
     """
     from ..experiments.survey_map import map_survey
+    from ..semantics.vocabulary import load_vocabulary
 
     src = _open(source, nav, ranges, camera, hfov, image_topic, depth_topic, info_topic,
                 pose_topic, altitude_topic, camera_frame, depth_kind, mount, tolerance, stride,
@@ -169,6 +172,7 @@ def survey_map(
         folder = map_survey(src, out, cell_m=cell_m, sweeps=sweeps,
                             calibration_frames=calibration_frames, color_correct=not raw,
                             seed=seed, mcap=mcap, geo=geo,
+                            vocabulary=load_vocabulary(vocab) if vocab else None,
                             progress=lambda d, t: prog.update(task, completed=d, total=t))
     meta = json.loads((folder / "meta.json").read_text())
     console.print(f"{src.report.summary()}; {meta['topics']} topics")

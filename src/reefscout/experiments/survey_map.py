@@ -61,7 +61,7 @@ def _key(source_info: dict[str, Any], params: dict[str, Any]) -> str:
 def map_survey(source, out: str | Path, *, cell_m: float = 0.5, calibration_frames: int = 10,
                calibration_iters: int = 300, sweeps: int = 8, k_max: int = 8,
                color_correct: bool = True, seed: int = 0, checkpoint_every: int = 100,
-               mcap: bool = True, geo=None, work_width: int | None = 640,
+               mcap: bool = True, geo=None, work_width: int | None = 640, vocabulary=None,
                progress: Callable[[int, int], None] | None = None,
                stop_after: int | None = None) -> Path:
     """Map ``source`` (an :func:`~reefscout.field.open_survey` reader) into ``out``.
@@ -70,7 +70,8 @@ def map_survey(source, out: str | Path, *, cell_m: float = 0.5, calibration_fram
     reader's); ``work_width``: frames wider than this many pixels are downscaled (image by
     area, range by nearest neighbour, intrinsics with them) before colour correction and
     mapping, ``None`` to keep them (the words and the colour fit need no more than ~640 px,
-    and the time per frame falls with the pixels); ``progress(done, total)`` after each
+    and the time per frame falls with the pixels); ``vocabulary``: the topic model's ORB
+    vocabulary (default the shipped one); ``progress(done, total)`` after each
     frame; ``stop_after``: stop (with a checkpoint) after this many frames, as an
     interruption would (for tests).
     """
@@ -88,7 +89,9 @@ def map_survey(source, out: str | Path, *, cell_m: float = 0.5, calibration_fram
     params = {"cell_m": cell_m, "calibration_frames": calibration_frames,
               "calibration_iters": calibration_iters, "sweeps": sweeps, "k_max": k_max,
               "color_correct": color_correct, "seed": seed, "grid": grid.to_dict(),
-              "work_width": work_width}
+              "work_width": work_width,
+              "vocabulary": None if vocabulary is None else
+              hashlib.sha256(vocabulary.centres.tobytes()).hexdigest()[:16]}
     info = source.info()
     ck = out / ".checkpoint"
     key = _key(info, params)
@@ -104,7 +107,10 @@ def map_survey(source, out: str | Path, *, cell_m: float = 0.5, calibration_fram
         else:
             shutil.rmtree(ck)
     if model is None:
-        model = TopicModel(grid, TopicModelConfig(k_max=k_max), rng=rng)
+        from ..semantics.words import WordExtractor
+
+        model = TopicModel(grid, TopicModelConfig(k_max=k_max), rng=rng,
+                           extractor=None if vocabulary is None else WordExtractor(vocabulary))
     total = len(source)
     calib: list[Frame] = []
     track: list[np.ndarray] = []

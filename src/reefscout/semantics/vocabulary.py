@@ -19,7 +19,8 @@ import numpy as np
 from .._validate import positive_int
 from ..errors import ConfigError, CorruptFileError, ShapeError
 
-__all__ = ["BinaryVocabulary", "build_vocabulary", "default_vocabulary", "hamming"]
+__all__ = ["BinaryVocabulary", "build_vocabulary", "default_vocabulary", "hamming",
+           "image_descriptors", "load_vocabulary"]
 
 
 def hamming(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -109,3 +110,24 @@ def default_vocabulary() -> BinaryVocabulary:
     rendered synthetic frames, seed 0)."""
     with resources.as_file(resources.files("reefscout.semantics") / "data" / _DEFAULT) as p:
         return BinaryVocabulary.load(p)
+
+
+def image_descriptors(image: np.ndarray, *, width: int = 640, n_orb: int = 500) -> np.ndarray:
+    """ORB descriptors ``(n, 32)`` uint8 of one image (float [0, 1] or uint8, RGB), resized
+    to ``width`` pixels wide first (the scale the word extractor sees), with the detector
+    settings :class:`~reefscout.semantics.words.WordExtractor` uses."""
+    img = np.asarray(image)
+    if img.dtype != np.uint8:
+        img = np.clip(np.round(np.asarray(img, np.float64) * 255), 0, 255).astype(np.uint8)
+    if img.ndim == 3:
+        img = cv2.cvtColor(img, cv2.COLOR_RGB2GRAY)
+    if img.shape[1] > width:
+        h = max(1, round(img.shape[0] * width / img.shape[1]))
+        img = cv2.resize(img, (width, h), interpolation=cv2.INTER_AREA)
+    _, desc = cv2.ORB_create(nfeatures=n_orb, fastThreshold=10).detectAndCompute(img, None)
+    return np.zeros((0, 32), np.uint8) if desc is None else desc
+
+
+def load_vocabulary(path: str | Path | None) -> BinaryVocabulary:
+    """The vocabulary in ``path`` (``reefscout vocab build``), or the default for None."""
+    return default_vocabulary() if path is None else BinaryVocabulary.load(path)
