@@ -31,19 +31,19 @@ def _columns(items: list[str] | None) -> dict[str, str] | None:
     return out
 
 
-def _open(source: Path, nav, ranges, camera, hfov, image_topic, depth_topic, info_topic,
-          pose_topic, altitude_topic, camera_frame, depth_kind, mount, tolerance, stride,
-          max_frames, column):
+def _open(source: Path, r: dict):
+    """The reader for ``source`` with the shared reader options ``r`` (:func:`reader_options`)."""
     from ..field.sources import is_bag, open_survey
 
     bag = is_bag(source)
     return open_survey(
-        source, nav=nav, ranges=ranges, camera=camera, hfov_deg=hfov,
-        image_topic=image_topic, depth_topic=depth_topic, info_topic=info_topic,
-        pose_topic=pose_topic, altitude_topic=altitude_topic, camera_frame=camera_frame,
-        depth_kind=depth_kind or ("z" if bag else "range"),
-        mount=mount if bag else None, tolerance_s=tolerance, stride=stride,
-        max_frames=max_frames, columns=_columns(column))
+        source, nav=r["nav"], ranges=r["ranges"], camera=r["camera"], hfov_deg=r["hfov"],
+        image_topic=r["image_topic"], depth_topic=r["depth_topic"],
+        info_topic=r["info_topic"], pose_topic=r["pose_topic"],
+        altitude_topic=r["altitude_topic"], camera_frame=r["camera_frame"],
+        depth_kind=r["depth_kind"] or ("z" if bag else "range"),
+        mount=r["mount"] if bag else None, tolerance_s=r["tolerance"], stride=r["stride"],
+        max_frames=r["max_frames"], columns=_columns(r["column"]))
 
 
 # the reader options shared by `survey info` and `survey map`
@@ -75,20 +75,42 @@ def _opts():
     )
 
 
-_O = _opts()
+_TYPES = {"nav": Path | None, "ranges": Path | None, "camera": Path | None,
+          "hfov": float | None, "image_topic": str | None, "depth_topic": str | None,
+          "info_topic": str | None, "pose_topic": str | None, "altitude_topic": str | None,
+          "camera_frame": str | None, "depth_kind": str | None, "mount": str,
+          "tolerance": float, "stride": int, "max_frames": int | None,
+          "column": list[str] | None}
+
+
+def reader_options(fn):
+    """Give command ``fn(source, reader, ...)`` the shared reader options as its own (typer
+    reads the signature), gathered into the dict ``reader``."""
+    import functools
+    import inspect
+
+    sig = inspect.signature(fn)
+    params = [p for p in sig.parameters.values() if p.name != "reader"]
+    opts = _opts()
+    extra = [inspect.Parameter(name, inspect.Parameter.KEYWORD_ONLY, default=opts[name],
+                               annotation=_TYPES[name]) for name in opts]
+    head, tail = params[:1], [p.replace(kind=inspect.Parameter.KEYWORD_ONLY)
+                              for p in params[1:]]
+
+    @functools.wraps(fn)
+    def command(*args, **kw):
+        reader = {name: kw.pop(name) for name in opts}
+        return fn(*args, reader=reader, **kw)
+
+    command.__signature__ = sig.replace(parameters=[*head, *extra, *tail])
+    return command
 
 
 @survey_app.command("info")
+@reader_options
 def survey_info(
     source: Path = typer.Argument(..., help=SOURCE_HELP),
-    nav: Path | None = _O["nav"], ranges: Path | None = _O["ranges"],
-    camera: Path | None = _O["camera"], hfov: float | None = _O["hfov"],
-    image_topic: str | None = _O["image_topic"], depth_topic: str | None = _O["depth_topic"],
-    info_topic: str | None = _O["info_topic"], pose_topic: str | None = _O["pose_topic"],
-    altitude_topic: str | None = _O["altitude_topic"],
-    camera_frame: str | None = _O["camera_frame"], depth_kind: str | None = _O["depth_kind"],
-    mount: str = _O["mount"], tolerance: float = _O["tolerance"], stride: int = _O["stride"],
-    max_frames: int | None = _O["max_frames"], column: list[str] | None = _O["column"],
+    reader: dict | None = None,
     as_json: bool = typer.Option(False, "--json", help="Print JSON instead of a table."),
 ) -> None:
     """What a survey holds: topics or columns, counts, rates, time span, extent, and what
@@ -98,9 +120,7 @@ def survey_info(
     """
     from rich.table import Table
 
-    src = _open(source, nav, ranges, camera, hfov, image_topic, depth_topic, info_topic,
-                pose_topic, altitude_topic, camera_frame, depth_kind, mount, tolerance, stride,
-                max_frames, column)
+    src = _open(source, reader)
     info = src.info()
     if as_json:
         print(json.dumps(info, indent=1, default=str))
@@ -127,17 +147,11 @@ def survey_info(
 
 
 @survey_app.command("map")
+@reader_options
 def survey_map(
     source: Path = typer.Argument(..., help=SOURCE_HELP),
+    reader: dict | None = None,
     out: Path = typer.Option(..., "--out", "-o", help="Output folder."),
-    nav: Path | None = _O["nav"], ranges: Path | None = _O["ranges"],
-    camera: Path | None = _O["camera"], hfov: float | None = _O["hfov"],
-    image_topic: str | None = _O["image_topic"], depth_topic: str | None = _O["depth_topic"],
-    info_topic: str | None = _O["info_topic"], pose_topic: str | None = _O["pose_topic"],
-    altitude_topic: str | None = _O["altitude_topic"],
-    camera_frame: str | None = _O["camera_frame"], depth_kind: str | None = _O["depth_kind"],
-    mount: str = _O["mount"], tolerance: float = _O["tolerance"], stride: int = _O["stride"],
-    max_frames: int | None = _O["max_frames"], column: list[str] | None = _O["column"],
     cell_m: float = typer.Option(0.5, help="Map cell size (m)."),
     sweeps: int = typer.Option(8, help="Gibbs refinement batches per frame."),
     calibration_frames: int = typer.Option(10, help="Frames the colour model is fitted on."),
@@ -160,9 +174,7 @@ def survey_map(
     from ..experiments.survey_map import map_survey
     from ..semantics.vocabulary import load_vocabulary
 
-    src = _open(source, nav, ranges, camera, hfov, image_topic, depth_topic, info_topic,
-                pose_topic, altitude_topic, camera_frame, depth_kind, mount, tolerance, stride,
-                max_frames, column)
+    src = _open(source, reader)
     geo = parse_origin(origin)
     if geo is not None and src.geo.is_geographic:
         raise InputError("--origin is for surveys navigated in metres; this one has "

@@ -80,19 +80,61 @@ def run_demo(out: Path, *, seed: int = 0, world: str = "booby", duration_s: floa
              f"{1e3 * sec['color'] / n:.0f} ms, topic model {1e3 * sec['topics'] / n:.0f} ms "
              f"per frame; {pipe.topics.n_topics} topics; AMI of the learned map against the "
              f"ground-truth habitats over the {n_mapped} mapped cells: {score:.3f}. "
-             f"Wall time {wall:.0f} s.\n\nOne mission is one draw: with a dozen binary "
-             f"answers the outcome varies widely from seed to seed (missions that get no "
-             f"positive answer can do worse than the survey).  For the distribution run "
-             f"`reefscout mission reproduce pipeline` (this mission over many seeds, beside "
-             f"the same mission on ground-truth semantics) or `reefscout mission reproduce "
-             f"tables` (per-selector, per-bandwidth intervals)."
-             f"\n\n![queries](queries.png)\n\n")
+             f"Wall time {wall:.0f} s.\n\n"
+             + seed_distribution(out, cfg, world, seed, res.found, base.found)
+             + "\n\n![queries](queries.png)\n\n")
     write_mission_report(out, w, cfg, res, base, seed=seed, semantic_map=Z,
                          title="reefscout demo: adaptive target search, full pipeline",
                          extra_md=extra)
     return {"found": res.found, "survey_found": base.found, "queries": len(res.queries),
             "labels": sum(q["label"] is not None for q in res.queries), "frames": pipe.n_frames,
             "topics": pipe.topics.n_topics, "ami": score, "wall_s": wall, "folder": str(out)}
+
+
+DEMO_SEEDS = "demo_seeds.json"
+
+
+def seed_distribution(out: Path, cfg, world: str, seed: int, found: int, survey_found: int
+                      ) -> str:
+    """Where this mission's gain over the survey falls among the same mission's over many
+    seeds (``data/demo_seeds.json``, written by the command it names), as Markdown, with a
+    histogram ``out/seeds.png``; for another configuration, how to make such a file."""
+    import json
+    from importlib import resources
+
+    one = ("One mission is one draw: with a dozen binary answers the outcome varies widely "
+           "from seed to seed.")
+    with resources.as_file(resources.files("reefscout.experiments") / "data" / DEMO_SEEDS) as p:
+        ref = json.loads(p.read_text()) if p.exists() else None
+    want = {"world": world, "bandwidth_kbps": round(cfg.bandwidth_bps / 1000, 6),
+            "selector": cfg.selector, "duration_s": cfg.duration_s}
+    if ref is None or {k: ref["config"].get(k) for k in want} != want:
+        return (f"{one}  No distribution over seeds is shipped for this configuration; "
+                f"`reefscout mission reproduce pipeline --missions 20 --sources pipeline "
+                f"--worlds {world} --bandwidths-kbps {want['bandwidth_kbps']:g} --selectors "
+                f"{cfg.selector}` makes one.")
+    gains = np.array([100 * (r["found"] - r["survey_found"]) / max(r["survey_found"], 1)
+                      for r in ref["rows"]])
+    gain = 100 * (found - survey_found) / max(survey_found, 1)
+    q1, med, q3 = np.percentile(gains, [25, 50, 75])
+    below = int((gains < gain).sum())
+    plt = pyplot()
+    fig, ax = plt.subplots(figsize=(5, 2.6))
+    ax.hist(gains, bins=12, color="0.7", edgecolor="0.3")
+    ax.axvline(gain, color="C3", lw=2, label=f"this mission (seed {seed}): {gain:+.1f} %")
+    ax.axvline(0, color="k", lw=0.8, ls=":")
+    ax.set_xlabel("targets found beyond the survey (%)")
+    ax.set_ylabel("seeds")
+    ax.legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(out / "seeds.png", dpi=100)
+    plt.close(fig)
+    seeds = [r["seed"] for r in ref["rows"]]
+    return (f"{one}  Over seeds {min(seeds)}-{max(seeds)} of this configuration "
+            f"({len(gains)} missions; made by `{ref['command']}` at {ref['commit']}): gain "
+            f"median {med:+.1f} % (quartiles {q1:+.1f} to {q3:+.1f} %), ahead of the survey "
+            f"in {int((gains > 0).sum())} of {len(gains)}; this mission's {gain:+.1f} % is "
+            f"above {below} of them.\n\n![seeds](seeds.png)")
 
 
 def _query_strip(path: Path, pipe: PerceptionPipeline, res, max_n: int = 8) -> None:
