@@ -94,18 +94,23 @@ def run_demo(out: Path, *, seed: int = 0, world: str = "booby", duration_s: floa
 DEMO_SEEDS = "demo_seeds.json"
 
 
-def seed_distribution(out: Path, cfg, world: str, seed: int, found: int, survey_found: int
-                      ) -> str:
+def seed_distribution(out: Path, cfg, world: str, seed: int, found: int, survey_found: int,
+                      reference: Path | None = None) -> str:
     """Where this mission's gain over the survey falls among the same mission's over many
-    seeds (``data/demo_seeds.json``, written by the command it names), as Markdown, with a
-    histogram ``out/seeds.png``; for another configuration, how to make such a file."""
+    seeds (``reference``, default the shipped ``data/demo_seeds.json``, made by the command it
+    names), as Markdown, with a histogram ``out/seeds.png``; for another configuration, how
+    to make such a file."""
     import json
     from importlib import resources
 
     one = ("One mission is one draw: with a dozen binary answers the outcome varies widely "
            "from seed to seed.")
-    with resources.as_file(resources.files("reefscout.experiments") / "data" / DEMO_SEEDS) as p:
-        ref = json.loads(p.read_text()) if p.exists() else None
+    if reference is not None:
+        ref = json.loads(Path(reference).read_text())
+    else:
+        with resources.as_file(resources.files("reefscout.experiments") / "data"
+                               / DEMO_SEEDS) as p:
+            ref = json.loads(p.read_text()) if p.exists() else None
     want = {"world": world, "bandwidth_kbps": round(cfg.bandwidth_bps / 1000, 6),
             "selector": cfg.selector, "duration_s": cfg.duration_s}
     if ref is None or {k: ref["config"].get(k) for k in want} != want:
