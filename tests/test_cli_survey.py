@@ -22,7 +22,7 @@ def bag(tmp_path_factory, small_world):
     from reefscout.world import Renderer, survey_trajectory
 
     r = Renderer(small_world, "coastal", CameraIntrinsics.from_fov(96, 72, 60))
-    tr = survey_trajectory(small_world, 16)
+    tr = survey_trajectory(small_world, 12)
     g = np.random.default_rng(2)
     frames = [r.render(tr.pose(i), g, float(tr.t_s[i])) for i in range(len(tr))]
     return write_bag(frames, tmp_path_factory.mktemp("bag") / "dive.bag", format="ros1",
@@ -36,7 +36,7 @@ def test_survey_info_lists_topics_and_choices(bag):
     assert info["chosen"] == {"image": "/camera/image", "depth": "/camera/depth",
                               "camera_info": "/camera/camera_info", "pose": "/odom",
                               "altitude": None}
-    assert info["topics"]["/camera/image"]["messages"] == 16
+    assert info["topics"]["/camera/image"]["messages"] == 12
     res = runner.invoke(app, ["survey", "info", str(bag), "--image-topic", "/nope"])
     # an InputError: `reefscout` prints it as one line and exits 2 (test_cli_surprises)
     assert isinstance(res.exception, InputError)
@@ -52,7 +52,7 @@ def test_bag_to_qgis_and_foxglove_in_three_commands(tmp_path, bag):
                               "--origin", "17.75,-64.7", "--sweeps", "2",
                               "--calibration-frames", "4"])
     assert res.exit_code == 0, res.output
-    assert "16 frames from 16 images" in res.output
+    assert "12 frames from 12 images" in res.output
     with rasterio.open(tmp_path / "map" / "map_topics.tif") as src:
         assert src.crs.to_epsg() == 32620
     lab = np.load(tmp_path / "map" / "map.npz")["topic_probs"].argmax(-1)

@@ -48,7 +48,7 @@ def test_map_segment_command_pairs_masks_by_name(tmp_path, rng):
     cv2.imwrite(str(tmp_path / "m" / "a_label.png"), mask.astype(np.uint8))
     runner = CliRunner()
     res = runner.invoke(app, ["map", "segment", str(tmp_path / "a.png"), str(tmp_path / "b.png"),
-                              "--labels", str(tmp_path / "m"), "--width", "160", "-o",
+                              "--labels", str(tmp_path / "m"), "--width", "120", "-o",
                               str(tmp_path / "out")])
     assert res.exit_code == 0, res.output
     table = (tmp_path / "out" / "table.md").read_text()

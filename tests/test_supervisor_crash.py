@@ -150,8 +150,9 @@ def _crash_run(tmp_path, *, semantics: str, kills: int, duration_s: float, seed:
 
 
 def test_kill_9_at_random_points_of_a_fleet_loses_nothing(tmp_path):
-    # a 3-robot fleet covers the small world in ~310 s: the kill points fall inside it
-    _crash_run(tmp_path, semantics="truth", kills=3, duration_s=300, seed=1, speed="100")
+    # a 3-robot fleet covers the small world in ~310 s: the kill points fall inside it; two
+    # kills here (each a process start), twenty in the learned-fleet test of make test-all
+    _crash_run(tmp_path, semantics="truth", kills=2, duration_s=300, seed=1, speed="100")
 
 
 @pytest.mark.slow
