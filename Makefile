@@ -30,8 +30,9 @@ demo: $(STAMP)
 # two workers (pytest-xdist), one file each at a time: many tests wait on servers and
 # browsers, and every thread pool the code uses is pinned to one thread per worker
 PYTEST_PAR ?= -n 2 --dist loadfile
+# the 20-client load test polls for REEFSCOUT_LOAD_S seconds: 8 here, 20 in test-all
 test: $(STAMP)
-	NUMBA_NUM_THREADS=1 $(BIN)/python -m pytest -q $(PYTEST_PAR)
+	NUMBA_NUM_THREADS=1 REEFSCOUT_LOAD_S=8 $(BIN)/python -m pytest -q $(PYTEST_PAR)
 
 test-all: $(STAMP)
 	NUMBA_NUM_THREADS=1 HYPOTHESIS_PROFILE=explore $(BIN)/python -m pytest -q $(PYTEST_PAR) \
