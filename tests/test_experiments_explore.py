@@ -208,6 +208,7 @@ def test_short_full_pipeline_demo(tmp_path):
         assert (tmp_path / "d" / f).exists()
 
 
+@pytest.mark.slow  # an end-to-end reproduction over 10 s: make test-all
 def test_pipeline_missions_are_paired_by_seed_and_summarised_from_their_rows(tmp_path):
     """``mission reproduce pipeline``: every source flies each seed beside the same survey;
     the ground-truth source is the plain mission of that seed; the table's mean gain and

@@ -112,6 +112,7 @@ def test_bayes_optimal_dp_closed_forms_and_limit():
     assert r_opt > 0
 
 
+@pytest.mark.slow  # an end-to-end reproduction over 10 s: make test-all
 def test_table_reproduction_quick(tmp_path):
     import csv
     import json
