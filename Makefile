@@ -27,9 +27,11 @@ demo: $(STAMP)
 	$(BIN)/reefscout demo --out $(DEMO)
 	@echo "demo report: $(DEMO)/report.md (mission.png, queries.png, log.json)"
 
-# two workers (pytest-xdist), one file each at a time: many tests wait on servers and
-# browsers, and every thread pool the code uses is pinned to one thread per worker
-PYTEST_PAR ?= -n 2 --dist loadfile
+# three workers (pytest-xdist) on two cores, tests handed out one at a time and stolen when a
+# worker runs dry: many tests wait on servers and browsers, every thread pool the code uses
+# is pinned to one thread per worker, and a file's tests no longer queue behind each other
+# (measured here: -n 2 loadfile 5 min 26 s, -n 3 loadfile 4 min 52 s, -n 3 worksteal 4 min 42 s)
+PYTEST_PAR ?= -n 3 --dist worksteal
 # the 20-client load test polls for REEFSCOUT_LOAD_S seconds: 8 here, 20 in test-all
 test: $(STAMP)
 	NUMBA_NUM_THREADS=1 REEFSCOUT_LOAD_S=8 $(BIN)/python -m pytest -q $(PYTEST_PAR)
