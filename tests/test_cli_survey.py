@@ -90,3 +90,22 @@ def test_survey_bad_input(tmp_path, bag):
     assert "LAT,LON" in error("survey", "map", str(bag), "-o", str(tmp_path / "o"),
                               "--origin", "north")
     assert not (tmp_path / "o").exists()
+
+
+def test_survey_info_on_an_image_folder_with_navigation(tmp_path, small_world):
+    from reefscout.camera import CameraIntrinsics
+    from reefscout.field import GeoFrame
+    from reefscout.field.navcsv import write_nav_folder
+    from reefscout.world import Renderer, survey_trajectory
+
+    r = Renderer(small_world, "coastal", CameraIntrinsics.from_fov(64, 48, 60))
+    tr = survey_trajectory(small_world, 4)
+    g = np.random.default_rng(4)
+    d = write_nav_folder([r.render(tr.pose(i), g, float(tr.t_s[i])) for i in range(4)],
+                         tmp_path / "dive", geo=GeoFrame.at_origin(17.75, -64.7))
+    res = runner.invoke(app, ["survey", "info", str(d / "images"), "--nav", str(d / "nav.csv"),
+                              "--ranges", str(d / "ranges"), "--hfov", "60", "--json"])
+    assert res.exit_code == 0, res.output
+    info = json.loads(res.output)
+    assert info["images"] == 4 and info["crs"] == "EPSG:32620"
+    assert info["columns"]["lat"] == "lat" and info["columns"]["heading"] == "heading_deg"
