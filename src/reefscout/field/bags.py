@@ -37,7 +37,7 @@ import numpy as np
 from ..camera import CameraIntrinsics, Pose
 from ..errors import ConfigError, CorruptFileError, InputError, MissingFileError
 from ..frame import Frame
-from .camera_model import CameraModel
+from .camera_model import CameraModel, flat_floor_range
 from .geo import GeoFrame
 from .poses import PoseTrack
 from .ros_images import decode_compressed, decode_depth, decode_image, is_depth_encoding
@@ -537,7 +537,4 @@ class BagSource:
         h = float(np.interp(t, a[:, 0], a[:, 1]))
         if not np.isfinite(h) or h <= 0:
             return None
-        down = -(K.rays(np.float64) @ pose.rotation.T)[..., 2]  # ray's downward component
-        with np.errstate(divide="ignore"):
-            r = np.where(down > 1e-3, h / down, 0.0)
-        return r.astype(np.float32)
+        return flat_floor_range(K, pose.rotation, h)

@@ -11,6 +11,7 @@ nearest-neighbour sampling (a range is never blended across an edge).
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -22,7 +23,7 @@ from ..camera import CameraIntrinsics
 from ..errors import ConfigError, CorruptFileError, UnsupportedFormatError
 from ..io.files import check_file
 
-__all__ = ["CameraModel", "load_camera_file"]
+__all__ = ["CameraModel", "flat_floor_range", "load_camera_file"]
 
 _MODELS = ("plumb_bob", "rational_polynomial", "equidistant", "none")
 
@@ -184,3 +185,21 @@ def _from_opencv(p: Path) -> CameraModel:
         return CameraModel(_intrinsics(int(w.real()), int(h.real()), K), D, model)
     finally:
         fs.release()
+
+
+@functools.lru_cache(maxsize=8)
+def _rays64(K: CameraIntrinsics) -> np.ndarray:
+    r = K.rays(np.float64)
+    r.setflags(write=False)
+    return r
+
+
+def flat_floor_range(K: CameraIntrinsics, rotation: np.ndarray, altitude_m: float
+                     ) -> np.ndarray:
+    """``(H, W)`` float32 range (m) from a camera ``altitude_m`` above a flat, level floor:
+    ``h / d_down`` for each pixel's world ray with downward component ``d_down`` (0, invalid,
+    for rays at or above the horizon).  The rays are cached per camera."""
+    down = -(_rays64(K) @ np.asarray(rotation).T)[..., 2]
+    with np.errstate(divide="ignore"):
+        return np.where(down > 1e-3, altitude_m / np.maximum(down, 1e-3), 0.0
+                        ).astype(np.float32)

@@ -80,7 +80,6 @@ class FoxgloveLog:
         if port is not None:
             self._server = foxglove.start_server(name=name, host=host, port=int(port),
                                                  context=self.ctx)
-        self._path_xy: list[tuple[float, float, float]] = []
 
     @property
     def port(self) -> int | None:

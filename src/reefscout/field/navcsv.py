@@ -44,7 +44,7 @@ from ..io.images import IMAGE_SUFFIXES, load_image
 from ..io.pairing import pair_by_name, pair_key
 from ..io.ranges import RANGE_SUFFIXES, load_range
 from .bags import ReadReport
-from .camera_model import CameraModel, load_camera_file
+from .camera_model import CameraModel, flat_floor_range, load_camera_file
 from .geo import GeoFrame, check_latlon
 from .poses import PoseTrack
 
@@ -356,8 +356,7 @@ class NavFolderSource:
                 if alt is None or not np.isfinite(alt) or alt <= 0:
                     self.report.skip("images without a valid altitude")
                     continue
-                down = -(K.rays(np.float64) @ pose.rotation.T)[..., 2]
-                r = np.where(down > 1e-3, alt / np.maximum(down, 1e-3), 0.0).astype(np.float32)
+                r = flat_floor_range(K, pose.rotation, alt)
             if self.report.t0_s is None:
                 self.report.t0_s = t
             self.report.frames += 1

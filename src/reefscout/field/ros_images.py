@@ -17,7 +17,7 @@ import numpy as np
 
 from ..errors import CorruptFileError, UnsupportedFormatError
 
-__all__ = ["DEPTH_ENCODINGS", "decode_compressed", "decode_depth", "decode_image",
+__all__ = ["decode_compressed", "decode_depth", "decode_image",
            "is_depth_encoding"]
 
 # encoding -> (channels, numpy dtype, OpenCV conversion to RGB or None)
@@ -32,7 +32,6 @@ _COLOUR = {
 # ROS Bayer names -> OpenCV codes (OpenCV names the pattern by the second row: cv_bridge's map)
 _BAYER = {"rggb": cv2.COLOR_BayerBG2RGB, "bggr": cv2.COLOR_BayerRG2RGB,
           "gbrg": cv2.COLOR_BayerGR2RGB, "grbg": cv2.COLOR_BayerGB2RGB}
-DEPTH_ENCODINGS = ("32fc1", "16uc1", "mono16")
 
 
 def is_depth_encoding(encoding: str) -> bool:
