@@ -26,20 +26,25 @@ def _cli(*args):
 
 
 def test_version_and_file_errors_without_tracebacks(tmp_path):
+    """``--version`` and one file error through a real process (the entry point turns an
+    InputError into one ``error:`` line and exit code 2); the other file errors in-process,
+    where they must be InputErrors that name the problem."""
     from reefscout import __version__
 
     p = _cli("--version")
     assert p.returncode == 0 and p.stdout.strip() == f"reefscout {__version__}"
+    p = _cli("color", "stream", str(tmp_path / "nowhere"), "-o", str(tmp_path / "o"))
+    assert p.returncode == 2, p.stderr
+    assert "Traceback" not in p.stderr and "does not exist" in p.stderr and "error:" in p.stderr
     (tmp_path / "a_file").write_text("x")
-    for args, why in ((["color", "stream", str(tmp_path / "nowhere"), "-o", str(tmp_path / "o")],
-                       "does not exist"),
-                      (["color", "stream", str(tmp_path), "--ranges", str(tmp_path / "a_file"),
+    for args, why in ((["color", "stream", str(tmp_path), "--ranges", str(tmp_path / "a_file"),
                         "-o", str(tmp_path / "o")], "is a file"),
                       (["color", "correct", str(tmp_path / "no.png"), str(tmp_path / "no.tif"),
                         "-o", str(tmp_path / "o.png")], "no.png")):
-        p = _cli(*args)
-        assert p.returncode == 2, p.stderr
-        assert "Traceback" not in p.stderr and why in p.stderr and "error:" in p.stderr
+        res = runner.invoke(app, args)
+        assert isinstance(res.exception, InputError), (args, res.output, res.exception)
+        assert why in str(res.exception)
+    assert not (tmp_path / "o").exists() and not (tmp_path / "o.png").exists()
 
 
 def test_pairing_is_by_name_not_by_order(tmp_path):

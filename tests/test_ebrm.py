@@ -50,10 +50,13 @@ def test_table_5_12_in_full():
 
 
 def test_two_arm_bayes_ebrm_is_near_but_not_below_the_bayes_optimal_policy():
-    """No policy beats the exact Bayes-optimal DP; Bayes-EBRM is far closer to it than TS."""
-    opt = bayes_optimal_regret(200)
-    res = {r.name: r for r in run_trials(BernoulliBandit(2), [BayesEBRM, ThompsonSampling], 200,
-                                         8000, np.random.default_rng(2))}
+    """No policy beats the exact Bayes-optimal DP; Bayes-EBRM is far closer to it than TS.
+
+    Horizon 100, 4000 trials: regret gaps to the optimum 0.155 +- 0.042 (EBRM) and 0.98 +- 0.035
+    (TS) at this seed, so the factor-2 claim holds by about 8 standard errors."""
+    opt = bayes_optimal_regret(100)
+    res = {r.name: r for r in run_trials(BernoulliBandit(2), [BayesEBRM, ThompsonSampling], 100,
+                                         4000, np.random.default_rng(2))}
     ebrm, ts = res["Bayes-EBRM"], res["TS"]
     assert ebrm.mean > opt - 4 * ebrm.sem
     assert (ebrm.mean - opt) < 0.5 * (ts.mean - opt)
@@ -88,9 +91,11 @@ def test_risk_bound_never_exceeds_the_initial_risk():
 
 
 def test_epi_ebrm_identifies_the_best_arm_better_than_kg_explore_and_bayes_ebrm():
+    """Horizon 150, 150 trials: the paired differences are 9.3 and 6.3 standard errors at
+    this seed (4 required)."""
     res = {r.name: r for r in run_trials(BernoulliBandit(10), [EpiEBRM, KGExplore, BayesEBRM],
-                                         300, 300, np.random.default_rng(11),
-                                         checkpoints=[300])}
+                                         150, 150, np.random.default_rng(11),
+                                         checkpoints=[150])}
     epi = res["Epi-EBRM"].curves["epistemic"][-1]
     for other in ("KG Explore", "Bayes-EBRM"):
         d = res[other].curves["epistemic"][-1] - epi

@@ -73,7 +73,7 @@ def test_tables_resume_from_their_checkpoint_and_extend(tmp_path):
                      r["queries"]) for r in csv.DictReader(fh)]
 
     said = []
-    run_tables(tmp_path / "a", cells=cells, missions=2, seed=3, chunk=1)
+    first = missions(run_tables(tmp_path / "a", cells=cells, missions=2, seed=3, chunk=1))
     out = run_tables(tmp_path / "a", cells=cells, missions=4, seed=3, chunk=1,
                      progress=said.append)
     assert said[0] == "missions: 4/8 chunks"  # the first two missions of each cell were kept
@@ -86,8 +86,9 @@ def test_tables_resume_from_their_checkpoint_and_extend(tmp_path):
     JobStore(tmp_path / "c" / "jobs.sqlite", fingerprint="0" * 64).close()
     with pytest.raises(ConfigError, match="other reefscout code"):
         run_tables(tmp_path / "c", cells=cells[:1], missions=2, seed=3, chunk=1)
-    again = run_tables(tmp_path / "c", cells=cells, missions=4, seed=3, chunk=1, fresh=True)
-    assert missions(again) == missions(scratch)
+    again = run_tables(tmp_path / "c", cells=cells, missions=2, seed=3, chunk=1, fresh=True)
+    assert missions(again) == first
+    assert [m for m in missions(scratch) if int(m[1]) < 2] == first
 
 
 def test_published_tables_and_their_layout():

@@ -10,12 +10,15 @@ from reefscout.explore.hierarchical import HierarchicalBeta
 from reefscout.explore.reward import BetaConcentration
 
 
+_x, _w = np.polynomial.legendre.leggauss(400)
+_NODES = ((_x + 1) / 2, _w / 2)  # on [0, 1]; computed once (an eigenproblem of size 400)
+
+
 def _brute(model, k):
     """Posterior mean and variance of class ``k`` by quadrature (Gauss-Legendre on [0, 1],
     400 nodes: the grid's Betas have alpha, beta >= 1, so the integrands are smooth): grid
     weights from each class's marginal likelihood integral, then the mixture's moments."""
-    x, wq = np.polynomial.legendre.leggauss(400)
-    r, wq = (x + 1) / 2, wq / 2
+    r, wq = _NODES
     pdf = stats.beta(model._a[:, None], model._b[:, None]).pdf(r[None])  # (G, nodes)
     like = [(pdf * r ** model.s[j] * (1 - r) ** model.f[j]) @ wq for j in range(model.k)]
     w = np.prod(like, axis=0)

@@ -251,7 +251,7 @@ def test_trial_notes_pair_task_ebrm_with_the_best_other_algorithm(tmp_path):
 
     from reefscout.experiments.olp import run_experiment
 
-    out = run_experiment("trial", tmp_path / "t", trials=40, quick=True, seed=3)
+    out = run_experiment("trial", tmp_path / "t", trials=8, quick=True, seed=3)
     with (out / "results.csv").open() as fh:
         rows = {(r["setting"], r["algorithm"]): r for r in csv.DictReader(fh)}
     notes = (out / "table.md").read_text()

@@ -233,12 +233,13 @@ def test_kill_9_restart_resumes_the_mission_with_every_label(tmp_path):
 
 def test_twenty_concurrent_clients_lose_nothing(tmp_path):
     """20 clients poll, stream events and race to answer for REEFSCOUT_LOAD_S seconds (20 by
-    default; benchmarks/bench_supervisor.py runs 10 minutes); every accepted answer is stored,
-    a repeated one is the stored label, and p95 latency stays low."""
+    default; benchmarks/bench_supervisor.py runs 10 minutes) counted from the first delivered
+    query (on a loaded machine the mission may need a while to send one); every accepted answer
+    is stored, a repeated one is the stored label, and p95 latency stays low."""
     duration = float(os.environ.get("REEFSCOUT_LOAD_S", "20"))
     srv = Server(tmp_path / "s.sqlite", _free_port(), "--speed", "200")
     lat, errors, accepted, repeated = [], [], [], []
-    stop = threading.Event()
+    stop, delivered = threading.Event(), threading.Event()
     lock = threading.Lock()
 
     def client(i):
@@ -251,6 +252,7 @@ def test_twenty_concurrent_clients_lose_nothing(tmp_path):
                     c.get("/api/missions/1/state").raise_for_status()
                     d = [q for q in qs if q["status"] == "delivered"]
                     if d:
+                        delivered.set()
                         q = d[int(rng.integers(len(d)))]
                         lab = ["interesting", "not"][int(rng.integers(2))]
                         r = c.post(f"/api/missions/1/queries/{q['idx']}/answer",
@@ -287,6 +289,7 @@ def test_twenty_concurrent_clients_lose_nothing(tmp_path):
     try:
         for t in threads:
             t.start()
+        assert delivered.wait(180), "the mission delivered no query in 180 s"
         time.sleep(duration)
         stop.set()
         for t in threads[:20]:

@@ -138,11 +138,15 @@ class BinaryOLP:
         acts = np.zeros((n, horizon), int)
         regret = np.zeros(n)
         reward = np.zeros(n)
+        decided: dict[tuple[float, float, int], int] = {}  # the decision is a function of these
         for i in range(n):
             a_, b_ = alpha, beta
             best = (theta[i] * self.W[0] + (1 - theta[i]) * self.W[1]).max()
             for t in range(horizon):
-                a, _ = self.decide(a_, b_, horizon - t, asymptotic=asymptotic)
+                key = (a_, b_, horizon - t)
+                if key not in decided:
+                    decided[key] = self.decide(a_, b_, horizon - t, asymptotic=asymptotic)[0]
+                a = decided[key]
                 acts[i, t] = a
                 reward[i] += self.W[x[i, t], a]
                 regret[i] += best - (theta[i] * self.W[0, a] + (1 - theta[i]) * self.W[1, a])
