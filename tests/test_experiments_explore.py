@@ -152,7 +152,7 @@ def test_mission_run_flies_on_a_map_from_map_build(tmp_path):
     belief per topic, not per habitat class); cells the map never saw are filled in with
     mixtures of the cells it did; a map on another grid is refused by name."""
     from reefscout.errors import ShapeError
-    from reefscout.experiments.mission_report import load_mission_map
+    from reefscout.explore.sources import load_mission_map
     from reefscout.grid import GridSpec
     from reefscout.io.maps import load_semantic_map, save_semantic_map
     from reefscout.semantic_map import SemanticMap

@@ -9,7 +9,6 @@ from scipy import stats
 from reefscout.explore.hierarchical import HierarchicalBeta
 from reefscout.explore.reward import BetaConcentration
 
-
 _x, _w = np.polynomial.legendre.leggauss(400)
 _NODES = ((_x + 1) / 2, _w / 2)  # on [0, 1]; computed once (an eigenproblem of size 400)
 

@@ -140,3 +140,70 @@ def test_the_page_starts_a_fleet_on_a_world_folder(tmp_path, lagoon):
         assert (m["world"], m["robots"]) == ("lagoon", 2)
         st = get(f"{srv.url}/api/missions/{m['id']}/state").json()
         assert st["grid"] == [14, 18] and len(st["robots"]) == 2
+
+
+def _survey_map(world, path, k=3, seed=0):
+    """A semantic map of ``k`` topics on the world's grid, as `survey map` saves one: the
+    first topic where the world has its targets' class, a third of the cells never seen."""
+    from reefscout.io.maps import save_semantic_map
+    from reefscout.semantic_map import SemanticMap
+
+    rng = np.random.default_rng(seed)
+    P = rng.dirichlet(np.ones(k), world.grid.shape).astype(np.float32)
+    obs = rng.random(world.grid.shape) > 1 / 3
+    P[~obs] = 0
+    save_semantic_map(path, SemanticMap(world.grid, P, obs))
+    return path
+
+
+def test_missions_fly_on_a_surveyed_map_and_resume_on_it(tmp_path, lagoon):
+    """`serve --semantic-map`: the server checks the map against the world's grid once, its
+    missions believe in its topics (one Beta per topic, not per class), a restart reads it
+    again, and a lost map loses no mission."""
+    from reefscout.errors import ShapeError
+
+    world, src = lagoon
+    folder = tmp_path / "lagoon"
+    shutil.copytree(src, folder)
+    path = _survey_map(world, tmp_path / "map")
+    db = tmp_path / "s.sqlite"
+    a = Supervisor(db, token=TOKEN, speed=200, images=False)
+    try:
+        name = a.add_world(folder)
+        with pytest.raises(UnknownWorldError, match="no semantic map"):
+            a.create(NewMission(world=name, semantics="map"))
+        with pytest.raises(ShapeError, match="grid"):  # a map of another world
+            a.add_semantic_map("small", path)
+        a.add_semantic_map(name, path)
+        mid = a.create(NewMission(world=name, semantics="map", duration_s=600))
+        lm = a.live[mid]
+        assert _wait(lambda: lm.ready and lm.mission.t > 30)
+        assert len(lm.mission.model.alpha) == 3 != world.n_classes
+        assert lm.state()["semantics"] == "map"
+    finally:
+        a.shutdown()
+    b = Supervisor(db, token=TOKEN, speed=200, images=False)
+    try:
+        assert b.resume() == [mid]
+        assert _wait(lambda: b.live[mid].ready)
+        assert len(b.live[mid].mission.model.alpha) == 3
+    finally:
+        b.shutdown()
+    for f in tmp_path.glob("map.*"):
+        f.unlink()
+    c = Supervisor(db, token=TOKEN, speed=200, images=False)
+    try:
+        assert c.resume() == [] and mid in c.not_resumed
+    finally:
+        c.shutdown()
+
+
+def test_serve_semantic_map_options_are_checked_before_any_work(tmp_path):
+    from reefscout.cli import app
+
+    db = tmp_path / "s.sqlite"
+    for args, why in ((["--semantic-map", str(tmp_path / "m"), "--semantics", "learned"],
+                       "choose one"), (["--semantics", "map"], "needs --semantic-map")):
+        r = CliRunner().invoke(app, ["serve", "--db", str(db), *args])
+        assert isinstance(r.exception, InputError) and why in str(r.exception), r.output
+    assert not db.exists()

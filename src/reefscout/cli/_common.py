@@ -179,7 +179,7 @@ def mission_map(path, world) -> np.ndarray | None:
     """``--semantic-map``: the map to fly on (None without one), saying what was filled in."""
     if path is None:
         return None
-    from ..experiments.mission_report import load_mission_map
+    from ..explore.sources import load_mission_map
 
     Z, filled = load_mission_map(path, world)
     console.print(f"semantic map {path}: {Z.shape[-1]} topics"

@@ -76,6 +76,9 @@ def serve(
     semantics: str = typer.Option("truth", help="What the robots know of the habitats: 'truth' "
                                   "(the world's classes) or 'learned' (topics of their own "
                                   "perception pipelines; ~20 s of CPU per robot-mission)."),
+    semantic_map: Path | None = typer.Option(None, help="Fly the new mission on this semantic "
+                                             "map of --world (`survey map`, `map build "
+                                             "--world`): its topics, not the world's classes."),
     foxglove: int | None = typer.Option(None, help="Also show the missions live on a Foxglove "
                                         "WebSocket on this port (on --host)."),
 ) -> None:
@@ -89,6 +92,8 @@ def serve(
     Example: reefscout serve --world worlds/vos   (a world from `reefscout world from-labels`)
 
     Example: reefscout serve --semantics learned   (robots that learn their own topics)
+
+    Example: reefscout serve --world worlds/mysite --semantic-map survey-out/map   (your survey)
     """
     import uvicorn
     from pydantic import ValidationError
@@ -109,6 +114,13 @@ def serve(
             raise InputError(f"--world: {world!r} is neither a preset {sorted(PRESETS)} nor an "
                              "existing world folder")
         world_dir, world = Path(world), Path(world).resolve().name
+    if semantic_map is not None:
+        if semantics == "learned":
+            raise InputError("--semantic-map gives the robots a map; --semantics learned makes "
+                             "them learn their own: choose one")
+        semantics = "map"
+    elif semantics == "map":
+        raise InputError("--semantics map needs --semantic-map PATH")
     try:
         spec = NewMission(name="mission" if robots == 1 else f"fleet of {robots}", world=world,
                           bandwidth_kbps=bandwidth_kbps, robots=robots, sharing=sharing,
@@ -129,6 +141,8 @@ def serve(
     try:
         if world_dir is not None:
             sup.add_world(world_dir, world)
+        if semantic_map is not None:
+            console.print(f"semantic map for {world}: {sup.add_semantic_map(world, semantic_map)}")
         resumed = sup.resume()
         if new_mission and not resumed:
             sup.create(spec)

@@ -13,37 +13,11 @@ from pathlib import Path
 import numpy as np
 
 from .._plot import pyplot
-from ..errors import ShapeError
 from ..explore.mission import mission_targets
 from ..io.files import write_json
 from ..runinfo import run_metadata
 
-__all__ = ["load_mission_map", "write_mission_report"]
-
-
-def load_mission_map(path: str | Path, world) -> tuple[np.ndarray, float]:
-    """A semantic map saved by ``reefscout map build`` as the map a mission flies on:
-    ``(Z (R, C, K) float64, fraction of the cells filled in)``.  The map must be on the
-    world's grid (``map build --world`` makes it so); cells it never observed are filled in by
-    the robot's own KNN extrapolation (Eq. 6.4.10) from the cells it did, so that every cell
-    the robot enters shows it a habitat mixture."""
-    from ..explore.extrapolate import KNNExtrapolator
-    from ..io.maps import load_semantic_map
-
-    smap = load_semantic_map(path)
-    g, w = smap.grid, world.grid
-    if g.shape != w.shape or not np.isclose(g.cell_m, w.cell_m) \
-            or not np.allclose(g.origin_xy, w.origin_xy):
-        raise ShapeError(f"semantic map {path} is on a {g.shape} grid of {g.cell_m} m cells at "
-                         f"{tuple(g.origin_xy)}; the world's is {w.shape} of {w.cell_m} m at "
-                         f"{tuple(w.origin_xy)} (build it with `map build --world`)")
-    obs = np.asarray(smap.observed, bool)
-    if not obs.any():
-        raise ShapeError(f"semantic map {path} observed no cell")
-    Z = np.asarray(smap.topic_probs, np.float64)
-    if not obs.all():
-        Z = np.where(obs[..., None], Z, KNNExtrapolator(3)(Z, obs))
-    return Z, float(1 - obs.mean())
+__all__ = ["write_mission_report"]
 
 
 def _final_maps(world, res, semantic_map):

@@ -97,9 +97,11 @@ class NewMission(BaseModel):
     robots: int = Field(1, ge=1, le=8)
     #: what a fleet shares besides the supervisor: labels (and link), or labels and map
     sharing: Literal["labels", "all"] = "all"
-    #: what the robots know of the habitats: ``truth`` (told the world's classes) or
-    #: ``learned`` (their own perception pipelines' topics; a fleet's fused by CLEAR)
-    semantics: Literal["truth", "learned"] = "truth"
+    #: what the robots know of the habitats: ``truth`` (told the world's classes),
+    #: ``learned`` (their own perception pipelines' topics; a fleet's fused by CLEAR) or
+    #: ``map`` (the topics of a surveyed map the server was given for this world:
+    #: ``Supervisor.add_semantic_map``, ``reefscout serve --semantic-map``)
+    semantics: Literal["truth", "learned", "map"] = "truth"
 
 
 class Supervisor:
@@ -133,6 +135,8 @@ class Supervisor:
         self.live: dict[int, LiveMission] = {}
         #: world folders missions may name, by name (besides the presets)
         self.worlds: dict[str, Path] = {}
+        #: world name -> the semantic map its ``semantics="map"`` missions fly on
+        self.semantic_maps: dict[str, Path] = {}
         #: missions ``resume`` could not restart, with why
         self.not_resumed: dict[int, str] = {}
 
@@ -151,6 +155,26 @@ class Supervisor:
             raise InputError(f"world name {name!r} is longer than 64 characters")
         self.worlds[name] = folder
         return name
+
+    def add_semantic_map(self, world: str, path: str | Path) -> Path:
+        """Let missions on ``world`` (a preset or a name from :meth:`add_world`) fly on the
+        topics of the semantic map at ``path`` (``reefscout survey map``, ``map build
+        --world``; ``NewMission(semantics="map")``).  The map is read and checked against the
+        world's grid here, so a wrong one is refused now; missions store its path and read it
+        again when they start or resume."""
+        from ..explore.sources import load_mission_map
+        from ..world.files import load_world
+        from ..world.reef import generate_world
+
+        if world not in PRESETS and world not in self.worlds:
+            raise UnknownWorldError(f"unknown world {world!r}; expected one of "
+                                    f"{self.world_names()}")
+        path = Path(path).resolve()
+        w = generate_world(world, NewMission().world_seed) if world in PRESETS \
+            else load_world(self.worlds[world])
+        load_mission_map(path, w)
+        self.semantic_maps[world] = path
+        return path
 
     def world_names(self) -> list[str]:
         return [*PRESETS, *self.worlds]
@@ -189,6 +213,12 @@ class Supervisor:
         config = asdict(cfg)
         if spec.world in self.worlds:
             config["world_dir"] = str(self.worlds[spec.world])
+        if spec.semantics == "map":
+            if spec.world not in self.semantic_maps:
+                raise UnknownWorldError(
+                    f"no semantic map for world {spec.world!r} (maps for: "
+                    f"{sorted(self.semantic_maps) or 'none'}; serve --semantic-map adds one)")
+            config["semantic_map"] = str(self.semantic_maps[spec.world])
         if spec.semantics != "truth":
             config["semantics"] = spec.semantics
         if spec.robots > 1:

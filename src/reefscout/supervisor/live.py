@@ -22,7 +22,9 @@ is several robots answered by the one person: their queries share one numbering 
 and each records the robot that sent it.  With ``"semantics": "learned"`` the robots see the
 reef through their perception pipelines (rendered frames, DeepSeeColor, the online topic model;
 a fleet's topics fused by CLEAR) instead of being told its habitat classes; the pipelines are
-seeded from the mission's seed, so a restart replays them too.
+seeded from the mission's seed, so a restart replays them too.  With ``"semantics": "map"`` they
+fly on the topics of a surveyed semantic map (its path, ``"semantic_map"``, is stored with the
+mission and read again on a restart).
 """
 
 from __future__ import annotations
@@ -123,6 +125,8 @@ class LiveMission:
         self._world = None  # made by load_world
         fleet = conf.pop("fleet", None)
         self.semantics = conf.pop("semantics", "truth")
+        self._map_path = conf.pop("semantic_map", None)
+        self._map = None  # (R, C, K) topic mixtures of a "map" mission, read by load_world
         self.cfg = MissionConfig(**{k: tuple(v) if isinstance(v, list) else v
                                     for k, v in conf.items()})
         self.fleet_cfg = None if fleet is None else FleetConfig(**fleet)
@@ -147,12 +151,17 @@ class LiveMission:
             "version": -1}).encode())
 
     def load_world(self) -> LiveMission:
-        """Make the world: a preset, or the folder given to the server (a missing or broken
-        folder raises :class:`~reefscout.errors.InputError` here)."""
+        """Make the world: a preset, or the folder given to the server, and read a ``map``
+        mission's semantic map (a missing or broken folder or map raises
+        :class:`~reefscout.errors.InputError` here)."""
         if self._world is None:
             row = self.row
             self._world = (generate_world(row["world"], row["world_seed"])
                            if self._world_dir is None else load_world(self._world_dir))
+        if self.semantics == "map" and self._map is None:
+            from ..explore.sources import load_mission_map
+
+            self._map = load_mission_map(self._map_path, self._world)[0]
         return self
 
     @property
@@ -173,7 +182,7 @@ class LiveMission:
         self.supervisor = HumanSupervisor(self.store, self.mid, live_from=float(row["sim_t"]))
         rng = np.random.default_rng(row["seed"])
         source = learned_semantics(self.world, row["seed"], self.fleet_cfg) \
-            if self.semantics == "learned" else None
+            if self.semantics == "learned" else self._map
         parts = dict(self.parts(self.cfg)) if self.parts is not None else {}
         if self.fleet_cfg is None:
             mission = make_mission(self.world, self.cfg, rng, supervisor=self.supervisor,

@@ -183,7 +183,7 @@ function drawMap() {
 const ROBOT_COLOURS = ["#ffee00", "#ff5fd2", "#4dffdf", "#ff9f43", "#a0ff4d", "#ff4d4d", "#c29bff", "#ffffff"];
 
 // learned missions' classes are the robots' own topics, numbered as they found them
-function kindName() { return state && state.semantics === "learned" ? "topic" : "class"; }
+function kindName() { return state && state.semantics !== "truth" ? "topic" : "class"; }
 
 function drawModel() {
   $("kind").textContent = kindName();
