@@ -116,7 +116,11 @@ def two_texture_run():
     r = Renderer(w, "clear", CAM)
     traj = survey_trajectory(w, 70, altitude_m=3.0, spacing_m=2.0)
     rng = np.random.default_rng(1)
-    m = TopicModel(w.grid, rng=np.random.default_rng(1))
+    # the sampler's check, on the first version's words (hue, intensity; AMI 0.909): the
+    # default chroma + texture words split these two rendered textures into 6 topics (AMI
+    # 0.877, docs/guide/semantics.md); tests/test_words.py checks those words
+    m = TopicModel(w.grid, rng=np.random.default_rng(1),
+                   extractor=WordExtractor(colour="hue", texture=False))
     reports = []
     for i in range(len(traj)):
         reports.append(m.observe(r.render(traj.pose(i), rng, float(traj.t_s[i]))))
@@ -160,7 +164,8 @@ def test_counts_and_outputs_stay_consistent(two_texture_run, tmp_path):
     m.save(tmp_path / "model")
     m2 = TopicModel.load(tmp_path / "model", rng=np.random.default_rng(0))
     assert m2.extractor.settings() == m.extractor.settings() and m2.config == m.config
-    custom = TopicModel(w.grid, extractor=WordExtractor(min_saturation=40, thumb_width=16))
+    custom = TopicModel(w.grid, extractor=WordExtractor(min_saturation=40, thumb_width=16,
+                                                        colour="hue", texture=False))
     custom.save(tmp_path / "custom")
     assert TopicModel.load(tmp_path / "custom").extractor.settings() == \
         custom.extractor.settings()
@@ -178,7 +183,8 @@ def test_counts_and_outputs_stay_consistent(two_texture_run, tmp_path):
 
 
 def test_word_extraction_layout(small_world, rng):
-    ex = WordExtractor()
+    """The first version's words (``colour="hue"``): ORB, hue and intensity blocks."""
+    ex = WordExtractor(colour="hue", texture=False)
     f = Renderer(small_world, "clear", CAM).render(survey_trajectory(small_world, 3).pose(1),
                                                    rng)
     words = ex(f.image)
@@ -200,7 +206,7 @@ def test_grey_pixels_give_no_hue_words():
     img[:, 32:, 0] = 0.8
     n_thumb = 32 * 24
     for gate, n_hue in ((0, n_thumb), (1, n_thumb // 2), (255, n_thumb // 2)):
-        ex = WordExtractor(use_orb=False, min_saturation=gate)
+        ex = WordExtractor(use_orb=False, min_saturation=gate, colour="hue", texture=False)
         w = ex(img)
         hue = (w.ids >= ex.offsets["hue"]) & (w.ids < ex.offsets["intensity"])
         assert hue.sum() == n_hue and (~hue).sum() == n_thumb  # intensity words unchanged

@@ -64,10 +64,11 @@ def map_build(
             grid = GridSpec.from_extent(*(hi - lo), 0.5, tuple(lo))
         source = [(lambda i=i: ff[i]) for i in range(len(ff))]
     from ..semantics.vocabulary import load_vocabulary
-    from ..semantics.words import WordExtractor
+    from ..semantics.model import default_extractor
 
     model = TopicModel(grid, rng=np.random.default_rng(seed),
-                       extractor=WordExtractor(load_vocabulary(vocab)) if vocab else None)
+                       extractor=default_extractor(grid, load_vocabulary(vocab)) if vocab
+                       else None)
     with progress_bar() as prog:
         task = prog.add_task("mapping", total=len(source))
         for get in source:

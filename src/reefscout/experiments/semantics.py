@@ -28,7 +28,8 @@ def survey_job(params: dict[str, Any], rng: np.random.Generator) -> dict[str, An
     job's own generator from :func:`~reefscout.parallel.run_jobs`, is not needed)."""
     from ..color import DeepSeeColor
     from ..frame import Frame
-    from ..semantics import TopicModel, TopicModelConfig, WordExtractor
+    from ..semantics import TopicModel, TopicModelConfig
+    from ..semantics.model import default_extractor
     from ..semantics.baselines import cell_word_counts, kmeans_labels, lda_labels
     from ..world import Renderer, generate_world, survey_trajectory
 
@@ -43,7 +44,7 @@ def survey_job(params: dict[str, Any], rng: np.random.Generator) -> dict[str, An
     renderer = Renderer(world, params["water"])
     traj = survey_trajectory(world, params["frames"], altitude_m=2.5, spacing_m=2.0)
     model = TopicModel(world.grid, TopicModelConfig(**params.get("model", {})), rng=g_model,
-                       extractor=WordExtractor(**params["words"]) if "words" in params else None)
+                       extractor=default_extractor(world.grid, **params.get("words", {})))
     dsc = DeepSeeColor(rng=np.random.default_rng(0)) if params["corrected"] else None
     truth = world.cell_labels
     curve = []

@@ -107,10 +107,10 @@ def map_survey(source, out: str | Path, *, cell_m: float = 0.5, calibration_fram
         else:
             shutil.rmtree(ck)
     if model is None:
-        from ..semantics.words import WordExtractor
+        from ..semantics.model import default_extractor
 
         model = TopicModel(grid, TopicModelConfig(k_max=k_max), rng=rng,
-                           extractor=None if vocabulary is None else WordExtractor(vocabulary))
+                           extractor=default_extractor(grid, vocabulary))
     total = len(source)
     calib: list[Frame] = []
     track: list[np.ndarray] = []

@@ -1,7 +1,7 @@
 """Unsupervised online semantic mapping: visual words, cells, a spatiotemporal topic model."""
 
 from .metrics import ami
-from .model import FrameReport, TopicModel, TopicModelConfig
+from .model import FrameReport, TopicModel, TopicModelConfig, default_extractor
 from .vocabulary import BinaryVocabulary, build_vocabulary, default_vocabulary
 from .words import WordExtractor, Words
 
@@ -11,6 +11,7 @@ __all__ = [
            "TopicModel",
            "TopicModelConfig",
            "WordExtractor",
+           "default_extractor",
            "Words",
            "ami",
            "build_vocabulary",

@@ -31,7 +31,19 @@ from ..semantic_map import SemanticMap
 from . import _gibbs
 from .words import WordExtractor
 
-__all__ = ["FrameReport", "TopicModel", "TopicModelConfig"]
+__all__ = ["PATCHES_PER_CELL", "FrameReport", "TopicModel", "TopicModelConfig",
+           "default_extractor"]
+
+#: thumbnail patches per cell side of the default words (:func:`default_extractor`): each
+#: colour and texture word type then gives about 16 words per cell and frame at any range
+PATCHES_PER_CELL = 4
+
+
+def default_extractor(grid: GridSpec, vocabulary=None, **kw) -> WordExtractor:
+    """The words a :class:`TopicModel` on ``grid`` uses by default: a
+    :class:`~reefscout.semantics.words.WordExtractor` (``vocabulary``: the ORB vocabulary,
+    default the shipped one) with metric patches of ``grid.cell_m / PATCHES_PER_CELL``."""
+    return WordExtractor(vocabulary, **{"patch_m": grid.cell_m / PATCHES_PER_CELL, **kw})
 
 log = logging.getLogger(__name__)
 
@@ -101,7 +113,8 @@ class TopicModel:
     ----------
     grid : the cells words fall into (words outside are dropped)
     config : :class:`TopicModelConfig`
-    extractor : :class:`~reefscout.semantics.words.WordExtractor` (default vocabulary)
+    extractor : :class:`~reefscout.semantics.words.WordExtractor` (default:
+        :func:`default_extractor`, patches of a quarter cell)
     rng : Generator for the sampler's random numbers
     """
 
@@ -110,7 +123,7 @@ class TopicModel:
                  rng: np.random.Generator | None = None) -> None:
         self.grid = grid
         self.config = config or TopicModelConfig()
-        self.extractor = extractor or WordExtractor()
+        self.extractor = extractor or default_extractor(grid)
         self.rng = rng if rng is not None else np.random.default_rng(0)
         self.V = self.extractor.V
         K = self.config.k_max
@@ -217,7 +230,7 @@ class TopicModel:
         if not frame.valid.any():
             raise ValueRangeError("frame has no valid range pixel; expected a range map to "
                                   "project words into the world")
-        words = self.extractor(frame.image)
+        words = self.extractor(frame.image, metres_per_px=self._metres_per_px(frame))
         n_total = len(words)
         ids, xyz = self._project(frame, words)
         rc = self.grid.world_to_cell(xyz[:, :2]) if len(ids) else np.zeros((0, 2), np.int64)
@@ -256,6 +269,13 @@ class TopicModel:
         self.significant_history.append(self.n_significant_topics())
         self.perplexity_history.append(perp)
         return FrameReport(n, n_total - n, n_new, perp, self.n_topics)
+
+    @staticmethod
+    def _metres_per_px(frame: Frame) -> float:
+        """Sea floor per pixel at the frame's median valid range (for metric word patches)."""
+        r = frame.range_m[::4, ::4][frame.valid[::4, ::4]]  # a 1/16 sample is plenty
+        r = r if len(r) else frame.range_m[frame.valid]
+        return float(np.median(r)) / float(frame.intrinsics.fx)
 
     def _project(self, frame: Frame, words) -> tuple[np.ndarray, np.ndarray]:
         """Word ids with valid range at their pixel, and their world ``(x, y, z)``."""
@@ -480,7 +500,8 @@ class TopicModel:
         arrays, meta = load_npz(path, "topic_model")
         try:
             # files written before the saturation gate extracted hue words from every pixel
-            settings = meta.get("extractor", {"min_saturation": 0})
+            settings = {**WordExtractor.LEGACY,
+                        **meta.get("extractor", {"min_saturation": 0})}
             model = cls(GridSpec.from_dict(meta["grid"]),
                         TopicModelConfig(**{"min_topic_words": 0, **meta["config"]}),
                         extractor=WordExtractor(BinaryVocabulary(arrays["vocabulary"]),
