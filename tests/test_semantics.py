@@ -382,3 +382,56 @@ def test_memory_grows_linearly_with_words(small_world, rng):
     n, b = np.array(sizes, float).T
     slope = np.polyfit(n, b, 1)[0]
     assert 16 <= slope < 16 + 10  # per-cell tables add a little per word (cells ~ area)
+
+
+def test_frozen_words_keep_their_counts_and_memory_stays_bounded(two_texture_run, tmp_path):
+    """With max_words the model keeps at most that many live words however long the survey;
+    frozen words stay in every count table (the map, the neighbourhood mixtures and the
+    topic-word counts), so the counts still add up; a cap never reached changes nothing; a
+    save / load round trip keeps the frozen tallies."""
+    w, ref, reports = two_texture_run
+    cap = 3 * max(r.n_words for r in reports)
+    big = TopicModel(w.grid, TopicModelConfig(max_words=ref.n_words),
+                     rng=np.random.default_rng(1),
+                     extractor=WordExtractor(colour="hue", texture=False))
+    r = Renderer(w, "clear", CAM)
+    traj = survey_trajectory(w, 70, altitude_m=3.0, spacing_m=2.0)
+    rng = np.random.default_rng(1)
+    for i in range(len(traj)):
+        big.observe(r.render(traj.pose(i), rng, float(traj.t_s[i])))
+        big.refine(max_sweeps=6)
+    assert big.n_frozen == 0 and np.array_equal(big.z[: big.n_words], ref.z[: ref.n_words])
+    r = Renderer(w, "clear", CAM)
+    traj = survey_trajectory(w, 70, altitude_m=3.0, spacing_m=2.0)
+    rng = np.random.default_rng(1)
+    m = TopicModel(w.grid, TopicModelConfig(max_words=cap), rng=np.random.default_rng(1),
+                   extractor=WordExtractor(colour="hue", texture=False))
+    live_max, seen = 0, 0
+    for i in range(len(traj)):
+        rep = m.observe(r.render(traj.pose(i), rng, float(traj.t_s[i])))
+        m.refine(max_sweeps=6)
+        seen += rep.n_words
+        live_max = max(live_max, m.n_words)
+        assert m.n_words + m.n_frozen == seen == m.nk.sum()
+    m.check_counts()
+    assert m.n_frozen > seen / 2 and live_max <= cap
+    assert seen > len(m.word) == 1 << 16  # the word arrays never grew past their first size
+    # frozen cells are still on the map, with their counts
+    smap = m.semantic_map(w.cell_labels)
+    obs = smap.observed
+    np.testing.assert_array_equal(obs, ref.semantic_map().observed)
+    # only ~3 of 70 frames stay live: the map is worse than the unbounded one (measured AMI
+    # 0.755 against 0.909) but far from chance
+    assert ami(w.cell_labels[obs], smap.labels()[obs], average_method="max") > 0.5
+    # freezing is exact bookkeeping: freezing everything but the last frame changes no count
+    before = (m.nck[: m.n_cells].copy(), m.nkw.copy())
+    m.freeze(0)
+    m.check_counts()
+    assert np.array_equal(before[0], m.nck[: m.n_cells]) and np.array_equal(before[1], m.nkw)
+    assert np.all(m.head[m._recent] >= 0)  # the last frame's cells stay live
+    m.save(tmp_path / "frozen")
+    back = TopicModel.load(tmp_path / "frozen")
+    back.check_counts()
+    assert back.n_frozen == m.n_frozen
+    back.sweep(1)
+    back.check_counts()

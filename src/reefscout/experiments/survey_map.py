@@ -62,7 +62,7 @@ def map_survey(source, out: str | Path, *, cell_m: float = 0.5, calibration_fram
                calibration_iters: int = 300, sweeps: int = 8, k_max: int = 8,
                color_correct: bool = True, seed: int = 0, checkpoint_every: int = 100,
                mcap: bool = True, geo=None, work_width: int | None = 640, vocabulary=None,
-               progress: Callable[[int, int], None] | None = None,
+               max_words: int = 2_000_000, progress: Callable[[int, int], None] | None = None,
                stop_after: int | None = None) -> Path:
     """Map ``source`` (an :func:`~reefscout.field.open_survey` reader) into ``out``.
 
@@ -71,7 +71,10 @@ def map_survey(source, out: str | Path, *, cell_m: float = 0.5, calibration_fram
     area, range by nearest neighbour, intrinsics with them) before colour correction and
     mapping, ``None`` to keep them (the words and the colour fit need no more than ~640 px,
     and the time per frame falls with the pixels); ``vocabulary``: the topic model's ORB
-    vocabulary (default the shipped one); ``progress(done, total)`` after each
+    vocabulary (default the shipped one); ``max_words``: live words the topic model keeps
+    (:class:`~reefscout.semantics.TopicModelConfig`; older cells' words are frozen into
+    counts beyond it, so memory does not grow with the survey's length; 0: keep all);
+    ``progress(done, total)`` after each
     frame; ``stop_after``: stop (with a checkpoint) after this many frames, as an
     interruption would (for tests).
     """
@@ -89,6 +92,7 @@ def map_survey(source, out: str | Path, *, cell_m: float = 0.5, calibration_fram
     params = {"cell_m": cell_m, "calibration_frames": calibration_frames,
               "calibration_iters": calibration_iters, "sweeps": sweeps, "k_max": k_max,
               "color_correct": color_correct, "seed": seed, "grid": grid.to_dict(),
+              "max_words": max_words,
               "work_width": work_width,
               "vocabulary": None if vocabulary is None else
               hashlib.sha256(vocabulary.centres.tobytes()).hexdigest()[:16]}
@@ -109,7 +113,7 @@ def map_survey(source, out: str | Path, *, cell_m: float = 0.5, calibration_fram
     if model is None:
         from ..semantics.model import default_extractor
 
-        model = TopicModel(grid, TopicModelConfig(k_max=k_max), rng=rng,
+        model = TopicModel(grid, TopicModelConfig(k_max=k_max, max_words=max_words), rng=rng,
                            extractor=default_extractor(grid, vocabulary))
     total = len(source)
     calib: list[Frame] = []

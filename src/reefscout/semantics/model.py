@@ -68,6 +68,11 @@ class TopicModelConfig:
         their slots freed.  0 keeps every birth (the issue's formula alone, which fills
         ``k_max`` with few-word topics within 10 frames); 30, about 1.5 % of a frame's words,
         by measurement (docs/design-notes.md).  See :meth:`TopicModel.prune`.
+    max_words : live words kept for resampling (0: every word).  Beyond it the words of the
+        cells seen longest ago are frozen (:meth:`TopicModel.freeze`): their topic counts stay
+        in the cell and topic-word tables, so the map and its neighbours' mixtures keep them,
+        but the words themselves are no longer stored or resampled.  Memory then stays
+        bounded however long the survey (16 bytes per live word).
     """
 
     alpha: float = 1.0
@@ -80,6 +85,7 @@ class TopicModelConfig:
     batch_cells: int = 32
     prior: str = "flat"
     min_topic_words: int = 30
+    max_words: int = 0
 
     def __post_init__(self) -> None:
         positive_float(self.alpha, "alpha")
@@ -91,6 +97,7 @@ class TopicModelConfig:
         positive_float(self.z_bin_m, "z_bin_m", allow_zero=True)
         positive_int(self.batch_cells, "batch_cells")
         positive_int(self.min_topic_words, "min_topic_words", allow_zero=True)
+        positive_int(self.max_words, "max_words", allow_zero=True)
         if self.prior not in ("flat", "hdp"):
             raise ConfigError(f"prior={self.prior!r}; expected 'flat' or 'hdp'")
 
@@ -143,6 +150,10 @@ class TopicModel:
         self.perplexity_history: list[float] = []
         self.words_refined = 0
         self.refine_seconds = 0.0
+        #: frozen words (:meth:`freeze`): how many, and their topic-word and cell-topic tallies
+        self.n_frozen = 0
+        self.frozen_nkw = np.zeros((K, self.V), np.int32)
+        self.frozen_nck = np.zeros((0, K), np.int32)
 
     # -- storage --------------------------------------------------------------------------------
     def _alloc_words(self, cap: int) -> None:
@@ -268,6 +279,8 @@ class TopicModel:
         self.topic_history.append(self.n_topics)
         self.significant_history.append(self.n_significant_topics())
         self.perplexity_history.append(perp)
+        if self.config.max_words and self.n_words > self.config.max_words:
+            self.freeze(int(0.75 * self.config.max_words))
         return FrameReport(n, n_total - n, n_new, perp, self.n_topics)
 
     @staticmethod
@@ -285,6 +298,53 @@ class TopicModel:
         ok = frame.valid[v, u]
         cam = frame.intrinsics.backproject(words.uv[ok], frame.range_m[v[ok], u[ok]])
         return words.ids[ok], frame.pose.apply(cam)
+
+    def freeze(self, keep: int) -> int:
+        """Freeze the words of the cells seen longest ago (never those of the last frame)
+        until at most ``keep`` live words remain; returns how many were frozen.
+
+        A frozen word leaves the word arrays (they are compacted, links renumbered) but its
+        topic stays counted in ``nck`` (its cell), ``nkw`` and ``nk``, and in ``frozen_nck`` /
+        ``frozen_nkw``; a frozen cell seen again gets new live words beside its frozen counts.
+        Topics are never dissolved below their frozen words (:meth:`prune` moves live words
+        only), and :meth:`cell_perplexity` is NaN where a cell holds no live word."""
+        keep = positive_int(keep, "keep", allow_zero=True)
+        n, C = self.n_words, self.n_cells
+        if n <= keep:
+            return 0
+        per_cell = np.bincount(self.cell[:n], minlength=C)
+        order = np.argsort(self.cell_last_seen[:C], kind="stable")
+        protect = np.zeros(C, bool)
+        protect[self._recent] = True
+        order = order[(per_cell[order] > 0) & ~protect[order]]
+        k = int(np.searchsorted(np.cumsum(per_cell[order]), n - keep)) + 1
+        frozen = np.zeros(C, bool)
+        frozen[order[:k]] = True
+        fw = frozen[self.cell[:n]]
+        if not fw.any():
+            return 0
+        if len(self.frozen_nck) < len(self.head):
+            grown = np.zeros((len(self.head), self.config.k_max), np.int32)
+            grown[: len(self.frozen_nck)] = self.frozen_nck
+            self.frozen_nck = grown
+        z, w, c = self.z[:n][fw], self.word[:n][fw], self.cell[:n][fw]
+        np.add.at(self.frozen_nkw, (z, w), 1)
+        np.add.at(self.frozen_nck, (c, z), 1)
+        live = ~fw
+        new_index = np.cumsum(live) - 1
+        nxt = self.nxt[:n][live]
+        nxt = np.where(nxt >= 0, new_index[np.maximum(nxt, 0)], -1)
+        m = int(live.sum())
+        for name in ("word", "cell", "z"):
+            a = getattr(self, name)
+            a[:m] = a[:n][live]
+        self.nxt[:m] = nxt
+        self.nxt[m:n] = -1
+        head = self.head[:C]
+        self.head[:C] = np.where((head >= 0) & ~frozen, new_index[np.maximum(head, 0)], -1)
+        self.n_words = m
+        self.n_frozen += n - m
+        return n - m
 
     # -- refinement ---------------------------------------------------------------------------
     def refine(self, budget_s: float = 0.05, *, max_sweeps: int | None = None) -> int:
@@ -313,10 +373,13 @@ class TopicModel:
                 recent = self.rng.choice(recent, half, replace=False)
             if order is None:
                 order = np.argsort(self.cell_last_seen[: self.n_cells], kind="stable")
-            pick = (self.n_cells * (1 - self.rng.random(c.batch_cells - len(recent)) ** 2))
-            older = order[np.minimum(pick.astype(np.int64), self.n_cells - 1)]
+                if self.n_frozen:  # cells with live words only
+                    order = order[self.head[order] >= 0]
+            pick = (len(order) * (1 - self.rng.random(c.batch_cells - len(recent)) ** 2))
+            older = order[np.minimum(pick.astype(np.int64), len(order) - 1)]
             cells = np.concatenate([recent, older]).astype(np.int32)
-            u = self.rng.random(int(self.nck[cells].sum()))  # one per word in these cells
+            # one per word in these cells (at most: frozen counts need none)
+            u = self.rng.random(int(self.nck[cells].sum()))
             done += _gibbs.resample_cells(cells, self.word, self.z, self.nxt, self.head,
                                           self.nkw, self.nk, self.nck, self.nbr, c.alpha,
                                           c.beta, c.gamma, self.V, u, c.prior == "hdp")
@@ -465,6 +528,9 @@ class TopicModel:
         np.add.at(nkw, (z, w), 1)
         nck = np.zeros((self.n_cells, K), np.int64)
         np.add.at(nck, (c, z), 1)
+        nkw += self.frozen_nkw
+        if self.n_frozen:
+            nck += self.frozen_nck[: self.n_cells]
         if not (np.array_equal(nkw, self.nkw) and np.array_equal(self.nk, nkw.sum(1))
                 and np.array_equal(nck, self.nck[: self.n_cells])):
             raise AssertionError("topic model counts are inconsistent with the assignments")
@@ -485,10 +551,12 @@ class TopicModel:
                   "nbr": self.nbr[:C], "nkw": self.nkw, "nk": self.nk,
                   "cell_key": self.cell_key, "cell_last_seen": self.cell_last_seen,
                   "vocabulary": self.extractor.vocabulary.centres}
+        if self.n_frozen:
+            arrays.update(frozen_nkw=self.frozen_nkw, frozen_nck=self.frozen_nck[:C])
         meta = {"config": asdict(self.config), "grid": self.grid.to_dict(), "V": self.V,
                 "extractor": self.extractor.settings(),
                 "n_frames": self.n_frames, "topic_history": self.topic_history,
-                "perplexity_history": self.perplexity_history}
+                "perplexity_history": self.perplexity_history, "n_frozen": self.n_frozen}
         npz, _ = save_npz(path, arrays, meta, "topic_model")
         return npz
 
@@ -528,6 +596,11 @@ class TopicModel:
         model.cell_last_seen = arrays["cell_last_seen"]
         model._key_to_id = {tuple(int(v) for v in k): i for i, k in enumerate(model.cell_key)}
         model.n_frames = int(meta["n_frames"])
+        model.n_frozen = int(meta.get("n_frozen", 0))
+        if model.n_frozen:
+            model.frozen_nkw[:] = arrays["frozen_nkw"]
+            model.frozen_nck = np.zeros((len(model.head), model.config.k_max), np.int32)
+            model.frozen_nck[:C] = arrays["frozen_nck"]
         model.topic_history = list(meta["topic_history"])
         model.perplexity_history = list(meta["perplexity_history"])
         return model
