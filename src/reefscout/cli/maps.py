@@ -63,8 +63,8 @@ def map_build(
             lo, hi = xy.min(0) - 4.0, xy.max(0) + 4.0
             grid = GridSpec.from_extent(*(hi - lo), 0.5, tuple(lo))
         source = [(lambda i=i: ff[i]) for i in range(len(ff))]
-    from ..semantics.vocabulary import load_vocabulary
     from ..semantics.model import default_extractor
+    from ..semantics.vocabulary import load_vocabulary
 
     model = TopicModel(grid, rng=np.random.default_rng(seed),
                        extractor=default_extractor(grid, load_vocabulary(vocab)) if vocab

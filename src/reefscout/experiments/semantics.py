@@ -29,8 +29,8 @@ def survey_job(params: dict[str, Any], rng: np.random.Generator) -> dict[str, An
     from ..color import DeepSeeColor
     from ..frame import Frame
     from ..semantics import TopicModel, TopicModelConfig
-    from ..semantics.model import default_extractor
     from ..semantics.baselines import cell_word_counts, kmeans_labels, lda_labels
+    from ..semantics.model import default_extractor
     from ..world import Renderer, generate_world, survey_trajectory
 
     ws = int(params["world_seed"])

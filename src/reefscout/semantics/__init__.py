@@ -11,9 +11,9 @@ __all__ = [
            "TopicModel",
            "TopicModelConfig",
            "WordExtractor",
-           "default_extractor",
            "Words",
            "ami",
            "build_vocabulary",
+           "default_extractor",
            "default_vocabulary",
 ]

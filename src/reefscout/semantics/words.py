@@ -29,7 +29,10 @@ the same metric patch at any range; otherwise it is ``thumb_width`` pixels wide.
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass
+from types import MappingProxyType
+from typing import ClassVar
 
 import cv2
 import numpy as np
@@ -181,7 +184,8 @@ class WordExtractor:
                 "min_saturation": self.min_saturation}
 
     #: the settings of the words before colour="lab" and texture words (files that lack them)
-    LEGACY = {"colour": "hue", "texture": False, "patch_m": None}
+    LEGACY: ClassVar[Mapping[str, object]] = MappingProxyType(
+        {"colour": "hue", "texture": False, "patch_m": None})
 
     @property
     def ordinal_blocks(self) -> tuple[tuple[int, int, bool], ...]:
