@@ -78,34 +78,29 @@ class Setting:
     post: int = 0
 
 
-#: set while a setting runs in this process (one chunk): told of the turns played
-_TURNS_PROGRESS = None
-
-
 def _chunk(params, rng):
-    setting, n = params
+    """``params = (setting, trials, turns)``: ``turns`` is None, or (a chunk run in this
+    process) a ``progress(done, total)`` told of the turns played."""
+    setting, n, turns = params
     res = run_trials(setting.problem, [_policy(a) for a in setting.algorithms],
                      setting.horizon, n, rng,
                      means=None if setting.means is None else np.array(setting.means),
-                     checkpoints=setting.checkpoints, post=setting.post,
-                     progress=_TURNS_PROGRESS)
+                     checkpoints=setting.checkpoints, post=setting.post, progress=turns)
     return [(r.regret, r.seconds_per_decision, r.curves, r.turn_seconds) for r in res]
 
 
 def _run_setting(setting: Setting, seed: int, cluster, progress, chunk: int = 250
                  ) -> list[RegretSummary]:
-    global _TURNS_PROGRESS
     n = setting.trials
     sizes = [min(chunk, n - i) for i in range(0, n, chunk)]
-    if progress and len(sizes) == 1:  # one chunk runs here: report its turns instead
-        _TURNS_PROGRESS = lambda d, t: progress(f"{setting.label}: {d}/{t} turns")  # noqa: E731
-    try:
-        out = run_jobs(_chunk, [(setting, c) for c in sizes], seed=seed, cluster=cluster,
-                       backend="process" if len(sizes) > 1 else "serial",
-                       progress=(lambda d, t: progress(f"{setting.label}: {d}/{t} chunks"))
-                       if progress and len(sizes) > 1 else None)
-    finally:
-        _TURNS_PROGRESS = None
+    turns = None
+    if progress and len(sizes) == 1 and cluster is None:  # one chunk runs here: its turns
+        def turns(d, t):
+            progress(f"{setting.label}: {d}/{t} turns")
+    out = run_jobs(_chunk, [(setting, c, turns) for c in sizes], seed=seed, cluster=cluster,
+                   backend="process" if len(sizes) > 1 else "serial",
+                   progress=(lambda d, t: progress(f"{setting.label}: {d}/{t} chunks"))
+                   if progress and len(sizes) > 1 else None)
     summaries = []
     for k, name in enumerate(setting.algorithms):
         regret = np.concatenate([o[k][0] for o in out])
