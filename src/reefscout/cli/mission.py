@@ -141,6 +141,9 @@ def mission_reproduce(
     hard: bool = typer.Option(True, "--hard/--soft", help="pipeline only: give the mission "
                               "each cell's most frequent topic (one-hot) or its topic "
                               "proportions."),
+    textures: str = typer.Option("procedural", help="pipeline only: the rendered classes' "
+                                 "textures, 'procedural' or 'real' (quilted from the TagLab "
+                                 "mosaic's human-labelled classes in ../shared/data)."),
     seed: int = typer.Option(0, help="Base seed (pipeline: the first mission seed)."),
     reward: str = typer.Option("beta", help=REWARD_HELP + " (tables, pipeline)"),
     prior: str | None = typer.Option(None, help=PRIOR_HELP),
@@ -210,12 +213,20 @@ def mission_reproduce(
                              "world (pick it with --world-seed)")
         mission = {"reward": rw, "prior": prior_ab}
         mission["image_targets"] = parse_targets(image_targets)
+        textures = parse_one(textures, ("procedural", "real"), "textures")
+        pipeline = {"hard": hard} | ({"textures": "real"} if textures == "real" else {})
+        if textures == "real":
+            from ..data import shared_data_dir
+
+            if shared_data_dir() is None:
+                raise InputError("--textures real quilts the classes' textures from the TagLab "
+                                 "mosaic: neither $REEFSCOUT_DATA nor ../shared/data exists")
         with reporting("missions") as say:
             folder = run_pipeline_missions(
                 out / "pipeline", seeds=missions or (2 if quick else 20), first_seed=seed,
                 world=world, world_seed=ws, bandwidth_kbps=kbps, selector=selector,
                 sources=parse_list(sources, SOURCES, "sources"), cluster=cluster,
-                mission=mission, pipeline={"hard": hard}, progress=say)
+                mission=mission, pipeline=pipeline, progress=say)
     elif what == "labels":
         from ..experiments.labels import DEV_SEEDS, HELDOUT_SEEDS, default_arms, run_labels
 

@@ -178,16 +178,23 @@ class PerceptionPipeline(FramePipeline):
     water : water type of the rendered frames
     width, height : image size in pixels (60 degree horizontal field of view)
     altitude_m : camera height above the sea floor
+    textures : the rendered classes' textures: None (procedural), ``"real"`` (quilted from the
+        TagLab mosaic's labelled classes in ``../shared/data``:
+        :func:`~reefscout.world.texture_bank.taglab_texture_tiles`) or the tiles themselves
+        (:class:`~reefscout.world.render.Renderer`'s ``textures``)
     **kw : :class:`FramePipeline` parameters (``rng`` also draws the sensor noise)
     """
 
     def __init__(self, world, *, water: str = "coastal", width: int = 320, height: int = 240,
-                 altitude_m: float = 2.5, **kw) -> None:
+                 altitude_m: float = 2.5, textures=None, **kw) -> None:
         from ..world.render import Renderer
 
         super().__init__(world.grid, **kw)
         self.world = world
-        self.renderer = Renderer(world, water, CameraIntrinsics.from_fov(width, height, 60.0))
+        if isinstance(textures, str):
+            textures = _named_textures(textures, world)
+        self.renderer = Renderer(world, water, CameraIntrinsics.from_fov(width, height, 60.0),
+                                 textures=textures)
         self.altitude_m = float(altitude_m)
 
     def visit(self, cell, t: float) -> None:
@@ -199,3 +206,18 @@ class PerceptionPipeline(FramePipeline):
                                      self._g_noise, timestamp_s=t)
         self.seconds["render"] += time.perf_counter() - t0
         self.add(frame, cell)
+
+
+def _named_textures(name: str, world) -> np.ndarray:
+    """The texture tiles a name stands for (``"real"``: the TagLab bank)."""
+    from ..data import shared_data_dir
+    from ..errors import ConfigError, InputError
+    from ..world.texture_bank import taglab_texture_tiles
+
+    if name != "real":
+        raise ConfigError(f"textures={name!r}; expected 'real', tiles, or None (procedural)")
+    d = shared_data_dir()
+    if d is None:
+        raise InputError("textures='real' quilts the classes' textures from the TagLab mosaic: "
+                         "neither $REEFSCOUT_DATA nor ../shared/data exists")
+    return taglab_texture_tiles(d, world)

@@ -20,7 +20,7 @@ import numpy as np
 
 from .._validate import positive_float
 from ..camera import CameraIntrinsics, Pose
-from ..errors import ConfigError
+from ..errors import ConfigError, ShapeError, ValueRangeError
 from ..frame import Frame, FrameTruth
 from ..water import WaterType, water_type
 from ._kernels import cast_rays, fan_mask, form_and_sense, textured_albedo, wrap_coords
@@ -66,12 +66,17 @@ class Renderer:
     max_range_m : rays longer than this see open water
     rng : Generator for the texture tiles (default: derived from the world's seed)
     tolerance_m : ray casting stops when the ray is this close above the sea floor (m)
+    textures : the class texture tiles ``(K + 1, n, n, 3)`` float32 in [0, 1] (one per class,
+        then the targets'; each wraps around) instead of the procedural ones, e.g. quilted from
+        real labelled imagery (:mod:`reefscout.world.texture_bank`); each pixel is
+        ``texture_m`` metres
     """
 
     def __init__(self, world: ReefWorld, water: WaterType | str = "coastal",
                  intrinsics: CameraIntrinsics | None = None, noise: SensorNoise | None = None,
                  *, texture_m: float = 0.005, tile_px: int = 512, max_range_m: float = 40.0,
-                 rng: np.random.Generator | None = None, tolerance_m: float = 2e-4) -> None:
+                 rng: np.random.Generator | None = None, tolerance_m: float = 2e-4,
+                 textures: np.ndarray | None = None) -> None:
         self.world = world
         self.water = water_type(water)
         self.intrinsics = intrinsics or CameraIntrinsics.from_fov(640, 480, 60.0)
@@ -85,6 +90,15 @@ class Renderer:
         specs = [texture_spec(c.texture) for c in world.config.classes] + [texture_spec("fan")]
         self.tiles = [make_tile(s, g, tile_px=tile_px, pixel_m=self.texture_m)
                       for s, g in zip(specs, rng.spawn(len(specs)), strict=True)]
+        if textures is not None:
+            t = np.asarray(textures, np.float32)
+            k = len(world.config.classes) + 1
+            if t.ndim != 4 or t.shape[0] != k or t.shape[1] != t.shape[2] or t.shape[3] != 3:
+                raise ShapeError(f"textures have shape {t.shape}; expected ({k}, n, n, 3): one "
+                                 "square tile per class and one for the targets")
+            if not np.isfinite(t).all() or t.min() < 0 or t.max() > 1:
+                raise ValueRangeError("textures must be finite reflectances in [0, 1]")
+            self.tiles = list(t)
         self._tiles = np.stack(self.tiles)
         self._rays = self.intrinsics.rays(np.float32)
         self._shade = _hillshade(world.elevation_m, world.config.fine_m)
