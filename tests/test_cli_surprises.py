@@ -138,3 +138,35 @@ def test_stream_with_z_depth_matches_stream_with_the_converted_range(tmp_path, r
     a = cv2.imread(str(tmp_path / "z" / "0.png")).astype(int)
     b = cv2.imread(str(tmp_path / "r" / "0.png")).astype(int)
     assert np.abs(a - b).max() <= 2  # float32 round trip of the conversion
+
+
+def test_pixels_without_range_are_corrected_smoothly_and_marked(tmp_path, rng):
+    """A hole in the range map: `color stream` and `color correct` correct it at the nearest
+    valid range (no raw patch with a hard edge) and write where it was as NAME_invalid.png."""
+    def hole(k, r):
+        r = r.copy()
+        r[10:20, 20:30] = 0.0
+        return r
+
+    _scene(tmp_path, rng, 1, ranges=hole)
+    res = runner.invoke(app, ["color", "stream", str(tmp_path / "imgs"), "--ranges",
+                              str(tmp_path / "rngs"), "-o", str(tmp_path / "s"),
+                              "--first-iters", "5"])
+    assert res.exit_code == 0, res.output
+    mask = cv2.imread(str(tmp_path / "s" / "0_invalid.png"), cv2.IMREAD_UNCHANGED)
+    want = np.zeros((48, 64), np.uint8)
+    want[10:20, 20:30] = 255
+    np.testing.assert_array_equal(mask, want)
+    assert "NAME_invalid.png" in res.output.replace("\n", " ")
+    out = tmp_path / "c.png"
+    res = runner.invoke(app, ["color", "correct", str(tmp_path / "imgs" / "0.png"),
+                              str(tmp_path / "rngs" / "depth_0.tif"), "-o", str(out),
+                              "--iters", "5"])
+    assert res.exit_code == 0, res.output
+    np.testing.assert_array_equal(cv2.imread(str(tmp_path / "c_invalid.png"),
+                                             cv2.IMREAD_UNCHANGED), want)
+    # inside the hole the corrected colours continue those around it: no jump at its edge
+    J = cv2.imread(str(out)).astype(float)
+    raw = cv2.imread(str(tmp_path / "imgs" / "0.png")).astype(float)
+    edge = np.abs(J[9, 20:30] - J[10, 20:30]).mean()
+    assert edge < 0.5 * np.abs(raw[10, 20:30] - J[9, 20:30]).mean()

@@ -176,13 +176,18 @@ def test_bad_inputs_and_documented_behaviour(rng):
         dsc.correct(img - 1, z)
     with pytest.raises(ConfigError):
         DSCConfig(k=0.5)
-    # invalid-range pixels are passed through untouched and flagged; nothing is NaN
+    # invalid-range pixels are flagged and corrected at their nearest valid pixel's range
+    # (here 3 m everywhere: exactly the correction of the all-valid frame), or with
+    # fill_invalid=False passed through untouched; nothing is NaN
     z2 = z.copy()
     z2[0, :5] = np.nan
     z2[1, :5] = -1
     out = dsc.correct(img, z2)
-    assert not out.valid[0, :5].any() and not out.valid[1, :5].any()
-    np.testing.assert_array_equal(out.J[0, :5], img[0, :5])
+    assert not out.valid[0, :5].any() and not out.valid[1, :5].any() and out.valid[2:].all()
+    np.testing.assert_allclose(out.J, dsc.correct(img, z).J, atol=1e-6)
+    raw = dsc.correct(img, z2, fill_invalid=False)
+    np.testing.assert_array_equal(raw.J[0, :5], img[0, :5])
+    np.testing.assert_array_equal(raw.J[2:], out.J[2:])
     assert np.all(np.isfinite(out.J))
     full = dsc.correct(img, z2, intermediates=True)
     assert np.all(np.isfinite(full.direct)) and np.all(np.isfinite(full.gain))
@@ -253,3 +258,19 @@ def test_rendered_world_frames_are_corrected(small_world, rng):
         s = (Jt * est).sum(0) / (est * est).sum(0)
         return np.abs(est * s - Jt).mean()
     assert shape_err(out.J[f.valid]) < 0.7 * shape_err(f.image[f.valid])
+
+
+def test_nearest_valid_range_is_the_nearest_valid_pixels_range():
+    """Against brute force: every invalid pixel takes the range of a valid pixel at the least
+    Euclidean distance (ties: any of them)."""
+    from reefscout.color.deepseecolor import nearest_valid_range
+
+    rng = np.random.default_rng(4)
+    r = rng.uniform(1, 8, (30, 40)).astype(np.float32)
+    v = rng.random((30, 40)) > 0.7
+    out = nearest_valid_range(r, v)
+    np.testing.assert_array_equal(out[v], r[v])
+    vy, vx = np.nonzero(v)
+    for y, x in zip(*np.nonzero(~v), strict=True):
+        d2 = (vy - y) ** 2 + (vx - x) ** 2
+        assert out[y, x] in r[vy[d2 == d2.min()], vx[d2 == d2.min()]]

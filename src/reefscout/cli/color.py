@@ -126,13 +126,24 @@ def color_correct(
             save_image(tmp / "attenuation_gain.png", np.clip(g, 0, 1))
             _scales_figure(tmp / "scales.png", res, dsc, frame)
             dsc.to_json(tmp / "parameters.json")
+            if not res.valid.all():
+                _save_invalid(tmp / "invalid.png", res.valid)
         console.print(f"wrote {out}/: corrected.png, direct.png, backscatter.png, "
                       "attenuation_gain.png (log scale: black 1x, white the maximum gain), "
-                      "scales.png (the same with colour bars) and parameters.json")
+                      "scales.png (the same with colour bars) and parameters.json"
+                      + ("; invalid.png: white where the range was invalid (corrected at "
+                         "the nearest valid range)" if not res.valid.all() else ""))
     else:
         with written_atomically(out) as tmp:
             save_image(tmp, res.J)
-        console.print(f"wrote {out}")
+        said = f"wrote {out}"
+        if not res.valid.all():
+            mask = out.with_name(f"{out.stem}_invalid.png")
+            with written_atomically(mask) as tmp:
+                _save_invalid(tmp, res.valid)
+            said += (f" and {mask.name} (white: {(~res.valid).mean():.1%} of the pixels had no "
+                     "valid range and were corrected at the nearest valid one)")
+        console.print(said)
     w = dsc.water()
     console.print(f"red gain at {frame.range_m[frame.valid].max():.1f} m: "
                   f"{1 / w.attenuation(np.array([frame.range_m[frame.valid].max()]))[0, 0]:.1f}x;"
@@ -219,13 +230,28 @@ def color_stream(
                                                    depth_kind=depth_kind, hfov=hfov,
                                                    warn=False))) for i, r in pairs]
     dsc = DeepSeeColor(device=device)
+    n_marked = 0
     with written_atomically(out, folder=True) as tmp, progress_bar() as prog:
         task = prog.add_task("correcting", total=len(items))
         for k, (name, get) in enumerate(items):
             f = get()
             dsc.fit(f.image, f.range_m, valid=f.valid, iters=first_iters if k == 0 else iters,
                     resample_every=50 if k == 0 else 0)
-            save_image(tmp / f"{name}.png", dsc.correct(f.image, f.range_m, valid=f.valid).J)
+            res = dsc.correct(f.image, f.range_m, valid=f.valid)
+            save_image(tmp / f"{name}.png", res.J)
+            if not res.valid.all():
+                _save_invalid(tmp / f"{name}_invalid.png", res.valid)
+                n_marked += 1
             prog.advance(task)
         dsc.to_json(tmp / "parameters.json")
-    console.print(f"wrote {len(items)} corrected frames (NAME.png) and parameters.json to {out}")
+    console.print(f"wrote {len(items)} corrected frames (NAME.png) and parameters.json to {out}"
+                  + (f"; {n_marked} with pixels of no valid range, marked white in "
+                     "NAME_invalid.png (corrected at the nearest valid range)" if n_marked
+                     else ""))
+
+
+def _save_invalid(path, valid) -> None:
+    """White where the range was invalid, black elsewhere (8-bit PNG)."""
+    import cv2
+
+    cv2.imwrite(str(path), np.where(valid, 0, 255).astype(np.uint8))

@@ -22,6 +22,7 @@ from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 from typing import Any
 
+import cv2
 import numpy as np
 import torch
 
@@ -117,8 +118,11 @@ class DSCConfig:
 class Correction:
     """Output of :meth:`DeepSeeColor.correct` (all float32 ``(H, W, 3)`` unless noted).
 
-    J : corrected image in [0, 1]; invalid-range pixels are passed through unchanged
-    valid : (H, W) bool, range was usable (False: J is the input pixel)
+    J : corrected image in [0, 1]; invalid-range pixels are corrected at the range of their
+        nearest valid pixel (``fill_invalid=True``, the default: no raw patch with hard edges
+        in a corrected frame) or passed through unchanged (``fill_invalid=False``)
+    valid : (H, W) bool, range was usable (False: J there is an estimate or the input pixel;
+        ``reefscout color correct`` / ``color stream`` write it as ``NAME_invalid.png``)
     lost : (H, W, 3) bool, channel whose signal is gone (D <= 0 or gain capped)
     direct : ``D = I - B`` (may be negative); only with ``intermediates=True``
     backscatter : ``B(z)``; only with ``intermediates=True``
@@ -374,22 +378,28 @@ class DeepSeeColor:
 
     @torch.no_grad()
     def correct(self, image: Any, range_m: Any, *, valid: Any | None = None,
-                intermediates: bool = False) -> Correction:
+                intermediates: bool = False, fill_invalid: bool = True) -> Correction:
         """Apply the current parameters to a whole frame: ``J = (I - B(z)) exp(a(z) z)``
         (Eq. 4.2.8), clipped to [0, 1]; see :class:`Correction`.
 
         On the CPU, ``B`` and ``a(z) z`` are tabulated at :attr:`LUT_SIZE` ranges over the frame's
         range span and interpolated by a numba kernel (error < 1e-6, far below 8-bit
         quantisation); ``intermediates=True`` (or a GPU device) evaluates the torch model per
-        pixel and also returns ``D``, ``B`` and the gain.
+        pixel and also returns ``D``, ``B`` and the gain.  ``fill_invalid``: see
+        :class:`Correction`.
         """
-        return self._correct(*_prepare(image, range_m, valid), intermediates=intermediates)
+        return self._correct(*_prepare(image, range_m, valid), intermediates=intermediates,
+                             fill_invalid=fill_invalid)
 
     def _correct(self, img: np.ndarray, r: np.ndarray, v: np.ndarray, *,
-                 intermediates: bool) -> Correction:
+                 intermediates: bool, fill_invalid: bool = True) -> Correction:
         """:meth:`correct` on arrays already validated by :func:`_prepare`."""
         with torch_threads(self.threads):
-            return self._correct_pinned(img, r, v, intermediates=intermediates)
+            if not fill_invalid or v.all():
+                return self._correct_pinned(img, r, v, intermediates=intermediates)
+            res = self._correct_pinned(img, nearest_valid_range(r, v), np.ones_like(v),
+                                       intermediates=intermediates)
+            return replace(res, valid=v)
 
     @torch.no_grad()
     def _correct_pinned(self, img: np.ndarray, r: np.ndarray, v: np.ndarray, *,
@@ -417,3 +427,15 @@ class DeepSeeColor:
         return Correction(J=J.cpu().numpy(), valid=v, lost=lost.cpu().numpy(),
                           direct=D.cpu().numpy(), backscatter=B.cpu().numpy(),
                           gain=gain.cpu().numpy())
+
+
+def nearest_valid_range(range_m: np.ndarray, valid: np.ndarray) -> np.ndarray:
+    """``range_m (H, W)`` with every invalid pixel given the range of its nearest valid pixel
+    (Euclidean, through OpenCV's distance transform with pixel labels)."""
+    if valid.all():
+        return range_m
+    # labels of the zero pixels (the valid ones) run 1.. in row-major order
+    _, labels = cv2.distanceTransformWithLabels((~valid).astype(np.uint8), cv2.DIST_L2,
+                                                cv2.DIST_MASK_PRECISE,
+                                                labelType=cv2.DIST_LABEL_PIXEL)
+    return range_m[valid][labels - 1].astype(range_m.dtype)
