@@ -1,0 +1,81 @@
+"""How well the perception pipeline's colour correction holds along a stream (issue #26,
+item 5): DeepSeeColor calibrated on the first frames (pooled, as ``PerceptionPipeline``
+does), then frozen and applied to every later frame; each corrected frame is compared with
+the renderer's true colour ``J``.
+
+Per frame: the median angle (degrees) between corrected and true RGB over valid pixels, and
+the fraction of valid pixels clipped (a channel at 0 or 1 in the corrected frame where the
+true one is inside (0.02, 0.98)).  Frames follow a lawnmower survey of a booby world (raw
+frames 320 x 240 at 2.5 m, coastal water, as in the pipeline).
+
+    python scripts/stream_colour.py                  # world seed 2023, 120 frames
+    python scripts/stream_colour.py --world-seed 31 --frames 200 --json out.json
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+
+import numpy as np
+
+from reefscout.camera import CameraIntrinsics
+from reefscout.color import DeepSeeColor
+from reefscout.world import Renderer, generate_world, survey_trajectory
+
+
+def angle_deg(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Angle between RGB vectors ``(n, 3)``, degrees (0 where either is black)."""
+    na, nb = np.linalg.norm(a, axis=1), np.linalg.norm(b, axis=1)
+    ok = (na > 1e-6) & (nb > 1e-6)
+    c = np.ones(len(a))
+    c[ok] = (a[ok] * b[ok]).sum(1) / (na[ok] * nb[ok])
+    return np.degrees(np.arccos(np.clip(c, -1, 1)))
+
+
+def run(world_seed: int, frames: int, calibration_frames: int = 10, iters: int = 300,
+        water: str = "coastal") -> list[dict]:
+    world = generate_world("booby", world_seed)
+    r = Renderer(world, water, CameraIntrinsics.from_fov(320, 240, 60.0))
+    traj = survey_trajectory(world, frames, altitude_m=2.5)
+    g = np.random.default_rng([world_seed, 1])
+    fs = [r.render(traj.pose(i), g, float(traj.t_s[i])) for i in range(len(traj))]
+    dsc = DeepSeeColor(rng=np.random.default_rng(0), threads=1)
+    cal = fs[:calibration_frames]
+    dsc.fit([f.image for f in cal], [f.range_m for f in cal], iters=iters)
+    rows = []
+    for i, f in enumerate(fs):
+        J = np.clip(dsc.correct(f.image, f.range_m, valid=f.valid).J, 0, 1)
+        v = f.valid
+        est, true = J[v], f.truth.J[v]
+        inside = (true > 0.02) & (true < 0.98)
+        clipped = (((est <= 0) | (est >= 1)) & inside).any(1)
+        rows.append({"frame": i, "median_angle_deg": float(np.median(angle_deg(est, true))),
+                     "raw_median_angle_deg": float(np.median(angle_deg(f.image[v], true))),
+                     "clipped_fraction": float(clipped.mean()),
+                     "mean_range_m": float(f.range_m[v].mean())})
+    return rows
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--world-seed", type=int, default=2023)
+    ap.add_argument("--frames", type=int, default=120)
+    ap.add_argument("--json")
+    a = ap.parse_args()
+    rows = run(a.world_seed, a.frames)
+    ang = np.array([r["median_angle_deg"] for r in rows])
+    raw = np.array([r["raw_median_angle_deg"] for r in rows])
+    clip = np.array([r["clipped_fraction"] for r in rows])
+    print(f"{len(rows)} frames: median angle {np.median(ang):.2f} deg (raw {np.median(raw):.2f}),"
+          f" worst frame {ang.max():.2f}; clipped > 1 % in {(clip > 0.01).sum()} frames "
+          f"(max {clip.max():.1%})")
+    if a.json:
+        with open(a.json, "w") as fh:
+            json.dump({"world_seed": a.world_seed, "rows": rows}, fh, indent=1)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
