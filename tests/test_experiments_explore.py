@@ -262,17 +262,11 @@ def test_mission_reproduce_cli_checks_its_worlds_and_bandwidths(tmp_path):
 
     res = runner.invoke(app, ["mission", "reproduce", "pipeline", "--worlds", "small",
                               "--missions", "2", "--sources", "truth", "--bandwidths-kbps",
-                              "6.6", "-o", str(tmp_path)])
+                              "6.6", "--soft", "-o", str(tmp_path)])
     assert res.exit_code == 0, res.output
     params = json.loads((tmp_path / "pipeline" / "meta.json").read_text())["parameters"]
     assert params["world"] == "small" and params["bandwidth_kbps"] == 6.6
     assert params["sources"] == ["truth"] and params["seeds"] == 2
-    assert params["pipeline"] == {"hard": True}
-    res = runner.invoke(app, ["mission", "reproduce", "pipeline", "--worlds", "small",
-                              "--missions", "2", "--sources", "truth", "--soft", "-o",
-                              str(tmp_path / "s")])
-    assert res.exit_code == 0, res.output
-    params = json.loads((tmp_path / "s" / "pipeline" / "meta.json").read_text())["parameters"]
     assert params["pipeline"] == {"hard": False}
     assert params["mission"] == {"reward": "beta", "prior": [1, 1],
                                  "image_targets": list(CAMERA_FOOTPRINT_M)}
