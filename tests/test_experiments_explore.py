@@ -313,3 +313,21 @@ def test_mean_half_is_the_normal_95_interval_and_written_rows_round_trip(tmp_pat
     path = exp.write_rows("r.csv", [{"a": 1, "b": 2.5}, {"a": 3, "b": 4.0}], ["a"])
     with path.open() as fh:
         assert list(csv.DictReader(fh)) == [{"a": "1"}, {"a": "3"}]
+
+
+def test_results_are_stamped_with_the_code_that_started_them(tmp_path, monkeypatch):
+    """meta.json keeps the revision and source hash of the run's start: a checkout committed
+    to during a long run must not stamp the results with code that did not make them."""
+    import reefscout.runinfo as runinfo
+    from reefscout.experiments.output import ExperimentOutput
+
+    monkeypatch.setattr(runinfo, "git_revision", lambda: "a" * 40)
+    monkeypatch.setattr(runinfo, "source_fingerprint", lambda: "b" * 64)
+    exp = ExperimentOutput(tmp_path / "e", "x", 1, {"p": 1})
+    monkeypatch.setattr(runinfo, "git_revision", lambda: "c" * 40)
+    monkeypatch.setattr(runinfo, "source_fingerprint", lambda: "d" * 64)
+    exp.add(a=1)
+    exp.save("t")
+    meta = json.loads((tmp_path / "e" / "meta.json").read_text())
+    assert (meta["git_revision"], meta["source_sha256"]) == ("a" * 40, "b" * 64)
+    assert meta["status"] == "complete" and "finished_utc" in meta

@@ -49,9 +49,11 @@ class ExperimentOutput:
         self.parameters = parameters
         self.rows: list[dict[str, Any]] = []
         (self.folder / "figures").mkdir(parents=True, exist_ok=True)
-        # provenance first, so a crashed run still says what it was
-        write_json(self.folder / "meta.json", run_metadata(seed, parameters, experiment=name,
-                                                           status="running"))
+        # provenance first, so a crashed run still says what it was; taken once, at the
+        # start: the code that ran is the code that was there then (a checkout edited or
+        # committed to during a long run must not stamp its results with the later code)
+        self.meta = run_metadata(seed, parameters, experiment=name, status="running")
+        write_json(self.folder / "meta.json", self.meta)
 
     def add(self, **row: Any) -> None:
         self.rows.append(row)
@@ -76,7 +78,9 @@ class ExperimentOutput:
         self.write_rows("results.csv", self.rows, cols)
         (self.folder / "table.md").write_text(f"# {title}\n\n" + markdown_table(self.rows, cols)
                                               + (f"\n{notes}\n" if notes else ""))
-        write_json(self.folder / "meta.json", run_metadata(self.seed, self.parameters,
-                                                           experiment=self.name,
-                                                           status="complete"))
+        import datetime as _dt
+
+        write_json(self.folder / "meta.json", {
+            **self.meta, "status": "complete",
+            "finished_utc": _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds")})
         return self.folder
