@@ -75,7 +75,8 @@ def serve(
                                 "reward model and link) or 'all' (also one map)."),
     semantics: str = typer.Option("truth", help="What the robots know of the habitats: 'truth' "
                                   "(the world's classes) or 'learned' (topics of their own "
-                                  "perception pipelines; ~20 s of CPU per robot-mission)."),
+                                  "perception pipelines; ~20 s of CPU per robot-mission); "
+                                  "--semantic-map makes it 'map'."),
     semantic_map: Path | None = typer.Option(None, help="Fly the new mission on this semantic "
                                              "map of --world (`survey map`, `map build "
                                              "--world`): its topics, not the world's classes."),
