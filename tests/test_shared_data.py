@@ -120,3 +120,27 @@ def test_taglab_class_names_come_from_the_project(shared_data, tmp_path):
                                    "--pixel-m", "0.01", "--concentrations", "Acropora=0.3",
                                    "--out", str(tmp_path / "x")])
     assert res.exit_code != 0 and "Acropora" in str(res.exception)
+
+
+def test_the_chart_annotation_hits_the_neutral_rows(shared_data):
+    """Each annotated chart's six windows lie in the image and run light to dark (the
+    chart's neutral row), in the dataset's colour-balanced look where it exists: lightness
+    never rises by more than 0.02 from one patch to the next (measured: one rise of 0.006) and
+    falls by > 0.2 overall (measured 0.25-0.50)."""
+    import json
+    from importlib import resources
+
+    from reefscout.io import load_image
+
+    with resources.as_file(resources.files("reefscout.experiments") / "data"
+                           / "seathru_charts.json") as p:
+        frames = json.loads(p.read_text())["frames"]
+    for _fid, a in frames.items():
+        im = load_image(shared_data / "seathru" / "images" / a["images"][-1])
+        for c in a["charts"]:
+            y, h = int(round(c["y"])), c["half"]
+            rgb = np.array([im[y - h:y + h + 1, int(round(x)) - h:int(round(x)) + h + 1]
+                            .reshape(-1, 3).mean(0) for x in c["x"]])
+            assert rgb.shape == (6, 3) and np.isfinite(rgb).all()
+            L = rgb.mean(1)
+            assert np.all(np.diff(L) < 0.02) and L[0] - L[-1] > 0.2, (a["images"], c["name"], L)
