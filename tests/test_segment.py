@@ -37,7 +37,7 @@ def test_scores_are_the_ami_of_the_maps_returned_and_colour_finds_two_colours(rn
         assert res.ami[name] == pytest.approx(ami(res.mask[ok], pred[ok]))
     # cells straddling the boundary mix the two colours: k-means is near-perfect, not exact
     assert res.ami["k-means (CIELAB)"] > 0.8
-    assert segment_image(img, None, width=160).ami["topic model"] is None
+    assert segment_image(img, None, width=160, cell_m=0.24).ami["topic model"] is None
 
 
 def test_map_segment_command_pairs_masks_by_name(tmp_path, rng):
@@ -48,8 +48,8 @@ def test_map_segment_command_pairs_masks_by_name(tmp_path, rng):
     cv2.imwrite(str(tmp_path / "m" / "a_label.png"), mask.astype(np.uint8))
     runner = CliRunner()
     res = runner.invoke(app, ["map", "segment", str(tmp_path / "a.png"), str(tmp_path / "b.png"),
-                              "--labels", str(tmp_path / "m"), "--width", "120", "-o",
-                              str(tmp_path / "out")])
+                              "--labels", str(tmp_path / "m"), "--width", "120",
+                              "--cell-m", "0.24", "-o", str(tmp_path / "out")])
     assert res.exit_code == 0, res.output
     table = (tmp_path / "out" / "table.md").read_text()
     assert "a.png" in table and "b.png" in table and "Mean AMI over 1 labelled" in table

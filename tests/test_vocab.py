@@ -50,7 +50,7 @@ def test_vocab_build_is_a_k_majority_fixed_point_and_maps_with_it(tmp_path, rng)
         maj = np.packbits((2 * bits[w2 == k].sum(0) > (w2 == k).sum()).astype(np.uint8))
         np.testing.assert_array_equal(maj, v2.centres[k])
     res = runner.invoke(app, ["map", "segment", str(tmp_path / "imgs" / "0.png"), "--vocab",
-                              str(tmp_path / "v.npz"), "--width", "160",
+                              str(tmp_path / "v.npz"), "--width", "160", "--cell-m", "0.24",
                               "-o", str(tmp_path / "seg")])
     assert res.exit_code == 0, res.output
 
