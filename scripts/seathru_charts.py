@@ -27,7 +27,7 @@ THESIS_3374 = {"raw": (17, 16, 15, 17), "Sea-thru": (4, 3, 5, 3), "DeepSeeColor"
 
 
 def patch_error(img: np.ndarray, x: float, y: float, half: int) -> float:
-    xi, yi = int(round(x)), int(round(y))
+    xi, yi = round(x), round(y)
     rgb = img[yi - half:yi + half + 1, xi - half:xi + half + 1].reshape(-1, 3).mean(0)
     c = rgb.sum() / (np.sqrt(3) * np.linalg.norm(rgb) + 1e-12)
     return float(np.degrees(np.arccos(np.clip(c, -1, 1))))

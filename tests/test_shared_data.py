@@ -138,8 +138,8 @@ def test_the_chart_annotation_hits_the_neutral_rows(shared_data):
     for _fid, a in frames.items():
         im = load_image(shared_data / "seathru" / "images" / a["images"][-1])
         for c in a["charts"]:
-            y, h = int(round(c["y"])), c["half"]
-            rgb = np.array([im[y - h:y + h + 1, int(round(x)) - h:int(round(x)) + h + 1]
+            y, h = round(c["y"]), c["half"]
+            rgb = np.array([im[y - h:y + h + 1, round(x) - h:round(x) + h + 1]
                             .reshape(-1, 3).mean(0) for x in c["x"]])
             assert rgb.shape == (6, 3) and np.isfinite(rgb).all()
             L = rgb.mean(1)
