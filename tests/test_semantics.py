@@ -429,6 +429,13 @@ def test_frozen_words_keep_their_counts_and_memory_stays_bounded(two_texture_run
     m.check_counts()
     assert np.array_equal(before[0], m.nck[: m.n_cells]) and np.array_equal(before[1], m.nkw)
     assert np.all(m.head[m._recent] >= 0)  # the last frame's cells stay live
+    # the frozen tallies grow with the cell tables (a survey reaching new ground after a
+    # freeze): nothing lost, counts still add up, and a save holds every cell's tally
+    tallies = m.frozen_nck[: m.n_cells].copy()
+    m._alloc_cells(2 * len(m.head))
+    assert len(m.frozen_nck) == len(m.head)
+    np.testing.assert_array_equal(m.frozen_nck[: m.n_cells], tallies)
+    m.check_counts()
     m.save(tmp_path / "frozen")
     back = TopicModel.load(tmp_path / "frozen")
     back.check_counts()

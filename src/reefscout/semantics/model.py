@@ -179,6 +179,11 @@ class TopicModel:
             nck[: self.n_cells] = self.nck[: self.n_cells]
             nbr[: self.n_cells] = self.nbr[: self.n_cells]
         self.head, self.nck, self.nbr = head, nck, nbr
+        frozen = getattr(self, "frozen_nck", None)
+        if frozen is not None and len(frozen):  # frozen tallies grow with the cells
+            grown = np.zeros((cap, K), np.int32)
+            grown[: len(frozen)] = frozen
+            self.frozen_nck = grown
 
     def _cells_for(self, keys: np.ndarray) -> tuple[np.ndarray, int]:
         """Cell ids of ``keys (n, 3)``, creating (and linking the neighbourhoods of) new ones."""
@@ -323,10 +328,8 @@ class TopicModel:
         fw = frozen[self.cell[:n]]
         if not fw.any():
             return 0
-        if len(self.frozen_nck) < len(self.head):
-            grown = np.zeros((len(self.head), self.config.k_max), np.int32)
-            grown[: len(self.frozen_nck)] = self.frozen_nck
-            self.frozen_nck = grown
+        if not len(self.frozen_nck):  # the first freeze: from now on grown with the cells
+            self.frozen_nck = np.zeros((len(self.head), self.config.k_max), np.int32)
         z, w, c = self.z[:n][fw], self.word[:n][fw], self.cell[:n][fw]
         np.add.at(self.frozen_nkw, (z, w), 1)
         np.add.at(self.frozen_nck, (c, z), 1)
