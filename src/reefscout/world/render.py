@@ -88,9 +88,11 @@ class Renderer:
         if rng is None:
             rng = np.random.default_rng([world.seed or 0, 7])
         specs = [texture_spec(c.texture) for c in world.config.classes] + [texture_spec("fan")]
-        self.tiles = [make_tile(s, g, tile_px=tile_px, pixel_m=self.texture_m)
-                      for s, g in zip(specs, rng.spawn(len(specs)), strict=True)]
-        if textures is not None:
+        tile_rngs = rng.spawn(len(specs))  # spawned either way: the warp below draws after them
+        if textures is None:
+            self.tiles = [make_tile(s, g, tile_px=tile_px, pixel_m=self.texture_m)
+                          for s, g in zip(specs, tile_rngs, strict=True)]
+        else:
             t = np.asarray(textures, np.float32)
             k = len(world.config.classes) + 1
             if t.ndim != 4 or t.shape[0] != k or t.shape[1] != t.shape[2] or t.shape[3] != 3:
