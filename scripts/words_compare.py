@@ -26,8 +26,7 @@ import numpy as np
 
 from reefscout.data import shared_data_dir
 from reefscout.experiments.segment import segment_image
-from reefscout.io import load_image, load_label_raster
-from reefscout.world.mosaic import TAGLAB_2014_CROP
+from reefscout.world.mosaic import load_taglab_2014_crop
 
 VARIANTS = {
     "first version (hue, intensity)": {"colour": "hue", "texture": False, "patch_m": None},
@@ -40,9 +39,7 @@ QUADRANTS = {"dev": (0, 1), "held-out": (2, 3)}
 
 
 def taglab_quadrants(which) -> list[tuple[np.ndarray, np.ndarray]]:
-    d = shared_data_dir()
-    rgb = load_image(d / "taglab" / "2014_RGB_cropped_2.png")
-    lab = load_label_raster(d / "taglab" / "2014_label.png").labels[TAGLAB_2014_CROP][::2, ::2]
+    rgb, lab = load_taglab_2014_crop(shared_data_dir())
     out = []
     for q in which:
         r, c = divmod(q, 2)

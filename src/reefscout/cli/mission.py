@@ -215,12 +215,10 @@ def mission_reproduce(
         mission["image_targets"] = parse_targets(image_targets)
         textures = parse_one(textures, ("procedural", "real"), "textures")
         pipeline = {"hard": hard} | ({"textures": "real"} if textures == "real" else {})
-        if textures == "real":
-            from ..data import shared_data_dir
+        if textures == "real":  # before any mission: the workers would find it missing late
+            from ..world.texture_bank import taglab_data_dir
 
-            if shared_data_dir() is None:
-                raise InputError("--textures real quilts the classes' textures from the TagLab "
-                                 "mosaic: neither $REEFSCOUT_DATA nor ../shared/data exists")
+            taglab_data_dir()
         with reporting("missions") as say:
             folder = run_pipeline_missions(
                 out / "pipeline", seeds=missions or (2 if quick else 20), first_seed=seed,

@@ -210,14 +210,9 @@ class PerceptionPipeline(FramePipeline):
 
 def _named_textures(name: str, world) -> np.ndarray:
     """The texture tiles a name stands for (``"real"``: the TagLab bank)."""
-    from ..data import shared_data_dir
-    from ..errors import ConfigError, InputError
-    from ..world.texture_bank import taglab_texture_tiles
+    from ..errors import ConfigError
+    from ..world.texture_bank import taglab_data_dir, taglab_texture_tiles
 
     if name != "real":
         raise ConfigError(f"textures={name!r}; expected 'real', tiles, or None (procedural)")
-    d = shared_data_dir()
-    if d is None:
-        raise InputError("textures='real' quilts the classes' textures from the TagLab mosaic: "
-                         "neither $REEFSCOUT_DATA nor ../shared/data exists")
-    return taglab_texture_tiles(d, world)
+    return taglab_texture_tiles(taglab_data_dir(), world)

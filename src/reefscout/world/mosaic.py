@@ -14,7 +14,8 @@ from ..errors import InputError
 from .habitat import HabitatClass
 from .reef import ReefWorld, world_from_labels
 
-__all__ = ["TAGLAB_2014_CROP", "taglab_2014_photo_world", "world_from_mosaic"]
+__all__ = ["TAGLAB_2014_CROP", "TAGLAB_2014_CROP_PX_M", "load_taglab_2014_crop",
+           "taglab_2014_photo_world", "world_from_mosaic"]
 
 _TEXTURES = ("sand", "reef", "rock", "seagrass", "anomaly")
 
@@ -66,9 +67,21 @@ def taglab_2014_photo_world(data_dir, pixel_m: float = 0.03, target_class: int =
     """The photo world of the TagLab 2014 plot in ``../shared/data`` (its orthomosaic crop and
     labels), rescaled to ``pixel_m`` (0.03: a 30 m x 30 m site); ``target_class`` 1, the
     plot's second most common class, is the target."""
+    rgb, lab = load_taglab_2014_crop(data_dir)
+    return world_from_mosaic(rgb, lab, pixel_m, target_class, seed=seed, name="photo-2014")
+
+
+#: metres per pixel of the TagLab 2014 crop (the 1.275 mm label map, 2x downsampled)
+TAGLAB_2014_CROP_PX_M = 0.00255
+
+
+def load_taglab_2014_crop(data_dir) -> tuple[np.ndarray, np.ndarray]:
+    """The TagLab 2014 orthomosaic crop in ``data_dir`` (``../shared/data``) and its labels
+    on the same pixels: ``(rgb (1000, 1000, 3) float [0, 1], labels (1000, 1000) int)``,
+    :data:`TAGLAB_2014_CROP_PX_M` metres per pixel."""
     from ..io import load_image, load_label_raster
 
     d = data_dir / "taglab"
     rgb = load_image(d / "2014_RGB_cropped_2.png")
     lab = load_label_raster(d / "2014_label.png").labels[TAGLAB_2014_CROP][::2, ::2]
-    return world_from_mosaic(rgb, lab, pixel_m, target_class, seed=seed, name="photo-2014")
+    return rgb, lab

@@ -21,7 +21,19 @@ import numpy as np
 from .._validate import positive_float, positive_int, probability
 from ..errors import InputError
 
-__all__ = ["quilt_tile", "real_texture_tiles", "taglab_texture_tiles"]
+__all__ = ["quilt_tile", "real_texture_tiles", "taglab_data_dir", "taglab_texture_tiles"]
+
+
+def taglab_data_dir():
+    """``../shared/data`` (or ``$REEFSCOUT_DATA``), where the TagLab mosaic the real textures
+    are quilted from lives; a clear :class:`~reefscout.errors.InputError` without it."""
+    from ..data import shared_data_dir
+
+    d = shared_data_dir()
+    if d is None:
+        raise InputError("real textures are quilted from the TagLab mosaic: neither "
+                         "$REEFSCOUT_DATA nor ../shared/data exists")
+    return d
 
 
 def _candidates(mask: np.ndarray, patch_px: int, purity: float) -> np.ndarray:
@@ -113,13 +125,10 @@ def taglab_texture_tiles(data_dir, world, *, texture_m: float = 0.005, tile_px: 
     """:func:`real_texture_tiles` for ``world`` from the TagLab 2014 orthomosaic crop and its
     labels in ``data_dir`` (``../shared/data``: 2.55 mm per pixel; non-commercial data, read
     at run time, never shipped)."""
-    from ..io import load_image, load_label_raster
-    from .mosaic import TAGLAB_2014_CROP
+    from .mosaic import TAGLAB_2014_CROP_PX_M, load_taglab_2014_crop
 
-    d = data_dir / "taglab"
-    rgb = load_image(d / "2014_RGB_cropped_2.png")
-    lab = load_label_raster(d / "2014_label.png").labels[TAGLAB_2014_CROP][::2, ::2]
+    rgb, lab = load_taglab_2014_crop(data_dir)
     area = np.bincount(np.asarray(world.cell_labels).ravel(), minlength=world.n_classes)
-    return real_texture_tiles(rgb, lab, 0.00255, area[: world.n_classes],
+    return real_texture_tiles(rgb, lab, TAGLAB_2014_CROP_PX_M, area[: world.n_classes],
                               np.random.default_rng([seed, 26]), texture_m=texture_m,
                               tile_px=tile_px)
