@@ -11,31 +11,18 @@ a frame's the mean over its charts.
 
 from __future__ import annotations
 
-import json
 import sys
-from importlib import resources
 
 import numpy as np
 
 from reefscout.color import DeepSeeColor
 from reefscout.color.baselines import SeaThru, gray_world
 from reefscout.data import shared_data_dir
+from reefscout.experiments.charts import chart_annotations, chart_error_deg
 from reefscout.io import load_frame, load_image
 
 #: Table 4.1, D5_3374, per chart (four charts; the full-resolution frame): raw / Sea-thru / DSC
 THESIS_3374 = {"raw": (17, 16, 15, 17), "Sea-thru": (4, 3, 5, 3), "DeepSeeColor": (9, 10, 10, 11)}
-
-
-def patch_error(img: np.ndarray, x: float, y: float, half: int) -> float:
-    xi, yi = round(x), round(y)
-    rgb = img[yi - half:yi + half + 1, xi - half:xi + half + 1].reshape(-1, 3).mean(0)
-    c = rgb.sum() / (np.sqrt(3) * np.linalg.norm(rgb) + 1e-12)
-    return float(np.degrees(np.arccos(np.clip(c, -1, 1))))
-
-
-def frame_error(img: np.ndarray, charts: list[dict]) -> float:
-    return float(np.mean([np.mean([patch_error(img, x, c["y"], c["half"]) for x in c["x"]])
-                          for c in charts]))
 
 
 def main() -> int:
@@ -43,9 +30,7 @@ def main() -> int:
     if d is None:
         print("needs ../shared/data (the Sea-thru frames)")
         return 1
-    with resources.as_file(resources.files("reefscout.experiments") / "data"
-                           / "seathru_charts.json") as p:
-        ann = json.loads(p.read_text())["frames"]
+    ann = chart_annotations()
     print("| frame | raw | manual balance | gray-world | Sea-thru | DeepSeeColor |")
     print("|---|---|---|---|---|---|")
     for fid, a in ann.items():
@@ -53,15 +38,15 @@ def main() -> int:
         f = load_frame(st / "images" / a["images"][0], st / "depth" / f"depth_{fid}.tif",
                        resample="nearest")
         charts = a["charts"]
-        row = {"raw": frame_error(f.image, charts)}
-        row["manual balance"] = (frame_error(load_image(st / "images" / a["images"][1]), charts)
+        row = {"raw": chart_error_deg(f.image, charts)}
+        row["manual balance"] = (chart_error_deg(load_image(st / "images" / a["images"][1]), charts)
                                  if len(a["images"]) > 1 else float("nan"))
-        row["gray-world"] = frame_error(gray_world(f.image), charts)
+        row["gray-world"] = chart_error_deg(gray_world(f.image), charts)
         s = SeaThru(rng=np.random.default_rng(0)).fit(f.image, f.range_m, valid=f.valid)
-        row["Sea-thru"] = frame_error(s.correct(f.image, f.range_m, valid=f.valid).J, charts)
+        row["Sea-thru"] = chart_error_deg(s.correct(f.image, f.range_m, valid=f.valid).J, charts)
         dsc = DeepSeeColor(rng=np.random.default_rng(0)).fit(f.image, f.range_m, valid=f.valid,
                                                              iters=800)
-        row["DeepSeeColor"] = frame_error(dsc.correct(f.image, f.range_m, valid=f.valid).J,
+        row["DeepSeeColor"] = chart_error_deg(dsc.correct(f.image, f.range_m, valid=f.valid).J,
                                           charts)
         print(f"| {fid} | " + " | ".join(f"{v:.1f}" if np.isfinite(v) else "-"
                                          for v in row.values()) + " |", flush=True)

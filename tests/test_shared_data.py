@@ -127,20 +127,13 @@ def test_the_chart_annotation_hits_the_neutral_rows(shared_data):
     chart's neutral row), in the dataset's colour-balanced look where it exists: lightness
     never rises by more than 0.02 from one patch to the next (measured: one rise of 0.006) and
     falls by > 0.2 overall (measured 0.25-0.50)."""
-    import json
-    from importlib import resources
-
+    from reefscout.experiments.charts import chart_annotations, neutral_rgb
     from reefscout.io import load_image
 
-    with resources.as_file(resources.files("reefscout.experiments") / "data"
-                           / "seathru_charts.json") as p:
-        frames = json.loads(p.read_text())["frames"]
-    for _fid, a in frames.items():
+    for _fid, a in chart_annotations().items():
         im = load_image(shared_data / "seathru" / "images" / a["images"][-1])
         for c in a["charts"]:
-            y, h = round(c["y"]), c["half"]
-            rgb = np.array([im[y - h:y + h + 1, round(x) - h:round(x) + h + 1]
-                            .reshape(-1, 3).mean(0) for x in c["x"]])
+            rgb = neutral_rgb(im, c)
             assert rgb.shape == (6, 3) and np.isfinite(rgb).all()
             L = rgb.mean(1)
             assert np.all(np.diff(L) < 0.02) and L[0] - L[-1] > 0.2, (a["images"], c["name"], L)
