@@ -108,14 +108,16 @@ def _knn_reference(Z, obs, nu):
 
 @settings(max_examples=60, deadline=None)
 @given(st.integers(0, 2**32 - 1), st.integers(1, 12), st.integers(1, 12), st.integers(1, 4),
-       st.sampled_from([1, 2, 1000]), st.sampled_from([0, 1, 8]))
+       st.sampled_from([1, 2, 1000]), st.sampled_from([0, 1, 8]), st.booleans())
 def test_knn_kept_neighbours_match_a_search_from_scratch(seed, rows, cols, nu, tree_min,
-                                                         extra):
+                                                         extra, reuse):
     """The neighbours carried from call to call (growing masks, a shrunk one, new values at
-    the same cells), merged one by one or through the KD-tree with few extra neighbours (so
-    that ties cut off by it must be completed), give exactly the brute-force extrapolation."""
+    the same cells or at some of them), merged one by one or through the KD-tree with few
+    extra neighbours (so that ties cut off by it must be completed), and with
+    ``reuse_output`` the result updated in place row by row, give exactly the brute-force
+    extrapolation, and the same bits as a fresh extrapolator."""
     rng = np.random.default_rng(seed)
-    knn = KNNExtrapolator(nu)
+    knn = KNNExtrapolator(nu, reuse_output=reuse)
     knn._TREE_MIN, knn._TREE_EXTRA = tree_min, extra
     obs = np.zeros((rows, cols), bool)
     assert not knn(rng.random((rows, cols, 2)), obs).any()  # nothing seen: zeros
@@ -124,8 +126,13 @@ def test_knn_kept_neighbours_match_a_search_from_scratch(seed, rows, cols, nu, t
             obs &= rng.random(obs.shape) < 0.5
         else:
             obs |= rng.random(obs.shape) < rng.uniform(0, 0.3)
-        for _ in range(2):  # same mask, other values (a learned map changes)
-            Z = rng.dirichlet(np.ones(3), (rows, cols))
+        Z = rng.dirichlet(np.ones(3), (rows, cols))
+        for i in range(3):  # same mask, other values (a learned map changes), or a few
+            if i == 1:
+                Z = rng.dirichlet(np.ones(3), (rows, cols))
+            elif i == 2:
+                Z = Z.copy()
+                Z[rng.random((rows, cols)) < 0.2] = rng.dirichlet(np.ones(3))
             got = knn(Z, obs)
             np.testing.assert_allclose(got, _knn_reference(Z, obs, nu), rtol=1e-12,
                                        atol=1e-15)
@@ -793,3 +800,25 @@ def test_pipeline_does_not_depend_on_the_thread_count():
                              capture_output=True, text=True, timeout=300)
         digests.append(out.stdout.strip())
     assert len(digests[0]) == 40 and digests[0] == digests[1]
+
+
+def test_knn_reused_output_is_read_only_and_updated_in_place():
+    """``reuse_output``: the result is the extrapolator's own buffer, read-only, and the next
+    call updates it (a caller keeping a result past it must copy); without it every call
+    returns a new array."""
+    rng = np.random.default_rng(3)
+    Z = rng.dirichlet(np.ones(3), (20, 30))
+    obs = np.zeros((20, 30), bool)
+    obs[:3, :5] = True
+    knn = KNNExtrapolator(3, reuse_output=True)
+    first = knn(Z, obs)
+    kept = first.copy()
+    with pytest.raises(ValueError, match="read-only"):
+        first[0, 0, 0] = 1.0
+    obs[3, 5] = True
+    second = knn(Z, obs)
+    assert np.shares_memory(first, second)
+    assert not np.array_equal(kept, second)  # the new cell is nearer to some cells
+    np.testing.assert_array_equal(second, KNNExtrapolator(3)(Z, obs))
+    plain = KNNExtrapolator(3)
+    assert not np.shares_memory(plain(Z, obs), plain(Z, obs))

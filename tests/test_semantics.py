@@ -442,3 +442,20 @@ def test_frozen_words_keep_their_counts_and_memory_stays_bounded(two_texture_run
     assert back.n_frozen == m.n_frozen
     back.sweep(1)
     back.check_counts()
+
+
+@settings(max_examples=80, deadline=None)
+@given(st.integers(0, 2**32 - 1), st.integers(1, 300), st.sampled_from([3, 1000, 2**40]))
+def test_cell_keys_unique_as_numpy_does(seed, n, span):
+    """The one-int64-per-row unique of cell keys gives numpy's ``unique(axis=0)`` rows and
+    inverse exactly, with negative z bins and with ranges too wide to pack (the fallback)."""
+    from reefscout.semantics.model import _unique_rows
+
+    rng = np.random.default_rng(seed)
+    keys = rng.integers(-span, span, (n, 4))
+    keys[:, 0] = keys[0, 0]  # one time bin per frame, as observe() makes them
+    keys = np.concatenate([keys, keys[rng.integers(0, n, n // 2)]])  # repeats
+    got_u, got_inv = _unique_rows(keys)
+    want_u, want_inv = np.unique(keys, axis=0, return_inverse=True)
+    np.testing.assert_array_equal(got_u, want_u)
+    np.testing.assert_array_equal(got_inv.reshape(-1), want_inv.reshape(-1))

@@ -41,13 +41,15 @@ def to_float_image(image: Any, *, rgb: bool = True, name: str = "image") -> np.n
     elif arr.dtype == np.uint16:
         out = arr.astype(np.float32) / np.float32(65535)
     elif arr.dtype.kind == "f":
-        if not np.all(np.isfinite(arr)):
+        lo, hi = float(arr.min()), float(arr.max())  # NaN propagates to both
+        if not (np.isfinite(lo) and np.isfinite(hi)):
             raise ValueRangeError(f"{name} contains NaN or inf; expected finite intensities")
-        lo, hi = float(arr.min()), float(arr.max())
         if lo < -1e-6 or hi > 1 + 1e-6:
             raise ValueRangeError(f"{name} has float values in [{lo:.4g}, {hi:.4g}]; expected "
                                   "[0, 1] (scale it, or pass an integer image)")
-        out = np.clip(arr, 0, 1).astype(np.float32)
+        out = arr.astype(np.float32)  # a new array, clipped in place
+        if lo < 0 or hi > 1:
+            np.clip(out, 0, 1, out=out)
     else:
         raise DTypeError(f"{name} has dtype {arr.dtype}; expected uint8, uint16 or float in "
                          "[0, 1]")

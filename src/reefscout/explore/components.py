@@ -31,7 +31,7 @@ SELECTORS = {
 PLANNERS = {"hotspot": lambda cfg: HotspotPlanner(), "greedy": lambda cfg: GreedyPlanner()}
 #: ``cfg.predictor`` -> ``factory(cfg, source)``; the oracle reads the semantic source's
 #: whole map (``source.current()``) at every call
-EXTRAPOLATORS = {"knn": lambda cfg, source: KNNExtrapolator(3),
+EXTRAPOLATORS = {"knn": lambda cfg, source: KNNExtrapolator(3, reuse_output=True),
                  "oracle": lambda cfg, source: OracleExtrapolator(source)}
 #: ``cfg.reward`` -> ``factory(cfg, k)``
 REWARD_MODELS = {"beta": lambda cfg, k: BetaConcentration(k, *cfg.prior),

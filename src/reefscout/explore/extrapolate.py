@@ -33,16 +33,28 @@ class KNNExtrapolator:
     compared with every unobserved cell (``O(cells x new)``); many (the first call, a long
     transit) go through a scipy KD-tree over them.  Any other change of the mask starts again.
     The result is a function of the arguments alone, whatever came before.
+
+    ``reuse_output=True`` (what a mission uses) keeps the result too and returns it, read-only:
+    the next call updates it in place, recomputing only the rows whose nearest list took in a
+    new cell or holds an observed cell whose distribution changed (on a 1000 x 1000 map a few
+    new cells touch a few percent of the rows; copying 64 MB would cost more than the update).
+    A result kept past the next call must then be copied.  The values are the same bits as
+    without it.
     """
 
     name = "KNN"
     _TREE_MIN = 400  # new cells from which a KD-tree over them beats all pairs (~10 ms)
     _TREE_EXTRA = 8  # neighbours asked of it beyond nu, to see past ties
+    _TILE = 16  # reuse_output: cells a side of the tiles skipped whole when no new cell is near
 
-    def __init__(self, nu: int = 3):
+    def __init__(self, nu: int = 3, *, reuse_output: bool = False):
         self.nu = positive_int(nu, "nu")
+        self.reuse_output = bool(reuse_output)
         self._mask: np.ndarray | None = None  # the observed mask the keys are for
         self._keys: np.ndarray | None = None  # (cells, nu) int64: d2 * cells + index, sorted
+        self._out: np.ndarray | None = None  # (cells, K) the last result (reuse_output)
+        self._seen: np.ndarray | None = None  # (n,) int64 observed cells the result is for
+        self._seen_z: np.ndarray | None = None  # (n, K) their distributions then
 
     def __call__(self, Z_obs: np.ndarray, observed: np.ndarray) -> np.ndarray:
         """``Z_obs (R, C, K)`` (values at unobserved cells ignored), ``observed (R, C)`` bool
@@ -55,27 +67,63 @@ class KNNExtrapolator:
         if not observed.any() or observed.all():
             return Z_obs * observed[..., None]
         flat = observed.ravel()
+        Z2 = np.ascontiguousarray(Z_obs.reshape(observed.size, -1))
+        if self.reuse_output:
+            return self._update(Z2, observed).reshape(Z_obs.shape)
         query = np.flatnonzero(~flat)
         new = self._neighbours(observed, query)
         out = np.empty_like(Z_obs)
         # one pass over the map: observed cells copied, the others' nearest lists merged with
         # the few new cells and their weighted mean taken (memory-bound on large maps)
-        _merge_and_mean(np.ascontiguousarray(Z_obs.reshape(observed.size, -1)), flat,
-                        self._keys, new, observed.shape[1], out.reshape(observed.size, -1))
+        _merge_and_mean(Z2, flat, self._keys, new, observed.shape[1],
+                        out.reshape(observed.size, -1))
         return out
+
+    def _update(self, Z: np.ndarray, observed: np.ndarray) -> np.ndarray:
+        """``reuse_output``: bring ``self._out`` up to date in place; returns a read-only view."""
+        flat, ncols = observed.ravel(), observed.shape[1]
+        if self._out is None or self._out.shape != Z.shape:
+            self._out, self._mask = np.empty_like(Z), None  # every row below
+        new = self._neighbours(observed, None)
+        if self._keys_reset or self._keys_rebuilt:
+            # every row: the first call, a mask that shrank, or many new cells (a KD-tree)
+            _merge_and_mean(Z, flat, self._keys, new, ncols, self._out)
+            t = self._TILE
+            self._tmax = np.empty((-(-observed.shape[0] // t), -(-ncols // t)), np.int64)
+            _tile_max(self._keys, flat, ncols, t, self._tmax)
+            self._seen = np.flatnonzero(flat)
+        else:
+            old, old_z = self._seen, self._seen_z
+            dirty = old[(Z[old] != old_z).any(axis=1)] if len(old) else old
+            self._out[new] = Z[new]
+            self._out[dirty] = Z[dirty]
+            mark = np.zeros(flat.size if len(dirty) else 0, bool)
+            mark[dirty] = True
+            _update_rows(Z, flat, self._keys, new, mark, ncols, self._TILE, self._tmax,
+                         self._out)
+            self._seen = np.concatenate([old, new])
+        self._seen_z = Z[self._seen]
+        view = self._out.view()
+        view.flags.writeable = False
+        return view
 
     def _neighbours(self, observed: np.ndarray, query: np.ndarray) -> np.ndarray:
         """Update ``self._keys``, ``(cells, nu)`` sorted keys ``d2 * cells + index`` of the
         nearest observed cells of each cell in ``query`` (``_NONE`` where fewer exist), from
         the last call when ``observed`` only grew; returns the new cells still to be merged
         (a few: :func:`_merge_and_mean` merges them in its pass; many went through a tree)."""
-        if (self._mask is None or self._mask.shape != observed.shape
-                or (self._mask & ~observed).any()):
+        self._keys_rebuilt = False
+        self._keys_reset = (self._mask is None or self._mask.shape != observed.shape
+                            or bool((self._mask & ~observed).any()))
+        if self._keys_reset:
             self._mask = np.zeros_like(observed)
             self._keys = np.full((observed.size, self.nu), _NONE, np.int64)
         new = np.flatnonzero((observed & ~self._mask).ravel())
         if len(new) >= self._TREE_MIN:
+            if query is None:
+                query = np.flatnonzero(~observed.ravel())
             self._merge_from_tree(query, new, observed.shape[1])
+            self._keys_rebuilt = True
             new = new[:0]
         self._mask = observed.copy()
         return new
@@ -173,6 +221,95 @@ def _merge_and_mean(Z, observed, keys, new, ncols, out):  # pragma: no cover - c
                 out[q, k] += w * Z[key - d2 * n, k]
         for k in range(K):
             out[q, k] /= total
+
+
+@numba.njit(cache=True)
+def _tile_max(keys, observed, ncols, tile, tmax):  # pragma: no cover - compiled
+    """``tmax[i, j]``: the largest last key (farthest ``nu``-th neighbour) over the unobserved
+    cells of tile ``(i, j)`` (``tile`` x ``tile`` cells); 0 where every cell is observed."""
+    n, nu = keys.shape
+    nrows = n // ncols
+    for ti in range(tmax.shape[0]):
+        for tj in range(tmax.shape[1]):
+            best = 0
+            for qr in range(ti * tile, min((ti + 1) * tile, nrows)):
+                for qc in range(tj * tile, min((tj + 1) * tile, ncols)):
+                    q = qr * ncols + qc
+                    if not observed[q] and keys[q, nu - 1] > best:
+                        best = keys[q, nu - 1]
+            tmax[ti, tj] = best
+
+
+@numba.njit(cache=True)
+def _update_rows(Z, observed, keys, new, dirty, ncols, tile, tmax, out):  # pragma: no cover
+    """In place, the unobserved rows of ``out`` whose nearest list ``keys[q]`` takes in a cell
+    of ``new`` or holds a cell marked in ``dirty`` (empty: none); each recomputed as
+    :func:`_merge_and_mean` does.  Without dirty cells, a tile whose every cell's last
+    neighbour (``tmax``, an upper bound: keys only fall) is nearer than the new cells'
+    bounding box is skipped unread, and a row when its own is (exact: keys compare as
+    distance, then index); ``tmax`` is refreshed for the tiles read."""
+    n, nu = keys.shape
+    K = Z.shape[1]
+    nrows = n // ncols
+    m = len(new)
+    pr = np.empty(m, np.int64)
+    pc = np.empty(m, np.int64)
+    for j in range(m):
+        pr[j], pc[j] = new[j] // ncols, new[j] % ncols
+    r0 = r1 = c0 = c1 = 0
+    if m:
+        r0, r1, c0, c1 = pr.min(), pr.max(), pc.min(), pc.max()
+    check = len(dirty) > 0
+    for ti in range(tmax.shape[0]):
+        a0, a1 = ti * tile, min((ti + 1) * tile, nrows) - 1
+        tr = r0 - a1 if a1 < r0 else (a0 - r1 if a0 > r1 else 0)
+        for tj in range(tmax.shape[1]):
+            b0, b1 = tj * tile, min((tj + 1) * tile, ncols) - 1
+            tc = c0 - b1 if b1 < c0 else (b0 - c1 if b0 > c1 else 0)
+            if not check and (m == 0 or (tr * tr + tc * tc) * n > tmax[ti, tj]):
+                continue
+            best = 0
+            for qr in range(a0, a1 + 1):
+                br = r0 - qr if qr < r0 else (qr - r1 if qr > r1 else 0)
+                for qc in range(b0, b1 + 1):
+                    q = qr * ncols + qc
+                    if observed[q]:
+                        continue
+                    changed = False
+                    if m:
+                        bc = c0 - qc if qc < c0 else (qc - c1 if qc > c1 else 0)
+                        if (br * br + bc * bc) * n <= keys[q, nu - 1]:
+                            for j in range(m):
+                                dr, dc = qr - pr[j], qc - pc[j]
+                                if _insert(keys, q, (dr * dr + dc * dc) * n + new[j]):
+                                    changed = True
+                    if keys[q, nu - 1] > best:
+                        best = keys[q, nu - 1]
+                    if not changed and check:
+                        for j in range(nu):
+                            key = keys[q, j]
+                            if key == _NONE:
+                                break
+                            if dirty[key % n]:
+                                changed = True
+                                break
+                    if not changed:
+                        continue
+                    for k in range(K):
+                        out[q, k] = 0.0
+                    total = 0.0
+                    for j in range(nu):
+                        key = keys[q, j]
+                        if key == _NONE:
+                            break
+                        d2 = key // n
+                        w = 1.0 / d2
+                        total += w
+                        for k in range(K):
+                            out[q, k] += w * Z[key - d2 * n, k]
+                    for k in range(K):
+                        out[q, k] /= total
+            tmax[ti, tj] = best
 
 
 class OracleExtrapolator:

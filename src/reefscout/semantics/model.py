@@ -21,6 +21,7 @@ import time
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
+import numba
 import numpy as np
 
 from .._validate import positive_float, positive_int
@@ -46,6 +47,36 @@ def default_extractor(grid: GridSpec, vocabulary=None, **kw) -> WordExtractor:
     return WordExtractor(vocabulary, **{"patch_m": grid.cell_m / PATCHES_PER_CELL, **kw})
 
 log = logging.getLogger(__name__)
+
+
+def _unique_rows(keys: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``np.unique(keys, axis=0, return_inverse=True)`` for int64 ``keys (n, d)`` through one
+    int64 per row (a structured sort is ~20x slower); the general path when the value ranges
+    do not fit in 63 bits."""
+    lo, hi = keys.min(0), keys.max(0)
+    span = (hi - lo + 1).astype(object)  # Python ints: the product cannot overflow
+    if int(np.prod(span)) >= 2 ** 62:
+        return np.unique(keys, axis=0, return_inverse=True)
+    code = np.zeros(len(keys), np.int64)
+    for j in range(keys.shape[1]):  # lexicographic: the first column most significant
+        code = code * int(span[j]) + (keys[:, j] - lo[j])
+    _, first, inv = np.unique(code, return_index=True, return_inverse=True)
+    return keys[first], inv
+
+
+@numba.njit(cache=True)
+def _add_neighbours(nbr, pairs):  # pragma: no cover - compiled
+    """Append ``pairs[i, 1]`` to the neighbour list ``nbr[pairs[i, 0]]`` (first free slot,
+    ``-1`` marks free) unless listed already, in order; (2r + 1)^2 slots always suffice."""
+    for i in range(len(pairs)):
+        lst = nbr[pairs[i, 0]]
+        other = pairs[i, 1]
+        for j in range(len(lst)):
+            if lst[j] == other:
+                break
+            if lst[j] < 0:
+                lst[j] = other
+                break
 
 
 @dataclass(frozen=True)
@@ -186,8 +217,9 @@ class TopicModel:
             self.frozen_nck = grown
 
     def _cells_for(self, keys: np.ndarray) -> tuple[np.ndarray, int]:
-        """Cell ids of ``keys (n, 3)``, creating (and linking the neighbourhoods of) new ones."""
-        uniq, inv = np.unique(keys, axis=0, return_inverse=True)
+        """Cell ids of ``keys (n, 4)`` (time bin, z bin, row, col), creating (and linking the
+        neighbourhoods of) new ones, numbered in the keys' lexicographic order."""
+        uniq, inv = _unique_rows(keys)
         ids = np.empty(len(uniq), np.int32)
         new = []
         for j, key in enumerate(map(tuple, uniq.tolist())):
@@ -215,21 +247,17 @@ class TopicModel:
         dzs = (-1, 0, 1) if self.config.z_bin_m else (0,)
         offsets = [(dz, dr, dc) for dz in dzs for dr in range(-r, r + 1)
                    for dc in range(-r, r + 1) if (dz, dr, dc) != (0, 0, 0)]
+        pairs = []  # (cell, neighbour) in the order they are listed
+        get = self._key_to_id.get
         for cid in new_ids:
-            t, zb, row, col = (int(v) for v in self.cell_key[cid])
+            t, zb, row, col = self.cell_key[cid].tolist()
             self.nbr[cid, 0] = cid
             for dz, dr, dc in offsets:
-                other = self._key_to_id.get((t, zb + dz, row + dr, col + dc))
+                other = get((t, zb + dz, row + dr, col + dc))
                 if other is not None:
-                    self._add_neighbour(cid, other)
-                    self._add_neighbour(other, cid)
-
-    def _add_neighbour(self, cid: int, other: int) -> None:
-        lst = self.nbr[cid]
-        if other in lst:
-            return
-        free = np.flatnonzero(lst < 0)
-        lst[free[0]] = other  # (2r + 1)^2 slots always suffice
+                    pairs += ((cid, other), (other, cid))
+        if pairs:
+            _add_neighbours(self.nbr, np.array(pairs, np.int32))
 
     # -- observing --------------------------------------------------------------------------
     def observe(self, frame: Frame) -> FrameReport:
@@ -472,7 +500,8 @@ class TopicModel:
     def _perplexity(self, ids: np.ndarray, cells: np.ndarray) -> float:
         if self.n_topics == 0:
             return float(self.V)  # nothing known: uniform over the vocabulary
-        th = self._theta(cells)
+        uniq, inv = np.unique(cells, return_inverse=True)
+        th = self._theta(uniq)[inv.reshape(-1)]  # per cell once, not per word
         phi = (self.nkw[:, ids].T + self.config.beta) / (self.nk + self.V * self.config.beta)
         p = (th * phi).sum(1)
         known = th.sum(1) > 0
