@@ -10,6 +10,7 @@ frames 320 x 240 at 2.5 m, coastal water, as in the pipeline).
 
     python scripts/stream_colour.py                  # world seed 2023, 120 frames
     python scripts/stream_colour.py --world-seed 31 --frames 200 --json out.json
+    python scripts/stream_colour.py --world-seed 31 --frames 80 --intensity brightness
 """
 
 from __future__ import annotations
@@ -21,7 +22,7 @@ import sys
 import numpy as np
 
 from reefscout.camera import CameraIntrinsics
-from reefscout.color import DeepSeeColor
+from reefscout.color import DeepSeeColor, DSCConfig
 from reefscout.world import Renderer, generate_world, survey_trajectory
 
 
@@ -35,13 +36,13 @@ def angle_deg(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 
 
 def run(world_seed: int, frames: int, calibration_frames: int = 10, iters: int = 300,
-        water: str = "coastal") -> list[dict]:
+        water: str = "coastal", config=None) -> list[dict]:
     world = generate_world("booby", world_seed)
     r = Renderer(world, water, CameraIntrinsics.from_fov(320, 240, 60.0))
     traj = survey_trajectory(world, frames, altitude_m=2.5)
     g = np.random.default_rng([world_seed, 1])
     fs = [r.render(traj.pose(i), g, float(traj.t_s[i])) for i in range(len(traj))]
-    dsc = DeepSeeColor(rng=np.random.default_rng(0), threads=1)
+    dsc = DeepSeeColor(config, rng=np.random.default_rng(0), threads=1)
     cal = fs[:calibration_frames]
     dsc.fit([f.image for f in cal], [f.range_m for f in cal], iters=iters)
     rows = []
@@ -63,8 +64,10 @@ def main() -> int:
     ap.add_argument("--world-seed", type=int, default=2023)
     ap.add_argument("--frames", type=int, default=120)
     ap.add_argument("--json")
+    ap.add_argument("--intensity", choices=("channel", "brightness"), default="channel",
+                    help="DSCConfig.intensity (docs/guide/color.md)")
     a = ap.parse_args()
-    rows = run(a.world_seed, a.frames)
+    rows = run(a.world_seed, a.frames, config=DSCConfig(intensity=a.intensity))
     ang = np.array([r["median_angle_deg"] for r in rows])
     raw = np.array([r["raw_median_angle_deg"] for r in rows])
     clip = np.array([r["clipped_fraction"] for r in rows])

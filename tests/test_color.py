@@ -73,6 +73,13 @@ def test_losses_closed_forms():
     J = torch.tensor([[1.5, 0.5, 0.5], [0.5, 0.5, 0.5]])
     assert float(saturation_loss(J, w)) == pytest.approx(0.25 / 2 / 3)
     assert float(intensity_loss(J, w)) == pytest.approx((1.0 - 0.5) ** 2 / 3)  # R mean is 1
+    # brightness only: the mean over channels, (2/3 - 1/2)^2; a colour cast of the same
+    # brightness costs nothing
+    assert float(intensity_loss(J, w, per_channel=False)) == pytest.approx((2 / 3 - 0.5) ** 2)
+    cast = torch.tensor([[0.7, 0.5, 0.3]]).repeat(2, 1)
+    assert float(intensity_loss(cast, w, per_channel=False)) == pytest.approx(0.0, abs=1e-12)
+    with pytest.raises(ConfigError, match="intensity='grey'"):
+        DSCConfig(intensity="grey")
     # a channel-wise gain of 2 doubles the spread: (2s - s)^2
     Dv = torch.tensor([[0.1, 0.2, 0.3], [0.3, 0.4, 0.5]])
     s = 0.1

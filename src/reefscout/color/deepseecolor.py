@@ -78,6 +78,12 @@ class DSCConfig:
     max_gain : cap on the attenuation gain exp(a z) applied by :meth:`DeepSeeColor.correct`;
         pixels that hit it are flagged ``lost`` (the signal is gone, amplifying is noise)
     intensity_target : mean corrected intensity per channel (0.5 in Eq. 4.2.9)
+    intensity : ``"channel"`` (Eq. 4.2.9, the default: every channel's mean pulled to the
+        target, a grey-world balance) or ``"brightness"`` (only the mean over channels, so
+        the colour balance is left to the physics, the range-chroma term).  Neither wins
+        everywhere: "brightness" is better on scenes that are not grey on average (streams,
+        the TagLab true colour, the real charts) and much worse on grey ones; the ablation
+        is in docs/guide/color.md
     lr_final, anneal_min_iters : a :meth:`DeepSeeColor.fit` of at least ``anneal_min_iters``
         iterations decays the learning rate geometrically to ``lr * lr_final`` (the losses are
         piecewise linear: constant-step Adam hovers around the optimum); streaming
@@ -94,6 +100,7 @@ class DSCConfig:
     w_range_chroma: float = 1.0
     max_gain: float = 100.0
     intensity_target: float = 0.5
+    intensity: str = "channel"
     lr_final: float = 0.05
     anneal_min_iters: int = 100
 
@@ -103,6 +110,9 @@ class DSCConfig:
         positive_float(self.lr, "lr")
         positive_int(self.n_samples, "n_samples", allow_zero=True)
         positive_int(self.n_range_bins, "n_range_bins")
+        if self.intensity not in ("channel", "brightness"):
+            raise ConfigError(f"intensity={self.intensity!r}; expected 'channel' or "
+                              "'brightness'")
         for n in ("w_saturation", "w_intensity", "w_variation", "w_range_chroma"):
             positive_float(getattr(self, n), n, allow_zero=True)
         if positive_float(self.max_gain, "max_gain") < 1:
@@ -111,7 +121,8 @@ class DSCConfig:
     @classmethod
     def thesis(cls, **changes: Any) -> DSCConfig:
         """The losses exactly as in the thesis (unit weights, no range-chroma term)."""
-        return replace(cls(w_variation=1.0, w_range_chroma=0.0), **changes)
+        return replace(cls(w_variation=1.0, w_range_chroma=0.0, intensity="channel"),
+                       **changes)
 
 
 @dataclass(frozen=True, eq=False)
@@ -298,7 +309,8 @@ class DeepSeeColor:
         J = D * torch.exp(self.ac.log_gain(z))  # Eq. (4.2.8)
         terms = {
             "saturation": saturation_loss(J, w),
-            "intensity": intensity_loss(J, w, cfg.intensity_target),
+            "intensity": intensity_loss(J, w, cfg.intensity_target,
+                                        cfg.intensity == "channel"),
             "variation": variation_loss(J, D, w),
         }
         l_ac = (cfg.w_saturation * terms["saturation"] + cfg.w_intensity * terms["intensity"]

@@ -32,9 +32,16 @@ def saturation_loss(J: torch.Tensor, w: torch.Tensor) -> torch.Tensor:
     return _wmean(torch.relu(J - 1.0) ** 2, w).mean()
 
 
-def intensity_loss(J: torch.Tensor, w: torch.Tensor, target: float = 0.5) -> torch.Tensor:
-    """``1/3 sum_c (mean(J_c) - 0.5)^2``: a gray-world white balance (Eq. 4.2.9)."""
-    return ((_wmean(J, w) - target) ** 2).mean()
+def intensity_loss(J: torch.Tensor, w: torch.Tensor, target: float = 0.5,
+                   per_channel: bool = True) -> torch.Tensor:
+    """``1/3 sum_c (mean(J_c) - 0.5)^2``: a gray-world white balance (Eq. 4.2.9).
+
+    ``per_channel=False``: ``(mean_c mean(J_c) - 0.5)^2``, the brightness alone, which leaves
+    the colour balance to the other terms (a scene need not be grey on average)."""
+    m = _wmean(J, w)
+    if not per_channel:
+        return (m.mean() - target) ** 2
+    return ((m - target) ** 2).mean()
 
 
 def variation_loss(J: torch.Tensor, D: torch.Tensor, w: torch.Tensor) -> torch.Tensor:
