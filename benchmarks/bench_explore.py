@@ -215,18 +215,24 @@ def _large_map(R: int, C: int, rng) -> tuple[dict, float]:
              for r in range(0, R, 6) for c in range(width)]
     seen = np.zeros((R, C), bool)
     seen[tuple(np.array(order[:1500]).T)] = True
-    knn = KNNExtrapolator(3)
-    knn(Z, seen)
-    steps = iter(range(1500, len(order) - 5, 5))
+    obs = seen.copy()
 
-    def grow():
-        i = next(steps)
-        obs = seen.copy()
-        obs[tuple(np.array(order[1500:i + 5]).T)] = True
-        return knn(Z, obs)
+    def timed(knn) -> float:
+        """Seconds per update of ``knn`` by 5 new cells along the lawnmower."""
+        obs[:] = seen
+        knn(Z, obs)
+        steps = iter(range(1500, len(order) - 5, 5))
 
-    grow()  # compiled
-    t_knn = timeit(grow, 10)
+        def grow():
+            i = next(steps)
+            obs[tuple(np.array(order[i:i + 5]).T)] = True
+            return knn(Z, obs)
+
+        grow()  # compiled
+        return timeit(grow, 10)
+
+    t_copy = timed(KNNExtrapolator(3))  # a new array per call
+    t_knn = timed(KNNExtrapolator(3, reuse_output=True))  # what a mission uses
     Zt = KNNExtrapolator(3)(Z, seen)
     area = dilate(seen, round(cfg.lengthscale_m / 0.5))
     model = make_reward_model(cfg, 8)
@@ -249,7 +255,7 @@ def _large_map(R: int, C: int, rng) -> tuple[dict, float]:
     decide()
     t_dec = timeit(decide, 3)
     mb = sum(a.nbytes for a in (Z, Zt, Rmap, seen, area)) / 2**20
-    return {"knn": t_knn, "plan": t_plan, "dec": t_dec}, mb
+    return {"knn": t_knn, "knn_new": t_copy, "plan": t_plan, "dec": t_dec}, mb
 
 
 def _large_maps(rng, sizes=((90, 120), (250, 250), (500, 500), (1000, 1000))) -> list[dict]:
@@ -262,6 +268,7 @@ def _large_maps(rng, sizes=((90, 120), (250, 250), (500, 500), (1000, 1000))) ->
     (:class:`PlanValuation`); memory is the map arrays a mission holds (Z, Zt, R, masks)."""
     rows, first = [], None
     what = {"knn": ("KNN extrapolation update, 5 new cells", 0.010, "ms"),
+            "knn_new": ("  the same, a new array each call (reuse_output=False)", 0.010, "ms"),
             "plan": ("hotspot plan, horizon 1200 cells", 0.050, "ms"),
             "dec": ("EBRM query decision (16 samples, fresh valuation)", 1.0, "s")}
     for R, C in sizes:

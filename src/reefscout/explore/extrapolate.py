@@ -113,12 +113,14 @@ class KNNExtrapolator:
         the last call when ``observed`` only grew; returns the new cells still to be merged
         (a few: :func:`_merge_and_mean` merges them in its pass; many went through a tree)."""
         self._keys_rebuilt = False
-        self._keys_reset = (self._mask is None or self._mask.shape != observed.shape
-                            or bool((self._mask & ~observed).any()))
+        self._keys_reset = self._mask is None or self._mask.shape != observed.shape
+        if not self._keys_reset:  # one pass: the new cells, and whether any was dropped
+            new, shrunk = _grown(self._mask.ravel(), observed.ravel())
+            self._keys_reset = shrunk
         if self._keys_reset:
             self._mask = np.zeros_like(observed)
             self._keys = np.full((observed.size, self.nu), _NONE, np.int64)
-        new = np.flatnonzero((observed & ~self._mask).ravel())
+            new = np.flatnonzero(observed.ravel())
         if len(new) >= self._TREE_MIN:
             if query is None:
                 query = np.flatnonzero(~observed.ravel())
@@ -148,6 +150,25 @@ class KNNExtrapolator:
 
 
 _NONE = np.iinfo(np.int64).max  # no neighbour (fewer than nu observed cells)
+
+
+@numba.njit(cache=True)
+def _grown(old, now):  # pragma: no cover - compiled
+    """``(cells in now but not in old, whether old holds a cell now lacks)`` of two flat
+    bool masks, in one pass."""
+    count = 0
+    for i in range(len(now)):
+        if now[i] and not old[i]:
+            count += 1
+        elif old[i] and not now[i]:
+            return np.zeros(0, np.int64), True
+    out = np.empty(count, np.int64)
+    j = 0
+    for i in range(len(now)):
+        if now[i] and not old[i]:
+            out[j] = i
+            j += 1
+    return out, False
 
 
 @numba.njit(cache=True)
