@@ -33,8 +33,9 @@ def test_the_extending_examples_are_short_and_leave_explore_alone():
 
 
 @pytest.mark.slow
+@pytest.mark.timeout(1800)  # 127 s idle; make test-all runs it beside three other workers
 def test_the_demo_page_states_what_the_demo_prints(tmp_path):
-    """docs/guide/demo.md's seed-0 line is the demo's own result (about a minute)."""
+    """docs/guide/demo.md's seed-0 line is the demo's own result (about two minutes)."""
     import json
 
     from reefscout.experiments.demo import run_demo

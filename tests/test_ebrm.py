@@ -41,10 +41,13 @@ def test_table_5_11_in_full_and_the_bayes_ebrm_target():
     assert by["Bayes-EBRM"].mean <= 17.5
 
 
-@pytest.mark.slow
-@pytest.mark.timeout(3600)  # 4 algorithms x 5000 trials x 1000 turns in one process
-def test_table_5_12_in_full():
-    res = run_trials(GaussianBandit(10), [BayesEBRM, AnytimeEBRM, KGStar, VIDS], 1000, 5000,
+@pytest.mark.slow  # ~3 min: make test-all
+def test_gaussian_ebrm_and_baselines_match_table_5_12_on_fewer_trials():
+    """Table 5.12 on 200 of its 5000 trials (the full table, ~80 min on one core, is
+    ``reefscout olp reproduce table-5.12``, docs/guide/olp.md: Bayes-EBRM 49.6 +- 0.6).
+    At 200 trials each mean's standard error is ~2.5-4, so this checks every algorithm
+    against its published figure to about +- 8 (Bonferroni, 95 %)."""
+    res = run_trials(GaussianBandit(10), [BayesEBRM, AnytimeEBRM, KGStar, VIDS], 1000, 200,
                      np.random.default_rng(5120))
     _check_published(res, PUB_5_12)
 
