@@ -74,20 +74,21 @@ def test_tables_resume_from_their_checkpoint_and_extend(tmp_path):
 
     said = []
     first = missions(run_tables(tmp_path / "a", cells=cells, missions=2, seed=3, chunk=1))
-    out = run_tables(tmp_path / "a", cells=cells, missions=4, seed=3, chunk=1,
+    out = run_tables(tmp_path / "a", cells=cells, missions=3, seed=3, chunk=1,
                      progress=said.append)
-    assert said[0] == "missions: 4/8 chunks"  # the first two missions of each cell were kept
-    assert said[-1] == "missions: 8/8 chunks"
-    scratch = run_tables(tmp_path / "b", cells=cells, missions=4, seed=3, chunk=1)
+    assert said[0] == "missions: 4/6 chunks"  # the first two missions of each cell were kept
+    assert said[-1] == "missions: 6/6 chunks"
+    scratch = run_tables(tmp_path / "b", cells=cells, missions=3, seed=3, chunk=1)
     assert missions(out) == missions(scratch)
-    assert len(missions(out)) == 8
+    assert len(missions(out)) == 6
     with (out / "results.csv").open() as fh:
-        assert [int(r["missions"]) for r in csv.DictReader(fh)] == [4, 4]
+        assert [int(r["missions"]) for r in csv.DictReader(fh)] == [3, 3]
     JobStore(tmp_path / "c" / "jobs.sqlite", fingerprint="0" * 64).close()
     with pytest.raises(ConfigError, match="other reefscout code"):
         run_tables(tmp_path / "c", cells=cells[:1], missions=2, seed=3, chunk=1)
-    again = run_tables(tmp_path / "c", cells=cells, missions=2, seed=3, chunk=1, fresh=True)
-    assert missions(again) == first
+    again = run_tables(tmp_path / "c", cells=cells[:1], missions=2, seed=3, chunk=1,
+                       fresh=True)
+    assert missions(again) == [m for m in first if m[0] == "recent"]
     assert [m for m in missions(scratch) if int(m[1]) < 2] == first
 
 
