@@ -459,3 +459,20 @@ def test_cell_keys_unique_as_numpy_does(seed, n, span):
     want_u, want_inv = np.unique(keys, axis=0, return_inverse=True)
     np.testing.assert_array_equal(got_u, want_u)
     np.testing.assert_array_equal(got_inv.reshape(-1), want_inv.reshape(-1))
+
+
+def test_frame_perplexity_is_the_mean_surprise_of_its_words(two_texture_run):
+    """The compiled frame perplexity against its definition in numpy: ``exp(-mean log p)``,
+    ``p(w) = sum_k theta_ck phi_kw`` over each word's cell (also one with no words yet, past
+    the model's cells: theta is then alpha-smoothed, uniform over the active topics)."""
+    _, m, _ = two_texture_run
+    ids = m.word[: m.n_words][::7]
+    cells = m.cell[: m.n_words][::7].copy()
+    order = np.argsort(cells, kind="stable")
+    ids, cells = ids[order], cells[order]
+    assert m.n_cells < len(m.head)  # a spare, empty cell
+    cells[-5:] = m.n_cells
+    th = m._theta(cells)
+    phi = (m.nkw[:, ids].T + m.config.beta) / (m.nk + m.V * m.config.beta)
+    p = np.where(th.sum(1) > 0, (th * phi).sum(1), 1.0 / m.V)
+    assert m._perplexity(ids, cells) == pytest.approx(np.exp(-np.mean(np.log(p))), rel=1e-12)

@@ -18,12 +18,14 @@ from .errors import DTypeError, ShapeError, UnsupportedFormatError, ValueRangeEr
 __all__ = ["range_validity", "range_warnings", "resample_range", "to_float_image"]
 
 
-def to_float_image(image: Any, *, rgb: bool = True, name: str = "image") -> np.ndarray:
+def to_float_image(image: Any, *, rgb: bool = True, name: str = "image",
+                   copy: bool = True) -> np.ndarray:
     """Convert an image array to float32 in [0, 1].
 
     Accepts ``(H, W)``, ``(H, W, 1)``, ``(H, W, 3)`` or ``(H, W, 4)`` arrays of uint8 (/255),
     uint16 (/65535) or float (must already lie in [0, 1], finite).  With ``rgb=True`` grey is
-    replicated to 3 channels and alpha dropped; the result is always a new array.
+    replicated to 3 channels and alpha dropped; the result is a new array, except with
+    ``copy=False`` for a float32 input that needs no change (for callers that only read it).
     """
     arr = as_array(image, name)
     if arr.ndim == 3 and arr.shape[2] in (1, 3, 4):
@@ -47,6 +49,9 @@ def to_float_image(image: Any, *, rgb: bool = True, name: str = "image") -> np.n
         if lo < -1e-6 or hi > 1 + 1e-6:
             raise ValueRangeError(f"{name} has float values in [{lo:.4g}, {hi:.4g}]; expected "
                                   "[0, 1] (scale it, or pass an integer image)")
+        if not copy and arr.dtype == np.float32 and lo >= 0 and hi <= 1 \
+                and arr.flags.c_contiguous:
+            return arr if (arr.ndim == 3 or not rgb) else np.repeat(arr[..., None], 3, axis=2)
         out = arr.astype(np.float32)  # a new array, clipped in place
         if lo < 0 or hi > 1:
             np.clip(out, 0, 1, out=out)

@@ -79,6 +79,27 @@ def _add_neighbours(nbr, pairs):  # pragma: no cover - compiled
                 break
 
 
+@numba.njit(cache=True)
+def _frame_perplexity(ids, inv, th, nkw, nk, beta, V):  # pragma: no cover - compiled
+    """``exp(-mean log p(w))`` of a frame's words, ``p(w) = sum_k theta_ck phi_kw`` with
+    ``theta`` of the word's cell (row ``inv`` of ``th``) and ``phi_kw = (n_kw + beta) /
+    (n_k + V beta)``; ``1 / V`` for a word whose cell has no topic yet."""
+    K = th.shape[1]
+    denom = np.empty(K)
+    for k in range(K):
+        denom[k] = nk[k] + V * beta
+    total = 0.0
+    for i in range(len(ids)):
+        c, w = inv[i], ids[i]
+        p, mass = 0.0, 0.0
+        for k in range(K):
+            t = th[c, k]
+            mass += t
+            p += t * ((nkw[k, w] + beta) / denom[k])
+        total += np.log(p if mass > 0 else 1.0 / V)
+    return np.exp(-total / max(len(ids), 1))
+
+
 @dataclass(frozen=True)
 class TopicModelConfig:
     """Hyper-parameters (the thesis' maps use Sunshine with K = 8, alpha = 0.01, beta = 1,
@@ -501,12 +522,9 @@ class TopicModel:
         if self.n_topics == 0:
             return float(self.V)  # nothing known: uniform over the vocabulary
         uniq, inv = np.unique(cells, return_inverse=True)
-        th = self._theta(uniq)[inv.reshape(-1)]  # per cell once, not per word
-        phi = (self.nkw[:, ids].T + self.config.beta) / (self.nk + self.V * self.config.beta)
-        p = (th * phi).sum(1)
-        known = th.sum(1) > 0
-        p = np.where(known, p, 1.0 / self.V)
-        return float(np.exp(-np.mean(np.log(p))))
+        th = self._theta(uniq)  # per cell once, not per word
+        return _frame_perplexity(ids, inv.reshape(-1).astype(np.int64), th, self.nkw, self.nk,
+                                 float(self.config.beta), self.V)
 
     def cell_perplexity(self) -> np.ndarray:
         """Per-cell perplexity of its words under the current model: ``(rows, cols)``, NaN

@@ -208,7 +208,7 @@ class WordExtractor:
                                                                               _MAX_THUMB)))
 
     def __call__(self, image: np.ndarray, *, metres_per_px: float | None = None) -> Words:
-        img = to_float_image(image, rgb=True)
+        img = to_float_image(image, rgb=True, copy=False)  # only read below
         h, w = img.shape[:2]
         if h < 8 or w < 8:
             raise ShapeError(f"image is {w}x{h}; expected at least 8x8 pixels for visual words")
