@@ -170,3 +170,16 @@ def test_pixels_without_range_are_corrected_smoothly_and_marked(tmp_path, rng):
     raw = cv2.imread(str(tmp_path / "imgs" / "0.png")).astype(float)
     edge = np.abs(J[9, 20:30] - J[10, 20:30]).mean()
     assert edge < 0.5 * np.abs(raw[10, 20:30] - J[9, 20:30]).mean()
+
+
+def test_serve_refuses_a_bad_semantic_map_before_making_its_database(tmp_path):
+    """`serve --semantic-map` with a missing or unreadable map: a clear error, and no
+    database left behind (the map is read before the supervisor opens it)."""
+    db = tmp_path / "sup.sqlite"
+    for bad in (tmp_path / "missing", tmp_path / "empty"):
+        if bad.name == "empty":
+            (tmp_path / "empty.npz").write_bytes(b"")
+        res = runner.invoke(app, ["serve", "--world", "booby", "--semantic-map", str(bad),
+                                  "--db", str(db)])
+        assert res.exit_code != 0 and isinstance(res.exception, InputError), res.output
+        assert not db.exists()

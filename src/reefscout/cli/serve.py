@@ -129,6 +129,13 @@ def serve(
     except ValidationError as e:
         raise InputError("; ".join(f"--{'-'.join(map(str, err['loc'])).replace('_', '-')}: "
                                    f"{err['msg']}" for err in e.errors())) from None
+    if semantic_map is not None:  # read and checked before the database is made
+        from ..explore.sources import load_mission_map
+        from ..world.files import load_world
+        from ..world.reef import generate_world
+
+        load_mission_map(semantic_map, load_world(world_dir) if world_dir is not None
+                         else generate_world(world, spec.world_seed))
     if foxglove is not None and not 0 <= foxglove < 65536:
         raise InputError(f"--foxglove: {foxglove} is not a TCP port (0-65535)")
     fox = None
