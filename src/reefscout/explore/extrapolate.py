@@ -212,11 +212,33 @@ def _merge_sorted(keys, query, cand):  # pragma: no cover - compiled
 
 
 @numba.njit(cache=True)
+def _mean_row(Z, keys, q, out):  # pragma: no cover - compiled
+    """``out[q]``: the weighted mean of the rows of ``Z`` in the nearest list ``keys[q]``,
+    ``w = 1 / d2`` (Eq. 6.4.10), summed in the order of the list."""
+    n, nu = keys.shape
+    K = Z.shape[1]
+    for k in range(K):
+        out[q, k] = 0.0
+    total = 0.0
+    for j in range(nu):
+        key = keys[q, j]
+        if key == _NONE:
+            break
+        d2 = key // n
+        w = 1.0 / d2
+        total += w
+        for k in range(K):
+            out[q, k] += w * Z[key - d2 * n, k]
+    for k in range(K):
+        out[q, k] /= total
+
+
+@numba.njit(cache=True)
 def _merge_and_mean(Z, observed, keys, new, ncols, out):  # pragma: no cover - compiled
     """Every cell in one pass: an observed cell's row of ``out`` is its ``Z``; another's
     nearest list ``keys[q]`` takes in the cells of ``new`` and its row is the weighted mean
-    of its neighbours, ``w = 1 / d2`` (Eq. 6.4.10), summed in the order of the list."""
-    n, nu = keys.shape
+    of its neighbours (:func:`_mean_row`)."""
+    n = keys.shape[0]
     K = Z.shape[1]
     for q in range(n):
         if observed[q]:
@@ -228,20 +250,7 @@ def _merge_and_mean(Z, observed, keys, new, ncols, out):  # pragma: no cover - c
             p = new[j]
             dr, dc = qr - p // ncols, qc - p % ncols
             _insert(keys, q, (dr * dr + dc * dc) * n + p)
-        for k in range(K):
-            out[q, k] = 0.0
-        total = 0.0
-        for j in range(nu):
-            key = keys[q, j]
-            if key == _NONE:
-                break
-            d2 = key // n
-            w = 1.0 / d2
-            total += w
-            for k in range(K):
-                out[q, k] += w * Z[key - d2 * n, k]
-        for k in range(K):
-            out[q, k] /= total
+        _mean_row(Z, keys, q, out)
 
 
 @numba.njit(cache=True)
@@ -270,7 +279,6 @@ def _update_rows(Z, observed, keys, new, dirty, ncols, tile, tmax, out):  # prag
     bounding box is skipped unread, and a row when its own is (exact: keys compare as
     distance, then index); ``tmax`` is refreshed for the tiles read."""
     n, nu = keys.shape
-    K = Z.shape[1]
     nrows = n // ncols
     m = len(new)
     pr = np.empty(m, np.int64)
@@ -316,20 +324,7 @@ def _update_rows(Z, observed, keys, new, dirty, ncols, tile, tmax, out):  # prag
                                 break
                     if not changed:
                         continue
-                    for k in range(K):
-                        out[q, k] = 0.0
-                    total = 0.0
-                    for j in range(nu):
-                        key = keys[q, j]
-                        if key == _NONE:
-                            break
-                        d2 = key // n
-                        w = 1.0 / d2
-                        total += w
-                        for k in range(K):
-                            out[q, k] += w * Z[key - d2 * n, k]
-                    for k in range(K):
-                        out[q, k] /= total
+                    _mean_row(Z, keys, q, out)
             tmax[ti, tj] = best
 
 
