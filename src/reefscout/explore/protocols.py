@@ -86,7 +86,9 @@ class Extrapolator(Protocol):
 
     def __call__(self, Z_obs: np.ndarray, observed: np.ndarray) -> np.ndarray:
         """``Z_obs (R, C, k)`` (ignored where not observed), ``observed (R, C)`` bool ->
-        ``Z~ (R, C, k)`` (observed cells keep their distribution)."""
+        ``Z~ (R, C, k)`` (observed cells keep their distribution).  Missions only read the
+        result, and only until their next call, so it may be a read-only buffer the next call
+        updates in place (``KNNExtrapolator(reuse_output=True)``, what large maps need)."""
 
 
 @runtime_checkable
