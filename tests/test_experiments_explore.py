@@ -63,9 +63,12 @@ def test_tables_quick_writes_paired_results(tmp_path):
 
 def test_tables_resume_from_their_checkpoint_and_extend(tmp_path):
     """A run with more missions flies only the chunks missing from ``jobs.sqlite``, and its
-    missions are those of a run from scratch; results of other code are refused."""
+    missions are those of a run from scratch; results of other code are refused.  The
+    chunks run in this process (the process backend is the same ``run_jobs`` call, tested in
+    tests/test_parallel.py)."""
     cells = [TableCell("small", "knn", "search", "recent", 13_200.0),
              TableCell("small", "oracle", "search", "ebrm", 3_300.0)]
+    kw = dict(seed=3, chunk=1, backend="serial")
 
     def missions(folder):
         with (folder / "missions.csv").open() as fh:
@@ -73,21 +76,19 @@ def test_tables_resume_from_their_checkpoint_and_extend(tmp_path):
                      r["queries"]) for r in csv.DictReader(fh)]
 
     said = []
-    first = missions(run_tables(tmp_path / "a", cells=cells, missions=2, seed=3, chunk=1))
-    out = run_tables(tmp_path / "a", cells=cells, missions=3, seed=3, chunk=1,
-                     progress=said.append)
+    first = missions(run_tables(tmp_path / "a", cells=cells, missions=2, **kw))
+    out = run_tables(tmp_path / "a", cells=cells, missions=3, progress=said.append, **kw)
     assert said[0] == "missions: 4/6 chunks"  # the first two missions of each cell were kept
     assert said[-1] == "missions: 6/6 chunks"
-    scratch = run_tables(tmp_path / "b", cells=cells, missions=3, seed=3, chunk=1)
+    scratch = run_tables(tmp_path / "b", cells=cells, missions=3, **kw)
     assert missions(out) == missions(scratch)
     assert len(missions(out)) == 6
     with (out / "results.csv").open() as fh:
         assert [int(r["missions"]) for r in csv.DictReader(fh)] == [3, 3]
     JobStore(tmp_path / "c" / "jobs.sqlite", fingerprint="0" * 64).close()
     with pytest.raises(ConfigError, match="other reefscout code"):
-        run_tables(tmp_path / "c", cells=cells[:1], missions=2, seed=3, chunk=1)
-    again = run_tables(tmp_path / "c", cells=cells[:1], missions=2, seed=3, chunk=1,
-                       fresh=True)
+        run_tables(tmp_path / "c", cells=cells[:1], missions=2, **kw)
+    again = run_tables(tmp_path / "c", cells=cells[:1], missions=2, fresh=True, **kw)
     assert missions(again) == [m for m in first if m[0] == "recent"]
     assert [m for m in missions(scratch) if int(m[1]) < 2] == first
 

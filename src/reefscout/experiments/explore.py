@@ -144,8 +144,13 @@ def _chunk(params, rng):
 
 def run_tables(out: Path, *, cells: list[TableCell] | None = None, missions: int = 1500,
                seed: int = 0, chunk: int = 25, cluster: str | None = None, progress=None,
-               world_seed: int = WORLD_SEED, n_worlds: int = 1, fresh: bool = False) -> Path:
+               world_seed: int = WORLD_SEED, n_worlds: int = 1, fresh: bool = False,
+               backend: str = "process") -> Path:
     """Run every cell (default: all of Tables 6.1-6.2) with ``missions`` missions each.
+
+    ``backend``: how the chunks run without a ``cluster`` (:func:`~reefscout.parallel.
+    run_jobs`): ``"process"`` (local processes, the default) or ``"serial"`` (in this
+    process: the same results, chunk for chunk).
 
     The missions of a cell fly over ``n_worlds`` worlds of each preset, generated with seeds
     ``world_seed, world_seed + 1, ...`` (consecutive missions, about as many on each): 1 (the
@@ -178,7 +183,7 @@ def run_tables(out: Path, *, cells: list[TableCell] | None = None, missions: int
                             "n_worlds": n_worlds,
                             "cells": [c.__dict__ for c in cells]})
     res = run_jobs(_chunk, jobs, seed=seed, cluster=cluster,
-                   backend="process" if len(jobs) > 1 else "serial", checkpoint=store,
+                   backend=backend if len(jobs) > 1 else "serial", checkpoint=store,
                    keys=keys,
                    progress=(lambda d, t: progress(f"missions: {d}/{t} chunks")) if progress
                    else None)
