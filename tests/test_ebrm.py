@@ -45,8 +45,10 @@ def test_table_5_11_in_full_and_the_bayes_ebrm_target():
 def test_gaussian_ebrm_and_baselines_match_table_5_12_on_fewer_trials():
     """Table 5.12 on 200 of its 5000 trials (the full table, ~80 min on one core, is
     ``reefscout olp reproduce table-5.12``, docs/guide/olp.md: Bayes-EBRM 49.6 +- 0.6).
-    At 200 trials each mean's standard error is ~2.5-4, so this checks every algorithm
-    against its published figure to about +- 8 (Bonferroni, 95 %)."""
+    At 200 trials each mean's standard error is the published one (0.6-1.7 at 5000) times
+    sqrt(25): ~3 (Bayes-EBRM) to ~8.5 (V-IDS), so this checks each algorithm against its
+    published figure to ~+-8 (Bayes-EBRM) to ~+-22 (V-IDS) (Bonferroni, 95 %): a loose check
+    of the table, the full one is the reproduction's."""
     res = run_trials(GaussianBandit(10), [BayesEBRM, AnytimeEBRM, KGStar, VIDS], 1000, 200,
                      np.random.default_rng(5120))
     _check_published(res, PUB_5_12)
