@@ -32,9 +32,12 @@ demo: $(STAMP)
 # is pinned to one thread per worker, and a file's tests no longer queue behind each other
 # (measured here: -n 2 loadfile 5 min 26 s, -n 3 loadfile 4 min 52 s, -n 3 worksteal 4 min 42 s)
 PYTEST_PAR ?= -n 3 --dist worksteal
-# the 20-client load test polls for REEFSCOUT_LOAD_S seconds: 8 here, 20 in test-all
+# the 20-client load test polls for REEFSCOUT_LOAD_S seconds: 8 here, 20 in test-all;
+# REEFSCOUT_WORKERS=1: experiments run their chunks in the test's own process (the three
+# pytest workers already fill both cores; test-all keeps the process pools)
 test: $(STAMP)
-	NUMBA_NUM_THREADS=1 REEFSCOUT_LOAD_S=8 $(BIN)/python -m pytest -q $(PYTEST_PAR)
+	NUMBA_NUM_THREADS=1 REEFSCOUT_LOAD_S=8 REEFSCOUT_WORKERS=1 $(BIN)/python -m pytest -q \
+		$(PYTEST_PAR)
 
 test-all: $(STAMP)
 	NUMBA_NUM_THREADS=1 HYPOTHESIS_PROFILE=explore $(BIN)/python -m pytest -q $(PYTEST_PAR) \

@@ -278,3 +278,23 @@ def test_a_failed_job_stops_a_process_run_instead_of_running_the_rest(tmp_path):
         run_jobs(fail_first_then_mark, params, seed=0, backend="process", n_workers=2)
     ran = len(list(tmp_path.glob("*.ran")))
     assert ran < 30  # without cancelling, all 59 others run
+
+
+def _pid(p, rng):
+    import os
+
+    return os.getpid()
+
+
+def test_reefscout_workers_sets_the_default_processes(monkeypatch):
+    """``$REEFSCOUT_WORKERS=1``: the jobs run in this process unless ``n_workers`` says
+    otherwise; a bad value is refused by name."""
+    import os
+
+    monkeypatch.setenv("REEFSCOUT_WORKERS", "1")
+    assert set(run_jobs(_pid, [0, 1, 2], seed=0)) == {os.getpid()}
+    assert os.getpid() not in run_jobs(_pid, [0, 1], seed=0, n_workers=2)
+    for bad in ("0", "two"):
+        monkeypatch.setenv("REEFSCOUT_WORKERS", bad)
+        with pytest.raises(ConfigError, match="REEFSCOUT_WORKERS"):
+            run_jobs(_pid, [0, 1], seed=0)

@@ -80,6 +80,22 @@ def job_key(fn: Callable, params: Any, seed: np.random.SeedSequence) -> str:
     return hashlib.sha256(blob).hexdigest()
 
 
+def _env_workers() -> int | None:
+    """``$REEFSCOUT_WORKERS``: how many local processes experiments use by default (a busy
+    robot or a test run on two cores may want 1); None when unset."""
+    raw = os.environ.get("REEFSCOUT_WORKERS")
+    if raw is None or raw.strip() == "":
+        return None
+    try:
+        n = int(raw)
+    except ValueError:
+        n = 0
+    if n < 1:
+        raise ConfigError(f"REEFSCOUT_WORKERS={raw!r}; expected a positive integer (local "
+                          "processes for experiments)")
+    return n
+
+
 def run_jobs(fn: Callable[[Any, np.random.Generator], Any], params: Sequence[Any], *,
              seed: int | np.random.SeedSequence, backend: str = "process",
              n_workers: int | None = None, cluster: Any = None,
@@ -95,7 +111,8 @@ def run_jobs(fn: Callable[[Any, np.random.Generator], Any], params: Sequence[Any
     seed : root seed; job seeds are ``SeedSequence(seed).spawn(len(params))``
     backend : ``"serial"``, ``"process"`` (default; local processes, spawn start method) or
         ``"dask"``; giving ``cluster`` implies ``"dask"``
-    n_workers : local processes (default: CPU count); ignored for dask
+    n_workers : local processes (default: ``$REEFSCOUT_WORKERS`` if set, else the CPU count;
+        1 runs the jobs in this process); ignored for dask
     cluster : a ``distributed.Client`` or a scheduler address such as ``"tcp://host:8786"``
     progress : called as ``progress(done, total)`` after each job completes (and once at the
         start with the jobs a checkpoint already holds, if any)
@@ -107,6 +124,8 @@ def run_jobs(fn: Callable[[Any, np.random.Generator], Any], params: Sequence[Any
         results across runs that order or number their jobs differently
     """
     params = list(params)
+    if n_workers is None:
+        n_workers = _env_workers()
     if cluster is not None:
         backend = "dask"
     if backend not in BACKENDS:
