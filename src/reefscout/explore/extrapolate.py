@@ -70,8 +70,7 @@ class KNNExtrapolator:
         Z2 = np.ascontiguousarray(Z_obs.reshape(observed.size, -1))
         if self.reuse_output:
             return self._update(Z2, observed).reshape(Z_obs.shape)
-        query = np.flatnonzero(~flat)
-        new = self._neighbours(observed, query)
+        new, _ = self._neighbours(observed)
         out = np.empty_like(Z_obs)
         # one pass over the map: observed cells copied, the others' nearest lists merged with
         # the few new cells and their weighted mean taken (memory-bound on large maps)
@@ -84,8 +83,8 @@ class KNNExtrapolator:
         flat, ncols = observed.ravel(), observed.shape[1]
         if self._out is None or self._out.shape != Z.shape:
             self._out, self._mask = np.empty_like(Z), None  # every row below
-        new = self._neighbours(observed, None)
-        if self._keys_reset or self._keys_rebuilt:
+        new, every_row = self._neighbours(observed)
+        if every_row:
             # every row: the first call, a mask that shrank, or many new cells (a KD-tree)
             _merge_and_mean(Z, flat, self._keys, new, ncols, self._out)
             t = self._TILE
@@ -107,28 +106,24 @@ class KNNExtrapolator:
         view.flags.writeable = False
         return view
 
-    def _neighbours(self, observed: np.ndarray, query: np.ndarray) -> np.ndarray:
+    def _neighbours(self, observed: np.ndarray) -> tuple[np.ndarray, bool]:
         """Update ``self._keys``, ``(cells, nu)`` sorted keys ``d2 * cells + index`` of the
-        nearest observed cells of each cell in ``query`` (``_NONE`` where fewer exist), from
-        the last call when ``observed`` only grew; returns the new cells still to be merged
-        (a few: :func:`_merge_and_mean` merges them in its pass; many went through a tree)."""
-        self._keys_rebuilt = False
-        self._keys_reset = self._mask is None or self._mask.shape != observed.shape
-        if not self._keys_reset:  # one pass: the new cells, and whether any was dropped
-            new, shrunk = _grown(self._mask.ravel(), observed.ravel())
-            self._keys_reset = shrunk
-        if self._keys_reset:
-            self._mask = np.zeros_like(observed)
+        nearest observed cells of each unobserved cell (``_NONE`` where fewer exist), from the
+        last call when ``observed`` only grew.  Returns the new cells still to be merged (a
+        few: the compiled passes merge them; many went through a tree) and whether every
+        row's list changed (a fresh start, or the tree)."""
+        reset = self._mask is None or self._mask.shape != observed.shape
+        if not reset:  # one pass: the new cells, and whether any was dropped
+            new, reset = _grown(self._mask.ravel(), observed.ravel())
+        if reset:
             self._keys = np.full((observed.size, self.nu), _NONE, np.int64)
             new = np.flatnonzero(observed.ravel())
-        if len(new) >= self._TREE_MIN:
-            if query is None:
-                query = np.flatnonzero(~observed.ravel())
-            self._merge_from_tree(query, new, observed.shape[1])
-            self._keys_rebuilt = True
+        tree = len(new) >= self._TREE_MIN
+        if tree:
+            self._merge_from_tree(np.flatnonzero(~observed.ravel()), new, observed.shape[1])
             new = new[:0]
         self._mask = observed.copy()
-        return new
+        return new, reset or tree
 
     def _merge_from_tree(self, query: np.ndarray, new: np.ndarray, ncols: int) -> None:
         """Merge many new cells through a KD-tree over them: its ``nu + extra`` nearest of
