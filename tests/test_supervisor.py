@@ -137,7 +137,13 @@ def test_api_rejects_unauthorised_and_malformed_requests(api):
                  "/api/info", "/api/worlds", f"/api/missions/{mid}/queries/0/image"):
         assert anon.get(path).status_code == 401, path
     assert c.get(f"/api/missions/{mid}/state").status_code == 200
-    assert c.get(f"/api/missions/{mid}/layer/reward.png").headers["content-type"] == "image/png"
+    # a map is 503 Busy (Retry-After) while the first step (the first plan) holds the lock
+    deadline = time.time() + 30
+    while (lay := c.get(f"/api/missions/{mid}/layer/reward.png")).status_code == 503 \
+            and time.time() < deadline:
+        assert lay.headers["retry-after"] == "1" and "busy" in lay.json()["detail"]
+        time.sleep(0.1)
+    assert lay.status_code == 200 and lay.headers["content-type"] == "image/png"
     # the page itself is open (it asks for the token)
     assert anon.get("/").status_code == 200 and anon.get("/page.js").status_code == 200
 

@@ -171,3 +171,53 @@ def test_browser_shows_the_fleet_and_answers_a_robots_query(tmp_path):
                                ".includes('complete')", timeout=30_000)
         page.screenshot(path=str(tmp_path / "fleet.png"))
         assert (tmp_path / "fleet.png").stat().st_size > 20_000
+
+
+def _flown(store: Store, mid: int, cfg: MissionConfig, fc: FleetConfig, seed: int):
+    """Mission ``mid`` flown offline from its stamped answers: (queries, plan rows)."""
+    replay = Fleet(generate_world("small", 2023), cfg, fc, np.random.default_rng(seed),
+                   supervisor=HumanSupervisor(store, mid, live_from=np.inf))
+    while replay.step():
+        pass
+    queries = [(q["fleet_id"], q["robot"], tuple(q["cell"])) for q in replay.result().queries]
+    plans = sorted((round(p["t"], 6), r) for r, robot in enumerate(replay.robots)
+                   for p in robot.plans)
+    return queries, plans
+
+
+def test_a_process_that_died_past_its_persisted_time_re_flies_it_before_new_answers(tmp_path):
+    """The server persists ``sim_t`` every half second of wall time, so a killed process has
+    usually flown (stamped answers, stored plans and queries) past it.  The next process
+    must re-fly all of that before it takes in an answer that was waiting: applied at the
+    first time it replays to (what it did before), the answer landed before its query's own
+    image had crossed the link, and the stored queries were not the ones the stamped answers
+    fly (query 7's robot here)."""
+    from dataclasses import asdict
+
+    from reefscout.supervisor.live import LiveMission
+
+    fc, cfg, seed = FleetConfig(3, "all"), MissionConfig(duration_s=300, bandwidth_bps=13_200.0), 7
+    store = Store(tmp_path / "s.sqlite")
+    mid = store.add_mission("lag", "small", 2023, seed, asdict(cfg) | {"fleet": asdict(fc)})
+    first = LiveMission(store, mid, images=False).build()
+    while first.mission.t < 180:  # persisted only up to 100 s
+        _answer_delivered(store, mid)
+        first._step()
+        if first.mission.t < 100:
+            store.update_mission(mid, sim_t=first.mission.t)
+    while not any(q["status"] == "delivered" for q in store.queries(mid)):
+        first._step()
+    reached = first.mission.t
+    waiting = next(q for q in store.queries(mid) if q["status"] == "delivered")
+    assert store.answer(mid, waiting["idx"], 1, "script")  # then the process dies
+    assert store.mission(mid)["sim_t"] < 100 < waiting["arrival_s"] <= reached
+
+    second = LiveMission(store, mid, images=False).build()
+    while second._step():
+        _answer_delivered(store, mid)
+    stamped = {q["idx"]: q["label_sim_s"] for q in store.queries(mid)}
+    assert stamped[waiting["idx"]] > max(waiting["arrival_s"], 180)
+    queries, plans = _flown(store, mid, cfg, fc, seed)
+    assert queries == [(s["idx"], s["robot"], (s["cell_r"], s["cell_c"]))
+                       for s in store.queries(mid)]
+    assert plans == sorted((round(p["sim_t"], 6), p["robot"]) for p in store.plans(mid))

@@ -51,6 +51,7 @@ def test_a_world_folder_is_offered_by_name_and_flown_as_saved(tmp_path, lagoon):
         assert lm.world.grid.shape == world.grid.shape == (14, 18)
         np.testing.assert_array_equal(lm.world.cell_labels, world.cell_labels)
         np.testing.assert_array_equal(lm.world.targets, world.targets)
+        assert lm.mission is not None  # built: the state is no longer the "starting" one
         assert c.get(f"/api/missions/{mid}/state").json()["grid"] == [14, 18]
         assert _wait(lambda: lm.mission.t > 0)
         r = c.post("/api/missions", json={"world": "atlantis"},

@@ -60,30 +60,40 @@ class Busy(RuntimeError):
 class HumanSupervisor:
     """The supervisor protocol of :class:`~reefscout.explore.mission.Mission`, backed by the
     store: first the answers already applied before a restart (at their stamped times), then
-    live answers from the page, stamped with the simulated time they are applied."""
+    live answers from the page, stamped with the simulated time they are applied.
 
-    def __init__(self, store: Store, mid: int, live_from: float = 0.0):
+    A live answer is taken in only after its query was delivered in this simulation and
+    strictly after ``live_from`` (default: :meth:`Store.last_event_s
+    <reefscout.supervisor.store.Store.last_event_s>`, the latest time anything of the
+    mission was stored at), so a resumed mission re-flies what its previous process stored
+    before it hears anything new.  Answers taken in at one time are applied in query order,
+    the order :meth:`~reefscout.supervisor.store.Store.applied_answers` replays them in."""
+
+    def __init__(self, store: Store, mid: int, live_from: float | None = None):
         self.store, self.mid = store, mid
         self.replay = deque(store.applied_answers(mid))
-        self.live_from = float(live_from)  # new answers only from here (after the replay)
+        self.live_from = store.last_event_s(mid) if live_from is None else float(live_from)
+        self._delivered: set[int] = set()
 
     @property
     def replaying(self) -> bool:
         return bool(self.replay)
 
     def deliver(self, query: dict) -> None:
-        pass  # the live mission's observer marks the query delivered in the store
+        # the live mission's observer marks the query delivered in the store
+        self._delivered.add(int(query["id"]))
 
     def answers(self, t: float) -> list:
         out = []
         while self.replay and self.replay[0]["label_sim_s"] <= t + 1e-9:
-            a = self.replay.popleft()
-            out.append((a["idx"], None if a["unsure"] else a["label"]))
-        if not self.replay and t >= self.live_from:
+            out.append(self.replay.popleft())
+        if not self.replay and t > self.live_from:
             for a in self.store.unapplied_answers(self.mid):
-                self.store.stamp_answer(self.mid, a["idx"], t)
-                out.append((a["idx"], None if a["unsure"] else a["label"]))
-        return out
+                if a["idx"] in self._delivered:
+                    self.store.stamp_answer(self.mid, a["idx"], t)
+                    out.append(a)
+        out.sort(key=lambda a: a["idx"])
+        return [(a["idx"], None if a["unsure"] else a["label"]) for a in out]
 
 
 def learned_semantics(world, seed: int, fleet_cfg: FleetConfig | None):
@@ -179,7 +189,7 @@ class LiveMission:
             return self
         row = self.row
         self.load_world()
-        self.supervisor = HumanSupervisor(self.store, self.mid, live_from=float(row["sim_t"]))
+        self.supervisor = HumanSupervisor(self.store, self.mid)
         rng = np.random.default_rng(row["seed"])
         source = learned_semantics(self.world, row["seed"], self.fleet_cfg) \
             if self.semantics == "learned" else self._map

@@ -276,6 +276,22 @@ class Store:
         self._exec("UPDATE queries SET label_sim_s = ? WHERE mission_id = ? AND idx = ?",
                    (sim_t, mid, idx))
 
+    def last_event_s(self, mid: int) -> float:
+        """The latest simulated time (s) anything of mission ``mid`` was persisted at: its
+        ``sim_t``, a plan, a query sent, delivered or answered.  A mission resumed after a
+        crash may have flown past its last ``sim_t`` before it died; until it is past this
+        time again its replay must not take in a new answer, or what the dead process stored
+        would belong to another mission than the one flown from the stamped answers."""
+        r = self._exec(
+            "SELECT MAX(t) FROM ("
+            " SELECT sim_t AS t FROM missions WHERE id = ?1"
+            " UNION ALL SELECT MAX(sim_t) FROM plans WHERE mission_id = ?1"
+            " UNION ALL SELECT MAX(sent_s) FROM queries WHERE mission_id = ?1"
+            " UNION ALL SELECT MAX(label_sim_s) FROM queries WHERE mission_id = ?1"
+            " UNION ALL SELECT MAX(arrival_s) FROM queries WHERE mission_id = ?1"
+            "  AND status != 'in flight')", (mid,)).fetchone()
+        return 0.0 if r is None or r[0] is None else float(r[0])
+
     def applied_answers(self, mid: int) -> list[dict]:
         rows = self._exec("SELECT idx, label, unsure, label_sim_s FROM queries WHERE"
                           " mission_id = ? AND label_sim_s IS NOT NULL ORDER BY label_sim_s,"
