@@ -221,3 +221,20 @@ def test_a_process_that_died_past_its_persisted_time_re_flies_it_before_new_answ
     assert queries == [(s["idx"], s["robot"], (s["cell_r"], s["cell_c"]))
                        for s in store.queries(mid)]
     assert plans == sorted((round(p["sim_t"], 6), p["robot"]) for p in store.plans(mid))
+
+
+def test_a_replayed_answer_is_applied_at_its_exact_stamp_not_one_ulp_early(tmp_path):
+    """A fleet's robots reach times 1 ulp apart (the same distance summed in another order):
+    the crash test's flake was an answer stamped at the later of two such times and replayed
+    at the earlier (a 1e-9 tolerance), one robot step before it had been applied."""
+    store = Store(tmp_path / "s.sqlite")
+    mid = store.add_mission("ulp", "small", 2023, 0, {})
+    t = 215.8994949366117
+    later = float(np.nextafter(t, np.inf))
+    store.upsert_query(mid, {"id": 0, "sent_s": 0.0, "arrival_s": 30.3, "cell": (1, 2),
+                             "z": [1.0], "value": 0.5, "status": "delivered"})
+    assert store.answer(mid, 0, 1, "script")
+    store.stamp_answer(mid, 0, later)
+    sup = HumanSupervisor(store, mid, live_from=np.inf)
+    assert sup.answers(t) == [] and sup.replaying
+    assert sup.answers(later) == [(0, 1.0)] and not sup.replaying

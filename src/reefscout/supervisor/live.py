@@ -85,7 +85,9 @@ class HumanSupervisor:
 
     def answers(self, t: float) -> list:
         out = []
-        while self.replay and self.replay[0]["label_sim_s"] <= t + 1e-9:
+        # exact: a stamp is the float ``t`` it was applied at (SQLite keeps doubles), and a
+        # fleet's robots reach times 1 ulp apart, so a tolerance pops it one call early
+        while self.replay and self.replay[0]["label_sim_s"] <= t:
             out.append(self.replay.popleft())
         if not self.replay and t > self.live_from:
             for a in self.store.unapplied_answers(self.mid):
