@@ -1,7 +1,8 @@
 """Make the demo's shipped seed distribution (``reefscout/experiments/data/demo_seeds.json``)
 from the folder of the command it names:
 
-    reefscout mission reproduce pipeline --missions 20 --sources pipeline --seed 0 -o OUT
+    reefscout mission reproduce pipeline --missions 20 --sources pipeline --seed 0 \
+        --reward hier -o OUT
     python scripts/demo_seeds_file.py OUT/pipeline     # writes the package file, prints it
 """
 
@@ -27,9 +28,11 @@ def main(folder: str) -> int:
     commit = meta["git_revision"][:7]  # the code that flew the missions
     out = {"config": {"world": p["world"], "world_seed": p["world_seed"],
                       "bandwidth_kbps": p["bandwidth_kbps"], "selector": p["selector"],
-                      "duration_s": p["duration_s"], "source": "pipeline"},
+                      "duration_s": p["duration_s"], "source": "pipeline",
+                      "reward": p["mission"]["reward"]},
            "command": f"reefscout mission reproduce pipeline --missions {len(rows)} "
-                      f"--sources pipeline --seed {p['first_seed']}",
+                      f"--sources pipeline --seed {p['first_seed']} "
+                      f"--reward {p['mission']['reward']}",
            "commit": commit, "created_utc": datetime.now(UTC).isoformat(
                timespec="seconds"), "rows": rows}
     DEST.write_text(json.dumps(out, indent=1) + "\n")

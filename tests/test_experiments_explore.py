@@ -270,7 +270,7 @@ def test_mission_reproduce_cli_checks_its_worlds_and_bandwidths(tmp_path):
     assert params["world"] == "small" and params["bandwidth_kbps"] == 6.6
     assert params["sources"] == ["truth"] and params["seeds"] == 2
     assert params["pipeline"] == {"hard": False}
-    assert params["mission"] == {"reward": "beta", "prior": [1, 1],
+    assert params["mission"] == {"reward": "beta", "prior": [1, 1], "image_features": False,
                                  "image_targets": list(CAMERA_FOOTPRINT_M)}
     # the prior reaches the missions: the truth source flies exactly run_mission's mission
     res = runner.invoke(app, ["mission", "reproduce", "pipeline", "--worlds", "small",
@@ -280,12 +280,13 @@ def test_mission_reproduce_cli_checks_its_worlds_and_bandwidths(tmp_path):
     assert res.exit_code == 0, res.output
     folder = tmp_path / "p" / "pipeline"
     assert json.loads((folder / "meta.json").read_text())["parameters"]["mission"] == {
-        "reward": "beta", "prior": [1, 9], "image_targets": list(CAMERA_FOOTPRINT_M)}
+        "reward": "beta", "prior": [1, 9], "image_features": False,
+        "image_targets": list(CAMERA_FOOTPRINT_M)}
     with (folder / "missions.csv").open() as fh:
         found = [int(r["found"]) for r in csv.DictReader(fh)]
     world = generate_world("small", 2023)
-    assert found == [run_mission(world, MissionConfig(bandwidth_bps=6_600.0, reward="beta",
-                                                      prior=(1.0, 9.0)),
+    assert found == [run_mission(world, MissionConfig.thesis(bandwidth_bps=6_600.0,
+                                                             prior=(1.0, 9.0)),
                                  np.random.default_rng(s)).found for s in (0, 1)]
     for args, match in ((["--bandwidths-kbps", "3.3,1.65"], "exactly one"),
                         (["--worlds", "booby,tektite"], "exactly one"),

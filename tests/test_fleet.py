@@ -21,13 +21,21 @@ def world():
 
 
 def _cfg(**kw):
-    return MissionConfig(**{"duration_s": 500.0, "bandwidth_bps": 6600.0, **kw})
+    """The thesis' model (its fixed prior, observed at the cell): these tests are about the
+    fleet's mechanics, and on this small site its decisions are ~5x cheaper than the learned
+    prior's, which withholds queries worth nothing and so re-values every step."""
+    return MissionConfig.thesis(**{"duration_s": 500.0, "bandwidth_bps": 6600.0, **kw})
 
 
-@pytest.mark.parametrize("selector", ["ebrm", "recent", "diversity"])
-def test_a_fleet_of_one_is_the_single_robot_mission(world, selector):
-    """Same generator, same draws in the same order: the same mission, query by query."""
-    cfg = _cfg(selector=selector)
+@pytest.mark.parametrize(("selector", "model"), [("ebrm", "default"), ("ebrm", "thesis"),
+                                                 ("recent", "thesis"),
+                                                 ("diversity", "thesis")])
+def test_a_fleet_of_one_is_the_single_robot_mission(world, selector, model):
+    """Same generator, same draws in the same order: the same mission, query by query (with
+    the thesis' model and with MissionConfig's defaults: the learned prior, image
+    features)."""
+    cfg = _cfg(selector=selector) if model == "thesis" else \
+        MissionConfig(duration_s=500.0, bandwidth_bps=6600.0, selector=selector)
     solo = run_mission(world, cfg, np.random.default_rng(3))
     fleet = run_fleet(world, cfg, FleetConfig(1), np.random.default_rng(3))
     one = fleet.robots[0]

@@ -63,3 +63,24 @@ def test_a_yes_raises_its_class_above_the_others():
         m.update(np.eye(3)[0], 0.0)
     m.update(np.eye(3)[2], 1.0)
     assert m.mean[2] > m.mean[1] > m.mean[0]
+
+
+@given(st.lists(st.tuples(st.lists(st.floats(0, 1), min_size=4, max_size=4),
+                          st.floats(0, 1)), min_size=1, max_size=8))
+@settings(max_examples=40, deadline=None)
+def test_a_posterior_reused_across_updates_is_the_fresh_one_to_the_bit(labels):
+    """The posterior is recomputed only in the classes whose counts changed (EVoI asks for
+    one per candidate and answer); read along the way, through copies and hypothetical
+    updates, it is bit for bit the posterior of a model given the same counts at once."""
+    m = HierarchicalBeta(4)
+    for z, y in labels:
+        z = np.asarray(z) + 1e-3
+        z /= z.sum()
+        for hypo in (m.updated(z, 0.0), m.updated(z, 1.0)):  # what EBRM reads
+            fresh = HierarchicalBeta(4, s=hypo.s, f=hypo.f)
+            assert hypo.alpha.tobytes() == fresh.alpha.tobytes()
+            assert hypo.beta.tobytes() == fresh.beta.tobytes()
+        m.update(z, y)
+        fresh = HierarchicalBeta(4, s=m.s, f=m.f)
+        assert m.alpha.tobytes() == fresh.alpha.tobytes()
+        assert m.prior_mean() == fresh.prior_mean()

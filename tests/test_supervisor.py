@@ -228,8 +228,11 @@ def test_kill_9_restart_resumes_the_mission_with_every_label(tmp_path):
         assert len(get(f"{srv.url}/api/missions").json()) == 1  # resumed, not restarted
         # the resumed robot has all three labels in its model
         st = get(f"{srv.url}/api/missions/1/state").json()
-        prior = sum(MissionConfig().prior) * len(st["model"]["alpha"])
-        assert sum(st["model"]["alpha"]) + sum(st["model"]["beta"]) >= prior + 3 - 1e-9
+        # (the default learned prior counts each label's class mix, which sums to 1:
+        # "interesting", "not", "interesting" are 2 successes and 1 failure)
+        assert MissionConfig().reward == "hier"
+        assert sum(st["model"]["successes"]) == pytest.approx(2)
+        assert sum(st["model"]["failures"]) == pytest.approx(1)
         q = _wait_delivered(srv.url, exclude=answered)
         assert httpx.post(f"{srv.url}/api/missions/1/queries/{q['idx']}/answer",
                           json={"label": "unsure"}, headers=_auth()).status_code == 200

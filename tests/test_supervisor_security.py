@@ -331,7 +331,10 @@ def test_readers_are_served_while_a_mission_replays(tmp_path):
     it (the state marked resuming, with its progress), not after it."""
     db = tmp_path / "s.sqlite"
     s = Supervisor(db, token=TOKEN, speed=20_000, images=False)
-    mid = s.create(NewMission(world="booby", bandwidth_kbps=13.2, duration_s=12_000))
+    # the thesis' model: a long replay is the subject, cheaper to fly to than the learned
+    # prior's (which re-values every step while no query is worth sending)
+    mid = s.create(NewMission(world="booby", bandwidth_kbps=13.2, duration_s=12_000,
+                              reward="beta"))
     _wait(lambda: s.live[mid].mission.t > 3000, timeout=240, every=0.1)
     s.shutdown()
     s = Supervisor(db, token=TOKEN, speed=1, images=False)

@@ -96,8 +96,11 @@ def parse_list(text: str, allowed, what: str) -> list:
 
 PRIOR_HELP = ("alpha0,beta0 of the thesis' fixed Beta prior on every class's target "
               "concentration (Eqs. 6.4.4-6.4.6; with --reward beta); default 1,1 (flat).")
-REWARD_HELP = ("Reward model: beta (default: the thesis' fixed prior, see --prior), hier (a "
-               "prior shared by the classes, learned from every label) or logistic.")
+REWARD_HELP = ("Reward model: hier (a prior shared by the classes, learned from every label; "
+               "the default of missions), beta (the thesis' fixed prior, see --prior; the "
+               "default of reproductions) or logistic.")
+FEATURES_HELP = ("Observe each cell's class mix over its image footprint (what the supervisor "
+                 "answers about; the default) or at the cell alone (the thesis').")
 
 
 def parse_reward(reward: str, prior: str | None) -> tuple[str, tuple[float, float]]:

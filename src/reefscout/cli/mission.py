@@ -9,6 +9,7 @@ import typer
 
 from ..errors import InputError
 from ._common import (
+    FEATURES_HELP,
     IMAGE_TARGETS_HELP,
     PRIOR_HELP,
     REWARD_HELP,
@@ -39,9 +40,11 @@ def mission_run(
     bandwidth_kbps: float = typer.Option(3.3, help="Acoustic link bandwidth in kbit/s."),
     predictor: str = typer.Option("knn", help="knn or oracle."),
     seed: int = typer.Option(0, help="Mission seed (start cell, query candidates)."),
-    reward: str = typer.Option("beta", help=REWARD_HELP),
+    reward: str = typer.Option("hier", help=REWARD_HELP),
     prior: str | None = typer.Option(None, help=PRIOR_HELP),
     image_targets: str | None = typer.Option(None, help=IMAGE_TARGETS_HELP),
+    image_features: bool = typer.Option(True, "--image-features/--cell-features",
+                                        help=FEATURES_HELP),
     semantic_map: Path | None = typer.Option(None, help=SEMANTIC_MAP_HELP),
     origin: str | None = typer.Option(None, help="LAT,LON of the world's origin (0, 0): "
                                       "georeferences mission.geojson and writes the last plan "
@@ -72,7 +75,7 @@ def mission_run(
     Z = mission_map(semantic_map, w)
     cfg = MissionConfig(mission=mission, duration_s=duration_s, selector=selector,
                         predictor=predictor, bandwidth_bps=bandwidth_kbps * 1000,
-                        reward=reward, prior=prior_ab,
+                        reward=reward, prior=prior_ab, image_features=image_features,
                         image_targets=parse_targets(image_targets))
     geo = parse_origin(origin)
     if geo is None and (w.meta or {}).get("geo"):  # a world from a georeferenced survey
@@ -152,6 +155,10 @@ def mission_reproduce(
     n_worlds: int = typer.Option(1, help="Fly each cell's missions over this many worlds "
                                  "(seeds world-seed, world-seed + 1, ...) instead of one."),
     image_targets: str | None = typer.Option(None, help=IMAGE_TARGETS_HELP),
+    image_features: bool | None = typer.Option(
+        None, "--image-features/--cell-features", help="Observe each cell's class mix over "
+        "its image footprint, or at the cell alone (default: tables and pipeline the "
+        "thesis' cell, labels the image, MissionConfig's default)."),
     family_seeds: str = typer.Option("heldout", help="labels only: the worlds, 'dev' (seeds "
                                      "100-131, for choosing), 'heldout' (7000-7031, for "
                                      "reporting) or FIRST,COUNT."),
@@ -191,7 +198,8 @@ def mission_reproduce(
                             parse_list(selectors or "ebrm,recent,diversity",
                                         ("ebrm", "recent", "diversity"), "selectors"),
                             bws, every=every, prior=prior_ab, reward=rw,
-                            image_targets=parse_targets(image_targets))
+                            image_targets=parse_targets(image_targets),
+                            image_features=bool(image_features))
         n = missions or (8 if quick else 1500)
         with reporting("missions") as say:
             folder = run_tables(out / "tables", cells=cells, missions=n, seed=seed,
@@ -211,7 +219,7 @@ def mission_reproduce(
         if n_worlds != 1:
             raise InputError("--n-worlds applies to tables; the pipeline missions fly one "
                              "world (pick it with --world-seed)")
-        mission = {"reward": rw, "prior": prior_ab}
+        mission = {"reward": rw, "prior": prior_ab, "image_features": bool(image_features)}
         mission["image_targets"] = parse_targets(image_targets)
         textures = parse_one(textures, ("procedural", "real"), "textures")
         pipeline = {"hard": hard} | ({"textures": "real"} if textures == "real" else {})
@@ -246,6 +254,8 @@ def mission_reproduce(
             raise InputError("--prior is the fixed prior of the beta reward model; add beta "
                              "to --rewards")
         mission = {"prior": parse_prior(prior), "image_targets": parse_targets(image_targets)}
+        if image_features is not None:
+            mission["image_features"] = image_features
         with reporting("worlds") as say:
             name = f"labels-{family}" + (f"-v{variation:g}" if variation else "")
             folder = run_labels(out / name,

@@ -82,6 +82,9 @@ def serve(
                                              "--world`): its topics, not the world's classes."),
     foxglove: int | None = typer.Option(None, help="Also show the missions live on a Foxglove "
                                         "WebSocket on this port (on --host)."),
+    reward: str = typer.Option("hier", help="The new mission's reward model: hier (a prior "
+                               "shared by the classes, learned from every label) or beta (the "
+                               "thesis' fixed flat prior; cheaper per decision)."),
 ) -> None:
     """Serve the supervisor's web page: watch missions and answer the robots' queries.
 
@@ -125,7 +128,7 @@ def serve(
     try:
         spec = NewMission(name="mission" if robots == 1 else f"fleet of {robots}", world=world,
                           bandwidth_kbps=bandwidth_kbps, robots=robots, sharing=sharing,
-                          semantics=semantics)
+                          semantics=semantics, reward=reward)
     except ValidationError as e:
         raise InputError("; ".join(f"--{'-'.join(map(str, err['loc'])).replace('_', '-')}: "
                                    f"{err['msg']}" for err in e.errors())) from None

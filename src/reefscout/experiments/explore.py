@@ -90,14 +90,17 @@ class TableCell:
     prior: tuple[float, float] = MissionConfig.prior  # Beta(alpha0, beta0) per class
     #: what is labelled and counted: the image footprint (m) of Sec. 6.5.1, None the cell rule
     image_targets: tuple[float, float] | None = MissionConfig.image_targets
-    reward: str = MissionConfig.reward  # the reward model (MissionConfig.reward)
+    #: the reward model (MissionConfig.reward); the tables reproduce the thesis' by default
+    reward: str = "beta"
+    #: observe a cell's image footprint (MissionConfig.image_features); the thesis' cell
+    image_features: bool = False
 
     def config(self) -> MissionConfig:
         _, kind, duration = MISSIONS[self.mission]
         return MissionConfig(mission=kind, duration_s=duration, selector=self.selector,
                              predictor=self.predictor, bandwidth_bps=self.bandwidth_bps,
                              prior=self.prior, image_targets=self.image_targets,
-                             reward=self.reward)
+                             reward=self.reward, image_features=self.image_features)
 
 
 def table_cells(worlds=("booby", "tektite"), predictors=("knn", "oracle"),
@@ -105,9 +108,11 @@ def table_cells(worlds=("booby", "tektite"), predictors=("knn", "oracle"),
                 bandwidths=BANDWIDTHS_BPS[1:], every: bool = True,
                 prior: tuple[float, float] = MissionConfig.prior,
                 image_targets: tuple[float, float] | None = MissionConfig.image_targets,
-                reward: str = MissionConfig.reward) -> list[TableCell]:
-    """The cells of Tables 6.1-6.2 (optionally a subset), all with the reward prior
-    ``Beta(*prior)`` and, if given, image-scale targets of that footprint (m)."""
+                reward: str = "beta", image_features: bool = False) -> list[TableCell]:
+    """The cells of Tables 6.1-6.2 (optionally a subset), all with the reward model
+    ``reward`` (the thesis' ``"beta"`` with prior ``Beta(*prior)`` by default), observed at
+    the cell or, with ``image_features``, over its image, and, if given, image-scale targets
+    of that footprint (m)."""
     prior = (float(prior[0]), float(prior[1]))
     it = None if image_targets is None else tuple(float(v) for v in image_targets)
     cells = []
@@ -116,9 +121,9 @@ def table_cells(worlds=("booby", "tektite"), predictors=("knn", "oracle"),
             for m in missions:
                 if every:
                     cells.append(TableCell(w, p, m, "every", BANDWIDTHS_BPS[0], prior, it,
-                                           reward))
-                cells += [TableCell(w, p, m, s, b, prior, it, reward) for s in selectors
-                          for b in bandwidths]
+                                           reward, image_features))
+                cells += [TableCell(w, p, m, s, b, prior, it, reward, image_features)
+                          for s in selectors for b in bandwidths]
     return cells
 
 

@@ -49,6 +49,10 @@ class FleetCell:
     #: pipeline, topics fused by CLEAR: :class:`~reefscout.fleet.FusedSemantics`) or
     #: ``pipeline-unfused`` (the same, each robot's topic numbers taken at face value)
     source: str = "truth"
+    #: the robots' model: the thesis' by default (``MissionConfig.thesis``: the fixed Beta
+    #: prior, observed at the cell), what docs/guide/fleet.md's tables were measured with;
+    #: ``"default"``: :class:`MissionConfig`'s defaults (the learned prior, image features)
+    model: str = "thesis"
 
     def semantic_map(self, world, seed: int, i: int):
         """The fleet's semantic map for mission ``i`` (None: the world's classes).  The
@@ -64,8 +68,11 @@ class FleetCell:
         return FusedSemantics(pipes, method="clear" if self.source == "pipeline" else "id")
 
     def configs(self) -> tuple[MissionConfig, FleetConfig]:
-        return (MissionConfig(duration_s=self.duration_s, selector=self.selector,
-                              predictor=self.predictor, bandwidth_bps=self.bandwidth_bps),
+        if self.model not in ("thesis", "default"):
+            raise ConfigError(f"model={self.model!r}; expected 'thesis' or 'default'")
+        make = MissionConfig.thesis if self.model == "thesis" else MissionConfig
+        return (make(duration_s=self.duration_s, selector=self.selector,
+                     predictor=self.predictor, bandwidth_bps=self.bandwidth_bps),
                 FleetConfig(self.n_robots, self.sharing, self.claim_plans, self.split_survey))
 
 

@@ -23,7 +23,9 @@ CAMERA_FOOTPRINT_M = (round(2 * 2.5 * math.tan(math.radians(30.0)), 3),
 
 @dataclass(frozen=True)
 class MissionConfig:
-    """One mission; defaults are the thesis' (Sec. 6.5.1)."""
+    """One mission; defaults are the thesis' (Sec. 6.5.1) except where measurement chose
+    better (the learned prior ``reward="hier"`` and ``image_features``; docs/labels.md).
+    :meth:`thesis` is the thesis' model exactly."""
 
     mission: str = "search"  # "search" (6.2.3) or "sample" (6.5.2)
     duration_s: float = 1500.0  # T
@@ -33,12 +35,11 @@ class MissionConfig:
     selector: str = "ebrm"  # ebrm | recent | diversity | every | none (components.SELECTORS)
     predictor: str = "knn"  # knn | oracle (components.EXTRAPOLATORS)
     planner: str = "hotspot"  # hotspot | greedy (components.PLANNERS)
-    #: the reward model (components.REWARD_MODELS): "beta" (default) is the thesis' model with
-    #: the fixed ``prior``; "hier" learns the classes' shared prior from every label (better on
-    #: development and held-out worlds, docs/labels.md, but not yet the default: a supervisor
-    #: mission resumed after kill -9 with it diverged from its uninterrupted replay in
-    #: tests/test_supervisor_crash.py, a cause not found yet); "logistic" Fig. 6.12's baseline
-    reward: str = "beta"
+    #: the reward model (components.REWARD_MODELS): "hier" (default) learns the classes'
+    #: shared prior from every label (better than the thesis' model on development and
+    #: held-out worlds, docs/labels.md); "beta" is the thesis' model with the fixed ``prior``
+    #: (what the reproductions of the thesis' tables fly); "logistic" Fig. 6.12's baseline
+    reward: str = "hier"
     lengthscale_m: float = 3.5  # r: the area of operations is X_n dilated by r (6.4.4)
     #: re-plan the search path at least this often in stage 2 (s), as new observations change
     #: the extrapolated map Z~; None (default): only when a label changes the beliefs or the plan
@@ -77,12 +78,9 @@ class MissionConfig:
     #: distribution of the image footprint centred on it (what its camera sees and what the
     #: answer is about), not of the cell alone, so that a label and the observation it updates
     #: describe the same image (docs/labels.md); a learned source's map is made from the
-    #: images already and is never smoothed.  False (the default for now): the cell's own
-    #: distribution.  True gains 12-42 points on the development worlds (docs/labels.md) but a
-    #: supervisor mission resumed after kill -9 then diverges from its uninterrupted replay
-    #: (tests/test_supervisor_crash.py), not yet understood; it becomes the default when that
-    #: is fixed
-    image_features: bool = False
+    #: images already and is never smoothed.  False: the cell's own distribution, the
+    #: thesis' (and the reproductions of its tables)
+    image_features: bool = True
     #: a fixed map (ground truth) is shown to the robot with its classes in a random order per
     #: mission, as a learned topic model would number them: the presets list sand first, and
     #: Semantic Diversity's class cycle would otherwise query the least interesting classes
@@ -93,6 +91,13 @@ class MissionConfig:
     #: of applying Eqs. (6.4.21)-(6.4.22) once with the distribution the image had when its
     #: label arrived (topics drift as the model refines); a fixed map is unaffected
     relabel: bool = False
+
+    @classmethod
+    def thesis(cls, **kw) -> MissionConfig:
+        """The thesis' model (Sec. 6.4): the fixed Beta prior on every class's concentration
+        (``reward="beta"``) observed at the cell (``image_features=False``); ``kw`` sets any
+        other field."""
+        return cls(**{"reward": "beta", "image_features": False, **kw})
 
     def __post_init__(self) -> None:
         if self.mission not in ("search", "sample"):

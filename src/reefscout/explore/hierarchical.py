@@ -20,10 +20,11 @@ successes and ``(1 - y) z`` failures, exact for one-hot ``z``.
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy.special import betaln, logsumexp
+from scipy.special import betaln
 
 from .._validate import positive_int
 from ..errors import ConfigError, ValueRangeError
@@ -32,12 +33,32 @@ from .reward import BetaBelief, _as_z
 __all__ = ["HierarchicalBeta"]
 
 
+@functools.lru_cache(maxsize=16)
 def _grid(m_range, nu_range, n_m, n_nu):
+    """``(a, b, betaln(a, b))``, each ``(n_m * n_nu,)`` and read-only: the grid's Beta
+    parameters (made once per grid: every hypothetical update copies the model)."""
     lo, hi = (np.log(v / (1 - v)) for v in m_range)
     m = 1 / (1 + np.exp(-np.linspace(lo, hi, n_m)))
     nu = np.exp(np.linspace(np.log(nu_range[0]), np.log(nu_range[1]), n_nu))
     M, NU = np.meshgrid(m, nu, indexing="ij")
-    return (M * NU).ravel(), ((1 - M) * NU).ravel()
+    out = ((M * NU).ravel(), ((1 - M) * NU).ravel())
+    out += (betaln(*out),)
+    for v in out:
+        v.flags.writeable = False
+    return out
+
+
+def _logsumexp(x: np.ndarray) -> float:
+    """``scipy.special.logsumexp(x)`` of a finite 1-D ``x``, to the bit (SciPy 1.17's
+    algorithm: the maxima apart, ``log1p``), without its array-API overhead (~100 us a call,
+    most of a posterior's cost when EVoI asks for one per candidate and answer)."""
+    mx = x.max()
+    top = x == mx
+    m = float(top.sum())
+    s = np.exp(np.where(top, -np.inf, x) - mx).sum()
+    if s != 0:
+        s = s / m
+    return float(np.log1p(s) + np.log(m) + mx)
 
 
 @dataclass
@@ -72,8 +93,15 @@ class HierarchicalBeta(BetaBelief):
             raise ConfigError(f"nu_range={self.nu_range}; expected 0 < lo < hi")
         self.s = np.zeros(self.k) if self.s is None else np.asarray(self.s, float).copy()
         self.f = np.zeros(self.k) if self.f is None else np.asarray(self.f, float).copy()
-        self._a, self._b = _grid(self.m_range, self.nu_range, self.n_m, self.n_nu)
+        self.m_range = (float(self.m_range[0]), float(self.m_range[1]))
+        self.nu_range = (float(self.nu_range[0]), float(self.nu_range[1]))
+        # (G,) the grid and its prior's normaliser betaln(a, b), per class
+        self._a, self._b, self._b0 = _grid(self.m_range, self.nu_range, self.n_m, self.n_nu)
         self._cache = None
+        # (s, f, T): T[g, k] = betaln(a_g + s_k, b_g + f_k) for the counts s, f; a posterior
+        # for new counts recomputes only the columns whose counts changed (a label touches
+        # the classes in its image; EVoI asks for a posterior per candidate and answer)
+        self._terms = None
 
     # -- the posterior ---------------------------------------------------------------------
     def _post(self):
@@ -85,10 +113,20 @@ class HierarchicalBeta(BetaBelief):
         if cache is not None and cache[0] == key:
             return cache[1]
         a, b = self._a[:, None], self._b[:, None]  # (G, 1)
-        s, f = s[None], f[None]  # (1, k)
-        logw = (betaln(a + s, b + f) - betaln(a, b)).sum(1)  # uniform hyperprior on the grid
-        logw -= logsumexp(logw)
+        terms = self._terms
+        if terms is not None and terms[0].shape == s.shape:
+            T = terms[2].copy()
+            cols = np.flatnonzero((terms[0] != s) | (terms[1] != f))
+            if cols.size:
+                T[:, cols] = betaln(a + s[cols], b + f[cols])
+        else:
+            T = betaln(a + s, b + f)  # (G, k)
+        self._terms = (s, f, T)
+        # the beta-binomial marginal likelihood of every class's counts, uniform hyperprior
+        logw = (T - self._b0[:, None]).sum(1)
+        logw -= _logsumexp(logw)
         w = np.exp(logw)[:, None]
+        s, f = s[None], f[None]  # (1, k)
         n = a + b + s + f
         m1 = (a + s) / n  # E[rho_k | grid point]
         m2 = m1 * (a + s + 1) / (n + 1)  # E[rho_k^2 | grid point]
@@ -132,7 +170,7 @@ class HierarchicalBeta(BetaBelief):
     def copy(self) -> HierarchicalBeta:
         out = type(self)(self.k, self.m_range, self.nu_range, self.n_m, self.n_nu, self.s,
                          self.f)
-        out._cache = self._cache
+        out._cache, out._terms = self._cache, self._terms
         return out
 
     def prior(self) -> HierarchicalBeta:

@@ -93,6 +93,9 @@ class NewMission(BaseModel):
     bandwidth_kbps: float = Field(3.3, gt=0, le=1000, allow_inf_nan=False)
     duration_s: float = Field(1500.0, gt=0, le=20_000, allow_inf_nan=False)
     selector: Literal["ebrm", "recent", "diversity", "every"] = "ebrm"
+    #: the robots' reward model (``MissionConfig.reward``): the learned shared prior
+    #: (``hier``, the default) or the thesis' fixed flat one (``beta``)
+    reward: Literal["hier", "beta"] = "hier"
     #: several robots answered by one person (:mod:`reefscout.fleet`); 1: a single robot
     robots: int = Field(1, ge=1, le=8)
     #: what a fleet shares besides the supervisor: labels (and link), or labels and map
@@ -209,7 +212,7 @@ class Supervisor:
             raise UnknownWorldError(f"unknown world {spec.world!r}; expected one of "
                                     f"{self.world_names()} (serve --world FOLDER adds one)")
         cfg = MissionConfig(duration_s=spec.duration_s, bandwidth_bps=spec.bandwidth_kbps * 1e3,
-                            selector=spec.selector)
+                            selector=spec.selector, reward=spec.reward)
         config = asdict(cfg)
         if spec.world in self.worlds:
             config["world_dir"] = str(self.worlds[spec.world])
