@@ -65,3 +65,17 @@ def test_the_run_jobs_snippet_runs_as_a_script(tmp_path):
     means = [float(v) for v in p.stdout.split()]
     assert len(means) == 8
     np.testing.assert_allclose(means, np.linspace(0, 1, 8), atol=4 / np.sqrt(1000))  # 4 sd
+
+
+def test_every_results_folder_a_page_reads_from_is_in_the_repository():
+    """A folder cited as ``docs/results/NAME`` is in the repository (docs/guide/index.md:
+    "the files a page's table was read from"), with its meta.json."""
+    root = DOCS.parent
+    cited = {m for page in DOCS.rglob("*.md") if "results" not in page.parts
+             for m in re.findall(r"docs/results/[\w.*/-]+", page.read_text())}
+    assert cited, "no page cites docs/results/ (the pattern or the pages changed)"
+    for ref in sorted(cited):
+        hits = [p for p in root.glob(ref.rstrip("/")) if p.is_dir()]
+        assert hits, f"{ref} is cited but not in the repository"
+        for p in hits:
+            assert list(p.rglob("meta.json")), f"{p} has no meta.json"
