@@ -52,6 +52,12 @@ class MissionConfig:
     #: half-covered for a new meta-trajectory
     finish_hotspots: bool = True
     min_replan_s: float = 5.0  # ... and on a new label at most this often (fast links)
+    #: after a query decision that sends nothing (no image worth ``min_value``: the learned
+    #: prior, once targets are known to be rare, often values every image at 0), ask the
+    #: selector again only this many seconds later or once a new label has arrived; None
+    #: (default): at every step while the link is idle, as Alg. 2 does.  A decision is most
+    #: of a step's cost, so this bounds the cost of an idle link (docs/design-notes.md)
+    query_retry_s: float | None = None
     #: Beta(alpha0, beta0) on every class's target concentration (Eq. 6.4.4; the thesis gives
     #: no values; docs/design-notes.md on the flat default)
     prior: tuple[float, float] = (1.0, 1.0)
@@ -117,6 +123,8 @@ class MissionConfig:
             positive_float(getattr(self, name), name)
         if self.replan_s is not None:
             positive_float(self.replan_s, "replan_s")
+        if self.query_retry_s is not None:
+            positive_float(self.query_retry_s, "query_retry_s")
         positive_int(self.sample_budget, "sample_budget")
         if self.image_targets is not None:
             if len(self.image_targets) != 2:

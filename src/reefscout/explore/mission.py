@@ -167,6 +167,8 @@ class Mission:
         self.t, self.pos = 0.0, self.start
         self.path_cells, self.path_times = [self.start], [0.0]
         self.n_sent = 0
+        #: (time, labels then): the last decision that sent nothing (cfg.query_retry_s)
+        self._idle_since: tuple[float, int] | None = None
         self.idx = 0
         self.plan_cells = self.stage1
         self.plan_segments = None  # hotspot index per plan cell (-1: transit)
@@ -296,8 +298,21 @@ class Mission:
                              keep, area=self.area_of_operations(vis))
 
     # -- queries ---------------------------------------------------------------------------
+    def n_labels(self) -> int:
+        """Labels taken in so far (answers, and "unsure"s, which change nothing)."""
+        return sum(q["status"] == "answered" for q in self.queries)
+
+    def _holding(self, t_now, n_labels: int) -> bool:
+        """Whether a decision that sent nothing at ``_idle_since`` still stands at ``t_now``
+        (``cfg.query_retry_s`` has not passed and no label has arrived since)."""
+        held, retry = self._idle_since, self.cfg.query_retry_s
+        return (retry is not None and held is not None and t_now < held[0] + retry
+                and n_labels == held[1])
+
     def _maybe_query(self, t_now) -> None:
         if not self.link.idle(t_now) or not self.available.any():
+            return
+        if self._holding(t_now, self.n_labels()):
             return
         self._refresh()
         ctx = QueryContext(t_now, self._obs_z(), self.available.copy(), self.model, None,
@@ -306,6 +321,7 @@ class Mission:
             ctx.valuation = self._valuation(t_now)
         dec = self.selector.select(ctx, self._g_sel)
         if dec.index is None:
+            self._idle_since = (t_now, self.n_labels())
             return
         cell = self.obs_cells[dec.index]
         self.available[dec.index] = False

@@ -259,6 +259,9 @@ class Fleet:
         team = [r for r in self.robots if r.link is robot.link]
         if not any(r.available.any() for r in team):
             return
+        n_labels = sum(r.n_labels() for r in self.robots)  # any new label lifts a hold
+        if team[0]._holding(t, n_labels):  # the team's last decision sent nothing
+            return
         ctxs = {}
         for r in team:
             r._refresh()
@@ -269,6 +272,8 @@ class Fleet:
         else:
             pick = self._turn_pick(team, ctxs)
         if pick is None:
+            for r in team:
+                r._idle_since = (t, n_labels)
             return
         r, index, value, n_cands = pick
         cell = r.obs_cells[index]
