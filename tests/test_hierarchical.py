@@ -84,3 +84,19 @@ def test_a_posterior_reused_across_updates_is_the_fresh_one_to_the_bit(labels):
         fresh = HierarchicalBeta(4, s=m.s, f=m.f)
         assert m.alpha.tobytes() == fresh.alpha.tobytes()
         assert m.prior_mean() == fresh.prior_mean()
+
+
+def test_a_hypothetical_update_is_a_new_model_each_time():
+    """updated() is memoised by (counts, z, y), but hands out a model of its own: updating
+    what it returned changes neither the model nor the next hypothetical."""
+    m = HierarchicalBeta(3)
+    z = np.array([0.2, 0.8, 0.0])
+    a = m.updated(z, 1.0)
+    a.update(np.eye(3)[2], 0.0)
+    b = m.updated(z, 1.0)
+    assert b is not a and np.array_equal(b.s, [0.2, 0.8, 0.0]) and not b.f.any()
+    assert not m.s.any() and not m.f.any()
+    m.update(np.eye(3)[0], 0.0)  # new counts: a new hypothetical
+    c = m.updated(z, 1.0)
+    assert np.array_equal(c.f, [1.0, 0.0, 0.0])
+    assert c.alpha.tobytes() == HierarchicalBeta(3, s=c.s, f=c.f).alpha.tobytes()

@@ -98,6 +98,7 @@ class HierarchicalBeta(BetaBelief):
         # (G,) the grid and its prior's normaliser betaln(a, b), per class
         self._a, self._b, self._b0 = _grid(self.m_range, self.nu_range, self.n_m, self.n_nu)
         self._cache = None
+        self._memo: dict = {}  # updated()'s results, by (counts, z, y)
         # (s, f, T): T[g, k] = betaln(a_g + s_k, b_g + f_k) for the counts s, f; a posterior
         # for new counts recomputes only the columns whose counts changed (a label touches
         # the classes in its image; EVoI asks for a posterior per candidate and answer)
@@ -165,7 +166,18 @@ class HierarchicalBeta(BetaBelief):
         return self
 
     def updated(self, z, y: float) -> HierarchicalBeta:
-        return self.copy().update(z, y)
+        # memoised by (counts, z, y): while the link idles EBRM values the same candidates
+        # (the classes' exemplars) against the same beliefs at every step
+        z = _as_z(z, self.k)
+        key = (self.belief_key(), z.tobytes(), float(y))
+        hit = self._memo.get(key)
+        if hit is None:
+            hit = self.copy().update(z, y)
+            hit._post()
+            if len(self._memo) >= 256:
+                self._memo.clear()
+            self._memo[key] = hit
+        return hit.copy()
 
     def copy(self) -> HierarchicalBeta:
         out = type(self)(self.k, self.m_range, self.nu_range, self.n_m, self.n_nu, self.s,
