@@ -299,20 +299,21 @@ class Mission:
 
     # -- queries ---------------------------------------------------------------------------
     def n_labels(self) -> int:
-        """Labels taken in so far (answers, and "unsure"s, which change nothing)."""
+        """Answers taken in so far (an "unsure" changes nothing and is not counted)."""
         return sum(q["status"] == "answered" for q in self.queries)
 
     def _holding(self, t_now, n_labels: int) -> bool:
         """Whether a decision that sent nothing at ``_idle_since`` still stands at ``t_now``
-        (``cfg.query_retry_s`` has not passed and no label has arrived since)."""
-        held, retry = self._idle_since, self.cfg.query_retry_s
-        return (retry is not None and held is not None and t_now < held[0] + retry
+        (``cfg.query_retry_s``, not None, has not passed and no answer has arrived since)."""
+        held = self._idle_since
+        return (held is not None and t_now < held[0] + self.cfg.query_retry_s
                 and n_labels == held[1])
 
     def _maybe_query(self, t_now) -> None:
         if not self.link.idle(t_now) or not self.available.any():
             return
-        if self._holding(t_now, self.n_labels()):
+        retry = self.cfg.query_retry_s is not None  # else no hold, and nothing to count
+        if retry and self._holding(t_now, self.n_labels()):
             return
         self._refresh()
         ctx = QueryContext(t_now, self._obs_z(), self.available.copy(), self.model, None,
@@ -321,7 +322,8 @@ class Mission:
             ctx.valuation = self._valuation(t_now)
         dec = self.selector.select(ctx, self._g_sel)
         if dec.index is None:
-            self._idle_since = (t_now, self.n_labels())
+            if retry:
+                self._idle_since = (t_now, self.n_labels())
             return
         cell = self.obs_cells[dec.index]
         self.available[dec.index] = False

@@ -259,9 +259,11 @@ class Fleet:
         team = [r for r in self.robots if r.link is robot.link]
         if not any(r.available.any() for r in team):
             return
-        n_labels = sum(r.n_labels() for r in self.robots)  # any new label lifts a hold
-        if team[0]._holding(t, n_labels):  # the team's last decision sent nothing
-            return
+        retry = self.cfg.query_retry_s is not None
+        if retry:  # the team's last decision sent nothing: any new answer lifts the hold
+            n_labels = sum(r.n_labels() for r in self.robots)
+            if team[0]._holding(t, n_labels):
+                return
         ctxs = {}
         for r in team:
             r._refresh()
@@ -272,8 +274,9 @@ class Fleet:
         else:
             pick = self._turn_pick(team, ctxs)
         if pick is None:
-            for r in team:
-                r._idle_since = (t, n_labels)
+            if retry:
+                for r in team:
+                    r._idle_since = (t, n_labels)
             return
         r, index, value, n_cands = pick
         cell = r.obs_cells[index]
