@@ -183,6 +183,7 @@ def mission_reproduce(
     Example: reefscout mission reproduce pipeline --missions 20 --bandwidths-kbps 3.3
     """
     from ..experiments.explore import MISSIONS, WORLD_SEED, run_runtime, run_tables, table_cells
+    from ..explore.config import MissionConfig
 
     ws = WORLD_SEED if world_seed is None else world_seed
     rw, prior_ab = parse_reward(reward, prior)  # refused before any work
@@ -199,7 +200,8 @@ def mission_reproduce(
                                         ("ebrm", "recent", "diversity"), "selectors"),
                             bws, every=every, prior=prior_ab, reward=rw,
                             image_targets=parse_targets(image_targets),
-                            image_features=bool(image_features))
+                            **({} if image_features is None
+                               else {"image_features": image_features}))
         n = missions or (8 if quick else 1500)
         with reporting("missions") as say:
             folder = run_tables(out / "tables", cells=cells, missions=n, seed=seed,
@@ -219,7 +221,9 @@ def mission_reproduce(
         if n_worlds != 1:
             raise InputError("--n-worlds applies to tables; the pipeline missions fly one "
                              "world (pick it with --world-seed)")
-        mission = {"reward": rw, "prior": prior_ab, "image_features": bool(image_features)}
+        mission = {"reward": rw, "prior": prior_ab, "image_features":
+                   MissionConfig.thesis().image_features if image_features is None
+                   else image_features}
         mission["image_targets"] = parse_targets(image_targets)
         textures = parse_one(textures, ("procedural", "real"), "textures")
         pipeline = {"hard": hard} | ({"textures": "real"} if textures == "real" else {})

@@ -78,6 +78,7 @@ PUBLISHED = {(*k, "every", 396_000.0): v[0] for k, v in _THESIS_TABLES.items()} 
     for sel, xs in zip(("ebrm", "recent", "diversity"), v[1:], strict=True)
     for bw, x in zip(_TABLE_KBPS, xs, strict=True)}
 WORLD_SEED = 2023  # the two sites were surveyed in July 2023
+_THESIS = MissionConfig.thesis()  # the model the reproductions fly unless told otherwise
 
 
 @dataclass(frozen=True)
@@ -91,9 +92,9 @@ class TableCell:
     #: what is labelled and counted: the image footprint (m) of Sec. 6.5.1, None the cell rule
     image_targets: tuple[float, float] | None = MissionConfig.image_targets
     #: the reward model (MissionConfig.reward); the tables reproduce the thesis' by default
-    reward: str = "beta"
+    reward: str = _THESIS.reward
     #: observe a cell's image footprint (MissionConfig.image_features); the thesis' cell
-    image_features: bool = False
+    image_features: bool = _THESIS.image_features
 
     def config(self) -> MissionConfig:
         _, kind, duration = MISSIONS[self.mission]
@@ -108,7 +109,8 @@ def table_cells(worlds=("booby", "tektite"), predictors=("knn", "oracle"),
                 bandwidths=BANDWIDTHS_BPS[1:], every: bool = True,
                 prior: tuple[float, float] = MissionConfig.prior,
                 image_targets: tuple[float, float] | None = MissionConfig.image_targets,
-                reward: str = "beta", image_features: bool = False) -> list[TableCell]:
+                reward: str = _THESIS.reward,
+                image_features: bool = _THESIS.image_features) -> list[TableCell]:
     """The cells of Tables 6.1-6.2 (optionally a subset), all with the reward model
     ``reward`` (the thesis' ``"beta"`` with prior ``Beta(*prior)`` by default), observed at
     the cell or, with ``image_features``, over its image, and, if given, image-scale targets
