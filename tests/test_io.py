@@ -233,3 +233,18 @@ def test_raw_files_are_decoded_or_refused_clearly(tmp_path):
     (tmp_path / "x.dng").write_bytes(b"II*\x00" + b"\x00" * 64)
     with pytest.raises(CorruptFileError, match="raw camera file"):
         load_image(tmp_path / "x.dng")
+
+
+@settings(max_examples=30, deadline=None)
+@given(hnp.arrays(np.int32, st.integers(1, 500),
+                  elements=st.one_of(st.integers(0, 20), st.integers(0, (1 << 24) - 1))))
+def test_colour_counting_is_numpys_unique(code):
+    """The label raster's colour table by counting equals ``np.unique``'s three arrays (the
+    small range of values makes repeats common)."""
+    from reefscout.io.labels import _unique_colours
+
+    want = np.unique(code, return_inverse=True, return_counts=True)
+    got = _unique_colours(code)
+    for w, g in zip(want, got, strict=True):
+        np.testing.assert_array_equal(g, w)
+        assert g.dtype == w.dtype

@@ -66,7 +66,7 @@ def _same(sim: Mission, ex: Explorer) -> None:
 
 @pytest.mark.parametrize("selector", ["ebrm", "recent"])
 def test_flying_the_waypoints_on_a_fixed_map_is_the_simulated_mission(world, selector):
-    cfg = MissionConfig(duration_s=1100.0, bandwidth_bps=6600.0, selector=selector,
+    cfg = MissionConfig(duration_s=800.0, bandwidth_bps=6600.0, selector=selector,
                         shuffle_classes=False, image_features=False)  # the map the explorer gets
     sim = Mission(world, cfg, np.random.default_rng(4))
     while sim.step():

@@ -38,8 +38,12 @@ class Server:
         cmd = [sys.executable, "-m", "reefscout.cli", "serve", "--db", str(db), "--port",
                str(port), "--token", TOKEN, "--world", "small", "--bandwidth-kbps", "13.2",
                "--speed", "60", *extra]
-        self.proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
-                                     start_new_session=True)
+        # the server's output goes to a file beside its database: a pipe nobody reads would
+        # block the server once 64 kB of warnings filled it
+        self.log = db.with_suffix(".log")
+        with open(self.log, "ab") as out:
+            self.proc = subprocess.Popen(cmd, stdout=out, stderr=subprocess.STDOUT,
+                                         start_new_session=True)
         deadline = time.time() + 60
         while time.time() < deadline:
             try:
@@ -48,7 +52,11 @@ class Server:
             except httpx.HTTPError:
                 time.sleep(0.2)
         self.kill()
-        raise RuntimeError("server did not start: " + self.proc.stdout.read().decode())
+        raise RuntimeError("server did not start: " + self.output())
+
+    def output(self, tail: int = 4000) -> str:
+        """The last ``tail`` characters the server printed."""
+        return self.log.read_text(errors="replace")[-tail:] if self.log.exists() else ""
 
     def kill(self) -> None:
         if self.proc.poll() is None:
@@ -87,9 +95,21 @@ def _auth():
     return {"Authorization": f"Bearer {TOKEN}"}
 
 
-def get(url: str, **kw) -> httpx.Response:
-    """``httpx.get`` with the server's token (every read needs it)."""
-    return httpx.get(url, headers=_auth(), **kw)
+#: one client for every poll: ``httpx.get`` builds a TLS context per call (~50 ms of CPU, more
+#: than the request), which made the tests' polling loops the busiest thing on the machine.
+#: No keep-alive, so that a server killed and restarted on the same port leaves no stale
+#: connection behind.
+_CLIENT = httpx.Client(limits=httpx.Limits(max_keepalive_connections=0), timeout=5.0)
+
+
+def get(url: str, *, headers: dict | None = None, **kw) -> httpx.Response:
+    """GET with the server's token (every read needs it), through the shared client."""
+    return _CLIENT.get(url, headers=_auth() if headers is None else headers, **kw)
+
+
+def post(url: str, *, headers: dict | None = None, **kw) -> httpx.Response:
+    """POST with the server's token, through the shared client."""
+    return _CLIENT.post(url, headers=_auth() if headers is None else headers, **kw)
 
 
 def _wait_delivered(url, mid=1, timeout=60, exclude=()):
@@ -171,7 +191,9 @@ def test_answer_only_delivered_queries_once(api):
 
 @needs_chromium
 def test_browser_answers_with_mouse_and_keyboard_and_the_plan_changes(tmp_path):
-    with supervisor_page(tmp_path / "s.sqlite") as (srv, page):
+    # the thesis' model (beta) queries from the first minute; the learned prior's withholding
+    # is tested in the plain HTTP tests
+    with supervisor_page(tmp_path / "s.sqlite", "--reward", "beta") as (srv, page):
         page.wait_for_selector(".answer-interesting", timeout=60_000)
         first = int(page.locator(".card").first.get_attribute("data-idx"))
         page.click(".answer-interesting")  # the mouse
@@ -205,8 +227,8 @@ def test_kill_9_restart_resumes_the_mission_with_every_label(tmp_path):
         for _ in range(3):
             q = _wait_delivered(srv.url, exclude=answered)
             lab = "interesting" if len(answered) % 2 == 0 else "not"
-            r = httpx.post(f"{srv.url}/api/missions/1/queries/{q['idx']}/answer",
-                           json={"label": lab}, headers=_auth())
+            r = post(f"{srv.url}/api/missions/1/queries/{q['idx']}/answer",
+                     json={"label": lab})
             assert r.status_code == 200
             answered[q["idx"]] = 1.0 if lab == "interesting" else 0.0
         time.sleep(1.0)
@@ -234,8 +256,8 @@ def test_kill_9_restart_resumes_the_mission_with_every_label(tmp_path):
         assert sum(st["model"]["successes"]) == pytest.approx(2)
         assert sum(st["model"]["failures"]) == pytest.approx(1)
         q = _wait_delivered(srv.url, exclude=answered)
-        assert httpx.post(f"{srv.url}/api/missions/1/queries/{q['idx']}/answer",
-                          json={"label": "unsure"}, headers=_auth()).status_code == 200
+        assert post(f"{srv.url}/api/missions/1/queries/{q['idx']}/answer",
+                    json={"label": "unsure"}).status_code == 200
     finally:
         srv.kill()
 
@@ -307,7 +329,7 @@ def test_twenty_concurrent_clients_lose_nothing(tmp_path):
     finally:
         stop.set()
         srv.kill()
-    assert not errors, errors[:5]
+    assert not errors, (errors[:5], srv.output())
     assert accepted, "no query was answered"
     assert len({a[0] for a in accepted}) == len(accepted)  # each query accepted once
     for idx, lab, who in accepted:

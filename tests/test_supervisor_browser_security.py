@@ -4,13 +4,14 @@ names, world names and labellers' names filled with script payloads never run (a
 escaping stands in the way) and show as literal text.  Under the page's real policy it works
 with no violation, and the token leaves the address bar for the tab's session storage."""
 
-import httpx
+import time
+
 import pytest
 
 from reefscout.world import save_world
 from reefscout.world.reef import generate_world, preset
 
-from .test_supervisor import _auth, get, needs_chromium, supervisor_page
+from .test_supervisor import get, needs_chromium, post, supervisor_page
 
 PAYLOADS = [
     '<img src=x onerror="window.__pwned=1">',
@@ -34,9 +35,11 @@ def payload_world(tmp_path_factory):
 def _fill_with_payloads(url: str) -> None:
     """A mission per payload on the payload world; every delivered query answered by a
     labeller named with a payload."""
-    for p in PAYLOADS:
-        r = httpx.post(f"{url}/api/missions", headers=_auth(), json={
-            "name": p[:64], "world": WORLD_PAYLOAD, "bandwidth_kbps": 13.2, "duration_s": 600})
+    for i, p in enumerate(PAYLOADS):  # only the last is answered: the others end soon
+        r = post(f"{url}/api/missions", json={
+            "name": p[:64], "world": WORLD_PAYLOAD, "bandwidth_kbps": 13.2,
+            "duration_s": 600 if i == len(PAYLOADS) - 1 else 60,
+            "reward": "beta"})  # the thesis' model: queries from the first minute
         assert r.status_code == 201, r.text
     mid = len(PAYLOADS)  # the last one: the page shows it
     answered = 0
@@ -44,13 +47,11 @@ def _fill_with_payloads(url: str) -> None:
         for q in get(f"{url}/api/missions/{mid}/queries").json():
             if q["status"] == "delivered":
                 who = PAYLOADS[answered % len(PAYLOADS)][:64]
-                r = httpx.post(f"{url}/api/missions/{mid}/queries/{q['idx']}/answer",
-                               headers=_auth(), json={"label": "not", "who": who})
+                r = post(f"{url}/api/missions/{mid}/queries/{q['idx']}/answer",
+                         json={"label": "not", "who": who})
                 answered += r.status_code == 200
         if answered >= len(PAYLOADS):
             return
-        import time
-
         time.sleep(0.1)
     raise AssertionError(f"only {answered} queries answered")
 
@@ -58,7 +59,7 @@ def _fill_with_payloads(url: str) -> None:
 @needs_chromium
 def test_stored_script_payloads_never_run_and_show_as_text(tmp_path, payload_world):
     with supervisor_page(tmp_path / "s.sqlite", "--world", str(payload_world),
-                         "--no-new-mission", bypass_csp=True) as (srv, page):
+                         "--no-new-mission", "--reward", "beta", bypass_csp=True) as (srv, page):
         _fill_with_payloads(srv.url)
         page.reload()
         page.wait_for_function(f"document.querySelectorAll('#history tr').length >= "
@@ -82,7 +83,8 @@ def test_stored_script_payloads_never_run_and_show_as_text(tmp_path, payload_wor
 
 @needs_chromium
 def test_the_page_works_under_its_own_policy_and_keeps_the_token_out_of_the_address(tmp_path):
-    with supervisor_page(tmp_path / "s.sqlite", bypass_csp=False) as (srv, page):
+    with supervisor_page(tmp_path / "s.sqlite", "--reward", "beta", bypass_csp=False) as (
+            srv, page):
         violations = []
         page.on("console", lambda m: violations.append(m.text)
                 if "Content Security Policy" in m.text else None)
@@ -102,7 +104,7 @@ def test_the_page_works_under_its_own_policy_and_keeps_the_token_out_of_the_addr
         page.wait_for_timeout(1000)
         assert not violations, violations[:3]
         # a page that frames it, or a request under another Host, is refused
-        r = httpx.get(srv.url + "/", headers={"Host": "evil.example"})
+        r = get(srv.url + "/", headers={"Host": "evil.example"})
         assert r.status_code == 421
-        assert "frame-ancestors 'none'" in httpx.get(srv.url + "/").headers[
+        assert "frame-ancestors 'none'" in get(srv.url + "/", headers={}).headers[
             "content-security-policy"]

@@ -17,7 +17,7 @@ from reefscout.supervisor.live import HumanSupervisor, learned_semantics
 from reefscout.supervisor.store import Store
 from reefscout.world.reef import generate_world
 
-from .test_supervisor import Server, _auth, _free_port, get
+from .test_supervisor import Server, _free_port, get, post
 
 LABELS = ("interesting", "not", "unsure")
 VALUE = {"interesting": 1.0, "not": 0.0, "unsure": None}
@@ -39,9 +39,8 @@ class Answerer:
                 for q in get(f"{self.url}/api/missions/1/queries", timeout=5).json():
                     if q["status"] == "delivered":
                         lab = LABELS[q["idx"] % 3]
-                        r = httpx.post(f"{self.url}/api/missions/1/queries/{q['idx']}/answer",
-                                       json={"label": lab, "who": "crash-test"},
-                                       headers=_auth(), timeout=5)
+                        r = post(f"{self.url}/api/missions/1/queries/{q['idx']}/answer",
+                                 json={"label": lab, "who": "crash-test"}, timeout=5)
                         if r.status_code == 200:
                             self.acked[q["idx"]] = lab
             except (httpx.HTTPError, ValueError):
@@ -70,10 +69,10 @@ def _check_store(db, acked: dict) -> int:
 
 
 def _crash_run(tmp_path, *, semantics: str, kills: int, duration_s: float, seed: int,
-               speed: str):
+               speed: str, reward: str = MissionConfig.reward):
     db, port = tmp_path / "s.sqlite", _free_port()
     world_seed, mission_seed, fc = 2023, 7, FleetConfig(3, "all")
-    cfg = MissionConfig(duration_s=duration_s, bandwidth_bps=13_200.0)
+    cfg = MissionConfig(duration_s=duration_s, bandwidth_bps=13_200.0, reward=reward)
     from dataclasses import asdict
 
     config = asdict(cfg) | {"fleet": asdict(fc)}
@@ -151,8 +150,10 @@ def _crash_run(tmp_path, *, semantics: str, kills: int, duration_s: float, seed:
 
 def test_kill_9_at_random_points_of_a_fleet_loses_nothing(tmp_path):
     # a 3-robot fleet covers the small world in ~310 s: the kill points fall inside it; two
-    # kills here (each a process start), twenty in the learned-fleet test of make test-all
-    _crash_run(tmp_path, semantics="truth", kills=2, duration_s=300, seed=1, speed="100")
+    # kills here (each a process start), twenty in the learned-fleet test of make test-all,
+    # which flies the default learned prior (here the thesis' model: half the replay's cost)
+    _crash_run(tmp_path, semantics="truth", kills=2, duration_s=300, seed=1, speed="100",
+               reward="beta")
 
 
 @pytest.mark.slow

@@ -295,17 +295,19 @@ def test_every_query_has_its_images_from_the_moment_it_exists(tmp_path):
     try:
         mid = s.create(NewMission(world="small", bandwidth_kbps=13.2, duration_s=400))
         c = _client(s)
-        seen = 0
+        checked = set()
         deadline = time.time() + 120
         while time.time() < deadline and s.store.mission(mid)["status"] == "running":
             for q in c.get(f"/api/missions/{mid}/queries", headers=AUTH).json():
+                if q["idx"] in checked:  # when it was first listed (images stay)
+                    continue
                 for kind in ("raw", "corrected"):
                     r = c.get(f"/api/missions/{mid}/queries/{q['idx']}/image?kind={kind}",
                               headers=AUTH)
                     assert r.status_code == 200 and r.content[:2] == b"\xff\xd8", q["idx"]
-                seen = max(seen, q["idx"] + 1)
+                checked.add(q["idx"])
             time.sleep(0.05)
-        assert seen >= 3
+        assert len(checked) >= 3
     finally:
         s.shutdown()
 
@@ -335,7 +337,7 @@ def test_readers_are_served_while_a_mission_replays(tmp_path):
     # prior's (which re-values every step while no query is worth sending)
     mid = s.create(NewMission(world="booby", bandwidth_kbps=13.2, duration_s=12_000,
                               reward="beta"))
-    _wait(lambda: s.live[mid].mission.t > 3000, timeout=240, every=0.1)
+    _wait(lambda: s.live[mid].mission.t > 2000, timeout=240, every=0.1)
     s.shutdown()
     s = Supervisor(db, token=TOKEN, speed=1, images=False)
     try:

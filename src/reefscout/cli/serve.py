@@ -180,7 +180,10 @@ def serve(
         console.print(f"[yellow]mission {mid} not resumed: {why}[/yellow]")
     app = create_app(sup, public_read=public_read, hosts=host_names(host, allow_host))
     try:
-        uvicorn.run(app, host=host, port=port, log_level="warning")
+        # keep-alive 30 s, not uvicorn's 5: a client on a loaded ground-station computer can
+        # stall for seconds between polls, and a connection closed just as it sends a request
+        # comes back as "server disconnected without sending a response"
+        uvicorn.run(app, host=host, port=port, log_level="warning", timeout_keep_alive=30)
     finally:
         sup.shutdown()
         if fox is not None:
