@@ -35,6 +35,11 @@ def api_schema(tmp_path_factory):
     while time.time() < deadline and (sup.store.mission(done)["status"] != "complete"
                                       or not sup.store.queries(running)):
         time.sleep(0.05)
+    # the fuzz needs the missions to exist, not to fly: the running one paused (the fuzz may
+    # resume it), the ones it creates in real time, so that no mission thread competes with
+    # the requests for the interpreter
+    sup.live[running].set_paused(True)
+    sup.speed = 1.0
     app = create_app(sup, stream_s=0.2)
     yield schemathesis.openapi.from_asgi("/openapi.json", app)
     sup.shutdown()
