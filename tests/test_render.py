@@ -174,3 +174,25 @@ def test_open_water_and_reproducibility(small_world):
     c = noisy.render(pose, np.random.default_rng(6)).image
     np.testing.assert_array_equal(a, b)
     assert not np.array_equal(a, c)
+
+
+def test_remembered_texture_tiles_are_the_ones_make_tile_draws(small_world):
+    """Renderers of one world share their tiles by seed: each is, bit for bit, what
+    ``make_tile`` draws from the same spawned generator, read-only, and a renderer of another
+    seed gets other tiles."""
+    from reefscout.world.render import _cached_tile
+    from reefscout.world.textures import make_tile, texture_spec
+
+    spec = texture_spec("fan")
+    for parent in (np.random.default_rng([3, 7]), np.random.default_rng(11)):
+        g1, g2 = parent.spawn(2)
+        again = np.random.default_rng(parent.bit_generator.seed_seq.entropy).spawn(2)[1]
+        want = make_tile(spec, again, tile_px=64, pixel_m=0.005)
+        got = _cached_tile(spec, g2, 64, 0.005)
+        np.testing.assert_array_equal(got, want)
+        assert got is _cached_tile(spec, g2, 64, 0.005) and not got.flags.writeable
+        assert not np.array_equal(_cached_tile(spec, g1, 64, 0.005), want)
+    a, b = Renderer(small_world), Renderer(small_world)
+    assert all(x is y for x, y in zip(a.tiles, b.tiles, strict=True))
+    c = Renderer(small_world, rng=np.random.default_rng(99))
+    assert not np.array_equal(a._tiles, c._tiles)

@@ -13,6 +13,7 @@ and their truth label is -1.
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
 import cv2
@@ -53,6 +54,27 @@ class SensorNoise:
         return cls(0.0, 0.0, 0)
 
 
+def _cached_tile(spec, rng: np.random.Generator, tile_px: int, pixel_m: float) -> np.ndarray:
+    """:func:`make_tile` for a freshly spawned generator, remembered by its seed: every robot,
+    served mission and pipeline of the same world draws the same tiles (13 of 512 px: ~0.8 s
+    per renderer).  The tile is read-only; the result is the one ``make_tile`` returns."""
+    seq = rng.bit_generator.seed_seq
+    if not isinstance(seq, np.random.SeedSequence) or seq.entropy is None:
+        return make_tile(spec, rng, tile_px=tile_px, pixel_m=pixel_m)
+    ent = seq.entropy
+    ent = int(ent) if np.ndim(ent) == 0 else tuple(int(x) for x in ent)
+    return _tile_by_seed(spec, type(rng.bit_generator), ent, tuple(seq.spawn_key),
+                         seq.pool_size, int(tile_px), float(pixel_m))
+
+
+@functools.lru_cache(maxsize=32)  # 3 MB a tile: two worlds' worth
+def _tile_by_seed(spec, bitgen, entropy, spawn_key, pool_size, tile_px, pixel_m):
+    seq = np.random.SeedSequence(entropy, spawn_key=spawn_key, pool_size=pool_size)
+    tile = make_tile(spec, np.random.Generator(bitgen(seq)), tile_px=tile_px, pixel_m=pixel_m)
+    tile.setflags(write=False)
+    return tile
+
+
 class Renderer:
     """Renders frames of one world for one camera and water type.
 
@@ -90,7 +112,7 @@ class Renderer:
         specs = [texture_spec(c.texture) for c in world.config.classes] + [texture_spec("fan")]
         tile_rngs = rng.spawn(len(specs))  # spawned either way: the warp below draws after them
         if textures is None:
-            self.tiles = [make_tile(s, g, tile_px=tile_px, pixel_m=self.texture_m)
+            self.tiles = [_cached_tile(s, g, tile_px, self.texture_m)
                           for s, g in zip(specs, tile_rngs, strict=True)]
         else:
             t = np.asarray(textures, np.float32)
