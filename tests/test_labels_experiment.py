@@ -80,7 +80,9 @@ def test_every_arm_flies_the_mission_it_would_fly_alone(tmp_path):
     per = list(csv.DictReader((folder / "missions.csv").open()))
     for r in per:
         ws, i = int(r["world_seed"]), int(r["mission"])
-        alone = run_mission(generate_world("small", ws),
-                            MissionConfig(duration_s=500.0, bandwidth_bps=6600.0),
-                            np.random.default_rng(np.random.SeedSequence(0, spawn_key=(ws, i))))
-        assert int(r["ebrm/beta@6.6"]) == alone.found
+        for selector in ("ebrm", "recent"):  # the arms' own model: beta, not the default
+            cfg = MissionConfig(duration_s=500.0, bandwidth_bps=6600.0, selector=selector,
+                                reward="beta")
+            alone = run_mission(generate_world("small", ws), cfg, np.random.default_rng(
+                np.random.SeedSequence(0, spawn_key=(ws, i))))
+            assert int(r[f"{selector}/beta@6.6"]) == alone.found
