@@ -138,7 +138,9 @@ def test_serve_rejects_an_impossible_fleet_before_starting(tmp_path):
     for args, what in ((["--robots", "9"], "--robots"), (["--robots", "0"], "--robots"),
                        (["--robots", "2", "--sharing", "none"], "--sharing"),
                        (["--world", "atlantis"], "--world"),
-                       (["--reward", "flat"], "--reward")):
+                       (["--reward", "flat"], "--reward"),
+                       (["--duration-s", "-5"], "--duration-s"),
+                       (["--duration-s", "nan"], "--duration-s")):
         r = runner.invoke(app, ["serve", "--db", str(tmp_path / "s.sqlite"), *args])
         assert isinstance(r.exception, InputError) and what in str(r.exception), r.output
     assert not (tmp_path / "s.sqlite").exists()
@@ -147,9 +149,9 @@ def test_serve_rejects_an_impossible_fleet_before_starting(tmp_path):
 @needs_chromium
 def test_browser_shows_the_fleet_and_answers_a_robots_query(tmp_path):
     # the thesis' model: the page's part is the subject, and its decisions are ~5x cheaper
-    # than the learned prior's on this small site, so the mission ends within the wait
-    with supervisor_page(tmp_path / "s.sqlite", "--robots", "3", "--reward", "beta") as (
-            srv, page):
+    # than the learned prior's on this small site; 600 s: the mission ends within the wait
+    with supervisor_page(tmp_path / "s.sqlite", "--robots", "3", "--reward", "beta",
+                         "--duration-s", "600") as (srv, page):
         page.wait_for_selector(".card .robot", timeout=60_000)
         assert page.inner_text("#robots") == "3 robots, sharing labels and map"
         assert "3 robots" in page.inner_text("#mission-select")

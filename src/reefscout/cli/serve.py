@@ -55,6 +55,8 @@ def serve(
                               "from `world generate` / `world from-labels` (offered to "
                               "new missions under its folder name)."),
     bandwidth_kbps: float = typer.Option(3.3, help="Acoustic link bandwidth (kbit/s)."),
+    duration_s: float = typer.Option(1500.0, help="The new mission's duration T (simulated "
+                                     "s)."),
     host: str = typer.Option("127.0.0.1", help="Interface to listen on (loopback by default)."),
     port: int = typer.Option(8765),
     db: Path = typer.Option(Path("reefscout-supervisor.sqlite"), help="SQLite database."),
@@ -127,8 +129,8 @@ def serve(
         raise InputError("--semantics map needs --semantic-map PATH")
     try:
         spec = NewMission(name="mission" if robots == 1 else f"fleet of {robots}", world=world,
-                          bandwidth_kbps=bandwidth_kbps, robots=robots, sharing=sharing,
-                          semantics=semantics, reward=reward)
+                          bandwidth_kbps=bandwidth_kbps, duration_s=duration_s,
+                          robots=robots, sharing=sharing, semantics=semantics, reward=reward)
     except ValidationError as e:
         raise InputError("; ".join(f"--{'-'.join(map(str, err['loc'])).replace('_', '-')}: "
                                    f"{err['msg']}" for err in e.errors())) from None
