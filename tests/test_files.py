@@ -124,6 +124,23 @@ def test_jpeg_fits_budget_and_decodes(rng):
         decode_jpeg(b"\xff\xd8 not really")
 
 
+def test_jpeg_is_the_highest_quality_that_fits_by_brute_force(rng):
+    """Against every quality tried: the encoder's choice is the highest that fits (a frame
+    that fits at ``max_quality`` is encoded once, at it), and its bytes are OpenCV's."""
+    import cv2
+
+    img = np.clip(0.5 + 0.1 * rng.standard_normal((120, 160, 3)), 0, 1)
+    u8 = np.round(img * 255).astype(np.uint8)[..., ::-1]
+    sizes = {q: len(cv2.imencode(".jpg", u8, [cv2.IMWRITE_JPEG_QUALITY, q])[1])
+             for q in range(10, 96)}
+    for budget in (10**6, sizes[95], sizes[95] - 1, sizes[60], sizes[30] + 1):
+        enc = encode_jpeg(img, budget)
+        fits = [q for q, n in sizes.items() if n <= budget]
+        assert enc.scale == 1.0 and enc.quality == max(fits), budget
+        assert enc.data == cv2.imencode(".jpg", u8, [cv2.IMWRITE_JPEG_QUALITY,
+                                                     enc.quality])[1].tobytes()
+
+
 def test_frame_folder_round_trip(tmp_path, small_world, rng):
     from reefscout.world import Renderer, survey_trajectory
 

@@ -38,7 +38,8 @@ def encode_jpeg(image: Any, max_bytes: int = 50_000, *, min_quality: int = 10,
     """Encode ``image`` (float [0, 1] or uint8/16, (H, W[, 3])) as the best JPEG that fits in
     ``max_bytes``.
 
-    Binary-searches the quality in ``[min_quality, max_quality]`` at full resolution; if even
+    ``max_quality`` if it fits, else binary-searches the quality in ``[min_quality,
+    max_quality)`` at full resolution; if even
     ``min_quality`` is too large, shrinks the image by factors of 0.8 (area interpolation) until
     it fits.  Raises :class:`~reefscout.errors.ConfigError` if it cannot fit at ``min_scale``.
     """
@@ -58,8 +59,13 @@ def encode_jpeg(image: Any, max_bytes: int = 50_000, *, min_quality: int = 10,
             cur = cv2.resize(u8, (w, h), interpolation=cv2.INTER_AREA)
         else:
             cur = u8
+        # the best case first: a frame that fits at max_quality (most small frames) takes one
+        # encoding instead of the search's seven
+        data = _encode(cur, max_quality)
+        if len(data) <= max_bytes:
+            return EncodedJpeg(data, max_quality, scale, cur.shape[:2])
         best = None
-        lo, hi = min_quality, max_quality
+        lo, hi = min_quality, max_quality - 1
         while lo <= hi:
             q = (lo + hi) // 2
             data = _encode(cur, q)
