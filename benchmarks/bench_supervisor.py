@@ -38,6 +38,9 @@ from reefscout.supervisor.store import Store
 OUT = Path("bench-results/supervisor")
 TOKEN = "bench-token-0123456789abcdef"
 AUTH = {"Authorization": f"Bearer {TOKEN}"}
+#: the harness's own polls through one client: ``httpx.get`` builds a TLS context per call
+#: (~50 ms of CPU), which would compete with the server being measured
+_HTTP = httpx.Client(limits=httpx.Limits(max_keepalive_connections=0))
 REPLAY_S = 12_000.0  # 3.3 simulated hours
 
 
@@ -59,7 +62,7 @@ class Serve:
         deadline = time.time() + 120
         while time.time() < deadline:
             try:
-                if httpx.get(self.url + "/api/info", headers=AUTH, timeout=1).is_success:
+                if _HTTP.get(self.url + "/api/info", headers=AUTH, timeout=1).is_success:
                     return
             except httpx.HTTPError:
                 time.sleep(0.1)
@@ -156,7 +159,7 @@ def bench_replay(tmp: Path) -> list[dict]:
             t0 = time.perf_counter()
             th = _readers(srv.url, 50, stop, during, period_s)
             while True:
-                st = httpx.get(srv.url + "/api/missions/1/state", headers=AUTH,
+                st = _HTTP.get(srv.url + "/api/missions/1/state", headers=AUTH,
                                timeout=30).json()
                 if not st["resuming"]:
                     break
@@ -206,7 +209,7 @@ def bench_load(tmp: Path, seconds: float) -> list[dict]:
     stop = threading.Event()
     try:
         for i in range(3):
-            r = httpx.post(srv.url + "/api/missions", headers=AUTH, timeout=30, json={
+            r = _HTTP.post(srv.url + "/api/missions", headers=AUTH, timeout=30, json={
                 "name": f"fleet {i}", "world": "booby", "robots": 4, "seed": i,
                 "bandwidth_kbps": 13.2, "duration_s": 20_000})
             r.raise_for_status()
