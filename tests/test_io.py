@@ -241,10 +241,10 @@ def test_raw_files_are_decoded_or_refused_clearly(tmp_path):
 def test_colour_counting_is_numpys_unique(code):
     """The label raster's colour table by counting equals ``np.unique``'s three arrays (the
     small range of values makes repeats common)."""
-    from reefscout.io.labels import _unique_colours
+    from reefscout.io.labels import _count_colours
 
     want = np.unique(code, return_inverse=True, return_counts=True)
-    got = _unique_colours(code)
+    got = _count_colours(code)
     for w, g in zip(want, got, strict=True):
         np.testing.assert_array_equal(g, w)
         assert g.dtype == w.dtype

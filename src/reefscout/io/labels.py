@@ -49,7 +49,9 @@ def load_label_raster(path: str | Path, *, min_fraction: float = 1e-4) -> LabelR
         raise ShapeError(f"{p} is a {rgb.dtype} colour image; expected 8-bit colour labels")
     code = (rgb[..., 0].astype(np.int32) << 16) | (rgb[..., 1].astype(np.int32) << 8) \
         | rgb[..., 2].astype(np.int32)
-    uniq, inv, counts = _unique_colours(code.ravel())
+    flat = code.ravel()
+    uniq, inv, counts = (_count_colours(flat) if flat.size >= 1 << 20 else
+                         np.unique(flat, return_inverse=True, return_counts=True))
     colours = np.stack([(uniq >> 16) & 255, (uniq >> 8) & 255, uniq & 255], axis=1)
     keep = counts >= min_fraction * code.size
     keep[np.argmax(counts)] = True
@@ -64,10 +66,11 @@ def load_label_raster(path: str | Path, *, min_fraction: float = 1e-4) -> LabelR
                        colours[kept].astype(np.uint8))
 
 
-def _unique_colours(code: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def _count_colours(code: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """``np.unique(code, return_inverse=True, return_counts=True)`` for 24-bit colour codes,
-    by counting into a table of all 2**24 colours instead of sorting (a 10 MP map: 0.2 s
-    instead of 2.3 s; the same three arrays)."""
+    by counting into a table of all 2**24 colours instead of sorting: the same three arrays,
+    0.2 s instead of 2.3 s for a 10 MP map, but ~270 MB of tables whatever the size, so
+    :func:`load_label_raster` counts only from 1 MP up."""
     counts = np.bincount(code, minlength=1 << 24)
     uniq = np.flatnonzero(counts)
     lut = np.zeros(1 << 24, dtype=np.intp)
