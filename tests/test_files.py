@@ -133,6 +133,8 @@ def test_jpeg_is_the_highest_quality_that_fits_by_brute_force(rng):
     u8 = np.round(img * 255).astype(np.uint8)[..., ::-1]
     sizes = {q: len(cv2.imencode(".jpg", u8, [cv2.IMWRITE_JPEG_QUALITY, q])[1])
              for q in range(10, 96)}
+    # the premise under which a binary search finds the highest fitting quality
+    assert all(sizes[q] <= sizes[q + 1] for q in range(10, 95))
     for budget in (10**6, sizes[95], sizes[95] - 1, sizes[60], sizes[30] + 1):
         enc = encode_jpeg(img, budget)
         fits = [q for q, n in sizes.items() if n <= budget]

@@ -39,9 +39,9 @@ def encode_jpeg(image: Any, max_bytes: int = 50_000, *, min_quality: int = 10,
     ``max_bytes``.
 
     ``max_quality`` if it fits, else binary-searches the quality in ``[min_quality,
-    max_quality)`` at full resolution; if even
-    ``min_quality`` is too large, shrinks the image by factors of 0.8 (area interpolation) until
-    it fits.  Raises :class:`~reefscout.errors.ConfigError` if it cannot fit at ``min_scale``.
+    max_quality)`` at full resolution; if even ``min_quality`` is too large, shrinks the image
+    by factors of 0.8 (area interpolation) until it fits.  Raises
+    :class:`~reefscout.errors.ConfigError` if it cannot fit at ``min_scale``.
     """
     max_bytes = positive_int(max_bytes, "max_bytes")
     if not 1 <= min_quality <= max_quality <= 100:

@@ -55,11 +55,12 @@ class SensorNoise:
 
 
 def _cached_tile(spec, rng: np.random.Generator, tile_px: int, pixel_m: float) -> np.ndarray:
-    """:func:`make_tile` for a freshly spawned generator, remembered by its seed: every robot,
-    served mission and pipeline of the same world draws the same tiles (13 of 512 px: ~0.8 s
-    per renderer).  The tile is read-only; the result is the one ``make_tile`` returns."""
+    """:func:`make_tile`, remembered by the generator's seed: every robot, served mission and
+    pipeline of the same world draws the same tiles (13 of 512 px: ~0.8 s per renderer).
+    ``rng`` must be fresh (nothing drawn from it yet; the renderer spawns one per tile), as its
+    seed then fixes the tile.  The tile is read-only; it is the one ``make_tile`` returns."""
     seq = rng.bit_generator.seed_seq
-    if not isinstance(seq, np.random.SeedSequence) or seq.entropy is None:
+    if not isinstance(seq, np.random.SeedSequence):
         return make_tile(spec, rng, tile_px=tile_px, pixel_m=pixel_m)
     ent = seq.entropy
     ent = int(ent) if np.ndim(ent) == 0 else tuple(int(x) for x in ent)
