@@ -191,8 +191,8 @@ def test_answer_only_delivered_queries_once(api):
 
 @needs_chromium
 def test_browser_answers_with_mouse_and_keyboard_and_the_plan_changes(tmp_path):
-    # the thesis' model (beta) queries from the first minute; the learned prior's withholding
-    # is tested in the plain HTTP tests
+    # the thesis' model (beta) queries from the first minute; the default learned prior flies
+    # in the plain HTTP kill -9 test
     with supervisor_page(tmp_path / "s.sqlite", "--reward", "beta") as (srv, page):
         page.wait_for_selector(".answer-interesting", timeout=60_000)
         first = int(page.locator(".card").first.get_attribute("data-idx"))
