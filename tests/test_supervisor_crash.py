@@ -1,6 +1,8 @@
 """``kill -9`` at seeded random points of a 3-robot mission answered over HTTP: after every
 restart no acknowledged label is lost and no query is without its images, and the mission
-finally flown is the one its stored answers replay offline (same queries, same plans).
+finally flown is the one its stored answers replay offline (same queries, same plans).  The
+server checkpoints every second of flying, so most lives resume from a checkpoint written by
+the life before (and some kills fall while one is being written).
 ``make test`` kills a told-habitats fleet 3 times; ``make test-all`` a learned-topic fleet 20
 times."""
 
@@ -69,7 +71,7 @@ def _check_store(db, acked: dict) -> int:
 
 
 def _crash_run(tmp_path, *, semantics: str, kills: int, duration_s: float, seed: int,
-               speed: str, reward: str = MissionConfig.reward):
+               speed: str, reward: str = MissionConfig.reward, checkpoint_s: str = "1"):
     db, port = tmp_path / "s.sqlite", _free_port()
     world_seed, mission_seed, fc = 2023, 7, FleetConfig(3, "all")
     cfg = MissionConfig(duration_s=duration_s, bandwidth_bps=13_200.0, reward=reward)
@@ -85,7 +87,7 @@ def _crash_run(tmp_path, *, semantics: str, kills: int, duration_s: float, seed:
     rng = np.random.default_rng(seed)
     points = np.sort(rng.uniform(0.03, 0.97, kills)) * duration_s  # simulated seconds
     acked: dict[int, str] = {}
-    args = ("--no-new-mission", "--speed", speed)
+    args = ("--no-new-mission", "--speed", speed, "--checkpoint-s", checkpoint_s)
     killed = 0
     for point in points:
         if Store(db).mission(1)["status"] == "complete":
@@ -129,6 +131,9 @@ def _crash_run(tmp_path, *, semantics: str, kills: int, duration_s: float, seed:
         srv.kill()
     n = _check_store(db, acked)
     assert n >= 4 and len(acked) >= 3, (n, acked)
+    # lives resumed from the checkpoints of the lives before them (the server logs each)
+    log = db.with_suffix(".log").read_text()
+    assert log.count("resumed from its checkpoint") >= max(1, killed // 2), log[-2000:]
 
     store = Store(db)
     world = generate_world("small", world_seed)

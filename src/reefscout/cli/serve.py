@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import logging
 from pathlib import Path
 
 import typer
@@ -61,6 +62,9 @@ def serve(
     port: int = typer.Option(8765),
     db: Path = typer.Option(Path("reefscout-supervisor.sqlite"), help="SQLite database."),
     speed: float = typer.Option(20.0, help="Simulated seconds per wall-clock second."),
+    checkpoint_s: float = typer.Option(10.0, help="Wall seconds of flying between a mission's "
+                                       "checkpoints, from which a restart resumes it instead "
+                                       "of re-flying it (0: none)."),
     token: str | None = typer.Option(None, envvar="REEFSCOUT_TOKEN",
                                      help="The server's token, >= 16 characters (default: a "
                                      "new random one)."),
@@ -113,6 +117,9 @@ def serve(
                          "needed (leave it out and the server makes a random one)")
     if not 0 < port < 65536:
         raise InputError(f"--port: {port} is not a TCP port (1-65535)")
+    if not checkpoint_s >= 0 or checkpoint_s == float("inf"):
+        raise InputError(f"--checkpoint-s: {checkpoint_s}; expected wall seconds >= 0 (0: no "
+                         "checkpoints)")
 
     world_dir = None
     if world not in PRESETS:
@@ -150,7 +157,9 @@ def serve(
         fox = FoxgloveLog(port=foxglove, host=host)
         console.print(f"Foxglove: ws://{host}:{fox.port} (Open connection -> Foxglove "
                       "WebSocket)")
-    sup = Supervisor(db, token=token, speed=speed, foxglove=fox)
+    # how each mission resumed (from its checkpoint, or re-flown from its answers) is logged
+    logging.getLogger("reefscout.supervisor").setLevel(logging.INFO)
+    sup = Supervisor(db, token=token, speed=speed, foxglove=fox, checkpoint_s=checkpoint_s)
     try:
         if world_dir is not None:
             sup.add_world(world_dir, world)

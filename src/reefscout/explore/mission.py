@@ -44,6 +44,11 @@ __all__ = ["SURVEYS", "GroundTruthSupervisor", "Mission", "MissionConfig", "Miss
 log = logging.getLogger(__name__)
 
 
+def ignore_event(event: dict) -> None:
+    """The observer of a mission nobody watches (a module function, so that a mission
+    pickles: :mod:`reefscout.supervisor.checkpoint`)."""
+
+
 def dilate(visited: np.ndarray, r_cells: int) -> np.ndarray:
     """``X'_n = X_n (+) B_inf(r)`` (Sec. 6.4.4): ``(R, C)`` bool, the seen cells ``visited``
     grown by ``r_cells`` in every direction (Chebyshev)."""
@@ -154,7 +159,7 @@ class Mission:
         self.selector = make_selector(cfg) if selector is None else selector
         self.link = shared.link
         self.supervisor = as_supervisor(supervisor, self.truth_targets)
-        self.emit = observer or (lambda event: None)
+        self.emit = observer or ignore_event
         self.visited = shared.visited  # cells seen (by any robot of the fleet)
         self.Z_obs = shared.Z_obs
         self.obs_cells: list = []  # seen cells in order; the same as rows of _cell_rc

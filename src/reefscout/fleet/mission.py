@@ -43,6 +43,7 @@ from ..explore.mission import (
     MissionResult,
     SharedState,
     as_supervisor,
+    ignore_event,
     mission_targets,
     semantic_source,
     survey_from,
@@ -103,9 +104,11 @@ class _Robot(Mission):
                  source, shared: SharedState, **parts) -> None:
         self.fleet, self.i = fleet, i
         self.new_label = False
-        self._setup(world, cfg, start, g_sel, source, None,
-                    lambda ev: fleet.emit({**ev, "robot": i}), shared=shared,
-                    strip=fleet.fcfg.strip(i), **parts)
+        self._setup(world, cfg, start, g_sel, source, None, self._emit_to_fleet,
+                    shared=shared, strip=fleet.fcfg.strip(i), **parts)
+
+    def _emit_to_fleet(self, event: dict) -> None:
+        self.fleet.emit({**event, "robot": self.i})
 
     def area_of_operations(self, visited: np.ndarray | None = None) -> np.ndarray:
         """With one map for the fleet, the area of operations ``X'_n`` (Sec. 6.4.4) is the
@@ -191,7 +194,7 @@ class Fleet:
         self.claims = fleet.sharing == "all" and fleet.claim_plans and n > 1
         self.targets = mission_targets(world, cfg)
         self.supervisor = as_supervisor(supervisor, self.targets)
-        self.emit = observer or (lambda event: None)
+        self.emit = observer or ignore_event
         model = make_reward_model(cfg, k) if reward_model is None else reward_model
         if fleet.sharing == "none":  # time division of the one channel
             rcfg = replace(cfg, bandwidth_bps=cfg.bandwidth_bps / n)

@@ -20,6 +20,7 @@ import logging
 import time
 from dataclasses import asdict, dataclass
 from pathlib import Path
+from typing import ClassVar
 
 import numba
 import numpy as np
@@ -206,6 +207,26 @@ class TopicModel:
         self.n_frozen = 0
         self.frozen_nkw = np.zeros((K, self.V), np.int32)
         self.frozen_nck = np.zeros((0, K), np.int32)
+
+    # pickling (a mission's checkpoint): the word arrays are kept only as far as they are used
+    # and refilled to their capacity on loading, as :meth:`_alloc_words` fills them
+    _WORD_FILL: ClassVar[dict[str, int]] = {"word": 0, "cell": 0, "z": 0, "nxt": -1}
+
+    def __getstate__(self) -> dict:
+        state = self.__dict__.copy()
+        state["_word_capacity"] = len(self.word)
+        for name in self._WORD_FILL:
+            state[name] = self.__dict__[name][: self.n_words].copy()
+        return state
+
+    def __setstate__(self, state: dict) -> None:
+        state = dict(state)
+        cap = state.pop("_word_capacity")
+        for name, fill in self._WORD_FILL.items():
+            used = state[name]
+            state[name] = np.full(cap, fill, np.int32)
+            state[name][: len(used)] = used
+        self.__dict__.update(state)
 
     # -- storage --------------------------------------------------------------------------------
     def _alloc_words(self, cap: int) -> None:

@@ -172,6 +172,15 @@ class WordExtractor:
         self.sizes = sizes
         self.V = v
 
+    # pickling (a mission's checkpoint): OpenCV's detector is not picklable and holds no
+    # state between images, so it is made again from its settings
+    def __getstate__(self) -> dict:
+        return {k: v for k, v in self.__dict__.items() if k != "_orb"}
+
+    def __setstate__(self, state: dict) -> None:
+        self.__dict__.update(state)
+        self._orb = cv2.ORB_create(nfeatures=self.n_orb, fastThreshold=10)
+
     def settings(self) -> dict:
         """Constructor arguments besides the vocabulary (saved with a model)."""
         return {"n_orb": self.n_orb, "thumb_width": self.thumb_width, "patch_m": self.patch_m,

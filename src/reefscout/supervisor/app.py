@@ -36,7 +36,7 @@ from ..explore.mission import MissionConfig
 from ..fleet import FleetConfig
 from ..world.reef import PRESETS
 from .guard import MAX_BODY_BYTES, MIN_TOKEN_CHARS, Guard
-from .live import Busy, LiveMission
+from .live import CHECKPOINT_S, Busy, LiveMission
 from .store import Store
 
 __all__ = ["Supervisor", "UnknownWorldError", "create_app"]
@@ -114,16 +114,25 @@ class Supervisor:
     (``selector``, ``planner``, ``reward_model`` and, for single robots, ``extrapolator``;
     see :mod:`reefscout.explore.protocols`) for every mission this server runs, instead of
     the ones the configuration names; called afresh for each mission and on each resume, so
-    a restarted server rebuilds the same robots."""
+    a restarted server rebuilds the same robots.
+
+    ``checkpoint_s``: wall seconds of flying between a mission's checkpoints, from which a
+    restart resumes it instead of re-flying it (:mod:`reefscout.supervisor.checkpoint`;
+    0: none written or read; missions with ``parts`` have none)."""
 
     def __init__(self, db: str | Path, *, token: str | None = None, speed: float = 20.0,
-                 images: bool = True, max_live: int = 16, parts=None, foxglove=None):
+                 images: bool = True, max_live: int = 16, parts=None, foxglove=None,
+                 checkpoint_s: float = CHECKPOINT_S):
         if token is not None and len(token) < MIN_TOKEN_CHARS:
             raise ConfigError(f"the token has {len(token)} characters; at least "
                               f"{MIN_TOKEN_CHARS} are needed (leave it out for a random one)")
         if not speed > 0 or not np.isfinite(speed):
             raise ConfigError(f"speed must be a positive number of simulated seconds per wall "
                               f"second, got {speed}")
+        if not checkpoint_s >= 0 or not np.isfinite(checkpoint_s):
+            raise ConfigError(f"checkpoint_s must be a number of wall seconds >= 0 (0: no "
+                              f"checkpoints), got {checkpoint_s}")
+        self.checkpoint_s = float(checkpoint_s)
         if parts is not None and not callable(parts):
             raise ConfigError("parts must be a callable(cfg) -> dict of the robots' parts")
         self.parts = parts
@@ -196,7 +205,8 @@ class Supervisor:
                     # pipelines and the replay on the mission's thread
                     lm = LiveMission(self.store, row["id"], speed=self.speed,
                                      images=self.images, parts=self.parts,
-                                     foxglove=self.foxglove).load_world()
+                                     foxglove=self.foxglove,
+                                     checkpoint_s=self.checkpoint_s).load_world()
                 except Exception as e:  # one damaged mission must not stop the others
                     why = str(e) if isinstance(e, InputError) else \
                         f"its stored configuration cannot be used ({type(e).__name__}: {e})"
@@ -233,7 +243,8 @@ class Supervisor:
         # built on its own thread: a learned fleet takes seconds to set up
         self.live[mid] = LiveMission(self.store, mid, speed=self.speed,
                                      images=self.images, parts=self.parts,
-                                     foxglove=self.foxglove).start()
+                                     foxglove=self.foxglove,
+                                     checkpoint_s=self.checkpoint_s).start()
         return mid
 
     def shutdown(self) -> None:

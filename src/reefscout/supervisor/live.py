@@ -10,7 +10,10 @@ given its configuration, seed and those stamped answers, so after a restart (eve
 it is rebuilt by replaying them at full speed up to the last persisted simulated time, then
 continues live; answers given while the server was down, or not yet applied, are applied on
 resumption.  No label is lost, and a query stored by an older version without its image gets
-one on the replay.
+one on the replay.  The replay starts from the mission's latest checkpoint (the mission
+pickled every :data:`CHECKPOINT_S` wall seconds: :mod:`reefscout.supervisor.checkpoint`) when
+the code that wrote it is the code running, and from the start otherwise; either way the
+mission flown is the same.
 
 The replay runs on the mission's thread, taking the mission lock one step at a time; readers
 never wait for it: :meth:`LiveMission.state_json` serves a snapshot the mission thread
@@ -51,6 +54,10 @@ log = logging.getLogger(__name__)
 #: wall seconds between the state snapshots a mission thread publishes for readers
 SNAPSHOT_S = 0.2
 
+#: wall seconds of flying between two checkpoints of a mission (a learned 3-robot fleet's
+#: takes ~0.1-0.2 s to write and is 2-5 MB)
+CHECKPOINT_S = 10.0
+
 
 class Busy(RuntimeError):
     """A view that needs the mission lock could not get it in time (the mission is replaying
@@ -67,13 +74,26 @@ class HumanSupervisor:
     <reefscout.supervisor.store.Store.last_event_s>`, the latest time anything of the
     mission was stored at), so a resumed mission re-flies what its previous process stored
     before it hears anything new.  Answers taken in at one time are applied in query order,
-    the order :meth:`~reefscout.supervisor.store.Store.applied_answers` replays them in."""
+    the order :meth:`~reefscout.supervisor.store.Store.applied_answers` replays them in.
 
-    def __init__(self, store: Store, mid: int, live_from: float | None = None):
+    ``resume``: the :meth:`state` saved with a checkpoint, for a mission loaded from it: the
+    answers it had applied are not replayed again, and the queries it had delivered stay
+    delivered."""
+
+    def __init__(self, store: Store, mid: int, live_from: float | None = None,
+                 resume: dict | None = None):
         self.store, self.mid = store, mid
-        self.replay = deque(store.applied_answers(mid))
+        #: the queries whose answers the mission has applied
+        self.consumed: set[int] = set(resume["consumed"]) if resume else set()
+        self.replay = deque(a for a in store.applied_answers(mid)
+                            if a["idx"] not in self.consumed)
         self.live_from = store.last_event_s(mid) if live_from is None else float(live_from)
-        self._delivered: set[int] = set()
+        self._delivered: set[int] = set(resume["delivered"]) if resume else set()
+
+    def state(self) -> dict:
+        """What a checkpoint keeps of this supervisor (JSON): the queries delivered and those
+        whose answers were applied."""
+        return {"consumed": sorted(self.consumed), "delivered": sorted(self._delivered)}
 
     @property
     def replaying(self) -> bool:
@@ -95,6 +115,7 @@ class HumanSupervisor:
                     self.store.stamp_answer(self.mid, a["idx"], t)
                     out.append(a)
         out.sort(key=lambda a: a["idx"])
+        self.consumed.update(a["idx"] for a in out)
         return [(a["idx"], None if a["unsure"] else a["label"]) for a in out]
 
 
@@ -119,15 +140,24 @@ class LiveMission:
     Construction only reads and checks the stored configuration; the world, the robots and
     their perception pipelines (seconds of CPU for a learned fleet) are built by
     :meth:`build`, which :meth:`start` runs on the mission's thread unless it was called
-    first.  Until then readers get a ``starting`` snapshot, and :attr:`mission` waits."""
+    first.  Until then readers get a ``starting`` snapshot, and :attr:`mission` waits.
+
+    ``checkpoint_s``: wall seconds of flying between checkpoints (:data:`CHECKPOINT_S`;
+    ``None`` or 0: none written or read).  A mission flown with ``parts`` (a user's own robot
+    parts, which the checkpoint's code digest does not cover) has none."""
 
     def __init__(self, store: Store, mid: int, *, speed: float = 20.0, images: bool = True,
-                 parts=None, foxglove=None):
+                 parts=None, foxglove=None, checkpoint_s: float | None = CHECKPOINT_S):
         row = store.mission(mid)
         self.foxglove = foxglove  # a FoxgloveLog to show the mission on, or None
         self._fox = None
         self._n_steps = 0
         self.parts = parts  # callable(cfg) -> the robots' parts, or None (cfg's own)
+        self.checkpoint_s = float(checkpoint_s or 0) if parts is None else 0.0
+        self._last_checkpoint = time.monotonic()
+        #: the simulated time of the checkpoint this mission was loaded from (None: built)
+        self.resumed_from: float | None = None
+        self._observer = self._on_event  # one object: checkpoints name it
         if row is None:
             raise KeyError(f"no mission {mid}")
         self.store, self.mid, self.speed = store, mid, float(speed)
@@ -189,30 +219,73 @@ class LiveMission:
         pipelines for a learned mission)."""
         if self._mission is not None:
             return self
-        row = self.row
         self.load_world()
+        mission = self._from_checkpoint() if self.checkpoint_s else None
+        if mission is None:
+            mission = self._build_new()
+        self.robots = mission.robots if isinstance(mission, Fleet) else [mission]
+        self._mission = mission
+        if self.foxglove is not None:
+            self._fox = self.foxglove.observer(self.world.grid)
+        with self.lock:
+            self._publish()
+        self._last_checkpoint = time.monotonic()
+        self._ready.set()
+        return self
+
+    def _externals(self, supervisor: HumanSupervisor) -> dict:
+        """What a checkpoint names instead of pickling: this process' own objects."""
+        return {"world": self._world, "supervisor": supervisor, "observer": self._observer}
+
+    def _from_checkpoint(self) -> Mission | Fleet | None:
+        """The mission loaded from its checkpoint, or None (none, or unusable: logged)."""
+        from .checkpoint import CheckpointError, code_digest, loads
+
+        ck = self.store.checkpoint(self.mid)
+        if ck is None:
+            return None
+        if ck["code"] != code_digest():
+            log.info("mission %s: its checkpoint (t = %.0f s) was written by other code; "
+                     "re-flying it from its answers", self.mid, ck["sim_t"])
+            return None
+        supervisor = HumanSupervisor(self.store, self.mid, resume=ck["supervisor"])
+        try:
+            mission = loads(ck["data"], self._externals(supervisor))
+        except CheckpointError as e:
+            log.warning("mission %s: %s; re-flying it from its answers", self.mid, e)
+            return None
+        self.supervisor = supervisor
+        self.resumed_from = float(ck["sim_t"])
+        log.info("mission %s resumed from its checkpoint at t = %.0f s", self.mid, ck["sim_t"])
+        return mission
+
+    def _build_new(self) -> Mission | Fleet:
+        row = self.row
         self.supervisor = HumanSupervisor(self.store, self.mid)
         rng = np.random.default_rng(row["seed"])
         source = learned_semantics(self.world, row["seed"], self.fleet_cfg) \
             if self.semantics == "learned" else self._map
         parts = dict(self.parts(self.cfg)) if self.parts is not None else {}
         if self.fleet_cfg is None:
-            mission = make_mission(self.world, self.cfg, rng, supervisor=self.supervisor,
-                                   observer=self._on_event, semantic_map=source, **parts)
-            self.robots = [mission]
-        else:
-            parts.pop("extrapolator", None)  # a fleet's robots share the cfg's one
-            mission = Fleet(self.world, self.cfg, self.fleet_cfg, rng,
-                            supervisor=self.supervisor, observer=self._on_event,
-                            semantic_map=source, **parts)
-            self.robots = mission.robots
-        self._mission = mission
-        if self.foxglove is not None:
-            self._fox = self.foxglove.observer(self.world.grid)
-        with self.lock:
-            self._publish()
-        self._ready.set()
-        return self
+            return make_mission(self.world, self.cfg, rng, supervisor=self.supervisor,
+                                observer=self._observer, semantic_map=source, **parts)
+        parts.pop("extrapolator", None)  # a fleet's robots share the cfg's one
+        return Fleet(self.world, self.cfg, self.fleet_cfg, rng, supervisor=self.supervisor,
+                     observer=self._observer, semantic_map=source, **parts)
+
+    def _checkpoint(self) -> None:
+        """Write the mission's checkpoint (call with the lock held, between steps); a
+        mission that cannot be pickled is logged once and flies on without."""
+        from .checkpoint import CheckpointError, code_digest, dumps
+
+        try:
+            data = dumps(self._mission, self._externals(self.supervisor))
+        except CheckpointError as e:
+            log.warning("mission %s: no checkpoints: %s", self.mid, e)
+            self.checkpoint_s = 0.0
+            return
+        self.store.put_checkpoint(self.mid, self._mission.t, code_digest(),
+                                  self.supervisor.state(), data)
 
     @property
     def ready(self) -> bool:
@@ -305,8 +378,12 @@ class LiveMission:
         """One mission step under the lock, then a snapshot for readers if one is due."""
         with self.lock:
             alive = self._mission.step()
-            if time.monotonic() - self._snap[0] >= SNAPSHOT_S or not alive:
+            now = time.monotonic()
+            if now - self._snap[0] >= SNAPSHOT_S or not alive:
                 self._publish()
+            if alive and self.checkpoint_s and now - self._last_checkpoint >= self.checkpoint_s:
+                self._checkpoint()
+                self._last_checkpoint = time.monotonic()
             self._n_steps += 1
             if self.foxglove is not None and (self._n_steps % 10 == 0 or not alive):
                 grid = self.world.grid
@@ -322,9 +399,12 @@ class LiveMission:
         if self.thread.is_alive():
             self.thread.join(timeout=5)
             m = self._mission
-            if not self.thread.is_alive() and m is not None and not m.done \
-                    and m.t >= self._resume_to:
-                self.store.update_mission(self.mid, sim_t=m.t, found=self._n_found())
+            if not self.thread.is_alive() and m is not None and not m.done:
+                if self.checkpoint_s and self._failed is None:
+                    with self.lock:
+                        self._checkpoint()
+                if m.t >= self._resume_to:
+                    self.store.update_mission(self.mid, sim_t=m.t, found=self._n_found())
 
     def _run(self) -> None:
         try:
@@ -357,9 +437,11 @@ class LiveMission:
                     last_persist = now
                 if not alive:
                     self.store.update_mission(self.mid, status="complete")
+                    self.store.drop_checkpoint(self.mid)
                     break
                 self._stop.wait(max(m.t - t0, 0.0) / self.speed)
-        except Exception:  # pragma: no cover - logged, mission marked
+        except Exception as e:  # pragma: no cover - logged, mission marked
+            self._failed = f"{type(e).__name__}: {e}"
             log.exception("mission %s failed", self.mid)
             self.store.update_mission(self.mid, status="failed")
 

@@ -1,7 +1,8 @@
 """The supervisor's SQLite store (WAL): missions, queries with their images, labels (who,
 when) and plans.  Everything a restarted server needs to resume a mission is here: a mission
 is deterministic given its configuration, seed and the labels with the simulated time each was
-applied at, so resuming is a fast replay (:mod:`reefscout.supervisor.live`).
+applied at, so resuming is a fast replay (:mod:`reefscout.supervisor.live`), from the
+mission's latest checkpoint when it has one (:mod:`reefscout.supervisor.checkpoint`).
 
 Safety: a new database file is created readable by its owner only (0600; SQLite gives its
 ``-wal`` and ``-shm`` files the same mode); an existing one is checked (``PRAGMA
@@ -71,6 +72,14 @@ CREATE TABLE IF NOT EXISTS plans (
     cells TEXT NOT NULL,
     robot INTEGER NOT NULL DEFAULT 0,
     PRIMARY KEY (mission_id, robot, sim_t)
+);
+CREATE TABLE IF NOT EXISTS checkpoints (
+    mission_id INTEGER PRIMARY KEY REFERENCES missions(id),
+    sim_t REAL NOT NULL,
+    code TEXT NOT NULL,
+    supervisor TEXT NOT NULL,
+    data BLOB NOT NULL,
+    written REAL NOT NULL
 );
 """
 
@@ -311,3 +320,23 @@ class Store:
         rows = self._exec("SELECT sim_t, n_hotspots, threshold, robot FROM plans WHERE"
                           " mission_id = ? ORDER BY sim_t, robot", (mid,)).fetchall()
         return [dict(r) for r in rows]
+
+    # -- checkpoints -------------------------------------------------------------------------
+    def put_checkpoint(self, mid: int, sim_t: float, code: str, supervisor: dict,
+                       data: bytes) -> None:
+        """Keep ``data`` (:func:`reefscout.supervisor.checkpoint.dumps`) as mission ``mid``'s
+        checkpoint at ``sim_t``, replacing the one before in one statement (a crash leaves
+        the old one or the new one, never half of either)."""
+        self._exec("INSERT OR REPLACE INTO checkpoints (mission_id, sim_t, code, supervisor,"
+                   " data, written) VALUES (?, ?, ?, ?, ?, ?)",
+                   (mid, float(sim_t), code, json.dumps(supervisor), data, time.time()))
+
+    def checkpoint(self, mid: int) -> dict | None:
+        """Mission ``mid``'s checkpoint (``sim_t``, ``code``, ``supervisor``, ``data``), or
+        None."""
+        r = self._exec("SELECT sim_t, code, supervisor, data FROM checkpoints WHERE"
+                       " mission_id = ?", (mid,)).fetchone()
+        return None if r is None else dict(r) | {"supervisor": json.loads(r["supervisor"])}
+
+    def drop_checkpoint(self, mid: int) -> None:
+        self._exec("DELETE FROM checkpoints WHERE mission_id = ?", (mid,))

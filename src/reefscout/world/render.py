@@ -13,6 +13,7 @@ and their truth label is -1.
 
 from __future__ import annotations
 
+import copy
 import functools
 from dataclasses import dataclass
 
@@ -110,6 +111,11 @@ class Renderer:
         self._slope = _slope_bound(world.elevation_m, world.config.fine_m)
         if rng is None:
             rng = np.random.default_rng([world.seed or 0, 7])
+        # what the renderer is made from, for pickling (everything below follows from it)
+        self._made_from = {"water": self.water, "intrinsics": self.intrinsics,
+                           "noise": self.noise, "texture_m": texture_m, "tile_px": tile_px,
+                           "max_range_m": max_range_m, "rng": copy.deepcopy(rng),
+                           "tolerance_m": tolerance_m, "textures": textures}
         specs = [texture_spec(c.texture) for c in world.config.classes] + [texture_spec("fan")]
         tile_rngs = rng.spawn(len(specs))  # spawned either way: the warp below draws after them
         if textures is None:
@@ -135,6 +141,14 @@ class Renderer:
         self._params = {k: np.asarray(v, np.float32) for k, v in self.water.to_dict().items()
                         if k != "name"}
         self._albedo = None  # a photo-textured world's mosaic as float, made at first use
+
+    # pickling (a mission's checkpoint): the tiles, rays and warp (~40 MB) are made again from
+    # what they were made from instead of being copied; the result is bit-identical
+    def __getstate__(self) -> dict:
+        return {"world": self.world, "made_from": self._made_from}
+
+    def __setstate__(self, state: dict) -> None:
+        self.__init__(state["world"], **state["made_from"])
 
     # ------------------------------------------------------------------------------------------
     def render(self, pose: Pose, rng: np.random.Generator, timestamp_s: float = 0.0) -> Frame:
