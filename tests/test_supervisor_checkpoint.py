@@ -1,8 +1,9 @@
-"""Checkpoints (:mod:`reefscout.supervisor.checkpoint`): a mission resumed from its checkpoint
-is the mission its stamped answers replay from the start, bit for bit; a checkpoint written by
-other code or damaged is ignored (the mission is re-flown, as without checkpoints); the
-pickled renderer and topic model continue exactly as the originals.  The kill -9 tests
-(``test_supervisor_crash.py``) resume from checkpoints written while the server was killed."""
+"""Mission checkpoints (:mod:`reefscout.supervisor.mission_checkpoint`): a mission resumed from
+its checkpoint is the mission its stamped answers replay from the start, bit for bit; a
+checkpoint written by other code or damaged is ignored (the mission is re-flown, as without
+checkpoints); the pickled renderer and topic model continue exactly as the originals.  The
+kill -9 tests (``test_supervisor_crash.py``) resume from checkpoints written by the lives
+before."""
 
 import numpy as np
 import pytest
@@ -10,7 +11,7 @@ import pytest
 from reefscout.camera import CameraIntrinsics, Pose
 from reefscout.explore.mission import Mission, MissionConfig
 from reefscout.explore.pipeline import PerceptionPipeline
-from reefscout.supervisor import checkpoint
+from reefscout.supervisor import mission_checkpoint as checkpoint
 from reefscout.supervisor.app import NewMission, Supervisor
 from reefscout.supervisor.live import CHECKPOINT_S, HumanSupervisor
 from reefscout.supervisor.store import Store

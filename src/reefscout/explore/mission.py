@@ -46,7 +46,7 @@ log = logging.getLogger(__name__)
 
 def ignore_event(event: dict) -> None:
     """The observer of a mission nobody watches (a module function, so that a mission
-    pickles: :mod:`reefscout.supervisor.checkpoint`)."""
+    pickles: :mod:`reefscout.supervisor.mission_checkpoint`)."""
 
 
 def dilate(visited: np.ndarray, r_cells: int) -> np.ndarray:

@@ -117,7 +117,7 @@ class Supervisor:
     a restarted server rebuilds the same robots.
 
     ``checkpoint_s``: wall seconds of flying between a mission's checkpoints, from which a
-    restart resumes it instead of re-flying it (:mod:`reefscout.supervisor.checkpoint`;
+    restart resumes it instead of re-flying it (:mod:`reefscout.supervisor.mission_checkpoint`;
     0: none written or read; missions with ``parts`` have none)."""
 
     def __init__(self, db: str | Path, *, token: str | None = None, speed: float = 20.0,

@@ -11,9 +11,9 @@ it is rebuilt by replaying them at full speed up to the last persisted simulated
 continues live; answers given while the server was down, or not yet applied, are applied on
 resumption.  No label is lost, and a query stored by an older version without its image gets
 one on the replay.  The replay starts from the mission's latest checkpoint (the mission
-pickled every :data:`CHECKPOINT_S` wall seconds: :mod:`reefscout.supervisor.checkpoint`) when
-the code that wrote it is the code running, and from the start otherwise; either way the
-mission flown is the same.
+pickled every :data:`CHECKPOINT_S` wall seconds:
+:mod:`reefscout.supervisor.mission_checkpoint`) when the code that wrote it is the code
+running, and from the start otherwise; either way the mission flown is the same.
 
 The replay runs on the mission's thread, taking the mission lock one step at a time; readers
 never wait for it: :meth:`LiveMission.state_json` serves a snapshot the mission thread
@@ -239,7 +239,7 @@ class LiveMission:
 
     def _from_checkpoint(self) -> Mission | Fleet | None:
         """The mission loaded from its checkpoint, or None (none, or unusable: logged)."""
-        from .checkpoint import CheckpointError, code_digest, loads
+        from .mission_checkpoint import CheckpointError, code_digest, loads
 
         ck = self.store.checkpoint(self.mid)
         if ck is None:
@@ -276,7 +276,7 @@ class LiveMission:
     def _checkpoint(self) -> None:
         """Write the mission's checkpoint (call with the lock held, between steps); a
         mission that cannot be pickled is logged once and flies on without."""
-        from .checkpoint import CheckpointError, code_digest, dumps
+        from .mission_checkpoint import CheckpointError, code_digest, dumps
 
         try:
             data = dumps(self._mission, self._externals(self.supervisor))

@@ -2,7 +2,7 @@
 when) and plans.  Everything a restarted server needs to resume a mission is here: a mission
 is deterministic given its configuration, seed and the labels with the simulated time each was
 applied at, so resuming is a fast replay (:mod:`reefscout.supervisor.live`), from the
-mission's latest checkpoint when it has one (:mod:`reefscout.supervisor.checkpoint`).
+mission's latest checkpoint when it has one (:mod:`reefscout.supervisor.mission_checkpoint`).
 
 Safety: a new database file is created readable by its owner only (0600; SQLite gives its
 ``-wal`` and ``-shm`` files the same mode); an existing one is checked (``PRAGMA
@@ -324,9 +324,9 @@ class Store:
     # -- checkpoints -------------------------------------------------------------------------
     def put_checkpoint(self, mid: int, sim_t: float, code: str, supervisor: dict,
                        data: bytes) -> None:
-        """Keep ``data`` (:func:`reefscout.supervisor.checkpoint.dumps`) as mission ``mid``'s
-        checkpoint at ``sim_t``, replacing the one before in one statement (a crash leaves
-        the old one or the new one, never half of either)."""
+        """Keep ``data`` (:func:`reefscout.supervisor.mission_checkpoint.dumps`) as mission
+        ``mid``'s checkpoint at ``sim_t``, replacing the one before in one statement (a crash
+        leaves the old one or the new one, never half of either)."""
         self._exec("INSERT OR REPLACE INTO checkpoints (mission_id, sim_t, code, supervisor,"
                    " data, written) VALUES (?, ?, ?, ?, ?, ?)",
                    (mid, float(sim_t), code, json.dumps(supervisor), data, time.time()))

@@ -1,6 +1,6 @@
-"""Checkpoints of a live mission, so that a restarted server resumes it from where it was
-instead of re-flying it (a learned fleet's perception pipelines cost minutes of CPU to fly
-again).
+"""Checkpoints of a live supervised mission (not :mod:`reefscout.checkpoint`, the
+experiments' finished jobs), so that a restarted server resumes it from where it was instead
+of re-flying it (a learned fleet's perception pipelines cost minutes of CPU to fly again).
 
 A checkpoint is the simulated mission (:class:`~reefscout.explore.mission.Mission` or
 :class:`~reefscout.fleet.Fleet`, with its perception pipelines) pickled between two steps and
@@ -31,7 +31,6 @@ import io
 import pickle
 import sys
 import zlib
-from pathlib import Path
 
 import numpy as np
 
@@ -44,13 +43,12 @@ class CheckpointError(RuntimeError):
 
 @functools.cache
 def code_digest() -> str:
-    """A digest of everything a pickled mission depends on: every ``.py`` file of the
-    package (path and bytes), and Python's and NumPy's versions."""
-    root = Path(__file__).resolve().parents[1]
-    h = hashlib.sha256(f"{sys.version}|numpy {np.__version__}".encode())
-    for p in sorted(root.rglob("*.py")):
-        h.update(str(p.relative_to(root)).encode() + b"\0" + p.read_bytes() + b"\0")
-    return h.hexdigest()[:32]
+    """A digest of everything a pickled mission depends on: the package's sources
+    (:func:`reefscout.checkpoint.source_fingerprint`), and Python's and NumPy's versions."""
+    from ..checkpoint import source_fingerprint
+
+    key = f"{source_fingerprint()}|{sys.version}|numpy {np.__version__}"
+    return hashlib.sha256(key.encode()).hexdigest()[:32]
 
 
 class _Pickler(pickle.Pickler):
