@@ -281,3 +281,47 @@ def test_nearest_valid_range_is_the_nearest_valid_pixels_range():
     for y, x in zip(*np.nonzero(~v), strict=True):
         d2 = (vy - y) ** 2 + (vx - x) ** 2
         assert out[y, x] in r[vy[d2 == d2.min()], vx[d2 == d2.min()]]
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_adam_is_torch_optims_adam_bit_for_bit(seed):
+    """color/adam.py against torch.optim.Adam: the same parameters after 60 steps of random
+    gradients, a learning-rate change half way, a parameter that sometimes has no gradient,
+    and zero_grad either way."""
+    from reefscout.color.adam import Adam
+
+    g = torch.Generator().manual_seed(seed)
+    shapes = [(3,), (2, 3), ()]
+    ours = [torch.randn(s, generator=g, requires_grad=True) for s in shapes]
+    theirs = [p.detach().clone().requires_grad_(True) for p in ours]
+    a, b = Adam(ours, lr=0.05), torch.optim.Adam(theirs, lr=0.05)
+    for step in range(60):
+        if step == 30:
+            a.param_groups[0]["lr"] = b.param_groups[0]["lr"] = 0.01
+        a.zero_grad(set_to_none=step % 2 == 0)
+        b.zero_grad(set_to_none=step % 2 == 0)
+        for i, (p, q) in enumerate(zip(ours, theirs, strict=True)):
+            if i == 2 and step % 3 == 1:
+                continue  # no gradient this step: neither moves it
+            grad = torch.randn(p.shape, generator=g) * 10.0 ** (i - 1)
+            p.grad, q.grad = grad.clone(), grad.clone()
+        a.step()
+        b.step()
+        for p, q in zip(ours, theirs, strict=True):
+            assert torch.equal(p, q), (step, p, q)
+    for p, q in zip(ours, theirs, strict=True):
+        sa, sb = a.state[p], b.state[q]
+        assert float(sa["step"]) == float(sb["step"])
+        assert torch.equal(sa["exp_avg"], sb["exp_avg"])
+        assert torch.equal(sa["exp_avg_sq"], sb["exp_avg_sq"])
+
+
+def test_adam_refuses_impossible_settings():
+    from reefscout.color.adam import Adam
+
+    p = torch.zeros(2, requires_grad=True)
+    for kw in ({"lr": -1.0}, {"betas": (1.0, 0.9)}, {"eps": float("nan")}):
+        with pytest.raises(ValueError, match="Adam"):
+            Adam([p], **kw)
+    with pytest.raises(ValueError, match="empty"):
+        Adam([])

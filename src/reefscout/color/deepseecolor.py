@@ -34,6 +34,7 @@ from ..io.files import read_json, write_json
 from ..io.images import to_float_image
 from ..water import WaterType
 from ._kernels import apply_lut
+from .adam import Adam
 from .losses import (
     backscatter_loss,
     intensity_loss,
@@ -207,8 +208,9 @@ class DeepSeeColor:
                 g["lr"] = lr
 
     def _reset_optimisers(self) -> None:
-        self.opt_bs = torch.optim.Adam(self.bs.parameters(), lr=self.config.lr)
-        self.opt_ac = torch.optim.Adam(self.ac.parameters(), lr=self.config.lr)
+        # torch.optim.Adam's update without its import of torch._dynamo (color/adam.py)
+        self.opt_bs = Adam(self.bs.parameters(), lr=self.config.lr)
+        self.opt_ac = Adam(self.ac.parameters(), lr=self.config.lr)
 
     # -- parameters ---------------------------------------------------------------------------
     def water(self) -> WaterType:
