@@ -1,6 +1,6 @@
 """Supervisor missions whose robots learn their own topics (``semantics="learned"``): the
 person answers a robot that sees the reef through its perception pipeline, and a restart
-replays the pipeline with the stamped answers to the same robot."""
+(from the checkpoint a stop writes) flies on to the robot its stamped answers replay."""
 
 import time
 
@@ -55,6 +55,8 @@ def test_a_learned_mission_restarted_mid_way_replays_to_the_same_robot(tmp_path)
     assert b.resume() == [mid]
     lm = b.live[mid]
     stored = finish_answering(b, mid, _answer_delivered, timeout=240)
+    # resumed from the checkpoint the stop wrote (pipelines and all), not re-flown
+    assert lm.resumed_from is not None and lm.resumed_from > 150
     b.shutdown()
 
     # offline: the same seed, the same pipeline seeds, the stamped answers
