@@ -5,7 +5,11 @@
    ``/api/info`` and ``/api/missions/1/state``.  p50 / p99 latency during the replay, against
    the same readers on the same server once the replay is over (the baseline, same process).
    Target: p99 <= 100 ms for both during the replay.
-2. **Load**: 12 robots (three 4-robot fleets) and 10 viewers (each polling state, queries and a
+2. **Restart**: a learned 3-robot fleet (perception pipelines) flown to 75 simulated seconds
+   and stopped; the wall time from a new server's ``resume()`` to the mission flying live
+   again, from its checkpoint against re-flying it from its stamped answers (the baseline:
+   ``checkpoint_s=0``), on copies of one database; and what one checkpoint costs to write.
+3. **Load**: 12 robots (three 4-robot fleets) and 10 viewers (each polling state, queries and a
    map layer, holding an event stream, and answering what is delivered) for
    ``REEFSCOUT_BENCH_LOAD_S`` seconds (600 by default: the issue's 10 minutes); p50 / p99 per
    endpoint; every acknowledged label checked in the database, and every query's image.
@@ -42,6 +46,7 @@ AUTH = {"Authorization": f"Bearer {TOKEN}"}
 #: (~50 ms of CPU), which would compete with the server being measured
 _HTTP = httpx.Client(limits=httpx.Limits(max_keepalive_connections=0))
 REPLAY_S = 12_000.0  # 3.3 simulated hours
+RESTART_T = 75.0  # simulated seconds the learned fleet of the restart benchmark flies first
 
 
 def _port() -> int:
@@ -152,7 +157,8 @@ def bench_replay(tmp: Path) -> list[dict]:
     for period_s, what in ((1.0, "50 page-like readers (1 Hz)"), (0.0, "50 readers flat out")):
         run_db = tmp / f"replay-{period_s}.sqlite"
         shutil.copyfile(db, run_db)
-        srv = Serve(run_db, "--speed", "1")
+        # no checkpoints: this measures the replay itself (a restart under other code)
+        srv = Serve(run_db, "--speed", "1", "--checkpoint-s", "0")
         try:
             stop = threading.Event()
             during = {"/api/info": [], "/api/missions/1/state": []}
@@ -193,6 +199,51 @@ def bench_replay(tmp: Path) -> list[dict]:
                          value=replay_wall, baseline=f"{n_d / replay_wall:.0f} requests/s "
                          f"during ({n_resuming} states said resuming), "
                          f"{n_a / after_wall:.0f}/s after", ratio=""))
+    return rows
+
+
+def bench_restart(tmp: Path) -> list[dict]:
+    db = tmp / "restart.sqlite"
+    sup = Supervisor(db, token=TOKEN, speed=1e6, images=False)
+    mid = sup.create(NewMission(world="small", bandwidth_kbps=13.2, duration_s=1500, robots=3,
+                                semantics="learned", seed=7))
+    lm = sup.live[mid]
+    while lm.mission.t < RESTART_T and not lm.done:
+        _answer_all(sup.store, mid)
+        time.sleep(0.01)
+    lm.stop()  # writes the checkpoint; time it again, and its size
+    writes = []
+    for _ in range(5):
+        t0 = time.perf_counter()
+        with lm.lock:
+            lm._checkpoint()
+        writes.append(time.perf_counter() - t0)
+    size_mb = len(sup.store.checkpoint(mid)["data"]) / 1e6
+    sim_t = lm.mission.t
+    sup.shutdown()
+    rows, took = [], {}
+    for checkpoint_s, how in ((10.0, "from its checkpoint"), (0.0, "re-flown from answers")):
+        run_db = tmp / f"restart-{checkpoint_s:g}.sqlite"
+        shutil.copyfile(db, run_db)
+        b = Supervisor(run_db, token=TOKEN, speed=1.0, images=False, checkpoint_s=checkpoint_s)
+        t0 = time.perf_counter()
+        b.resume()
+        lm = b.live[mid]
+        lm.mission  # noqa: B018 - built
+        while lm.resuming:
+            time.sleep(0.01)
+        took[how] = time.perf_counter() - t0
+        assert (lm.resumed_from is not None) == (checkpoint_s > 0), how
+        b.shutdown()
+    fast, slow = took["from its checkpoint"], took["re-flown from answers"]
+    rows.append(dict(name=f"restart of a learned 3-robot fleet at t = {sim_t:.0f} s, from its "
+                     "checkpoint (wall)", unit="s", value=fast,
+                     baseline=f"re-flown from its answers {slow:.1f} s",
+                     ratio=f"{slow / fast:.1f}x faster"))
+    rows.append(dict(name="one checkpoint of that fleet: write (wall, median of 5)", unit="s",
+                     value=float(np.median(writes)), baseline=f"{size_mb:.1f} MB compressed, "
+                     "every 10 s of flying", ratio=f"{np.median(writes) / 10:.1%} of the "
+                     "flying time"))
     return rows
 
 
@@ -293,6 +344,7 @@ def main() -> int:
     seconds = float(os.environ.get("REEFSCOUT_BENCH_LOAD_S", "600"))
     with tempfile.TemporaryDirectory() as d:
         rows = bench_replay(Path(d))
+        rows += bench_restart(Path(d))
         rows += bench_load(Path(d), seconds)
     report(rows, "reefscout supervisor server benchmarks", OUT,
            {"replay_s": REPLAY_S, "load_s": seconds}, console)

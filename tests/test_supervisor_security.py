@@ -323,7 +323,8 @@ def test_a_query_stored_without_images_gets_them_on_resume(tmp_path):
     try:
         s.resume()
         _wait(lambda: not s.live[mid].resuming, timeout=120)
-        assert all(s.store.has_images(mid, i) for i in range(n))
+        assert s.live[mid].resumed_from is not None  # not re-flown: the images were added
+        _wait(lambda: all(s.store.has_images(mid, i) for i in range(n)), timeout=60)
     finally:
         s.shutdown()
 
@@ -332,14 +333,15 @@ def test_readers_are_served_while_a_mission_replays(tmp_path):
     """A restart replays the mission on its thread; state, layers and the lists answer during
     it (the state marked resuming, with its progress), not after it."""
     db = tmp_path / "s.sqlite"
-    s = Supervisor(db, token=TOKEN, speed=20_000, images=False)
+    # no checkpoints: the replay from the start (a restart under other code) is the subject
+    s = Supervisor(db, token=TOKEN, speed=20_000, images=False, checkpoint_s=0)
     # the thesis' model: a long replay is the subject, cheaper to fly to than the learned
     # prior's (which re-values every step while no query is worth sending)
     mid = s.create(NewMission(world="booby", bandwidth_kbps=13.2, duration_s=12_000,
                               reward="beta"))
     _wait(lambda: s.live[mid].mission.t > 2000, timeout=240, every=0.1)
     s.shutdown()
-    s = Supervisor(db, token=TOKEN, speed=1, images=False)
+    s = Supervisor(db, token=TOKEN, speed=1, images=False, checkpoint_s=0)
     try:
         s.resume()
         lm = s.live[mid]

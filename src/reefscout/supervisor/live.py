@@ -10,7 +10,7 @@ given its configuration, seed and those stamped answers, so after a restart (eve
 it is rebuilt by replaying them at full speed up to the last persisted simulated time, then
 continues live; answers given while the server was down, or not yet applied, are applied on
 resumption.  No label is lost, and a query stored by an older version without its image gets
-one on the replay.  The replay starts from the mission's latest checkpoint (the mission
+one when the mission resumes.  The replay starts from the mission's latest checkpoint (the mission
 pickled every :data:`CHECKPOINT_S` wall seconds:
 :mod:`reefscout.supervisor.mission_checkpoint`) when the code that wrote it is the code
 running, and from the start otherwise; either way the mission flown is the same.
@@ -335,6 +335,17 @@ class LiveMission:
         m = self._mission
         return m.n_found() if isinstance(m, Fleet) else len(m.found_t)
 
+    def _add_missing_images(self) -> None:
+        """Render the images of stored queries that have none (stored by a server run
+        without images, or an older version): a mission resumed from its checkpoint does
+        not send those queries again, so the replay would not render them."""
+        if not self.images:
+            return
+        for q in self.store.queries(self.mid):
+            if not self._stop.is_set() and not self.store.has_images(self.mid, q["idx"]):
+                self.store.add_images(self.mid, q["idx"],
+                                      *self._render((q["cell_r"], q["cell_c"])))
+
     def _render(self, cell) -> tuple[bytes, bytes]:
         """The query image as sent (50 kB JPEG) and DeepSeeColor-corrected (JPEG); one at a
         time (the colour model is warm-started from query to query)."""
@@ -417,6 +428,7 @@ class LiveMission:
             return
         m = self._mission
         try:
+            self._add_missing_images()
             # fast replay after a restart, one step at a time so that readers are never
             # held up (they are served the snapshots _step publishes)
             while m.t < self._resume_to and not self._stop.is_set() and self._step():

@@ -235,6 +235,13 @@ class Store:
                        " mission_id = ? AND idx = ?", (mid, idx)).fetchone()
         return bool(r and r[0])
 
+    def add_images(self, mid: int, idx: int, image: bytes, corrected: bytes) -> None:
+        """Give query ``idx`` the images it lacks (one stored by a server that rendered
+        none); images it has are kept."""
+        self._exec("UPDATE queries SET image = COALESCE(image, ?), corrected ="
+                   " COALESCE(corrected, ?) WHERE mission_id = ? AND idx = ?",
+                   (image, corrected, mid, idx))
+
     def query_image(self, mid: int, idx: int, kind: str) -> bytes | None:
         col = "corrected" if kind == "corrected" else "image"
         r = self._exec(f"SELECT {col} FROM queries WHERE mission_id = ? AND idx = ?",
