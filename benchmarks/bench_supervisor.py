@@ -211,13 +211,19 @@ def bench_restart(tmp: Path) -> list[dict]:
     while lm.mission.t < RESTART_T and not lm.done:
         _answer_all(sup.store, mid)
         time.sleep(0.01)
-    lm.stop()  # writes the checkpoint; time it again, and its size
-    writes = []
+    lm.stop()  # writes the checkpoint; time it again (all of it, and the mission thread's
+    # part: the pickling; compressing and storing run on a writer thread), and its size
+    from reefscout.supervisor.mission_checkpoint import pickled
+
+    writes, stalls = [], []
     for _ in range(5):
         t0 = time.perf_counter()
         with lm.lock:
-            lm._checkpoint()
-        writes.append(time.perf_counter() - t0)
+            lm._checkpoint(background=False)
+        t1 = time.perf_counter()
+        pickled(lm.mission, lm._externals(lm.supervisor))
+        writes.append(t1 - t0)
+        stalls.append(time.perf_counter() - t1)
     size_mb = len(sup.store.checkpoint(mid)["data"]) / 1e6
     sim_t = lm.mission.t
     sup.shutdown()
@@ -240,10 +246,11 @@ def bench_restart(tmp: Path) -> list[dict]:
                      "checkpoint (wall)", unit="s", value=fast,
                      baseline=f"re-flown from its answers {slow:.1f} s",
                      ratio=f"{slow / fast:.1f}x faster"))
-    rows.append(dict(name="one checkpoint of that fleet: write (wall, median of 5)", unit="s",
-                     value=float(np.median(writes)), baseline=f"{size_mb:.1f} MB compressed, "
-                     "every 10 s of flying", ratio=f"{np.median(writes) / 10:.1%} of the "
-                     "flying time"))
+    rows.append(dict(name="one checkpoint of that fleet: the mission thread's part, pickling "
+                     "(wall, median of 5)", unit="s", value=float(np.median(stalls)),
+                     baseline=f"all of it {np.median(writes):.2f} s (compressed and stored on a "
+                     f"writer thread), {size_mb:.1f} MB", ratio=f"{np.median(stalls) / 10:.1%}"
+                     " of the flying time (one per 10 s)"))
     return rows
 
 

@@ -55,7 +55,7 @@ log = logging.getLogger(__name__)
 SNAPSHOT_S = 0.2
 
 #: wall seconds of flying between two checkpoints of a mission (a learned 3-robot fleet's
-#: takes ~0.1-0.2 s to write and is 2-5 MB)
+#: is 2-5 MB; pickling it holds the mission ~0.1 s, and a writer thread stores it)
 CHECKPOINT_S = 10.0
 
 
@@ -158,6 +158,7 @@ class LiveMission:
         #: the simulated time of the checkpoint this mission was loaded from (None: built)
         self.resumed_from: float | None = None
         self._observer = self._on_event  # one object: checkpoints name it
+        self._writer: threading.Thread | None = None  # the checkpoint being stored
         if row is None:
             raise KeyError(f"no mission {mid}")
         self.store, self.mid, self.speed = store, mid, float(speed)
@@ -273,19 +274,39 @@ class LiveMission:
         return Fleet(self.world, self.cfg, self.fleet_cfg, rng, supervisor=self.supervisor,
                      observer=self._observer, semantic_map=source, **parts)
 
-    def _checkpoint(self) -> None:
-        """Write the mission's checkpoint (call with the lock held, between steps); a
-        mission that cannot be pickled is logged once and flies on without."""
-        from .mission_checkpoint import CheckpointError, code_digest, dumps
+    def _checkpoint(self, *, background: bool = True) -> None:
+        """Write the mission's checkpoint (call with the lock held, between steps): the
+        mission is pickled here, then compressed and stored on a writer thread unless not
+        ``background`` (one write at a time, in order).  A mission that cannot be pickled is
+        logged once and flies on without."""
+        from .mission_checkpoint import CheckpointError, code_digest, compress, pickled
 
         try:
-            data = dumps(self._mission, self._externals(self.supervisor))
+            raw = pickled(self._mission, self._externals(self.supervisor))
         except CheckpointError as e:
             log.warning("mission %s: no checkpoints: %s", self.mid, e)
             self.checkpoint_s = 0.0
             return
-        self.store.put_checkpoint(self.mid, self._mission.t, code_digest(),
-                                  self.supervisor.state(), data)
+        t, state = self._mission.t, self.supervisor.state()
+
+        def write() -> None:
+            try:
+                self.store.put_checkpoint(self.mid, t, code_digest(), state, compress(raw))
+            except Exception:  # pragma: no cover - the store closed under it: logged
+                log.exception("mission %s: checkpoint at t = %.0f s not written", self.mid, t)
+
+        self._join_writer()
+        if background:
+            self._writer = threading.Thread(target=write, name=f"checkpoint-{self.mid}",
+                                            daemon=True)
+            self._writer.start()
+        else:
+            write()
+
+    def _join_writer(self) -> None:
+        if self._writer is not None:
+            self._writer.join()
+            self._writer = None
 
     @property
     def ready(self) -> bool:
@@ -413,9 +434,10 @@ class LiveMission:
             if not self.thread.is_alive() and m is not None and not m.done:
                 if self.checkpoint_s and self._failed is None:
                     with self.lock:
-                        self._checkpoint()
+                        self._checkpoint(background=False)
                 if m.t >= self._resume_to:
                     self.store.update_mission(self.mid, sim_t=m.t, found=self._n_found())
+        self._join_writer()
 
     def _run(self) -> None:
         try:
@@ -449,6 +471,7 @@ class LiveMission:
                     last_persist = now
                 if not alive:
                     self.store.update_mission(self.mid, status="complete")
+                    self._join_writer()  # a write still going would bring it back
                     self.store.drop_checkpoint(self.mid)
                     break
                 self._stop.wait(max(m.t - t0, 0.0) / self.speed)

@@ -34,7 +34,7 @@ import zlib
 
 import numpy as np
 
-__all__ = ["CheckpointError", "code_digest", "dumps", "loads"]
+__all__ = ["CheckpointError", "code_digest", "compress", "dumps", "loads", "pickled"]
 
 
 class CheckpointError(RuntimeError):
@@ -73,16 +73,27 @@ class _Unpickler(pickle.Unpickler):
                                          "loader was not given") from None
 
 
-def dumps(obj, externals: dict[str, object]) -> bytes:
-    """``obj`` pickled and compressed, with each object of ``externals`` (by identity)
-    written as its name only."""
+def pickled(obj, externals: dict[str, object]) -> bytes:
+    """``obj`` pickled (not compressed), with each object of ``externals`` (by identity)
+    written as its name only: the part that must see the mission between two steps."""
     buf = io.BytesIO()
     try:
         _Pickler(buf, externals).dump(obj)
     except Exception as e:  # an unpicklable part (a user's own, say)
         raise CheckpointError(f"the mission cannot be pickled ({type(e).__name__}: {e})") \
             from e
-    return zlib.compress(buf.getvalue(), 1)
+    return buf.getvalue()
+
+
+def compress(raw: bytes) -> bytes:
+    """:func:`pickled`'s bytes as stored (zlib level 1: ~5x smaller, ~0.1 s for a learned
+    fleet's 13 MB; releases the GIL, so it can run beside the mission)."""
+    return zlib.compress(raw, 1)
+
+
+def dumps(obj, externals: dict[str, object]) -> bytes:
+    """``obj`` pickled and compressed (:func:`pickled`, :func:`compress`)."""
+    return compress(pickled(obj, externals))
 
 
 def loads(data: bytes, externals: dict[str, object]):
