@@ -4,8 +4,9 @@ wall time within 1.5x, on an idle machine and beside two CPU-bound processes).
 The library side does what the command does: load the frame, fit 800 iterations (the
 command's default) with one torch thread, correct, save; once as a user's script (a fresh
 interpreter: the comparison the target is about) and once in this warm process (no imports:
-torch costs ~1.3 s to import and ~1.3 s more at its first optimiser, torch._dynamo).  The
-command adds argument and range-map checks and its messages.
+torch costs ~1.3 s to import; its optimisers would add ~1.3-3 s more by importing
+torch._dynamo, which DeepSeeColor's own Adam, ``color/adam.py``, avoids).  The command adds
+argument and range-map checks and its messages.
 """
 
 from __future__ import annotations
