@@ -109,8 +109,7 @@ def main() -> int:
                              ratio=f"{cmd / scr:.2f}x (target <= 1.5x)"))
             rows.append(dict(name=f"  the same against the call in a warm process, {load}",
                              value=cmd, unit="s", baseline=f"library call {lib:.2f} s",
-                             ratio=f"{cmd / lib:.2f}x (imports: torch ~1.3 s, its "
-                                   "optimiser ~1.3 s)"))
+                             ratio=f"{cmd / lib:.2f}x (imports: torch ~1.3 s)"))
     report(rows, "color correct: the command against the library call",
            Path("bench-results/color_cli"), {"iters": ITERS, "seed": SEED, "pixels": J.shape},
            console)
