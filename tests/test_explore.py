@@ -398,6 +398,58 @@ def test_connect_takes_a_shortest_path_inside_the_area(seed):
     assert len(path) == d
 
 
+@settings(max_examples=40, deadline=None)
+@given(_maps(), st.integers(0, 2**31))
+def test_hotspot_plans_do_not_depend_on_rewards_outside_the_area(case, seed):
+    """The planner works on the area's bounding box: rewards elsewhere (noise, or the zeros
+    a query decision's valuation gives them) change nothing, nor does more map beyond it.
+    (Not at an offset: line drawing rounds half-cells to even, so paths are not translation
+    invariant.)"""
+    R, area, pos, horizon = case
+    from scipy import ndimage
+
+    lab, _ = ndimage.label(area, structure=np.ones((3, 3)))
+    area = lab == lab[pos]
+    rng = np.random.default_rng(seed)
+    a = HotspotPlanner().plan(R, area, pos, horizon)
+    noisy = np.where(area, R, rng.random(R.shape))
+    b = HotspotPlanner().plan(noisy, area, pos, horizon)
+    big_R = rng.random((R.shape[0] + 7, R.shape[1] + 9))
+    big_area = np.zeros(big_R.shape, bool)
+    big_R[: R.shape[0], : R.shape[1]] = R
+    big_area[: R.shape[0], : R.shape[1]] = area
+    c = HotspotPlanner().plan(big_R, big_area, pos, horizon)
+    for p in (b, c):
+        assert np.array_equal(p.cells, a.cells) and p.threshold == a.threshold
+        assert np.array_equal(p.segments, a.segments)
+        assert [h.tolist() for h in p.hotspots] == [h.tolist() for h in a.hotspots]
+
+
+def test_a_valuation_reads_rewards_only_where_its_plans_go(small_world):
+    """PlanValuation predicts rewards only on the rows the area spans: its plans and values
+    are the floats a whole-map reward (Eq. 6.4.11) gives."""
+    k = small_world.n_classes
+    visited = np.zeros(small_world.grid.shape, bool)
+    visited[2:4, 3:15] = True
+    Zt = KNNExtrapolator(3)(small_world.fractions * visited[..., None], visited)
+    area = _area(small_world, visited)
+    assert area.any(1).sum() < area.shape[0]  # rows outside the area exist
+    model, other = BetaConcentration(k), BetaConcentration(k)
+    other.update(small_world.fractions[3, 8], 1.0)
+    pos, horizon = (3, 14), 30
+    val = PlanValuation(HotspotPlanner(), Zt, visited, pos, horizon, area=area)
+    whole = {id(m): np.where(visited, 0.0, m.predict(Zt)) for m in (model, other)}
+    for m in (model, other):
+        assert np.array_equal(val._reward(m)[area], whole[id(m)][area])
+        plan = val._plan(m)
+        assert len(plan) and np.array_equal(
+            plan.cells, HotspotPlanner().plan(whole[id(m)], area, pos, horizon).cells)
+        reached = plan.cells[:reachable(plan.cells, pos, horizon)]
+        idx = np.unique(np.ravel_multi_index(reached.T, area.shape))  # distinct, sorted
+        for e in (model, other):
+            assert val.plan_value(m, e) == float(whole[id(e)].ravel()[idx].sum())
+
+
 def test_plan_value_counts_only_what_the_robot_reaches(small_world):
     """A plan that runs past the horizon (its last hotspot covered whole) is valued on its
     feasible prefix: the brute-force sum of the reward over the distinct cells reached."""

@@ -331,6 +331,16 @@ def _coverage_path(cells, bounds, order, pos0, pos1, area):
     return buf[:n], True
 
 
+def _window(area: np.ndarray) -> tuple[slice, slice]:
+    """The bounding box of ``area``'s cells as two slices (empty when it has none): on a
+    large site the area of operations is a small part of the map, and every whole-map pass
+    of a plan (threshold, hotspot labelling) needs only this window."""
+    rows, cols = np.flatnonzero(area.any(1)), np.flatnonzero(area.any(0))
+    if not len(rows):
+        return slice(0, 0), slice(0, 0)
+    return slice(int(rows[0]), int(rows[-1]) + 1), slice(int(cols[0]), int(cols[-1]) + 1)
+
+
 def _threshold(R: np.ndarray, area: np.ndarray, horizon: float) -> float | None:
     """Eq. (6.4.16): the largest reward c with at least ``horizon`` cells of the area at or
     above it (the smallest positive reward if fewer); None when no cell has any."""
@@ -370,7 +380,8 @@ class HotspotPlanner:
             raise ShapeError(f"reward map {R.shape} and area {area.shape} differ")
         keep = None if keep is None else np.asarray(keep, int).reshape(-1, 2)
         if keep is not None and len(keep):
-            c = _threshold(R, area, horizon)
+            win = _window(area)
+            c = _threshold(R[win], area[win], horizon)
             rk = R[keep[:, 0], keep[:, 1]]
             if c is not None and area[keep[:, 0], keep[:, 1]].all() \
                     and not np.any((rk > 0) & (rk < c)):
@@ -384,16 +395,21 @@ class HotspotPlanner:
         return self._plan(R, area, np.asarray(pos, int), horizon)
 
     def _plan(self, R: np.ndarray, area: np.ndarray, pos: np.ndarray, horizon: float) -> Plan:
-        c = _threshold(R, area, horizon)
+        # the whole-map passes look only at the area's bounding box: the same cells in the
+        # same (row-major) order, so the same threshold, hotspots and numbering
+        win = _window(area)
+        Rw, aw = R[win], area[win]
+        c = _threshold(Rw, aw, horizon)
         if c is None:
             return Plan(np.zeros((0, 2), int), segments=np.zeros(0, int))
         h = max(int(np.ceil(horizon)), 1)
-        hot = area & (R >= c) & (R > 0)
+        hot = aw & (Rw >= c) & (Rw > 0)
         lab, n = ndimage.label(hot)  # 4-connected components
         coords = np.argwhere(lab > 0)  # row-major: sorted by row, then column
         labs = lab[coords[:, 0], coords[:, 1]]
         # per hotspot: total reward, size and centroid (Eqs. 6.4.17-6.4.18)
-        rew = np.bincount(labs, R[coords[:, 0], coords[:, 1]], n + 1)[1:]
+        rew = np.bincount(labs, Rw[coords[:, 0], coords[:, 1]], n + 1)[1:]
+        coords += (win[0].start, win[1].start)  # the map's cells again (exact integers)
         size = np.bincount(labs, minlength=n + 1)[1:].astype(float)
         cen = np.stack([np.bincount(labs, coords[:, j], n + 1)[1:] for j in (0, 1)],
                        axis=1) / size[:, None]

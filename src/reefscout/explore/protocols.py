@@ -76,7 +76,9 @@ class Planner(Protocol):
         """A :class:`~.planner.Plan` from cell ``pos`` over the reward map ``R (R, C)`` (0 at
         visited cells), inside ``area (R, C)`` bool, at most about ``horizon`` cells long.
         ``keep (n, 2)``: the rest of the hotspot being covered, which the plan should finish
-        first when it is still worth it (or None)."""
+        first when it is still worth it (or None).  Only ``R`` inside ``area`` may matter:
+        the plans a query decision values are given rewards there and 0 elsewhere
+        (:class:`~.valuation.PlanValuation`; a large site's area is a small part of it)."""
 
 
 @runtime_checkable

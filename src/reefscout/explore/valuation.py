@@ -41,6 +41,10 @@ class PlanValuation:
         self.area = area
         self._plans: dict = {}
         self._flatT = np.ascontiguousarray(Zt[self.area & ~visited].T)  # (k, cells)
+        # the map rows the area spans: plans made here use only its cells, so only their
+        # rewards are read (a large site's area is a small part of it)
+        rows = np.flatnonzero(self.area.any(1))
+        self._rows = slice(int(rows[0]), int(rows[-1]) + 1) if len(rows) else slice(0, 0)
         self._rewards: dict = {}
         self._reached: dict = {}
         self._h = max(int(horizon), 1)
@@ -51,9 +55,16 @@ class PlanValuation:
         return model.belief_key()
 
     def _reward(self, model):
+        """``(R, C)``: the expected reward under ``model`` (0 at visited cells, Eq. 6.4.11)
+        on the rows the area spans, 0 on the others, where no plan goes.  The rows are
+        predicted as whole map rows, so each value is the same float as a prediction of the
+        whole map would give (a matrix-vector product's rounding depends on its shape)."""
         key = self._key(model)
         if key not in self._rewards:
-            self._rewards[key] = np.where(self.visited, 0.0, model.predict(self.Zt))
+            rows = self._rows
+            out = np.zeros(self.visited.shape)
+            out[rows] = np.where(self.visited[rows], 0.0, model.predict(self.Zt[rows]))
+            self._rewards[key] = out
         return self._rewards[key]
 
     def _plan(self, model):
