@@ -2,8 +2,8 @@
 restart no acknowledged label is lost and no query is without its images, and the mission
 finally flown is the one its stored answers replay offline (same queries, same plans).  The
 server checkpoints every second of flying, so most lives resume from a checkpoint written by
-the life before (and some kills fall while one is being written).
-``make test`` kills a told-habitats fleet 3 times; ``make test-all`` a learned-topic fleet 20
+the life before (a kill during a write leaves the one before it: one statement replaces it).
+``make test`` kills a told-habitats fleet twice; ``make test-all`` a learned-topic fleet 20
 times."""
 
 import threading
