@@ -182,3 +182,19 @@ def test_a_checkpoint_names_the_servers_objects_and_refuses_unknown_names():
         checkpoint.loads(blob[:-10], {"world": other})
     with pytest.raises(checkpoint.CheckpointError, match="cannot be pickled"):
         checkpoint.dumps(lambda: None, {})
+
+
+def test_a_mission_that_is_slow_to_pickle_is_checkpointed_less_often(tmp_path):
+    """Checkpoints hold the mission thread at most ~1/CHECKPOINT_COST_FACTOR of its time: one
+    whose pickling took 1 s waits 20 s for the next, whatever checkpoint_s says."""
+    from reefscout.supervisor.live import CHECKPOINT_COST_FACTOR, LiveMission
+
+    store = Store(tmp_path / "s.sqlite")
+    mid = store.add_mission("m", "small", 0, 0, {})
+    lm = LiveMission(store, mid, checkpoint_s=2.0)
+    t0 = lm._last_checkpoint
+    assert not lm.checkpoint_due(t0 + 1.9) and lm.checkpoint_due(t0 + 2.0)
+    lm._pickle_s = 1.0
+    assert not lm.checkpoint_due(t0 + CHECKPOINT_COST_FACTOR - 0.1)
+    assert lm.checkpoint_due(t0 + CHECKPOINT_COST_FACTOR)
+    assert not LiveMission(store, mid, checkpoint_s=0).checkpoint_due(t0 + 1e9)

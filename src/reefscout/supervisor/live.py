@@ -58,6 +58,11 @@ SNAPSHOT_S = 0.2
 #: is 2-5 MB; pickling it holds the mission ~0.1 s, and a writer thread stores it)
 CHECKPOINT_S = 10.0
 
+#: a mission whose pickling takes longer (a large site's maps) is checkpointed less often:
+#: at least this many times its last pickling time apart, so that checkpoints hold the
+#: mission thread at most ~5 % of its time
+CHECKPOINT_COST_FACTOR = 20.0
+
 
 class Busy(RuntimeError):
     """A view that needs the mission lock could not get it in time (the mission is replaying
@@ -159,6 +164,7 @@ class LiveMission:
         self.resumed_from: float | None = None
         self._observer = self._on_event  # one object: checkpoints name it
         self._writer: threading.Thread | None = None  # the checkpoint being stored
+        self._pickle_s = 0.0  # how long the last checkpoint's pickling held the mission
         if row is None:
             raise KeyError(f"no mission {mid}")
         self.store, self.mid, self.speed = store, mid, float(speed)
@@ -274,6 +280,13 @@ class LiveMission:
         return Fleet(self.world, self.cfg, self.fleet_cfg, rng, supervisor=self.supervisor,
                      observer=self._observer, semantic_map=source, **parts)
 
+    def checkpoint_due(self, now: float) -> bool:
+        """Whether a checkpoint is due at monotonic time ``now``: ``checkpoint_s`` after the
+        last one, or :data:`CHECKPOINT_COST_FACTOR` times its pickling time if that is
+        longer."""
+        gap = max(self.checkpoint_s, CHECKPOINT_COST_FACTOR * self._pickle_s)
+        return bool(self.checkpoint_s) and now - self._last_checkpoint >= gap
+
     def _checkpoint(self, *, background: bool = True) -> None:
         """Write the mission's checkpoint (call with the lock held, between steps): the
         mission is pickled here, then compressed and stored on a writer thread unless not
@@ -281,8 +294,10 @@ class LiveMission:
         logged once and flies on without."""
         from .mission_checkpoint import CheckpointError, code_digest, compress, pickled
 
+        t0 = time.perf_counter()
         try:
             raw = pickled(self._mission, self._externals(self.supervisor))
+            self._pickle_s = time.perf_counter() - t0
         except CheckpointError as e:
             log.warning("mission %s: no checkpoints: %s", self.mid, e)
             self.checkpoint_s = 0.0
@@ -413,7 +428,7 @@ class LiveMission:
             now = time.monotonic()
             if now - self._snap[0] >= SNAPSHOT_S or not alive:
                 self._publish()
-            if alive and self.checkpoint_s and now - self._last_checkpoint >= self.checkpoint_s:
+            if alive and self.checkpoint_due(now):
                 self._checkpoint()
                 self._last_checkpoint = time.monotonic()
             self._n_steps += 1
