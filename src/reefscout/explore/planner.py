@@ -331,7 +331,7 @@ def _coverage_path(cells, bounds, order, pos0, pos1, area):
     return buf[:n], True
 
 
-def _window(area: np.ndarray) -> tuple[slice, slice]:
+def area_window(area: np.ndarray) -> tuple[slice, slice]:
     """The bounding box of ``area``'s cells as two slices (empty when it has none): on a
     large site the area of operations is a small part of the map, and every whole-map pass
     of a plan (threshold, hotspot labelling) needs only this window."""
@@ -380,24 +380,26 @@ class HotspotPlanner:
             raise ShapeError(f"reward map {R.shape} and area {area.shape} differ")
         keep = None if keep is None else np.asarray(keep, int).reshape(-1, 2)
         if keep is not None and len(keep):
-            win = _window(area)
+            win = area_window(area)
             c = _threshold(R[win], area[win], horizon)
             rk = R[keep[:, 0], keep[:, 1]]
             if c is not None and area[keep[:, 0], keep[:, 1]].all() \
                     and not np.any((rk > 0) & (rk < c)):
                 R2 = R.copy()
                 R2[keep[:, 0], keep[:, 1]] = 0.0
-                rest = self._plan(R2, area, keep[-1], horizon - len(keep))
+                rest = self._plan(R2, area, keep[-1], horizon - len(keep), win)
                 return Plan(np.vstack([keep, rest.cells]), [keep, *rest.hotspots], c,
                             np.concatenate([np.zeros(len(keep), int),
                                             np.where(rest.segments < 0, -1,
                                                      rest.segments + 1)]))
         return self._plan(R, area, np.asarray(pos, int), horizon)
 
-    def _plan(self, R: np.ndarray, area: np.ndarray, pos: np.ndarray, horizon: float) -> Plan:
-        # the whole-map passes look only at the area's bounding box: the same cells in the
-        # same (row-major) order, so the same threshold, hotspots and numbering
-        win = _window(area)
+    def _plan(self, R: np.ndarray, area: np.ndarray, pos: np.ndarray, horizon: float,
+              win: tuple[slice, slice] | None = None) -> Plan:
+        # the whole-map passes look only at the area's bounding box (``win``, made here if
+        # not given): the same cells in the same (row-major) order, so the same threshold,
+        # hotspots and numbering
+        win = area_window(area) if win is None else win
         Rw, aw = R[win], area[win]
         c = _threshold(Rw, aw, horizon)
         if c is None:

@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .planner import reachable
+from .planner import area_window, reachable
 
 __all__ = ["PlanValuation", "SampleValuation", "top_samples"]
 
@@ -43,8 +43,7 @@ class PlanValuation:
         self._flatT = np.ascontiguousarray(Zt[self.area & ~visited].T)  # (k, cells)
         # the map rows the area spans: plans made here use only its cells, so only their
         # rewards are read (a large site's area is a small part of it)
-        rows = np.flatnonzero(self.area.any(1))
-        self._rows = slice(int(rows[0]), int(rows[-1]) + 1) if len(rows) else slice(0, 0)
+        self._rows = area_window(self.area)[0]
         self._rewards: dict = {}
         self._reached: dict = {}
         self._h = max(int(horizon), 1)
