@@ -377,10 +377,10 @@ class LiveMission:
         not send those queries again, so the replay would not render them."""
         if not self.images:
             return
-        for q in self.store.queries(self.mid):
-            if not self._stop.is_set() and not self.store.has_images(self.mid, q["idx"]):
-                self.store.add_images(self.mid, q["idx"],
-                                      *self._render((q["cell_r"], q["cell_c"])))
+        for idx, cell in self.store.without_images(self.mid):
+            if self._stop.is_set():
+                return
+            self.store.add_images(self.mid, idx, *self._render(cell))
 
     def _render(self, cell) -> tuple[bytes, bytes]:
         """The query image as sent (50 kB JPEG) and DeepSeeColor-corrected (JPEG); one at a

@@ -235,6 +235,13 @@ class Store:
                        " mission_id = ? AND idx = ?", (mid, idx)).fetchone()
         return bool(r and r[0])
 
+    def without_images(self, mid: int) -> list[tuple[int, tuple[int, int]]]:
+        """``(idx, cell)`` of mission ``mid``'s queries stored without their images."""
+        rows = self._exec("SELECT idx, cell_r, cell_c FROM queries WHERE mission_id = ? AND"
+                          " (image IS NULL OR corrected IS NULL) ORDER BY idx",
+                          (mid,)).fetchall()
+        return [(r["idx"], (r["cell_r"], r["cell_c"])) for r in rows]
+
     def add_images(self, mid: int, idx: int, image: bytes, corrected: bytes) -> None:
         """Give query ``idx`` the images it lacks (one stored by a server that rendered
         none); images it has are kept."""
