@@ -19,7 +19,7 @@ from reefscout.world.reef import generate_world
 from reefscout.world.render import Renderer
 
 from .test_supervisor import TOKEN
-from .test_supervisor_fleet import _answer_delivered, finish_answering
+from .test_supervisor_fleet import _answer_delivered, answer_then_leave_one, finish_answering
 
 SPEC = NewMission(world="small", bandwidth_kbps=13.2, duration_s=500, seed=11, reward="beta",
                   selector="recent")
@@ -28,19 +28,9 @@ SPEC = NewMission(world="small", bandwidth_kbps=13.2, duration_s=500, seed=11, r
 def _fly_part_way(db, t_stop: float) -> int:
     """Fly SPEC, answering, until ``t_stop`` simulated seconds; stop the server (which writes
     a checkpoint) leaving the next query delivered and unanswered; returns the mission id."""
-    import time
-
     a = Supervisor(db, token=TOKEN, speed=400, images=False)
     mid = a.create(SPEC)
-    lm, answered = a.live[mid], 0
-    deadline = time.time() + 60
-    while time.time() < deadline and not (answered >= 2 and lm.mission.t > t_stop):
-        answered += _answer_delivered(a.store, mid)
-        time.sleep(0.01)
-    assert answered >= 2, "no queries reached the supervisor"
-    while time.time() < deadline and not any(q["status"] == "delivered"
-                                             for q in a.store.queries(mid)):
-        time.sleep(0.01)  # leave the next query unanswered
+    answer_then_leave_one(a, mid, 2, t_stop)
     a.shutdown()
     return mid
 

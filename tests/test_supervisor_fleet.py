@@ -28,6 +28,23 @@ def _answer_delivered(store: Store, mid: int) -> int:
     return n
 
 
+def answer_then_leave_one(sup: Supervisor, mid: int, n: int, t_min: float,
+                          timeout: float = 60) -> int:
+    """Answer delivered queries (:func:`_answer_delivered`) until ``n`` are answered and the
+    mission is past ``t_min`` simulated seconds, then wait for the next query to be delivered
+    and leave it unanswered; returns how many were answered."""
+    lm, answered = sup.live[mid], 0
+    deadline = time.time() + timeout
+    while time.time() < deadline and not (answered >= n and lm.mission.t > t_min):
+        answered += _answer_delivered(sup.store, mid)
+        time.sleep(0.01)
+    assert answered >= n, "no queries reached the supervisor"
+    while time.time() < deadline and not any(q["status"] == "delivered"
+                                             for q in sup.store.queries(mid)):
+        time.sleep(0.01)
+    return answered
+
+
 def finish_answering(sup: Supervisor, mid: int, answer, timeout: float = 120) -> list:
     """Answer the delivered queries with ``answer(store, mid)`` until mission ``mid`` is over;
     returns its stored queries."""
@@ -52,14 +69,7 @@ def test_a_fleet_restarted_mid_mission_is_the_fleet_its_stamped_answers_replay(t
                       selector="recent")
     a = Supervisor(db, token=TOKEN, speed=150, images=False)
     mid = a.create(spec)
-    deadline, answered = time.time() + 60, 0
-    while time.time() < deadline and not (answered >= 3 and a.live[mid].mission.t > 120):
-        answered += _answer_delivered(a.store, mid)
-        time.sleep(0.02)
-    assert answered >= 3, "no queries reached the supervisor"
-    while time.time() < deadline and not any(q["status"] == "delivered"
-                                             for q in a.store.queries(mid)):
-        time.sleep(0.02)  # leave the next query unanswered
+    answered = answer_then_leave_one(a, mid, 3, 120)
     a.shutdown()
     row = Store(db).mission(mid)
     assert row["status"] == "running" and 0 < row["sim_t"] < 600
