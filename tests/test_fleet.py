@@ -425,3 +425,44 @@ def test_a_fleet_takes_a_plain_answer_function_as_its_supervisor(world):
     assert len(answered) >= 3
     assert all(q["label"] == 1.0 - world.targets[tuple(q["cell"])] for q in answered)
     assert all(q["label_s"] >= q["delivered_s"] for q in answered)
+
+
+class _Silent:
+    """A supervisor who never answers (a person away from the page)."""
+
+    def deliver(self, query):
+        pass
+
+    def answers(self, t):
+        return []
+
+
+def test_a_robot_whose_mission_is_over_is_not_valued_by_the_team(monkeypatch):
+    """Fleet EBRM sums a label's value over the robots holding the model; a robot that has
+    finished can fly no plan the label would change, so it gets no valuation (before, each
+    idle-link decision valued it as if it flew the rest of the mission).  Unanswered, the
+    small site is flown out by some robots long before the others."""
+    from reefscout.fleet import mission as fleet_mission
+
+    valued = []
+    orig = fleet_mission._Robot._valuation
+
+    def spy(self, t):
+        valued.append((t, self.i, self.done))
+        return orig(self, t)
+
+    monkeypatch.setattr(fleet_mission._Robot, "_valuation", spy)
+    cfg = MissionConfig(duration_s=600, reward="beta", bandwidth_bps=13_200.0)
+    f = Fleet(generate_world("small", 2023), cfg, FleetConfig(3, "all"),
+              np.random.default_rng(0), supervisor=_Silent())
+    done_at = {}
+    while f.step():
+        for r in f.robots:
+            if r.done:
+                done_at.setdefault(r.i, f.t)
+    assert done_at and min(done_at.values()) < f.t - 100  # one finished well before the end
+    assert {i for _, i, _ in valued} == {0, 1, 2}  # all were valued while they flew
+    assert not any(done for _, _, done in valued)
+    late = [(t, i) for t, i, _ in valued if i in done_at and t > done_at[i]]
+    assert late == []
+    assert any(t > min(done_at.values()) for t, _, _ in valued)  # decisions went on
