@@ -268,3 +268,17 @@ def test_trial_notes_pair_task_ebrm_with_the_best_other_algorithm(tmp_path):
         others = [float(r["final_expected_task_regret"]) for (s, a), r in rows.items()
                   if s == setting and not a.startswith("Task-EBRM")]
         assert best == min(others)
+
+
+def test_the_normal_functions_are_scipy_stats_norms_floats(rng):
+    """``reefscout._stats`` (kept apart so that ``scipy.stats``' ~1 s import is not paid by
+    every process) gives exactly ``scipy.stats.norm``'s values, tails and specials included."""
+    from reefscout._stats import norm_cdf, norm_pdf, norm_ppf
+
+    z = np.concatenate([rng.normal(0, 3, 2000), [0.0, -0.0, 1e-300, 40.0, -40.0, np.inf,
+                                                   -np.inf, np.nan]])
+    np.testing.assert_array_equal(norm_cdf(z), norm.cdf(z))
+    np.testing.assert_array_equal(norm_pdf(z), norm.pdf(z))
+    p = np.concatenate([rng.random(2000), [0.0, 1.0, 1e-300, 1 - 1e-16, np.nan]])
+    np.testing.assert_array_equal(norm_ppf(p), norm.ppf(p))
+    assert norm_cdf(0.3) == norm.cdf(0.3) and np.ndim(norm_pdf(0.3)) == 0

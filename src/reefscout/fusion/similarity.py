@@ -6,7 +6,6 @@ Descriptors are rows of ``(n, V)`` arrays, each a distribution over the vocabula
 from __future__ import annotations
 
 import numpy as np
-from scipy import optimize, stats
 from scipy.ndimage import gaussian_filter1d
 
 from ..errors import ConfigError, ShapeError, ValueRangeError
@@ -93,6 +92,8 @@ def auto_threshold(scores, *, lo: float = 0.05, hi: float = 0.99) -> float:
     """The similarity threshold sigma from a bimodal sample of pairwise similarities (Fig. 3.3):
     fit a two-component beta mixture by EM (moment-matched M-steps) and return the score in
     ``(lo, hi)`` between the two modes where both components are equally likely."""
+    from scipy import optimize, stats  # ~1 s to import: only where it is used
+
     x = np.clip(np.asarray(scores, np.float64).ravel(), 1e-4, 1 - 1e-4)
     if x.size < 4:
         raise ValueRangeError("need at least 4 similarity scores to choose a threshold")

@@ -11,8 +11,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.stats import norm
 
+from .._stats import norm_cdf, norm_pdf
 from .bandits import BernoulliBandit, GaussianBandit
 from .beta import bernoulli_kg, beta_mean, beta_posterior
 from .expected_max import beta_expected_max, normal_expected_max
@@ -32,7 +32,7 @@ def gaussian_kg(mean: np.ndarray, sd: np.ndarray, noise_sd: float) -> np.ndarray
     second = order[..., -2:-1] if mean.shape[-1] > 1 else np.full_like(best, -np.inf)
     others = np.where(mean == best, second, best)
     z = -np.abs(mean - others) / st
-    return st * (z * norm.cdf(z) + norm.pdf(z))
+    return st * (z * norm_cdf(z) + norm_pdf(z))
 
 
 @dataclass

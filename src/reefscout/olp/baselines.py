@@ -8,8 +8,8 @@ from __future__ import annotations
 
 import numba
 import numpy as np
-from scipy.stats import norm
 
+from .._stats import norm_cdf, norm_pdf
 from .bandit_risks import BanditBelief
 from .bandits import BernoulliBandit
 from .policies import Greedy
@@ -20,7 +20,7 @@ __all__ = ["IDS", "TTEI", "VIDS", "DoubleSampling", "KGExplore", "KGStar", "KGSt
 
 def _f(z):
     """``z Phi(z) + phi(z)``: ``E[(X)^+] = s f(m / s)`` for ``X ~ N(m, s^2)``."""
-    return z * norm.cdf(z) + norm.pdf(z)
+    return z * norm_cdf(z) + norm_pdf(z)
 
 
 def _mean_sd(belief: BanditBelief) -> tuple[np.ndarray, np.ndarray]:
@@ -193,8 +193,8 @@ def double_sampling_count(p: np.ndarray, n_max: int = 1000) -> np.ndarray:
     w = p[np.arange(len(p)), best][:, None]
     sd = np.sqrt(p * (1 - p))
     safe = np.where(sd > 0, sd, 1.0)
-    lo, hi = norm.cdf(-p / safe), norm.cdf((1 - p) / safe)
-    cdf = (norm.cdf((w - p) / safe) - lo) / np.maximum(hi - lo, 1e-300)
+    lo, hi = norm_cdf(-p / safe), norm_cdf((1 - p) / safe)
+    cdf = (norm_cdf((w - p) / safe) - lo) / np.maximum(hi - lo, 1e-300)
     # a point mass (sd = 0) sits at 0 here (p_a = 1 only for the best arm): never above w
     pfa = np.where(sd > 0, np.clip(1.0 - cdf, 0.0, 1.0), 0.0)
     others = np.ones_like(p, dtype=bool)

@@ -27,7 +27,6 @@ import functools
 
 import numba as nb
 import numpy as np
-from scipy import integrate, stats
 
 from .._validate import positive_float, positive_int
 from ..errors import ConfigError, ShapeError
@@ -68,6 +67,8 @@ def bayes_optimal_value(horizon: int, a: float = 1.0, b: float = 1.0) -> float:
 
 def expected_max_of_two(a: float, b: float) -> float:
     """``E[max(mu1, mu2)]`` for i.i.d. Beta(a, b): ``int_0^1 1 - F(x)^2 dx``."""
+    from scipy import integrate, stats  # ~1 s to import: only where it is used
+
     dist = stats.beta(a, b)
     val, _ = integrate.quad(lambda x: 1 - dist.cdf(x) ** 2, 0, 1)
     return float(val)

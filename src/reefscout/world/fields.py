@@ -10,8 +10,8 @@ leaves no visible correlation (exp(-pad^2/2) < 1e-7 for the default ``pad_factor
 from __future__ import annotations
 
 import numpy as np
-from scipy.stats import multivariate_normal, norm
 
+from .._stats import norm_ppf
 from .._validate import positive_float, positive_int
 
 __all__ = ["empirical_correlation", "gaussian_random_field", "indicator_correlation",
@@ -72,7 +72,9 @@ def indicator_correlation(rho: np.ndarray, p: float) -> np.ndarray:
     """Correlation of the indicator ``1[g > t]`` with ``P(g > t) = p`` for a Gaussian field whose
     correlation at some lag is ``rho``: ``(Phi2(t, t; rho) - p^2) / (p (1 - p))`` where ``Phi2``
     is the bivariate normal orthant probability."""
-    t = norm.ppf(1 - p)
+    from scipy.stats import multivariate_normal  # ~1 s to import: only here
+
+    t = norm_ppf(1 - p)
     rho = np.atleast_1d(np.asarray(rho, dtype=np.float64))
     out = np.empty_like(rho)
     for i, r in enumerate(rho):
