@@ -35,13 +35,16 @@ PYTEST_PAR ?= -n 3 --dist worksteal
 # the 20-client load test polls for REEFSCOUT_LOAD_S seconds: 8 here, 20 in test-all;
 # REEFSCOUT_WORKERS=1: experiments run their chunks in the test's own process (the three
 # pytest workers already fill both cores; test-all keeps the process pools)
+# PYTHONDONTWRITEBYTECODE= (empty: off), where the environment sets it: each pytest worker,
+# server and CLI process would otherwise compile every reefscout module and re-run pytest's
+# assertion rewriting of every plugin module (~7 s of CPU per worker) from source
 test: $(STAMP)
-	NUMBA_NUM_THREADS=1 REEFSCOUT_LOAD_S=8 REEFSCOUT_WORKERS=1 $(BIN)/python -m pytest -q \
-		$(PYTEST_PAR)
+	PYTHONDONTWRITEBYTECODE= NUMBA_NUM_THREADS=1 REEFSCOUT_LOAD_S=8 REEFSCOUT_WORKERS=1 \
+		$(BIN)/python -m pytest -q $(PYTEST_PAR)
 
 test-all: $(STAMP)
-	NUMBA_NUM_THREADS=1 HYPOTHESIS_PROFILE=explore $(BIN)/python -m pytest -q $(PYTEST_PAR) \
-		-m "slow or not slow"
+	PYTHONDONTWRITEBYTECODE= NUMBA_NUM_THREADS=1 HYPOTHESIS_PROFILE=explore \
+		$(BIN)/python -m pytest -q $(PYTEST_PAR) -m "slow or not slow"
 
 bench: $(STAMP)
 	$(BIN)/python -m pip install -q rostpy  # the peer of benchmarks/bench_rostpy.py

@@ -17,7 +17,8 @@ LAYERS = [
     ("__main__",), ("cli",), ("supervisor",), ("experiments",), ("fleet",), ("explore",),
     ("color", "semantics", "fusion", "olp", "world", "field"), ("io",),
     ("frame", "trajectory", "semantic_map"), ("camera", "grid", "water", "pixels"),
-    ["_plot", "_threads", "_validate", "data", "parallel", "runinfo", "checkpoint", "errors"],
+    ["_plot", "_stats", "_threads", "_validate", "data", "parallel", "runinfo", "checkpoint",
+     "errors"],
 ]
 DOC = Path(__file__).parents[1] / "docs" / "architecture.md"
 

@@ -240,7 +240,9 @@ def test_kill_9_restart_resumes_the_mission_with_every_label(tmp_path):
         deadline = time.time() + 60
         while time.time() < deadline:
             st = get(f"{srv.url}/api/missions/1/state").json()
-            if st["t"] > t_before and not st["replaying"]:
+            # the snapshot of a mission still being built has the persisted time (which
+            # may be past t_before) and says it is replaying
+            if st["t"] > t_before and not st["replaying"] and not st.get("starting"):
                 break
             time.sleep(0.3)
         assert st["t"] > t_before  # the mission continued from where it was

@@ -197,7 +197,8 @@ class LiveMission:
             "id": mid, "name": row["name"], "world": row["world"], "starting": True,
             "t": float(row["sim_t"]), "duration_s": self.cfg.duration_s, "done": False,
             "paused": self.paused, "resuming": self._resume_to > 0, "resume_progress": 0.0,
-            "version": -1}).encode())
+            # stored answers are replayed once the mission is built: not live yet
+            "replaying": self._resume_to > 0, "version": -1}).encode())
 
     def load_world(self) -> LiveMission:
         """Make the world: a preset, or the folder given to the server, and read a ``map``
