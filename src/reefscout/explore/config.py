@@ -80,6 +80,12 @@ class MissionConfig:
     #: is in it: the world's own raster), the first wave's default
     image_targets: tuple[float, float] | None = CAMERA_FOOTPRINT_M
     image_target_fraction: float = 0.05
+    #: what the reward model takes an answer to say: "bernoulli" (Eqs. 6.4.21-6.4.22: one
+    #: draw of the image's rate ``rho^T z``) or "image" (with ``image_targets``: the image
+    #: rule itself, "yes" when enough of the footprint's cells hold a target, the count set
+    #: by the fraction and the target's size; :func:`~.truth.image_answer_rule`,
+    #: docs/labels.md)
+    answer_likelihood: str = "bernoulli"
     #: with a fixed semantic map and the image rule: the robot observes at each cell the class
     #: distribution of the image footprint centred on it (what its camera sees and what the
     #: answer is about), not of the cell alone, so that a label and the observation it updates
@@ -132,6 +138,12 @@ class MissionConfig:
                                   "height m)")
             for v in self.image_targets:
                 positive_float(v, "image_targets")
+        if self.answer_likelihood not in ("bernoulli", "image"):
+            raise ConfigError(f"answer_likelihood={self.answer_likelihood!r}; expected "
+                              "'bernoulli' or 'image'")
+        if self.answer_likelihood == "image" and self.image_targets is None:
+            raise ConfigError("answer_likelihood='image' needs image_targets (the footprint "
+                              "whose answer it models)")
         if not 0 < self.image_target_fraction <= 1:
             raise ConfigError(f"image_target_fraction={self.image_target_fraction}; expected "
                               "0 < fraction <= 1")

@@ -15,7 +15,8 @@ the mixture of ``Beta(m nu + s_k, (1 - m) nu + f_k)`` over the grid, and is hand
 planner and to EBRM as the Beta with the same mean and variance (moment matching, as the
 thesis' asymptotic belief of Eq. 6.4.24 does), so every part built for Beta beliefs works
 unchanged.  Counts are those of Eqs. (6.4.21)-(6.4.22): a label ``y`` on ``z`` adds ``y z``
-successes and ``(1 - y) z`` failures, exact for one-hot ``z``.
+successes and ``(1 - y) z`` failures, exact for one-hot ``z`` (or, with ``answer_rule``,
+the counting rule's moment-matched counts: :func:`~.reward.answer_counts`).
 """
 
 from __future__ import annotations
@@ -28,7 +29,7 @@ from scipy.special import betaln
 
 from .._validate import positive_int
 from ..errors import ConfigError, ValueRangeError
-from .reward import BetaBelief, _as_z
+from .reward import BetaBelief, _as_z, _check_rule, answer_counts
 
 __all__ = ["HierarchicalBeta"]
 
@@ -80,8 +81,10 @@ class HierarchicalBeta(BetaBelief):
     n_nu: int = 9
     s: np.ndarray = field(default=None)  # type: ignore[assignment]
     f: np.ndarray = field(default=None)  # type: ignore[assignment]
+    answer_rule: tuple[int, int] | None = None
 
     def __post_init__(self) -> None:
+        self.answer_rule = _check_rule(self.answer_rule)
         positive_int(self.k, "k")
         positive_int(self.n_m, "n_m")
         positive_int(self.n_nu, "n_nu")
@@ -160,8 +163,10 @@ class HierarchicalBeta(BetaBelief):
         z = _as_z(z, self.k)
         if not 0.0 <= float(y) <= 1.0:
             raise ValueRangeError(f"label y = {y}; expected a value in [0, 1]")
-        self.s = self.s + float(y) * z
-        self.f = self.f + (1.0 - float(y)) * z
+        ds, df = answer_counts(self.alpha, self.beta, z, y, self.answer_rule) \
+            if self.answer_rule is not None else (float(y) * z, (1.0 - float(y)) * z)
+        self.s = self.s + ds
+        self.f = self.f + df
         self._cache = None
         return self
 
@@ -181,12 +186,13 @@ class HierarchicalBeta(BetaBelief):
 
     def copy(self) -> HierarchicalBeta:
         out = type(self)(self.k, self.m_range, self.nu_range, self.n_m, self.n_nu, self.s,
-                         self.f)
+                         self.f, self.answer_rule)
         out._cache, out._terms = self._cache, self._terms
         return out
 
     def prior(self) -> HierarchicalBeta:
-        return type(self)(self.k, self.m_range, self.nu_range, self.n_m, self.n_nu)
+        return type(self)(self.k, self.m_range, self.nu_range, self.n_m, self.n_nu,
+                          answer_rule=self.answer_rule)
 
     def grow(self, k: int) -> None:
         if k > self.k:

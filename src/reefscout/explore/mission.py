@@ -34,7 +34,13 @@ from .protocols import RewardModel
 from .query import QueryContext
 from .sources import StaticSemantics, semantic_source
 from .survey import SURVEYS, random_start, survey_path, survey_spec
-from .truth import GroundTruthSupervisor, as_supervisor, image_scale_targets, mission_targets
+from .truth import (
+    GroundTruthSupervisor,
+    as_supervisor,
+    image_answer_rule,
+    image_scale_targets,
+    mission_targets,
+)
 from .valuation import PlanValuation
 
 __all__ = ["SURVEYS", "GroundTruthSupervisor", "Mission", "MissionConfig", "MissionResult",
@@ -153,6 +159,11 @@ class Mission:
         shared = shared if shared is not None else SharedState.alone(world.grid.shape, k, cfg)
         self.shared = shared
         self.model = shared.model
+        if cfg.answer_likelihood == "image":
+            if not hasattr(self.model, "answer_rule"):
+                raise ConfigError(f"answer_likelihood='image' needs a Beta reward model "
+                                  f"(reward='beta' or 'hier'), not {type(self.model).__name__}")
+            self.model.answer_rule = image_answer_rule(world, cfg)
         #: the source's map never changes (``static``; a source without it is learned)
         self.static_source = bool(getattr(source, "static", False))
         self._relabels = cfg.relabel and not self.static_source

@@ -57,6 +57,13 @@ class QueryDecision:
         return max(self.evoi[i], self.avoi[i])
 
 
+def _p_yes(model, z) -> float:
+    """The probability of a "yes" about ``z``: the model's ``answer_prob`` where it has one
+    (:class:`~.reward.BetaBelief`: its answer rule), else its expected reward (Eq. 6.4.9)."""
+    answer = getattr(model, "answer_prob", None)
+    return float(answer(z)) if answer is not None else float(model.predict(z))
+
+
 def _exemplars(ctx: QueryContext, ties: str = "first") -> list[int]:
     """Per class, the available observation with the largest share of that class; among
     equal shares (common: one-hot maps) the first seen (``ties="first"``) or the most recent
@@ -155,7 +162,7 @@ class EBRMSelector:
     def evoi(self, ctx: QueryContext, z: np.ndarray) -> float:
         """Eq. (6.4.23): for each label, re-plan with the counterfactual model and compare the
         new plan with the current one, both valued under the counterfactual reward map."""
-        mu = float(ctx.model.predict(z))
+        mu = _p_yes(ctx.model, z)
         total = 0.0
         for y, p in ((1.0, mu), (0.0, 1.0 - mu)):
             if p <= 0:
@@ -168,7 +175,7 @@ class EBRMSelector:
     def avoi(self, ctx: QueryContext, z: np.ndarray, u: np.ndarray, base: float) -> float:
         """Eq. (6.4.24): expected value of the rho-optimal plan under the current belief minus
         under the asymptotic belief ``b^{mu, z}`` (common quantiles ``u``)."""
-        mu = float(ctx.model.predict(z))
+        mu = _p_yes(ctx.model, z)
         tilde = ctx.model.updated(z, mu)
         return max(base - float(ctx.valuation.best_values(tilde, u).mean()), 0.0)
 

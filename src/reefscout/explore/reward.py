@@ -21,7 +21,7 @@ from .._validate import positive_float
 from ..errors import ShapeError, ValueRangeError
 from ..olp.beta import beta_mean, beta_posterior
 
-__all__ = ["BetaBelief", "BetaConcentration", "LogisticReward"]
+__all__ = ["BetaBelief", "BetaConcentration", "LogisticReward", "answer_counts"]
 
 
 def _as_z(z, k: int) -> np.ndarray:
@@ -33,11 +33,90 @@ def _as_z(z, k: int) -> np.ndarray:
     return z
 
 
+def _image_answer(alpha, beta, z, rule) -> tuple[float, float, float]:
+    """``(P(yes), (ds, df) for "yes", (ds, df) for "no")`` of an answer given by a counting
+    rule ``rule = (n_cells, n_min)``: "yes" when at least ``n_min`` of the image's
+    ``n_cells`` cells hold a target.
+
+    The image's rate ``q = rho^T z`` (``z`` normalised) is given the Beta with the mean and
+    variance it has under the per-class Betas (independent classes); the number of target
+    cells is ``Binomial(n_cells, q)``, so the posterior of ``q`` after the answer is a finite
+    mixture of ``Beta(a + s, b + n_cells - s)`` over the counts the answer allows, which is
+    moment-matched to ``Beta(a', b')``; the answer adds ``a' - a`` successes and ``b' - b``
+    failures (clipped at 0), shared out by ``z`` as Eqs. (6.4.21)-(6.4.22) share one label.
+    ``rule = (1, 1)`` is the thesis' update exactly."""
+    from scipy.special import betaln, gammaln
+
+    n, n_min = rule
+    w = z / z.sum()
+    ab = alpha + beta
+    m = float(w @ (alpha / ab))
+    v = float((w**2) @ (alpha * beta / (ab**2 * (ab + 1))))
+    kappa = max(m * (1 - m) / max(v, 1e-300) - 1, 1e-6)
+    a, b = m * kappa, (1 - m) * kappa
+    s = np.arange(n + 1)
+    logw = (gammaln(n + 1) - gammaln(s + 1) - gammaln(n - s + 1)
+            + betaln(a + s, b + n - s) - betaln(a, b))
+    p = np.exp(logw - logw.max())
+    p /= p.sum()
+    yes = s >= n_min
+    p_yes = float(p[yes].sum())
+    out = []
+    for sel in (yes, ~yes):
+        ps = p[sel] / max(p[sel].sum(), 1e-300)
+        c, tot = a + s[sel], a + b + n
+        m1 = float(ps @ (c / tot))
+        m2 = float(ps @ (c * (c + 1) / (tot * (tot + 1))))
+        var = max(m2 - m1**2, 1e-300)
+        k2 = max(m1 * (1 - m1) / var - 1, 1e-6)
+        out.append((max(m1 * k2 - a, 0.0), max((1 - m1) * k2 - b, 0.0)))
+    return p_yes, out[0], out[1]
+
+
+def answer_counts(alpha, beta, z, y: float, rule) -> tuple[np.ndarray, np.ndarray]:
+    """``(successes (k,), failures (k,))`` a label ``y`` (in [0, 1]; fractional for the
+    asymptotic belief of Eq. 6.4.24) on ``z`` adds to Beta beliefs ``alpha``, ``beta``:
+    ``(y z, (1 - y) z)`` (Eqs. 6.4.21-6.4.22) for ``rule=None``, else the counting rule's
+    (:func:`_image_answer`), mixed by ``y``."""
+    y = float(y)
+    if rule is None or not z.sum() > 0:
+        return y * z, (1.0 - y) * z
+    _, (s1, f1), (s0, f0) = _image_answer(alpha, beta, z, rule)
+    return (y * s1 + (1 - y) * s0) * z, (y * f1 + (1 - y) * f0) * z
+
+
+def _check_rule(rule):
+    """``answer_rule`` as ``(n_cells, n_min)`` ints with ``1 <= n_min <= n_cells``, or None."""
+    if rule is None:
+        return None
+    n, n_min = (int(v) for v in rule)
+    if not 1 <= n_min <= n:
+        raise ValueRangeError(f"answer_rule={rule!r}; expected (n_cells, n_min) with "
+                              "1 <= n_min <= n_cells")
+    return (n, n_min)
+
+
 class BetaBelief:
     """What a belief of independent per-class ``Beta(alpha_k, beta_k)`` concentrations
     answers, from its ``alpha``, ``beta`` (k,) and ``k``: shared by
     :class:`BetaConcentration` and :class:`~.hierarchical.HierarchicalBeta` (whose
-    per-class posteriors are moment-matched Betas)."""
+    per-class posteriors are moment-matched Betas).
+
+    ``answer_rule``: how the supervisor's answers relate to the concentrations.  None (the
+    thesis): an answer about ``z`` is a Bernoulli draw with probability ``rho^T z``.
+    ``(n_cells, n_min)``: "yes" when at least ``n_min`` of the image footprint's ``n_cells``
+    cells hold a target (the image rule of Sec. 6.5.1 in cells:
+    :func:`~.truth.image_answer_rule`); updates and :meth:`answer_prob` follow it."""
+
+    answer_rule: tuple[int, int] | None = None
+
+    def answer_prob(self, z) -> float:
+        """The probability that the supervisor answers "yes" about an image of class
+        distribution ``z`` (k,): ``mean^T z`` under the Bernoulli rule."""
+        z = _as_z(z, self.k)
+        if self.answer_rule is None or not z.sum() > 0:
+            return float(self.predict(z))
+        return _image_answer(self.alpha, self.beta, z, self.answer_rule)[0]
 
     @property
     def mean(self) -> np.ndarray:
@@ -81,8 +160,10 @@ class BetaConcentration(BetaBelief):
     beta0: float = 1.0
     alpha: np.ndarray = field(default=None)  # type: ignore[assignment]
     beta: np.ndarray = field(default=None)  # type: ignore[assignment]
+    answer_rule: tuple[int, int] | None = None
 
     def __post_init__(self) -> None:
+        self.answer_rule = _check_rule(self.answer_rule)
         positive_float(self.alpha0, "alpha0")
         positive_float(self.beta0, "beta0")
         if self.alpha is None:
@@ -91,11 +172,12 @@ class BetaConcentration(BetaBelief):
             self.beta = np.full(self.k, float(self.beta0))
 
     def copy(self) -> BetaConcentration:
-        return type(self)(self.k, self.alpha0, self.beta0, self.alpha.copy(), self.beta.copy())
+        return type(self)(self.k, self.alpha0, self.beta0, self.alpha.copy(), self.beta.copy(),
+                          self.answer_rule)
 
     def prior(self) -> BetaConcentration:
         """The prior ``Beta(alpha0, beta0)`` on all ``k`` classes: no labels."""
-        return type(self)(self.k, self.alpha0, self.beta0)
+        return type(self)(self.k, self.alpha0, self.beta0, answer_rule=self.answer_rule)
 
     def belief_key(self) -> bytes:
         return self.alpha.tobytes() + self.beta.tobytes()
@@ -116,8 +198,8 @@ class BetaConcentration(BetaBelief):
         z = _as_z(z, self.k)
         if not 0.0 <= float(y) <= 1.0:
             raise ValueRangeError(f"label y = {y}; expected a value in [0, 1]")
-        self.alpha, self.beta = beta_posterior(self.alpha, self.beta, float(y) * z,
-                                               (1.0 - float(y)) * z)
+        self.alpha, self.beta = beta_posterior(
+            self.alpha, self.beta, *answer_counts(self.alpha, self.beta, z, y, self.answer_rule))
         return self
 
     def updated(self, z, y: float) -> BetaConcentration:

@@ -11,7 +11,7 @@ from ..errors import ConfigError
 from .config import MissionConfig
 
 __all__ = ["GroundTruthSupervisor", "as_supervisor", "footprint_cells", "footprint_mean",
-           "image_scale_targets", "mission_targets"]
+           "image_answer_rule", "image_scale_targets", "mission_targets"]
 
 
 def footprint_cells(footprint_m: tuple[float, float], cell_m: float) -> tuple[int, int]:
@@ -52,6 +52,25 @@ def image_scale_targets(world, footprint_m: tuple[float, float], fraction: float
     cover = footprint_mean(np.asarray(world.targets, float), size) \
         * (np.pi * world.config.fan_radius_m**2) / cell**2
     return cover >= fraction - 1e-12
+
+
+def image_answer_rule(world, cfg: MissionConfig) -> tuple[int, int]:
+    """``(n_cells, n_min)``: :func:`image_scale_targets`' rule in cells, for a reward model
+    (``cfg.answer_likelihood == "image"``): an image of ``n_cells`` cells is answered "yes"
+    when at least ``n_min`` of them hold a fan (each a disc of ``fan_radius_m``, together
+    covering ``cfg.image_target_fraction`` of the footprint).  What a scientist states as
+    "a 'yes' means at least 5 % of the image shows the target"."""
+    if cfg.image_targets is None:
+        raise ConfigError("the image answer rule needs cfg.image_targets")
+    if (getattr(world, "meta", None) or {}).get("target_class") is not None:
+        raise ConfigError("answer_likelihood='image' models targets that are sea fans in "
+                          "cells; this world's targets are a labelled class")
+    cell = world.grid.cell_m
+    rows, cols = footprint_cells(cfg.image_targets, cell)
+    n = rows * cols
+    fan = np.pi * world.config.fan_radius_m**2
+    n_min = int(np.ceil(cfg.image_target_fraction * n * cell**2 / fan - 1e-9))
+    return n, min(max(n_min, 1), n)
 
 
 def mission_targets(world, cfg: MissionConfig) -> np.ndarray:
