@@ -81,6 +81,9 @@ def test_bad_input_gives_a_message_and_exit_code_2(tmp_path):
                             str(tmp_path / "m"))
     assert "image footprint" in error("mission", "reproduce", "tables", "--image-targets", "3",
                                       "--out", str(tmp_path / "r"))
+    assert "answer likelihood 'poisson'" in error("mission", "reproduce", "labels",
+                                                  "--answer-likelihood", "poisson", "--out",
+                                                  str(tmp_path / "l"))
     # a checkpoint of other code: a message naming the way out; --fresh starts again
     JobStore(tmp_path / "t" / "tables" / "jobs.sqlite", fingerprint="2" * 64).close()
     tables = ["mission", "reproduce", "tables", "--worlds", "small", "--predictors",

@@ -164,6 +164,9 @@ def mission_reproduce(
                                      "reporting) or FIRST,COUNT."),
     rewards: str = typer.Option("beta,hier", help="labels only: reward models (beta = the "
                                 "thesis' fixed prior, hier = the learned shared prior)."),
+    answer_likelihood: str = typer.Option("bernoulli", help="labels only: what an answer "
+                                          "tells the reward model, 'bernoulli' (Eq. 6.4.21) "
+                                          "or 'image' (the image rule's own likelihood)."),
     variation: float = typer.Option(0.0, help="labels only: concentration variation across "
                                     "the site (the world's concentration_variation)."),
     cluster: str | None = typer.Option(None, help="Dask scheduler address."),
@@ -257,7 +260,9 @@ def mission_reproduce(
         if prior is not None and "beta" not in rewards:
             raise InputError("--prior is the fixed prior of the beta reward model; add beta "
                              "to --rewards")
-        mission = {"prior": parse_prior(prior), "image_targets": parse_targets(image_targets)}
+        mission = {"prior": parse_prior(prior), "image_targets": parse_targets(image_targets),
+                   "answer_likelihood": parse_one(answer_likelihood, ("bernoulli", "image"),
+                                                  "answer likelihood")}
         if image_features is not None:
             mission["image_features"] = image_features
         with reporting("worlds") as say:
