@@ -41,6 +41,7 @@ from reefscout.explore.query import EBRMSelector, MostRecent, QueryDecision
 from reefscout.explore.simulate import make_mission, run_mission, survey_baseline
 from reefscout.explore.truth import footprint_cells, footprint_mean
 from reefscout.parallel import run_jobs
+from reefscout.runinfo import run_metadata
 from reefscout.world.reef import generate_world, preset
 
 
@@ -206,9 +207,11 @@ def main() -> int:
           f"{time.perf_counter() - t0:.0f} s")
     if a.out:
         a.out.mkdir(parents=True, exist_ok=True)
+        params = dict(family=a.family, world_seeds=seeds, missions_per_world=a.missions,
+                      kbps=a.kbps)
+        (a.out / "meta.json").write_text(json.dumps(run_metadata(a.seed, params), indent=1))
         (a.out / "results.json").write_text(json.dumps(dict(
-            command=" ".join(sys.argv), version=reefscout.__version__, seed=a.seed,
-            family=a.family, world_seeds=seeds, missions_per_world=a.missions, kbps=a.kbps,
+            command=" ".join(sys.argv), version=reefscout.__version__, seed=a.seed, **params,
             table=table, missions=rows), indent=1, default=float))
     return 0
 
