@@ -139,8 +139,9 @@ def test_an_image_answer_updates_one_class_as_the_exact_posterior_does(a, b, n, 
         ab = post.alpha[0] + post.beta[0]
         got_mean = post.alpha[0] / ab
         got_var = post.alpha[0] * post.beta[0] / (ab**2 * (ab + 1))
-        clipped = post.alpha[0] == a or post.beta[0] == b  # counts are never negative
-        if not clipped:
+        # the answer moves the mean its way (also where a count had to be clipped at 0)
+        assert (got_mean - a / (a + b)) * (1 if y else -1) >= -1e-12
+        if post.alpha[0] > a and post.beta[0] > b:  # ~6 % of draws clip a negative count
             assert got_mean == pytest.approx(mean, rel=1e-6, abs=1e-10)
             assert got_var == pytest.approx(var, rel=1e-5, abs=1e-12)
 
@@ -150,13 +151,12 @@ def test_the_one_cell_rule_is_the_thesis_update_and_none_is_untouched(rng):
     exactly (up to rounding); None leaves both models' updates and EBRM's p(y) as they were."""
     k = 5
     for _ in range(20):
-        z = rng.dirichlet(np.ones(k) * 0.3)
-        z = np.where(z == z.max(), 1.0, 0.0)  # one-hot: where Eq. (6.4.21) is exact
+        z = np.eye(k)[rng.integers(k)]  # one-hot: where Eq. (6.4.21) is exact
         y = float(rng.integers(2))
-        for make in (lambda r: BetaConcentration(k, 1.0, 2.0, answer_rule=r),):
-            thesis, one = make(None).update(z, y), make((1, 1)).update(z, y)
-            np.testing.assert_allclose(one.alpha, thesis.alpha, rtol=1e-9)
-            np.testing.assert_allclose(one.beta, thesis.beta, rtol=1e-9)
+        thesis = BetaConcentration(k, 1.0, 2.0).update(z, y)
+        one = BetaConcentration(k, 1.0, 2.0, answer_rule=(1, 1)).update(z, y)
+        np.testing.assert_allclose(one.alpha, thesis.alpha, rtol=1e-9)
+        np.testing.assert_allclose(one.beta, thesis.beta, rtol=1e-9)
     h = HierarchicalBeta(k)
     assert h.answer_prob(z) == float(h.predict(z))
     assert h.copy().answer_rule is None and HierarchicalBeta(k, answer_rule=(25, 7)).prior() \

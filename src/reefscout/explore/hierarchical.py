@@ -16,7 +16,7 @@ planner and to EBRM as the Beta with the same mean and variance (moment matching
 thesis' asymptotic belief of Eq. 6.4.24 does), so every part built for Beta beliefs works
 unchanged.  Counts are those of Eqs. (6.4.21)-(6.4.22): a label ``y`` on ``z`` adds ``y z``
 successes and ``(1 - y) z`` failures, exact for one-hot ``z`` (or, with ``answer_rule``,
-the counting rule's moment-matched counts: :func:`~.reward.answer_counts`).
+the counting rule's moment-matched counts: :meth:`~.reward.BetaBelief.answer_counts`).
 """
 
 from __future__ import annotations
@@ -29,7 +29,7 @@ from scipy.special import betaln
 
 from .._validate import positive_int
 from ..errors import ConfigError, ValueRangeError
-from .reward import BetaBelief, _as_z, _check_rule, answer_counts
+from .reward import BetaBelief, _as_z, _check_rule
 
 __all__ = ["HierarchicalBeta"]
 
@@ -163,8 +163,7 @@ class HierarchicalBeta(BetaBelief):
         z = _as_z(z, self.k)
         if not 0.0 <= float(y) <= 1.0:
             raise ValueRangeError(f"label y = {y}; expected a value in [0, 1]")
-        ds, df = answer_counts(self.alpha, self.beta, z, y, self.answer_rule) \
-            if self.answer_rule is not None else (float(y) * z, (1.0 - float(y)) * z)
+        ds, df = self.answer_counts(z, y)
         self.s = self.s + ds
         self.f = self.f + df
         self._cache = None

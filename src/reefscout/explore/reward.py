@@ -21,7 +21,7 @@ from .._validate import positive_float
 from ..errors import ShapeError, ValueRangeError
 from ..olp.beta import beta_mean, beta_posterior
 
-__all__ = ["BetaBelief", "BetaConcentration", "LogisticReward", "answer_counts"]
+__all__ = ["BetaBelief", "BetaConcentration", "LogisticReward"]
 
 
 def _as_z(z, k: int) -> np.ndarray:
@@ -33,7 +33,8 @@ def _as_z(z, k: int) -> np.ndarray:
     return z
 
 
-def _image_answer(alpha, beta, z, rule) -> tuple[float, float, float]:
+def _image_answer(alpha, beta, z, rule) -> tuple[float, tuple[float, float],
+                                                 tuple[float, float]]:
     """``(P(yes), (ds, df) for "yes", (ds, df) for "no")`` of an answer given by a counting
     rule ``rule = (n_cells, n_min)``: "yes" when at least ``n_min`` of the image's
     ``n_cells`` cells hold a target.
@@ -73,18 +74,6 @@ def _image_answer(alpha, beta, z, rule) -> tuple[float, float, float]:
     return p_yes, out[0], out[1]
 
 
-def answer_counts(alpha, beta, z, y: float, rule) -> tuple[np.ndarray, np.ndarray]:
-    """``(successes (k,), failures (k,))`` a label ``y`` (in [0, 1]; fractional for the
-    asymptotic belief of Eq. 6.4.24) on ``z`` adds to Beta beliefs ``alpha``, ``beta``:
-    ``(y z, (1 - y) z)`` (Eqs. 6.4.21-6.4.22) for ``rule=None``, else the counting rule's
-    (:func:`_image_answer`), mixed by ``y``."""
-    y = float(y)
-    if rule is None or not z.sum() > 0:
-        return y * z, (1.0 - y) * z
-    _, (s1, f1), (s0, f0) = _image_answer(alpha, beta, z, rule)
-    return (y * s1 + (1 - y) * s0) * z, (y * f1 + (1 - y) * f0) * z
-
-
 def _check_rule(rule):
     """``answer_rule`` as ``(n_cells, n_min)`` ints with ``1 <= n_min <= n_cells``, or None."""
     if rule is None:
@@ -109,6 +98,18 @@ class BetaBelief:
     :func:`~.truth.image_answer_rule`); updates and :meth:`answer_prob` follow it."""
 
     answer_rule: tuple[int, int] | None = None
+
+    def answer_counts(self, z: np.ndarray, y: float) -> tuple[np.ndarray, np.ndarray]:
+        """``(successes (k,), failures (k,))`` that a label ``y`` (in [0, 1]; fractional for
+        the asymptotic belief of Eq. 6.4.24) on ``z`` adds: ``(y z, (1 - y) z)`` (Eqs.
+        6.4.21-6.4.22) under the Bernoulli rule, else the counting rule's moment-matched
+        counts (:func:`_image_answer`) mixed by ``y``.  The posterior is read only for the
+        latter."""
+        y = float(y)
+        if self.answer_rule is None or not z.sum() > 0:
+            return y * z, (1.0 - y) * z
+        _, (s1, f1), (s0, f0) = _image_answer(self.alpha, self.beta, z, self.answer_rule)
+        return (y * s1 + (1 - y) * s0) * z, (y * f1 + (1 - y) * f0) * z
 
     def answer_prob(self, z) -> float:
         """The probability that the supervisor answers "yes" about an image of class
@@ -198,8 +199,8 @@ class BetaConcentration(BetaBelief):
         z = _as_z(z, self.k)
         if not 0.0 <= float(y) <= 1.0:
             raise ValueRangeError(f"label y = {y}; expected a value in [0, 1]")
-        self.alpha, self.beta = beta_posterior(
-            self.alpha, self.beta, *answer_counts(self.alpha, self.beta, z, y, self.answer_rule))
+        self.alpha, self.beta = beta_posterior(self.alpha, self.beta,
+                                               *self.answer_counts(z, y))
         return self
 
     def updated(self, z, y: float) -> BetaConcentration:

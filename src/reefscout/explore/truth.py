@@ -49,9 +49,13 @@ def image_scale_targets(world, footprint_m: tuple[float, float], fraction: float
     tc = (getattr(world, "meta", None) or {}).get("target_class")
     if tc is not None:  # a labelled class is the target (world from-mosaic): its area
         return footprint_mean(world.fractions[..., int(tc)], size) >= fraction - 1e-12
-    cover = footprint_mean(np.asarray(world.targets, float), size) \
-        * (np.pi * world.config.fan_radius_m**2) / cell**2
+    cover = footprint_mean(np.asarray(world.targets, float), size) * _fan_area(world) / cell**2
     return cover >= fraction - 1e-12
+
+
+def _fan_area(world) -> float:
+    """One sea fan's area in m^2 (a disc of ``world.config.fan_radius_m``)."""
+    return np.pi * world.config.fan_radius_m**2
 
 
 def image_answer_rule(world, cfg: MissionConfig) -> tuple[int, int]:
@@ -68,8 +72,8 @@ def image_answer_rule(world, cfg: MissionConfig) -> tuple[int, int]:
     cell = world.grid.cell_m
     rows, cols = footprint_cells(cfg.image_targets, cell)
     n = rows * cols
-    fan = np.pi * world.config.fan_radius_m**2
-    n_min = int(np.ceil(cfg.image_target_fraction * n * cell**2 / fan - 1e-9))
+    # image_scale_targets' cover, (fan cells / n) * fan area / cell area, at the fraction
+    n_min = int(np.ceil(cfg.image_target_fraction * n * cell**2 / _fan_area(world) - 1e-9))
     return n, min(max(n_min, 1), n)
 
 
