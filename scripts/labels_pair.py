@@ -17,6 +17,8 @@ from pathlib import Path
 
 import numpy as np
 
+from reefscout.experiments.output import mean_half
+
 
 def _read(folder: Path) -> tuple[list[dict], list[str]]:
     rows = list(csv.DictReader((folder / "missions.csv").open()))
@@ -33,7 +35,7 @@ def _per_world(rows: list[dict], arm: str, scale: float) -> dict[int, float]:
 
 
 def _fmt(d: np.ndarray) -> str:
-    m, h = d.mean(), 1.96 * d.std(ddof=1) / np.sqrt(len(d))
+    m, h = mean_half(d)
     return f"{m:+.1f} [{m - h:+.1f}, {m + h:+.1f}]"
 
 

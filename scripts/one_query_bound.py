@@ -36,6 +36,8 @@ from pathlib import Path
 import numpy as np
 
 import reefscout
+from reefscout.experiments.output import mean_half
+from reefscout.explore.components import make_selector
 from reefscout.explore.config import MissionConfig
 from reefscout.explore.query import EBRMSelector, MostRecent, QueryDecision
 from reefscout.explore.simulate import make_mission, run_mission, survey_baseline
@@ -66,21 +68,20 @@ class _Decided(Exception):
 
 
 class _Probe:
-    """At the next decision, draw EBRM's candidates and their values (from a copy of the
-    generator, as each fork will draw them), note which is the most recent image, and stop
-    the mission."""
+    """At the next decision, take EBRM's decision (from a copy of the generator, as each
+    fork will draw its candidates), note which candidate is the most recent image, and
+    stop the mission."""
 
     needs_valuation = True
 
-    def __init__(self, n_samples: int):
-        self.ebrm, self.cands, self.score, self.recent = EBRMSelector(n_samples), [], [], None
+    def __init__(self, ebrm):
+        self.ebrm, self.cands, self.score, self.recent = ebrm, [], [], None
 
     def select(self, ctx, rng):
-        g = copy.deepcopy(rng)
-        self.cands = self.ebrm.candidates(ctx, g)
-        ev, av = self.ebrm.values([ctx.z[i] for i in self.cands], [ctx], g)
-        self.score = np.maximum(ev, av).tolist()
-        self.recent = MostRecent().select(ctx, g).index
+        dec = self.ebrm.select(ctx, copy.deepcopy(rng))
+        self.cands = dec.candidates
+        self.score = np.maximum(dec.evoi, dec.avoi).tolist()
+        self.recent = MostRecent().select(ctx, rng).index
         raise _Decided
 
 
@@ -110,7 +111,7 @@ def _one_world(params, _rng):
                 break
         t_decision = m.t
         probe = copy.deepcopy(m, {id(world): world})
-        probe.selector = _Probe(base.ebrm_samples)
+        probe.selector = _Probe(make_selector(base))
         try:
             _fly(probe)
         except _Decided:
@@ -123,7 +124,7 @@ def _one_world(params, _rng):
         cands, labels = [], []
         for j in range(n_cands):
             fork = copy.deepcopy(m, {id(world): world})
-            fork.selector = _Forced(j, EBRMSelector(base.ebrm_samples))
+            fork.selector = _Forced(j, make_selector(base))
             cands.append(_fly(fork))
             labels.append(fork.queries[1]["label"])  # what the supervisor answered about it
         pr = probe.selector
@@ -133,10 +134,6 @@ def _one_world(params, _rng):
                         true_rate=[float(img_rate[m.obs_cells[c]]) for c in pr.cands],
                         **found))
     return out
-
-
-def _interval(x: np.ndarray) -> tuple[float, float]:
-    return float(x.mean()), float(1.96 * x.std(ddof=1) / np.sqrt(len(x)))
 
 
 def main() -> int:
@@ -179,8 +176,8 @@ def main() -> int:
     table = {}
     mr = per_world(arms["Most Recent"])
     for name, g in arms.items():
-        m, h = _interval(per_world(g))
-        d, dh = _interval(per_world(g) - mr)
+        m, h = mean_half(per_world(g))
+        d, dh = mean_half(per_world(g) - mr)
         table[name] = dict(gain=m, ci95=h, vs_recent=d, vs_recent_ci95=dh)
         print(f"  {name:>28}: {m:+6.1f} [{m - h:+.1f}, {m + h:+.1f}]   vs MR {d:+6.1f} "
               f"[{d - dh:+.1f}, {d + dh:+.1f}]")
