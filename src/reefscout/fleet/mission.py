@@ -309,11 +309,10 @@ class Fleet:
         """The selector picks among every robot's images (``select_team``); the robots
         still flying that hold the team's reward model get valuations if it needs them."""
         # a robot whose mission is over can fly no plan a label would change: valuing it
-        # would count targets nobody will fly to (and cost a valuation per decision)
+        # would count targets nobody will fly to (and cost a valuation per decision); the
+        # robot deciding is still flying, so some robot is always left
         holders = [j for j, r in enumerate(team) if r.model is team[0].model and not r.done] \
             if len(team) > 1 else [0]
-        if not holders:
-            return None
         if team[0].selector.needs_valuation:
             for j in holders:
                 ctxs[team[j].i].valuation = team[j]._valuation(t)
