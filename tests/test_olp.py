@@ -282,3 +282,17 @@ def test_the_normal_functions_are_scipy_stats_norms_floats(rng):
     p = np.concatenate([rng.random(2000), [0.0, 1.0, 1e-300, 1 - 1e-16, np.nan]])
     np.testing.assert_array_equal(norm_ppf(p), norm.ppf(p))
     assert norm_cdf(0.3) == norm.cdf(0.3) and np.ndim(norm_pdf(0.3)) == 0
+
+
+def test_the_beta_quantile_is_scipy_stats_betas_floats(rng):
+    """``reefscout._stats.beta_ppf`` (the credible intervals the page shows) gives exactly
+    ``scipy.stats.beta.ppf``'s values over the shapes a mission's beliefs reach."""
+    from scipy.stats import beta
+
+    from reefscout._stats import beta_ppf
+
+    a, b = rng.uniform(0.05, 60, 3000), rng.uniform(0.05, 600, 3000)
+    for q in (0.0, 1e-12, 0.025, 0.5, 0.975, 1.0):
+        np.testing.assert_array_equal(beta_ppf(q, a, b), beta.ppf(q, a, b))
+    q = rng.random(3000)
+    np.testing.assert_array_equal(beta_ppf(q, a, b), beta.ppf(q, a, b))

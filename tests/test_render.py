@@ -196,3 +196,41 @@ def test_remembered_texture_tiles_are_the_ones_make_tile_draws(small_world):
     assert all(x is y for x, y in zip(a.tiles, b.tiles, strict=True))
     c = Renderer(small_world, rng=np.random.default_rng(99))
     assert not np.array_equal(a._tiles, c._tiles)
+
+
+def test_renderers_built_at_once_in_threads_draw_each_tile_once(small_world, monkeypatch):
+    """Served missions build their query renderers in their own threads, often at once (a
+    page starting several missions): a tile is drawn once and shared, not once per thread.
+    Each draw is slowed so that, without the cache's lock, the threads would overlap."""
+    import threading
+    import time
+
+    from reefscout.world import render
+    from reefscout.world.textures import make_tile
+
+    calls = []
+
+    def slow_make_tile(*a, **kw):
+        calls.append(1)
+        time.sleep(0.02)
+        return make_tile(*a, **kw)
+
+    monkeypatch.setattr(render, "make_tile", slow_make_tile)
+    render._tile_by_seed.cache_clear()
+    rng = [3, 21]  # a seed no other test's renderer uses, so nothing is cached already
+    start = threading.Barrier(4)
+    built = []
+
+    def build():
+        start.wait()
+        built.append(Renderer(small_world, rng=np.random.default_rng(rng), tile_px=64))
+
+    threads = [threading.Thread(target=build) for _ in range(4)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    render._tile_by_seed.cache_clear()  # the other tests' tiles are 512 px: draw them anew
+    assert len(built) == 4
+    assert len(calls) == len(built[0].tiles)
+    assert all(x is y for r in built[1:] for x, y in zip(r.tiles, built[0].tiles, strict=True))

@@ -220,8 +220,9 @@ def test_browser_answers_with_mouse_and_keyboard_and_the_plan_changes(tmp_path):
 
 
 def test_kill_9_restart_resumes_the_mission_with_every_label(tmp_path):
+    """(Without query images: tests/test_supervisor_crash.py kills servers that render them.)"""
     db, port = tmp_path / "s.sqlite", _free_port()
-    srv = Server(db, port)
+    srv = Server(db, port, "--no-images")
     answered = {}
     try:
         for _ in range(3):
@@ -235,7 +236,7 @@ def test_kill_9_restart_resumes_the_mission_with_every_label(tmp_path):
         t_before = get(f"{srv.url}/api/missions/1/state").json()["t"]
     finally:
         srv.kill()  # kill -9: no shutdown handlers run
-    srv = Server(db, port)
+    srv = Server(db, port, "--no-images")
     try:
         deadline = time.time() + 60
         while time.time() < deadline:
@@ -260,6 +261,8 @@ def test_kill_9_restart_resumes_the_mission_with_every_label(tmp_path):
         q = _wait_delivered(srv.url, exclude=answered)
         assert post(f"{srv.url}/api/missions/1/queries/{q['idx']}/answer",
                     json={"label": "unsure"}).status_code == 200
+        # --no-images: the queries are sent and answered, and have no rendered image
+        assert get(f"{srv.url}/api/missions/1/queries/{q['idx']}/image").status_code == 404
     finally:
         srv.kill()
 

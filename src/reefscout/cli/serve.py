@@ -91,6 +91,9 @@ def serve(
     reward: str = typer.Option("hier", help="The new mission's reward model: hier (a prior "
                                "shared by the classes, learned from every label) or beta (the "
                                "thesis' fixed flat prior; cheaper per decision)."),
+    images: bool = typer.Option(True, help="Render each query's image (as sent, and "
+                                "colour-corrected) for the page; --no-images saves ~4 s of CPU "
+                                "at start (torch) and ~0.2 s a query on a slow computer."),
 ) -> None:
     """Serve the supervisor's web page: watch missions and answer the robots' queries.
 
@@ -159,7 +162,8 @@ def serve(
                       "WebSocket)")
     # how each mission resumed (from its checkpoint, or re-flown from its answers) is logged
     logging.getLogger("reefscout.supervisor").setLevel(logging.INFO)
-    sup = Supervisor(db, token=token, speed=speed, foxglove=fox, checkpoint_s=checkpoint_s)
+    sup = Supervisor(db, token=token, speed=speed, foxglove=fox, checkpoint_s=checkpoint_s,
+                     images=images)
     try:
         if world_dir is not None:
             sup.add_world(world_dir, world)

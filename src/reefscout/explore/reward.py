@@ -17,6 +17,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from .._stats import beta_ppf
 from .._validate import positive_float
 from ..errors import ShapeError, ValueRangeError
 from ..olp.beta import beta_mean, beta_posterior
@@ -126,10 +127,8 @@ class BetaBelief:
 
     def interval(self, level: float = 0.95) -> tuple[np.ndarray, np.ndarray]:
         """Equal-tailed credible interval of each concentration."""
-        from scipy.stats import beta
-
         q = (1 - level) / 2
-        return beta.ppf(q, self.alpha, self.beta), beta.ppf(1 - q, self.alpha, self.beta)
+        return beta_ppf(q, self.alpha, self.beta), beta_ppf(1 - q, self.alpha, self.beta)
 
     def predict(self, Z: np.ndarray) -> np.ndarray:
         """Expected reward ``mean^T z`` (Eq. 6.4.9) for ``Z (..., k)``."""

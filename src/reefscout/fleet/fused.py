@@ -17,7 +17,6 @@ by the Hungarian method on descriptor similarity (cosine), and a new topic takes
 from __future__ import annotations
 
 import numpy as np
-from scipy.optimize import linear_sum_assignment
 
 from ..errors import ConfigError
 from ..fusion import RobotMap, cosine_similarity, fuse
@@ -153,6 +152,8 @@ class FusedSemantics:
             self._slots = np.zeros((self.k, desc.shape[1]))
         if self._taken.any() and G:
             old = np.flatnonzero(self._taken)
+            from scipy.optimize import linear_sum_assignment  # ~0.1 s to import: when needed
+
             S = cosine_similarity(desc, self._slots[old])
             rows, cols = linear_sum_assignment(-S)
             ok = S[rows, cols] >= self.min_match

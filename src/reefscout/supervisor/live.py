@@ -63,6 +63,12 @@ CHECKPOINT_S = 10.0
 #: mission thread at most ~5 % of its time
 CHECKPOINT_COST_FACTOR = 20.0
 
+#: pixels per DeepSeeColor update of a query image (20 warm-started iterations per image).
+#: 4096 instead of the library's 16384: 4.6x less CPU (0.094 s against 0.43 s an image), and
+#: no worse on 48 query images of held-out worlds 101-103 (median angular error against the
+#: true colour 9.1 against 9.6 degrees, MAE 0.114 against 0.115; docs/design-notes.md)
+QUERY_DSC_SAMPLES = 4096
+
 
 class Busy(RuntimeError):
     """A view that needs the mission lock could not get it in time (the mission is replaying
@@ -394,12 +400,12 @@ class LiveMission:
         from ..io.jpeg import encode_jpeg
 
         if self._renderer is None:
-            from ..color import DeepSeeColor
+            from ..color import DeepSeeColor, DSCConfig
             from ..world.render import Renderer
 
             self._renderer = Renderer(self.world, "coastal",
                                       CameraIntrinsics.from_fov(480, 360, 60.0))
-            self._dsc = DeepSeeColor()
+            self._dsc = DeepSeeColor(DSCConfig(n_samples=QUERY_DSC_SAMPLES))
         xy = self.world.grid.cell_to_world(np.array([cell]))[0]
         z = float(self.world.seafloor_z(xy[None])[0]) + 2.5
         frame = self._renderer.render(Pose.look_down(float(xy[0]), float(xy[1]), z),

@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import copy
 import functools
+import threading
 from dataclasses import dataclass
 
 import cv2
@@ -65,8 +66,12 @@ def _cached_tile(spec, rng: np.random.Generator, tile_px: int, pixel_m: float) -
         return make_tile(spec, rng, tile_px=tile_px, pixel_m=pixel_m)
     ent = seq.entropy
     ent = int(ent) if np.ndim(ent) == 0 else tuple(int(x) for x in ent)
-    return _tile_by_seed(spec, type(rng.bit_generator), ent, tuple(seq.spawn_key),
-                         seq.pool_size, int(tile_px), float(pixel_m))
+    with _TILE_LOCK:  # threads building renderers of one world at once draw each tile once
+        return _tile_by_seed(spec, type(rng.bit_generator), ent, tuple(seq.spawn_key),
+                             seq.pool_size, int(tile_px), float(pixel_m))
+
+
+_TILE_LOCK = threading.Lock()
 
 
 @functools.lru_cache(maxsize=32)  # 3 MB a tile: two worlds' worth
