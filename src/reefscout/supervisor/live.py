@@ -64,9 +64,9 @@ CHECKPOINT_S = 10.0
 CHECKPOINT_COST_FACTOR = 20.0
 
 #: pixels per DeepSeeColor update of a query image (20 warm-started iterations per image).
-#: 4096 instead of the library's 16384: 4.6x less CPU (0.094 s against 0.43 s an image), and
+#: 4096 instead of the library's 16384: 2.7x less CPU (0.13 s against 0.37 s an image), and
 #: no worse on 48 query images of held-out worlds 101-103 (median angular error against the
-#: true colour 9.1 against 9.6 degrees, MAE 0.114 against 0.115; docs/design-notes.md)
+#: true colour 9.1 against 9.6 degrees, MAE 0.114 against 0.115; scripts/query_image_dsc.py)
 QUERY_DSC_SAMPLES = 4096
 
 
