@@ -40,7 +40,14 @@ from ..frame import Frame
 from .camera_model import CameraModel, flat_floor_range
 from .geo import GeoFrame
 from .poses import PoseTrack
-from .ros_images import decode_compressed, decode_depth, decode_image, is_depth_encoding
+from .records import FrameRecord, UndecodableMessage
+from .ros_images import (
+    decode_compressed,
+    decode_depth,
+    decode_image,
+    header_of,
+    is_depth_encoding,
+)
 
 __all__ = ["BagSource", "ReadReport", "open_bag"]
 
@@ -422,27 +429,46 @@ class BagSource:
         return n if self.max_frames is None else min(n, int(self.max_frames))
 
     def __iter__(self) -> Iterator[Frame]:
+        """Decoded frames: :meth:`records`, each decoded (a payload that cannot be
+        deserialised is counted in :attr:`report` and skipped)."""
+        for rec in self.records():
+            try:
+                yield rec.frame()
+            except UndecodableMessage as exc:
+                self._undecodable(str(exc))
+                self.report.frames -= 1
+
+    def _undecodable(self, why: str) -> None:
+        self.report.skip("undecodable messages")
+        if len(self.report.notes) < 20:
+            self.report.notes.append(why)
+
+    def records(self) -> Iterator[FrameRecord]:
+        """The bag's images, placed (stamp, pose, matched depth) and not decoded: each
+        :class:`~reefscout.field.records.FrameRecord` keeps its serialised messages and
+        decodes them in :meth:`~reefscout.field.records.FrameRecord.frame`.  Only the image
+        and depth topics are read, and of each message only its header."""
         self.report = ReadReport(notes=list(self.report.notes))
         with open_bag(self.path) as reader:
             topics = {self.image_topic, self.depth_topic} - {None}
             conns = [c for c in reader.connections if c.topic in topics]
-            camera = self._camera
-            pending: list[tuple[float, Any, str]] = []  # images waiting for their depth
-            depths: list[tuple[float, Any]] = []
+            cdr = bool(reader.is2)
+            # the bag's own type store (a closed reader empties its own): records decode later
+            store = reader.typestore
+            des = store.deserialize_cdr if cdr else store.deserialize_ros1
+            pending: list[tuple[float, tuple, str]] = []  # images waiting for their depth
+            depths: list[tuple[float, tuple]] = []
             n_img = 0
             last_t = -np.inf
             for conn, _, raw in _guarded(reader.messages(connections=conns), self.path,
                                          self.report):
                 try:
-                    msg = reader.deserialize(raw, conn.msgtype)
-                except Exception as exc:  # a message the type system cannot read
-                    self.report.skip("undecodable messages")
-                    if len(self.report.notes) < 20:
-                        self.report.notes.append(f"{conn.topic}: {exc}")
+                    t, fid = header_of(raw, cdr)
+                except ValueError as exc:  # not even a header: a message no type can read
+                    self._undecodable(f"{conn.topic}: {exc}")
                     continue
-                t = _stamp(msg)
                 if conn.topic == self.depth_topic:
-                    depths.append((t, msg))
+                    depths.append((t, (raw, conn.msgtype)))
                 else:
                     self.report.images += 1
                     n_img += 1
@@ -455,21 +481,22 @@ class BagSource:
                         self.report.skip("images with a duplicate stamp")
                         continue
                     last_t = t
-                    pending.append((t, msg, msg.header.frame_id.strip("/")))
-                for out in self._ready(pending, depths, camera, final=False):
+                    pending.append((t, (raw, conn.msgtype), fid.strip("/")))
+                for out in self._ready(pending, depths, des, final=False):
                     yield out
                     if self.max_frames is not None and self.report.frames >= self.max_frames:
                         return
-            for out in self._ready(pending, depths, camera, final=True):
+            for out in self._ready(pending, depths, des, final=True):
                 yield out
                 if self.max_frames is not None and self.report.frames >= self.max_frames:
                     return
 
-    def _ready(self, pending: list, depths: list, camera, *, final: bool) -> Iterator[Frame]:
-        """Frames for the pending images whose depth is matched (or can no longer be)."""
+    def _ready(self, pending: list, depths: list, des, *, final: bool
+               ) -> Iterator[FrameRecord]:
+        """Records for the pending images whose depth is matched (or can no longer be)."""
         newest = depths[-1][0] if depths else -np.inf
         while pending:
-            t, msg, fid = pending[0]
+            t, img, fid = pending[0]
             depth = None
             if self.depth_topic is not None:
                 if depths:
@@ -486,16 +513,42 @@ class BagSource:
             if self.depth_topic is not None and depth is None:
                 self.report.skip("images without a depth image within sync_s")
                 continue
-            frame = self._frame(t, msg, fid, depth, camera)
-            if frame is not None:
+            rec = self._record(t, img, fid, depth, des)
+            if rec is not None:
                 self.report.frames += 1
-                yield frame
+                yield rec
 
-    def _frame(self, t: float, msg: Any, fid: str, depth: Any, camera) -> Frame | None:
+    def _record(self, t: float, img: tuple, fid: str, depth: tuple | None, des
+                ) -> FrameRecord | None:
+        """Place one image (pose, and altitude where there is no depth), or count why not."""
         pose = self.camera_pose(t, self.camera_frame or fid)
         if pose is None:
             self.report.skip("images without a pose within tolerance_s")
             return None
+        altitude = None
+        if depth is None:
+            altitude = self._altitude_at(t)
+            if altitude is None:
+                self.report.skip("images without an altitude within tolerance_s")
+                return None
+        if self.report.t0_s is None:
+            self.report.t0_s = t
+        ts = t - self.report.t0_s
+        camera = self._camera
+
+        def decode() -> Frame:
+            return self._decode(t, ts, img, depth, des, pose, camera, altitude)
+
+        return FrameRecord(ts, pose, camera.intrinsics if camera is not None else None,
+                           f"{self.image_topic} @ {t:.6f}", decode)
+
+    def _decode(self, t: float, ts: float, img: tuple, depth: tuple | None, des, pose: Pose,
+                camera: CameraModel | None, altitude: float | None) -> Frame:
+        try:
+            msg = des(*img)
+            dmsg = des(*depth) if depth is not None else None
+        except Exception as exc:  # a message the type system cannot read
+            raise UndecodableMessage(f"{self.image_topic} at {t:.3f} s: {exc}") from None
         rgb = decode_compressed(msg) if hasattr(msg, "format") else decode_image(msg)
         if camera is None:
             h, w = rgb.shape[:2]
@@ -505,9 +558,9 @@ class BagSource:
                                    f"{camera.intrinsics.shape}")
         rgb = camera.undistort(rgb)
         K = camera.intrinsics
-        if depth is not None:
-            d = decode_compressed(depth, depth=True) if hasattr(depth, "format") \
-                else decode_depth(depth)
+        if dmsg is not None:
+            d = decode_compressed(dmsg, depth=True) if hasattr(dmsg, "format") \
+                else decode_depth(dmsg)
             if d.shape != rgb.shape[:2] and self.resample is None:
                 raise InputError(f"depth image is {d.shape} but the image is {rgb.shape[:2]}; "
                                  "expected registered depth (or resample='nearest', "
@@ -517,16 +570,13 @@ class BagSource:
                 if self.depth_kind == "z":
                     d = K.z_to_range(d)
         else:
-            d = self._flat_floor_range(t, pose, K)
-            if d is None:
-                self.report.skip("images without an altitude within tolerance_s")
-                return None
-        if self.report.t0_s is None:
-            self.report.t0_s = t
-        return Frame.from_arrays(rgb, d, pose=pose, intrinsics=K,
-                                 timestamp_s=t - self.report.t0_s, resample=self.resample)
+            d = flat_floor_range(K, pose.rotation, altitude)
+        return Frame.from_arrays(rgb, d, pose=pose, intrinsics=K, timestamp_s=ts,
+                                 resample=self.resample)
 
-    def _flat_floor_range(self, t: float, pose: Pose, K: CameraIntrinsics) -> np.ndarray | None:
+    def _altitude_at(self, t: float) -> float | None:
+        """The altitude (m) interpolated to ``t``, or ``None`` without a sample within
+        ``tolerance_s`` (or a non-positive one)."""
         a = self._alt
         if t < a[0, 0] - self.tolerance_s or t > a[-1, 0] + self.tolerance_s:
             return None
@@ -537,4 +587,4 @@ class BagSource:
         h = float(np.interp(t, a[:, 0], a[:, 1]))
         if not np.isfinite(h) or h <= 0:
             return None
-        return flat_floor_range(K, pose.rotation, h)
+        return h

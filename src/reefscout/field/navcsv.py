@@ -27,6 +27,7 @@ calibration file (:func:`~reefscout.field.camera_model.load_camera_file`) or ``h
 from __future__ import annotations
 
 import csv
+import functools
 import math
 import re
 from collections.abc import Iterator
@@ -47,6 +48,7 @@ from .bags import ReadReport
 from .camera_model import CameraModel, flat_floor_range, load_camera_file
 from .geo import GeoFrame, check_latlon
 from .poses import PoseTrack
+from .records import FrameRecord
 
 __all__ = ["COLUMNS", "NavFolderSource", "vehicle_camera_rotation"]
 
@@ -308,6 +310,14 @@ class NavFolderSource:
         return out
 
     def __iter__(self) -> Iterator[Frame]:
+        """Decoded frames: :meth:`records`, each read and decoded."""
+        for rec in self.records():
+            yield rec.frame()
+
+    def records(self) -> Iterator[FrameRecord]:
+        """The folder's images, placed by the navigation table and not yet read: each
+        :class:`~reefscout.field.records.FrameRecord` reads its image and range files in
+        :meth:`~reefscout.field.records.FrameRecord.frame`."""
         self.report = ReadReport(skipped=dict(self._found_skips), notes=list(self.report.notes))
         t_prev = -math.inf
         for path, key in self._rows:
@@ -337,31 +347,36 @@ class NavFolderSource:
                     ok = np.isfinite(self._alt) & np.isfinite(self._t)
                     alt = float(np.interp(t, self._t[ok], self._alt[ok]))
             t_prev = t
-            rgb = load_image(path)
-            cam = self.camera or CameraModel.pinhole(
-                CameraIntrinsics.from_fov(rgb.shape[1], rgb.shape[0], self.hfov_deg))
-            if rgb.shape[:2] != cam.intrinsics.shape:
-                raise InputError(f"{path.name} is {rgb.shape[1]}x{rgb.shape[0]} but the camera "
-                                 f"calibration is for {cam.intrinsics.width}x"
-                                 f"{cam.intrinsics.height}")
-            rgb = cam.undistort(rgb)
-            K = cam.intrinsics
-            if path in self.range_of:
-                r, _ = load_range(self.range_of[path])
-                if r.shape == rgb.shape[:2]:
-                    r = cam.undistort(r, nearest=True)
-                    if self.depth_kind == "z":
-                        r = K.z_to_range(r)
-            else:
-                if alt is None or not np.isfinite(alt) or alt <= 0:
-                    self.report.skip("images without a valid altitude")
-                    continue
-                r = flat_floor_range(K, pose.rotation, alt)
+            if path not in self.range_of and (alt is None or not np.isfinite(alt) or alt <= 0):
+                self.report.skip("images without a valid altitude")
+                continue
             if self.report.t0_s is None:
                 self.report.t0_s = t
             self.report.frames += 1
-            yield Frame.from_arrays(rgb, r, pose=pose, intrinsics=K,
-                                    timestamp_s=t - self.report.t0_s, resample=self.resample)
+            ts = t - self.report.t0_s
+            yield FrameRecord(ts, pose, self.camera.intrinsics if self.camera else None,
+                              path.name, functools.partial(self._decode, path, pose, alt, ts))
+
+    def _decode(self, path: Path, pose: Pose, alt: float | None, ts: float) -> Frame:
+        rgb = load_image(path)
+        cam = self.camera or CameraModel.pinhole(
+            CameraIntrinsics.from_fov(rgb.shape[1], rgb.shape[0], self.hfov_deg))
+        if rgb.shape[:2] != cam.intrinsics.shape:
+            raise InputError(f"{path.name} is {rgb.shape[1]}x{rgb.shape[0]} but the camera "
+                             f"calibration is for {cam.intrinsics.width}x"
+                             f"{cam.intrinsics.height}")
+        rgb = cam.undistort(rgb)
+        K = cam.intrinsics
+        if path in self.range_of:
+            r, _ = load_range(self.range_of[path])
+            if r.shape == rgb.shape[:2]:
+                r = cam.undistort(r, nearest=True)
+                if self.depth_kind == "z":
+                    r = K.z_to_range(r)
+        else:
+            r = flat_floor_range(K, pose.rotation, alt)
+        return Frame.from_arrays(rgb, r, pose=pose, intrinsics=K, timestamp_s=ts,
+                                 resample=self.resample)
 
 
 def camera_attitude(R: np.ndarray) -> tuple[float, float, float]:

@@ -10,6 +10,7 @@ compressed JPEG/PNG.  Depth: ``32FC1`` (metres) and ``16UC1`` (millimetres, REP 
 
 from __future__ import annotations
 
+import struct
 from typing import Any
 
 import cv2
@@ -17,7 +18,7 @@ import numpy as np
 
 from ..errors import CorruptFileError, UnsupportedFormatError
 
-__all__ = ["decode_compressed", "decode_depth", "decode_image",
+__all__ = ["decode_compressed", "decode_depth", "decode_image", "header_of",
            "is_depth_encoding"]
 
 # encoding -> (channels, numpy dtype, OpenCV conversion to RGB or None)
@@ -32,6 +33,31 @@ _COLOUR = {
 # ROS Bayer names -> OpenCV codes (OpenCV names the pattern by the second row: cv_bridge's map)
 _BAYER = {"rggb": cv2.COLOR_BayerBG2RGB, "bggr": cv2.COLOR_BayerRG2RGB,
           "gbrg": cv2.COLOR_BayerGR2RGB, "grbg": cv2.COLOR_BayerGB2RGB}
+
+
+def header_of(raw: bytes | memoryview, cdr: bool) -> tuple[float, str]:
+    """``(stamp in s, frame_id)`` of a serialised message that begins with a
+    ``std_msgs/Header`` (``Image``, ``CompressedImage``), read from its first bytes without
+    deserialising the rest.  ``cdr``: ROS 2 (CDR, either byte order, after its 4-byte
+    encapsulation header) rather than ROS 1.  The stamp is ``sec + 1e-9 nanosec``, as
+    :func:`~reefscout.field.bags.BagSource` computes it from a deserialised header.  Raises
+    ``ValueError`` for bytes too short for the header they announce."""
+    mv = memoryview(raw)
+    try:
+        if cdr:  # encapsulation: 0x00 0x01 little-endian CDR, 0x00 0x00 big-endian
+            e = "<" if mv[1] & 1 else ">"
+            sec, nsec, n = struct.unpack_from(e + "iII", mv, 4)
+            if n < 1 or 16 + n > len(mv):
+                raise ValueError(f"a header's frame_id of {n} bytes in a {len(mv)}-byte message")
+            fid = bytes(mv[16:16 + n - 1])  # CDR strings carry their NUL
+        else:  # uint32 seq, uint32 sec, uint32 nsec, uint32 length + frame_id
+            _, sec, nsec, n = struct.unpack_from("<IIII", mv, 0)
+            if 16 + n > len(mv):
+                raise ValueError(f"a header's frame_id of {n} bytes in a {len(mv)}-byte message")
+            fid = bytes(mv[16:16 + n])
+        return float(sec) + 1e-9 * float(nsec), fid.decode("utf-8")
+    except (struct.error, IndexError, UnicodeDecodeError) as exc:
+        raise ValueError(f"no message header in {len(mv)} bytes ({exc})") from None
 
 
 def is_depth_encoding(encoding: str) -> bool:

@@ -1,0 +1,124 @@
+"""Placed, undecoded frames (``records()``): a message's header read from its first bytes is
+the header ``rosbags`` deserialises, in ROS 1 and in CDR of either byte order; placing a bag's
+or a folder's frames decodes no pixel; and a record decoded after its bag is closed is, byte
+for byte, the frame iterating the source gives."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from reefscout.camera import CameraIntrinsics
+from reefscout.field import BagSource, write_bag
+from reefscout.field.navcsv import NavFolderSource, write_nav_folder
+from reefscout.field.ros_images import header_of
+
+K = CameraIntrinsics.from_fov(64, 48, 60)
+
+
+@pytest.fixture(scope="module")
+def survey(small_world):
+    from reefscout.world import Renderer, survey_trajectory
+
+    r = Renderer(small_world, "coastal", K)
+    tr = survey_trajectory(small_world, 6)
+    g = np.random.default_rng(5)
+    return [r.render(tr.pose(i), g, float(tr.t_s[i])) for i in range(len(tr))]
+
+
+def _typestores():
+    from rosbags.typesys import Stores, get_typestore
+
+    return get_typestore(Stores.ROS1_NOETIC), get_typestore(Stores.ROS2_HUMBLE)
+
+
+@settings(max_examples=60, deadline=None)
+@given(sec=st.integers(0, 2**31 - 1), nsec=st.integers(0, 999_999_999),
+       frame_id=st.text(st.characters(blacklist_characters="\x00",
+                                      blacklist_categories=("Cs",)), max_size=24),
+       payload=st.binary(max_size=64))
+def test_the_header_read_from_the_bytes_is_the_deserialised_one(sec, nsec, frame_id, payload):
+    ros1, ros2 = _typestores()
+    name = "sensor_msgs/msg/CompressedImage"
+    for ts, cdr, little in ((ros1, False, True), (ros2, True, True), (ros2, True, False)):
+        T = ts.types
+        msg = T[name](header=T["std_msgs/msg/Header"](
+            stamp=T["builtin_interfaces/msg/Time"](sec=sec, nanosec=nsec), frame_id=frame_id,
+            **({"seq": 0} if not cdr else {})), format="jpeg",
+            data=np.frombuffer(payload, np.uint8))
+        raw = ts.serialize_cdr(msg, name, little_endian=little) if cdr \
+            else ts.serialize_ros1(msg, name)
+        back = ts.deserialize_cdr(raw, name) if cdr else ts.deserialize_ros1(raw, name)
+        want = float(back.header.stamp.sec) + 1e-9 * float(back.header.stamp.nanosec)
+        assert header_of(raw, cdr) == (want, back.header.frame_id)
+        with pytest.raises(ValueError, match="header"):
+            header_of(raw[:12], cdr)
+
+
+def _no_decoding(monkeypatch):
+    """Make every pixel decoder of the readers fail: placing must not call one."""
+    import reefscout.field.bags as bags
+    import reefscout.field.navcsv as navcsv
+
+    def boom(*a, **k):
+        raise AssertionError("a pixel was decoded while placing frames")
+
+    for mod, names in ((bags, ("decode_image", "decode_depth", "decode_compressed")),
+                       (navcsv, ("load_image", "load_range"))):
+        for n in names:
+            monkeypatch.setattr(mod, n, boom)
+
+
+@pytest.mark.parametrize("fmt", ["ros1", "ros2-mcap", "folder"])
+def test_records_place_every_frame_without_decoding_and_decode_to_the_frames(
+        tmp_path, survey, fmt, monkeypatch):
+    if fmt == "folder":
+        path = write_nav_folder(survey, tmp_path / "dive")
+        src = NavFolderSource(path / "images", path / "nav.csv", ranges=path / "ranges",
+                              hfov_deg=60.0)
+    else:
+        path = write_bag(survey, tmp_path / ("s.bag" if fmt == "ros1" else "s"), format=fmt,
+                         depth_kind="range")
+        src = BagSource(path, depth_kind="range")
+    frames = list(src)
+    assert len(frames) == len(survey)
+    with monkeypatch.context() as m:
+        _no_decoding(m)
+        recs = list(src.records())  # the reader is closed when this returns
+    assert src.report.frames == len(recs) == len(frames) and not src.report.skipped
+    for rec, f in zip(recs, frames, strict=True):
+        assert rec.timestamp_s == f.timestamp_s
+        np.testing.assert_array_equal(rec.pose.as_matrix(), f.pose.as_matrix())
+        assert rec.intrinsics in (None, f.intrinsics)
+        g = rec.frame()
+        for a in ("image", "range_m", "valid"):
+            assert np.array_equal(getattr(g, a), getattr(f, a)), a
+        assert g.intrinsics == f.intrinsics and g.timestamp_s == f.timestamp_s
+
+
+def test_an_image_message_that_cannot_be_deserialised_is_counted_and_skipped(
+        tmp_path, survey):
+    """The third image's payload is cut after its header: the header places it, decoding it
+    fails, and the frames iterated skip it and count it (the others are all there)."""
+    from rosbags.rosbag1 import Reader, Writer
+
+    good = write_bag(survey, tmp_path / "s.bag", format="ros1")
+    bad = tmp_path / "cut.bag"
+    n = 0
+    with Reader(good) as r, Writer(bad) as w:
+        conns = {c.id: w.add_connection(c.topic, c.msgtype, msgdef=c.msgdef.data,
+                                        md5sum=c.digest) for c in r.connections}
+        for c, t, raw in r.messages():
+            if c.topic == "/camera/image":
+                n += 1
+                if n == 3:
+                    raw = raw[:40]
+            w.write(conns[c.id], t, raw)
+    src = BagSource(bad)
+    assert len(list(src.records())) == len(survey)
+    got = list(src)
+    assert len(got) == len(survey) - 1 and src.report.frames == len(got)
+    assert src.report.skipped == {"undecodable messages": 1}
+    assert any("/camera/image" in note for note in src.report.notes)
