@@ -180,6 +180,42 @@ def ours(path: Path) -> tuple[float, int]:
     return time.perf_counter() - t0, n
 
 
+def ours_placed(path: Path) -> tuple[float, int]:
+    """reefscout's reader to placed frames (stamp, interpolated pose, matched depth; the
+    pixels decoded on demand: ``BagSource.records``), opening included."""
+    from reefscout.field import BagSource
+
+    t0 = time.perf_counter()
+    n = sum(1 for _ in BagSource(path, image_topic="/camera/image/compressed").records())
+    return time.perf_counter() - t0, n
+
+
+def reading_rows(bags: dict[str, Path], reps: int = 3) -> list[dict]:
+    """Frames/s of the two peers and of reefscout's reader, each the median of ``reps``
+    interleaved runs over each bag (the VM's speed drifts within a minute)."""
+    rows = []
+    for name, bag in bags.items():
+        runs = {k: [] for k in ("generic", "decoding", "placed", "decoded")}
+        for _ in range(reps):
+            for k, fn in (("generic", generic_loop), ("decoding", generic_decoding),
+                          ("placed", ours_placed), ("decoded", ours)):
+                t, n = fn(bag)
+                runs[k].append(n / t)
+        fps = {k: float(np.median(v)) for k, v in runs.items()}
+        rows.append(dict(name=f"read 1000 frames 1280x960, {name}: reefscout frames placed/s "
+                              "(posed, depth matched, pixels decoded on demand)",
+                         value=fps["placed"], unit="frames/s",
+                         baseline=f"rosbags deserialise-everything {fps['generic']:.1f} frames/s",
+                         ratio=f"{fps['placed'] / fps['generic']:.2f}x (target >= 3x)"))
+        rows.append(dict(name=f"read 1000 frames 1280x960, {name}: reefscout frames decoded/s "
+                              "(undistorted, posed float RGB-D)",
+                         value=fps["decoded"], unit="frames/s",
+                         baseline=f"rosbags' loop + JPEG/depth decoding {fps['decoding']:.1f} "
+                                  "frames/s",
+                         ratio=f"{fps['decoded'] / fps['decoding']:.2f}x"))
+    return rows
+
+
 _CHILD = r"""
 import json, resource, sys, time
 from reefscout.field import BagSource
@@ -209,7 +245,8 @@ def survey_map_child(bag: Path, out: Path, *, busy: bool = False) -> dict:
     return json.loads(p.stdout.strip().splitlines()[-1])
 
 
-def main() -> int:
+def main(reading_only: bool = False) -> int:
+    """All field benchmarks; ``reading_only`` (``--reading``): the reading rows alone."""
     console = Console()
     if _frames_source() is None:
         console.print("field benchmarks skipped: ../shared/data (FLSea frames) not found")
@@ -222,17 +259,13 @@ def main() -> int:
         lean = write_dive_bag(tmp / "lean1000.bag", 1000, extras=False)
         console.print(f"wrote the 1000-frame bags in {time.perf_counter() - t0:.0f} s "
                       f"({full.stat().st_size / 1e9:.2f} / {lean.stat().st_size / 1e9:.2f} GB)")
-        for name, bag in (("full dive bag (+ IMU 100 Hz, stereo right)", full),
-                          ("bag of the needed topics only", lean)):
-            tg, ng = generic_loop(bag)
-            td, nd = generic_decoding(bag)
-            to, no = ours(bag)
-            rows.append(dict(name=f"read 1000 frames 1280x960, {name}: reefscout frames/s "
-                                  "(decoded, posed RGB-D)", value=no / to, unit="frames/s",
-                             baseline=f"rosbags deserialise-everything {ng / tg:.1f} frames/s "
-                                      f"(no decoding); the same + decoding {nd / td:.1f}",
-                             ratio=f"{(no / to) / (ng / tg):.2f}x the first (target >= 3x); "
-                                   f"{(no / to) / (nd / td):.2f}x the second"))
+        rows += reading_rows({"full dive bag (+ IMU 100 Hz, stereo right)": full,
+                              "bag of the needed topics only": lean})
+        if reading_only:
+            report(rows, "reefscout field-data benchmarks (reading)", OUT / "reading",
+                   {"bags": "FLSea frames at 1280x960, JPEG q90 + 32FC1 + odometry 10 Hz, "
+                            "2 Hz images"}, console)
+            return 0
         runs = {}
         for busy in (False, True):
             r = survey_map_child(lean, tmp / f"map{int(busy)}", busy=busy)
@@ -256,4 +289,4 @@ def main() -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    sys.exit(main(reading_only="--reading" in sys.argv[1:]))

@@ -210,10 +210,12 @@ def test_live_websocket_client_sees_channels_and_messages(frames):
             assert int.from_bytes(msg[1:5], "little") == 7  # on our subscription
 
 
-def test_survey_map_resumes_to_the_uninterrupted_map(tmp_path, frames):
+def test_survey_map_resumes_to_the_uninterrupted_map(tmp_path, frames, monkeypatch):
+    """...and the resumed run decodes only the frames it has not mapped yet."""
     from reefscout.experiments.survey_map import map_survey
     from reefscout.field import write_bag
     from reefscout.field.bags import BagSource
+    from reefscout.field.records import FrameRecord
     from reefscout.io import load_semantic_map
 
     bag = write_bag(frames, tmp_path / "s.bag", format="ros1")
@@ -224,7 +226,11 @@ def test_survey_map_resumes_to_the_uninterrupted_map(tmp_path, frames):
     assert (part / ".checkpoint" / "state.json").exists() and not (part / "map.npz").exists()
     state = json.loads((part / ".checkpoint" / "state.json").read_text())
     assert state["done"] == 13
+    decoded = []
+    frame = FrameRecord.frame
+    monkeypatch.setattr(FrameRecord, "frame", lambda rec: decoded.append(1) or frame(rec))
     done = map_survey(BagSource(bag), tmp_path / "part", **kw)
+    assert len(decoded) == len(frames) - 13
     a, b = load_semantic_map(whole / "map"), load_semantic_map(done / "map")
     assert np.array_equal(a.topic_probs, b.topic_probs)
     assert not (done / ".checkpoint").exists()

@@ -23,7 +23,7 @@ import json
 import os
 import shutil
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any
 
@@ -157,13 +157,11 @@ def map_survey(source, out: str | Path, *, cell_m: float = 0.5, calibration_fram
 
     t_read = time.perf_counter()
     try:
-        for f in source:
-            f = _at_width(f, work_width)
+        for n, pose, ts, f in _frames(source, done, work_width):
             seconds["read"] += time.perf_counter() - t_read
-            n += 1
-            track.append(f.pose.translation.copy())
-            t_last = f.timestamp_s
-            if n <= done:  # resuming: frames already in the checkpointed model
+            track.append(pose.translation.copy())
+            t_last = ts
+            if f is None:  # resuming: frames already in the checkpointed model (or undecodable)
                 t_read = time.perf_counter()
                 continue
             if color_correct and dsc is None:
@@ -221,6 +219,52 @@ def map_survey(source, out: str | Path, *, cell_m: float = 0.5, calibration_fram
     write_json(out / "meta.json", meta)
     shutil.rmtree(ck, ignore_errors=True)
     return out
+
+
+def _frames(source, done: int, work_width: int | None
+            ) -> Iterator[tuple[int, Any, float, Frame | None]]:
+    """``(n, pose, timestamp_s, frame)`` for the ``n``-th placed frame of ``source`` (from 1).
+
+    The first ``done`` (mapped before a resume) are placed and not decoded (``frame`` is
+    ``None``); the others are decoded and downscaled to ``work_width`` one ahead, in a
+    thread, while the caller maps the one before (decoding is OpenCV and NumPy, which leave
+    the interpreter's lock).  An undecodable one is counted in ``source.report`` and
+    yielded as ``None``.  A source without :meth:`records` is iterated as frames."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    from ..field.records import UndecodableMessage
+
+    if not hasattr(source, "records"):
+        for n, f in enumerate(source, 1):
+            yield n, f.pose, f.timestamp_s, (None if n <= done else _at_width(f, work_width))
+        return
+
+    def decode(rec):
+        try:
+            return _at_width(rec.frame(), work_width)
+        except UndecodableMessage as exc:
+            return exc
+
+    with ThreadPoolExecutor(1, thread_name_prefix="reefscout-decode") as pool:
+        ahead = None  # (n, record, future)
+        for n, rec in enumerate(source.records(), 1):
+            job = (n, rec, pool.submit(decode, rec) if n > done else None)
+            if ahead is not None:
+                yield _result(source, *ahead)
+            ahead = job
+        if ahead is not None:
+            yield _result(source, *ahead)
+
+
+def _result(source, n: int, rec, future) -> tuple[int, Any, float, Frame | None]:
+    f = None if future is None else future.result()
+    if isinstance(f, Exception):
+        source.report.skip("undecodable messages")
+        source.report.frames -= 1
+        if len(source.report.notes) < 20:
+            source.report.notes.append(str(f))
+        f = None
+    return n, rec.pose, rec.timestamp_s, f
 
 
 def _at_width(f: Frame, width: int | None) -> Frame:

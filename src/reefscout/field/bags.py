@@ -41,6 +41,7 @@ from .camera_model import CameraModel, flat_floor_range
 from .geo import GeoFrame
 from .poses import PoseTrack
 from .records import FrameRecord, UndecodableMessage
+from .ros1_direct import messages as direct_messages
 from .ros_images import (
     decode_compressed,
     decode_depth,
@@ -244,7 +245,7 @@ class BagSource:
 
     def _first(self, reader, topic: str) -> Any:
         conns = [c for c in reader.connections if c.topic == topic]
-        for conn, _, raw in reader.messages(connections=conns):
+        for conn, _, raw in direct_messages(reader, conns):
             return reader.deserialize(raw, conn.msgtype)
         return None
 
@@ -295,7 +296,7 @@ class BagSource:
         if self.altitude_topic:
             want.add(self.altitude_topic)
         conns = [c for c in reader.connections if c.topic in want]
-        for conn, _, raw in reader.messages(connections=conns):
+        for conn, _, raw in direct_messages(reader, conns):
             msg = reader.deserialize(raw, conn.msgtype)
             if conn.msgtype == TF:
                 for t in msg.transforms:
@@ -460,7 +461,7 @@ class BagSource:
             depths: list[tuple[float, tuple]] = []
             n_img = 0
             last_t = -np.inf
-            for conn, _, raw in _guarded(reader.messages(connections=conns), self.path,
+            for conn, _, raw in _guarded(direct_messages(reader, conns), self.path,
                                          self.report):
                 try:
                     t, fid = header_of(raw, cdr)
