@@ -209,6 +209,11 @@ def test_frame_validates_its_arrays():
         Frame(img.astype(np.float64), r, v)
     with pytest.raises(ValueRangeError):
         Frame(img + 2, r, v)
+    for bad in (np.nan, np.inf, -np.inf, -1e-7):  # one pixel of one channel is enough
+        one = img.copy()
+        one[2, 3, 1] = bad
+        with pytest.raises(ValueRangeError, match="outside"):
+            Frame(one, r, v)
     with pytest.raises(ShapeError):
         Frame(np.zeros((4, 5), np.float32), r, v)
 

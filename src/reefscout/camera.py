@@ -104,7 +104,7 @@ class CameraIntrinsics:
         width)`` (the distance along the optical axis, what stereo and learned depth give):
         ``range = z * |(u - cx) / fx, (v - cy) / fy, 1|``.  Non-finite or non-positive depths
         stay as they are (invalid)."""
-        z = as_array(z_m, "z_m").astype(np.float32)
+        z = as_array(z_m, "z_m").astype(np.float32, copy=False)  # the division makes a new one
         if z.shape != self.shape:
             raise ShapeError(f"depth map is {z.shape} but the intrinsics are for {self.shape}")
         return z / _ray_z(self)

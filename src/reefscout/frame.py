@@ -68,7 +68,8 @@ class Frame:
         if img.dtype != np.float32:
             raise DTypeError(f"image has dtype {img.dtype}; expected float32 in [0, 1] "
                              "(use reefscout.io.to_float_image)")
-        if img.size and (not np.all(np.isfinite(img)) or img.min() < 0 or img.max() > 1):
+        # min and max are NaN if any value is, and +-inf if any is: two passes check all
+        if img.size and not (img.min() >= 0 and img.max() <= 1):
             raise ValueRangeError("image has values outside [0, 1] or NaN; expected float32 "
                                   "intensities in [0, 1]")
         if img.shape[0] == 0 or img.shape[1] == 0:

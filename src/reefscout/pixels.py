@@ -39,9 +39,11 @@ def to_float_image(image: Any, *, rgb: bool = True, name: str = "image",
     if arr.shape[0] == 0 or arr.shape[1] == 0:
         raise ShapeError(f"{name} has shape {arr.shape}; expected a non-empty image")
     if arr.dtype == np.uint8:
-        out = arr.astype(np.float32) / np.float32(255)
+        out = arr.astype(np.float32)
+        out /= np.float32(255)
     elif arr.dtype == np.uint16:
-        out = arr.astype(np.float32) / np.float32(65535)
+        out = arr.astype(np.float32)
+        out /= np.float32(65535)
     elif arr.dtype.kind == "f":
         lo, hi = float(arr.min()), float(arr.max())  # NaN propagates to both
         if not (np.isfinite(lo) and np.isfinite(hi)):

@@ -6,6 +6,8 @@ from .bags import BagSource, ReadReport
 from .camera_model import CameraModel, load_camera_file
 from .geo import GeoFrame
 from .poses import PoseTrack
+from .records import FrameRecord
+from .sources import open_survey
 
-__all__ = ["BagSource", "CameraModel", "GeoFrame", "PoseTrack", "ReadReport", "load_camera_file",
-           "write_bag"]
+__all__ = ["BagSource", "CameraModel", "FrameRecord", "GeoFrame", "PoseTrack", "ReadReport",
+           "load_camera_file", "open_survey", "write_bag"]
