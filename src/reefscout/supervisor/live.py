@@ -63,11 +63,17 @@ CHECKPOINT_S = 10.0
 #: mission thread at most ~5 % of its time
 CHECKPOINT_COST_FACTOR = 20.0
 
-#: pixels per DeepSeeColor update of a query image (20 warm-started iterations per image).
-#: 4096 instead of the library's 16384: 2.7x less CPU (0.13 s against 0.37 s an image), and
-#: no worse on 48 query images of held-out worlds 101-103 (median angular error against the
-#: true colour 9.1 against 9.6 degrees, MAE 0.114 against 0.115; scripts/query_image_dsc.py)
+#: pixels per DeepSeeColor update of a query image.  4096 instead of the library's 16384:
+#: 2.2x less CPU (0.084 s against 0.187 s an image of 20 iterations), and no worse on 48 query
+#: images of held-out worlds 101-103 (median angular error against the true colour 9.1
+#: against 9.6 degrees, MAE 0.114 against 0.115; scripts/query_image_dsc.py)
 QUERY_DSC_SAMPLES = 4096
+
+#: DeepSeeColor iterations on a mission's first query image, and on each later one (warm
+#: started).  5 after the first: 2.2x less CPU than 20 each (0.039 s against 0.086 s), and on
+#: worlds 104-106 (fresh after the choice was made on 101-103) 7.5 against 10.0 degrees, MAE
+#: 0.092 against 0.118 (scripts/query_image_dsc.py)
+QUERY_DSC_ITERS = (20, 5)
 
 
 class Busy(RuntimeError):
@@ -410,7 +416,8 @@ class LiveMission:
         z = float(self.world.seafloor_z(xy[None])[0]) + 2.5
         frame = self._renderer.render(Pose.look_down(float(xy[0]), float(xy[1]), z),
                                       np.random.default_rng([self.mid, *cell]))
-        corr = self._dsc.update(frame, iters=20)
+        first, later = QUERY_DSC_ITERS
+        corr = self._dsc.update(frame, iters=later if self._dsc.n_updates else first)
         return (encode_jpeg(frame.image, 50_000).data,
                 encode_jpeg(np.clip(corr.J, 0, 1), 80_000).data)
 
