@@ -272,3 +272,34 @@ def test_serve_shows_a_live_mission_on_foxglove(tmp_path):
                 assert msg[0] == 1 and int.from_bytes(msg[1:5], "little") == 3
         finally:
             sup.shutdown()
+
+
+def test_the_survey_logs_thread_keeps_frame_order_and_raises_what_it_raised():
+    """``survey map`` writes its MCAP in a thread one frame behind: calls run in order, and a
+    failed one is raised in the caller at its next call (or at close), not lost."""
+    import threading
+
+    from reefscout.experiments.survey_map import _Behind
+
+    seen, threads = [], set()
+
+    def log(i):
+        threads.add(threading.get_ident())
+        if i == 7:
+            raise OSError("disk full")
+        seen.append(i)
+
+    b = _Behind(log)
+    for i in range(7):
+        b(i)
+    b.close()
+    assert seen == list(range(7)) and threading.get_ident() not in threads
+    b = _Behind(log)
+    b(7)
+    with pytest.raises(OSError, match="disk full"):
+        b(8)
+    b.close(raise_errors=False)
+    b = _Behind(log)
+    b(7)
+    with pytest.raises(OSError, match="disk full"):
+        b.close()

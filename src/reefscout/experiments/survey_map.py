@@ -120,6 +120,8 @@ def map_survey(source, out: str | Path, *, cell_m: float = 0.5, calibration_fram
     track: list[np.ndarray] = []
     previews: list[tuple[np.ndarray, np.ndarray]] = []
     log = FoxgloveLog(out / "survey.mcap", t0_s=0.0) if mcap and done == 0 else None
+    # the log's JPEG encoding runs in its own thread, in frame order, one frame behind
+    logger = _Behind(log.log_frame) if log is not None else None
     seconds = {"read": 0.0, "color": 0.0, "topics": 0.0, "log": 0.0}
     n, t_last = 0, 0.0
 
@@ -148,9 +150,9 @@ def map_survey(source, out: str | Path, *, cell_m: float = 0.5, calibration_fram
         model.refine(max_sweeps=sweeps)
         seconds["color"] += t2 - t1
         seconds["topics"] += time.perf_counter() - t2
-        if log is not None:
+        if logger is not None:
             t3 = time.perf_counter()
-            log.log_frame(f, J if color_correct else None)
+            logger(f, J if color_correct else None)
             seconds["log"] += time.perf_counter() - t3
         if len(previews) < 4 and n % max(total // 4, 1) == 0:
             previews.append((f.image[::4, ::4].copy(), J[::4, ::4].copy()))
@@ -181,6 +183,7 @@ def map_survey(source, out: str | Path, *, cell_m: float = 0.5, calibration_fram
                 if stop_after is not None and n >= stop_after:
                     checkpoint()
                     if log is not None:
+                        logger.close()
                         log.__exit__(RuntimeError, None, None)
                     return out
             t_read = time.perf_counter()
@@ -190,6 +193,7 @@ def map_survey(source, out: str | Path, *, cell_m: float = 0.5, calibration_fram
                 add(g)
     except BaseException:
         if log is not None:
+            logger.close(raise_errors=False)
             log.__exit__(RuntimeError, None, None)
         raise
     if n == 0:
@@ -197,6 +201,7 @@ def map_survey(source, out: str | Path, *, cell_m: float = 0.5, calibration_fram
                          f"{source.report.summary()}")
     smap = model.semantic_map()
     if log is not None:
+        logger.close()
         log.log_map(grid, smap.labels(), t_last)
         log.close()
     save_semantic_map(out / "map", smap)
@@ -219,6 +224,31 @@ def map_survey(source, out: str | Path, *, cell_m: float = 0.5, calibration_fram
     write_json(out / "meta.json", meta)
     shutil.rmtree(ck, ignore_errors=True)
     return out
+
+
+class _Behind:
+    """``fn(*args)`` called in a thread of its own, in call order, at most one call behind the
+    caller (each call first waits for the one before, and raises what it raised)."""
+
+    def __init__(self, fn: Callable[..., Any]) -> None:
+        from concurrent.futures import ThreadPoolExecutor
+
+        self.fn, self.pending = fn, None
+        self.pool = ThreadPoolExecutor(1, thread_name_prefix="reefscout-log")
+
+    def __call__(self, *args: Any) -> None:
+        if self.pending is not None:
+            self.pending.result()
+        self.pending = self.pool.submit(self.fn, *args)
+
+    def close(self, raise_errors: bool = True) -> None:
+        """Wait for the last call (raising its error if ``raise_errors``) and stop the thread."""
+        try:
+            if self.pending is not None and raise_errors:
+                self.pending.result()
+        finally:
+            self.pending = None
+            self.pool.shutdown(wait=True)
 
 
 def _frames(source, done: int, work_width: int | None
