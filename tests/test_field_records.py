@@ -124,18 +124,20 @@ def test_an_image_message_that_cannot_be_deserialised_is_counted_and_skipped(
     assert any("/camera/image" in note for note in src.report.notes)
 
 
-@pytest.mark.parametrize("compression", [None, "bz2"])
-def test_reading_a_ros1_bags_messages_directly_is_rosbags_own_reading(tmp_path, survey,
-                                                                      compression):
-    """Uncompressed chunks are read message by message (ros1_direct), compressed ones through
-    rosbags; either way the messages of any set of topics are rosbags' own, in its order."""
+@pytest.mark.parametrize("fmt, direct", [("ros1", True), ("ros1-bz2", False),
+                                         ("ros2-mcap", True), ("ros2-db3", False)])
+def test_reading_messages_directly_is_rosbags_own_reading(tmp_path, survey, fmt, direct):
+    """Uncompressed ROS 1 and MCAP chunks are read message by message (bag_direct), the rest
+    through rosbags; either way the messages of any set of topics are rosbags' own, in its
+    order."""
     from rosbags.highlevel import AnyReader
     from rosbags.rosbag1 import Reader, Writer
 
-    from reefscout.field import ros1_direct
+    from reefscout.field import bag_direct
 
-    bag = write_bag(survey, tmp_path / "s.bag", format="ros1")
-    if compression:
+    bag = write_bag(survey, tmp_path / ("s.bag" if fmt.startswith("ros1") else "s"),
+                    format=fmt.removesuffix("-bz2"))
+    if fmt == "ros1-bz2":
         src, bag = bag, tmp_path / "z.bag"
         w = Writer(bag)
         w.set_compression(Writer.CompressionFormat.BZ2)
@@ -145,10 +147,10 @@ def test_reading_a_ros1_bags_messages_directly_is_rosbags_own_reading(tmp_path, 
             for c, t, raw in r.messages():
                 w.write(conns[c.id], t, raw)
     with AnyReader([bag]) as reader:
-        assert (ros1_direct._plan(reader) is None) == bool(compression)
+        assert (bag_direct._plan(reader) is not None) == direct
         topics = sorted({c.topic for c in reader.connections})
         for chosen in ([topics[0]], topics[1:3], topics):
             conns = [c for c in reader.connections if c.topic in chosen]
             want = [(c.topic, t, bytes(d)) for c, t, d in reader.messages(connections=conns)]
-            got = [(c.topic, t, bytes(d)) for c, t, d in ros1_direct.messages(reader, conns)]
+            got = [(c.topic, t, bytes(d)) for c, t, d in bag_direct.messages(reader, conns)]
             assert got == want and len(got) > 0

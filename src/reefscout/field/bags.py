@@ -37,11 +37,11 @@ import numpy as np
 from ..camera import CameraIntrinsics, Pose
 from ..errors import ConfigError, CorruptFileError, InputError, MissingFileError
 from ..frame import Frame
+from .bag_direct import messages as direct_messages
 from .camera_model import CameraModel, flat_floor_range
 from .geo import GeoFrame
 from .poses import PoseTrack
 from .records import FrameRecord, UndecodableMessage
-from .ros1_direct import messages as direct_messages
 from .ros_images import (
     decode_compressed,
     decode_depth,

@@ -1,0 +1,131 @@
+"""Reading only the messages asked for from a bag's uncompressed chunks (ROS 1, ROS 2 MCAP).
+
+``rosbags`` reads a whole chunk to get one message out of it (ROS 1), or parses every record
+of every chunk that holds one (MCAP).  A vehicle's bag interleaves its topics in every chunk
+(an IMU at 100 Hz, a second camera, the navigation), so reading the navigation, or one
+camera's images and depth, reads the whole bag.  Where chunks are stored uncompressed (the
+default of both formats), each message's place in the file follows from the bag's index:
+
+* ROS 1: the chunk's data position plus the offset its index entry gives; the record there is
+  parsed with ``rosbags``' own ROS 1 record reader;
+* MCAP: each chunk's ``MessageIndex`` records (one per channel) give every message's log time
+  and offset in the chunk's records; the ``Message`` record there is read alone.
+
+Compressed chunks, ROS 2 SQLite storage, several storage files, per-message compression, or a
+``rosbags`` whose readers are laid out otherwise go through
+:meth:`rosbags.highlevel.AnyReader.messages`.  Both ways yield the same
+``(connection, timestamp_ns, bytes)`` in the same order (``tests/test_field_records.py``).
+"""
+
+from __future__ import annotations
+
+import heapq
+import os
+import struct
+from collections.abc import Iterator, Sequence
+from typing import Any
+
+__all__ = ["messages"]
+
+_MCAP_MESSAGE, _MCAP_MESSAGE_INDEX = 0x05, 0x07
+_MCAP_CHUNK_RECORDS = 9 + 40  # opcode, length, 3 x u64 + u32 + the compression's u32 length
+
+
+def _plan(reader: Any) -> tuple[str, Any, Any] | None:
+    """``(kind, storage, module)`` where a direct path applies, else ``None``."""
+    try:
+        if len(reader.readers) != 1:
+            return None
+        if not reader.is2:
+            from rosbags.rosbag1 import reader as r1
+
+            bag = reader.readers[0]
+            plain = r1.decompressors[r1.Compression.NONE.value]
+            if bag.bio is None or any(c.decompressor is not plain for c in bag.chunks.values()):
+                return None
+            r1.Header, r1.RecordType.MSGDATA, r1.read_uint32, r1.read_bytes, r1.ReaderError  # noqa: B018
+            return "ros1", bag, r1
+        from rosbags.rosbag2 import storage_mcap as sm
+
+        bag = reader.readers[0]
+        if bag.compression_mode not in ("", "none", None):
+            return None
+        storages = bag.storage.storages
+        if len(storages) != 1 or not isinstance(storages[0], sm.McapReader):
+            return None
+        st = storages[0]
+        if st.bio is None or not st.chunks or any(c.compression for c in st.chunks):
+            return None
+        return "mcap", st, sm
+    except (ImportError, AttributeError, KeyError, TypeError):  # another rosbags layout
+        return None
+
+
+def messages(reader: Any, connections: Sequence[Any]) -> Iterator[tuple[Any, int, bytes]]:
+    """The messages of ``connections`` in an open :class:`~rosbags.highlevel.AnyReader`, in
+    time order, as ``AnyReader.messages(connections=connections)`` yields them."""
+    plan = _plan(reader)
+    if plan is None:
+        yield from reader.messages(connections=connections)
+    elif plan[0] == "ros1":
+        yield from _ros1(plan[1], plan[2], connections)
+    else:
+        yield from _mcap(plan[1], connections)
+
+
+def _ros1(bag: Any, r1: Any, connections: Sequence[Any]) -> Iterator[tuple[Any, int, bytes]]:
+    connmap = {c.id: c for c in bag.connections}
+    bio = bag.bio
+    for entry in heapq.merge(*(bag.indexes[c.id] for c in connections)):
+        _ = bio.seek(bag.chunks[entry.chunk_pos].datapos + entry.offset)
+        while True:  # a connection record may precede the message, as rosbags skips it
+            header = r1.Header.read(bio)
+            op = header.get_uint8("op")
+            if op != r1.RecordType.CONNECTION:
+                break
+            _ = bio.seek(r1.read_uint32(bio), os.SEEK_CUR)
+        if op != r1.RecordType.MSGDATA:
+            raise r1.ReaderError("Expected to find message data.")
+        data = r1.read_bytes(bio, r1.read_uint32(bio))
+        yield connmap[header.get_uint32("conn")], entry.time, data
+
+
+def _read(bio: Any, pos: int, n: int) -> bytes:
+    _ = bio.seek(pos)
+    b = bio.read(n)
+    if len(b) != n:
+        raise OSError(f"the MCAP file ends at {pos + len(b)} inside a record (truncated?)")
+    return b
+
+
+def _mcap(st: Any, connections: Sequence[Any]) -> Iterator[tuple[Any, int, bytes]]:
+    """rosbags' order: by log time, then by chunk position, then by place in the chunk (its
+    per-chunk stable sort by log time, merged across chunks by ``(time, chunk offset)``)."""
+    # the storage's channel ids for the bag's connections, matched as rosbags matches them
+    wanted = {}
+    for x in st.connections:
+        for y in connections:
+            if y.topic == x.topic and y.msgtype == x.msgtype and y.ext == x.ext and (
+                    not x.digest or not y.digest or y.digest == x.digest):
+                wanted[x.id] = y
+                break
+    bio = st.bio
+    entries = []  # (log time, chunk start, offset in the chunk's records, channel)
+    for c in st.chunks:
+        for ch in wanted:
+            at = c.message_index_offsets.get(ch)
+            if at is None or not c.channel_count.get(ch, 0):
+                continue
+            op, _length, cid, size = struct.unpack("<BQHI", _read(bio, at, 15))
+            if op != _MCAP_MESSAGE_INDEX or cid != ch:
+                raise OSError(f"no message index for channel {ch} at {at} (corrupt MCAP?)")
+            pairs = struct.unpack(f"<{size // 8}Q", _read(bio, at + 15, size))
+            entries += [(pairs[i], c.chunk_start_offset, pairs[i + 1], ch)
+                        for i in range(0, len(pairs), 2)]
+    entries.sort()
+    for log_time, start, off, ch in entries:
+        pos = start + _MCAP_CHUNK_RECORDS + off
+        op, length, cid, _seq, t, _pub = struct.unpack("<BQHIQQ", _read(bio, pos, 31))
+        if op != _MCAP_MESSAGE or cid != ch or t != log_time:
+            raise OSError(f"no message of channel {ch} at {pos} (corrupt MCAP index?)")
+        yield wanted[ch], log_time, _read(bio, pos + 31, length - 22)
