@@ -35,6 +35,10 @@ class FrameRecord:
     intrinsics : the camera's (undistorted) intrinsics, or ``None`` where only the decoded
         image's size gives them (no ``CameraInfo`` and a ``hfov_deg`` pinhole)
     name : where it came from (``"topic @ stamp"`` or the image file's name)
+
+    A bag's record holds its image and depth messages as read (a 1280 x 960 frame with 32FC1
+    depth: ~5 MB) until it is dropped; a folder's holds only its file names.  Keep the
+    records you mean to decode, not every record of a long bag.
     """
 
     timestamp_s: float
