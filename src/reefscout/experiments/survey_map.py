@@ -289,10 +289,7 @@ def _frames(source, done: int, work_width: int | None
 def _result(source, n: int, rec, future) -> tuple[int, Any, float, Frame | None]:
     f = None if future is None else future.result()
     if isinstance(f, Exception):
-        source.report.skip("undecodable messages")
-        source.report.frames -= 1
-        if len(source.report.notes) < 20:
-            source.report.notes.append(str(f))
+        source.report.unframe("undecodable messages", str(f))
         f = None
     return n, rec.pose, rec.timestamp_s, f
 

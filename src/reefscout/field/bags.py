@@ -38,7 +38,7 @@ from ..camera import CameraIntrinsics, Pose
 from ..errors import ConfigError, CorruptFileError, InputError, MissingFileError
 from ..frame import Frame
 from .bag_direct import messages as direct_messages
-from .camera_model import CameraModel, flat_floor_range
+from .camera_model import CameraModel, posed_frame
 from .geo import GeoFrame
 from .poses import PoseTrack
 from .records import FrameRecord, UndecodableMessage
@@ -76,8 +76,16 @@ class ReadReport:
     notes: list[str] = field(default_factory=list)
     t0_s: float | None = None
 
-    def skip(self, why: str) -> None:
+    def skip(self, why: str, note: str | None = None) -> None:
+        """Count one thing skipped for ``why``; ``note`` says which (the first 20 kept)."""
         self.skipped[why] = self.skipped.get(why, 0) + 1
+        if note is not None and len(self.notes) < 20:
+            self.notes.append(note)
+
+    def unframe(self, why: str, note: str | None = None) -> None:
+        """A placed frame that could not be decoded after all: a skip, no longer a frame."""
+        self.frames -= 1
+        self.skip(why, note)
 
     def summary(self) -> str:
         s = f"{self.frames} frames from {self.images} images"
@@ -436,13 +444,7 @@ class BagSource:
             try:
                 yield rec.frame()
             except UndecodableMessage as exc:
-                self._undecodable(str(exc))
-                self.report.frames -= 1
-
-    def _undecodable(self, why: str) -> None:
-        self.report.skip("undecodable messages")
-        if len(self.report.notes) < 20:
-            self.report.notes.append(why)
+                self.report.unframe("undecodable messages", str(exc))
 
     def records(self) -> Iterator[FrameRecord]:
         """The bag's images, placed (stamp, pose, matched depth) and not decoded: each
@@ -466,7 +468,7 @@ class BagSource:
                 try:
                     t, fid = header_of(raw, cdr)
                 except ValueError as exc:  # not even a header: a message no type can read
-                    self._undecodable(f"{conn.topic}: {exc}")
+                    self.report.skip("undecodable messages", f"{conn.topic}: {exc}")
                     continue
                 if conn.topic == self.depth_topic:
                     depths.append((t, (raw, conn.msgtype)))
@@ -557,8 +559,7 @@ class BagSource:
         if rgb.shape[:2] != camera.intrinsics.shape:
             raise CorruptFileError(f"image at {t:.3f} s is {rgb.shape[:2]} but CameraInfo is for "
                                    f"{camera.intrinsics.shape}")
-        rgb = camera.undistort(rgb)
-        K = camera.intrinsics
+        d = None
         if dmsg is not None:
             d = decode_compressed(dmsg, depth=True) if hasattr(dmsg, "format") \
                 else decode_depth(dmsg)
@@ -566,14 +567,8 @@ class BagSource:
                 raise InputError(f"depth image is {d.shape} but the image is {rgb.shape[:2]}; "
                                  "expected registered depth (or resample='nearest', "
                                  "--resample nearest)")
-            if d.shape == rgb.shape[:2]:
-                d = camera.undistort(d, nearest=True)
-                if self.depth_kind == "z":
-                    d = K.z_to_range(d)
-        else:
-            d = flat_floor_range(K, pose.rotation, altitude)
-        return Frame.from_arrays(rgb, d, pose=pose, intrinsics=K, timestamp_s=ts,
-                                 resample=self.resample)
+        return posed_frame(camera, rgb, d, pose, ts, depth_kind=self.depth_kind,
+                           resample=self.resample, altitude_m=altitude)
 
     def _altitude_at(self, t: float) -> float | None:
         """The altitude (m) interpolated to ``t``, or ``None`` without a sample within

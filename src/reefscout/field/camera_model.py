@@ -19,8 +19,9 @@ from typing import Any
 import cv2
 import numpy as np
 
-from ..camera import CameraIntrinsics
+from ..camera import CameraIntrinsics, Pose
 from ..errors import ConfigError, CorruptFileError, UnsupportedFormatError
+from ..frame import Frame
 from ..io.files import check_file
 
 __all__ = ["CameraModel", "flat_floor_range", "load_camera_file"]
@@ -203,3 +204,24 @@ def flat_floor_range(K: CameraIntrinsics, rotation: np.ndarray, altitude_m: floa
     with np.errstate(divide="ignore"):
         return np.where(down > 1e-3, altitude_m / np.maximum(down, 1e-3), 0.0
                         ).astype(np.float32)
+
+
+def posed_frame(camera: CameraModel, rgb: np.ndarray, depth: np.ndarray | None, pose: Pose,
+                timestamp_s: float, *, depth_kind: str, resample: str | None,
+                altitude_m: float | None = None) -> Frame:
+    """The readers' last step: undistort ``rgb``; undistort a ``depth`` map of the image's size
+    (nearest) and, for ``depth_kind="z"``, turn it into range along each ray (one of another
+    size is left to ``resample``); with no depth, the flat floor ``altitude_m`` below
+    (:func:`flat_floor_range`).  Returns the posed :class:`~reefscout.frame.Frame`."""
+    rgb = camera.undistort(rgb)
+    K = camera.intrinsics
+    if depth is None:
+        r = flat_floor_range(K, pose.rotation, altitude_m)
+    else:
+        r = depth
+        if r.shape == rgb.shape[:2]:
+            r = camera.undistort(r, nearest=True)
+            if depth_kind == "z":
+                r = K.z_to_range(r)
+    return Frame.from_arrays(rgb, r, pose=pose, intrinsics=K, timestamp_s=timestamp_s,
+                             resample=resample)

@@ -45,7 +45,7 @@ from ..io.images import IMAGE_SUFFIXES, load_image
 from ..io.pairing import pair_by_name, pair_key
 from ..io.ranges import RANGE_SUFFIXES, load_range
 from .bags import ReadReport
-from .camera_model import CameraModel, flat_floor_range, load_camera_file
+from .camera_model import CameraModel, load_camera_file, posed_frame
 from .geo import GeoFrame, check_latlon
 from .poses import PoseTrack
 from .records import FrameRecord
@@ -365,18 +365,9 @@ class NavFolderSource:
             raise InputError(f"{path.name} is {rgb.shape[1]}x{rgb.shape[0]} but the camera "
                              f"calibration is for {cam.intrinsics.width}x"
                              f"{cam.intrinsics.height}")
-        rgb = cam.undistort(rgb)
-        K = cam.intrinsics
-        if path in self.range_of:
-            r, _ = load_range(self.range_of[path])
-            if r.shape == rgb.shape[:2]:
-                r = cam.undistort(r, nearest=True)
-                if self.depth_kind == "z":
-                    r = K.z_to_range(r)
-        else:
-            r = flat_floor_range(K, pose.rotation, alt)
-        return Frame.from_arrays(rgb, r, pose=pose, intrinsics=K, timestamp_s=ts,
-                                 resample=self.resample)
+        r = load_range(self.range_of[path])[0] if path in self.range_of else None
+        return posed_frame(cam, rgb, r, pose, ts, depth_kind=self.depth_kind,
+                           resample=self.resample, altitude_m=alt)
 
 
 def camera_attitude(R: np.ndarray) -> tuple[float, float, float]:
