@@ -37,3 +37,16 @@ def small_world():
 @pytest.fixture
 def rng() -> np.random.Generator:
     return np.random.default_rng(12345)
+
+
+@pytest.fixture(scope="module")
+def survey(small_world):
+    """A rendered survey of ``small_world`` (96 x 72 frames, coastal water) for the field
+    readers' round trips."""
+    from reefscout.camera import CameraIntrinsics
+    from reefscout.world import Renderer, survey_trajectory
+
+    r = Renderer(small_world, "coastal", CameraIntrinsics.from_fov(96, 72, 60))
+    tr = survey_trajectory(small_world, 10)
+    g = np.random.default_rng(3)
+    return [r.render(tr.pose(i), g, float(tr.t_s[i])) for i in range(len(tr))]

@@ -24,16 +24,6 @@ from reefscout.frame import Frame
 K = CameraIntrinsics.from_fov(96, 72, 60)
 
 
-@pytest.fixture(scope="module")
-def survey(small_world):
-    from reefscout.world import Renderer, survey_trajectory
-
-    r = Renderer(small_world, "coastal", K)
-    tr = survey_trajectory(small_world, 10)
-    g = np.random.default_rng(3)
-    return [r.render(tr.pose(i), g, float(tr.t_s[i])) for i in range(len(tr))]
-
-
 def _q8(img):
     return (np.round(img * 255) / np.float32(255)).astype(np.float32)
 

@@ -10,22 +10,9 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from reefscout.camera import CameraIntrinsics
 from reefscout.field import BagSource, write_bag
 from reefscout.field.navcsv import NavFolderSource, write_nav_folder
 from reefscout.field.ros_images import header_of
-
-K = CameraIntrinsics.from_fov(64, 48, 60)
-
-
-@pytest.fixture(scope="module")
-def survey(small_world):
-    from reefscout.world import Renderer, survey_trajectory
-
-    r = Renderer(small_world, "coastal", K)
-    tr = survey_trajectory(small_world, 6)
-    g = np.random.default_rng(5)
-    return [r.render(tr.pose(i), g, float(tr.t_s[i])) for i in range(len(tr))]
 
 
 def _typestores():
@@ -91,7 +78,8 @@ def test_records_place_every_frame_without_decoding_and_decode_to_the_frames(
     for rec, f in zip(recs, frames, strict=True):
         assert rec.timestamp_s == f.timestamp_s
         np.testing.assert_array_equal(rec.pose.as_matrix(), f.pose.as_matrix())
-        assert rec.intrinsics in (None, f.intrinsics)
+        # a bag's CameraInfo gives them when placed; the folder's hfov pinhole needs the image
+        assert rec.intrinsics == (None if fmt == "folder" else f.intrinsics)
         g = rec.frame()
         for a in ("image", "range_m", "valid"):
             assert np.array_equal(getattr(g, a), getattr(f, a)), a
