@@ -65,8 +65,8 @@ CHECKPOINT_COST_FACTOR = 20.0
 
 #: pixels per DeepSeeColor update of a query image.  4096 instead of the library's 16384:
 #: 2.2x less CPU (0.084 s against 0.187 s an image of 20 iterations), and no worse on 48 query
-#: images of held-out worlds 101-103 (median angular error against the true colour 9.1
-#: against 9.6 degrees, MAE 0.114 against 0.115; scripts/query_image_dsc.py)
+#: images of worlds 101-103, the ones this was chosen on (median angular error against the
+#: true colour 9.1 against 9.6 degrees, MAE 0.114 against 0.115; scripts/query_image_dsc.py)
 QUERY_DSC_SAMPLES = 4096
 
 #: DeepSeeColor iterations on a mission's first query image, and on each later one (warm
