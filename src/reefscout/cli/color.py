@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -59,6 +60,19 @@ def _frame(image: Path, range_map: Path, *, resample: bool, depth_kind: str, hfo
                              resample="nearest" if resample else None)
 
 
+ENCODING_HELP = ("How the image stores intensities: 'linear' (reefscout's renders, raw "
+                 "conversions) or 'srgb' (a camera's JPEG/PNG: linearised before the fit, the "
+                 "corrected image encoded back).")
+RESIDUAL_HELP = ("Eq. (4.2.1)'s residual term: 'subtract' (the thesis) or 'envelope' (fitted "
+                 "with the dark-pixel envelope, not subtracted; docs/guide/color.md).")
+
+
+def _choice(value: str, name: str, allowed: tuple[str, ...]) -> str:
+    if value not in allowed:
+        raise InputError(f"{name} {value!r}; expected one of {', '.join(allowed)}")
+    return value
+
+
 def _depth_kind(depth_kind: str, hfov: float) -> str:
     from .._validate import positive_float
 
@@ -81,6 +95,8 @@ def color_correct(
     hfov: float = typer.Option(60.0, help="Horizontal field of view (deg) for --depth-kind z."),
     save_intermediates: bool = typer.Option(
         False, help="Also write direct signal, backscatter, attenuation gain and parameters."),
+    encoding: str = typer.Option("linear", help=ENCODING_HELP),
+    residual: str = typer.Option("subtract", help=RESIDUAL_HELP),
     params: Path | None = typer.Option(None, help="Start from these parameters (JSON)."),
     device: str = typer.Option("cpu", help="torch device: cpu or cuda."),
     threads: int = typer.Option(1, help="torch CPU threads (1: measured fastest beside other "
@@ -92,7 +108,8 @@ def color_correct(
     Example: reefscout color correct img.png depth.tif -o corrected.png --resample
     """
     from .._validate import positive_int
-    from ..color import DeepSeeColor
+    from ..color import DeepSeeColor, DSCConfig, linear_to_srgb, srgb_to_linear
+    from ..color.encoding import ENCODINGS
     from ..errors import UnsupportedFormatError
     from ..io import save_image
     from ..io.images import IMAGE_SUFFIXES
@@ -102,6 +119,8 @@ def color_correct(
     iters = positive_int(iters, "--iters")
     threads = positive_int(threads, "--threads")
     _depth_kind(depth_kind, hfov)
+    srgb = _choice(encoding, "--encoding", ENCODINGS) == "srgb"
+    config = DSCConfig(residual=_choice(residual, "--residual", ("subtract", "envelope")))
     if not save_intermediates and out.suffix.lower() not in IMAGE_SUFFIXES:
         raise UnsupportedFormatError(f"-o {out}: expected an image file ending in "
                                      f"{', '.join(IMAGE_SUFFIXES)} (or a folder with "
@@ -109,17 +128,22 @@ def color_correct(
     if params is not None and not params.is_file():
         raise InputError(f"--params {params} is not a file")
     frame = _frame(image, range_map, resample=resample, depth_kind=depth_kind, hfov=hfov)
-    dsc = (DeepSeeColor.from_json(params, device=device, threads=threads) if params else
-           DeepSeeColor(device=device, rng=np.random.default_rng(seed), threads=threads))
+    img = srgb_to_linear(frame.image) if srgb else frame.image
+    if params:  # the saved settings, with the residual asked for
+        dsc = DeepSeeColor.from_json(params, device=device, threads=threads)
+        dsc.config = replace(dsc.config, residual=config.residual)
+    else:
+        dsc = DeepSeeColor(config, device=device, rng=np.random.default_rng(seed),
+                           threads=threads)
     with progress_bar() as prog:
         task = prog.add_task("fitting", total=iters)
-        dsc.fit(frame.image, frame.range_m, valid=frame.valid, iters=iters,
+        dsc.fit(img, frame.range_m, valid=frame.valid, iters=iters,
                 progress=lambda done, total: prog.update(task, completed=done))
-    res = dsc.correct(frame.image, frame.range_m, valid=frame.valid,
-                      intermediates=save_intermediates)
-    if save_intermediates:
+    res = dsc.correct(img, frame.range_m, valid=frame.valid, intermediates=save_intermediates)
+    corrected = linear_to_srgb(res.J) if srgb else res.J
+    if save_intermediates:  # direct signal and backscatter stay linear intensities
         with written_atomically(out, folder=True) as tmp:
-            save_image(tmp / "corrected.png", res.J)
+            save_image(tmp / "corrected.png", corrected)
             save_image(tmp / "direct.png", np.clip(res.direct, 0, 1))
             save_image(tmp / "backscatter.png", np.clip(res.backscatter, 0, 1))
             g = np.log(res.gain) / np.log(dsc.config.max_gain)  # log scale: 1x -> 0, max -> 1
@@ -135,7 +159,7 @@ def color_correct(
                          "the nearest valid range)" if not res.valid.all() else ""))
     else:
         with written_atomically(out) as tmp:
-            save_image(tmp, res.J)
+            save_image(tmp, corrected)
         said = f"wrote {out}"
         if not res.valid.all():
             mask = out.with_name(f"{out.stem}_invalid.png")
@@ -184,6 +208,7 @@ def color_stream(
     resample: bool = typer.Option(False, help="Resample range maps of another size."),
     depth_kind: str = typer.Option("range", help=DEPTH_KIND_HELP),
     hfov: float = typer.Option(60.0, help="Horizontal field of view (deg) for --depth-kind z."),
+    encoding: str = typer.Option("linear", help=ENCODING_HELP),
     device: str = typer.Option("cpu"),
 ) -> None:
     """Correct a sequence, warm-starting parameters and optimiser state frame to frame.
@@ -191,7 +216,8 @@ def color_stream(
     Example: reefscout color stream frames/tektite1 -o corrected/ --iters 5
     """
     from .._validate import positive_int
-    from ..color import DeepSeeColor
+    from ..color import DeepSeeColor, linear_to_srgb, srgb_to_linear
+    from ..color.encoding import ENCODINGS
     from ..io import FrameFolder, save_image
     from ..io.images import IMAGE_SUFFIXES
     from ..io.pairing import pair_by_name, pair_key
@@ -202,6 +228,7 @@ def color_stream(
     first_iters = positive_int(first_iters, "--first-iters")
     iters = positive_int(iters, "--iters")
     _depth_kind(depth_kind, hfov)
+    srgb = _choice(encoding, "--encoding", ENCODINGS) == "srgb"
     _check_dir(folder, "frame folder")
     if (folder / "folder.json").exists():
         ff = FrameFolder(folder)
@@ -235,10 +262,11 @@ def color_stream(
         task = prog.add_task("correcting", total=len(items))
         for k, (name, get) in enumerate(items):
             f = get()
-            dsc.fit(f.image, f.range_m, valid=f.valid, iters=first_iters if k == 0 else iters,
+            img = srgb_to_linear(f.image) if srgb else f.image
+            dsc.fit(img, f.range_m, valid=f.valid, iters=first_iters if k == 0 else iters,
                     resample_every=50 if k == 0 else 0)
-            res = dsc.correct(f.image, f.range_m, valid=f.valid)
-            save_image(tmp / f"{name}.png", res.J)
+            res = dsc.correct(img, f.range_m, valid=f.valid)
+            save_image(tmp / f"{name}.png", linear_to_srgb(res.J) if srgb else res.J)
             if not res.valid.all():
                 _save_invalid(tmp / f"{name}_invalid.png", res.valid)
                 n_marked += 1

@@ -85,6 +85,13 @@ class DSCConfig:
         everywhere: "brightness" is better on scenes that are not grey on average (streams,
         the TagLab true colour, the real charts) and much worse on grey ones; the ablation
         is in docs/guide/color.md
+    residual : what the residual term ``eta exp(-alpha z)`` of Eq. (4.2.1) is.  ``"subtract"``
+        (the thesis, the default): part of the backscatter, so Eq. (4.2.8) corrects
+        ``D = I - B_hat`` with all of Eq. (4.2.1).  ``"envelope"``: as in Sea-thru [153], the
+        direct signal of the darkest pixels (``J_min A(z)``, not black in a scene without
+        shadows), so it is fitted with the envelope (Eq. 4.2.4) but not subtracted: ``D = I -
+        gamma_inf CGED(beta z)``.  Measured in docs/guide/color.md: ahead on two of three
+        sets of true images, level on the third, so it is not the default
     lr_final, anneal_min_iters : a :meth:`DeepSeeColor.fit` of at least ``anneal_min_iters``
         iterations decays the learning rate geometrically to ``lr * lr_final`` (the losses are
         piecewise linear: constant-step Adam hovers around the optimum); streaming
@@ -102,6 +109,7 @@ class DSCConfig:
     max_gain: float = 100.0
     intensity_target: float = 0.5
     intensity: str = "channel"
+    residual: str = "subtract"
     lr_final: float = 0.05
     anneal_min_iters: int = 100
 
@@ -114,6 +122,9 @@ class DSCConfig:
         if self.intensity not in ("channel", "brightness"):
             raise ConfigError(f"intensity={self.intensity!r}; expected 'channel' or "
                               "'brightness'")
+        if self.residual not in ("subtract", "envelope"):
+            raise ConfigError(f"residual={self.residual!r}; expected 'subtract' (Eq. 4.2.8) "
+                              "or 'envelope'")
         for n in ("w_saturation", "w_intensity", "w_variation", "w_range_chroma"):
             positive_float(getattr(self, n), n, allow_zero=True)
         if positive_float(self.max_gain, "max_gain") < 1:
@@ -122,8 +133,8 @@ class DSCConfig:
     @classmethod
     def thesis(cls, **changes: Any) -> DSCConfig:
         """The losses exactly as in the thesis (unit weights, no range-chroma term)."""
-        return replace(cls(w_variation=1.0, w_range_chroma=0.0, intensity="channel"),
-                       **changes)
+        return replace(cls(w_variation=1.0, w_range_chroma=0.0, intensity="channel",
+                           residual="subtract"), **changes)
 
 
 @dataclass(frozen=True, eq=False)
@@ -137,7 +148,8 @@ class Correction:
         ``reefscout color correct`` / ``color stream`` write it as ``NAME_invalid.png``)
     lost : (H, W, 3) bool, channel whose signal is gone (D <= 0 or gain capped)
     direct : ``D = I - B`` (may be negative); only with ``intermediates=True``
-    backscatter : ``B(z)``; only with ``intermediates=True``
+    backscatter : ``B(z)``, what was subtracted (see ``DSCConfig.residual``); only with
+        ``intermediates=True``
     gain : ``exp(a(z) z)`` (capped at ``max_gain``); only with ``intermediates=True``
     """
 
@@ -291,6 +303,11 @@ class DeepSeeColor:
         self.bs.set_values(gamma_inf=gam[best, range(3)], beta=betas[best],
                            eta=(1e-3,) * 3, alpha=(1.0,) * 3)
 
+    def _subtracted(self, z: torch.Tensor) -> torch.Tensor:
+        """What Eq. (4.2.8) subtracts from the image at ranges ``z (..., 1)``: all of Eq.
+        (4.2.1), or without its residual term (``DSCConfig.residual``)."""
+        return self.bs(z) if self.config.residual == "subtract" else self.bs.veiling(z)
+
     def _step(self, I: torch.Tensor, z: torch.Tensor, w: torch.Tensor, b: torch.Tensor
               ) -> dict[str, float]:
         cfg = self.config
@@ -306,7 +323,7 @@ class DeepSeeColor:
         t1 = time.perf_counter()
         # stage 2: attenuation, Eq. (4.2.9), on the direct signal of the updated backscatter
         with torch.no_grad():
-            D = I - self.bs(z)
+            D = I - self._subtracted(z)
         self.opt_ac.zero_grad(set_to_none=True)
         J = D * torch.exp(self.ac.log_gain(z))  # Eq. (4.2.8)
         terms = {
@@ -423,13 +440,13 @@ class DeepSeeColor:
             zv = r[v]
             z0, z1 = float(zv.min()), float(zv.max())
             zt = torch.linspace(z0, max(z1, z0 + 1e-3), self.LUT_SIZE)[:, None]
-            B_lut = self.bs(zt).numpy().astype(np.float64)
+            B_lut = self._subtracted(zt).numpy().astype(np.float64)
             G_lut = self.ac.log_gain(zt).numpy().astype(np.float64)
             J, lost = apply_lut(img, r, v, z0, max(z1, z0 + 1e-3), B_lut, G_lut, cap)
             return Correction(J=J, valid=v, lost=lost)
         I = torch.from_numpy(img).to(self.device)
         z = torch.from_numpy(r).to(self.device)[..., None]
-        B = self.bs(z)
+        B = self._subtracted(z)
         D = I - B
         log_gain = self.ac.log_gain(z)
         capped = log_gain >= cap

@@ -98,6 +98,12 @@ class BackscatterModel(_Physical):
         p = self.values()
         return backscatter(z, p["gamma_inf"], p["beta"], p["eta"], p["alpha"])
 
+    def veiling(self, z: torch.Tensor) -> torch.Tensor:
+        """``gamma_inf CGED(beta z)``: Eq. (4.2.3) without its residual term (the backscatter
+        of Eq. 4.1.5 alone).  ``(..., 1) -> (..., 3)``."""
+        p = self.values()
+        return p["gamma_inf"] * cged(p["beta"] * z)
+
 
 class AttenuationModel(_Physical):
     """``A(z)`` with the coefficient ``a(z) = w exp(-v z) + y exp(-x z)`` (w, y in 1/m; v, x in
