@@ -98,7 +98,8 @@ def test_color_correct_linearises_an_srgb_image(tmp_path, rng):
         err[mode] = np.abs(load_image(tmp_path / f"{mode}.png")
                            - linear_to_srgb(J.astype(np.float32))).mean()
     assert err["srgb"] < 0.7 * err["linear"], err
-    res = runner.invoke(app, ["color", "correct", str(tmp_path / "i.png"), str(tmp_path / "r.tif"),
-                              "-o", str(tmp_path / "x.png"), "--encoding", "gamma"])
-    assert isinstance(res.exception, InputError) and "--encoding" in str(res.exception)
+    for bad in (["--encoding", "gamma"], ["--residual", "half"], ["--intensity", "grey"]):
+        res = runner.invoke(app, ["color", "correct", str(tmp_path / "i.png"),
+                                  str(tmp_path / "r.tif"), "-o", str(tmp_path / "x.png"), *bad])
+        assert isinstance(res.exception, InputError) and bad[0] in str(res.exception), bad
     assert not (tmp_path / "x.png").exists()

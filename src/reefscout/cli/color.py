@@ -63,6 +63,10 @@ def _frame(image: Path, range_map: Path, *, resample: bool, depth_kind: str, hfo
 ENCODING_HELP = ("How the image stores intensities: 'linear' (reefscout's renders, raw "
                  "conversions) or 'srgb' (a camera's JPEG/PNG: linearised before the fit, the "
                  "corrected image encoded back).")
+INTENSITY_HELP = ("The exposure and balance term of Eq. (4.2.9): 'channel' (every channel's mean "
+                  "to 0.5, a grey-world balance: the thesis) or 'brightness' (only their mean; "
+                  "the balance left to the physics: better where the scene is not grey on "
+                  "average, docs/guide/color.md).")
 RESIDUAL_HELP = ("Eq. (4.2.1)'s residual term: 'subtract' (the thesis) or 'envelope' (fitted "
                  "with the dark-pixel envelope, not subtracted; docs/guide/color.md).")
 
@@ -97,6 +101,7 @@ def color_correct(
         False, help="Also write direct signal, backscatter, attenuation gain and parameters."),
     encoding: str = typer.Option("linear", help=ENCODING_HELP),
     residual: str = typer.Option("subtract", help=RESIDUAL_HELP),
+    intensity: str = typer.Option("channel", help=INTENSITY_HELP),
     params: Path | None = typer.Option(None, help="Start from these parameters (JSON)."),
     device: str = typer.Option("cpu", help="torch device: cpu or cuda."),
     threads: int = typer.Option(1, help="torch CPU threads (1: measured fastest beside other "
@@ -120,7 +125,8 @@ def color_correct(
     threads = positive_int(threads, "--threads")
     _depth_kind(depth_kind, hfov)
     srgb = _choice(encoding, "--encoding", ENCODINGS) == "srgb"
-    config = DSCConfig(residual=_choice(residual, "--residual", ("subtract", "envelope")))
+    config = DSCConfig(residual=_choice(residual, "--residual", ("subtract", "envelope")),
+                       intensity=_choice(intensity, "--intensity", ("channel", "brightness")))
     if not save_intermediates and out.suffix.lower() not in IMAGE_SUFFIXES:
         raise UnsupportedFormatError(f"-o {out}: expected an image file ending in "
                                      f"{', '.join(IMAGE_SUFFIXES)} (or a folder with "
@@ -129,9 +135,9 @@ def color_correct(
         raise InputError(f"--params {params} is not a file")
     frame = _frame(image, range_map, resample=resample, depth_kind=depth_kind, hfov=hfov)
     img = srgb_to_linear(frame.image) if srgb else frame.image
-    if params:  # the saved settings, with the residual asked for
+    if params:  # the saved settings, with the residual and intensity term asked for
         dsc = DeepSeeColor.from_json(params, device=device, threads=threads)
-        dsc.config = replace(dsc.config, residual=config.residual)
+        dsc.config = replace(dsc.config, residual=config.residual, intensity=config.intensity)
     else:
         dsc = DeepSeeColor(config, device=device, rng=np.random.default_rng(seed),
                            threads=threads)
