@@ -11,6 +11,8 @@ import math
 import cv2
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 from scipy.spatial.transform import Rotation
 
 from reefscout.camera import CameraIntrinsics, Pose
@@ -114,6 +116,30 @@ def test_pose_track_interpolates_linearly_and_by_slerp():
     assert tr.at(-0.01) is None and tr.at(2.01) is None  # outside the track
     narrow = PoseTrack([0.0, 2.0], [[0, 0, 0]] * 2, q, tolerance_s=0.5)
     assert narrow.at(1.0) is None and narrow.at(0.4) is not None  # 1 s from either sample
+
+
+@settings(max_examples=40, deadline=None)
+@given(st.integers(2, 12), st.integers(0, 2**32 - 1))
+def test_pose_track_agrees_with_numpy_interp_and_scipy_slerp(n, seed):
+    """The written-out interpolation against its references: positions are numpy.interp's
+    (the same floats), orientations scipy's Slerp (within 1e-9, both arcs, at and between the
+    samples, including samples that are nearly or exactly the same orientation)."""
+    from scipy.spatial.transform import Slerp
+
+    g = np.random.default_rng(seed)
+    t = np.cumsum(g.uniform(0.01, 2.0, n))
+    q = Rotation.random(n, random_state=seed % 2**31).as_quat()
+    q[g.random(n) < 0.3] *= -1  # the same orientations, the other sign
+    if n > 2:
+        q[2] = q[1] + 1e-13 * g.normal(size=4)  # nearly the same orientation twice
+    p = g.normal(size=(n, 3))
+    tr = PoseTrack(t, p, q, tolerance_s=10.0)
+    ref = Slerp(tr.t_s, Rotation.from_quat(tr.quaternions_xyzw))
+    for x in np.concatenate([t, g.uniform(t[0], t[-1], 8)]):
+        got = tr.at(x)
+        want = np.array([np.interp(x, tr.t_s, tr.positions_m[:, k]) for k in range(3)])
+        assert np.array_equal(got.translation, want)
+        np.testing.assert_allclose(got.rotation, ref([x]).as_matrix()[0], atol=1e-9)
 
 
 def test_pose_track_drops_duplicates_and_nan_and_refuses_time_going_backwards():
