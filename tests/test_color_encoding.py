@@ -103,3 +103,13 @@ def test_color_correct_linearises_an_srgb_image(tmp_path, rng):
                                   str(tmp_path / "r.tif"), "-o", str(tmp_path / "x.png"), *bad])
         assert isinstance(res.exception, InputError) and bad[0] in str(res.exception), bad
     assert not (tmp_path / "x.png").exists()
+    # --params keeps its saved settings unless told otherwise
+    import json
+
+    DeepSeeColor(DSCConfig(residual="envelope")).to_json(tmp_path / "p.json")
+    res = runner.invoke(app, ["color", "correct", str(tmp_path / "i.png"), str(tmp_path / "r.tif"),
+                              "-o", str(tmp_path / "o"), "--params", str(tmp_path / "p.json"),
+                              "--iters", "2", "--save-intermediates", "--intensity", "brightness"])
+    assert res.exit_code == 0, res.output
+    saved = json.loads((tmp_path / "o" / "parameters.json").read_text())["config"]
+    assert (saved["residual"], saved["intensity"]) == ("envelope", "brightness")

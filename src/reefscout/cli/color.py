@@ -69,6 +69,17 @@ INTENSITY_HELP = ("The exposure and balance term of Eq. (4.2.9): 'channel' (ever
                   "average, docs/guide/color.md).")
 RESIDUAL_HELP = ("Eq. (4.2.1)'s residual term: 'subtract' (the thesis) or 'envelope' (fitted "
                  "with the dark-pixel envelope, not subtracted; docs/guide/color.md).")
+SETTING_DEFAULT = " Default: as in --params, else the library's (DSCConfig)."
+
+
+def _config_changes(residual: str | None, intensity: str | None) -> dict:
+    """The ``DSCConfig`` fields given on the command line, checked."""
+    changes = {}
+    if residual is not None:
+        changes["residual"] = _choice(residual, "--residual", ("subtract", "envelope"))
+    if intensity is not None:
+        changes["intensity"] = _choice(intensity, "--intensity", ("channel", "brightness"))
+    return changes
 
 
 def _choice(value: str, name: str, allowed: tuple[str, ...]) -> str:
@@ -100,8 +111,8 @@ def color_correct(
     save_intermediates: bool = typer.Option(
         False, help="Also write direct signal, backscatter, attenuation gain and parameters."),
     encoding: str = typer.Option("linear", help=ENCODING_HELP),
-    residual: str = typer.Option("subtract", help=RESIDUAL_HELP),
-    intensity: str = typer.Option("channel", help=INTENSITY_HELP),
+    residual: str | None = typer.Option(None, help=RESIDUAL_HELP + SETTING_DEFAULT),
+    intensity: str | None = typer.Option(None, help=INTENSITY_HELP + SETTING_DEFAULT),
     params: Path | None = typer.Option(None, help="Start from these parameters (JSON)."),
     device: str = typer.Option("cpu", help="torch device: cpu or cuda."),
     threads: int = typer.Option(1, help="torch CPU threads (1: measured fastest beside other "
@@ -125,8 +136,7 @@ def color_correct(
     threads = positive_int(threads, "--threads")
     _depth_kind(depth_kind, hfov)
     srgb = _choice(encoding, "--encoding", ENCODINGS) == "srgb"
-    config = DSCConfig(residual=_choice(residual, "--residual", ("subtract", "envelope")),
-                       intensity=_choice(intensity, "--intensity", ("channel", "brightness")))
+    changes = _config_changes(residual, intensity)
     if not save_intermediates and out.suffix.lower() not in IMAGE_SUFFIXES:
         raise UnsupportedFormatError(f"-o {out}: expected an image file ending in "
                                      f"{', '.join(IMAGE_SUFFIXES)} (or a folder with "
@@ -135,12 +145,12 @@ def color_correct(
         raise InputError(f"--params {params} is not a file")
     frame = _frame(image, range_map, resample=resample, depth_kind=depth_kind, hfov=hfov)
     img = srgb_to_linear(frame.image) if srgb else frame.image
-    if params:  # the saved settings, with the residual and intensity term asked for
+    if params:  # the saved settings, with those given here
         dsc = DeepSeeColor.from_json(params, device=device, threads=threads)
-        dsc.config = replace(dsc.config, residual=config.residual, intensity=config.intensity)
+        dsc.config = replace(dsc.config, **changes)
     else:
-        dsc = DeepSeeColor(config, device=device, rng=np.random.default_rng(seed),
-                           threads=threads)
+        dsc = DeepSeeColor(DSCConfig(**changes), device=device,
+                           rng=np.random.default_rng(seed), threads=threads)
     with progress_bar() as prog:
         task = prog.add_task("fitting", total=iters)
         dsc.fit(img, frame.range_m, valid=frame.valid, iters=iters,
@@ -215,6 +225,8 @@ def color_stream(
     depth_kind: str = typer.Option("range", help=DEPTH_KIND_HELP),
     hfov: float = typer.Option(60.0, help="Horizontal field of view (deg) for --depth-kind z."),
     encoding: str = typer.Option("linear", help=ENCODING_HELP),
+    residual: str | None = typer.Option(None, help=RESIDUAL_HELP + " Default: DSCConfig's."),
+    intensity: str | None = typer.Option(None, help=INTENSITY_HELP + " Default: DSCConfig's."),
     device: str = typer.Option("cpu"),
 ) -> None:
     """Correct a sequence, warm-starting parameters and optimiser state frame to frame.
@@ -222,7 +234,7 @@ def color_stream(
     Example: reefscout color stream frames/tektite1 -o corrected/ --iters 5
     """
     from .._validate import positive_int
-    from ..color import DeepSeeColor, linear_to_srgb, srgb_to_linear
+    from ..color import DeepSeeColor, DSCConfig, linear_to_srgb, srgb_to_linear
     from ..color.encoding import ENCODINGS
     from ..io import FrameFolder, save_image
     from ..io.images import IMAGE_SUFFIXES
@@ -235,6 +247,7 @@ def color_stream(
     iters = positive_int(iters, "--iters")
     _depth_kind(depth_kind, hfov)
     srgb = _choice(encoding, "--encoding", ENCODINGS) == "srgb"
+    config = DSCConfig(**_config_changes(residual, intensity))
     _check_dir(folder, "frame folder")
     if (folder / "folder.json").exists():
         ff = FrameFolder(folder)
@@ -262,7 +275,7 @@ def color_stream(
         items = [(i.stem, (lambda i=i, r=r: _frame(i, r, resample=resample,
                                                    depth_kind=depth_kind, hfov=hfov,
                                                    warn=False))) for i, r in pairs]
-    dsc = DeepSeeColor(device=device)
+    dsc = DeepSeeColor(config, device=device)
     n_marked = 0
     with written_atomically(out, folder=True) as tmp, progress_bar() as prog:
         task = prog.add_task("correcting", total=len(items))
