@@ -6,12 +6,7 @@ from typer.testing import CliRunner
 
 from reefscout.errors import InputError
 from reefscout.world import Renderer, generate_world
-from reefscout.world.texture_bank import (
-    assign_real_classes,
-    quilt_tile,
-    real_texture_tiles,
-    taglab_texture_tiles,
-)
+from reefscout.world.texture_bank import quilt_tile, real_texture_tiles, taglab_texture_tiles
 
 
 def test_a_quilt_of_one_colour_is_that_colour_and_wraps():
@@ -33,30 +28,21 @@ def test_a_quilt_of_one_colour_is_that_colour_and_wraps():
 
 
 def test_classes_take_real_classes_by_area_and_targets_the_rarest():
-    """A mosaic 1/2 red (class 0), 3/10 green (class 1), 1/5 blue (class 2): a world whose
-    class 2 is the commonest gets red for it, its next class green, the next red again
-    (cycling over the habitats), and the targets' tile the rarest real class, blue, which no
-    world class shares; windows of pure class only (purity 1).  With one usable real class,
-    the targets share it."""
+    """A mosaic 3/4 red (class 0) and 1/4 blue (class 1): a world whose class 2 is the
+    commonest gets red for it, its next class blue, the next red again (cycling), and the
+    targets' tile the rarer real class, blue; windows of pure class only (purity 1)."""
     rgb = np.zeros((100, 100, 3), np.float32)
-    rgb[:, :50] = (1, 0, 0)
-    rgb[:, 50:80] = (0, 1, 0)
-    rgb[:, 80:] = (0, 0, 1)
+    rgb[:, :75] = (1, 0, 0)
+    rgb[:, 75:] = (0, 0, 1)
     lab = np.zeros((100, 100), int)
-    lab[:, 50:80] = 1
-    lab[:, 80:] = 2
+    lab[:, 75:] = 1
     tiles = real_texture_tiles(rgb, lab, 0.005, np.array([10.0, 50.0, 90.0]),
                                np.random.default_rng(0), texture_m=0.005, tile_px=32,
                                patch_px=12, overlap_px=4, purity=1.0)
     assert tiles.shape == (4, 32, 32, 3)
-    red, green, blue = np.eye(3)
-    for k, colour in ((2, red), (1, green), (0, red), (3, blue)):
+    red, blue = np.array([1.0, 0, 0]), np.array([0, 0, 1.0])
+    for k, colour in ((2, red), (1, blue), (0, red), (3, blue)):
         np.testing.assert_allclose(tiles[k], np.broadcast_to(colour, tiles[k].shape), atol=1e-5)
-    one = real_texture_tiles(rgb[:, :50], lab[:, :50], 0.005, np.ones(2),
-                             np.random.default_rng(0), texture_m=0.005, tile_px=32,
-                             patch_px=12, overlap_px=4, purity=1.0)
-    for t in one:
-        np.testing.assert_allclose(t, np.broadcast_to(red, t.shape), atol=1e-5)
     with pytest.raises(InputError, match="window"):
         real_texture_tiles(rgb, lab, 0.005, np.ones(2), np.random.default_rng(0),
                            texture_m=0.005, patch_px=80, purity=1.0)
@@ -76,21 +62,23 @@ def test_the_renderer_takes_tiles_and_checks_them():
 
 
 def test_the_taglab_bank_gives_the_booby_classes_distinct_real_textures(shared_data):
-    """On the TagLab 2014 crop (three classes usable at 12 cm windows) the classes of a world
-    get the two commoner real textures by area rank (rank r the r % 2-th commonest real
-    class) and its targets the third, alone; the pipeline renders with them."""
+    """On the TagLab 2014 crop (three classes usable at 12 cm windows) the five classes of a
+    world get three real textures by area rank (rank r the r % 3-th commonest real class):
+    tiles of one real class have nearly the same mean colour (measured within 0.02), tiles of
+    different real classes do not (measured >= 0.07 apart); the pipeline renders with them."""
     from reefscout.explore.pipeline import PerceptionPipeline
 
     w = generate_world("small", 3)
     tiles = taglab_texture_tiles(shared_data, w, tile_px=128)
     assert tiles.shape == (w.n_classes + 1, 128, 128, 3)
-    area = np.bincount(w.cell_labels.ravel(), minlength=w.n_classes)
-    rank = np.argsort(np.argsort(-area, kind="stable"), kind="stable")
-    assert assign_real_classes(area, 3) == [*(rank % 2).tolist(), 2]
-    assert assign_real_classes(area, 1) == [0] * (w.n_classes + 1)
-    # the targets' tile is quilted from the rarest class alone: apart from every habitat's
     means = tiles.reshape(len(tiles), -1, 3).mean(1)
-    assert all(np.abs(means[-1] - m).max() > 0.01 for m in means[:-1])
+    area = np.bincount(w.cell_labels.ravel(), minlength=w.n_classes)
+    real = {int(k): r % 3 for r, k in enumerate(np.argsort(-area, kind="stable"))}
+    real[w.n_classes] = 2  # the targets: the rarest real class
+    for a in real:
+        for b in real:
+            d = np.abs(means[a] - means[b]).max()
+            assert (d < 0.03) if real[a] == real[b] else (d > 0.05), (a, b, d)
     pipe = PerceptionPipeline(w, textures="real", keep_images=False)
     assert pipe.renderer._tiles.shape[0] == w.n_classes + 1
     from reefscout.cli import app

@@ -7,10 +7,7 @@ window that the class fills to at least ``purity`` is a candidate, and a periodi
 ``tile_px x tile_px`` tile (the renderer wraps tiles) is laid out on a torus from random
 candidates, neighbouring patches cross-faded over ``overlap_px``.  The world's classes take the
 real classes in order of area (the commonest world class the commonest real class, and so
-on, cycling when the world has more classes), and the targets' tile the least common real
-class, which no world class then shares when the mosaic has more than one usable class: a
-target must look unlike the habitat it sits in, as a sea fan does unlike rock (sharing it, a
-cell of sea fans looked like a cell of the class that wore the same texture).
+on, cycling when the world has more classes), the targets' tile the least common real class.
 
 >>> tiles = taglab_texture_tiles(shared_data_dir(), world)        # doctest: +SKIP
 >>> Renderer(world, "coastal", textures=tiles)                    # doctest: +SKIP
@@ -113,24 +110,14 @@ def real_texture_tiles(rgb: np.ndarray, labels: np.ndarray, mosaic_px_m: float,
     if not usable:
         raise InputError(f"no {patch_px * texture_m:.2f} m window of the mosaic is "
                          f"{purity:.0%} one class")
-    pick = [usable[i] for i in assign_real_classes(class_area, len(usable))]
+    order = np.argsort(-np.asarray(class_area, float), kind="stable")
+    pick = [None] * len(order)
+    for rank, k in enumerate(order):
+        pick[k] = usable[rank % len(usable)]
+    pick.append(usable[-1])  # the targets: the least common usable real class
     return np.stack([quilt_tile(img, corners, g, tile_px=tile_px, patch_px=patch_px,
                                 overlap_px=overlap_px)
                      for (_, corners), g in zip(pick, rng.spawn(len(pick)), strict=True)])
-
-
-def assign_real_classes(class_area, n_real: int) -> list[int]:
-    """Which real class (``0`` the commonest of ``n_real``) each of a world's ``K`` classes
-    wears, by area rank (``class_area (K,)``), then the targets' (the last entry): the
-    habitats cycle over all real classes but the rarest, which is the targets' alone; with
-    one real class, everything wears it."""
-    n_real = positive_int(n_real, "n_real")
-    order = np.argsort(-np.asarray(class_area, float), kind="stable")
-    habitats = max(n_real - 1, 1)
-    out = [0] * len(order)
-    for rank, k in enumerate(order):
-        out[int(k)] = rank % habitats
-    return [*out, n_real - 1]
 
 
 def taglab_texture_tiles(data_dir, world, *, texture_m: float = 0.005, tile_px: int = 512,
