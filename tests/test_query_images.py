@@ -6,7 +6,6 @@ from dataclasses import asdict
 
 import numpy as np
 
-from reefscout.camera import Pose
 from reefscout.explore.mission import MissionConfig
 from reefscout.io.jpeg import decode_jpeg
 from reefscout.supervisor.live import LiveMission
@@ -29,13 +28,10 @@ def test_served_query_images_are_corrected_towards_the_true_colour(tmp_path):
     for _ in range(6):
         cell = tuple(int(rng.integers(0, s)) for s in live.world.grid.shape)
         raw, corrected = live._render(cell)
-        # the same frame again, for its truth (the render is seeded by mission and cell)
-        xy = live.world.grid.cell_to_world(np.array([cell]))[0]
-        z = float(live.world.seafloor_z(xy[None])[0]) + 2.5
-        f = live._renderer.render(Pose.look_down(float(xy[0]), float(xy[1]), z),
-                                  np.random.default_rng([mid, *cell]))
+        f = live.query_frame(cell)  # the same frame again, for its truth
         a, b = decode_jpeg(raw), decode_jpeg(corrected)
         assert a.shape == b.shape == f.truth.J.shape
+        assert np.abs(a - f.image).mean() < 0.03  # the frame sent (JPEG error: 0.012-0.016)
         raw_err.append(_median_angle_deg(a, f.truth.J, f.valid))
         corr_err.append(_median_angle_deg(b, f.truth.J, f.valid))
     store.close()

@@ -401,9 +401,11 @@ class LiveMission:
         with self._render_lock:
             return self._render_unlocked(cell)
 
-    def _render_unlocked(self, cell) -> tuple[bytes, bytes]:
+    def query_frame(self, cell):
+        """The rendered :class:`~reefscout.frame.Frame` (truth included) a query about ``cell``
+        sends: looking down from 2.5 m over the cell, seeded by mission and cell, so the same
+        cell always gives the same image."""
         from ..camera import CameraIntrinsics, Pose
-        from ..io.jpeg import encode_jpeg
 
         if self._renderer is None:
             from ..color import DeepSeeColor, DSCConfig
@@ -414,8 +416,13 @@ class LiveMission:
             self._dsc = DeepSeeColor(DSCConfig(n_samples=QUERY_DSC_SAMPLES))
         xy = self.world.grid.cell_to_world(np.array([cell]))[0]
         z = float(self.world.seafloor_z(xy[None])[0]) + 2.5
-        frame = self._renderer.render(Pose.look_down(float(xy[0]), float(xy[1]), z),
-                                      np.random.default_rng([self.mid, *cell]))
+        return self._renderer.render(Pose.look_down(float(xy[0]), float(xy[1]), z),
+                                     np.random.default_rng([self.mid, *cell]))
+
+    def _render_unlocked(self, cell) -> tuple[bytes, bytes]:
+        from ..io.jpeg import encode_jpeg
+
+        frame = self.query_frame(cell)
         first, later = QUERY_DSC_ITERS
         corr = self._dsc.update(frame, iters=later if self._dsc.n_updates else first)
         return (encode_jpeg(frame.image, 50_000).data,
