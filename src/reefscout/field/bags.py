@@ -26,6 +26,7 @@ they become frames.  World frame: the pose topics' (ENU by REP 103: x east, y no
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass, field
@@ -538,12 +539,10 @@ class BagSource:
             self.report.t0_s = t
         ts = t - self.report.t0_s
         camera = self._camera
-
-        def decode() -> Frame:
-            return self._decode(t, ts, img, depth, des, pose, camera, altitude)
-
         return FrameRecord(ts, pose, camera.intrinsics if camera is not None else None,
-                           f"{self.image_topic} @ {t:.6f}", decode)
+                           f"{self.image_topic} @ {t:.6f}",
+                           functools.partial(self._decode, t, ts, img, depth, des, pose, camera,
+                                             altitude))
 
     def _decode(self, t: float, ts: float, img: tuple, depth: tuple | None, des, pose: Pose,
                 camera: CameraModel | None, altitude: float | None) -> Frame:
