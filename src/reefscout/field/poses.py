@@ -121,16 +121,13 @@ class PoseTrack:
         gap = 0.0 if i == 0 else min(t - ts[i - 1], ts[i] - t)
         if gap > self.tolerance_s:
             return None
-        j = min(max(i - 1, 0), len(ts) - 2) if ts[i] != t else min(i, len(ts) - 2)
-        t0, t1 = ts[j], ts[j + 1]
-        p0, p1 = self.positions_m[j], self.positions_m[j + 1]
-        if t == t0:
-            pos, q = p0.copy(), self.quaternions_xyzw[j]
-        elif t == t1:
-            pos, q = p1.copy(), self.quaternions_xyzw[j + 1]
-        else:
+        if ts[i] == t:  # a sample's own stamp: the sample
+            pos, q = self.positions_m[i].copy(), self.quaternions_xyzw[i]
+        else:  # between samples i - 1 and i
+            t0, t1 = ts[i - 1], ts[i]
+            p0, p1 = self.positions_m[i - 1], self.positions_m[i]
             pos = (p1 - p0) / (t1 - t0) * (t - t0) + p0  # numpy.interp's formula
-            q = _slerp(self.quaternions_xyzw[j], self.quaternions_xyzw[j + 1],
+            q = _slerp(self.quaternions_xyzw[i - 1], self.quaternions_xyzw[i],
                        (t - t0) / (t1 - t0))
         return Pose(_orthonormal(_quat_matrix(q)), pos)
 
