@@ -91,8 +91,7 @@ def _choice(value: str, name: str, allowed: tuple[str, ...]) -> str:
 def _depth_kind(depth_kind: str, hfov: float) -> str:
     from .._validate import positive_float
 
-    if depth_kind not in ("range", "z"):
-        raise InputError(f"--depth-kind {depth_kind!r}; expected 'range' or 'z'")
+    _choice(depth_kind, "--depth-kind", ("range", "z"))
     if not 0 < positive_float(hfov, "--hfov") < 180:
         raise InputError(f"--hfov {hfov}; expected a field of view in (0, 180) degrees")
     return depth_kind
