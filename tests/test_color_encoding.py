@@ -16,7 +16,7 @@ from reefscout.color.scenes import oblique_range
 from reefscout.errors import ConfigError, DTypeError, InputError, ValueRangeError
 from reefscout.io import load_image, save_range
 from reefscout.water import water_type
-from tests.test_color import smooth_colour_image
+from reefscout.world.fields import smooth_colour_image
 
 
 def test_srgb_closed_form_points():
@@ -26,8 +26,11 @@ def test_srgb_closed_form_points():
     y = np.array([0.0, 0.0031308, 0.2140411, 1.0], np.float32)
     np.testing.assert_allclose(linear_to_srgb(y), [0.0, 0.0031308 * 12.92, 0.5, 1.0],
                                rtol=1e-5, atol=1e-7)
-    # the two pieces meet (the curve is continuous at the knee)
-    np.testing.assert_allclose(0.04045 / 12.92, (0.09545 / 1.055) ** 2.4, rtol=1e-4)
+    # the two pieces meet: just below and above each knee the values agree
+    knee = np.array([0.04045 - 1e-6, 0.04045 + 1e-6], np.float32)
+    np.testing.assert_allclose(*srgb_to_linear(knee), rtol=1e-3)
+    knee = np.array([0.0031308 - 1e-7, 0.0031308 + 1e-7], np.float32)
+    np.testing.assert_allclose(*linear_to_srgb(knee), rtol=1e-3)
     assert srgb_to_linear(np.float32(2.0)) == 1.0  # clipped, never above 1
 
 
