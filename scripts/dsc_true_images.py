@@ -28,21 +28,15 @@ import cv2
 import numpy as np
 
 from reefscout.color import DeepSeeColor, DSCConfig
-from reefscout.color.metrics import gray_angular_error_deg, mae
+from reefscout.color.metrics import mae, patch_angular_errors, rgb_angle_deg
 from reefscout.color.scenes import make_scene
 from reefscout.data import shared_data_dir
 from reefscout.io import load_frame, load_image
-from reefscout.world.fields import gaussian_random_field
+from reefscout.world.fields import smooth_colour_image
 
 
 def _read(path: Path) -> np.ndarray:
     return cv2.cvtColor(cv2.imread(str(path), cv2.IMREAD_COLOR), cv2.COLOR_BGR2RGB)
-
-
-def _smooth(shape, rng) -> np.ndarray:
-    g = [gaussian_random_field(shape, 1.0, 12.0, r) for r in rng.spawn(4)]
-    J = np.stack([0.5 + 0.18 * (0.7 * g[0] + 0.5 * g[c + 1]) for c in range(3)], -1)
-    return np.clip(J, 0.02, 0.98).astype(np.float32)
 
 
 def true_images(which: str) -> dict[str, np.ndarray]:
@@ -55,7 +49,7 @@ def true_images(which: str) -> dict[str, np.ndarray]:
     tag = load_image(shared_data_dir() / "taglab" / "2014_RGB_cropped_2.png")
     h = tag.shape[0] // 2
     if which == "dev":
-        sm = _smooth((360, 480), np.random.default_rng(5))
+        sm = smooth_colour_image((360, 480), np.random.default_rng(5))
         return {"taglab_top": tag[:h], "grey_smooth": sm,
                 "warm_smooth": np.clip(sm * np.array([1.25, 0.95, 0.65], np.float32), 0, 1),
                 "chelsea": _read(sk / "chelsea.png")}
@@ -69,27 +63,27 @@ def true_images(which: str) -> dict[str, np.ndarray]:
                                   / "grace_hopper.jpg")}
 
 
-def _angles(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    na, nb = np.linalg.norm(a, axis=1), np.linalg.norm(b, axis=1)
-    c = (a * b).sum(1) / np.maximum(na * nb, 1e-12)
-    return np.degrees(np.arccos(np.clip(c, -1, 1)))
-
-
 def run(which: str, config: DSCConfig, waters: list[str]) -> list[dict]:
     rows = []
+
+    def row(water: str, image: str, J, truth, valid=None, patches=None) -> None:
+        v = np.ones(truth.shape[:2], bool) if valid is None else valid
+        rows.append({"water": water, "image": image, "mae": mae(J, truth, valid),
+                     "patch_angle_deg": (float(patch_angular_errors(J, patches).mean())
+                                         if patches else float("nan")),
+                     "median_angle_deg": float(np.median(rgb_angle_deg(J[v], truth[v])))})
+        r = rows[-1]
+        print(f"  {water:8s} {image:16s} patches {r['patch_angle_deg']:5.1f} deg"
+              f"  median {r['median_angle_deg']:5.1f} deg  MAE {r['mae']:.3f}", flush=True)
+
+    images = true_images(which)
     for wname in waters:
-        for name, im in true_images(which).items():
+        for name, im in images.items():
             sc = make_scene(im, wname, np.random.default_rng(1), shape=(432, 648), near_m=0.8,
                             far_m=8.0)
             d = DeepSeeColor(config, rng=np.random.default_rng(0)).fit(sc.image, sc.range_m,
                                                                        iters=800)
-            J = d.correct(sc.image, sc.range_m).J
-            rows.append({"water": wname, "image": name, "mae": mae(J, sc.J),
-                         "patch_angle_deg": float(np.mean(
-                             [gray_angular_error_deg(J[m].mean(0)[None])[0]
-                              for m in sc.patches])),
-                         "median_angle_deg": float(np.median(_angles(J.reshape(-1, 3),
-                                                                     sc.J.reshape(-1, 3))))})
+            row(wname, name, d.correct(sc.image, sc.range_m).J, sc.J, patches=sc.patches)
         if which == "fresh":
             from reefscout.water import water_type
 
@@ -103,14 +97,8 @@ def run(which: str, config: DSCConfig, waters: list[str]) -> list[dict]:
                 I = (np.round(np.clip(I, 0, 1) * 255) / 255).astype(np.float32)
                 d = DeepSeeColor(config, rng=np.random.default_rng(0)).fit(
                     I, f.range_m, valid=f.valid, iters=800)
-                J = d.correct(I, f.range_m, valid=f.valid).J
-                v = f.valid
-                rows.append({"water": wname, "image": f"seathru_{fid}", "mae": mae(J, f.image, v),
-                             "patch_angle_deg": float("nan"),
-                             "median_angle_deg": float(np.median(_angles(J[v], f.image[v])))})
-        for r in rows[-(len(true_images(which)) + 2 * (which == "fresh")):]:
-            print(f"  {r['water']:8s} {r['image']:16s} patches {r['patch_angle_deg']:5.1f} deg"
-                  f"  median {r['median_angle_deg']:5.1f} deg  MAE {r['mae']:.3f}", flush=True)
+                row(wname, f"seathru_{fid}", d.correct(I, f.range_m, valid=f.valid).J,
+                    f.image, valid=f.valid)
     return rows
 
 

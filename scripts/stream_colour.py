@@ -23,16 +23,8 @@ import numpy as np
 
 from reefscout.camera import CameraIntrinsics
 from reefscout.color import DeepSeeColor, DSCConfig
+from reefscout.color.metrics import rgb_angle_deg
 from reefscout.world import Renderer, generate_world, survey_trajectory
-
-
-def angle_deg(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Angle between RGB vectors ``(n, 3)``, degrees (0 where either is black)."""
-    na, nb = np.linalg.norm(a, axis=1), np.linalg.norm(b, axis=1)
-    ok = (na > 1e-6) & (nb > 1e-6)
-    c = np.ones(len(a))
-    c[ok] = (a[ok] * b[ok]).sum(1) / (na[ok] * nb[ok])
-    return np.degrees(np.arccos(np.clip(c, -1, 1)))
 
 
 def run(world_seed: int, frames: int, calibration_frames: int = 10, iters: int = 300,
@@ -52,8 +44,8 @@ def run(world_seed: int, frames: int, calibration_frames: int = 10, iters: int =
         est, true = J[v], f.truth.J[v]
         inside = (true > 0.02) & (true < 0.98)
         clipped = (((est <= 0) | (est >= 1)) & inside).any(1)
-        rows.append({"frame": i, "median_angle_deg": float(np.median(angle_deg(est, true))),
-                     "raw_median_angle_deg": float(np.median(angle_deg(f.image[v], true))),
+        rows.append({"frame": i, "median_angle_deg": float(np.median(rgb_angle_deg(est, true))),
+                     "raw_median_angle_deg": float(np.median(rgb_angle_deg(f.image[v], true))),
                      "clipped_fraction": float(clipped.mean()),
                      "mean_range_m": float(f.range_m[v].mean())})
     return rows

@@ -101,7 +101,7 @@ def test_color_commands(tmp_path, rng):
 
     from reefscout.color.scenes import make_scene
     from reefscout.io import save_range
-    from tests.test_color import smooth_colour_image
+    from reefscout.world.fields import smooth_colour_image
 
     sc = make_scene(smooth_colour_image((90, 120), rng), "hard", rng)
     cv2.imwrite(str(tmp_path / "i.png"), (sc.image[..., ::-1] * 255).round().astype(np.uint8))

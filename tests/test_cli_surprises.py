@@ -73,7 +73,7 @@ def test_written_atomically_leaves_nothing_on_failure(tmp_path):
 
 def _scene(tmp_path, rng, n=2, *, ranges=None):
     from reefscout.color.scenes import make_scene
-    from tests.test_color import smooth_colour_image
+    from reefscout.world.fields import smooth_colour_image
 
     sc = make_scene(smooth_colour_image((48, 64), rng), "hard", rng)
     (tmp_path / "imgs").mkdir()

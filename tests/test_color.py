@@ -15,20 +15,19 @@ from reefscout.color.losses import (
     saturation_loss,
     variation_loss,
 )
-from reefscout.color.metrics import gray_angular_error_deg, mae, patch_angular_errors, psnr
+from reefscout.color.metrics import (
+    gray_angular_error_deg,
+    mae,
+    patch_angular_errors,
+    psnr,
+    rgb_angle_deg,
+)
 from reefscout.color.model import attenuation, backscatter, cged, ged
 from reefscout.color.sampling import stratified_sample
 from reefscout.color.scenes import make_scene, oblique_range
 from reefscout.errors import ConfigError, InputError, ShapeError, ValueRangeError
 from reefscout.world import WATER_TYPES, SensorNoise
-from reefscout.world.fields import gaussian_random_field
-
-
-def smooth_colour_image(shape, rng, mean=0.5, amp=0.18):
-    """A 'natural-like' J: three correlated smooth random fields around a gray mean."""
-    g = [gaussian_random_field(shape, 1.0, 12.0, r) for r in rng.spawn(4)]
-    J = np.stack([mean + amp * (0.7 * g[0] + 0.5 * g[c + 1]) for c in range(3)], -1)
-    return np.clip(J, 0.02, 0.98).astype(np.float32)
+from reefscout.world.fields import smooth_colour_image
 
 
 def test_ged_closed_form_and_gradients():
@@ -325,3 +324,12 @@ def test_adam_refuses_impossible_settings():
             Adam([p], **kw)
     with pytest.raises(ValueError, match="empty"):
         Adam([])
+
+
+def test_rgb_angle_against_closed_forms():
+    a = np.array([[1.0, 0, 0], [0.2, 0.4, 0.6], [0.3, 0.3, 0.3], [0, 0, 0]])
+    b = np.array([[0, 1.0, 0], [0.1, 0.2, 0.3], [0.3, 0.3, 0.0], [0.5, 0.1, 0.2]])
+    np.testing.assert_allclose(rgb_angle_deg(a, b), [90.0, 0.0, math.degrees(math.acos(
+        2 / math.sqrt(6))), 0.0], atol=1e-6)  # orthogonal, scaled, grey vs yellow, black
+    with pytest.raises(ShapeError):
+        rgb_angle_deg(a, b[:, :2])

@@ -7,7 +7,7 @@ import numpy as np
 from .._validate import as_array
 from ..errors import ShapeError
 
-__all__ = ["gray_angular_error_deg", "mae", "patch_angular_errors", "psnr"]
+__all__ = ["gray_angular_error_deg", "mae", "patch_angular_errors", "psnr", "rgb_angle_deg"]
 
 
 def gray_angular_error_deg(rgb: np.ndarray) -> np.ndarray:
@@ -31,6 +31,19 @@ def patch_angular_errors(image: np.ndarray, patches: list[np.ndarray]) -> np.nda
             raise ShapeError(f"patch mask {m.shape} does not match the image {img.shape[:2]}")
         out.append(float(gray_angular_error_deg(img[m].mean(0))))
     return np.array(out)
+
+
+def rgb_angle_deg(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Angle in degrees between the colours of ``a`` and ``b`` (``(..., 3)`` each, pixel by
+    pixel): the per-pixel colour error against a true image; 0 where either is black."""
+    x = as_array(a, "a").astype(np.float64)
+    y = as_array(b, "b").astype(np.float64)
+    if x.shape != y.shape or x.shape[-1:] != (3,):
+        raise ShapeError(f"colours of shapes {x.shape} and {y.shape}; expected equal (..., 3)")
+    na, nb = np.linalg.norm(x, axis=-1), np.linalg.norm(y, axis=-1)
+    ok = (na > 1e-6) & (nb > 1e-6)
+    c = np.where(ok, (x * y).sum(-1) / np.where(ok, na * nb, 1.0), 1.0)
+    return np.degrees(np.arccos(np.clip(c, -1, 1)))
 
 
 def mae(a: np.ndarray, b: np.ndarray, mask: np.ndarray | None = None) -> float:

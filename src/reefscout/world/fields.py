@@ -15,7 +15,7 @@ from .._stats import norm_ppf
 from .._validate import positive_float, positive_int
 
 __all__ = ["empirical_correlation", "gaussian_random_field", "indicator_correlation",
-           "squared_exponential"]
+           "smooth_colour_image", "squared_exponential"]
 
 
 def squared_exponential(r_m: np.ndarray, length_m: float) -> np.ndarray:
@@ -85,3 +85,13 @@ def indicator_correlation(rho: np.ndarray, p: float) -> np.ndarray:
         joint = multivariate_normal(mean=[0, 0], cov=[[1, r], [r, 1]]).cdf([-t, -t])
         out[i] = (joint - p * p) / (p * (1 - p))
     return out
+
+
+def smooth_colour_image(shape: tuple[int, int], rng: np.random.Generator, mean: float = 0.5,
+                        amp: float = 0.18) -> np.ndarray:
+    """A natural-looking true colour ``J (rows, cols, 3)`` float32 in [0.02, 0.98]: three
+    correlated smooth random fields (correlation length 12 pixels) around a grey ``mean``,
+    for colour-correction scenes with known truth."""
+    g = [gaussian_random_field(shape, 1.0, 12.0, r) for r in rng.spawn(4)]
+    J = np.stack([mean + amp * (0.7 * g[0] + 0.5 * g[c + 1]) for c in range(3)], -1)
+    return np.clip(J, 0.02, 0.98).astype(np.float32)
