@@ -11,6 +11,8 @@ frames 320 x 240 at 2.5 m, coastal water, as in the pipeline).
     python scripts/stream_colour.py                  # world seed 2023, 120 frames
     python scripts/stream_colour.py --world-seed 31 --frames 200 --json out.json
     python scripts/stream_colour.py --world-seed 31 --frames 80 --intensity brightness
+    python scripts/stream_colour.py --world-seed 5151 --frames 80 --intensity brightness \
+        --residual envelope
 """
 
 from __future__ import annotations
@@ -58,8 +60,11 @@ def main() -> int:
     ap.add_argument("--json")
     ap.add_argument("--intensity", choices=("channel", "brightness"), default="channel",
                     help="DSCConfig.intensity (docs/guide/color.md)")
+    ap.add_argument("--residual", choices=("subtract", "envelope"), default="subtract",
+                    help="DSCConfig.residual (docs/guide/color.md)")
     a = ap.parse_args()
-    rows = run(a.world_seed, a.frames, config=DSCConfig(intensity=a.intensity))
+    rows = run(a.world_seed, a.frames,
+               config=DSCConfig(intensity=a.intensity, residual=a.residual))
     ang = np.array([r["median_angle_deg"] for r in rows])
     raw = np.array([r["raw_median_angle_deg"] for r in rows])
     clip = np.array([r["clipped_fraction"] for r in rows])
