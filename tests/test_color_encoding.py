@@ -116,3 +116,36 @@ def test_color_correct_linearises_an_srgb_image(tmp_path, rng):
     assert res.exit_code == 0, res.output
     saved = json.loads((tmp_path / "o" / "parameters.json").read_text())["config"]
     assert (saved["residual"], saved["intensity"]) == ("envelope", "brightness")
+
+
+def test_survey_map_corrects_srgb_frames_in_linear_light(rng):
+    """``survey map --encoding srgb``'s colour step (:func:`correct_frame` after
+    :func:`_calibrate`, both linearising) lands nearer the encoded true colour than fitting
+    the encoded values as if linear, and its output stays sRGB-encoded in [0, 1]."""
+    from reefscout.experiments.survey_map import _calibrate, correct_frame
+    from reefscout.frame import Frame
+
+    frames, truth = [], []
+    for _ in range(3):
+        J, z = _scene(rng, (90, 120))
+        I = np.clip(water_type("hard").form_image(J, z), 0, 1).astype(np.float32)
+        frames.append(Frame.from_arrays(linear_to_srgb(I), z.astype(np.float32)))
+        truth.append(linear_to_srgb(J.astype(np.float32)))
+    err = {}
+    for srgb in (False, True):
+        dsc = _calibrate(frames, 300, srgb=srgb)
+        out = [correct_frame(dsc, f, srgb=srgb) for f in frames]
+        assert all(o.dtype == np.float32 and o.min() >= 0 and o.max() <= 1 for o in out)
+        err[srgb] = np.mean([np.abs(o - t).mean() for o, t in zip(out, truth, strict=True)])
+    assert err[True] < 0.7 * err[False], err
+
+
+def test_survey_map_refuses_an_unknown_encoding_before_any_work(tmp_path):
+    from reefscout.experiments.survey_map import map_survey
+
+    with pytest.raises(InputError, match="encoding"):
+        map_survey(object(), tmp_path / "out", encoding="gamma")
+    assert not (tmp_path / "out").exists()
+    res = CliRunner().invoke(app, ["survey", "map", str(tmp_path / "missing.bag"), "-o",
+                                   str(tmp_path / "o"), "--encoding", "gamma"])
+    assert isinstance(res.exception, InputError) and "--encoding" in str(res.exception)

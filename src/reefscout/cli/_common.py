@@ -165,6 +165,11 @@ def parse_prior(text: str | None) -> tuple[float, float]:
     return MissionConfig.prior if pair is None else pair
 
 
+ENCODING_HELP = ("How the image stores intensities: 'linear' (reefscout's renders, raw "
+                 "conversions) or 'srgb' (a camera's JPEG/PNG: linearised before the fit, the "
+                 "corrected image encoded back).")
+
+
 def parse_one(text: str, allowed, what: str) -> str:
     """Exactly one item of a comma-separated option (``allowed`` None: anything)."""
     items = [t.strip() for t in text.split(",") if t.strip()]

@@ -9,7 +9,7 @@ import numpy as np
 import typer
 
 from ..errors import InputError
-from ._common import console, progress_bar
+from ._common import ENCODING_HELP, console, progress_bar
 
 color_app = typer.Typer(help="Underwater colour correction (DeepSeeColor, thesis ch. 4).",
                         no_args_is_help=True)
@@ -60,9 +60,6 @@ def _frame(image: Path, range_map: Path, *, resample: bool, depth_kind: str, hfo
                              resample="nearest" if resample else None)
 
 
-ENCODING_HELP = ("How the image stores intensities: 'linear' (reefscout's renders, raw "
-                 "conversions) or 'srgb' (a camera's JPEG/PNG: linearised before the fit, the "
-                 "corrected image encoded back).")
 INTENSITY_HELP = ("The exposure and balance term of Eq. (4.2.9): 'channel' (every channel's mean "
                   "to 0.5, a grey-world balance: the thesis) or 'brightness' (only their mean; "
                   "the balance left to the physics: better where the scene is not grey on "

@@ -9,7 +9,7 @@ from pathlib import Path
 import typer
 
 from ..errors import InputError
-from ._common import console, parse_origin, progress_bar
+from ._common import ENCODING_HELP, console, parse_one, parse_origin, progress_bar
 
 survey_app = typer.Typer(help="Your own survey: ROS 1/2 bags, or an image folder with a "
                          "navigation CSV.", no_args_is_help=True)
@@ -163,6 +163,7 @@ def survey_map(
                               "Foxglove."),
     vocab: Path | None = typer.Option(None, help="ORB vocabulary (`reefscout vocab build`; "
                                       "default the shipped one)."),
+    encoding: str = typer.Option("linear", help=ENCODING_HELP),
     seed: int = typer.Option(0),
 ) -> None:
     """Map a survey: DeepSeeColor and the online topic model over every frame; writes the
@@ -171,9 +172,11 @@ def survey_map(
 
     Example: reefscout survey map dive.bag -o maps/dive
     """
+    from ..color.encoding import ENCODINGS
     from ..experiments.survey_map import map_survey
     from ..semantics.vocabulary import load_vocabulary
 
+    encoding = parse_one(encoding, ENCODINGS, "--encoding")
     src = _open(source, reader)
     geo = parse_origin(origin)
     if geo is not None and src.geo.is_geographic:
@@ -185,6 +188,7 @@ def survey_map(
                             calibration_frames=calibration_frames, color_correct=not raw,
                             seed=seed, mcap=mcap, geo=geo,
                             vocabulary=load_vocabulary(vocab) if vocab else None,
+                            encoding=encoding,
                             progress=lambda d, t: prog.update(task, completed=d, total=t))
     meta = json.loads((folder / "meta.json").read_text())
     console.print(f"{src.report.summary()}; {meta['topics']} topics")

@@ -62,7 +62,8 @@ def map_survey(source, out: str | Path, *, cell_m: float = 0.5, calibration_fram
                calibration_iters: int = 300, sweeps: int = 8, k_max: int = 8,
                color_correct: bool = True, seed: int = 0, checkpoint_every: int = 100,
                mcap: bool = True, geo=None, work_width: int | None = 640, vocabulary=None,
-               max_words: int = 2_000_000, progress: Callable[[int, int], None] | None = None,
+               max_words: int = 2_000_000, encoding: str = "linear",
+               progress: Callable[[int, int], None] | None = None,
                stop_after: int | None = None) -> Path:
     """Map ``source`` (an :func:`~reefscout.field.open_survey` reader) into ``out``.
 
@@ -74,17 +75,25 @@ def map_survey(source, out: str | Path, *, cell_m: float = 0.5, calibration_fram
     vocabulary (default the shipped one); ``max_words``: live words the topic model keeps
     (:class:`~reefscout.semantics.TopicModelConfig`; older cells' words are frozen into
     counts beyond it, so memory does not grow with the survey's length; 0: keep all);
+    ``encoding``: what the frames' values are, "linear" light (reefscout's renders) or
+    "srgb" (a camera's JPEG/PNG): with "srgb" DeepSeeColor fits and corrects the linearised
+    frames (the formation model adds linear light) and the corrected frames are encoded back
+    before the topic model, the previews and the MCAP (:func:`correct_frame`);
     ``progress(done, total)`` after each
     frame; ``stop_after``: stop (with a checkpoint) after this many frames, as an
     interruption would (for tests).
     """
     from ..color import DeepSeeColor
+    from ..color.encoding import ENCODINGS
     from ..field.foxglove_out import FoxgloveLog
     from ..field.geojson import coordinates, write_geojson
     from ..field.geotiff import write_map_geotiffs
     from ..io import save_semantic_map
     from ..semantics import TopicModel, TopicModelConfig
 
+    if encoding not in ENCODINGS:
+        raise InputError(f"encoding={encoding!r}; expected one of {', '.join(ENCODINGS)}")
+    srgb = encoding == "srgb"
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     geo = geo or source.geo
@@ -93,7 +102,7 @@ def map_survey(source, out: str | Path, *, cell_m: float = 0.5, calibration_fram
               "calibration_iters": calibration_iters, "sweeps": sweeps, "k_max": k_max,
               "color_correct": color_correct, "seed": seed, "grid": grid.to_dict(),
               "max_words": max_words,
-              "work_width": work_width,
+              "work_width": work_width, "encoding": encoding,
               "vocabulary": None if vocabulary is None else
               hashlib.sha256(vocabulary.centres.tobytes()).hexdigest()[:16]}
     info = source.info()
@@ -140,9 +149,7 @@ def map_survey(source, out: str | Path, *, cell_m: float = 0.5, calibration_fram
     def add(f: Frame) -> None:
         t1 = time.perf_counter()
         if color_correct:
-            with torch_threads(1):
-                J = np.clip(dsc.correct(f.image, f.range_m, valid=f.valid).J, 0, 1)
-            J = J.astype(np.float32)
+            J = correct_frame(dsc, f, srgb=srgb)
         else:
             J = f.image
         t2 = time.perf_counter()
@@ -169,7 +176,7 @@ def map_survey(source, out: str | Path, *, cell_m: float = 0.5, calibration_fram
             if color_correct and dsc is None:
                 calib.append(f)
                 if len(calib) >= calibration_frames or n == total:
-                    dsc = _calibrate(calib, calibration_iters)
+                    dsc = _calibrate(calib, calibration_iters, srgb=srgb)
                     for g in calib:
                         add(g)
                     calib = []
@@ -188,7 +195,7 @@ def map_survey(source, out: str | Path, *, cell_m: float = 0.5, calibration_fram
                     return out
             t_read = time.perf_counter()
         if calib:  # fewer frames than the calibration wants: fit on what there is
-            dsc = _calibrate(calib, calibration_iters)
+            dsc = _calibrate(calib, calibration_iters, srgb=srgb)
             for g in calib:
                 add(g)
     except BaseException:
@@ -309,11 +316,30 @@ def _at_width(f: Frame, width: int | None) -> Frame:
     return Frame(img.astype(np.float32), r, r > 0, f.pose, K, f.timestamp_s)
 
 
-def _calibrate(frames: list[Frame], iters: int):
+def _linear(f: Frame, srgb: bool) -> np.ndarray:
+    from ..color.encoding import srgb_to_linear
+
+    return srgb_to_linear(f.image) if srgb else f.image
+
+
+def correct_frame(dsc, f: Frame, *, srgb: bool = False) -> np.ndarray:
+    """``(H, W, 3)`` float32 in [0, 1]: ``f``'s image corrected by the fitted ``dsc``
+    (Eq. 4.2.8); with ``srgb`` the image is linearised first and the result encoded back
+    (IEC 61966-2-1), so it stays in the frame's own encoding."""
+    from ..color.encoding import linear_to_srgb
+
+    with torch_threads(1):
+        J = np.clip(dsc.correct(_linear(f, srgb), f.range_m, valid=f.valid).J, 0, 1)
+    J = J.astype(np.float32)
+    return linear_to_srgb(J).astype(np.float32) if srgb else J
+
+
+def _calibrate(frames: list[Frame], iters: int, *, srgb: bool = False):
+    """DeepSeeColor fitted on ``frames`` pooled (linearised first with ``srgb``)."""
     from ..color import DeepSeeColor
 
     dsc = DeepSeeColor()
     with torch_threads(1):
-        dsc.fit([f.image for f in frames], [f.range_m for f in frames], iters=iters,
+        dsc.fit([_linear(f, srgb) for f in frames], [f.range_m for f in frames], iters=iters,
                 valid=[f.valid for f in frames])
     return dsc
