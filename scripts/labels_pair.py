@@ -6,7 +6,10 @@ against run B's baselines, as paired differences with 95 % intervals over the wo
         docs/results/answer-rule/booby-image
 
 Gains are ``100 (found - survey) / mean(survey)`` in %, as ``mission reproduce labels``
-writes them; both runs must have flown the same world seeds, start cells and survey.
+writes them; both runs must have flown the same world seeds, start cells and survey.  Arms
+flown by one run only are left out, except that run B's EBRM is set against run A's
+baselines where B flew none (right where B's change touches only EBRM, e.g. an EBRM-only
+option: the baselines' missions do not depend on it).
 """
 
 from __future__ import annotations
@@ -43,12 +46,15 @@ def main(a: str, b: str) -> int:
     ra, arms = _read(Path(a))
     rb, arms_b = _read(Path(b))
     key = [(r["world_seed"], r["mission"], r["survey"]) for r in ra]
-    if key != [(r["world_seed"], r["mission"], r["survey"]) for r in rb] or arms != arms_b:
-        raise SystemExit("the two runs did not fly the same worlds, start cells and arms")
+    if key != [(r["world_seed"], r["mission"], r["survey"]) for r in rb]:
+        raise SystemExit("the two runs did not fly the same worlds and start cells")
+    common = [arm for arm in arms_b if arm in arms]
+    if not common:
+        raise SystemExit("the two runs flew no arm in common")
     scale = float(np.mean([float(r["survey"]) for r in ra]))
     worlds = sorted({int(r["world_seed"]) for r in ra})
     ga = {arm: _per_world(ra, arm, scale) for arm in arms}
-    gb = {arm: _per_world(rb, arm, scale) for arm in arms}
+    gb = {arm: _per_world(rb, arm, scale) for arm in arms_b}
 
     def vec(g, arm):
         return np.array([g[arm][w] for w in worlds])
@@ -57,14 +63,15 @@ def main(a: str, b: str) -> int:
           "survey (%); paired differences in points, 95 % over worlds\n")
     print("| arm | A | B | B - A | B: vs Most Recent | B: vs Sem. Div. |")
     print("|---|---|---|---|---|---|")
-    for arm in arms:
+    for arm in common:
         line = f"| {arm} | {_fmt(vec(ga, arm))} | {_fmt(vec(gb, arm))} | " \
                f"{_fmt(vec(gb, arm) - vec(ga, arm))} |"
         if arm.startswith("ebrm/"):
             rest = arm.split("/", 1)[1]
             for other in ("recent", "diversity"):
                 o = f"{other}/{rest}"
-                line += f" {_fmt(vec(gb, arm) - vec(gb, o))} |" if o in gb else " |"
+                base = gb if o in gb else ga if o in ga else None  # B's, else A's
+                line += f" {_fmt(vec(gb, arm) - vec(base, o))} |" if base else " |"
         else:
             line += " | |"
         print(line)

@@ -713,6 +713,40 @@ def test_queries_are_valued_where_the_robot_will_be_when_their_label_arrives(sma
     assert len(v.keep) and np.array_equal(v.keep, m._rest_of_hotspot())
 
 
+def test_first_query_waits_out_the_survey_without_losing_a_label(small_world):
+    """``first_query="survey"``: the first query goes out at ``t_end - n (transfer + one
+    diagonal step)``, ``n = floor(t_end / transfer)`` (``t_end`` the coarse survey's end,
+    walked by hand here), and as many labels arrive before the survey ends as sending at
+    t = 0 gives; on a link fast enough that the margin eats the slack it is sent at once."""
+    from reefscout.errors import ConfigError
+
+    with pytest.raises(ConfigError, match="first_query"):
+        MissionConfig(first_query="later")
+    cell_s = small_world.grid.cell_m / 0.5
+    for bps in (2000, 13_200):
+        runs = {}
+        for first in ("asap", "survey"):
+            m = make_mission(small_world, MissionConfig(duration_s=900, bandwidth_bps=bps,
+                                                        selector="recent",
+                                                        first_query=first),
+                             np.random.default_rng(2))
+            path = np.vstack([[m.pos], m.stage1[:m.t1_idx]])
+            t_end = cell_s * np.hypot(*np.diff(path, axis=0).T).sum()
+            while not m.stage2:
+                assert m.step()
+            runs[first] = (m.queries, t_end)
+        (fast, t_end), (held, _) = runs["asap"], runs["survey"]
+        transfer = 400_000 / bps
+        n = int(t_end // transfer)
+        expect = max(t_end - n * (transfer + np.sqrt(2) * cell_s), 0.0)
+        assert fast[0]["sent_s"] == 0.0
+        # sent at the first step at or after the hold (a step lasts at most a diagonal)
+        assert expect <= held[0]["sent_s"] < expect + np.sqrt(2) * cell_s + 1e-9
+        before = [sum(q.get("label_s", np.inf) <= t_end for q in qs) for qs in (fast, held)]
+        assert before[0] == before[1] == n >= 1, (bps, before, n)
+    assert expect == 0.0  # 13.2 kbit/s: 30 s transfers, the step margin exceeds the slack
+
+
 def test_image_scale_targets_match_a_brute_force_window_count(small_world):
     """Sec. 6.5.1's labels: a location is a target when fans cover >= 5 % of its image."""
     from scipy import ndimage

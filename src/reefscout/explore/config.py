@@ -103,6 +103,12 @@ class MissionConfig:
     #: of applying Eqs. (6.4.21)-(6.4.22) once with the distribution the image had when its
     #: label arrived (topics drift as the model refines); a fixed map is unaffected
     relabel: bool = False
+    #: when the first query may go out.  "asap": whenever the link is idle (Alg. 2), so at
+    #: t = 0 the first image, the only one there is.  "survey": during the coarse survey,
+    #: which no label can change (Sec. 6.4.4's stage 1 is fixed), hold the first query as
+    #: long as that costs no label arriving before the survey ends: the same number arrive
+    #: by then, each chosen among more images (docs/labels.md)
+    first_query: str = "asap"
 
     @classmethod
     def thesis(cls, **kw) -> MissionConfig:
@@ -121,6 +127,9 @@ class MissionConfig:
             raise ConfigError(f"prior={tuple(self.prior)} sets the thesis' fixed Beta prior, "
                               f"which reward={self.reward!r} does not use (hier learns its "
                               "prior); pass reward='beta' with it")
+        if self.first_query not in ("asap", "survey"):
+            raise ConfigError(f"first_query={self.first_query!r}; expected 'asap' or "
+                              "'survey'")
         if self.exemplar_ties not in ("first", "recent"):
             raise ConfigError(f"exemplar_ties={self.exemplar_ties!r}; expected 'first' or "
                               "'recent'")

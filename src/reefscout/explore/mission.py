@@ -183,6 +183,7 @@ class Mission:
         self.t, self.pos = 0.0, self.start
         self.path_cells, self.path_times = [self.start], [0.0]
         self.n_sent = 0
+        self._first_send: float | None = None  # cfg.first_query's hold, set when first asked
         #: (time, labels then): the last decision that sent nothing (cfg.query_retry_s)
         self._idle_since: tuple[float, int] | None = None
         self.idx = 0
@@ -325,8 +326,32 @@ class Mission:
         return (held is not None and t_now < held[0] + self.cfg.query_retry_s
                 and n_labels == held[1])
 
+    def _first_send_s(self, t_now) -> float:
+        """The earliest time the first query may go out (``cfg.first_query``), fixed at the
+        first decision.  With "survey", while the coarse survey runs (``t_end`` its end):
+        ``n = floor((t_end - t_now) / transfer)`` labels sent back to back from now arrive
+        before it ends, and as many still do when the first is sent at ``t_end - n
+        (transfer + one step)`` (each send waits for the next step, at most a diagonal one,
+        after the link frees); no label can change the survey, so the wait loses nothing
+        that arrives by then and gives the first choice more images than one."""
+        first = getattr(self, "_first_send", None)  # missions pickled before the option
+        if first is None:
+            first = t_now
+            if self.cfg.first_query == "survey" and self.idx < self.t1_idx:
+                _, t_end, _ = self._walk(self.pos, self.stage1[self.idx:self.t1_idx],
+                                         self.visited.copy(), t_now)
+                transfer = self.link.transfer_s
+                n = int((t_end - t_now) // transfer)
+                if n:
+                    step = np.sqrt(2.0) * self.cell_m / self.cfg.speed_mps
+                    first = max(t_now, t_end - n * (transfer + step))
+            self._first_send = first
+        return first
+
     def _maybe_query(self, t_now) -> None:
         if not self.link.idle(t_now) or not self.available.any():
+            return
+        if self.n_sent == 0 and t_now < self._first_send_s(t_now):
             return
         retry = self.cfg.query_retry_s is not None  # else no hold, and nothing to count
         if retry and self._holding(t_now, self.n_labels()):
