@@ -255,6 +255,35 @@ def _first_message(ws, cid: int, sub: int, poke=None, tries: int = 100) -> bytes
     raise AssertionError("no message on the subscription")
 
 
+def test_survey_map_of_srgb_frames_records_the_encoding_and_restarts_on_a_change(
+        tmp_path, frames, monkeypatch):
+    """``encoding`` is one of the checkpoint key's parameters: a survey begun as "linear"
+    and resumed as "srgb" starts afresh (the colour model and the words differ), and the
+    finished map's meta.json says which it was."""
+    from reefscout.color import linear_to_srgb
+    from reefscout.experiments.survey_map import map_survey
+    from reefscout.field import write_bag
+    from reefscout.field.bags import BagSource
+    from reefscout.field.records import FrameRecord
+    from reefscout.frame import Frame
+
+    enc = [Frame(linear_to_srgb(f.image).astype(np.float32), f.range_m, f.valid, f.pose,
+                 f.intrinsics, f.timestamp_s) for f in frames]
+    bag = write_bag(enc, tmp_path / "s.bag", format="ros1")
+    kw = dict(calibration_frames=4, calibration_iters=20, sweeps=2, checkpoint_every=5,
+              mcap=False)
+    part = map_survey(BagSource(bag), tmp_path / "m", stop_after=9, **kw)
+    assert json.loads((part / ".checkpoint" / "state.json").read_text())["done"] == 9
+    decoded = []
+    frame = FrameRecord.frame
+    monkeypatch.setattr(FrameRecord, "frame", lambda rec: decoded.append(1) or frame(rec))
+    done = map_survey(BagSource(bag), tmp_path / "m", encoding="srgb", **kw)
+    assert len(decoded) == len(frames)  # from the first frame, not from the checkpoint
+    meta = json.loads((done / "meta.json").read_text())
+    assert meta["parameters"]["encoding"] == "srgb"
+    assert meta["frames"] == len(frames) and meta["read"]["frames"] == len(frames)
+
+
 def test_serve_shows_a_live_mission_on_foxglove(tmp_path):
     from websockets.sync.client import connect
 
