@@ -908,3 +908,37 @@ def test_knn_reused_output_is_read_only_and_updated_in_place():
     np.testing.assert_array_equal(second, KNNExtrapolator(3)(Z, obs))
     plain = KNNExtrapolator(3)
     assert not np.shares_memory(plain(Z, obs), plain(Z, obs))
+
+
+def test_ebrm_scores_and_candidate_pools(monkeypatch):
+    """``score``: the candidate with the largest max(EVoI, AVoI) (Alg. 2), EVoI or AVoI;
+    ``candidates="random"``: the most recent image and 2 kappa - 1 others drawn at random,
+    as many as the thesis' pool, which holds each class's exemplar."""
+    from reefscout.errors import ConfigError
+
+    k, n = 3, 40
+    rng = np.random.default_rng(4)
+    z = rng.dirichlet(np.ones(k) * 0.3, n)
+    ctx = QueryContext(0.0, z, np.ones(n, bool), BetaConcentration(k))
+    thesis = EBRMSelector().candidates(ctx, np.random.default_rng(0))
+    pool = EBRMSelector(candidates="random").candidates(ctx, np.random.default_rng(0))
+    assert len(thesis) == len(pool) == 2 * k and n - 1 in pool and len(set(pool)) == 2 * k
+    assert {int(np.argmax(z[:, j])) for j in range(k)} <= set(thesis)
+    draws = [EBRMSelector(candidates="random").candidates(ctx, np.random.default_rng(s))
+             for s in range(200)]
+    seen = np.bincount(np.concatenate(draws), minlength=n)  # n - 1 always, the rest uniform
+    assert seen[n - 1] == 200 and (seen[:-1] > 0).all()
+
+    ev, av = [1.0, 3.0, 2.0], [4.0, 0.0, 2.5]
+    monkeypatch.setattr(EBRMSelector, "candidates", lambda self, c, g: [7, 8, 9])
+    monkeypatch.setattr(EBRMSelector, "values", lambda self, zs, h, g: (ev, av))
+    picks = {s: EBRMSelector(score=s).select(ctx, rng).index for s in EBRMSelector.SCORES}
+    assert picks == {"max": 7, "evoi": 8, "avoi": 7}
+    assert [EBRMSelector(score=s).select(ctx, rng).value for s in EBRMSelector.SCORES] == [
+        4.0, 3.0, 4.0]
+    with pytest.raises(ConfigError, match="score"):
+        EBRMSelector(score="mean")
+    with pytest.raises(ConfigError, match="candidates"):
+        EBRMSelector(candidates="all")
+    with pytest.raises(ConfigError, match="ebrm_candidates"):
+        MissionConfig(ebrm_candidates="all")

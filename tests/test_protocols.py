@@ -56,8 +56,9 @@ def test_extrapolators_conform(factory):
 
 
 @pytest.mark.parametrize("selector", [EBRMSelector(), EBRMSelector(4, min_value=0.01),
-                                      MostRecent(), SemanticDiversity(), EveryObs(),
-                                      NoQueries()])
+                                      EBRMSelector(score="evoi"),
+                                      EBRMSelector(candidates="random"), MostRecent(),
+                                      SemanticDiversity(), EveryObs(), NoQueries()])
 def test_query_selectors_conform(selector):
     check_query_selector(selector)
 

@@ -21,7 +21,8 @@ __all__ = ["EXTRAPOLATORS", "PLANNERS", "REWARD_MODELS", "SELECTORS", "check_nam
 #: ``cfg.selector`` -> ``factory(cfg)``
 SELECTORS = {
     "ebrm": lambda cfg: EBRMSelector(cfg.ebrm_samples, cfg.min_query_value,
-                                     cfg.exemplar_ties),
+                                     cfg.exemplar_ties, cfg.ebrm_score,
+                                     cfg.ebrm_candidates),
     "recent": lambda cfg: MostRecent(),
     "diversity": lambda cfg: SemanticDiversity(),
     "every": lambda cfg: EveryObs(),

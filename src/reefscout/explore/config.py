@@ -67,6 +67,12 @@ class MissionConfig:
     baseline_sample_period_s: float = 10.0
     min_query_value: float = 0.0
     ebrm_samples: int = 16
+    #: EBRM's score of a candidate: "max" of EVoI and AVoI (AsympGreedy-EBRM, the thesis'),
+    #: "evoi" (Greedy-EBRM) or "avoi" (:attr:`~.query.EBRMSelector.SCORES`)
+    ebrm_score: str = "max"
+    #: EBRM's candidate images: "thesis" (Sec. 6.5.1) or "random"
+    #: (:attr:`~.query.EBRMSelector.CANDIDATES`)
+    ebrm_candidates: str = "thesis"
     #: EBRM's class exemplars among equal shares: the first seen or the most recent
     exemplar_ties: str = "first"
     #: value a query's label from the time it will arrive (Sec. 6.5.1: a 50 kB image takes 30 s
@@ -127,6 +133,12 @@ class MissionConfig:
             raise ConfigError(f"prior={tuple(self.prior)} sets the thesis' fixed Beta prior, "
                               f"which reward={self.reward!r} does not use (hier learns its "
                               "prior); pass reward='beta' with it")
+        if self.ebrm_score not in ("max", "evoi", "avoi"):
+            raise ConfigError(f"ebrm_score={self.ebrm_score!r}; expected 'max', 'evoi' or "
+                              "'avoi'")
+        if self.ebrm_candidates not in ("thesis", "random"):
+            raise ConfigError(f"ebrm_candidates={self.ebrm_candidates!r}; expected 'thesis' "
+                              "or 'random'")
         if self.first_query not in ("asap", "survey"):
             raise ConfigError(f"first_query={self.first_query!r}; expected 'asap' or "
                               "'survey'")

@@ -42,19 +42,22 @@ class QueryContext:
 @dataclass
 class QueryDecision:
     """The chosen observation (or ``None``), and per evaluated candidate its index, EVoI and
-    AVoI in targets (for the mission log and the supervisor's page: why the robot asked)."""
+    AVoI in targets (for the mission log and the supervisor's page: why the robot asked), and
+    the score it was chosen by where that is not their max (``EBRMSelector(score=...)``)."""
 
     index: int | None
     candidates: list = field(default_factory=list)
     evoi: list = field(default_factory=list)
     avoi: list = field(default_factory=list)
+    scores: list | None = None
 
     @property
     def value(self) -> float:
         if self.index is None or self.index not in self.candidates:
             return float("nan")
         i = self.candidates.index(self.index)
-        return max(self.evoi[i], self.avoi[i])
+        return float(self.scores[i]) if self.scores is not None else max(self.evoi[i],
+                                                                         self.avoi[i])
 
 
 def _p_yes(model, z) -> float:
@@ -137,25 +140,41 @@ class EBRMSelector:
     name = "EBRM"
     needs_valuation = True
 
-    def __init__(self, n_samples: int = 16, min_value: float = 0.0, ties: str = "first"):
+    #: how a candidate is scored: ``"max"`` of EVoI and AVoI (AsympGreedy-EBRM, Alg. 2: the
+    #: thesis'), ``"evoi"`` (Greedy-EBRM: the one-step value of Eq. 6.4.23 alone) or
+    #: ``"avoi"`` (the asymptotic value of Eq. 6.4.24 alone)
+    SCORES = ("max", "evoi", "avoi")
+
+    #: which images are valued: ``"thesis"`` (Sec. 6.5.1: the class exemplars, the most
+    #: recent, ``kappa - 1`` random) or ``"random"`` (the most recent and ``2 kappa - 1``
+    #: random ones: as many, without the exemplars)
+    CANDIDATES = ("thesis", "random")
+
+    def __init__(self, n_samples: int = 16, min_value: float = 0.0, ties: str = "first",
+                 score: str = "max", candidates: str = "thesis"):
+        from ..errors import ConfigError
+
         self.n_samples = int(n_samples)
         self.min_value = float(min_value)
         if ties not in ("first", "recent"):
-            from ..errors import ConfigError
-
             raise ConfigError(f"ties={ties!r}; expected 'first' or 'recent'")
-        self.ties = ties
+        if score not in self.SCORES:
+            raise ConfigError(f"score={score!r}; expected one of {self.SCORES}")
+        if candidates not in self.CANDIDATES:
+            raise ConfigError(f"candidates={candidates!r}; expected one of {self.CANDIDATES}")
+        self.ties, self.score, self.pool = ties, score, candidates
 
     def candidates(self, ctx: QueryContext, rng: np.random.Generator) -> list[int]:
         """kappa exemplars, the most recent, kappa - 1 random (Sec. 6.5.1)."""
         kappa = max(int((ctx.z.max(0) > 0.05).sum()), 1)  # classes in use
-        cands = _exemplars(ctx, self.ties)
+        cands = _exemplars(ctx, self.ties) if self.pool == "thesis" else []
         recent = _most_recent(ctx)
         if recent is not None and recent not in cands:
             cands.append(recent)
         rest = np.setdiff1d(np.flatnonzero(ctx.available), cands)
+        n_random = kappa - 1 if self.pool == "thesis" else 2 * kappa - 1
         if len(rest):
-            cands += [int(i) for i in rng.choice(rest, min(kappa - 1, len(rest)),
+            cands += [int(i) for i in rng.choice(rest, min(n_random, len(rest)),
                                                  replace=False)]
         return cands
 
@@ -178,6 +197,10 @@ class EBRMSelector:
         mu = _p_yes(ctx.model, z)
         tilde = ctx.model.updated(z, mu)
         return max(base - float(ctx.valuation.best_values(tilde, u).mean()), 0.0)
+
+    def _scores(self, ev, av) -> np.ndarray:
+        return {"max": lambda: np.maximum(ev, av), "evoi": lambda: np.asarray(ev, float),
+                "avoi": lambda: np.asarray(av, float)}[self.score]()
 
     def values(self, zs: list[np.ndarray], holders: list[QueryContext],
                rng: np.random.Generator) -> tuple[list[float], list[float]]:
@@ -205,10 +228,11 @@ class EBRMSelector:
         if not cands:
             return QueryDecision(None)
         ev, av = self.values([ctx.z[i] for i in cands], [ctx], rng)
-        score = np.maximum(ev, av)
+        score = self._scores(ev, av)
         best = int(np.argmax(score))
         chosen = cands[best] if score[best] > self.min_value else None
-        return QueryDecision(chosen, cands, ev, av)
+        return QueryDecision(chosen, cands, ev, av,
+                             None if self.score == "max" else score.tolist())
 
     def select_team(self, ctxs: list[QueryContext], rngs: list[np.random.Generator],
                     holders: list[int]):
@@ -224,7 +248,7 @@ class EBRMSelector:
             return None
         ev, av = self.values([ctxs[r].z[i] for r, i in cands], [ctxs[r] for r in holders],
                              rngs[0])
-        score = np.maximum(ev, av)
+        score = self._scores(ev, av)
         best = int(np.argmax(score))
         if score[best] <= self.min_value:
             return None
