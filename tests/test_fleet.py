@@ -221,6 +221,8 @@ def test_bad_fleet_configurations_are_refused(world):
         FleetConfig(2, "everything")
     with pytest.raises(ConfigError, match="search"):
         Fleet(world, _cfg(mission="sample"), FleetConfig(2), np.random.default_rng(0))
+    with pytest.raises(ConfigError, match="first_query"):
+        Fleet(world, _cfg(first_query="survey"), FleetConfig(2), np.random.default_rng(0))
 
     class Learned:
         k = 3

@@ -167,6 +167,9 @@ class Fleet:
         if cfg.mission != "search":
             raise ConfigError(f"mission={cfg.mission!r}: a fleet flies target search only "
                               "('search')")
+        if cfg.first_query != "asap":
+            raise ConfigError(f"first_query={cfg.first_query!r} is for one robot; a fleet's "
+                              "robots share the link and send as soon as it is idle ('asap')")
         n = fleet.n_robots
         # learned per robot, fused (FusedSemantics); an ndarray has a `view` method too
         per_robot = hasattr(semantic_map, "view") and hasattr(semantic_map, "sources")
