@@ -133,12 +133,13 @@ class MissionConfig:
             raise ConfigError(f"prior={tuple(self.prior)} sets the thesis' fixed Beta prior, "
                               f"which reward={self.reward!r} does not use (hier learns its "
                               "prior); pass reward='beta' with it")
-        if self.ebrm_score not in ("max", "evoi", "avoi"):
-            raise ConfigError(f"ebrm_score={self.ebrm_score!r}; expected 'max', 'evoi' or "
-                              "'avoi'")
-        if self.ebrm_candidates not in ("thesis", "random"):
-            raise ConfigError(f"ebrm_candidates={self.ebrm_candidates!r}; expected 'thesis' "
-                              "or 'random'")
+        from .query import EBRMSelector
+
+        for name, allowed in (("ebrm_score", EBRMSelector.SCORES),
+                              ("ebrm_candidates", EBRMSelector.CANDIDATES)):
+            if getattr(self, name) not in allowed:
+                raise ConfigError(f"{name}={getattr(self, name)!r}; expected one of "
+                                  f"{list(allowed)}")
         if self.first_query not in ("asap", "survey"):
             raise ConfigError(f"first_query={self.first_query!r}; expected 'asap' or "
                               "'survey'")

@@ -165,7 +165,8 @@ class EBRMSelector:
         self.ties, self.score, self.pool = ties, score, candidates
 
     def candidates(self, ctx: QueryContext, rng: np.random.Generator) -> list[int]:
-        """kappa exemplars, the most recent, kappa - 1 random (Sec. 6.5.1)."""
+        """kappa exemplars, the most recent, kappa - 1 random (Sec. 6.5.1); with
+        ``candidates="random"`` the most recent and 2 kappa - 1 random."""
         kappa = max(int((ctx.z.max(0) > 0.05).sum()), 1)  # classes in use
         cands = _exemplars(ctx, self.ties) if self.pool == "thesis" else []
         recent = _most_recent(ctx)
@@ -199,8 +200,12 @@ class EBRMSelector:
         return max(base - float(ctx.valuation.best_values(tilde, u).mean()), 0.0)
 
     def _scores(self, ev, av) -> np.ndarray:
-        return {"max": lambda: np.maximum(ev, av), "evoi": lambda: np.asarray(ev, float),
-                "avoi": lambda: np.asarray(av, float)}[self.score]()
+        """Each candidate's score (:attr:`SCORES`) from its EVoI ``ev`` and AVoI ``av``."""
+        if self.score == "evoi":
+            return np.asarray(ev, float)
+        if self.score == "avoi":
+            return np.asarray(av, float)
+        return np.maximum(ev, av)
 
     def values(self, zs: list[np.ndarray], holders: list[QueryContext],
                rng: np.random.Generator) -> tuple[list[float], list[float]]:
