@@ -7,9 +7,11 @@ to matter.  For each selector this prints, over its missions: how often the seco
 answered "yes", the targets found after a "yes" and after a "no", the share of target
 locations among the cells visited once the second label is in, and the true rate (target
 locations per unit of class, over the cells seen) of the class the robot believes best once
-it has both labels, beside the best class's and the site's.
+it has both labels, beside the best class's and the site's.  Then, per true class of
+EBRM's candidates at that decision (pure: >= 90 % one class): EBRM's p(yes), its score
+relative to the best candidate's, and how often it was chosen.
 
-    python scripts/labels_second_query.py --family booby --seeds 1000-1063   # ~1 min
+    python scripts/labels_second_query.py --family booby --seeds 1000-1063   # ~2 min
 
 Seeds 1000-1127 are development worlds (docs/labels.md); nothing reported as a result is
 measured on them.
@@ -23,13 +25,30 @@ import sys
 import numpy as np
 
 from reefscout.explore.config import MissionConfig
+from reefscout.explore.query import EBRMSelector, _p_yes
 from reefscout.explore.simulate import make_mission
 from reefscout.world.reef import generate_world, preset
 
 
+class _Logged(EBRMSelector):
+    """EBRM, keeping each decision's candidates, scores and p(yes)."""
+
+    def __init__(self):
+        super().__init__()
+        self.log = []
+
+    def select(self, ctx, rng):
+        d = super().select(ctx, rng)
+        self.log.append((d, [float(ctx.z[c].max()) for c in d.candidates],
+                         [_p_yes(ctx.model, ctx.z[c]) for c in d.candidates]))
+        return d
+
+
 def _fly(world, selector: str, kbps: float, ws: int, i: int, seed: int) -> dict | None:
     rng = np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(ws, i)))
-    m = make_mission(world, MissionConfig(selector=selector, bandwidth_bps=kbps * 1000), rng)
+    logged = _Logged() if selector == "ebrm" else None
+    m = make_mission(world, MissionConfig(selector=selector, bandwidth_bps=kbps * 1000), rng,
+                     selector=logged)
     belief = None
     while m.step():
         if belief is None and m.n_labels() >= 2:
@@ -44,7 +63,16 @@ def _fly(world, selector: str, kbps: float, ws: int, i: int, seed: int) -> dict 
     after = cells[times >= q[1]["label_s"]]
     r, c = q[1]["cell"]
     names = [k.name for k in world.config.classes]
-    return dict(found=m.result().found, y=q[1]["label"],
+    cands = []
+    sent = [e for e in logged.log if e[0].index is not None] if logged is not None else []
+    if len(sent) > 1:  # the candidates of the decision that sent the second query
+        d, purity, p_yes = sent[1]
+        score = np.maximum(d.evoi, d.avoi)
+        for j, o in enumerate(d.candidates):
+            rr, cc = m.obs_cells[o]
+            cands.append((names[int(np.argmax(world.fractions[rr, cc]))], purity[j] >= 0.9,
+                          p_yes[j], score[j] / max(score.max(), 1e-12), o == d.index))
+    return dict(found=m.result().found, y=q[1]["label"], cands=cands,
                 cls=names[int(np.argmax(world.fractions[r, c]))],
                 after=float(m.truth_targets[after[:, 0], after[:, 1]].mean())
                 if len(after) else np.nan,
@@ -92,6 +120,17 @@ def main() -> int:
                                                                   key=lambda kv: -kv[1]))
         print(f"| {sel} | all | {len(rr)} | {np.mean([r['found'] for r in rr]):.1f} | "
               f"answered yes {np.mean([r['y'] for r in rr]):.0%} | the image's class: {mix} |")
+    groups: dict[tuple, list] = {}
+    for r in rows["ebrm"]:
+        for name, pure, p, rel, chosen in r["cands"]:
+            groups.setdefault((name, "pure" if pure else "mixed"), []).append((p, rel, chosen))
+    print("\nEBRM's candidates at the second decision, by true class\n")
+    print("| class | image | candidates | p(yes) | score / best score | chosen |")
+    print("|---|---|---|---|---|---|")
+    for (name, kind), v in sorted(groups.items()):
+        v = np.array(v, float)
+        print(f"| {name} | {kind} | {len(v)} | {v[:, 0].mean():.2f} | {v[:, 1].mean():.2f} | "
+              f"{v[:, 2].mean():.0%} |")
     return 0
 
 
