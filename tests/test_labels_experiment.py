@@ -4,6 +4,7 @@ import csv
 import json
 
 import numpy as np
+import pytest
 from typer.testing import CliRunner
 
 from reefscout.cli import app
@@ -86,3 +87,39 @@ def test_every_arm_flies_the_mission_it_would_fly_alone(tmp_path):
             alone = run_mission(generate_world("small", ws), cfg, np.random.default_rng(
                 np.random.SeedSequence(0, spawn_key=(ws, i))))
             assert int(r[f"{selector}/beta@6.6"]) == alone.found
+
+
+def test_a_family_with_its_rich_class_changed(tmp_path):
+    """``concentrations`` changes the named classes' target concentrations and keeps the
+    others; the experiment flies exactly those worlds; unknown class names and bad values
+    are refused before any mission, on the command line too."""
+    from reefscout.errors import ConfigError, InputError
+    from reefscout.experiments.labels import Arm, family_config, run_labels
+
+    base = {c.name: c.target_concentration for c in family_config("small").classes}
+    new = {c.name: c.target_concentration
+           for c in family_config("small", concentrations={"reef": 0.05, "rock": 0.3}).classes}
+    assert new == {**base, "reef": 0.05, "rock": 0.3}
+    with pytest.raises(ConfigError, match="coral"):
+        family_config("small", concentrations={"coral": 0.1})
+    arms = [Arm("none", "beta", 6600.0), Arm("recent", "beta", 6600.0)]
+    folder = run_labels(tmp_path / "l", family="small", seeds=(5, 6), missions_per_world=1,
+                        arms=arms, mission={"duration_s": 300.0},
+                        concentrations={"reef": 0.05, "rock": 0.3})
+    world = generate_world(family_config("small", concentrations={"reef": 0.05, "rock": 0.3}),
+                           5)
+    r = next(csv.DictReader((folder / "missions.csv").open()))
+    alone = run_mission(world, MissionConfig(duration_s=300.0, bandwidth_bps=6600.0,
+                                             selector="recent", reward="beta"),
+                        np.random.default_rng(np.random.SeedSequence(0, spawn_key=(5, 0))))
+    assert int(r["recent/beta@6.6"]) == alone.found
+    assert json.loads((folder / "meta.json").read_text())["parameters"]["concentrations"] == {
+        "reef": 0.05, "rock": 0.3}
+    with pytest.raises(ConfigError, match="coral"):
+        run_labels(tmp_path / "x", family="small", seeds=(5, 6), arms=arms,
+                   concentrations={"coral": 0.1})
+    assert not (tmp_path / "x").exists()
+    for bad in ("reef", "reef=2", "reef=x"):
+        res = CliRunner().invoke(app, ["mission", "reproduce", "labels", "--worlds", "small",
+                                       "--concentrations", bad, "-o", str(tmp_path / "c")])
+        assert isinstance(res.exception, InputError), (bad, res.output)

@@ -169,6 +169,9 @@ def mission_reproduce(
                                           "or 'image' (the image rule's own likelihood)."),
     variation: float = typer.Option(0.0, help="labels only: concentration variation across "
                                     "the site (the world's concentration_variation)."),
+    concentrations: str | None = typer.Option(
+        None, help="labels only: NAME=VALUE,... target concentrations replacing the family's "
+        "for those classes (e.g. reef=0.05,rock=0.25: a family whose rich class is another)."),
     cluster: str | None = typer.Option(None, help="Dask scheduler address."),
     fresh: bool = typer.Option(False, "--fresh", help="tables: discard the finished "
                                "missions kept in OUT/tables/jobs.sqlite (an interrupted run "
@@ -251,6 +254,7 @@ def mission_reproduce(
             ws_list = tuple(range(int(first), int(first) + int(count)))
         if not 0 <= variation <= 3:
             raise InputError(f"--variation {variation}; expected 0 .. 3")
+        conc = _name_values(concentrations, "--concentrations") if concentrations else None
         arms = default_arms(
             tuple(b * 1000 for b in parse_floats(bandwidths_kbps or "13.2,1.65,0.825",
                                                   "bandwidths (kbit/s)")),
@@ -266,13 +270,32 @@ def mission_reproduce(
         if image_features is not None:
             mission["image_features"] = image_features
         with reporting("worlds") as say:
-            name = f"labels-{family}" + (f"-v{variation:g}" if variation else "")
+            name = f"labels-{family}" + (f"-v{variation:g}" if variation else "") + (
+                "-" + "-".join(f"{k}{v:g}" for k, v in sorted(conc.items())) if conc else "")
             folder = run_labels(out / name,
                                 family=family, seeds=ws_list, variation=variation,
                                 missions_per_world=missions or (1 if quick else 2),
                                 arms=arms, seed=seed, mission=mission, cluster=cluster,
-                                progress=say)
+                                concentrations=conc, progress=say)
     else:
         raise InputError(f"unknown target {what!r}; expected 'tables', 'runtime', 'labels' or "
                          "'pipeline'")
     console.print((folder / "table.md").read_text())
+
+
+def _name_values(text: str, what: str) -> dict[str, float]:
+    """``NAME=VALUE,...`` as a dict, each value a probability."""
+    out: dict[str, float] = {}
+    for item in (t.strip() for t in text.split(",") if t.strip()):
+        name, sep, value = item.rpartition("=")
+        try:
+            v = float(value)
+        except ValueError:
+            v = float("nan")
+        if not sep or not name.strip() or not 0 <= v <= 1:
+            raise InputError(f"{what} {text!r}: expected NAME=VALUE pairs with values in "
+                             "[0, 1], e.g. reef=0.05,rock=0.25")
+        out[name.strip()] = v
+    if not out:
+        raise InputError(f"{what} {text!r}: expected NAME=VALUE pairs")
+    return out

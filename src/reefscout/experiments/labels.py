@@ -59,17 +59,35 @@ def default_arms(bandwidths=(13_200.0, 1_650.0, 825.0), selectors=("ebrm", "rece
         Arm(s, r, b) for r in rewards for s in selectors for b in bandwidths]
 
 
-def _world(family: str, variation: float, ws: int):
+def family_config(family: str, variation: float = 0.0,
+                  concentrations: dict[str, float] | None = None):
+    """The preset ``family``'s :class:`~reefscout.world.WorldConfig` with concentration
+    ``variation`` across the site and the named classes' target ``concentrations`` changed
+    (the others keep the preset's)."""
+    from dataclasses import replace
+
     cfg = preset(family)
     if variation:
         cfg = cfg.replace(concentration_variation=variation)
-    return generate_world(cfg, ws)
+    if concentrations:
+        names = [c.name for c in cfg.classes]
+        unknown = sorted(set(concentrations) - set(names))
+        if unknown:
+            raise ConfigError(f"concentrations name {unknown}; {family}'s classes are {names}")
+        cfg = cfg.replace(classes=tuple(
+            replace(c, target_concentration=float(concentrations[c.name]))
+            if c.name in concentrations else c for c in cfg.classes))
+    return cfg
+
+
+def _world(family: str, variation: float, ws: int, concentrations=None):
+    return generate_world(family_config(family, variation, dict(concentrations or ())), ws)
 
 
 def _job(params, rng):
     """All arms on one world: ``{arm label: [found per mission]}`` and the survey's."""
-    family, variation, ws, arms, n, seed, base_cfg = params
-    world = _world(family, variation, ws)
+    family, variation, ws, arms, n, seed, base_cfg, conc = params
+    world = _world(family, variation, ws, conc)
     out: dict = {"survey": [], "seconds": {}}
     for i in range(n):
         def rng(i=i):  # a fresh sequence per arm: a Generator's spawn() advances its sequence
@@ -94,11 +112,14 @@ def _job(params, rng):
 def run_labels(out: Path, *, family: str = "tektite", seeds=HELDOUT_SEEDS,
                missions_per_world: int = 2, arms: list[Arm] | None = None,
                variation: float = 0.0, seed: int = 0, mission: dict | None = None,
+               concentrations: dict[str, float] | None = None,
                cluster: str | None = None, progress=None) -> Path:
     """Fly every arm on every world of the family; write ``results.csv`` (per arm: gain over
     the survey, and paired differences to the no-label robot and to each baseline selector
     at the same bandwidth and reward model, with 95 % intervals over worlds), ``missions.csv``
-    and ``meta.json``.  ``mission``: further :class:`MissionConfig` fields (T, prior, ...)."""
+    and ``meta.json``.  ``mission``: further :class:`MissionConfig` fields (T, prior, ...);
+    ``concentrations``: class name -> target concentration, changing the family's
+    (:func:`family_config`: a family whose rich class is another one)."""
     arms = arms or default_arms()
     seeds = [int(s) for s in seeds]
     if len(seeds) < 2:
@@ -107,10 +128,13 @@ def run_labels(out: Path, *, family: str = "tektite", seeds=HELDOUT_SEEDS,
         raise ConfigError(f"missions_per_world={missions_per_world}; expected >= 1")
     base_cfg = {"duration_s": 1500.0, **(mission or {})}
     MissionConfig(**{**base_cfg, "reward": "beta"})  # refuse a bad one before flying
-    jobs = [(family, float(variation), ws, tuple(arms), missions_per_world, seed, base_cfg)
-            for ws in seeds]
+    conc = tuple(sorted((concentrations or {}).items()))
+    family_config(family, variation, dict(conc))  # refuse unknown classes before flying
+    jobs = [(family, float(variation), ws, tuple(arms), missions_per_world, seed, base_cfg,
+             conc) for ws in seeds]
     exp = ExperimentOutput(out, "explore-labels", seed, {
         "family": family, "concentration_variation": variation, "world_seeds": seeds,
+        "concentrations": dict(conc),
         "missions_per_world": missions_per_world, "mission": base_cfg,
         "arms": [a.__dict__ for a in arms]})
     res = run_jobs(_job, jobs, seed=seed, cluster=cluster,
