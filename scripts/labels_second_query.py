@@ -72,7 +72,7 @@ def _fly(world, selector: str, kbps: float, ws: int, i: int, seed: int) -> dict 
             rr, cc = m.obs_cells[o]
             cands.append((names[int(np.argmax(world.fractions[rr, cc]))], purity[j] >= 0.9,
                           p_yes[j], score[j] / max(score.max(), 1e-12), o == d.index))
-    return dict(found=m.result().found, y=q[1]["label"], cands=cands,
+    return dict(found=m.result().found, y=q[1]["label"], cands=cands, cell=(int(r), int(c)),
                 cls=names[int(np.argmax(world.fractions[r, c]))],
                 after=float(m.truth_targets[after[:, 0], after[:, 1]].mean())
                 if len(after) else np.nan,
@@ -120,6 +120,14 @@ def main() -> int:
                                                                   key=lambda kv: -kv[1]))
         print(f"| {sel} | all | {len(rr)} | {np.mean([r['found'] for r in rr]):.1f} | "
               f"answered yes {np.mean([r['y'] for r in rr]):.0%} | the image's class: {mix} |")
+    print("\nthe second images' cells (one world: how much its result hangs on a few images)\n")
+    for sel, rr in rows.items():
+        asked: dict[tuple, list] = {}
+        for r in rr:
+            asked.setdefault(r["cell"], []).append(r["y"])
+        top = sorted(asked.items(), key=lambda kv: -len(kv[1]))[:3]
+        print(f"- {sel}: {len(asked)} distinct cells in {len(rr)} missions; most asked: "
+              + ", ".join(f"{c} x{len(v)} ({int(sum(v))} yes)" for c, v in top))
     groups: dict[tuple, list] = {}
     for r in rows["ebrm"]:
         for name, pure, p, rel, chosen in r["cands"]:
