@@ -9,7 +9,7 @@ import numpy as np
 import typer
 
 from ..errors import InputError
-from ._common import ENCODING_HELP, console, progress_bar
+from ._common import ENCODING_HELP, console, parse_one, progress_bar
 
 color_app = typer.Typer(help="Underwater colour correction (DeepSeeColor, thesis ch. 4).",
                         no_args_is_help=True)
@@ -73,22 +73,16 @@ def _config_changes(residual: str | None, intensity: str | None) -> dict:
     """The ``DSCConfig`` fields given on the command line, checked."""
     changes = {}
     if residual is not None:
-        changes["residual"] = _choice(residual, "--residual", ("subtract", "envelope"))
+        changes["residual"] = parse_one(residual, ("subtract", "envelope"), "--residual")
     if intensity is not None:
-        changes["intensity"] = _choice(intensity, "--intensity", ("channel", "brightness"))
+        changes["intensity"] = parse_one(intensity, ("channel", "brightness"), "--intensity")
     return changes
-
-
-def _choice(value: str, name: str, allowed: tuple[str, ...]) -> str:
-    if value not in allowed:
-        raise InputError(f"{name} {value!r}; expected one of {', '.join(allowed)}")
-    return value
 
 
 def _depth_kind(depth_kind: str, hfov: float) -> str:
     from .._validate import positive_float
 
-    _choice(depth_kind, "--depth-kind", ("range", "z"))
+    depth_kind = parse_one(depth_kind, ("range", "z"), "--depth-kind")
     if not 0 < positive_float(hfov, "--hfov") < 180:
         raise InputError(f"--hfov {hfov}; expected a field of view in (0, 180) degrees")
     return depth_kind
@@ -130,8 +124,8 @@ def color_correct(
     # refuse what would fail only after the fit
     iters = positive_int(iters, "--iters")
     threads = positive_int(threads, "--threads")
-    _depth_kind(depth_kind, hfov)
-    srgb = _choice(encoding, "--encoding", ENCODINGS) == "srgb"
+    depth_kind = _depth_kind(depth_kind, hfov)
+    srgb = parse_one(encoding, ENCODINGS, "--encoding") == "srgb"
     changes = _config_changes(residual, intensity)
     if not save_intermediates and out.suffix.lower() not in IMAGE_SUFFIXES:
         raise UnsupportedFormatError(f"-o {out}: expected an image file ending in "
@@ -241,8 +235,8 @@ def color_stream(
     # everything that can be refused is refused before the first (slow) frame
     first_iters = positive_int(first_iters, "--first-iters")
     iters = positive_int(iters, "--iters")
-    _depth_kind(depth_kind, hfov)
-    srgb = _choice(encoding, "--encoding", ENCODINGS) == "srgb"
+    depth_kind = _depth_kind(depth_kind, hfov)
+    srgb = parse_one(encoding, ENCODINGS, "--encoding") == "srgb"
     config = DSCConfig(**_config_changes(residual, intensity))
     _check_dir(folder, "frame folder")
     if (folder / "folder.json").exists():
