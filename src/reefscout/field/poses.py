@@ -92,14 +92,19 @@ class PoseTrack:
     def span_s(self) -> tuple[float, float]:
         return float(self.t_s[0]), float(self.t_s[-1])
 
+    def _bracket(self, t: float) -> tuple[int, float] | None:
+        """``(i, gap)``: ``t_s[i - 1] < t <= t_s[i]`` (``i = 0``: ``t`` is the first stamp)
+        and the seconds from ``t`` to the nearer of the two; None outside the track's span."""
+        ts = self.t_s
+        if not ts[0] <= t <= ts[-1]:
+            return None
+        i = int(np.searchsorted(ts, t))
+        return i, (0.0 if i == 0 else float(min(t - ts[i - 1], ts[i] - t)))
+
     def gap_s(self, t: float) -> float:
         """Seconds from ``t`` to the nearest sample (inf outside the track's span)."""
-        if t < self.t_s[0] or t > self.t_s[-1]:
-            return float("inf")
-        i = int(np.searchsorted(self.t_s, t))
-        lo = self.t_s[max(i - 1, 0)]
-        hi = self.t_s[min(i, len(self.t_s) - 1)]
-        return float(min(abs(t - lo), abs(hi - t)))
+        b = self._bracket(float(t))
+        return float("inf") if b is None else b[1]
 
     def at(self, t: float) -> Pose | None:
         """The pose at ``t`` seconds, or ``None`` if ``t`` is outside the track or farther
@@ -115,12 +120,10 @@ class PoseTrack:
             if abs(t - ts[0]) > self.tolerance_s:
                 return None
             return Pose(self._rot[0].as_matrix(), self.positions_m[0])
-        if not ts[0] <= t <= ts[-1]:
+        b = self._bracket(t)
+        if b is None or b[1] > self.tolerance_s:
             return None
-        i = int(np.searchsorted(ts, t))  # ts[i - 1] < t <= ts[i] (i = 0: t == ts[0])
-        gap = 0.0 if i == 0 else min(t - ts[i - 1], ts[i] - t)
-        if gap > self.tolerance_s:
-            return None
+        i = b[0]
         if ts[i] == t:  # a sample's own stamp: the sample
             pos, q = self.positions_m[i].copy(), self.quaternions_xyzw[i]
         else:  # between samples i - 1 and i
