@@ -331,7 +331,7 @@ def correct_frame(dsc, f: Frame, *, srgb: bool = False) -> np.ndarray:
     with torch_threads(1):
         J = np.clip(dsc.correct(_linear(f, srgb), f.range_m, valid=f.valid).J, 0, 1)
     J = J.astype(np.float32)
-    return linear_to_srgb(J).astype(np.float32) if srgb else J
+    return linear_to_srgb(J) if srgb else J  # float32 in [0, 1] either way
 
 
 def _calibrate(frames: list[Frame], iters: int, *, srgb: bool = False):

@@ -334,7 +334,7 @@ class Mission:
         (transfer + one step)`` (each send waits for the next step, at most a diagonal one,
         after the link frees); no label can change the survey, so the wait loses nothing
         that arrives by then and gives the first choice more images than one."""
-        first = getattr(self, "_first_send", None)  # missions pickled before the option
+        first = self._first_send
         if first is None:
             first = t_now
             if self.cfg.first_query == "survey" and self.idx < self.t1_idx:
