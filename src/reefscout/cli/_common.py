@@ -170,6 +170,24 @@ ENCODING_HELP = ("How the image stores intensities: 'linear' (reefscout's render
                  "corrected image encoded back).")
 
 
+def parse_name_values(text: str, what: str) -> dict[str, float]:
+    """``NAME=VALUE,...`` as a dict, each value a probability in [0, 1]."""
+    out: dict[str, float] = {}
+    for item in (t.strip() for t in text.split(",") if t.strip()):
+        name, sep, value = item.rpartition("=")
+        try:
+            v = float(value)
+        except ValueError:
+            v = float("nan")
+        if not sep or not name.strip() or not 0 <= v <= 1:
+            raise InputError(f"{what} {text!r}: expected NAME=VALUE pairs with values in "
+                             "[0, 1], e.g. reef=0.05,rock=0.25")
+        out[name.strip()] = v
+    if not out:
+        raise InputError(f"{what} {text!r}: expected NAME=VALUE pairs")
+    return out
+
+
 def parse_one(text: str, allowed, what: str) -> str:
     """Exactly one item of a comma-separated option (``allowed`` None: anything)."""
     items = [t.strip() for t in text.split(",") if t.strip()]

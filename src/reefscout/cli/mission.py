@@ -18,6 +18,7 @@ from ._common import (
     mission_map,
     parse_floats,
     parse_list,
+    parse_name_values,
     parse_one,
     parse_origin,
     parse_prior,
@@ -254,7 +255,8 @@ def mission_reproduce(
             ws_list = tuple(range(int(first), int(first) + int(count)))
         if not 0 <= variation <= 3:
             raise InputError(f"--variation {variation}; expected 0 .. 3")
-        conc = _name_values(concentrations, "--concentrations") if concentrations else None
+        conc = (parse_name_values(concentrations, "--concentrations") if concentrations
+                else None)
         arms = default_arms(
             tuple(b * 1000 for b in parse_floats(bandwidths_kbps or "13.2,1.65,0.825",
                                                   "bandwidths (kbit/s)")),
@@ -282,20 +284,3 @@ def mission_reproduce(
                          "'pipeline'")
     console.print((folder / "table.md").read_text())
 
-
-def _name_values(text: str, what: str) -> dict[str, float]:
-    """``NAME=VALUE,...`` as a dict, each value a probability."""
-    out: dict[str, float] = {}
-    for item in (t.strip() for t in text.split(",") if t.strip()):
-        name, sep, value = item.rpartition("=")
-        try:
-            v = float(value)
-        except ValueError:
-            v = float("nan")
-        if not sep or not name.strip() or not 0 <= v <= 1:
-            raise InputError(f"{what} {text!r}: expected NAME=VALUE pairs with values in "
-                             "[0, 1], e.g. reef=0.05,rock=0.25")
-        out[name.strip()] = v
-    if not out:
-        raise InputError(f"{what} {text!r}: expected NAME=VALUE pairs")
-    return out

@@ -10,7 +10,7 @@ from rich.console import Console
 from rich.table import Table
 
 from ..errors import InputError
-from ._common import console, progress_bar
+from ._common import console, parse_name_values, progress_bar
 
 world_app = typer.Typer(help="Synthetic reef worlds: generate, render frames.",
                         no_args_is_help=True)
@@ -244,22 +244,19 @@ def _concentrations(text: str, names: list[str]) -> list[float]:
     if not text.strip():
         return [0.02] * k
     items = [t.strip() for t in text.split(",") if t.strip()]
-    try:
-        if all("=" in t for t in items):
-            conc = [0.02] * k
-            for t in items:
-                name, v = (x.strip() for x in t.rsplit("=", 1))
-                if name not in names:
-                    raise InputError(f"--concentrations names {name!r}; the classes are "
-                                     f"{names}")
-                conc[names.index(name)] = float(v)
-        else:
+    if all("=" in t for t in items):
+        conc = [0.02] * k
+        for name, v in parse_name_values(text, "--concentrations").items():
+            if name not in names:
+                raise InputError(f"--concentrations names {name!r}; the classes are "
+                                 f"{names}")
+            conc[names.index(name)] = v
+    else:
+        try:
             conc = [float(t) for t in items]
-    except InputError:
-        raise
-    except ValueError:
-        raise InputError(f"--concentrations {text!r}: expected numbers or NAME=VALUE "
-                         "pairs") from None
+        except ValueError:
+            raise InputError(f"--concentrations {text!r}: expected numbers or NAME=VALUE "
+                             "pairs") from None
     if len(conc) != k:
         raise InputError(f"{len(conc)} concentrations for {k} classes {names}; expected one "
                          "each, or NAME=VALUE pairs")
