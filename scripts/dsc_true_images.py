@@ -105,8 +105,11 @@ def run(which: str, config: DSCConfig, waters: list[str]) -> list[dict]:
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--set", choices=("dev", "held", "fresh"), default="dev")
-    ap.add_argument("--residual", choices=("subtract", "envelope"), default="subtract")
-    ap.add_argument("--intensity", choices=("channel", "brightness"), default="channel")
+    for name, choices in (("residual", ("subtract", "envelope")),
+                          ("intensity", ("channel", "brightness")),
+                          ("attenuation", ("range", "constant"))):
+        ap.add_argument(f"--{name}", choices=choices, help=f"DSCConfig.{name} (default: the "
+                        "library's)")
     ap.add_argument("--waters", default=None, help="comma-separated (default: hard; fresh: "
                     "hard,coastal)")
     a = ap.parse_args()
@@ -114,7 +117,9 @@ def main() -> int:
         print("needs ../shared/data (the TagLab crop and the Sea-thru frames)")
         return 1
     waters = (a.waters or ("hard,coastal" if a.set == "fresh" else "hard")).split(",")
-    rows = run(a.set, DSCConfig(residual=a.residual, intensity=a.intensity), waters)
+    changes = {k: getattr(a, k) for k in ("residual", "intensity", "attenuation")
+               if getattr(a, k) is not None}
+    rows = run(a.set, DSCConfig(**changes), waters)
     p = np.array([r["patch_angle_deg"] for r in rows])
     m = np.array([r["median_angle_deg"] for r in rows])
     print(f"mean over {len(rows)}: patch angle {np.nanmean(p):.2f} deg, median angle "

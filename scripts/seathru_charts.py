@@ -1,8 +1,9 @@
 """Table 4.1 on our own chart annotations: the mean angular error (Eq. 4.3.1) of the neutral
 patches of the colour charts in the Sea-thru frames 3374 and 3390 (../shared/data), for the
 raw frame, the dataset's manual balance (3374 only), gray-world, Sea-thru (our
-implementation) and DeepSeeColor (800 iterations, seed 0), on the PNG's values and on them
-linearised from sRGB (``color correct --encoding srgb``).  The annotation is
+implementation) and DeepSeeColor (800 iterations, seed 0; its defaults and its earlier
+defaults, ``DSCConfig.grey_world``), on the PNG's values and on them linearised from sRGB
+(``color correct --encoding srgb``).  The annotation is
 ``reefscout/experiments/data/seathru_charts.json``; each patch is the mean RGB of a small
 window, its error the angle to (1, 1, 1), a chart's error the mean over its six patches,
 a frame's the mean over its charts.
@@ -32,9 +33,11 @@ def main() -> int:
         print("needs ../shared/data (the Sea-thru frames)")
         return 1
     ann = chart_annotations()
-    print("| frame | raw | manual balance | gray-world | Sea-thru | DeepSeeColor | Sea-thru, sRGB "
-          "linearised | DeepSeeColor, sRGB linearised | the same, residual 'envelope' |")
-    print("|---|---|---|---|---|---|---|---|---|")
+    cols = ["raw", "manual balance", "gray-world", "Sea-thru", "Sea-thru, sRGB linearised",
+            "DeepSeeColor, earlier defaults", "the same, sRGB linearised",
+            "DeepSeeColor (defaults)", "the same, sRGB linearised "]
+    print("| frame | " + " | ".join(c.strip() for c in cols) + " |")
+    print("|---" * (len(cols) + 1) + "|")
     for fid, a in ann.items():
         st = d / "seathru"
         f = load_frame(st / "images" / a["images"][0], st / "depth" / f"depth_{fid}.tif",
@@ -44,28 +47,26 @@ def main() -> int:
         row["manual balance"] = (chart_error_deg(load_image(st / "images" / a["images"][1]), charts)
                                  if len(a["images"]) > 1 else float("nan"))
         row["gray-world"] = chart_error_deg(gray_world(f.image), charts)
-        s = SeaThru(rng=np.random.default_rng(0)).fit(f.image, f.range_m, valid=f.valid)
-        row["Sea-thru"] = chart_error_deg(s.correct(f.image, f.range_m, valid=f.valid).J, charts)
-        dsc = DeepSeeColor(rng=np.random.default_rng(0)).fit(f.image, f.range_m, valid=f.valid,
-                                                             iters=800)
-        row["DeepSeeColor"] = chart_error_deg(dsc.correct(f.image, f.range_m, valid=f.valid).J,
-                                          charts)
-        # the PNGs hold sRGB-encoded values: the model fitted on linear light (--encoding srgb)
+        # the PNGs hold sRGB-encoded values: each model also fitted on linear light
+        # (``color correct --encoding srgb``) and encoded back
         lin = srgb_to_linear(f.image)
-        s = SeaThru(rng=np.random.default_rng(0)).fit(lin, f.range_m, valid=f.valid)
-        row["Sea-thru, sRGB linearised"] = chart_error_deg(
-            linear_to_srgb(s.correct(lin, f.range_m, valid=f.valid).J), charts)
-        for label, cfg in (("DeepSeeColor, sRGB linearised", DSCConfig()),
-                           ("the same, residual 'envelope'", DSCConfig(residual="envelope"))):
-            dsc = DeepSeeColor(cfg, rng=np.random.default_rng(0)).fit(lin, f.range_m,
-                                                                      valid=f.valid, iters=800)
-            row[label] = chart_error_deg(
-                linear_to_srgb(dsc.correct(lin, f.range_m, valid=f.valid).J), charts)
-        print(f"| {fid} | " + " | ".join(f"{v:.1f}" if np.isfinite(v) else "-"
-                                         for v in row.values()) + " |", flush=True)
+        for label, img, enc in (("Sea-thru", f.image, False),
+                                ("Sea-thru, sRGB linearised", lin, True)):
+            s = SeaThru(rng=np.random.default_rng(0)).fit(img, f.range_m, valid=f.valid)
+            J = s.correct(img, f.range_m, valid=f.valid).J
+            row[label] = chart_error_deg(linear_to_srgb(J) if enc else J, charts)
+        for (label, label_lin), cfg in (
+                (cols[5:7], DSCConfig.grey_world()), (cols[7:9], DSCConfig())):
+            for key, img, enc in ((label, f.image, False), (label_lin, lin, True)):
+                dsc = DeepSeeColor(cfg, rng=np.random.default_rng(0)).fit(
+                    img, f.range_m, valid=f.valid, iters=800)
+                J = dsc.correct(img, f.range_m, valid=f.valid).J
+                row[key] = chart_error_deg(linear_to_srgb(J) if enc else J, charts)
+        print(f"| {fid} | " + " | ".join(f"{row[c]:.1f}" if np.isfinite(row[c]) else "-"
+                                         for c in cols) + " |", flush=True)
     t = {k: np.mean(v) for k, v in THESIS_3374.items()}
     print(f"| 3374, thesis Table 4.1 (mean of 4 charts) | {t['raw']:.1f} | - | - | "
-          f"{t['Sea-thru']:.1f} | {t['DeepSeeColor']:.1f} | - | - | - |")
+          f"{t['Sea-thru']:.1f} | - | {t['DeepSeeColor']:.1f} | - | - | - |")
     return 0
 
 

@@ -58,13 +58,16 @@ def main() -> int:
     ap.add_argument("--world-seed", type=int, default=2023)
     ap.add_argument("--frames", type=int, default=120)
     ap.add_argument("--json")
-    ap.add_argument("--intensity", choices=("channel", "brightness"), default="channel",
-                    help="DSCConfig.intensity (docs/guide/color.md)")
-    ap.add_argument("--residual", choices=("subtract", "envelope"), default="subtract",
-                    help="DSCConfig.residual (docs/guide/color.md)")
+    ap.add_argument("--intensity", choices=("channel", "brightness"),
+                    help="DSCConfig.intensity (docs/guide/color.md; default: the library's)")
+    ap.add_argument("--residual", choices=("subtract", "envelope"),
+                    help="DSCConfig.residual (default: the library's)")
+    ap.add_argument("--attenuation", choices=("range", "constant"),
+                    help="DSCConfig.attenuation (default: the library's)")
     a = ap.parse_args()
-    rows = run(a.world_seed, a.frames,
-               config=DSCConfig(intensity=a.intensity, residual=a.residual))
+    changes = {k: getattr(a, k) for k in ("intensity", "residual", "attenuation")
+               if getattr(a, k) is not None}
+    rows = run(a.world_seed, a.frames, config=DSCConfig(**changes))
     ang = np.array([r["median_angle_deg"] for r in rows])
     raw = np.array([r["raw_median_angle_deg"] for r in rows])
     clip = np.array([r["clipped_fraction"] for r in rows])

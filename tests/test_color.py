@@ -51,7 +51,8 @@ def test_model_with_true_parameters_reproduces_the_renderer(small_world, rng):
     for name, water in WATER_TYPES.items():
         r = Renderer(small_world, water, noise=SensorNoise.none())
         f = r.render(survey_trajectory(small_world, 3).pose(1), rng)
-        dsc = DeepSeeColor(init=water)
+        # the formation model itself: all of Eq. (4.2.1) is backscatter (the renderer's view)
+        dsc = DeepSeeColor(DSCConfig(residual="subtract", attenuation="range"), init=water)
         z = torch.from_numpy(f.range_m)[..., None]
         with torch.no_grad():
             I = dsc.bs(z) + torch.from_numpy(f.truth.J) * dsc.ac(z)
@@ -127,9 +128,10 @@ def test_backscatter_fit_recovers_truth_with_black_pixels(rng):
 
 def test_hard_water_is_corrected_with_strong_red_gain(rng):
     """Red needs ~15x at 8 m: the fit must recover a strong gain (a 3x clamp cannot) and beat
-    the raw image, gray-world and contrast stretch on gray patches and MAE."""
+    the raw image, gray-world and contrast stretch on gray patches and MAE.  The scene is grey
+    on average, which is what the earlier defaults (:meth:`DSCConfig.grey_world`) assume."""
     sc = make_scene(smooth_colour_image((360, 480), rng), "hard", rng)
-    dsc = DeepSeeColor().fit(sc.image, sc.range_m, iters=800)
+    dsc = DeepSeeColor(DSCConfig.grey_world()).fit(sc.image, sc.range_m, iters=800)
     out = dsc.correct(sc.image, sc.range_m)
     true_gain = 1 / sc.water.attenuation(np.array([8.0]))[0]
     est_gain = 1 / dsc.water().attenuation(np.array([8.0]))[0]
@@ -145,7 +147,7 @@ def test_hard_water_is_corrected_with_strong_red_gain(rng):
 def test_streaming_updates_warm_start(rng):
     J = smooth_colour_image((120, 160), rng)
     scenes = [make_scene(np.roll(J, 7 * i, axis=1), "coastal", rng) for i in range(30)]
-    dsc = DeepSeeColor()
+    dsc = DeepSeeColor(DSCConfig.grey_world())  # a grey-on-average scene
     first = dsc.update((scenes[0].image, scenes[0].range_m), iters=20)
     for sc in scenes[1:]:
         out = dsc.update((sc.image, sc.range_m), iters=20)
@@ -210,7 +212,8 @@ def test_bad_inputs_and_documented_behaviour(rng):
 def test_batch_fit_pools_frames(rng):
     J = smooth_colour_image((100, 140), rng)
     scs = [make_scene(np.roll(J, 13 * i, axis=0), "clear", rng) for i in range(3)]
-    dsc = DeepSeeColor().fit([s.image for s in scs], [s.range_m for s in scs], iters=300)
+    dsc = DeepSeeColor(DSCConfig.grey_world()).fit([s.image for s in scs],
+                                                   [s.range_m for s in scs], iters=300)
     outs = [dsc.correct(s.image, s.range_m).J for s in scs]
     assert all(mae(o, s.J) < mae(s.image, s.J) for o, s in zip(outs, scs, strict=True))
     with pytest.raises(ShapeError):
@@ -333,3 +336,58 @@ def test_rgb_angle_against_closed_forms():
         2 / math.sqrt(6))), 0.0], atol=1e-6)  # orthogonal, scaled, grey vs yellow, black
     with pytest.raises(ShapeError):
         rgb_angle_deg(a, b[:, :2])
+
+
+def test_constant_attenuation_is_beer_lambert_and_refuses_a_varying_water(tmp_path):
+    """``attenuation="constant"``: ``a(z) z = w z`` exactly (so ``A(0) = 1``), v, y, x are
+    not learned, and a water whose coefficient varies with range is refused, not truncated."""
+    from reefscout.color import AttenuationModel
+    from reefscout.errors import ConfigError
+
+    m = AttenuationModel(w=(0.4, 0.1, 0.05), constant=True)
+    z = torch.tensor([[0.0], [1.0], [7.5]])
+    np.testing.assert_allclose(m.log_gain(z).detach().numpy(),
+                               np.array([0.0, 1.0, 7.5])[:, None] * [0.4, 0.1, 0.05], rtol=1e-6)
+    assert [n for n, p in m.named_parameters() if p.requires_grad] == ["raw_w"]
+    with pytest.raises(ConfigError, match="varies with range"):
+        m.set_values(w=(0.4, 0.1, 0.05), y=(0.1, 0.0, 0.0))
+    with pytest.raises(ConfigError, match="attenuation="):
+        DSCConfig(attenuation="linear")
+    # with no config, a varying water gets the range model that can hold it
+    assert DeepSeeColor(init=WATER_TYPES["hard"]).config.attenuation == "range"
+    assert DeepSeeColor().config.attenuation == "constant"
+
+
+def test_parameter_file_from_before_the_defaults_changed_reads_as_written(tmp_path):
+    """A parameter file without ``attenuation`` in its config was written under the earlier
+    defaults (:meth:`DSCConfig.grey_world`): it must be read back with them, not with today's
+    (which would subtract a different backscatter)."""
+    import json
+
+    dsc = DeepSeeColor(DSCConfig.grey_world(), init=WATER_TYPES["coastal"])
+    p = dsc.to_json(tmp_path / "p.json")
+    data = json.loads(p.read_text())
+    for k in ("attenuation", "residual", "intensity"):
+        del data["config"][k]
+    p.write_text(json.dumps(data))
+    back = DeepSeeColor.from_json(p)
+    assert back.config == DSCConfig.grey_world()
+    np.testing.assert_allclose(back.water().y, WATER_TYPES["coastal"].y, rtol=1e-6)
+
+
+def test_default_corrects_a_warm_scene_that_grey_world_cannot(rng):
+    """Issue #26's held-out check in miniature: a warm, brown-dominated true image (a smooth
+    scene times (1.25, 0.95, 0.65)) through the hard water at 1-8 m.  Grey-world's
+    assumption is false here; the defaults, whose balance follows from how colour changes
+    with range, must land much nearer the truth on the grey patches and per pixel.  (Over
+    seeds 0-2 the ratios were 0.38-0.61 for the angle and 0.54-0.73 for the MAE.)"""
+    warm = np.clip(smooth_colour_image((360, 480), rng) * np.array([1.25, 0.95, 0.65],
+                                                                    np.float32), 0, 1)
+    sc = make_scene(warm, "hard", rng)
+    err = {}
+    for name, cfg in (("default", DSCConfig()), ("grey", DSCConfig.grey_world())):
+        out = DeepSeeColor(cfg).fit(sc.image, sc.range_m, iters=800).correct(sc.image,
+                                                                             sc.range_m).J
+        err[name] = (patch_angular_errors(out, sc.patches).mean(), mae(out, sc.J))
+    assert err["default"][0] < 0.7 * err["grey"][0]
+    assert err["default"][1] < 0.8 * err["grey"][1] < 0.8 * mae(sc.image, sc.J)

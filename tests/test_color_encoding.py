@@ -72,7 +72,7 @@ def test_residual_readings_against_the_formation_model(rng):
     with_residual = replace(truth, eta=(0.04, 0.05, 0.03), alpha=(0.3, 0.3, 0.3))
     out = {}
     for mode in ("envelope", "subtract"):
-        d = DeepSeeColor(DSCConfig(residual=mode))
+        d = DeepSeeColor(DSCConfig(residual=mode, attenuation="range"))
         d.set_water(with_residual)
         out[mode] = d.correct(I, z.astype(np.float32)).J
     np.testing.assert_allclose(out["envelope"], J, atol=2e-5)

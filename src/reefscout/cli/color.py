@@ -60,18 +60,26 @@ def _frame(image: Path, range_map: Path, *, resample: bool, depth_kind: str, hfo
                              resample="nearest" if resample else None)
 
 
-INTENSITY_HELP = ("The exposure and balance term of Eq. (4.2.9): 'channel' (every channel's mean "
-                  "to 0.5, a grey-world balance: the thesis) or 'brightness' (only their mean; "
-                  "the balance left to the physics: better where the scene is not grey on "
-                  "average, docs/guide/color.md).")
-RESIDUAL_HELP = ("Eq. (4.2.1)'s residual term: 'subtract' (the thesis) or 'envelope' (fitted "
-                 "with the dark-pixel envelope, not subtracted; docs/guide/color.md).")
+INTENSITY_HELP = ("The exposure and balance term of Eq. (4.2.9): 'brightness' (the mean over "
+                  "channels to 0.5; the balance left to the physics) or 'channel' (every "
+                  "channel's mean to 0.5, a grey-world balance: the thesis; better only where "
+                  "the scene is grey on average, docs/guide/color.md).")
+RESIDUAL_HELP = ("Eq. (4.2.1)'s residual term: 'envelope' (fitted with the dark-pixel "
+                 "envelope, not subtracted) or 'subtract' (the thesis; docs/guide/color.md).")
+ATTENUATION_HELP = ("The attenuation coefficient: 'constant' per channel (Beer-Lambert) or "
+                    "'range' (Eq. 4.2.6, the thesis).  The earlier defaults, better on a "
+                    "grey-on-average scene: --attenuation range --residual subtract "
+                    "--intensity channel.")
 SETTING_DEFAULT = " Default: as in --params, else the library's (DSCConfig)."
 
 
-def _config_changes(residual: str | None, intensity: str | None) -> dict:
+def _config_changes(residual: str | None, intensity: str | None,
+                    attenuation: str | None = None) -> dict:
     """The ``DSCConfig`` fields given on the command line, checked."""
     changes = {}
+    if attenuation is not None:
+        changes["attenuation"] = parse_one(attenuation, ("constant", "range"),
+                                           "--attenuation")
     if residual is not None:
         changes["residual"] = parse_one(residual, ("subtract", "envelope"), "--residual")
     if intensity is not None:
@@ -103,6 +111,7 @@ def color_correct(
     encoding: str = typer.Option("linear", help=ENCODING_HELP),
     residual: str | None = typer.Option(None, help=RESIDUAL_HELP + SETTING_DEFAULT),
     intensity: str | None = typer.Option(None, help=INTENSITY_HELP + SETTING_DEFAULT),
+    attenuation: str | None = typer.Option(None, help=ATTENUATION_HELP + SETTING_DEFAULT),
     params: Path | None = typer.Option(None, help="Start from these parameters (JSON)."),
     device: str = typer.Option("cpu", help="torch device: cpu or cuda."),
     threads: int = typer.Option(1, help="torch CPU threads (1: measured fastest beside other "
@@ -126,7 +135,7 @@ def color_correct(
     threads = positive_int(threads, "--threads")
     depth_kind = _depth_kind(depth_kind, hfov)
     srgb = parse_one(encoding, ENCODINGS, "--encoding") == "srgb"
-    changes = _config_changes(residual, intensity)
+    changes = _config_changes(residual, intensity, attenuation)
     if not save_intermediates and out.suffix.lower() not in IMAGE_SUFFIXES:
         raise UnsupportedFormatError(f"-o {out}: expected an image file ending in "
                                      f"{', '.join(IMAGE_SUFFIXES)} (or a folder with "
@@ -137,6 +146,9 @@ def color_correct(
     img = srgb_to_linear(frame.image) if srgb else frame.image
     if params:  # the saved settings, with those given here
         dsc = DeepSeeColor.from_json(params, device=device, threads=threads)
+        if changes.get("attenuation", dsc.config.attenuation) != dsc.config.attenuation:
+            raise InputError(f"--attenuation {changes['attenuation']}: the parameters in "
+                             f"{params} are of a {dsc.config.attenuation!r} attenuation model")
         dsc.config = replace(dsc.config, **changes)
     else:
         dsc = DeepSeeColor(DSCConfig(**changes), device=device,
@@ -217,6 +229,8 @@ def color_stream(
     encoding: str = typer.Option("linear", help=ENCODING_HELP),
     residual: str | None = typer.Option(None, help=RESIDUAL_HELP + " Default: DSCConfig's."),
     intensity: str | None = typer.Option(None, help=INTENSITY_HELP + " Default: DSCConfig's."),
+    attenuation: str | None = typer.Option(None, help=ATTENUATION_HELP
+                                           + " Default: DSCConfig's."),
     device: str = typer.Option("cpu"),
 ) -> None:
     """Correct a sequence, warm-starting parameters and optimiser state frame to frame.
@@ -237,7 +251,7 @@ def color_stream(
     iters = positive_int(iters, "--iters")
     depth_kind = _depth_kind(depth_kind, hfov)
     srgb = parse_one(encoding, ENCODINGS, "--encoding") == "srgb"
-    config = DSCConfig(**_config_changes(residual, intensity))
+    config = DSCConfig(**_config_changes(residual, intensity, attenuation))
     _check_dir(folder, "frame folder")
     if (folder / "folder.json").exists():
         ff = FrameFolder(folder)

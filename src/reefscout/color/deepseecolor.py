@@ -16,6 +16,7 @@ subsample of valid pixels (:mod:`.sampling`), so an update costs the same at 0.7
 from __future__ import annotations
 
 import logging
+import math
 import time
 from collections.abc import Sequence
 from dataclasses import asdict, dataclass, replace
@@ -63,7 +64,7 @@ PARAMETER_UNITS = {
 
 @dataclass(frozen=True)
 class DSCConfig:
-    """Hyper-parameters; defaults follow the thesis where it gives them.
+    """Hyper-parameters; the defaults follow the thesis except where said below.
 
     k : asymmetry of the backscatter loss, Eq. (4.2.4)
     lr : Adam learning rate on the softplus-parametrised physical parameters
@@ -76,22 +77,28 @@ class DSCConfig:
         (see ``reefscout color reproduce quality``)
     w_range_chroma : weight of the range-invariant colour-balance term (an addition, see
         :func:`.losses.range_chroma_loss`; 0 = thesis losses only)
-    max_gain : cap on the attenuation gain exp(a z) applied by :meth:`DeepSeeColor.correct`;
+    max_gain : cap on the attenuation gain exp(a z) applied by :meth:`DeepSeeColor.correct`
+        (and in the fit);
         pixels that hit it are flagged ``lost`` (the signal is gone, amplifying is noise)
     intensity_target : mean corrected intensity per channel (0.5 in Eq. 4.2.9)
-    intensity : ``"channel"`` (Eq. 4.2.9, the default: every channel's mean pulled to the
-        target, a grey-world balance) or ``"brightness"`` (only the mean over channels, so
-        the colour balance is left to the physics, the range-chroma term).  Neither wins
-        everywhere: "brightness" is better on scenes that are not grey on average (streams,
-        the TagLab true colour, the real charts) and much worse on grey ones; the ablation
-        is in docs/guide/color.md
-    residual : what the residual term ``eta exp(-alpha z)`` of Eq. (4.2.1) is.  ``"subtract"``
-        (the thesis, the default): part of the backscatter, so Eq. (4.2.8) corrects
-        ``D = I - B_hat`` with all of Eq. (4.2.1).  ``"envelope"``: as in Sea-thru [153], the
-        direct signal of the darkest pixels (``J_min A(z)``, not black in a scene without
-        shadows), so it is fitted with the envelope (Eq. 4.2.4) but not subtracted: ``D = I -
-        gamma_inf CGED(beta z)``.  Measured in docs/guide/color.md: ahead on two of three
-        sets of true images, level on the third, so it is not the default
+    intensity : ``"brightness"`` (the default: only the mean over channels is pulled to the
+        target, an exposure, so the colour balance is left to the physics, the range-chroma
+        term) or ``"channel"`` (Eq. 4.2.9: every channel's mean pulled to the target, a
+        grey-world balance, right only for scenes that are grey on average)
+    residual : what the residual term ``eta exp(-alpha z)`` of Eq. (4.2.1) is.
+        ``"envelope"`` (the default; as in Sea-thru [153]): the direct signal of the darkest
+        pixels (``J_min A(z)``, not black in a scene without shadows), so it is fitted with
+        the envelope (Eq. 4.2.4) but not subtracted: ``D = I - gamma_inf CGED(beta z)``.
+        ``"subtract"`` (the thesis): part of the backscatter, so Eq. (4.2.8) corrects ``D = I -
+        B_hat`` with all of Eq. (4.2.1)
+    attenuation : the attenuation coefficient's model.  ``"constant"`` (the default): one
+        coefficient per channel (``v = y = 0``), so ``A(0) = 1`` pins the colour balance (see
+        :class:`~reefscout.color.model.AttenuationModel`).  ``"range"`` (the thesis): ``a(z)``
+        of Eq. (4.2.6), two decaying exponentials, which can also play a white balance
+    The three defaults were chosen together on scenes that are not grey on average (the
+    ablation, on held-out true images, real charts and streams, is in docs/guide/color.md);
+    :meth:`grey_world` gives the earlier defaults (Eq. 4.2.6-4.2.9 with the range-chroma
+    term), better on a grey-on-average scene, and :meth:`thesis` the thesis' losses exactly.
     lr_final, anneal_min_iters : a :meth:`DeepSeeColor.fit` of at least ``anneal_min_iters``
         iterations decays the learning rate geometrically to ``lr * lr_final`` (the losses are
         piecewise linear: constant-step Adam hovers around the optimum); streaming
@@ -108,8 +115,9 @@ class DSCConfig:
     w_range_chroma: float = 1.0
     max_gain: float = 100.0
     intensity_target: float = 0.5
-    intensity: str = "channel"
-    residual: str = "subtract"
+    intensity: str = "brightness"
+    residual: str = "envelope"
+    attenuation: str = "constant"
     lr_final: float = 0.05
     anneal_min_iters: int = 100
 
@@ -125,16 +133,28 @@ class DSCConfig:
         if self.residual not in ("subtract", "envelope"):
             raise ConfigError(f"residual={self.residual!r}; expected 'subtract' (Eq. 4.2.8) "
                               "or 'envelope'")
+        if self.attenuation not in ("range", "constant"):
+            raise ConfigError(f"attenuation={self.attenuation!r}; expected 'range' (Eq. "
+                              "4.2.6) or 'constant'")
         for n in ("w_saturation", "w_intensity", "w_variation", "w_range_chroma"):
             positive_float(getattr(self, n), n, allow_zero=True)
         if positive_float(self.max_gain, "max_gain") < 1:
             raise ConfigError(f"max_gain={self.max_gain}; expected >= 1")
 
     @classmethod
+    def grey_world(cls, **changes: Any) -> DSCConfig:
+        """The defaults before issue #26's held-out checks: the thesis' range-dependent
+        attenuation (Eq. 4.2.6), its grey-world intensity term (Eq. 4.2.9) and residual
+        (Eq. 4.2.8), with our range-chroma term.  Better where the scene is grey on average;
+        far worse on warm scenes (docs/guide/color.md)."""
+        return replace(cls(intensity="channel", residual="subtract", attenuation="range"),
+                       **changes)
+
+    @classmethod
     def thesis(cls, **changes: Any) -> DSCConfig:
         """The losses exactly as in the thesis (unit weights, no range-chroma term)."""
         return replace(cls(w_variation=1.0, w_range_chroma=0.0, intensity="channel",
-                           residual="subtract"), **changes)
+                           residual="subtract", attenuation="range"), **changes)
 
 
 @dataclass(frozen=True, eq=False)
@@ -161,6 +181,11 @@ class Correction:
     gain: np.ndarray | None = None
 
 
+def _range_dependent(water: WaterType) -> bool:
+    """Whether ``water``'s attenuation coefficient varies with range (Eq. 4.2.6: v or y > 0)."""
+    return any(float(x) != 0 for x in (*water.v, *water.y))
+
+
 def _prepare(image: Any, range_m: Any, valid: Any | None) -> tuple[np.ndarray, np.ndarray,
                                                                     np.ndarray]:
     img = to_float_image(image, rgb=True)
@@ -180,15 +205,18 @@ def _prepare(image: Any, range_m: Any, valid: Any | None) -> tuple[np.ndarray, n
 
 
 class DeepSeeColor:
-    """Online estimator of the underwater image formation parameters (18 scalars are learned:
-    gamma_inf, beta, w, v, y, x per channel, plus the residual eta, alpha).
+    """Online estimator of the underwater image formation parameters (per channel gamma_inf,
+    beta, the residual eta, alpha, and the attenuation's w, v, y, x: 24 scalars, or 15 under
+    the default constant attenuation, whose v, y, x are 0).
 
     Parameters
     ----------
     config : :class:`DSCConfig`
     device : torch device for the parameter updates (``"cpu"``, ``"cuda"``)
     rng : Generator for the pixel subsamples (default: seeded 0, so runs are reproducible)
-    init : optional :class:`~reefscout.water.WaterType` to start from
+    init : optional :class:`~reefscout.water.WaterType` to start from (with ``config=None``, a
+        water whose attenuation coefficient varies with range gets
+        ``DSCConfig(attenuation="range")``, so that it can be held)
     threads : torch intra-op threads for the updates and the correction (default 1: an
         update works on a 16k-pixel subsample, and more threads only spin against each other
         and the robot's other work; see :mod:`reefscout._threads`); ``None`` leaves torch's
@@ -201,11 +229,14 @@ class DeepSeeColor:
         if threads is not None and (not isinstance(threads, int | np.integer) or threads < 1):
             raise ConfigError(f"threads must be a positive integer or None, got {threads!r}")
         self.threads = None if threads is None else int(threads)
+        if config is None and init is not None and _range_dependent(init):
+            config = DSCConfig(attenuation="range")
         self.config = config or DSCConfig()
         self.device = torch.device(device)
         self.rng = rng if rng is not None else np.random.default_rng(0)
         self.bs = BackscatterModel().to(self.device)
-        self.ac = AttenuationModel().to(self.device)
+        self.ac = AttenuationModel(constant=self.config.attenuation == "constant"
+                                   ).to(self.device)
         self._auto_init = init is None
         if init is not None:
             self.set_water(init)
@@ -222,7 +253,8 @@ class DeepSeeColor:
     def _reset_optimisers(self) -> None:
         # torch.optim.Adam's update without its import of torch._dynamo (color/adam.py)
         self.opt_bs = Adam(self.bs.parameters(), lr=self.config.lr)
-        self.opt_ac = Adam(self.ac.parameters(), lr=self.config.lr)
+        self.opt_ac = Adam([p for p in self.ac.parameters() if p.requires_grad],
+                           lr=self.config.lr)
 
     # -- parameters ---------------------------------------------------------------------------
     def water(self) -> WaterType:
@@ -253,7 +285,11 @@ class DeepSeeColor:
             raise CorruptFileError(f"{path} is not a DeepSeeColor parameter file")
         try:
             params = {n: tuple(data["parameters"][n]["value"]) for n in PARAMETER_UNITS}
-            cfg = DSCConfig(**data.get("config", {}))
+            stored = dict(data.get("config", {}))
+            if "attenuation" not in stored:  # written before the defaults changed
+                stored = {k: getattr(DSCConfig.grey_world(), k)
+                          for k in ("intensity", "residual", "attenuation")} | stored
+            cfg = DSCConfig(**stored)
         except (KeyError, TypeError) as exc:
             raise CorruptFileError(f"{path}: missing or bad parameter ({exc})") from None
         obj = cls(kwargs.pop("config", cfg), **kwargs)
@@ -325,7 +361,9 @@ class DeepSeeColor:
         with torch.no_grad():
             D = I - self._subtracted(z)
         self.opt_ac.zero_grad(set_to_none=True)
-        J = D * torch.exp(self.ac.log_gain(z))  # Eq. (4.2.8)
+        # Eq. (4.2.8), with the gain capped as correct() caps it (a constant coefficient at a
+        # range of kilometres would otherwise overflow)
+        J = D * torch.exp(torch.clamp(self.ac.log_gain(z), max=math.log(cfg.max_gain)))
         terms = {
             "saturation": saturation_loss(J, w),
             "intensity": intensity_loss(J, w, cfg.intensity_target,

@@ -22,6 +22,8 @@ import torch
 from torch import nn
 from torch.nn import functional as F
 
+from ..errors import ConfigError
+
 __all__ = ["AttenuationModel", "BackscatterModel", "attenuation", "attenuation_coeff",
            "backscatter", "cged", "ged"]
 
@@ -107,16 +109,48 @@ class BackscatterModel(_Physical):
 
 class AttenuationModel(_Physical):
     """``A(z)`` with the coefficient ``a(z) = w exp(-v z) + y exp(-x z)`` (w, y in 1/m; v, x in
-    1/m); Eq. (4.2.6)/(4.2.7).  ``forward(z) -> A``; :meth:`log_gain` gives ``a(z) z``."""
+    1/m); Eq. (4.2.6)/(4.2.7).  ``forward(z) -> A``; :meth:`log_gain` gives ``a(z) z``.
+
+    ``constant=True``: ``a(z) = w``, a range-independent coefficient per channel (the
+    Beer-Lambert attenuation of Eq. 4.1.1); ``v``, ``y`` and ``x`` are 0 and not learned.
+    Why it can be the better model although the water's ``a(z)`` does vary with range: a
+    coefficient free to fall like ``1/z`` over the frame's range span gives ``a(z) z`` a
+    per-channel constant, i.e. a white balance that no range-dependent evidence can pin; a
+    constant ``a`` keeps ``A(0) = 1``, so the colour balance at zero range follows from how the
+    colour changes with range (docs/guide/color.md)."""
 
     names = ("w", "v", "y", "x")
+    _fixed = ("v", "y", "x")  # zero under ``constant``
 
     def __init__(self, w=(0.1, 0.05, 0.05), v=(0.1, 0.1, 0.1), y=(0.05, 0.02, 0.02),
-                 x=(0.01, 0.01, 0.01)) -> None:
+                 x=(0.01, 0.01, 0.01), *, constant: bool = False) -> None:
         super().__init__(w=w, v=v, y=y, x=x)
+        self.constant = bool(constant)
+        if self.constant:
+            for n in self._fixed:
+                getattr(self, f"raw_{n}").requires_grad_(False)
+
+    def value(self, name: str) -> torch.Tensor:
+        if self.constant and name in self._fixed:
+            return torch.zeros_like(getattr(self, f"raw_{name}"))
+        return super().value(name)
+
+    @torch.no_grad()
+    def set_values(self, **vals: Sequence[float]) -> None:
+        if self.constant:
+            varying = {n: tuple(vals[n]) for n in ("v", "y")
+                       if n in vals and any(float(x) != 0 for x in vals[n])}
+            if varying:
+                raise ConfigError(f"a constant attenuation coefficient has v = y = 0; got "
+                                  f"{varying}: this water's a(z) varies with range "
+                                  "(DSCConfig(attenuation='range') holds it)")
+            vals = {n: v for n, v in vals.items() if n not in self._fixed}
+        super().set_values(**vals)
 
     def coeff(self, z: torch.Tensor) -> torch.Tensor:
         p = self.values()
+        if self.constant:
+            return p["w"] + 0.0 * z
         return attenuation_coeff(z, p["w"], p["v"], p["y"], p["x"])
 
     def log_gain(self, z: torch.Tensor) -> torch.Tensor:

@@ -19,6 +19,7 @@ import numpy as np
 
 from .._threads import torch_threads
 from ..camera import CameraIntrinsics, Pose
+from ..errors import ConfigError
 from ..frame import Frame
 from ..io.jpeg import encode_jpeg
 
@@ -51,6 +52,9 @@ class FramePipeline:
     color_correct : map DeepSeeColor-corrected frames (the thesis' pipeline); ``False`` feeds
         the raw frames to the topic model (an ablation: ``reefscout mission reproduce
         pipeline --sources pipeline-raw``)
+    color : the colour model's :class:`~reefscout.color.DSCConfig`, or a dict of its fields
+        to change from the defaults (JSON-friendly, for experiment parameters); None: the
+        defaults
     hard : give the mission each mapped cell's most frequent topic as a one-hot vector (the
         default) instead of its topic proportions (the beta-concentration update, Eqs.
         6.4.21-6.4.22, is exact for one-hot features; the measurement behind the default is
@@ -66,14 +70,20 @@ class FramePipeline:
     def __init__(self, grid, *, calibration_frames: int = 10, calibration_iters: int = 300,
                  refine_sweeps: int | None = 8, refine_s: float = 0.02, k_max: int = 8,
                  color_correct: bool = True, hard: bool = True,
-                 rng: np.random.Generator | None = None, keep_images: bool = True) -> None:
-        from ..color import DeepSeeColor
+                 rng: np.random.Generator | None = None, keep_images: bool = True,
+                 color=None) -> None:
+        from ..color import DeepSeeColor, DSCConfig
         from ..semantics import TopicModel, TopicModelConfig
 
         self.grid = grid
         self.rng = rng or np.random.default_rng(0)
         self._g_noise, g_topics = self.rng.spawn(2)
-        self.dsc = DeepSeeColor()
+        if isinstance(color, dict):
+            color = DSCConfig(**color)
+        elif color is not None and not isinstance(color, DSCConfig):
+            raise ConfigError(f"color={color!r}; expected a DSCConfig, a dict of its fields or "
+                              "None")
+        self.dsc = DeepSeeColor(color)
         self.topics = TopicModel(grid, TopicModelConfig(k_max=k_max), rng=g_topics)
         self.k = k_max
         self.calibration_frames = max(int(calibration_frames), 1)
@@ -210,7 +220,6 @@ class PerceptionPipeline(FramePipeline):
 
 def _named_textures(name: str, world) -> np.ndarray:
     """The texture tiles a name stands for (``"real"``: the TagLab bank)."""
-    from ..errors import ConfigError
     from ..world.texture_bank import taglab_data_dir, taglab_texture_tiles
 
     if name != "real":
