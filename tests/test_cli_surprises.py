@@ -183,3 +183,12 @@ def test_serve_refuses_a_bad_semantic_map_before_making_its_database(tmp_path):
                                   "--db", str(db)])
         assert res.exit_code != 0 and isinstance(res.exception, InputError), res.output
         assert not db.exists()
+
+
+def test_color_reproduce_refuses_an_unknown_experiment_before_any_work(tmp_path):
+    """``color reproduce`` (dropped by a refactor, restored): an unknown name is refused with
+    the list of experiments, and nothing is written."""
+    res = runner.invoke(app, ["color", "reproduce", "tabel-4.1", "--out", str(tmp_path / "c")])
+    assert res.exit_code != 0
+    assert "timing" in str(res.exception) and "quality" in str(res.exception)
+    assert not (tmp_path / "c").exists()

@@ -9,7 +9,7 @@ import numpy as np
 import typer
 
 from ..errors import InputError
-from ._common import ENCODING_HELP, console, parse_one, progress_bar
+from ._common import ENCODING_HELP, console, parse_one, progress_bar, reporting
 
 color_app = typer.Typer(help="Underwater colour correction (DeepSeeColor, thesis ch. 4).",
                         no_args_is_help=True)
@@ -306,3 +306,28 @@ def _save_invalid(path, valid) -> None:
     import cv2
 
     cv2.imwrite(str(path), np.where(valid, 0, 255).astype(np.uint8))
+
+
+@color_app.command("reproduce")
+def color_reproduce(
+    name: str = typer.Argument("all", help="timing, quality, real or all."),
+    out: Path = typer.Option(Path("results/color"), "--out", "-o"),
+    quick: bool = typer.Option(False, help="Small sizes for a smoke run."),
+    seed: int = typer.Option(0),
+) -> None:
+    """Reproduce the colour experiments (timing, quality on known true colour, real frames).
+
+    Example: reefscout color reproduce quality --out results/color
+    """
+    from ..experiments.color import EXPERIMENTS
+
+    names = list(EXPERIMENTS) if name == "all" else [parse_one(name, (*EXPERIMENTS, "all"),
+                                                                "experiment")]
+    for n in names:
+        with reporting(f"color {n}") as say:
+            folder = EXPERIMENTS[n](out / n, seed=seed, quick=quick,
+                                    progress=lambda msg, n=n, say=say: say(f"color {n}: {msg}"))
+        print((folder / "table.md").read_text())  # the result, on stdout (progress on stderr)
+        figs = sorted((folder / "figures").glob("*.png"))
+        console.print(f"wrote {folder}/: table.md, results.csv, meta.json"
+                      + (f", figures/ ({', '.join(f.name for f in figs)})" if figs else ""))

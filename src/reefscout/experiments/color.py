@@ -149,6 +149,7 @@ def _methods(iters: int, seed: int) -> dict[str, Callable[[Any], np.ndarray]]:
     return {"raw": lambda sc: sc.image, "gray-world": lambda sc: gray_world(sc.image),
             "contrast stretch": lambda sc: contrast_stretch(sc.image), "Sea-thru": seathru,
             "DeepSeeColor": dsc(DSCConfig()),
+            "DeepSeeColor (earlier defaults)": dsc(DSCConfig.grey_world()),
             "DeepSeeColor (thesis losses)": dsc(DSCConfig.thesis()),
             "DeepSeeColor (all pixels)": dsc(DSCConfig(n_samples=0))}
 
