@@ -156,3 +156,21 @@ def test_bad_input_from_the_vehicle_is_refused_by_name(world):
     with pytest.raises(InputError, match=r"label=0\.5"):
         ex.label(0, 0.5)
     assert not ex.update(cfg.duration_s, grid.cell_to_world(np.array((3, 4))))  # time is up
+
+
+def test_frame_pipeline_takes_its_colour_model_as_a_config_or_its_fields():
+    """``color``: a :class:`DSCConfig`, or a dict of its fields (what experiment parameters
+    carry as JSON); anything else is refused when the pipeline is made, not at the first
+    calibration."""
+    from reefscout.color import DSCConfig
+    from reefscout.world import generate_world
+
+    grid = generate_world("small", 11).grid
+    assert FramePipeline(grid).dsc.config == DSCConfig()
+    assert FramePipeline(grid, color=DSCConfig.grey_world()).dsc.config == DSCConfig.grey_world()
+    got = FramePipeline(grid, color={"attenuation": "range", "intensity": "channel"}).dsc.config
+    assert (got.attenuation, got.intensity, got.residual) == ("range", "channel", "envelope")
+    with pytest.raises(ConfigError, match="color="):
+        FramePipeline(grid, color="grey")
+    with pytest.raises(ConfigError, match="attenuation="):
+        FramePipeline(grid, color={"attenuation": "linear"})
