@@ -184,7 +184,7 @@ def test_bad_inputs_and_documented_behaviour(rng):
         dsc.correct(img - 1, z)
     with pytest.raises(ConfigError):
         DSCConfig(k=0.5)
-    # invalid-range pixels are flagged and corrected at their nearest valid pixel's range
+    # invalid-range pixels are flagged and corrected at a blend of the valid ranges around
     # (here 3 m everywhere: exactly the correction of the all-valid frame), or with
     # fill_invalid=False passed through untouched; nothing is NaN
     z2 = z.copy()
@@ -267,22 +267,6 @@ def test_rendered_world_frames_are_corrected(small_world, rng):
         s = (Jt * est).sum(0) / (est * est).sum(0)
         return np.abs(est * s - Jt).mean()
     assert shape_err(out.J[f.valid]) < 0.7 * shape_err(f.image[f.valid])
-
-
-def test_nearest_valid_range_is_the_nearest_valid_pixels_range():
-    """Against brute force: every invalid pixel takes the range of a valid pixel at the least
-    Euclidean distance (ties: any of them)."""
-    from reefscout.color.deepseecolor import nearest_valid_range
-
-    rng = np.random.default_rng(4)
-    r = rng.uniform(1, 8, (30, 40)).astype(np.float32)
-    v = rng.random((30, 40)) > 0.7
-    out = nearest_valid_range(r, v)
-    np.testing.assert_array_equal(out[v], r[v])
-    vy, vx = np.nonzero(v)
-    for y, x in zip(*np.nonzero(~v), strict=True):
-        d2 = (vy - y) ** 2 + (vx - x) ** 2
-        assert out[y, x] in r[vy[d2 == d2.min()], vx[d2 == d2.min()]]
 
 
 @pytest.mark.parametrize("seed", [0, 1, 2])
@@ -391,3 +375,25 @@ def test_default_corrects_a_warm_scene_that_grey_world_cannot(rng):
         err[name] = (patch_angular_errors(out, sc.patches).mean(), mae(out, sc.J))
     assert err["default"][0] < 0.7 * err["grey"][0]
     assert err["default"][1] < 0.8 * err["grey"][1] < 0.8 * mae(sc.image, sc.J)
+
+
+def test_smooth_valid_range_fills_holes_without_seams():
+    """The fill that :meth:`DeepSeeColor.correct` uses for invalid ranges: valid pixels keep
+    their range, a constant valid range fills as that constant, every filled value lies in
+    the valid ranges' span, and across a wide hole between a near (2 m) and a far (8 m) region
+    it changes gradually, where the nearest valid pixel's range jumps by 6 m at one seam."""
+    from reefscout.color.deepseecolor import smooth_valid_range
+
+    v = np.ones((60, 90), bool)
+    v[:, 20:70] = False
+    r = np.where(np.arange(90)[None, :] < 45, 2.0, 8.0) * np.ones((60, 1))
+    r = np.where(v, r, np.nan).astype(np.float32)
+    out = smooth_valid_range(r, v)
+    np.testing.assert_array_equal(out[v], r[v])
+    assert np.all((out >= 2.0) & (out <= 8.0))
+    row_jump = np.abs(np.diff(out, axis=1)).max()
+    assert row_jump < 1.0, row_jump
+    assert np.all(np.diff(out[30]) >= -1e-5)  # from near to far, never back
+    const = np.where(v, 3.5, np.nan).astype(np.float32)
+    np.testing.assert_allclose(smooth_valid_range(const, v), 3.5, rtol=1e-6)
+    assert smooth_valid_range(r, np.ones_like(v)) is r

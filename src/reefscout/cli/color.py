@@ -174,7 +174,7 @@ def color_correct(
                       "attenuation_gain.png (log scale: black 1x, white the maximum gain), "
                       "scales.png (the same with colour bars) and parameters.json"
                       + ("; invalid.png: white where the range was invalid (corrected at "
-                         "the nearest valid range)" if not res.valid.all() else ""))
+                         "a blend of the valid ranges around)" if not res.valid.all() else ""))
     else:
         with written_atomically(out) as tmp:
             save_image(tmp, corrected)
@@ -184,7 +184,7 @@ def color_correct(
             with written_atomically(mask) as tmp:
                 _save_invalid(tmp, res.valid)
             said += (f" and {mask.name} (white: {(~res.valid).mean():.1%} of the pixels had no "
-                     "valid range and were corrected at the nearest valid one)")
+                     "valid range and were corrected at a blend of those around)")
         console.print(said)
     w = dsc.water()
     console.print(f"red gain at {frame.range_m[frame.valid].max():.1f} m: "
@@ -297,8 +297,8 @@ def color_stream(
         dsc.to_json(tmp / "parameters.json")
     console.print(f"wrote {len(items)} corrected frames (NAME.png) and parameters.json to {out}"
                   + (f"; {n_marked} with pixels of no valid range, marked white in "
-                     "NAME_invalid.png (corrected at the nearest valid range)" if n_marked
-                     else ""))
+                     "NAME_invalid.png (corrected at a blend of the valid ranges around)"
+                     if n_marked else ""))
 
 
 def _save_invalid(path, valid) -> None:

@@ -161,9 +161,10 @@ class DSCConfig:
 class Correction:
     """Output of :meth:`DeepSeeColor.correct` (all float32 ``(H, W, 3)`` unless noted).
 
-    J : corrected image in [0, 1]; invalid-range pixels are corrected at the range of their
-        nearest valid pixel (``fill_invalid=True``, the default: no raw patch with hard edges
-        in a corrected frame) or passed through unchanged (``fill_invalid=False``)
+    J : corrected image in [0, 1]; invalid-range pixels are corrected at a smooth blend of the
+        valid ranges around them (``fill_invalid=True``, the default: no raw patch with hard
+        edges in a corrected frame, :func:`smooth_valid_range`) or passed through unchanged
+        (``fill_invalid=False``)
     valid : (H, W) bool, range was usable (False: J there is an estimate or the input pixel;
         ``reefscout color correct`` / ``color stream`` write it as ``NAME_invalid.png``)
     lost : (H, W, 3) bool, channel whose signal is gone (D <= 0 or gain capped)
@@ -466,7 +467,7 @@ class DeepSeeColor:
         with torch_threads(self.threads):
             if not fill_invalid or v.all():
                 return self._correct_pinned(img, r, v, intermediates=intermediates)
-            res = self._correct_pinned(img, nearest_valid_range(r, v), np.ones_like(v),
+            res = self._correct_pinned(img, smooth_valid_range(r, v), np.ones_like(v),
                                        intermediates=intermediates)
             return replace(res, valid=v)
 
@@ -498,13 +499,30 @@ class DeepSeeColor:
                           gain=gain.cpu().numpy())
 
 
-def nearest_valid_range(range_m: np.ndarray, valid: np.ndarray) -> np.ndarray:
-    """``range_m (H, W)`` with every invalid pixel given the range of its nearest valid pixel
-    (Euclidean, through OpenCV's distance transform with pixel labels)."""
+def smooth_valid_range(range_m: np.ndarray, valid: np.ndarray) -> np.ndarray:
+    """``range_m (H, W)`` with every invalid pixel given a smooth blend of the valid ranges
+    around it (push-pull: the valid ranges averaged over an image pyramid, each invalid pixel
+    taking the finest level that has valid pixels near it, bilinearly up-sampled).  Valid
+    pixels keep their range; every filled value lies between the valid ranges' min and max.
+    Unlike the nearest valid pixel's range (the fill before 2026-12-24) it has no seams
+    where two valid regions' Voronoi cells meet, so the gain a correction applies over open
+    water or a hole in a stereo map varies smoothly."""
     if valid.all():
         return range_m
-    # labels of the zero pixels (the valid ones) run 1.. in row-major order
-    _, labels = cv2.distanceTransformWithLabels((~valid).astype(np.uint8), cv2.DIST_L2,
-                                                cv2.DIST_MASK_PRECISE,
-                                                labelType=cv2.DIST_LABEL_PIXEL)
-    return range_m[valid][labels - 1].astype(range_m.dtype)
+    w = valid.astype(np.float32)
+    x = np.where(valid, range_m, 0).astype(np.float32)
+    levels = [(x, w)]
+    while min(levels[-1][1].shape) > 1 and (levels[-1][1] == 0).any():
+        lx, lw = levels[-1]
+        size = (max(1, lw.shape[1] // 2), max(1, lw.shape[0] // 2))
+        levels.append((cv2.resize(lx, size, interpolation=cv2.INTER_AREA),
+                       cv2.resize(lw, size, interpolation=cv2.INTER_AREA)))
+    lx, lw = levels[-1]
+    fill = np.where(lw > 0, lx / np.maximum(lw, 1e-12), float(range_m[valid].mean()))
+    for lx, lw in reversed(levels[:-1]):
+        up = cv2.resize(fill.astype(np.float32), (lw.shape[1], lw.shape[0]),
+                        interpolation=cv2.INTER_LINEAR)
+        # where a level's pixels are partly valid, blend their mean with the coarser fill
+        fill = np.where(lw > 0, (lx + (1 - lw) * up) / np.maximum(lw + (1 - lw), 1e-12), up)
+    lo, hi = float(range_m[valid].min()), float(range_m[valid].max())
+    return np.where(valid, range_m, np.clip(fill, lo, hi)).astype(range_m.dtype)
