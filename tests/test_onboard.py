@@ -174,3 +174,5 @@ def test_frame_pipeline_takes_its_colour_model_as_a_config_or_its_fields():
         FramePipeline(grid, color="grey")
     with pytest.raises(ConfigError, match="attenuation="):
         FramePipeline(grid, color={"attenuation": "linear"})
+    with pytest.raises(ConfigError, match="DSCConfig fields"):
+        FramePipeline(grid, color={"attenuaton": "range"})

@@ -14,6 +14,7 @@ RGB-D frames from anywhere, a real vehicle's camera included (:mod:`reefscout.ex
 from __future__ import annotations
 
 import time
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -22,6 +23,9 @@ from ..camera import CameraIntrinsics, Pose
 from ..errors import ConfigError
 from ..frame import Frame
 from ..io.jpeg import encode_jpeg
+
+if TYPE_CHECKING:
+    from ..color import DSCConfig
 
 __all__ = ["FramePipeline", "PerceptionPipeline"]
 
@@ -71,7 +75,7 @@ class FramePipeline:
                  refine_sweeps: int | None = 8, refine_s: float = 0.02, k_max: int = 8,
                  color_correct: bool = True, hard: bool = True,
                  rng: np.random.Generator | None = None, keep_images: bool = True,
-                 color=None) -> None:
+                 color: DSCConfig | dict[str, Any] | None = None) -> None:
         from ..color import DeepSeeColor, DSCConfig
         from ..semantics import TopicModel, TopicModelConfig
 
@@ -79,7 +83,11 @@ class FramePipeline:
         self.rng = rng or np.random.default_rng(0)
         self._g_noise, g_topics = self.rng.spawn(2)
         if isinstance(color, dict):
-            color = DSCConfig(**color)
+            try:
+                color = DSCConfig(**color)
+            except TypeError:
+                raise ConfigError(f"color={color!r}: not all are DSCConfig fields (expected "
+                                  f"some of {sorted(DSCConfig.__dataclass_fields__)})") from None
         elif color is not None and not isinstance(color, DSCConfig):
             raise ConfigError(f"color={color!r}; expected a DSCConfig, a dict of its fields or "
                               "None")
