@@ -101,7 +101,8 @@ def test_color_correct_linearises_an_srgb_image(tmp_path, rng):
         err[mode] = np.abs(load_image(tmp_path / f"{mode}.png")
                            - linear_to_srgb(J.astype(np.float32))).mean()
     assert err["srgb"] < 0.7 * err["linear"], err
-    for bad in (["--encoding", "gamma"], ["--residual", "half"], ["--intensity", "grey"]):
+    for bad in (["--encoding", "gamma"], ["--residual", "half"], ["--intensity", "grey"],
+                ["--attenuation", "linear"]):
         res = runner.invoke(app, ["color", "correct", str(tmp_path / "i.png"),
                                   str(tmp_path / "r.tif"), "-o", str(tmp_path / "x.png"), *bad])
         assert isinstance(res.exception, InputError) and bad[0] in str(res.exception), bad
@@ -109,13 +110,20 @@ def test_color_correct_linearises_an_srgb_image(tmp_path, rng):
     # --params keeps its saved settings unless told otherwise
     import json
 
-    DeepSeeColor(DSCConfig(residual="envelope")).to_json(tmp_path / "p.json")
+    DeepSeeColor(DSCConfig.grey_world()).to_json(tmp_path / "p.json")  # not the defaults
     res = runner.invoke(app, ["color", "correct", str(tmp_path / "i.png"), str(tmp_path / "r.tif"),
                               "-o", str(tmp_path / "o"), "--params", str(tmp_path / "p.json"),
                               "--iters", "2", "--save-intermediates", "--intensity", "brightness"])
     assert res.exit_code == 0, res.output
     saved = json.loads((tmp_path / "o" / "parameters.json").read_text())["config"]
-    assert (saved["residual"], saved["intensity"]) == ("envelope", "brightness")
+    assert (saved["residual"], saved["intensity"], saved["attenuation"]) == (
+        "subtract", "brightness", "range")
+    # the attenuation model is the file's: another one is refused, not silently ignored
+    res = runner.invoke(app, ["color", "correct", str(tmp_path / "i.png"), str(tmp_path / "r.tif"),
+                              "-o", str(tmp_path / "y.png"), "--params", str(tmp_path / "p.json"),
+                              "--attenuation", "constant"])
+    assert isinstance(res.exception, InputError) and "--attenuation" in str(res.exception)
+    assert not (tmp_path / "y.png").exists()
 
 
 def test_survey_map_corrects_srgb_frames_in_linear_light(rng):
