@@ -192,3 +192,31 @@ def test_color_reproduce_refuses_an_unknown_experiment_before_any_work(tmp_path)
     assert res.exit_code != 0
     assert "timing" in str(res.exception) and "quality" in str(res.exception)
     assert not (tmp_path / "c").exists()
+
+
+def test_color_correct_balances_on_a_grey_patch_and_refuses_a_bad_one_before_the_fit(
+        tmp_path, rng):
+    """``--grey-patch X,Y,W,H``: malformed or outside the image is refused before the (slow)
+    fit and writes nothing; a good one balances the output, and its gains are saved with the
+    parameters for later frames (``--params``)."""
+    import json
+
+    _scene(tmp_path, rng, 1)
+    img, rng_map = str(tmp_path / "imgs" / "0.png"), str(tmp_path / "rngs" / "depth_0.tif")
+    for bad, what in (("1,2,3", "X,Y,W,H"), ("0,0,0,5", "W, H >= 1"), ("60,40,10,10", "leaves")):
+        res = runner.invoke(app, ["color", "correct", img, rng_map, "-o", str(tmp_path / "x.png"),
+                                  "--iters", "5000", "--grey-patch", bad])
+        assert isinstance(res.exception, InputError) and what in str(res.exception), bad
+        assert "fitting" not in res.output
+    assert not (tmp_path / "x.png").exists()
+    res = runner.invoke(app, ["color", "correct", img, rng_map, "-o", str(tmp_path / "o"),
+                              "--iters", "20", "--grey-patch", "4,4,8,8", "--save-intermediates"])
+    assert res.exit_code == 0, res.output
+    assert "balanced on the grey patch" in res.output
+    wb = json.loads((tmp_path / "o" / "parameters.json").read_text())["white_balance"]
+    assert len(wb) == 3 and wb != [1.0, 1.0, 1.0]
+    res = runner.invoke(app, ["color", "correct", img, rng_map, "-o", str(tmp_path / "o2"),
+                              "--iters", "2", "--params", str(tmp_path / "o" / "parameters.json"),
+                              "--save-intermediates"])
+    assert res.exit_code == 0, res.output
+    assert json.loads((tmp_path / "o2" / "parameters.json").read_text())["white_balance"] == wb

@@ -397,3 +397,43 @@ def test_smooth_valid_range_fills_holes_without_seams():
     const = np.where(v, 3.5, np.nan).astype(np.float32)
     np.testing.assert_allclose(smooth_valid_range(const, v), 3.5, rtol=1e-6)
     assert smooth_valid_range(r, np.ones_like(v)) is r
+
+
+def test_a_grey_reference_removes_a_cast_that_is_the_same_at_every_range(tmp_path, rng):
+    """Light that reaches the site already tinted (``J E`` seen instead of ``J``) is a cast
+    no range evidence can see.  Balanced on one grey patch, the other grey patches (the far
+    row, 6 m further) come out neutral, the gains are saved and read back, and a region that
+    is empty, misshaped or has no corrected signal is refused."""
+    from reefscout.errors import CorruptFileError, ValueRangeError
+
+    E = np.array([0.75, 0.95, 1.1], np.float32)  # the tint of the light at the site
+    J = smooth_colour_image((240, 320), rng)
+    sc = make_scene(J, "hard", rng, gray_levels=(0.5,))
+    tinted = make_scene(np.clip(sc.J * E, 0, 1), "hard", np.random.default_rng(3),
+                        gray_levels=())
+    dsc = DeepSeeColor().fit(tinted.image, tinted.range_m, iters=400)
+    near, far = sc.patches[0], sc.patches[-1]  # one near the bottom, one near the top
+    assert sc.patch_range_m[-1] - sc.patch_range_m[0] > 5
+    before = patch_angular_errors(dsc.correct(tinted.image, tinted.range_m).J, [far])[0]
+    gains = dsc.set_grey_reference(tinted.image, tinted.range_m, near)
+    after = patch_angular_errors(dsc.correct(tinted.image, tinted.range_m).J, [far])[0]
+    # as near neutral as the same scene seen in untinted light (what the physics leaves)
+    plain = DeepSeeColor().fit(sc.image, sc.range_m, iters=400)
+    untinted = patch_angular_errors(plain.correct(sc.image, sc.range_m).J, [far])[0]
+    assert after < 0.5 * before and after < untinted + 1.5, (before, after, untinted)
+    assert gains[0] > gains[1] > gains[2]  # red was short, blue in excess
+    ref = dsc.correct(tinted.image, tinted.range_m).J[near].mean(0)  # the patch: now neutral
+    np.testing.assert_allclose(ref, ref.mean(), rtol=0.02)
+    back = DeepSeeColor.from_json(dsc.to_json(tmp_path / "p.json"))
+    np.testing.assert_allclose(back.white_balance, gains, rtol=1e-9)
+    with pytest.raises(ShapeError, match="grey region"):
+        dsc.set_grey_reference(tinted.image, tinted.range_m, near[:10])
+    with pytest.raises(ValueRangeError, match="fewer than 4"):
+        dsc.set_grey_reference(tinted.image, tinted.range_m, np.zeros_like(near))
+    import json
+
+    data = json.loads((tmp_path / "p.json").read_text())
+    data["white_balance"] = [1.0, -2.0, 1.0]
+    (tmp_path / "p.json").write_text(json.dumps(data))
+    with pytest.raises(CorruptFileError, match="white_balance"):
+        DeepSeeColor.from_json(tmp_path / "p.json")

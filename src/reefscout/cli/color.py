@@ -87,6 +87,32 @@ def _config_changes(residual: str | None, intensity: str | None,
     return changes
 
 
+def _grey_patch(text: str) -> tuple[int, int, int, int]:
+    """``--grey-patch X,Y,W,H`` checked as four whole numbers, W and H positive."""
+    try:
+        x, y, w, h = (int(t) for t in text.split(","))
+    except ValueError:
+        raise InputError(f"--grey-patch {text!r}; expected X,Y,W,H in whole pixels") from None
+    if x < 0 or y < 0 or w < 1 or h < 1:
+        raise InputError(f"--grey-patch {text!r}; expected X, Y >= 0 and W, H >= 1")
+    return x, y, w, h
+
+
+def _patch_mask(patch: tuple[int, int, int, int], valid: np.ndarray) -> np.ndarray:
+    """The ``(H, W)`` mask of a ``--grey-patch`` rectangle, refused if it leaves the image or
+    holds too few pixels with a valid range."""
+    x, y, w, h = patch
+    if x + w > valid.shape[1] or y + h > valid.shape[0]:
+        raise InputError(f"--grey-patch {x},{y},{w},{h} leaves the {valid.shape[1]} x "
+                         f"{valid.shape[0]} image")
+    m = np.zeros(valid.shape, bool)
+    m[y:y + h, x:x + w] = True
+    if (m & valid).sum() < 4:
+        raise InputError(f"--grey-patch {x},{y},{w},{h} has fewer than 4 pixels with a valid "
+                         "range")
+    return m
+
+
 def _depth_kind(depth_kind: str, hfov: float) -> str:
     from .._validate import positive_float
 
@@ -112,7 +138,11 @@ def color_correct(
     residual: str | None = typer.Option(None, help=RESIDUAL_HELP + SETTING_DEFAULT),
     intensity: str | None = typer.Option(None, help=INTENSITY_HELP + SETTING_DEFAULT),
     attenuation: str | None = typer.Option(None, help=ATTENUATION_HELP + SETTING_DEFAULT),
-    params: Path | None = typer.Option(None, help="Start from these parameters (JSON)."),
+    params: Path | None = typer.Option(None, help="Start from these parameters (JSON; a grey "
+                                       "reference saved in them is kept)."),
+    grey_patch: str | None = typer.Option(None, help="X,Y,W,H: a rectangle (pixels from the "
+                                          "top left) showing a surface known to be grey, to "
+                                          "balance on (saved with the parameters)."),
     device: str = typer.Option("cpu", help="torch device: cpu or cuda."),
     threads: int = typer.Option(1, help="torch CPU threads (1: measured fastest beside other "
                                 "work; more only on an idle many-core machine)."),
@@ -142,8 +172,10 @@ def color_correct(
                                      "--save-intermediates)")
     if params is not None and not params.is_file():
         raise InputError(f"--params {params} is not a file")
+    patch = _grey_patch(grey_patch) if grey_patch is not None else None
     frame = _frame(image, range_map, resample=resample, depth_kind=depth_kind, hfov=hfov)
     img = srgb_to_linear(frame.image) if srgb else frame.image
+    region = _patch_mask(patch, frame.valid) if patch is not None else None
     if params:  # the saved settings, with those given here
         dsc = DeepSeeColor.from_json(params, device=device, threads=threads)
         if changes.get("attenuation", dsc.config.attenuation) != dsc.config.attenuation:
@@ -157,6 +189,10 @@ def color_correct(
         task = prog.add_task("fitting", total=iters)
         dsc.fit(img, frame.range_m, valid=frame.valid, iters=iters,
                 progress=lambda done, total: prog.update(task, completed=done))
+    if region is not None:
+        gains = dsc.set_grey_reference(img, frame.range_m, region, valid=frame.valid)
+        console.print("balanced on the grey patch: gains " + ", ".join(f"{g:.3f}" for g in gains)
+                      + " (R, G, B)")
     res = dsc.correct(img, frame.range_m, valid=frame.valid, intermediates=save_intermediates)
     corrected = linear_to_srgb(res.J) if srgb else res.J
     if save_intermediates:  # direct signal and backscatter stay linear intensities

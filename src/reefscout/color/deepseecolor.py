@@ -242,6 +242,9 @@ class DeepSeeColor:
         if init is not None:
             self.set_water(init)
         self._reset_optimisers()
+        #: per-channel gain from a known grey reference (:meth:`set_grey_reference`), applied
+        #: by :meth:`correct` after Eq. (4.2.8); ones until one is given
+        self.white_balance = np.ones(3)
         self.n_updates = 0
         self.history: list[dict[str, float]] = []
         self.last_step_s = (0.0, 0.0)  # seconds of the last (backscatter, attenuation) step
@@ -276,7 +279,8 @@ class DeepSeeColor:
         data = {"kind": "deepseecolor_parameters", "channels": ["R", "G", "B"],
                 "parameters": {n: {"value": list(getattr(w, n)), "unit": u}
                                for n, u in PARAMETER_UNITS.items()},
-                "config": asdict(self.config), "n_updates": self.n_updates}
+                "config": asdict(self.config), "n_updates": self.n_updates,
+                "white_balance": [float(g) for g in self.white_balance]}
         return write_json(path, data)
 
     @classmethod
@@ -296,6 +300,12 @@ class DeepSeeColor:
         obj = cls(kwargs.pop("config", cfg), **kwargs)
         obj.set_water(WaterType(name="deepseecolor", **params))
         obj.n_updates = int(data.get("n_updates", 0))
+        wb = data.get("white_balance", [1.0, 1.0, 1.0])
+        if (not isinstance(wb, list) or len(wb) != 3
+                or not all(isinstance(g, int | float) and 0 < g < np.inf for g in wb)):
+            raise CorruptFileError(f"{path}: white_balance {wb!r}; expected three positive "
+                                   "gains")
+        obj.white_balance = np.asarray(wb, dtype=np.float64)
         return obj
 
     # -- training -----------------------------------------------------------------------------
@@ -443,6 +453,32 @@ class DeepSeeColor:
         vs = valid if isinstance(valid, list | tuple) else [None] * len(image)
         return [_prepare(i, r, v) for i, r, v in zip(image, range_m, vs, strict=True)]
 
+    def set_grey_reference(self, image: Any, range_m: Any, region: Any, *,
+                           valid: Any | None = None) -> np.ndarray:
+        """Balance the correction on a surface known to be grey (a diver's slate, a colour
+        chart's neutral row) in one frame: the per-channel gain that makes the region's mean
+        corrected colour neutral, brightness kept, is stored in :attr:`white_balance` and
+        applied by every later :meth:`correct` (and saved by :meth:`to_json`).
+
+        It removes what no single-frame evidence can: a cast the same at every range, such
+        as the colour of the light reaching the site (docs/guide/color.md).  ``region``:
+        ``(H, W)`` bool mask of the grey surface.  Returns the gains ``(3,)``."""
+        img, r, v = _prepare(image, range_m, valid)
+        m = np.asarray(region, dtype=bool)
+        if m.shape != v.shape:
+            raise ShapeError(f"grey region mask is {m.shape}; expected {v.shape}")
+        m &= v
+        if m.sum() < 4:
+            raise ValueRangeError("the grey region has fewer than 4 pixels with a valid range")
+        self.white_balance = np.ones(3)
+        res = self._correct(img, r, v, intermediates=True)
+        mean = (res.direct * res.gain)[m].mean(0)  # unclipped
+        if not np.all(mean > 0):
+            raise ValueRangeError(f"the grey region's corrected mean is {mean.round(4)}; "
+                                  "expected positive intensities (is it in the image?)")
+        self.white_balance = mean.mean() / mean
+        return self.white_balance.copy()
+
     # -- correction ---------------------------------------------------------------------------
     LUT_SIZE = 4096
 
@@ -480,14 +516,15 @@ class DeepSeeColor:
             z0, z1 = float(zv.min()), float(zv.max())
             zt = torch.linspace(z0, max(z1, z0 + 1e-3), self.LUT_SIZE)[:, None]
             B_lut = self._subtracted(zt).numpy().astype(np.float64)
-            G_lut = self.ac.log_gain(zt).numpy().astype(np.float64)
+            G_lut = self.ac.log_gain(zt).numpy().astype(np.float64) + np.log(self.white_balance)
             J, lost = apply_lut(img, r, v, z0, max(z1, z0 + 1e-3), B_lut, G_lut, cap)
             return Correction(J=J, valid=v, lost=lost)
         I = torch.from_numpy(img).to(self.device)
         z = torch.from_numpy(r).to(self.device)[..., None]
         B = self._subtracted(z)
         D = I - B
-        log_gain = self.ac.log_gain(z)
+        log_gain = self.ac.log_gain(z) + torch.as_tensor(np.log(self.white_balance),
+                                                         dtype=torch.float32, device=self.device)
         capped = log_gain >= cap
         gain = torch.exp(torch.clamp(log_gain, max=cap))
         J = torch.clamp(D * gain, 0.0, 1.0)
