@@ -220,3 +220,14 @@ def test_color_correct_balances_on_a_grey_patch_and_refuses_a_bad_one_before_the
                               "--save-intermediates"])
     assert res.exit_code == 0, res.output
     assert json.loads((tmp_path / "o2" / "parameters.json").read_text())["white_balance"] == wb
+    # and a stream started from them keeps the dive's grey reference
+    res = runner.invoke(app, ["color", "stream", str(tmp_path / "imgs"), "--ranges",
+                              str(tmp_path / "rngs"), "-o", str(tmp_path / "s"), "--first-iters",
+                              "2", "--params", str(tmp_path / "o" / "parameters.json")])
+    assert res.exit_code == 0, res.output
+    assert json.loads((tmp_path / "s" / "parameters.json").read_text())["white_balance"] == wb
+    res = runner.invoke(app, ["color", "stream", str(tmp_path / "imgs"), "--ranges",
+                              str(tmp_path / "rngs"), "-o", str(tmp_path / "s2"), "--params",
+                              str(tmp_path / "missing.json")])
+    assert isinstance(res.exception, InputError) and "--params" in str(res.exception)
+    assert not (tmp_path / "s2").exists()

@@ -267,6 +267,9 @@ def color_stream(
     intensity: str | None = typer.Option(None, help=INTENSITY_HELP + " Default: DSCConfig's."),
     attenuation: str | None = typer.Option(None, help=ATTENUATION_HELP
                                            + " Default: DSCConfig's."),
+    params: Path | None = typer.Option(None, help="Start from these parameters (JSON, e.g. "
+                                       "from color correct --grey-patch: its grey reference "
+                                       "is kept)."),
     device: str = typer.Option("cpu"),
 ) -> None:
     """Correct a sequence, warm-starting parameters and optimiser state frame to frame.
@@ -287,7 +290,17 @@ def color_stream(
     iters = positive_int(iters, "--iters")
     depth_kind = _depth_kind(depth_kind, hfov)
     srgb = parse_one(encoding, ENCODINGS, "--encoding") == "srgb"
-    config = DSCConfig(**_config_changes(residual, intensity, attenuation))
+    changes = _config_changes(residual, intensity, attenuation)
+    if params is not None:  # read (and refused if corrupt) before any frame
+        if not params.is_file():
+            raise InputError(f"--params {params} is not a file")
+        dsc = DeepSeeColor.from_json(params, device=device)
+        if changes.get("attenuation", dsc.config.attenuation) != dsc.config.attenuation:
+            raise InputError(f"--attenuation {changes['attenuation']}: the parameters in "
+                             f"{params} are of a {dsc.config.attenuation!r} attenuation model")
+        dsc.config = replace(dsc.config, **changes)
+    else:
+        dsc = DeepSeeColor(DSCConfig(**changes), device=device)
     _check_dir(folder, "frame folder")
     if (folder / "folder.json").exists():
         ff = FrameFolder(folder)
@@ -315,7 +328,6 @@ def color_stream(
         items = [(i.stem, (lambda i=i, r=r: _frame(i, r, resample=resample,
                                                    depth_kind=depth_kind, hfov=hfov,
                                                    warn=False))) for i, r in pairs]
-    dsc = DeepSeeColor(config, device=device)
     n_marked = 0
     with written_atomically(out, folder=True) as tmp, progress_bar() as prog:
         task = prog.add_task("correcting", total=len(items))
