@@ -332,3 +332,27 @@ def test_the_survey_logs_thread_keeps_frame_order_and_raises_what_it_raised():
     b(7)
     with pytest.raises(OSError, match="disk full"):
         b.close()
+
+
+def test_survey_map_starts_its_colour_model_from_given_parameters(tmp_path, frames):
+    """``color_params`` (``survey map --color-params``): the calibration starts from saved
+    parameters and keeps their grey reference for the whole survey (water.json says so); a
+    missing file is refused before anything is written."""
+    from reefscout.color import DeepSeeColor
+    from reefscout.errors import InputError
+    from reefscout.experiments.survey_map import map_survey
+    from reefscout.field import write_bag
+    from reefscout.field.bags import BagSource
+
+    bag = write_bag(frames, tmp_path / "s.bag", format="ros1")
+    start = DeepSeeColor()
+    start.white_balance = np.array([1.3, 0.9, 0.8])
+    start.to_json(tmp_path / "dive.json")
+    kw = dict(calibration_frames=4, calibration_iters=20, sweeps=2, mcap=False)
+    with pytest.raises(InputError, match="not a file"):
+        map_survey(BagSource(bag), tmp_path / "bad", color_params=tmp_path / "none.json", **kw)
+    assert not (tmp_path / "bad").exists()
+    done = map_survey(BagSource(bag), tmp_path / "m", color_params=tmp_path / "dive.json", **kw)
+    water = json.loads((done / "water.json").read_text())
+    np.testing.assert_allclose(water["white_balance"], [1.3, 0.9, 0.8])
+    assert water["n_updates"] == 20  # fitted on the survey's first frames, from the start

@@ -164,6 +164,9 @@ def survey_map(
     vocab: Path | None = typer.Option(None, help="ORB vocabulary (`reefscout vocab build`; "
                                       "default the shipped one)."),
     encoding: str = typer.Option("linear", help=ENCODING_HELP),
+    color_params: Path | None = typer.Option(None, help="DeepSeeColor parameters to start "
+                                             "from (JSON, e.g. from `color correct "
+                                             "--grey-patch`: its grey reference is kept)."),
     seed: int = typer.Option(0),
 ) -> None:
     """Map a survey: DeepSeeColor and the online topic model over every frame; writes the
@@ -188,7 +191,7 @@ def survey_map(
                             calibration_frames=calibration_frames, color_correct=not raw,
                             seed=seed, mcap=mcap, geo=geo,
                             vocabulary=load_vocabulary(vocab) if vocab else None,
-                            encoding=encoding,
+                            encoding=encoding, color_params=color_params,
                             progress=lambda d, t: prog.update(task, completed=d, total=t))
     meta = json.loads((folder / "meta.json").read_text())
     console.print(f"{src.report.summary()}; {meta['topics']} topics")

@@ -63,6 +63,7 @@ def map_survey(source, out: str | Path, *, cell_m: float = 0.5, calibration_fram
                color_correct: bool = True, seed: int = 0, checkpoint_every: int = 100,
                mcap: bool = True, geo=None, work_width: int | None = 640, vocabulary=None,
                max_words: int = 2_000_000, encoding: str = "linear",
+               color_params: str | Path | None = None,
                progress: Callable[[int, int], None] | None = None,
                stop_after: int | None = None) -> Path:
     """Map ``source`` (an :func:`~reefscout.field.open_survey` reader) into ``out``.
@@ -79,7 +80,9 @@ def map_survey(source, out: str | Path, *, cell_m: float = 0.5, calibration_fram
     "srgb" (a camera's JPEG/PNG): with "srgb" DeepSeeColor fits and corrects the linearised
     frames (the formation model adds linear light) and the corrected frames are encoded back
     before the topic model, the previews and the MCAP (:func:`correct_frame`);
-    ``progress(done, total)`` after each
+    ``color_params``: DeepSeeColor parameters (``to_json``, e.g. ``color correct --grey-patch
+    --save-intermediates``) the calibration starts from, its grey reference kept for the
+    whole survey; ``progress(done, total)`` after each
     frame; ``stop_after``: stop (with a checkpoint) after this many frames, as an
     interruption would (for tests).
     """
@@ -93,6 +96,11 @@ def map_survey(source, out: str | Path, *, cell_m: float = 0.5, calibration_fram
 
     if encoding not in ENCODINGS:
         raise InputError(f"encoding={encoding!r}; expected one of {', '.join(ENCODINGS)}")
+    start = None
+    if color_params is not None:  # read (and refused if corrupt) before any frame
+        if not Path(color_params).is_file():
+            raise InputError(f"color parameters {color_params} is not a file")
+        start = DeepSeeColor.from_json(color_params)
     srgb = encoding == "srgb"
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
@@ -103,6 +111,8 @@ def map_survey(source, out: str | Path, *, cell_m: float = 0.5, calibration_fram
               "color_correct": color_correct, "seed": seed, "grid": grid.to_dict(),
               "max_words": max_words,
               "work_width": work_width, "encoding": encoding,
+              "color_params": None if color_params is None else
+              hashlib.sha256(Path(color_params).read_bytes()).hexdigest()[:16],
               "vocabulary": None if vocabulary is None else
               hashlib.sha256(vocabulary.centres.tobytes()).hexdigest()[:16]}
     info = source.info()
@@ -176,7 +186,7 @@ def map_survey(source, out: str | Path, *, cell_m: float = 0.5, calibration_fram
             if color_correct and dsc is None:
                 calib.append(f)
                 if len(calib) >= calibration_frames or n == total:
-                    dsc = _calibrate(calib, calibration_iters, srgb=srgb)
+                    dsc = _calibrate(calib, calibration_iters, srgb=srgb, start=start)
                     for g in calib:
                         add(g)
                     calib = []
@@ -195,7 +205,7 @@ def map_survey(source, out: str | Path, *, cell_m: float = 0.5, calibration_fram
                     return out
             t_read = time.perf_counter()
         if calib:  # fewer frames than the calibration wants: fit on what there is
-            dsc = _calibrate(calib, calibration_iters, srgb=srgb)
+            dsc = _calibrate(calib, calibration_iters, srgb=srgb, start=start)
             for g in calib:
                 add(g)
     except BaseException:
@@ -334,11 +344,14 @@ def correct_frame(dsc, f: Frame, *, srgb: bool = False) -> np.ndarray:
     return linear_to_srgb(J) if srgb else J  # float32 in [0, 1] either way
 
 
-def _calibrate(frames: list[Frame], iters: int, *, srgb: bool = False):
-    """DeepSeeColor fitted on ``frames`` pooled (linearised first with ``srgb``)."""
+def _calibrate(frames: list[Frame], iters: int, *, srgb: bool = False, start=None):
+    """DeepSeeColor fitted on ``frames`` pooled (linearised first with ``srgb``), from the
+    defaults or from ``start`` (a :class:`~reefscout.color.DeepSeeColor`, left unchanged)."""
+    import copy
+
     from ..color import DeepSeeColor
 
-    dsc = DeepSeeColor()
+    dsc = DeepSeeColor() if start is None else copy.deepcopy(start)
     with torch_threads(1):
         dsc.fit([_linear(f, srgb) for f in frames], [f.range_m for f in frames], iters=iters,
                 valid=[f.valid for f in frames])
