@@ -1,0 +1,77 @@
+"""Issue #26 item 5 on the demo's own stream: every frame `make demo`'s robot images (seed 0
+by default), corrected by its pipeline's frozen colour model, against the renderer's true
+colour ``J``: the median angle (degrees) over valid pixels per frame and the fraction of
+pixels clipped (a channel at 0 or 1 where the true one is inside (0.02, 0.98)), as
+``scripts/stream_colour.py`` scores a survey.  Re-corrects each frame once more for the
+score, so the mission itself is the demo's (~2.5 min).
+
+    python scripts/demo_stream_colour.py [--seed 0] [--json out.json] [--earlier-colour]
+
+``--earlier-colour`` flies it with the colour model's earlier defaults
+(``DSCConfig.grey_world()``) for comparison (the mission then differs too).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+from reefscout.color.metrics import rgb_angle_deg
+from reefscout.experiments.demo import run_demo
+from reefscout.explore.pipeline import PerceptionPipeline
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--json")
+    ap.add_argument("--earlier-colour", action="store_true")
+    a = ap.parse_args()
+    if a.earlier_colour:
+        from reefscout.color import DSCConfig
+
+        init = PerceptionPipeline.__init__
+
+        def with_earlier_colour(self, world, **kw):
+            init(self, world, **({"color": DSCConfig.grey_world()} | kw))
+
+        PerceptionPipeline.__init__ = with_earlier_colour
+    rows: list[dict] = []
+    pending: list = []
+    add = PerceptionPipeline.add
+
+    def scored_add(self, frame, cell=None):
+        add(self, frame, cell)
+        pending.append(frame)
+        if not self._calibrated:
+            return
+        for f in pending:  # the frames the calibration waited for, then each new one
+            J = np.clip(self.dsc.correct(f.image, f.range_m, valid=f.valid).J, 0, 1)
+            est, true = J[f.valid], f.truth.J[f.valid]
+            inside = (true > 0.02) & (true < 0.98)
+            rows.append({"t_s": float(f.timestamp_s),
+                         "median_angle_deg": float(np.median(rgb_angle_deg(est, true))),
+                         "clipped_fraction": float((((est <= 0) | (est >= 1)) & inside)
+                                                   .any(1).mean())})
+        pending.clear()
+
+    PerceptionPipeline.add = scored_add
+    with tempfile.TemporaryDirectory() as tmp:
+        run_demo(Path(tmp), seed=a.seed)
+    ang = np.array([r["median_angle_deg"] for r in rows])
+    clip = np.array([r["clipped_fraction"] for r in rows])
+    print(f"{len(rows)} frames: median angle {np.median(ang):.2f} deg (quartiles "
+          f"{np.percentile(ang, 25):.2f}-{np.percentile(ang, 75):.2f}); clipped > 1 % in "
+          f"{(clip > 0.01).sum()} frames ({(clip > 0.01).mean():.0%}; max {clip.max():.1%})")
+    if a.json:
+        Path(a.json).write_text(json.dumps({"seed": a.seed, "rows": rows}, indent=1))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
