@@ -113,6 +113,25 @@ def _patch_mask(patch: tuple[int, int, int, int], valid: np.ndarray) -> np.ndarr
     return m
 
 
+def _model(params: Path | None, changes: dict, **kw):
+    """The command's DeepSeeColor: from ``--params`` (its saved settings, with ``changes``
+    over them; its attenuation model cannot be changed) or from the library's defaults with
+    ``changes``.  ``kw``: :class:`DeepSeeColor` arguments (``from_json`` takes no ``rng``)."""
+    from ..color import DeepSeeColor, DSCConfig
+
+    if params is None:
+        return DeepSeeColor(DSCConfig(**changes), **kw)
+    if not params.is_file():
+        raise InputError(f"--params {params} is not a file")
+    kw.pop("rng", None)
+    dsc = DeepSeeColor.from_json(params, **kw)
+    if changes.get("attenuation", dsc.config.attenuation) != dsc.config.attenuation:
+        raise InputError(f"--attenuation {changes['attenuation']}: the parameters in "
+                         f"{params} are of a {dsc.config.attenuation!r} attenuation model")
+    dsc.config = replace(dsc.config, **changes)
+    return dsc
+
+
 def _depth_kind(depth_kind: str, hfov: float) -> str:
     from .._validate import positive_float
 
@@ -153,7 +172,7 @@ def color_correct(
     Example: reefscout color correct img.png depth.tif -o corrected.png --resample
     """
     from .._validate import positive_int
-    from ..color import DeepSeeColor, DSCConfig, linear_to_srgb, srgb_to_linear
+    from ..color import linear_to_srgb, srgb_to_linear
     from ..color.encoding import ENCODINGS
     from ..errors import UnsupportedFormatError
     from ..io import save_image
@@ -170,21 +189,12 @@ def color_correct(
         raise UnsupportedFormatError(f"-o {out}: expected an image file ending in "
                                      f"{', '.join(IMAGE_SUFFIXES)} (or a folder with "
                                      "--save-intermediates)")
-    if params is not None and not params.is_file():
-        raise InputError(f"--params {params} is not a file")
+    dsc = _model(params, changes, device=device, rng=np.random.default_rng(seed),
+                 threads=threads)
     patch = _grey_patch(grey_patch) if grey_patch is not None else None
     frame = _frame(image, range_map, resample=resample, depth_kind=depth_kind, hfov=hfov)
     img = srgb_to_linear(frame.image) if srgb else frame.image
     region = _patch_mask(patch, frame.valid) if patch is not None else None
-    if params:  # the saved settings, with those given here
-        dsc = DeepSeeColor.from_json(params, device=device, threads=threads)
-        if changes.get("attenuation", dsc.config.attenuation) != dsc.config.attenuation:
-            raise InputError(f"--attenuation {changes['attenuation']}: the parameters in "
-                             f"{params} are of a {dsc.config.attenuation!r} attenuation model")
-        dsc.config = replace(dsc.config, **changes)
-    else:
-        dsc = DeepSeeColor(DSCConfig(**changes), device=device,
-                           rng=np.random.default_rng(seed), threads=threads)
     with progress_bar() as prog:
         task = prog.add_task("fitting", total=iters)
         dsc.fit(img, frame.range_m, valid=frame.valid, iters=iters,
@@ -277,7 +287,7 @@ def color_stream(
     Example: reefscout color stream frames/tektite1 -o corrected/ --iters 5
     """
     from .._validate import positive_int
-    from ..color import DeepSeeColor, DSCConfig, linear_to_srgb, srgb_to_linear
+    from ..color import linear_to_srgb, srgb_to_linear
     from ..color.encoding import ENCODINGS
     from ..io import FrameFolder, save_image
     from ..io.images import IMAGE_SUFFIXES
@@ -290,17 +300,8 @@ def color_stream(
     iters = positive_int(iters, "--iters")
     depth_kind = _depth_kind(depth_kind, hfov)
     srgb = parse_one(encoding, ENCODINGS, "--encoding") == "srgb"
-    changes = _config_changes(residual, intensity, attenuation)
-    if params is not None:  # read (and refused if corrupt) before any frame
-        if not params.is_file():
-            raise InputError(f"--params {params} is not a file")
-        dsc = DeepSeeColor.from_json(params, device=device)
-        if changes.get("attenuation", dsc.config.attenuation) != dsc.config.attenuation:
-            raise InputError(f"--attenuation {changes['attenuation']}: the parameters in "
-                             f"{params} are of a {dsc.config.attenuation!r} attenuation model")
-        dsc.config = replace(dsc.config, **changes)
-    else:
-        dsc = DeepSeeColor(DSCConfig(**changes), device=device)
+    # read (and refused if corrupt) before any frame
+    dsc = _model(params, _config_changes(residual, intensity, attenuation), device=device)
     _check_dir(folder, "frame folder")
     if (folder / "folder.json").exists():
         ff = FrameFolder(folder)
