@@ -43,7 +43,7 @@ from .losses import (
     saturation_loss,
     variation_loss,
 )
-from .model import AttenuationModel, BackscatterModel
+from .model import AttenuationModel, BackscatterModel, varies_with_range
 from .sampling import stratified_sample
 
 __all__ = ["PARAMETER_UNITS", "Correction", "DSCConfig", "DeepSeeColor"]
@@ -182,11 +182,6 @@ class Correction:
     gain: np.ndarray | None = None
 
 
-def _range_dependent(water: WaterType) -> bool:
-    """Whether ``water``'s attenuation coefficient varies with range (Eq. 4.2.6: v or y > 0)."""
-    return any(float(x) != 0 for x in (*water.v, *water.y))
-
-
 def _prepare(image: Any, range_m: Any, valid: Any | None) -> tuple[np.ndarray, np.ndarray,
                                                                     np.ndarray]:
     img = to_float_image(image, rgb=True)
@@ -230,7 +225,7 @@ class DeepSeeColor:
         if threads is not None and (not isinstance(threads, int | np.integer) or threads < 1):
             raise ConfigError(f"threads must be a positive integer or None, got {threads!r}")
         self.threads = None if threads is None else int(threads)
-        if config is None and init is not None and _range_dependent(init):
+        if config is None and init is not None and varies_with_range(init.v, init.y):
             config = DSCConfig(attenuation="range")
         self.config = config or DSCConfig()
         self.device = torch.device(device)
@@ -507,6 +502,12 @@ class DeepSeeColor:
                                        intermediates=intermediates)
             return replace(res, valid=v)
 
+    def _log_gain(self, z: torch.Tensor) -> torch.Tensor:
+        """The log of the gain :meth:`correct` applies at ranges ``z (..., 1)``: Eq. (4.2.8)'s
+        ``a(z) z`` plus the grey reference's ``log(white_balance)``; ``(..., 3)``."""
+        wb = torch.as_tensor(np.log(self.white_balance), dtype=z.dtype, device=z.device)
+        return self.ac.log_gain(z) + wb
+
     @torch.no_grad()
     def _correct_pinned(self, img: np.ndarray, r: np.ndarray, v: np.ndarray, *,
                         intermediates: bool) -> Correction:
@@ -516,15 +517,14 @@ class DeepSeeColor:
             z0, z1 = float(zv.min()), float(zv.max())
             zt = torch.linspace(z0, max(z1, z0 + 1e-3), self.LUT_SIZE)[:, None]
             B_lut = self._subtracted(zt).numpy().astype(np.float64)
-            G_lut = self.ac.log_gain(zt).numpy().astype(np.float64) + np.log(self.white_balance)
+            G_lut = self._log_gain(zt).numpy().astype(np.float64)
             J, lost = apply_lut(img, r, v, z0, max(z1, z0 + 1e-3), B_lut, G_lut, cap)
             return Correction(J=J, valid=v, lost=lost)
         I = torch.from_numpy(img).to(self.device)
         z = torch.from_numpy(r).to(self.device)[..., None]
         B = self._subtracted(z)
         D = I - B
-        log_gain = self.ac.log_gain(z) + torch.as_tensor(np.log(self.white_balance),
-                                                         dtype=torch.float32, device=self.device)
+        log_gain = self._log_gain(z)
         capped = log_gain >= cap
         gain = torch.exp(torch.clamp(log_gain, max=cap))
         J = torch.clamp(D * gain, 0.0, 1.0)

@@ -25,7 +25,7 @@ from torch.nn import functional as F
 from ..errors import ConfigError
 
 __all__ = ["AttenuationModel", "BackscatterModel", "attenuation", "attenuation_coeff",
-           "backscatter", "cged", "ged"]
+           "backscatter", "cged", "ged", "varies_with_range"]
 
 
 def ged(x: torch.Tensor) -> torch.Tensor:
@@ -48,6 +48,12 @@ def attenuation_coeff(z: torch.Tensor, w: torch.Tensor, v: torch.Tensor, y: torc
                       x: torch.Tensor) -> torch.Tensor:
     """Range-dependent attenuation coefficient ``a(z)`` in 1/m, Eq. (4.2.6)."""
     return w * ged(v * z) + y * ged(x * z)
+
+
+def varies_with_range(v: Sequence[float], y: Sequence[float]) -> bool:
+    """Whether Eq. (4.2.6)'s coefficient with these ``v`` and ``y`` varies with range (any
+    non-zero; with ``v = y = 0`` it is the constant ``w``)."""
+    return any(float(c) != 0 for c in (*v, *y))
 
 
 def attenuation(z: torch.Tensor, w: torch.Tensor, v: torch.Tensor, y: torch.Tensor,
@@ -138,11 +144,10 @@ class AttenuationModel(_Physical):
     @torch.no_grad()
     def set_values(self, **vals: Sequence[float]) -> None:
         if self.constant:
-            varying = {n: tuple(vals[n]) for n in ("v", "y")
-                       if n in vals and any(float(x) != 0 for x in vals[n])}
-            if varying:
+            if varies_with_range(vals.get("v", ()), vals.get("y", ())):
                 raise ConfigError(f"a constant attenuation coefficient has v = y = 0; got "
-                                  f"{varying}: this water's a(z) varies with range "
+                                  f"v={tuple(vals.get('v', ()))}, y={tuple(vals.get('y', ()))}"
+                                  ": this water's a(z) varies with range "
                                   "(DSCConfig(attenuation='range') holds it)")
             vals = {n: v for n, v in vals.items() if n not in self._fixed}
         super().set_values(**vals)
