@@ -1,8 +1,8 @@
 """Issue #26 item 5 on the demo's own stream: every frame `make demo`'s robot images (seed 0
 by default), corrected by its pipeline's frozen colour model, against the renderer's true
 colour ``J``: the median angle (degrees) over valid pixels per frame and the fraction of
-pixels clipped (a channel at 0 or 1 where the true one is inside (0.02, 0.98)), as
-``scripts/stream_colour.py`` scores a survey.  Re-corrects each frame once more for the
+pixels clipped, scored as ``scripts/stream_colour.py`` scores a survey (its
+``score_frame``).  Re-corrects each frame once more for the
 score, so the mission itself is the demo's (~2.5 min).
 
     python scripts/demo_stream_colour.py [--seed 0] [--json out.json] [--earlier-colour]
@@ -20,8 +20,8 @@ import tempfile
 from pathlib import Path
 
 import numpy as np
+from stream_colour import score_frame  # scripts/ beside this one
 
-from reefscout.color.metrics import rgb_angle_deg
 from reefscout.experiments.demo import run_demo
 from reefscout.explore.pipeline import PerceptionPipeline
 
@@ -51,13 +51,7 @@ def main() -> int:
         if not self._calibrated:
             return
         for f in pending:  # the frames the calibration waited for, then each new one
-            J = np.clip(self.dsc.correct(f.image, f.range_m, valid=f.valid).J, 0, 1)
-            est, true = J[f.valid], f.truth.J[f.valid]
-            inside = (true > 0.02) & (true < 0.98)
-            rows.append({"t_s": float(f.timestamp_s),
-                         "median_angle_deg": float(np.median(rgb_angle_deg(est, true))),
-                         "clipped_fraction": float((((est <= 0) | (est >= 1)) & inside)
-                                                   .any(1).mean())})
+            rows.append({"t_s": float(f.timestamp_s), **score_frame(self.dsc, f)})
         pending.clear()
 
     PerceptionPipeline.add = scored_add

@@ -20,8 +20,8 @@ import numpy as np
 from reefscout.color import DeepSeeColor, DSCConfig, linear_to_srgb, srgb_to_linear
 from reefscout.color.baselines import SeaThru, gray_world
 from reefscout.data import shared_data_dir
-from reefscout.experiments.charts import chart_annotations, chart_error_deg
-from reefscout.io import load_frame, load_image
+from reefscout.experiments.charts import chart_annotations, chart_error_deg, chart_frame
+from reefscout.io import load_image
 
 #: Table 4.1, D5_3374, per chart (four charts; the full-resolution frame): raw / Sea-thru / DSC
 THESIS_3374 = {"raw": (17, 16, 15, 17), "Sea-thru": (4, 3, 5, 3), "DeepSeeColor": (9, 10, 10, 11)}
@@ -40,8 +40,7 @@ def main() -> int:
     print("|---" * (len(cols) + 1) + "|")
     for fid, a in ann.items():
         st = d / "seathru"
-        f = load_frame(st / "images" / a["images"][0], st / "depth" / f"depth_{fid}.tif",
-                       resample="nearest")
+        f = chart_frame(d, fid, a)
         charts = a["charts"]
         row = {"raw": chart_error_deg(f.image, charts)}
         row["manual balance"] = (chart_error_deg(load_image(st / "images" / a["images"][1]), charts)

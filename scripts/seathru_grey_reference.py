@@ -16,17 +16,12 @@ import numpy as np
 
 from reefscout.color import DeepSeeColor
 from reefscout.data import shared_data_dir
-from reefscout.experiments.charts import chart_annotations, chart_error_deg
-from reefscout.io import load_frame
-
-
-def chart_mask(shape: tuple[int, int], chart: dict) -> np.ndarray:
-    """``(H, W)`` bool: the chart's six neutral windows."""
-    m = np.zeros(shape, bool)
-    y, h = round(chart["y"]), chart["half"]
-    for x in chart["x"]:
-        m[y - h:y + h + 1, round(x) - h:round(x) + h + 1] = True
-    return m
+from reefscout.experiments.charts import (
+    chart_annotations,
+    chart_error_deg,
+    chart_frame,
+    neutral_mask,
+)
 
 
 def main() -> int:
@@ -37,10 +32,7 @@ def main() -> int:
     ann = chart_annotations()
     frames, fits = {}, {}
     for fid, a in ann.items():
-        st = d / "seathru"
-        frames[fid] = load_frame(st / "images" / a["images"][0],
-                                 st / "depth" / f"depth_{fid}.tif", resample="nearest")
-        f = frames[fid]
+        f = frames[fid] = chart_frame(d, fid, a)
         fits[fid] = DeepSeeColor(rng=np.random.default_rng(0)).fit(f.image, f.range_m,
                                                                    valid=f.valid, iters=800)
     print("| reference chart | gains (R, G, B) | scored on | without the reference | with it |")
@@ -49,7 +41,7 @@ def main() -> int:
         for k, chart in enumerate(a["charts"]):
             f = frames[ref_fid]
             g = fits[ref_fid].set_grey_reference(f.image, f.range_m,
-                                                 chart_mask(f.valid.shape, chart),
+                                                 neutral_mask(f.valid.shape, chart),
                                                  valid=f.valid)
             for fid, b in ann.items():
                 others = [c for j, c in enumerate(b["charts"]) if fid != ref_fid or j != k]

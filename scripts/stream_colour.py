@@ -41,16 +41,24 @@ def run(world_seed: int, frames: int, calibration_frames: int = 10, iters: int =
     dsc.fit([f.image for f in cal], [f.range_m for f in cal], iters=iters)
     rows = []
     for i, f in enumerate(fs):
-        J = np.clip(dsc.correct(f.image, f.range_m, valid=f.valid).J, 0, 1)
         v = f.valid
-        est, true = J[v], f.truth.J[v]
-        inside = (true > 0.02) & (true < 0.98)
-        clipped = (((est <= 0) | (est >= 1)) & inside).any(1)
-        rows.append({"frame": i, "median_angle_deg": float(np.median(rgb_angle_deg(est, true))),
-                     "raw_median_angle_deg": float(np.median(rgb_angle_deg(f.image[v], true))),
-                     "clipped_fraction": float(clipped.mean()),
+        rows.append({"frame": i, **score_frame(dsc, f),
+                     "raw_median_angle_deg": float(np.median(rgb_angle_deg(f.image[v],
+                                                                           f.truth.J[v]))),
                      "mean_range_m": float(f.range_m[v].mean())})
     return rows
+
+
+def score_frame(dsc: DeepSeeColor, f) -> dict:
+    """One rendered frame corrected by ``dsc`` against its true colour: the median angle
+    (degrees) over valid pixels, and the fraction of them clipped (a channel at 0 or 1 in
+    the corrected frame where the true one is inside (0.02, 0.98))."""
+    J = np.clip(dsc.correct(f.image, f.range_m, valid=f.valid).J, 0, 1)
+    est, true = J[f.valid], f.truth.J[f.valid]
+    inside = (true > 0.02) & (true < 0.98)
+    clipped = (((est <= 0) | (est >= 1)) & inside).any(1)
+    return {"median_angle_deg": float(np.median(rgb_angle_deg(est, true))),
+            "clipped_fraction": float(clipped.mean())}
 
 
 def main() -> int:

@@ -95,8 +95,9 @@ class DSCConfig:
         coefficient per channel (``v = y = 0``), so ``A(0) = 1`` pins the colour balance (see
         :class:`~reefscout.color.model.AttenuationModel`).  ``"range"`` (the thesis): ``a(z)``
         of Eq. (4.2.6), two decaying exponentials, which can also play a white balance
-    The three defaults were chosen together on scenes that are not grey on average (the
-    ablation, on held-out true images, real charts and streams, is in docs/guide/color.md);
+    The three defaults were chosen together on development true images, most of them not
+    grey on average, then scored on held-out ones, real charts and streams (the ablation is
+    in docs/guide/color.md);
     :meth:`grey_world` gives the earlier defaults (Eq. 4.2.6-4.2.9 with the range-chroma
     term), better on a grey-on-average scene, and :meth:`thesis` the thesis' losses exactly.
     lr_final, anneal_min_iters : a :meth:`DeepSeeColor.fit` of at least ``anneal_min_iters``
