@@ -6,9 +6,12 @@ pixels clipped, scored as ``scripts/stream_colour.py`` scores a survey (its
 score, so the mission itself is the demo's (~2.5 min).
 
     python scripts/demo_stream_colour.py [--seed 0] [--json out.json] [--earlier-colour]
+        [--frozen]
 
 ``--earlier-colour`` flies it with the colour model's earlier defaults
-(``DSCConfig.grey_world()``) for comparison (the mission then differs too).
+(``DSCConfig.grey_world()``), ``--frozen`` with the colour model fitted on the first frames
+and then frozen (``calibration_growth=None``, before issue #26 item 5), for comparison (the
+mission then differs too).
 """
 
 from __future__ import annotations
@@ -31,16 +34,19 @@ def main() -> int:
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--json")
     ap.add_argument("--earlier-colour", action="store_true")
+    ap.add_argument("--frozen", action="store_true")
     a = ap.parse_args()
-    if a.earlier_colour:
+    if a.earlier_colour or a.frozen:
         from reefscout.color import DSCConfig
 
         init = PerceptionPipeline.__init__
+        changes = ({"color": DSCConfig.grey_world()} if a.earlier_colour else {}) | (
+            {"calibration_growth": None} if a.frozen else {})
 
-        def with_earlier_colour(self, world, **kw):
-            init(self, world, **({"color": DSCConfig.grey_world()} | kw))
+        def with_changes(self, world, **kw):
+            init(self, world, **(changes | kw))
 
-        PerceptionPipeline.__init__ = with_earlier_colour
+        PerceptionPipeline.__init__ = with_changes
     rows: list[dict] = []
     pending: list = []
     add = PerceptionPipeline.add
@@ -57,6 +63,8 @@ def main() -> int:
     PerceptionPipeline.add = scored_add
     with tempfile.TemporaryDirectory() as tmp:
         run_demo(Path(tmp), seed=a.seed)
+    print(f"seed {a.seed}{' earlier colour' if a.earlier_colour else ''}"
+          f"{' frozen' if a.frozen else ''}:")
     ang = np.array([r["median_angle_deg"] for r in rows])
     clip = np.array([r["clipped_fraction"] for r in rows])
     print(f"{len(rows)} frames: median angle {np.median(ang):.2f} deg (quartiles "

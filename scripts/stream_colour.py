@@ -25,39 +25,52 @@ import numpy as np
 
 from reefscout.camera import CameraIntrinsics
 from reefscout.color import DeepSeeColor, DSCConfig
+from reefscout.color.stream import StreamCalibration
 from reefscout.color.metrics import rgb_angle_deg
 from reefscout.world import Renderer, generate_world, survey_trajectory
 
 
 def run(world_seed: int, frames: int, calibration_frames: int = 10, iters: int = 300,
-        water: str = "coastal", config=None) -> list[dict]:
+        water: str = "coastal", config=None, growth: float | None = 2.0) -> list[dict]:
+    """Score every frame of the survey as the pipeline corrects it: frames before the first
+    fit with the first model, each later one with the model of the moment
+    (:class:`~reefscout.color.stream.StreamCalibration`; ``growth=None``: frozen)."""
     world = generate_world("booby", world_seed)
     r = Renderer(world, water, CameraIntrinsics.from_fov(320, 240, 60.0))
     traj = survey_trajectory(world, frames, altitude_m=2.5)
     g = np.random.default_rng([world_seed, 1])
-    fs = [r.render(traj.pose(i), g, float(traj.t_s[i])) for i in range(len(traj))]
-    dsc = DeepSeeColor(config, rng=np.random.default_rng(0), threads=1)
-    cal = fs[:calibration_frames]
-    dsc.fit([f.image for f in cal], [f.range_m for f in cal], iters=iters)
-    rows = []
-    for i, f in enumerate(fs):
-        v = f.valid
-        rows.append({"frame": i, **score_frame(dsc, f),
-                     "raw_median_angle_deg": float(np.median(rgb_angle_deg(f.image[v],
-                                                                           f.truth.J[v]))),
-                     "mean_range_m": float(f.range_m[v].mean())})
+    cal = StreamCalibration(config, first_frames=calibration_frames, iters=iters,
+                            growth=growth, rng=np.random.default_rng(0))
+    rows, pending = [], []
+    for i in range(len(traj)):
+        f = r.render(traj.pose(i), g, float(traj.t_s[i]))
+        cal.add(f.image, f.range_m, f.valid)
+        pending.append((i, f))
+        if cal.model is None:
+            continue
+        for j, h in pending:
+            v = h.valid
+            rows.append({"frame": j, "fits": cal.n_fits, **score_frame(cal.model, h),
+                         "raw_median_angle_deg": float(np.median(rgb_angle_deg(
+                             h.image[v], h.truth.J[v]))),
+                         "mean_range_m": float(h.range_m[v].mean())})
+        pending = []
     return rows
 
 
 def score_frame(dsc: DeepSeeColor, f) -> dict:
     """One rendered frame corrected by ``dsc`` against its true colour: the median angle
     (degrees) over valid pixels, and the fraction of them clipped (a channel at 0 or 1 in
-    the corrected frame where the true one is inside (0.02, 0.98))."""
+    the corrected frame where the true one is inside (0.02, 0.98)).  A pixel corrected to
+    black whose true colour is not black has lost its colour: it scores 90 degrees (the
+    largest angle between two colours), not ``rgb_angle_deg``'s 0."""
     J = np.clip(dsc.correct(f.image, f.range_m, valid=f.valid).J, 0, 1)
     est, true = J[f.valid], f.truth.J[f.valid]
     inside = (true > 0.02) & (true < 0.98)
     clipped = (((est <= 0) | (est >= 1)) & inside).any(1)
-    return {"median_angle_deg": float(np.median(rgb_angle_deg(est, true))),
+    angle = rgb_angle_deg(est, true)
+    angle[(np.abs(est).max(1) <= 1e-6) & (np.abs(true).max(1) > 1e-6)] = 90.0
+    return {"median_angle_deg": float(np.median(angle)),
             "clipped_fraction": float(clipped.mean())}
 
 
@@ -72,10 +85,16 @@ def main() -> int:
                     help="DSCConfig.residual (default: the library's)")
     ap.add_argument("--attenuation", choices=("range", "constant"),
                     help="DSCConfig.attenuation (default: the library's)")
+    ap.add_argument("--growth", type=float, default=2.0,
+                    help="refit when this many times as many frames have been seen "
+                    "(StreamCalibration; default 2)")
+    ap.add_argument("--frozen", action="store_true",
+                    help="fit once on the first frames and freeze (before issue #26 item 5)")
     a = ap.parse_args()
     changes = {k: getattr(a, k) for k in ("intensity", "residual", "attenuation")
                if getattr(a, k) is not None}
-    rows = run(a.world_seed, a.frames, config=DSCConfig(**changes))
+    rows = run(a.world_seed, a.frames, config=DSCConfig(**changes),
+               growth=None if a.frozen else a.growth)
     ang = np.array([r["median_angle_deg"] for r in rows])
     raw = np.array([r["raw_median_angle_deg"] for r in rows])
     clip = np.array([r["clipped_fraction"] for r in rows])

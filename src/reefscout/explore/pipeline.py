@@ -45,8 +45,10 @@ class FramePipeline:
     ----------
     grid : the cells of the area mapped (:class:`~reefscout.grid.GridSpec`)
     calibration_frames, calibration_iters : DeepSeeColor is fitted on the first frames
-        (pooled) and then applied with frozen parameters (streaming updates made maps worse:
-        docs/design-notes.md)
+        (pooled), then refitted on a uniform sample of all frames seen each time their number
+        has grown ``calibration_growth`` times (:class:`~reefscout.color.stream.StreamCalibration`;
+        per-frame streaming updates made maps worse: docs/design-notes.md)
+    calibration_growth : see above; ``None`` freezes the first fit (before issue #26 item 5)
     refine_sweeps : topic-model Gibbs refinement per frame as a fixed number of batches (the
         default, 8 as in ``reefscout map reproduce``: a simulation must give the same mission
         for the same seed), or ``None`` to refine for ``refine_s`` seconds of wall clock
@@ -72,16 +74,18 @@ class FramePipeline:
     static = False  # the map is learned: it changes as frames arrive
 
     def __init__(self, grid, *, calibration_frames: int = 10, calibration_iters: int = 300,
-                 refine_sweeps: int | None = 8, refine_s: float = 0.02, k_max: int = 8,
+                 calibration_growth: float | None = 2.0, refine_sweeps: int | None = 8,
+                 refine_s: float = 0.02, k_max: int = 8,
                  color_correct: bool = True, hard: bool = True,
                  rng: np.random.Generator | None = None, keep_images: bool = True,
                  color: DSCConfig | dict[str, Any] | None = None) -> None:
         from ..color import DeepSeeColor, DSCConfig
+        from ..color.stream import StreamCalibration
         from ..semantics import TopicModel, TopicModelConfig
 
         self.grid = grid
         self.rng = rng or np.random.default_rng(0)
-        self._g_noise, g_topics = self.rng.spawn(2)
+        self._g_noise, g_topics, g_color = self.rng.spawn(3)
         if isinstance(color, dict):
             try:
                 color = DSCConfig(**color)
@@ -91,11 +95,14 @@ class FramePipeline:
         elif color is not None and not isinstance(color, DSCConfig):
             raise ConfigError(f"color={color!r}; expected a DSCConfig, a dict of its fields or "
                               "None")
+        #: the colour model of the moment (unfitted until the first calibration)
         self.dsc = DeepSeeColor(color)
         self.topics = TopicModel(grid, TopicModelConfig(k_max=k_max), rng=g_topics)
         self.k = k_max
-        self.calibration_frames = max(int(calibration_frames), 1)
-        self.calibration_iters = int(calibration_iters)
+        self.calibration = StreamCalibration(
+            self.dsc.config, first_frames=max(int(calibration_frames), 1),
+            iters=calibration_iters, growth=calibration_growth,
+            keep_frames=max(32, int(calibration_frames)), rng=g_color)
         self._queue: list = []  # (cell, frame) waiting for the colour calibration
         self.color_correct = bool(color_correct)
         self.hard = bool(hard)
@@ -114,7 +121,8 @@ class FramePipeline:
 
     def add(self, frame: Frame, cell=None) -> None:
         """Take one posed RGB-D frame (:class:`~reefscout.frame.Frame`) of ``cell`` (default:
-        the cell under the camera): once calibrated, correct it with the frozen colour model,
+        the cell under the camera): once calibrated, correct it with the colour model of the
+        moment,
         add it to the topic model and refine.  Frames before the calibration wait for it.  A
         frame taken from outside the grid still maps what it sees inside; its image is not
         kept (no cell to query it by)."""
@@ -122,14 +130,15 @@ class FramePipeline:
             cell = self.grid.world_to_cell(np.asarray(frame.pose.translation[:2]))
         self.n_frames += 1
         self._queue.append((tuple(int(v) for v in cell), frame))
-        if not self._calibrated:
-            if len(self._queue) < self.calibration_frames:
-                return
-            t1 = time.perf_counter()  # fit once on the first frames, pooled
+        if self.color_correct:
+            t1 = time.perf_counter()
             with _one_torch_thread():
-                self.dsc.fit([f.image for _, f in self._queue],
-                             [f.range_m for _, f in self._queue], iters=self.calibration_iters)
+                if self.calibration.add(frame.image, frame.range_m, frame.valid):
+                    self.dsc = self.calibration.model
             self.seconds["color"] += time.perf_counter() - t1
+        if not self._calibrated:
+            if self.calibration.model is None:
+                return
             self._calibrated = True
         for c, f in self._queue:
             t1 = time.perf_counter()

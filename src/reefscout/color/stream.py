@@ -1,0 +1,127 @@
+"""DeepSeeColor kept calibrated along a stream of frames (issue #26, item 5).
+
+A model fitted once on a dive's first frames and then frozen has seen only what those frames
+hold: over sand, no dark pixel, so the backscatter loss (Eq. 4.2.4) takes the envelope
+``B(z) + J_min A(z)`` for the backscatter, and every later frame over dark reef is crushed to
+black while sand is blown out.  Per-frame streaming updates (Sec. 4.3.2) follow the frame's
+content instead (sand against reef) and made maps worse (docs/design-notes.md).
+
+:class:`StreamCalibration` does neither: it keeps a uniform sample of *all* the frames seen so
+far (a reservoir of pixel subsamples, Vitter's algorithm R) and refits the model on it at
+geometrically spaced frame counts (``first_frames``, then ``growth`` times as many, ...).
+The model converges towards the fit on the whole stream pooled; it changes O(log n) times
+over ``n`` frames, less and less often; each refit starts afresh (or from ``start``), so
+the model is a function of the reservoir alone, not of the path to it.
+"""
+
+from __future__ import annotations
+
+import copy
+import math
+from typing import Any
+
+import numpy as np
+
+from .._validate import positive_int
+from ..errors import ConfigError
+from .deepseecolor import DeepSeeColor, DSCConfig, _prepare
+
+__all__ = ["StreamCalibration"]
+
+
+class StreamCalibration:
+    """A DeepSeeColor fitted, and refitted, on a reservoir of the frames seen.
+
+    Parameters
+    ----------
+    config : the model's :class:`DSCConfig` (None: the defaults); ignored with ``start``
+    first_frames : frames pooled for the first fit; frames before it have no model
+    iters : parameter updates per (re)fit
+    growth : the next refit comes when ``growth`` times as many frames have been seen
+        (> 1; ``None``: fit once on the first frames and freeze, as before issue #26 item 5)
+    keep_frames : frames kept in the reservoir (a uniform sample of all frames seen)
+    pixels_per_frame : valid pixels kept per frame (a uniform random subsample)
+    start : a :class:`DeepSeeColor` every fit starts from (copied, left unchanged; its grey
+        reference is kept), e.g. saved parameters; None: the defaults of ``config``
+    rng : generator for the reservoir, the subsamples and the fits' pixel samples
+    threads : torch threads of the fits (:class:`DeepSeeColor`)
+    """
+
+    def __init__(self, config: DSCConfig | None = None, *, first_frames: int = 10,
+                 iters: int = 300, growth: float | None = 2.0, keep_frames: int = 32,
+                 pixels_per_frame: int = 4096, start: DeepSeeColor | None = None,
+                 rng: np.random.Generator | None = None, threads: int | None = 1) -> None:
+        self.first_frames = positive_int(first_frames, "first_frames")
+        self.iters = positive_int(iters, "iters")
+        if growth is not None and not (isinstance(growth, int | float) and growth > 1
+                                       and math.isfinite(growth)):
+            raise ConfigError(f"growth={growth!r}; expected a finite number > 1, or None to "
+                              "freeze the model after the first fit")
+        self.growth = None if growth is None else float(growth)
+        self.keep_frames = positive_int(keep_frames, "keep_frames")
+        if self.keep_frames < self.first_frames:
+            raise ConfigError(f"keep_frames={keep_frames} < first_frames={first_frames}; the "
+                              "reservoir must hold the first fit's frames")
+        self.pixels_per_frame = positive_int(pixels_per_frame, "pixels_per_frame")
+        self.config = start.config if start is not None else (config or DSCConfig())
+        self.start = start
+        self.rng = rng if rng is not None else np.random.default_rng(0)
+        self.threads = threads
+        self.model: DeepSeeColor | None = None  #: the current model (None before the first fit)
+        self.n_frames = 0  #: frames seen
+        self.n_fits = 0  #: fits made
+        self.next_fit_at = self.first_frames  #: the frame count of the next (re)fit
+        self._kept: list[tuple[np.ndarray, np.ndarray]] = []  # (1, P, 3) colours, (1, P) m
+
+    def add(self, image: Any, range_m: Any, valid: Any | None = None) -> bool:
+        """Take one frame (``(H, W, 3)`` linear RGB in [0, 1], ``(H, W)`` range in m, optional
+        ``(H, W)`` bool mask); (re)fit when it is due.  Returns whether the model changed."""
+        img, r, v = _prepare(image, range_m, valid)
+        self._keep(img, r, v)
+        self.n_frames += 1
+        if self.n_frames < self.next_fit_at or (self.growth is None and self.n_fits):
+            return False
+        self._fit()
+        if self.growth is not None:
+            self.next_fit_at = max(self.n_frames + 1, math.ceil(self.n_frames * self.growth))
+        return True
+
+    @property
+    def kept_frames(self) -> list[tuple[np.ndarray, np.ndarray]]:
+        """The reservoir: per kept frame, ``(1, P, 3)`` colours and ``(1, P)`` ranges (m) of
+        its subsampled valid pixels (a copy of the list, the arrays shared)."""
+        return list(self._kept)
+
+    def finish(self) -> bool:
+        """Fit now if no model has been fitted yet (a stream shorter than ``first_frames``).
+        Returns whether it fitted."""
+        if self.model is not None or not self._kept:
+            return False
+        self._fit()
+        return True
+
+    def _keep(self, img: np.ndarray, r: np.ndarray, v: np.ndarray) -> None:
+        """Algorithm R: the n-th frame (0-based) replaces a random kept one with probability
+        ``keep_frames / (n + 1)``, so the reservoir is a uniform sample of the stream."""
+        n = self.n_frames
+        slot = n if n < self.keep_frames else int(self.rng.integers(0, n + 1))
+        if slot >= self.keep_frames:
+            return
+        idx = np.flatnonzero(v.reshape(-1))
+        if idx.size > self.pixels_per_frame:
+            idx = self.rng.choice(idx, self.pixels_per_frame, replace=False)
+        sample = (img.reshape(-1, 3)[idx][None].copy(), r.reshape(-1)[idx][None].copy())
+        if slot < len(self._kept):
+            self._kept[slot] = sample
+        else:
+            self._kept.append(sample)
+
+    def _fit(self) -> None:
+        if self.start is not None:
+            dsc = copy.deepcopy(self.start)
+            dsc.rng = self.rng
+        else:
+            dsc = DeepSeeColor(self.config, rng=self.rng, threads=self.threads)
+        dsc.fit([c for c, _ in self._kept], [z for _, z in self._kept], iters=self.iters)
+        self.model = dsc
+        self.n_fits += 1

@@ -1,0 +1,100 @@
+"""StreamCalibration: a DeepSeeColor refitted along a stream on a uniform sample of the frames
+seen (issue #26, item 5)."""
+
+import numpy as np
+import pytest
+
+from reefscout.color import DeepSeeColor
+from reefscout.color.scenes import make_scene
+from reefscout.color.stream import StreamCalibration
+from reefscout.errors import ConfigError, ShapeError
+from reefscout.world.fields import smooth_colour_image
+
+
+def _tagged(i: int) -> tuple[np.ndarray, np.ndarray]:
+    """A 2 x 2 frame whose colour names it (frame i has red = i / 1000)."""
+    img = np.full((2, 2, 3), 0.5, np.float32)
+    img[..., 0] = i / 1000
+    return img, np.full((2, 2), 2.0, np.float32)
+
+
+def test_refits_at_geometric_frame_counts_and_freezes_without_growth():
+    cal = StreamCalibration(first_frames=3, iters=1, growth=2.0, keep_frames=4)
+    fitted = [n + 1 for n in range(25) if cal.add(*_tagged(n))]
+    assert fitted == [3, 6, 12, 24] and cal.n_fits == 4
+    frozen = StreamCalibration(first_frames=3, iters=1, growth=None, keep_frames=4)
+    assert [n + 1 for n in range(25) if frozen.add(*_tagged(n))] == [3]
+    odd = StreamCalibration(first_frames=1, iters=1, growth=1.1, keep_frames=2)
+    # ceil(n * 1.1) is n + 1 for small n: a fit at every frame, never twice at one count
+    assert [n + 1 for n in range(5) if odd.add(*_tagged(n))] == [1, 2, 3, 4, 5]
+
+
+def test_reservoir_is_a_uniform_sample_of_the_stream():
+    """Algorithm R: after n frames each was kept with probability K / n.  Over R streams the
+    count of each frame is Binomial(R, K / n); the tolerance is 4.5 standard deviations."""
+    n, K, R = 12, 3, 1500
+    counts = np.zeros(n)
+    rng = np.random.default_rng(7)
+    for _ in range(R):
+        cal = StreamCalibration(first_frames=1, iters=1, growth=1e9, keep_frames=K, rng=rng)
+        for i in range(n):
+            cal.add(*_tagged(i))
+        kept = [int(round(c[0, 0, 0] * 1000)) for c, _ in cal.kept_frames]
+        assert len(kept) == K == len(set(kept))
+        counts[kept] += 1
+    p = K / n
+    assert np.abs(counts / R - p).max() < 4.5 * np.sqrt(p * (1 - p) / R)
+
+
+def test_refit_removes_the_bias_of_first_frames_without_dark_pixels():
+    """The first frames hold no dark pixel, so the backscatter loss (Eq. 4.2.4) takes the
+    envelope ``B + J_min A`` (J_min = 0.45) for the backscatter; a frozen model keeps that
+    bias.  Later frames have black columns at every range: the refit on the reservoir, which
+    holds both, finds the true ``B(z)`` (the k -> inf optimum with black pixels, as in
+    test_color's noise-free check, to the subsample's tolerance)."""
+    rng = np.random.default_rng(3)
+    zz = np.linspace(1, 8, 50)
+    cal = StreamCalibration(first_frames=3, iters=800, growth=2.0, keep_frames=6,
+                            rng=np.random.default_rng(0))
+    errors = []
+    for i in range(6):
+        J = smooth_colour_image((120, 160), rng)
+        if i < 3:
+            J = 0.45 + 0.45 * J
+        else:
+            J[:, ::11] = 0.0
+        sc = make_scene(J, "hard", rng, read_sigma=0.0, bits=0)
+        if cal.add(sc.image, sc.range_m):
+            errors.append(np.abs(cal.model.water().backscatter(zz)
+                                 - sc.water.backscatter(zz)).max())
+    frozen_bound = (0.45 * sc.water.attenuation(zz)).max(0).min()  # the bias at its smallest
+    assert cal.n_fits == 2
+    assert errors[0] > 0.5 * frozen_bound > 0.05
+    assert errors[1] < 0.02
+
+
+def test_start_is_copied_with_its_grey_reference_and_left_unchanged():
+    start = DeepSeeColor()
+    start.white_balance = np.array([1.2, 1.0, 0.8])
+    before = start.water()
+    cal = StreamCalibration(start=start, first_frames=2, iters=5)
+    for i in range(2):
+        cal.add(*_tagged(100 + i))
+    assert cal.model is not start and start.water() == before and start.n_updates == 0
+    assert cal.model.n_updates == 5
+    np.testing.assert_array_equal(cal.model.white_balance, [1.2, 1.0, 0.8])
+
+
+def test_short_stream_finishes_and_bad_settings_are_refused():
+    cal = StreamCalibration(first_frames=5, iters=2)
+    assert not cal.finish()  # nothing seen
+    cal.add(*_tagged(1))
+    assert cal.model is None and cal.finish() and cal.model is not None and not cal.finish()
+    for kw, word in [({"growth": 1.0}, "growth"), ({"growth": float("inf")}, "growth"),
+                     ({"first_frames": 8, "keep_frames": 4}, "keep_frames"),
+                     ({"iters": 0}, "iters"), ({"pixels_per_frame": -1}, "pixels_per_frame")]:
+        with pytest.raises(ConfigError, match=word):
+            StreamCalibration(**kw)
+    with pytest.raises(ShapeError, match="range map"):
+        cal.add(np.zeros((2, 2, 3)), np.ones((3, 2)))
+    assert cal.n_frames == 1  # a refused frame is not counted
