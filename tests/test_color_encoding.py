@@ -127,10 +127,11 @@ def test_color_correct_linearises_an_srgb_image(tmp_path, rng):
 
 
 def test_survey_map_corrects_srgb_frames_in_linear_light(rng):
-    """``survey map --encoding srgb``'s colour step (:func:`correct_frame` after
-    :func:`_calibrate`, both linearising) lands nearer the encoded true colour than fitting
+    """``survey map --encoding srgb``'s colour step (:func:`correct_frame` after its
+    calibration on the linearised frames) lands nearer the encoded true colour than fitting
     the encoded values as if linear, and its output stays sRGB-encoded in [0, 1]."""
-    from reefscout.experiments.survey_map import _calibrate, correct_frame
+    from reefscout.color.stream import StreamCalibration
+    from reefscout.experiments.survey_map import _linear, correct_frame
     from reefscout.frame import Frame
 
     frames, truth = [], []
@@ -141,7 +142,10 @@ def test_survey_map_corrects_srgb_frames_in_linear_light(rng):
         truth.append(linear_to_srgb(J.astype(np.float32)))
     err = {}
     for srgb in (False, True):
-        dsc = _calibrate(frames, 300, srgb=srgb)
+        cal = StreamCalibration(first_frames=3, iters=300)
+        for f in frames:
+            cal.add(_linear(f, srgb), f.range_m, f.valid)
+        dsc = cal.model
         out = [correct_frame(dsc, f, srgb=srgb) for f in frames]
         assert all(o.dtype == np.float32 and o.min() >= 0 and o.max() <= 1 for o in out)
         err[srgb] = np.mean([np.abs(o - t).mean() for o, t in zip(out, truth, strict=True)])

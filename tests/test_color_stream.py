@@ -7,7 +7,7 @@ import pytest
 from reefscout.color import DeepSeeColor
 from reefscout.color.scenes import make_scene
 from reefscout.color.stream import StreamCalibration
-from reefscout.errors import ConfigError, ShapeError
+from reefscout.errors import ConfigError, CorruptFileError, ShapeError
 from reefscout.world.fields import smooth_colour_image
 
 
@@ -98,3 +98,32 @@ def test_short_stream_finishes_and_bad_settings_are_refused():
     with pytest.raises(ShapeError, match="range map"):
         cal.add(np.zeros((2, 2, 3)), np.ones((3, 2)))
     assert cal.n_frames == 1  # a refused frame is not counted
+
+
+def test_saved_and_loaded_calibration_goes_on_as_an_uninterrupted_one(tmp_path):
+    rng = np.random.default_rng(5)
+    frames = [make_scene(smooth_colour_image((40, 50), rng), "hard", rng) for _ in range(9)]
+    kw = dict(first_frames=2, iters=20, growth=2.0, keep_frames=3, pixels_per_frame=300)
+    whole = StreamCalibration(**kw, rng=np.random.default_rng(1))
+    for sc in frames:
+        whole.add(sc.image, sc.range_m)
+    part = StreamCalibration(**kw, rng=np.random.default_rng(1))
+    for sc in frames[:5]:
+        part.add(sc.image, sc.range_m)
+    part = StreamCalibration.load(part.save(tmp_path / "cal"))
+    for sc in frames[5:]:
+        part.add(sc.image, sc.range_m)
+    assert (part.n_frames, part.n_fits, part.next_fit_at) == (9, 3, 16) == (  # fits at 2, 4 and 8
+        whole.n_frames, whole.n_fits, whole.next_fit_at)
+    assert part.model.water() == whole.model.water()  # fitted at 8, after the load
+    (tmp_path / "cal" / "calibration.json").write_text("{")
+    with pytest.raises(CorruptFileError, match="stream calibration"):
+        StreamCalibration.load(tmp_path / "cal")
+
+
+def test_survey_map_refuses_a_bad_calibration_growth_before_any_work(tmp_path):
+    from reefscout.experiments.survey_map import map_survey
+
+    with pytest.raises(ConfigError, match="growth"):
+        map_survey(object(), tmp_path / "out", calibration_growth=0.5)
+    assert not (tmp_path / "out").exists()

@@ -154,7 +154,12 @@ def survey_map(
     out: Path = typer.Option(..., "--out", "-o", help="Output folder."),
     cell_m: float = typer.Option(0.5, help="Map cell size (m)."),
     sweeps: int = typer.Option(8, help="Gibbs refinement batches per frame."),
-    calibration_frames: int = typer.Option(10, help="Frames the colour model is fitted on."),
+    calibration_frames: int = typer.Option(10, help="Frames the colour model is first fitted "
+                                            "on."),
+    calibration_growth: float = typer.Option(2.0, help="Refit the colour model, on a uniform "
+                                             "sample of all frames read, each time their "
+                                             "number has grown this many times; 0 fits once "
+                                             "and freezes."),
     raw: bool = typer.Option(False, "--raw", help="Map the frames as measured (no "
                              "DeepSeeColor)."),
     origin: str | None = typer.Option(None, help="LAT,LON of the local origin, for a survey "
@@ -188,7 +193,9 @@ def survey_map(
     with progress_bar() as prog:
         task = prog.add_task("mapping", total=len(src))
         folder = map_survey(src, out, cell_m=cell_m, sweeps=sweeps,
-                            calibration_frames=calibration_frames, color_correct=not raw,
+                            calibration_frames=calibration_frames,
+                            calibration_growth=calibration_growth or None,
+                            color_correct=not raw,
                             seed=seed, mcap=mcap, geo=geo,
                             vocabulary=load_vocabulary(vocab) if vocab else None,
                             encoding=encoding, color_params=color_params,

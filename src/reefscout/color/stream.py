@@ -17,13 +17,17 @@ the model is a function of the reservoir alone, not of the path to it.
 from __future__ import annotations
 
 import copy
+import json
 import math
+from dataclasses import asdict
+from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from .._validate import positive_int
-from ..errors import ConfigError
+from ..errors import ConfigError, CorruptFileError
+from ..io.files import write_json
 from .deepseecolor import DeepSeeColor, DSCConfig, _prepare
 
 __all__ = ["StreamCalibration"]
@@ -125,3 +129,51 @@ class StreamCalibration:
         dsc.fit([c for c, _ in self._kept], [z for _, z in self._kept], iters=self.iters)
         self.model = dsc
         self.n_fits += 1
+
+    # -- persistence (checkpoints of a long survey) --------------------------------------------
+    def save(self, folder: str | Path) -> Path:
+        """Write the state to ``folder`` (created): ``calibration.json`` (settings, counters,
+        the generator's state), ``reservoir.npz`` and, once fitted, ``model.json``.  ``start``
+        is not saved: :meth:`load` takes it again."""
+        folder = Path(folder)
+        folder.mkdir(parents=True, exist_ok=True)
+        np.savez(folder / "reservoir.npz",
+                 **{f"{k}{i}": a for i, (c, z) in enumerate(self._kept)
+                    for k, a in (("c", c), ("z", z))})
+        if self.model is not None:
+            self.model.to_json(folder / "model.json")
+        write_json(folder / "calibration.json", {
+            "kind": "stream_calibration", "config": asdict(self.config),
+            "first_frames": self.first_frames, "iters": self.iters, "growth": self.growth,
+            "keep_frames": self.keep_frames, "pixels_per_frame": self.pixels_per_frame,
+            "threads": self.threads, "n_frames": self.n_frames, "n_fits": self.n_fits,
+            "next_fit_at": self.next_fit_at, "kept": len(self._kept),
+            "fitted": self.model is not None, "rng": self.rng.bit_generator.state})
+        return folder
+
+    @classmethod
+    def load(cls, folder: str | Path, *, start: DeepSeeColor | None = None
+             ) -> StreamCalibration:
+        """The calibration :meth:`save` wrote, to go on with the same stream (its later fits
+        as an uninterrupted run makes them, given the same ``start``)."""
+        folder = Path(folder)
+        try:
+            st = json.loads((folder / "calibration.json").read_text())
+            if st.get("kind") != "stream_calibration":
+                raise CorruptFileError(f"{folder}: not a stream calibration")
+            rng = np.random.default_rng()
+            rng.bit_generator.state = st["rng"]
+            obj = cls(DSCConfig(**st["config"]), first_frames=st["first_frames"],
+                      iters=st["iters"], growth=st["growth"], keep_frames=st["keep_frames"],
+                      pixels_per_frame=st["pixels_per_frame"], start=start, rng=rng,
+                      threads=st["threads"])
+            with np.load(folder / "reservoir.npz") as z:
+                obj._kept = [(z[f"c{i}"], z[f"z{i}"]) for i in range(int(st["kept"]))]
+            obj.n_frames, obj.n_fits = int(st["n_frames"]), int(st["n_fits"])
+            obj.next_fit_at = int(st["next_fit_at"])
+        except (OSError, KeyError, TypeError, ValueError) as exc:
+            raise CorruptFileError(f"{folder}: unreadable stream calibration ({exc})") from None
+        if st["fitted"]:
+            obj.model = DeepSeeColor.from_json(folder / "model.json", rng=rng,
+                                               threads=obj.threads)
+        return obj

@@ -2,7 +2,9 @@
 and the online topic model into a semantic map, with its exports.
 
 The frames stream from the reader (:func:`reefscout.field.open_survey`); the colour model is
-fitted once on the first ``calibration_frames`` frames (pooled) and then applied frozen, as
+fitted on the first ``calibration_frames`` frames (pooled) and refitted on a uniform sample of
+all frames read each time their number has grown ``calibration_growth`` times
+(:class:`~reefscout.color.stream.StreamCalibration`), as
 :class:`~reefscout.explore.pipeline.FramePipeline` does; every frame is corrected, added to
 the topic model and refined by ``sweeps`` Gibbs batches (the same map for the same seed on any
 machine).  Every ``checkpoint_every`` frames the state (topic model, colour model, sampler
@@ -59,7 +61,8 @@ def _key(source_info: dict[str, Any], params: dict[str, Any]) -> str:
 
 
 def map_survey(source, out: str | Path, *, cell_m: float = 0.5, calibration_frames: int = 10,
-               calibration_iters: int = 300, sweeps: int = 8, k_max: int = 8,
+               calibration_iters: int = 300, calibration_growth: float | None = 2.0,
+               sweeps: int = 8, k_max: int = 8,
                color_correct: bool = True, seed: int = 0, checkpoint_every: int = 100,
                mcap: bool = True, geo=None, work_width: int | None = 640, vocabulary=None,
                max_words: int = 2_000_000, encoding: str = "linear",
@@ -68,7 +71,8 @@ def map_survey(source, out: str | Path, *, cell_m: float = 0.5, calibration_fram
                stop_after: int | None = None) -> Path:
     """Map ``source`` (an :func:`~reefscout.field.open_survey` reader) into ``out``.
 
-    ``geo``: the survey's :class:`~reefscout.field.geo.GeoFrame` for the exports (default the
+    ``calibration_growth``: see the module's docstring (None: fit once on the first frames
+    and freeze); ``geo``: the survey's :class:`~reefscout.field.geo.GeoFrame` for the exports (default the
     reader's); ``work_width``: frames wider than this many pixels are downscaled (image by
     area, range by nearest neighbour, intrinsics with them) before colour correction and
     mapping, ``None`` to keep them (the words and the colour fit need no more than ~640 px,
@@ -88,6 +92,7 @@ def map_survey(source, out: str | Path, *, cell_m: float = 0.5, calibration_fram
     """
     from ..color import DeepSeeColor
     from ..color.encoding import ENCODINGS
+    from ..color.stream import StreamCalibration
     from ..field.foxglove_out import FoxgloveLog
     from ..field.geojson import coordinates, write_geojson
     from ..field.geotiff import write_map_geotiffs
@@ -96,6 +101,8 @@ def map_survey(source, out: str | Path, *, cell_m: float = 0.5, calibration_fram
 
     if encoding not in ENCODINGS:
         raise InputError(f"encoding={encoding!r}; expected one of {', '.join(ENCODINGS)}")
+    StreamCalibration(first_frames=calibration_frames, iters=calibration_iters,  # validates
+                      growth=calibration_growth, keep_frames=max(32, calibration_frames))
     start = None
     if color_params is not None:  # read (and refused if corrupt) before any frame
         if not Path(color_params).is_file():
@@ -107,7 +114,8 @@ def map_survey(source, out: str | Path, *, cell_m: float = 0.5, calibration_fram
     geo = geo or source.geo
     grid = survey_grid(source.positions_m(), cell_m)
     params = {"cell_m": cell_m, "calibration_frames": calibration_frames,
-              "calibration_iters": calibration_iters, "sweeps": sweeps, "k_max": k_max,
+              "calibration_iters": calibration_iters,
+              "calibration_growth": calibration_growth, "sweeps": sweeps, "k_max": k_max,
               "color_correct": color_correct, "seed": seed, "grid": grid.to_dict(),
               "max_words": max_words,
               "work_width": work_width, "encoding": encoding,
@@ -118,14 +126,15 @@ def map_survey(source, out: str | Path, *, cell_m: float = 0.5, calibration_fram
     info = source.info()
     ck = out / ".checkpoint"
     key = _key(info, params)
-    done, dsc, model = 0, None, None
+    done, cal, model = 0, None, None
     rng = np.random.default_rng(seed)
     if (ck / "state.json").exists():
         state = json.loads((ck / "state.json").read_text())
         if state.get("key") == key:
             rng.bit_generator.state = state["rng"]
             model = TopicModel.load(ck / "model", rng=rng)
-            dsc = DeepSeeColor.from_json(ck / "water.json") if state["calibrated"] else None
+            if state["calibrated"]:
+                cal = StreamCalibration.load(ck / "calibration", start=start)
             done = int(state["done"])
         else:
             shutil.rmtree(ck)
@@ -134,6 +143,11 @@ def map_survey(source, out: str | Path, *, cell_m: float = 0.5, calibration_fram
 
         model = TopicModel(grid, TopicModelConfig(k_max=k_max, max_words=max_words), rng=rng,
                            extractor=default_extractor(grid, vocabulary))
+    if cal is None:
+        cal = StreamCalibration(first_frames=calibration_frames, iters=calibration_iters,
+                                growth=calibration_growth,
+                                keep_frames=max(32, calibration_frames), start=start,
+                                rng=np.random.default_rng([seed, 1]))
     total = len(source)
     calib: list[Frame] = []
     track: list[np.ndarray] = []
@@ -149,9 +163,10 @@ def map_survey(source, out: str | Path, *, cell_m: float = 0.5, calibration_fram
         shutil.rmtree(tmp, ignore_errors=True)
         tmp.mkdir()
         model.save(tmp / "model")
-        if dsc is not None:
-            dsc.to_json(tmp / "water.json")
-        write_json(tmp / "state.json", {"key": key, "done": n, "calibrated": dsc is not None,
+        if cal.model is not None:
+            cal.save(tmp / "calibration")
+        write_json(tmp / "state.json", {"key": key, "done": n,
+                                        "calibrated": cal.model is not None,
                                         "rng": rng.bit_generator.state})
         shutil.rmtree(ck, ignore_errors=True)
         os.replace(tmp, ck)
@@ -159,7 +174,7 @@ def map_survey(source, out: str | Path, *, cell_m: float = 0.5, calibration_fram
     def add(f: Frame) -> None:
         t1 = time.perf_counter()
         if color_correct:
-            J = correct_frame(dsc, f, srgb=srgb)
+            J = correct_frame(cal.model, f, srgb=srgb)
         else:
             J = f.image
         t2 = time.perf_counter()
@@ -183,10 +198,13 @@ def map_survey(source, out: str | Path, *, cell_m: float = 0.5, calibration_fram
             if f is None:  # resuming: frames already in the checkpointed model (or undecodable)
                 t_read = time.perf_counter()
                 continue
-            if color_correct and dsc is None:
+            if color_correct:
+                t_fit = time.perf_counter()
+                with torch_threads(1):
+                    cal.add(_linear(f, srgb), f.range_m, f.valid)
+                seconds["color"] += time.perf_counter() - t_fit
                 calib.append(f)
-                if len(calib) >= calibration_frames or n == total:
-                    dsc = _calibrate(calib, calibration_iters, srgb=srgb, start=start)
+                if cal.model is not None:  # the frames the first fit waited for, then each
                     for g in calib:
                         add(g)
                     calib = []
@@ -194,7 +212,7 @@ def map_survey(source, out: str | Path, *, cell_m: float = 0.5, calibration_fram
                 add(f)
             if progress:
                 progress(n, total)
-            if dsc is not None or not color_correct:
+            if cal.model is not None or not color_correct:
                 if n % checkpoint_every == 0:
                     checkpoint()
                 if stop_after is not None and n >= stop_after:
@@ -205,7 +223,8 @@ def map_survey(source, out: str | Path, *, cell_m: float = 0.5, calibration_fram
                     return out
             t_read = time.perf_counter()
         if calib:  # fewer frames than the calibration wants: fit on what there is
-            dsc = _calibrate(calib, calibration_iters, srgb=srgb, start=start)
+            with torch_threads(1):
+                cal.finish()
             for g in calib:
                 add(g)
     except BaseException:
@@ -223,8 +242,8 @@ def map_survey(source, out: str | Path, *, cell_m: float = 0.5, calibration_fram
         log.close()
     save_semantic_map(out / "map", smap)
     model.save(out / "map_model")
-    if dsc is not None:
-        dsc.to_json(out / "water.json")
+    if cal.model is not None:
+        cal.model.to_json(out / "water.json")
     write_map_geotiffs(smap, out / "map", geo, perplexity=model.cell_perplexity())
     feats = [{"type": "Feature", "properties": {"kind": "survey track", "frames": n},
               "geometry": {"type": "LineString",
@@ -343,16 +362,3 @@ def correct_frame(dsc, f: Frame, *, srgb: bool = False) -> np.ndarray:
     J = J.astype(np.float32)
     return linear_to_srgb(J) if srgb else J  # float32 in [0, 1] either way
 
-
-def _calibrate(frames: list[Frame], iters: int, *, srgb: bool = False, start=None):
-    """DeepSeeColor fitted on ``frames`` pooled (linearised first with ``srgb``), from the
-    defaults or from ``start`` (a :class:`~reefscout.color.DeepSeeColor`, left unchanged)."""
-    import copy
-
-    from ..color import DeepSeeColor
-
-    dsc = DeepSeeColor() if start is None else copy.deepcopy(start)
-    with torch_threads(1):
-        dsc.fit([_linear(f, srgb) for f in frames], [f.range_m for f in frames], iters=iters,
-                valid=[f.valid for f in frames])
-    return dsc
