@@ -39,7 +39,7 @@ def test_reservoir_is_a_uniform_sample_of_the_stream():
         cal = StreamCalibration(first_frames=1, iters=1, growth=1e9, keep_frames=K, rng=rng)
         for i in range(n):
             cal.add(*_tagged(i))
-        kept = [int(round(c[0, 0, 0] * 1000)) for c, _ in cal.kept_frames]
+        kept = [int(round(c[0, 0, 0] * 1000)) for c, _, _ in cal.kept_frames]
         assert len(kept) == K == len(set(kept))
         counts[kept] += 1
     p = K / n
@@ -116,6 +116,7 @@ def test_saved_and_loaded_calibration_goes_on_as_an_uninterrupted_one(tmp_path):
     assert (part.n_frames, part.n_fits, part.next_fit_at) == (9, 3, 16) == (  # fits at 2, 4 and 8
         whole.n_frames, whole.n_fits, whole.next_fit_at)
     assert part.model.water() == whole.model.water()  # fitted at 8, after the load
+    assert part.first_model.water() == whole.first_model.water() != whole.model.water()
     (tmp_path / "cal" / "calibration.json").write_text("{")
     with pytest.raises(CorruptFileError, match="stream calibration"):
         StreamCalibration.load(tmp_path / "cal")
@@ -127,3 +128,46 @@ def test_survey_map_refuses_a_bad_calibration_growth_before_any_work(tmp_path):
     with pytest.raises(ConfigError, match="growth"):
         map_survey(object(), tmp_path / "out", calibration_growth=0.5)
     assert not (tmp_path / "out").exists()
+
+
+def test_first_model_is_kept_through_refits_and_a_save():
+    cal = StreamCalibration(first_frames=2, iters=3, growth=2.0, keep_frames=4)
+    for i in range(2):
+        cal.add(*_tagged(10 + i))
+    first = cal.first_model
+    assert first is cal.model
+    for i in range(2, 5):
+        cal.add(*_tagged(10 + i))
+    assert cal.n_fits == 2 and cal.first_model is first and cal.model is not first
+
+
+def test_pipeline_maps_the_first_fit_and_shows_the_current_one():
+    """``map_colour="first"``: the topic model's frames are corrected by the first fit all
+    mission long (one colour per surface for the words), the thumbnails by the refitted
+    model; ``"current"`` maps with the refitted one too."""
+    from reefscout.explore.pipeline import PerceptionPipeline
+    from reefscout.world import generate_world
+
+    def thumb(dsc, f):
+        J = dsc.correct(f.image[::2, ::2], f.range_m[::2, ::2], valid=f.valid[::2, ::2]).J
+        return (np.clip(J, 0, 1) * 255).astype(np.uint8)
+
+    world = generate_world("small", 3)
+    cells = [(r, c) for r in range(2, 5) for c in range(2, 5)]
+    for mode in ("first", "current"):
+        p = PerceptionPipeline(world, width=80, height=60, calibration_frames=2,
+                               calibration_iters=5, refine_sweeps=1, map_colour=mode,
+                               rng=np.random.default_rng(2))
+        frames = []
+        add = p.add
+        p.add = lambda f, c=None, add=add, frames=frames: (frames.append(f), add(f, c))
+        for i, cell in enumerate(cells[:5]):
+            p.visit(cell, float(i))
+        assert p.calibration.n_fits == 2  # fitted at 2 and 4 frames
+        assert p.dsc is p.calibration.model is not p.calibration.first_model
+        assert p._map_dsc is (p.calibration.first_model if mode == "first" else p.dsc)
+        shown = p.images[cells[4]][1]
+        np.testing.assert_array_equal(shown, thumb(p.dsc, frames[4]))
+        assert not np.array_equal(shown, thumb(p.calibration.first_model, frames[4]))
+    with pytest.raises(ConfigError, match="map_colour"):
+        PerceptionPipeline(world, map_colour="latest")

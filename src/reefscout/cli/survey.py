@@ -160,6 +160,10 @@ def survey_map(
                                              "sample of all frames read, each time their "
                                              "number has grown this many times; 0 fits once "
                                              "and freezes."),
+    map_colour: str = typer.Option("first", help="Colour model whose corrections are "
+                                   "mapped: first (the first fit all along: the same surface "
+                                   "keeps its colour words) or current (the model of the "
+                                   "moment). Previews and the MCAP show the current one."),
     raw: bool = typer.Option(False, "--raw", help="Map the frames as measured (no "
                              "DeepSeeColor)."),
     origin: str | None = typer.Option(None, help="LAT,LON of the local origin, for a survey "
@@ -185,6 +189,7 @@ def survey_map(
     from ..semantics.vocabulary import load_vocabulary
 
     encoding = parse_one(encoding, ENCODINGS, "--encoding")
+    map_colour = parse_one(map_colour, ("first", "current"), "--map-colour")
     src = _open(source, reader)
     geo = parse_origin(origin)
     if geo is not None and src.geo.is_geographic:
@@ -195,6 +200,7 @@ def survey_map(
         folder = map_survey(src, out, cell_m=cell_m, sweeps=sweeps,
                             calibration_frames=calibration_frames,
                             calibration_growth=calibration_growth or None,
+                            map_colour=map_colour,
                             color_correct=not raw,
                             seed=seed, mcap=mcap, geo=geo,
                             vocabulary=load_vocabulary(vocab) if vocab else None,

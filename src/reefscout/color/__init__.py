@@ -3,6 +3,7 @@
 from .deepseecolor import Correction, DeepSeeColor, DSCConfig
 from .encoding import linear_to_srgb, srgb_to_linear
 from .model import AttenuationModel, BackscatterModel
+from .stream import StreamCalibration
 
 __all__ = ["AttenuationModel", "BackscatterModel", "Correction", "DSCConfig", "DeepSeeColor",
-           "linear_to_srgb", "srgb_to_linear"]
+           "StreamCalibration", "linear_to_srgb", "srgb_to_linear"]

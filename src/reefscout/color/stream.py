@@ -72,10 +72,12 @@ class StreamCalibration:
         self.rng = rng if rng is not None else np.random.default_rng(0)
         self.threads = threads
         self.model: DeepSeeColor | None = None  #: the current model (None before the first fit)
+        #: the first fit, kept (a map built on one correction all along uses it)
+        self.first_model: DeepSeeColor | None = None
         self.n_frames = 0  #: frames seen
         self.n_fits = 0  #: fits made
         self.next_fit_at = self.first_frames  #: the frame count of the next (re)fit
-        self._kept: list[tuple[np.ndarray, np.ndarray]] = []  # (1, P, 3) colours, (1, P) m
+        self._kept: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []  # image, range, valid
 
     def add(self, image: Any, range_m: Any, valid: Any | None = None) -> bool:
         """Take one frame (``(H, W, 3)`` linear RGB in [0, 1], ``(H, W)`` range in m, optional
@@ -91,9 +93,10 @@ class StreamCalibration:
         return True
 
     @property
-    def kept_frames(self) -> list[tuple[np.ndarray, np.ndarray]]:
-        """The reservoir: per kept frame, ``(1, P, 3)`` colours and ``(1, P)`` ranges (m) of
-        its subsampled valid pixels (a copy of the list, the arrays shared)."""
+    def kept_frames(self) -> list[tuple[np.ndarray, np.ndarray, np.ndarray]]:
+        """The reservoir: per kept frame, its colours ``(h, w, 3)``, ranges (m) ``(h, w)`` and
+        validity ``(h, w)``: the whole frame before the first fit, then ``(1, P)``
+        subsamples of its valid pixels (a copy of the list, the arrays shared)."""
         return list(self._kept)
 
     def finish(self) -> bool:
@@ -106,19 +109,28 @@ class StreamCalibration:
 
     def _keep(self, img: np.ndarray, r: np.ndarray, v: np.ndarray) -> None:
         """Algorithm R: the n-th frame (0-based) replaces a random kept one with probability
-        ``keep_frames / (n + 1)``, so the reservoir is a uniform sample of the stream."""
+        ``keep_frames / (n + 1)``, so the reservoir is a uniform sample of the stream.  Until
+        the first fit the frames are kept whole (that fit is the one a model fitted once on
+        the first frames makes); from then on as subsamples of their valid pixels."""
         n = self.n_frames
         slot = n if n < self.keep_frames else int(self.rng.integers(0, n + 1))
         if slot >= self.keep_frames:
             return
-        idx = np.flatnonzero(v.reshape(-1))
-        if idx.size > self.pixels_per_frame:
-            idx = self.rng.choice(idx, self.pixels_per_frame, replace=False)
-        sample = (img.reshape(-1, 3)[idx][None].copy(), r.reshape(-1)[idx][None].copy())
+        sample = (img, r, v) if self.model is None else self._subsample(img, r, v)
         if slot < len(self._kept):
             self._kept[slot] = sample
         else:
             self._kept.append(sample)
+
+    def _subsample(self, img: np.ndarray, r: np.ndarray, v: np.ndarray
+                   ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``pixels_per_frame`` valid pixels drawn without replacement, as a ``(1, P)``
+        frame."""
+        idx = np.flatnonzero(v.reshape(-1))
+        if idx.size > self.pixels_per_frame:
+            idx = np.sort(self.rng.choice(idx, self.pixels_per_frame, replace=False))
+        return (img.reshape(-1, 3)[idx][None].copy(), r.reshape(-1)[idx][None].copy(),
+                np.ones((1, idx.size), bool))
 
     def _fit(self) -> None:
         if self.start is not None:
@@ -126,7 +138,11 @@ class StreamCalibration:
             dsc.rng = self.rng
         else:
             dsc = DeepSeeColor(self.config, rng=self.rng, threads=self.threads)
-        dsc.fit([c for c, _ in self._kept], [z for _, z in self._kept], iters=self.iters)
+        dsc.fit([c for c, _, _ in self._kept], [z for _, z, _ in self._kept], iters=self.iters,
+                valid=[m for _, _, m in self._kept])
+        if self.model is None:  # the whole first frames are no longer needed
+            self._kept = [self._subsample(*k) for k in self._kept]
+            self.first_model = dsc
         self.model = dsc
         self.n_fits += 1
 
@@ -138,10 +154,11 @@ class StreamCalibration:
         folder = Path(folder)
         folder.mkdir(parents=True, exist_ok=True)
         np.savez(folder / "reservoir.npz",
-                 **{f"{k}{i}": a for i, (c, z) in enumerate(self._kept)
-                    for k, a in (("c", c), ("z", z))})
+                 **{f"{k}{i}": a for i, (c, z, m) in enumerate(self._kept)
+                    for k, a in (("c", c), ("z", z), ("v", m))})
         if self.model is not None:
             self.model.to_json(folder / "model.json")
+            self.first_model.to_json(folder / "first_model.json")
         write_json(folder / "calibration.json", {
             "kind": "stream_calibration", "config": asdict(self.config),
             "first_frames": self.first_frames, "iters": self.iters, "growth": self.growth,
@@ -168,7 +185,8 @@ class StreamCalibration:
                       pixels_per_frame=st["pixels_per_frame"], start=start, rng=rng,
                       threads=st["threads"])
             with np.load(folder / "reservoir.npz") as z:
-                obj._kept = [(z[f"c{i}"], z[f"z{i}"]) for i in range(int(st["kept"]))]
+                obj._kept = [(z[f"c{i}"], z[f"z{i}"], z[f"v{i}"])
+                             for i in range(int(st["kept"]))]
             obj.n_frames, obj.n_fits = int(st["n_frames"]), int(st["n_fits"])
             obj.next_fit_at = int(st["next_fit_at"])
         except (OSError, KeyError, TypeError, ValueError) as exc:
@@ -176,4 +194,6 @@ class StreamCalibration:
         if st["fitted"]:
             obj.model = DeepSeeColor.from_json(folder / "model.json", rng=rng,
                                                threads=obj.threads)
+            obj.first_model = (obj.model if obj.n_fits == 1 else DeepSeeColor.from_json(
+                folder / "first_model.json", threads=obj.threads))
         return obj

@@ -62,7 +62,7 @@ def _key(source_info: dict[str, Any], params: dict[str, Any]) -> str:
 
 def map_survey(source, out: str | Path, *, cell_m: float = 0.5, calibration_frames: int = 10,
                calibration_iters: int = 300, calibration_growth: float | None = 2.0,
-               sweeps: int = 8, k_max: int = 8,
+               map_colour: str = "first", sweeps: int = 8, k_max: int = 8,
                color_correct: bool = True, seed: int = 0, checkpoint_every: int = 100,
                mcap: bool = True, geo=None, work_width: int | None = 640, vocabulary=None,
                max_words: int = 2_000_000, encoding: str = "linear",
@@ -72,7 +72,11 @@ def map_survey(source, out: str | Path, *, cell_m: float = 0.5, calibration_fram
     """Map ``source`` (an :func:`~reefscout.field.open_survey` reader) into ``out``.
 
     ``calibration_growth``: see the module's docstring (None: fit once on the first frames
-    and freeze); ``geo``: the survey's :class:`~reefscout.field.geo.GeoFrame` for the exports (default the
+    and freeze); ``map_colour``: the colour model whose corrections the topic model maps,
+    ``"first"`` (the first fit all along: the same surface gives the same colour words) or
+    ``"current"`` (the model of the moment), as in
+    :class:`~reefscout.explore.pipeline.FramePipeline`; the previews, the MCAP and
+    ``water.json`` always have the model of the moment; ``geo``: the survey's :class:`~reefscout.field.geo.GeoFrame` for the exports (default the
     reader's); ``work_width``: frames wider than this many pixels are downscaled (image by
     area, range by nearest neighbour, intrinsics with them) before colour correction and
     mapping, ``None`` to keep them (the words and the colour fit need no more than ~640 px,
@@ -101,6 +105,8 @@ def map_survey(source, out: str | Path, *, cell_m: float = 0.5, calibration_fram
 
     if encoding not in ENCODINGS:
         raise InputError(f"encoding={encoding!r}; expected one of {', '.join(ENCODINGS)}")
+    if map_colour not in ("first", "current"):
+        raise InputError(f"map_colour={map_colour!r}; expected 'first' or 'current'")
     StreamCalibration(first_frames=calibration_frames, iters=calibration_iters,  # validates
                       growth=calibration_growth, keep_frames=max(32, calibration_frames))
     start = None
@@ -115,7 +121,8 @@ def map_survey(source, out: str | Path, *, cell_m: float = 0.5, calibration_fram
     grid = survey_grid(source.positions_m(), cell_m)
     params = {"cell_m": cell_m, "calibration_frames": calibration_frames,
               "calibration_iters": calibration_iters,
-              "calibration_growth": calibration_growth, "sweeps": sweeps, "k_max": k_max,
+              "calibration_growth": calibration_growth, "map_colour": map_colour,
+              "sweeps": sweeps, "k_max": k_max,
               "color_correct": color_correct, "seed": seed, "grid": grid.to_dict(),
               "max_words": max_words,
               "work_width": work_width, "encoding": encoding,
@@ -174,9 +181,11 @@ def map_survey(source, out: str | Path, *, cell_m: float = 0.5, calibration_fram
     def add(f: Frame) -> None:
         t1 = time.perf_counter()
         if color_correct:
-            J = correct_frame(cal.model, f, srgb=srgb)
+            mapped = cal.model if map_colour == "current" else cal.first_model
+            J = correct_frame(mapped, f, srgb=srgb)
+            shown = J if mapped is cal.model else correct_frame(cal.model, f, srgb=srgb)
         else:
-            J = f.image
+            J = shown = f.image
         t2 = time.perf_counter()
         model.observe(Frame(J, f.range_m, f.valid, f.pose, f.intrinsics, f.timestamp_s))
         model.refine(max_sweeps=sweeps)
@@ -184,10 +193,10 @@ def map_survey(source, out: str | Path, *, cell_m: float = 0.5, calibration_fram
         seconds["topics"] += time.perf_counter() - t2
         if logger is not None:
             t3 = time.perf_counter()
-            logger(f, J if color_correct else None)
+            logger(f, shown if color_correct else None)
             seconds["log"] += time.perf_counter() - t3
         if len(previews) < 4 and n % max(total // 4, 1) == 0:
-            previews.append((f.image[::4, ::4].copy(), J[::4, ::4].copy()))
+            previews.append((f.image[::4, ::4].copy(), shown[::4, ::4].copy()))
 
     t_read = time.perf_counter()
     try:

@@ -49,6 +49,12 @@ class FramePipeline:
         has grown ``calibration_growth`` times (:class:`~reefscout.color.stream.StreamCalibration`;
         per-frame streaming updates made maps worse: docs/design-notes.md)
     calibration_growth : see above; ``None`` freezes the first fit (before issue #26 item 5)
+    map_colour : which colour model corrects the frames the topic model maps: ``"first"``
+        (the default: the first fit, kept, so that a surface gives the same colour words all
+        mission long; refits changing the correction under the map cost 0.09 of the map's AMI
+        on the demo's seeds, docs/design-notes.md) or ``"current"`` (the model of the
+        moment).  The corrected thumbnails (:attr:`images`: what a person sees) always use
+        the model of the moment
     refine_sweeps : topic-model Gibbs refinement per frame as a fixed number of batches (the
         default, 8 as in ``reefscout map reproduce``: a simulation must give the same mission
         for the same seed), or ``None`` to refine for ``refine_s`` seconds of wall clock
@@ -74,7 +80,8 @@ class FramePipeline:
     static = False  # the map is learned: it changes as frames arrive
 
     def __init__(self, grid, *, calibration_frames: int = 10, calibration_iters: int = 300,
-                 calibration_growth: float | None = 2.0, refine_sweeps: int | None = 8,
+                 calibration_growth: float | None = 2.0, map_colour: str = "first",
+                 refine_sweeps: int | None = 8,
                  refine_s: float = 0.02, k_max: int = 8,
                  color_correct: bool = True, hard: bool = True,
                  rng: np.random.Generator | None = None, keep_images: bool = True,
@@ -85,7 +92,7 @@ class FramePipeline:
 
         self.grid = grid
         self.rng = rng or np.random.default_rng(0)
-        self._g_noise, g_topics, g_color = self.rng.spawn(3)
+        self._g_noise, g_topics = self.rng.spawn(2)
         if isinstance(color, dict):
             try:
                 color = DSCConfig(**color)
@@ -95,14 +102,18 @@ class FramePipeline:
         elif color is not None and not isinstance(color, DSCConfig):
             raise ConfigError(f"color={color!r}; expected a DSCConfig, a dict of its fields or "
                               "None")
+        if map_colour not in ("first", "current"):
+            raise ConfigError(f"map_colour={map_colour!r}; expected 'first' or 'current'")
+        self.map_colour = map_colour
         #: the colour model of the moment (unfitted until the first calibration)
         self.dsc = DeepSeeColor(color)
+        self._map_dsc = self.dsc  # the one the topic model's frames are corrected by
         self.topics = TopicModel(grid, TopicModelConfig(k_max=k_max), rng=g_topics)
         self.k = k_max
         self.calibration = StreamCalibration(
             self.dsc.config, first_frames=max(int(calibration_frames), 1),
             iters=calibration_iters, growth=calibration_growth,
-            keep_frames=max(32, int(calibration_frames)), rng=g_color)
+            keep_frames=max(32, int(calibration_frames)))  # its own rng, seeded 0 as before
         self._queue: list = []  # (cell, frame) waiting for the colour calibration
         self.color_correct = bool(color_correct)
         self.hard = bool(hard)
@@ -135,6 +146,8 @@ class FramePipeline:
             with _one_torch_thread():
                 if self.calibration.add(frame.image, frame.range_m, frame.valid):
                     self.dsc = self.calibration.model
+                    self._map_dsc = (self.dsc if self.map_colour == "current"
+                                     else self.calibration.first_model)
             self.seconds["color"] += time.perf_counter() - t1
         if not self._calibrated:
             if self.calibration.model is None:
@@ -144,7 +157,7 @@ class FramePipeline:
             t1 = time.perf_counter()
             if self.color_correct:
                 with _one_torch_thread():
-                    J = self.dsc.correct(f.image, f.range_m, valid=f.valid).J
+                    J = self._map_dsc.correct(f.image, f.range_m, valid=f.valid).J
                 J = np.clip(J, 0, 1).astype(np.float32)
             else:
                 J = f.image
@@ -154,7 +167,13 @@ class FramePipeline:
             self.seconds["color"] += t2 - t1
             self.seconds["topics"] += time.perf_counter() - t2
             if self.keep_images and self.grid.contains(np.array(c)):
-                thumb = (np.clip(J[::2, ::2], 0, 1) * 255).astype(np.uint8)
+                if self.color_correct and self.dsc is not self._map_dsc:  # the model of now
+                    with _one_torch_thread():
+                        half = self.dsc.correct(f.image[::2, ::2], f.range_m[::2, ::2],
+                                                valid=f.valid[::2, ::2]).J
+                else:
+                    half = J[::2, ::2]
+                thumb = (np.clip(half, 0, 1) * 255).astype(np.uint8)
                 self.images[c] = (encode_jpeg(f.image, 50_000).data, thumb)
         self._queue = []
         t3 = time.perf_counter()
