@@ -6,12 +6,13 @@ pixels clipped, scored as ``scripts/stream_colour.py`` scores a survey (its
 score, so the mission itself is the demo's (~2.5 min).
 
     python scripts/demo_stream_colour.py [--seed 0] [--json out.json] [--earlier-colour]
-        [--frozen]
+        [--frozen] [--map-colour current]
 
 ``--earlier-colour`` flies it with the colour model's earlier defaults
 (``DSCConfig.grey_world()``), ``--frozen`` with the colour model fitted on the first frames
-and then frozen (``calibration_growth=None``, before issue #26 item 5), for comparison (the
-mission then differs too).
+and then frozen (``calibration_growth=None``, before issue #26 item 5), ``--map-colour
+current`` with the map built on the refitted model too, for comparison (the last two change
+the mission).  What is scored is the model of the moment: what the thumbnails show.
 """
 
 from __future__ import annotations
@@ -35,13 +36,14 @@ def main() -> int:
     ap.add_argument("--json")
     ap.add_argument("--earlier-colour", action="store_true")
     ap.add_argument("--frozen", action="store_true")
+    ap.add_argument("--map-colour", choices=("first", "current"), default="first")
     a = ap.parse_args()
-    if a.earlier_colour or a.frozen:
+    if a.earlier_colour or a.frozen or a.map_colour != "first":
         from reefscout.color import DSCConfig
 
         init = PerceptionPipeline.__init__
         changes = ({"color": DSCConfig.grey_world()} if a.earlier_colour else {}) | (
-            {"calibration_growth": None} if a.frozen else {})
+            {"calibration_growth": None} if a.frozen else {}) | {"map_colour": a.map_colour}
 
         def with_changes(self, world, **kw):
             init(self, world, **(changes | kw))
@@ -64,7 +66,7 @@ def main() -> int:
     with tempfile.TemporaryDirectory() as tmp:
         run_demo(Path(tmp), seed=a.seed)
     print(f"seed {a.seed}{' earlier colour' if a.earlier_colour else ''}"
-          f"{' frozen' if a.frozen else ''}:")
+          f"{' frozen' if a.frozen else ''} map colour {a.map_colour}:")
     ang = np.array([r["median_angle_deg"] for r in rows])
     clip = np.array([r["clipped_fraction"] for r in rows])
     print(f"{len(rows)} frames: median angle {np.median(ang):.2f} deg (quartiles "

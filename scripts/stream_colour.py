@@ -1,7 +1,8 @@
 """How well the perception pipeline's colour correction holds along a stream (issue #26,
-item 5): DeepSeeColor calibrated on the first frames (pooled, as ``PerceptionPipeline``
-does), then frozen and applied to every later frame; each corrected frame is compared with
-the renderer's true colour ``J``.
+item 5): DeepSeeColor calibrated on the first frames (pooled) and refitted along the stream
+as ``PerceptionPipeline`` refits it (:class:`~reefscout.color.StreamCalibration`; ``--frozen``:
+fitted once and frozen, as before); each frame corrected by the model of the moment is
+compared with the renderer's true colour ``J``.
 
 Per frame: the median angle (degrees) between corrected and true RGB over valid pixels, and
 the fraction of valid pixels clipped (a channel at 0 or 1 in the corrected frame where the
@@ -24,8 +25,7 @@ import sys
 import numpy as np
 
 from reefscout.camera import CameraIntrinsics
-from reefscout.color import DeepSeeColor, DSCConfig
-from reefscout.color.stream import StreamCalibration
+from reefscout.color import DeepSeeColor, DSCConfig, StreamCalibration
 from reefscout.color.metrics import rgb_angle_deg
 from reefscout.world import Renderer, generate_world, survey_trajectory
 

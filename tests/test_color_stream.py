@@ -39,7 +39,7 @@ def test_reservoir_is_a_uniform_sample_of_the_stream():
         cal = StreamCalibration(first_frames=1, iters=1, growth=1e9, keep_frames=K, rng=rng)
         for i in range(n):
             cal.add(*_tagged(i))
-        kept = [int(round(c[0, 0, 0] * 1000)) for c, _, _ in cal.kept_frames]
+        kept = [round(float(c[0, 0, 0]) * 1000) for c, _, _ in cal.kept_frames]
         assert len(kept) == K == len(set(kept))
         counts[kept] += 1
     p = K / n

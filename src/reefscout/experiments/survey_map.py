@@ -76,8 +76,9 @@ def map_survey(source, out: str | Path, *, cell_m: float = 0.5, calibration_fram
     ``"first"`` (the first fit all along: the same surface gives the same colour words) or
     ``"current"`` (the model of the moment), as in
     :class:`~reefscout.explore.pipeline.FramePipeline`; the previews, the MCAP and
-    ``water.json`` always have the model of the moment; ``geo``: the survey's :class:`~reefscout.field.geo.GeoFrame` for the exports (default the
-    reader's); ``work_width``: frames wider than this many pixels are downscaled (image by
+    ``water.json`` always have the model of the moment; ``geo``: the survey's
+    :class:`~reefscout.field.geo.GeoFrame` for the exports (default the reader's);
+    ``work_width``: frames wider than this many pixels are downscaled (image by
     area, range by nearest neighbour, intrinsics with them) before colour correction and
     mapping, ``None`` to keep them (the words and the colour fit need no more than ~640 px,
     and the time per frame falls with the pixels); ``vocabulary``: the topic model's ORB
