@@ -264,12 +264,12 @@ def test_mission_reproduce_cli_checks_its_worlds_and_bandwidths(tmp_path):
 
     res = runner.invoke(app, ["mission", "reproduce", "pipeline", "--worlds", "small",
                               "--missions", "2", "--sources", "truth", "--bandwidths-kbps",
-                              "6.6", "--soft", "-o", str(tmp_path)])
+                              "6.6", "--soft", "--map-colour", "current", "-o", str(tmp_path)])
     assert res.exit_code == 0, res.output
     params = json.loads((tmp_path / "pipeline" / "meta.json").read_text())["parameters"]
     assert params["world"] == "small" and params["bandwidth_kbps"] == 6.6
     assert params["sources"] == ["truth"] and params["seeds"] == 2
-    assert params["pipeline"] == {"hard": False}
+    assert params["pipeline"] == {"hard": False, "map_colour": "current"}
     assert params["mission"] == {"reward": "beta", "prior": [1, 1], "image_features": False,
                                  "image_targets": list(CAMERA_FOOTPRINT_M)}
     # the prior reaches the missions: the truth source flies exactly run_mission's mission
@@ -291,7 +291,8 @@ def test_mission_reproduce_cli_checks_its_worlds_and_bandwidths(tmp_path):
     for args, match in ((["--bandwidths-kbps", "3.3,1.65"], "exactly one"),
                         (["--worlds", "booby,tektite"], "exactly one"),
                         (["--sources", "sonar"], "sources"),
-                        (["--n-worlds", "4"], "--n-worlds applies to tables")):
+                        (["--n-worlds", "4"], "--n-worlds applies to tables"),
+                        (["--map-colour", "latest"], "--map-colour")):
         bad = runner.invoke(app, ["mission", "reproduce", "pipeline", "--missions", "2",
                                   "-o", str(tmp_path / "x"), *args])
         assert isinstance(bad.exception, InputError) and match in str(bad.exception)

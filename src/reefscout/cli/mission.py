@@ -148,6 +148,9 @@ def mission_reproduce(
     textures: str = typer.Option("procedural", help="pipeline only: the rendered classes' "
                                  "textures, 'procedural' or 'real' (quilted from the TagLab "
                                  "mosaic's human-labelled classes in ../shared/data)."),
+    map_colour: str = typer.Option("first", help="pipeline only: the colour model whose "
+                                   "corrections are mapped, 'first' (the first fit all along) "
+                                   "or 'current' (refitted along the stream)."),
     seed: int = typer.Option(0, help="Base seed (pipeline: the first mission seed)."),
     reward: str = typer.Option("beta", help=REWARD_HELP + " (tables, pipeline)"),
     prior: str | None = typer.Option(None, help=PRIOR_HELP),
@@ -233,7 +236,9 @@ def mission_reproduce(
                    else image_features}
         mission["image_targets"] = parse_targets(image_targets)
         textures = parse_one(textures, ("procedural", "real"), "textures")
-        pipeline = {"hard": hard} | ({"textures": "real"} if textures == "real" else {})
+        map_colour = parse_one(map_colour, ("first", "current"), "--map-colour")
+        pipeline = ({"hard": hard} | ({"textures": "real"} if textures == "real" else {})
+                    | ({"map_colour": "current"} if map_colour == "current" else {}))
         if textures == "real":  # before any mission: the workers would find it missing late
             from ..world.texture_bank import taglab_data_dir
 

@@ -19,6 +19,7 @@ from __future__ import annotations
 import copy
 import json
 import math
+import numbers
 from dataclasses import asdict
 from pathlib import Path
 from typing import Any
@@ -57,7 +58,7 @@ class StreamCalibration:
                  rng: np.random.Generator | None = None, threads: int | None = 1) -> None:
         self.first_frames = positive_int(first_frames, "first_frames")
         self.iters = positive_int(iters, "iters")
-        if growth is not None and not (isinstance(growth, int | float) and growth > 1
+        if growth is not None and not (isinstance(growth, numbers.Real) and growth > 1
                                        and math.isfinite(growth)):
             raise ConfigError(f"growth={growth!r}; expected a finite number > 1, or None to "
                               "freeze the model after the first fit")
@@ -116,7 +117,9 @@ class StreamCalibration:
         slot = n if n < self.keep_frames else int(self.rng.integers(0, n + 1))
         if slot >= self.keep_frames:
             return
-        sample = (img, r, v) if self.model is None else self._subsample(img, r, v)
+        # (copies: the caller may reuse its buffers)
+        sample = ((img.copy(), r.copy(), v.copy()) if self.model is None
+                  else self._subsample(img, r, v))
         if slot < len(self._kept):
             self._kept[slot] = sample
         else:

@@ -51,7 +51,7 @@ class FramePipeline:
     calibration_growth : see above; ``None`` freezes the first fit (before issue #26 item 5)
     map_colour : which colour model corrects the frames the topic model maps: ``"first"``
         (the default: the first fit, kept, so that a surface gives the same colour words all
-        mission long; refits changing the correction under the map cost 0.09 of the map's AMI
+        mission long; refits changing the correction under the map cost 0.08 of the map's AMI
         on the demo's seeds, docs/design-notes.md) or ``"current"`` (the model of the
         moment).  The corrected thumbnails (:attr:`images`: what a person sees) always use
         the model of the moment
