@@ -8,7 +8,9 @@ score, so the mission itself is the demo's (~2.5 min).
     python scripts/demo_stream_colour.py [--seed 0] [--json out.json] [--earlier-colour]
         [--frozen] [--map-colour current]
 
-``--earlier-colour`` flies it with the colour model's earlier defaults
+Every tenth frame is also scored at the end by the final model (what
+:meth:`~reefscout.explore.pipeline.PerceptionPipeline.thumbnail`, and so the demo's query
+strip, shows).  ``--earlier-colour`` flies it with the colour model's earlier defaults
 (``DSCConfig.grey_world()``), ``--frozen`` with the colour model fitted on the first frames
 and then frozen (``calibration_growth=None``, before issue #26 item 5), ``--map-colour
 current`` with the map built on the refitted model too, for comparison (the last two change
@@ -51,11 +53,16 @@ def main() -> int:
         PerceptionPipeline.__init__ = with_changes
     rows: list[dict] = []
     pending: list = []
+    every_tenth: list = []  # scored again at the end by the final model (thumbnail()'s)
+    last: list = []
     add = PerceptionPipeline.add
 
     def scored_add(self, frame, cell=None):
         add(self, frame, cell)
         pending.append(frame)
+        if self.n_frames % 10 == 1:
+            every_tenth.append(frame)
+        last[:] = [self]
         if not self._calibrated:
             return
         for f in pending:  # the frames the calibration waited for, then each new one
@@ -67,13 +74,17 @@ def main() -> int:
         run_demo(Path(tmp), seed=a.seed)
     print(f"seed {a.seed}{' earlier colour' if a.earlier_colour else ''}"
           f"{' frozen' if a.frozen else ''} map colour {a.map_colour}:")
-    ang = np.array([r["median_angle_deg"] for r in rows])
-    clip = np.array([r["clipped_fraction"] for r in rows])
-    print(f"{len(rows)} frames: median angle {np.median(ang):.2f} deg (quartiles "
-          f"{np.percentile(ang, 25):.2f}-{np.percentile(ang, 75):.2f}); clipped > 1 % in "
-          f"{(clip > 0.01).sum()} frames ({(clip > 0.01).mean():.0%}; max {clip.max():.1%})")
+    final = [score_frame(last[0].dsc, f) for f in every_tenth]
+    for what, rs in (("as corrected then", rows), ("every 10th by the final model", final)):
+        ang = np.array([r["median_angle_deg"] for r in rs])
+        clip = np.array([r["clipped_fraction"] for r in rs])
+        print(f"{what}: {len(rs)} frames: median angle {np.median(ang):.2f} deg (quartiles "
+              f"{np.percentile(ang, 25):.2f}-{np.percentile(ang, 75):.2f}); clipped > 1 % in "
+              f"{(clip > 0.01).sum()} frames ({(clip > 0.01).mean():.0%}; max "
+              f"{clip.max():.1%})")
     if a.json:
-        Path(a.json).write_text(json.dumps({"seed": a.seed, "rows": rows}, indent=1))
+        Path(a.json).write_text(json.dumps({"seed": a.seed, "rows": rows,
+                                            "final_every_tenth": final}, indent=1))
     return 0
 
 

@@ -31,7 +31,8 @@ from reefscout.world import Renderer, generate_world, survey_trajectory
 
 
 def run(world_seed: int, frames: int, calibration_frames: int = 10, iters: int = 300,
-        water: str = "coastal", config=None, growth: float | None = 2.0) -> list[dict]:
+        water: str = "coastal", config=None, growth: float | None = 2.0,
+        keep_frames: int = 32, pixels_per_frame: int = 4096) -> list[dict]:
     """Score every frame of the survey as the pipeline corrects it: frames before the first
     fit with the first model, each later one with the model of the moment
     (:class:`~reefscout.color.stream.StreamCalibration`; ``growth=None``: frozen)."""
@@ -40,7 +41,8 @@ def run(world_seed: int, frames: int, calibration_frames: int = 10, iters: int =
     traj = survey_trajectory(world, frames, altitude_m=2.5)
     g = np.random.default_rng([world_seed, 1])
     cal = StreamCalibration(config, first_frames=calibration_frames, iters=iters,
-                            growth=growth, rng=np.random.default_rng(0))
+                            growth=growth, keep_frames=keep_frames,
+                            pixels_per_frame=pixels_per_frame, rng=np.random.default_rng(0))
     rows, pending = [], []
     for i in range(len(traj)):
         f = r.render(traj.pose(i), g, float(traj.t_s[i]))
@@ -90,11 +92,14 @@ def main() -> int:
                     "(StreamCalibration; default 2)")
     ap.add_argument("--frozen", action="store_true",
                     help="fit once on the first frames and freeze (before issue #26 item 5)")
+    ap.add_argument("--keep-frames", type=int, default=32, help="StreamCalibration's reservoir")
+    ap.add_argument("--pixels-per-frame", type=int, default=4096)
     a = ap.parse_args()
     changes = {k: getattr(a, k) for k in ("intensity", "residual", "attenuation")
                if getattr(a, k) is not None}
     rows = run(a.world_seed, a.frames, config=DSCConfig(**changes),
-               growth=None if a.frozen else a.growth)
+               growth=None if a.frozen else a.growth, keep_frames=a.keep_frames,
+               pixels_per_frame=a.pixels_per_frame)
     ang = np.array([r["median_angle_deg"] for r in rows])
     raw = np.array([r["raw_median_angle_deg"] for r in rows])
     clip = np.array([r["clipped_fraction"] for r in rows])

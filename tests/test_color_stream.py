@@ -171,3 +171,31 @@ def test_pipeline_maps_the_first_fit_and_shows_the_current_one():
         assert not np.array_equal(shown, thumb(p.calibration.first_model, frames[4]))
     with pytest.raises(ConfigError, match="map_colour"):
         PerceptionPipeline(world, map_colour="latest")
+
+
+def test_thumbnail_is_the_kept_jpeg_corrected_by_the_model_of_now():
+    from reefscout.errors import InputError
+    from reefscout.explore.pipeline import PerceptionPipeline
+    from reefscout.io.jpeg import decode_jpeg
+    from reefscout.world import generate_world
+
+    world = generate_world("small", 3)
+    p = PerceptionPipeline(world, width=80, height=60, calibration_frames=2,
+                           calibration_iters=5, refine_sweeps=1, rng=np.random.default_rng(2))
+    frames = []
+    add = p.add
+    p.add = lambda f, c=None: (frames.append(f), add(f, c))
+    cells = [(2, 2), (2, 3), (3, 3), (3, 4), (4, 4)]
+    for i, cell in enumerate(cells):
+        p.visit(cell, float(i))
+    assert p.calibration.n_fits == 2
+    jpeg, at_the_time = p.images[cells[0]]  # taken before the refit at 4 frames
+    f = frames[0]
+    raw = decode_jpeg(jpeg)[::2, ::2]
+    now = p.dsc.correct(raw, f.range_m[::2, ::2].astype(np.float16).astype(np.float32),
+                        valid=f.valid[::2, ::2]).J
+    got = p.thumbnail(cells[0])
+    np.testing.assert_array_equal(got, (np.clip(now, 0, 1) * 255).astype(np.uint8))
+    assert got.shape == at_the_time.shape and not np.array_equal(got, at_the_time)
+    with pytest.raises(InputError, match="no image kept"):
+        p.thumbnail((0, 0))

@@ -143,14 +143,16 @@ def seed_distribution(out: Path, cfg, world: str, seed: int, found: int, survey_
 
 
 def _query_strip(path: Path, pipe: PerceptionPipeline, res, max_n: int = 8) -> None:
-    """The first queries: the JPEG as received and the colour-corrected frame."""
+    """The first queries: the JPEG as received, and corrected by the colour model the robot
+    has at the end (refitted along the stream: :meth:`PerceptionPipeline.thumbnail`)."""
     qs = [q for q in res.queries if tuple(q["cell"]) in pipe.images][:max_n]
     if not qs:
         return
     plt = pyplot()
     fig, axes = plt.subplots(2, len(qs), figsize=(2.4 * len(qs), 4.2), squeeze=False)
     for i, q in enumerate(qs):
-        raw, corrected = pipe.images[tuple(q["cell"])]
+        raw = pipe.images[tuple(q["cell"])][0]
+        corrected = pipe.thumbnail(q["cell"])
         axes[0, i].imshow(decode_jpeg(raw))
         axes[1, i].imshow(corrected)
         lab = "?" if q["label"] is None else ("interesting" if q["label"] else "not")

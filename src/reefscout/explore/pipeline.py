@@ -20,9 +20,9 @@ import numpy as np
 
 from .._threads import torch_threads
 from ..camera import CameraIntrinsics, Pose
-from ..errors import ConfigError
+from ..errors import ConfigError, InputError
 from ..frame import Frame
-from ..io.jpeg import encode_jpeg
+from ..io.jpeg import decode_jpeg, encode_jpeg
 
 if TYPE_CHECKING:
     from ..color import DSCConfig
@@ -53,8 +53,9 @@ class FramePipeline:
         (the default: the first fit, kept, so that a surface gives the same colour words all
         mission long; refits changing the correction under the map cost 0.08 of the map's AMI
         on the demo's seeds, docs/design-notes.md) or ``"current"`` (the model of the
-        moment).  The corrected thumbnails (:attr:`images`: what a person sees) always use
-        the model of the moment
+        moment).  What a person sees never uses the first fit for its own sake: the
+        thumbnails in :attr:`images` have the model of the frame's moment, and
+        :meth:`thumbnail` the model of now
     refine_sweeps : topic-model Gibbs refinement per frame as a fixed number of batches (the
         default, 8 as in ``reefscout map reproduce``: a simulation must give the same mission
         for the same seed), or ``None`` to refine for ``refine_s`` seconds of wall clock
@@ -73,8 +74,9 @@ class FramePipeline:
         in docs/design-notes.md)
     rng : generator for the topic sampler (and, in :class:`PerceptionPipeline`, the sensor
         noise: it is split in two, noise then topics)
-    keep_images : keep each frame's JPEG (50 kB, the query image as the link carries it) and
-        corrected thumbnail, by the cell it was taken of
+    keep_images : keep each frame's JPEG (50 kB, the query image as the link carries it),
+        corrected thumbnail and half-size range map (~60 kB a cell in all), by the cell it
+        was taken of
     """
 
     static = False  # the map is learned: it changes as frames arrive
@@ -122,6 +124,7 @@ class FramePipeline:
         self.refine_sweeps = None if refine_sweeps is None else int(refine_sweeps)
         self.keep_images = keep_images
         self.images: dict = {}  # cell -> (jpeg bytes, corrected uint8 thumbnail)
+        self._thumb_range: dict = {}  # cell -> half-size (float16 range m, valid) for thumbnail()
         self._map = np.zeros((*grid.shape, k_max))
         self._dirty = False
         self.seconds = {"render": 0.0, "color": 0.0, "topics": 0.0}
@@ -175,11 +178,33 @@ class FramePipeline:
                     half = J[::2, ::2]
                 thumb = (np.clip(half, 0, 1) * 255).astype(np.uint8)
                 self.images[c] = (encode_jpeg(f.image, 50_000).data, thumb)
+                self._thumb_range[c] = (f.range_m[::2, ::2].astype(np.float16),
+                                        f.valid[::2, ::2].copy())
         self._queue = []
         t3 = time.perf_counter()
         self.topics.refine(self.refine_s, max_sweeps=self.refine_sweeps)  # sweeps win if set
         self.seconds["topics"] += time.perf_counter() - t3
         self._dirty = True
+
+    def thumbnail(self, cell) -> np.ndarray:
+        """``(h, w, 3)`` uint8 (half the frame's size): the kept image of ``cell`` (its JPEG,
+        as the link carries it) corrected by the colour model of *now*.  The thumbnail in
+        :attr:`images` was corrected when the frame was taken, by the model of that moment,
+        which for an early frame is a fit on the first few frames; the model refitted since
+        has seen more of the site (docs/guide/color.md)."""
+        c = tuple(int(v) for v in cell)
+        if c not in self.images:
+            raise InputError(f"no image kept of cell {c} (keep_images={self.keep_images})")
+        jpeg, thumb = self.images[c]
+        if not self.color_correct or c not in self._thumb_range:
+            return thumb
+        r, v = self._thumb_range[c]
+        raw = decode_jpeg(jpeg)
+        h, w = r.shape
+        raw = raw[::2, ::2] if raw.shape[:2] == (2 * h, 2 * w) else _resize_area(raw, (w, h))
+        with _one_torch_thread():
+            J = self.dsc.correct(raw, r.astype(np.float32), valid=v).J
+        return (np.clip(J, 0, 1) * 255).astype(np.uint8)
 
     def topic_descriptors(self) -> tuple[np.ndarray, np.ndarray]:
         """``(k_max, V)`` word distributions of the topics by raw index (zero rows for
@@ -252,6 +277,13 @@ class PerceptionPipeline(FramePipeline):
                                      self._g_noise, timestamp_s=t)
         self.seconds["render"] += time.perf_counter() - t0
         self.add(frame, cell)
+
+
+def _resize_area(image: np.ndarray, size: tuple[int, int]) -> np.ndarray:
+    """``image`` resampled by area to ``size = (width, height)`` (a JPEG the link shrank)."""
+    import cv2
+
+    return cv2.resize(image, size, interpolation=cv2.INTER_AREA)
 
 
 def _named_textures(name: str, world) -> np.ndarray:
