@@ -132,6 +132,21 @@ def test_color_commands(tmp_path, rng):
                               "--first-iters", "20", "--iters", "2"])
     assert res.exit_code == 0, res.output
     assert sorted(p.name for p in (tmp_path / "s").glob("*.png")) == ["0.png", "1.png", "2.png"]
+    # --pooled: one fit on a sample of the whole sequence (as StreamCalibration makes it),
+    # then every frame corrected by it
+    res = runner.invoke(app, ["color", "stream", str(tmp_path / "imgs"), "--ranges",
+                              str(tmp_path / "rngs"), "-o", str(tmp_path / "pooled"),
+                              "--first-iters", "20", "--pooled"])
+    assert res.exit_code == 0, res.output
+    from reefscout.color import DeepSeeColor, StreamCalibration
+    from reefscout.io import load_frame
+
+    cal = StreamCalibration(first_frames=3, iters=20, growth=None, start=DeepSeeColor())
+    for k in range(3):
+        f = load_frame(tmp_path / "imgs" / f"{k}.png", tmp_path / "rngs" / f"{k}.tif")
+        assert cal.add(f.image, f.range_m, f.valid) == (k == 2)
+    got = DeepSeeColor.from_json(tmp_path / "pooled" / "parameters.json").water()
+    assert got == cal.model.water()
 
 
 def test_progress_in_a_log_file_is_lines_with_counts_and_time_left(monkeypatch):

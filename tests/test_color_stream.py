@@ -29,6 +29,16 @@ def test_refits_at_geometric_frame_counts_and_freezes_without_growth():
     assert [n + 1 for n in range(5) if odd.add(*_tagged(n))] == [1, 2, 3, 4, 5]
 
 
+def test_a_reservoir_smaller_than_the_first_frames_samples_them_for_one_fit():
+    """``first_frames`` = a whole sequence, ``growth=None``: one fit, on ``keep_frames``
+    subsampled frames drawn uniformly from all of it (``color stream --pooled``)."""
+    cal = StreamCalibration(first_frames=10, iters=2, growth=None, keep_frames=3,
+                            pixels_per_frame=2)
+    fitted = [n + 1 for n in range(12) if cal.add(*_tagged(n))]
+    assert fitted == [10] and len(cal.kept_frames) == 3
+    assert all(c.shape == (1, 2, 3) for c, _, _ in cal.kept_frames)  # subsampled throughout
+
+
 def test_reservoir_is_a_uniform_sample_of_the_stream():
     """Algorithm R: after n frames each was kept with probability K / n.  Over R streams the
     count of each frame is Binomial(R, K / n); the tolerance is 4.5 standard deviations."""
@@ -91,7 +101,6 @@ def test_short_stream_finishes_and_bad_settings_are_refused():
     cal.add(*_tagged(1))
     assert cal.model is None and cal.finish() and cal.model is not None and not cal.finish()
     for kw, word in [({"growth": 1.0}, "growth"), ({"growth": float("inf")}, "growth"),
-                     ({"first_frames": 8, "keep_frames": 4}, "keep_frames"),
                      ({"iters": 0}, "iters"), ({"pixels_per_frame": -1}, "pixels_per_frame")]:
         with pytest.raises(ConfigError, match=word):
             StreamCalibration(**kw)

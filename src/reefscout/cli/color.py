@@ -280,9 +280,14 @@ def color_stream(
     params: Path | None = typer.Option(None, help="Start from these parameters (JSON, e.g. "
                                        "from color correct --grey-patch: its grey reference "
                                        "is kept)."),
+    pooled: bool = typer.Option(False, "--pooled", help="Fit once on a uniform sample of the "
+                                "whole sequence (32 frames, --first-iters iterations), then "
+                                "correct every frame with that fit: for a recorded dive, "
+                                "instead of a fit on the first frame carried along."),
     device: str = typer.Option("cpu"),
 ) -> None:
-    """Correct a sequence, warm-starting parameters and optimiser state frame to frame.
+    """Correct a sequence, warm-starting parameters and optimiser state frame to frame (or,
+    with --pooled, by one fit on a sample of the whole sequence).
 
     Example: reefscout color stream frames/tektite1 -o corrected/ --iters 5
     """
@@ -331,12 +336,24 @@ def color_stream(
                                                    warn=False))) for i, r in pairs]
     n_marked = 0
     with written_atomically(out, folder=True) as tmp, progress_bar() as prog:
+        if pooled:
+            from ..color import StreamCalibration
+
+            cal = StreamCalibration(dsc.config, first_frames=len(items), iters=first_iters,
+                                    growth=None, start=dsc)
+            task = prog.add_task("sampling the sequence", total=len(items))
+            for _, get in items:
+                f = get()
+                cal.add(srgb_to_linear(f.image) if srgb else f.image, f.range_m, f.valid)
+                prog.advance(task)
+            dsc = cal.model
         task = prog.add_task("correcting", total=len(items))
         for k, (name, get) in enumerate(items):
             f = get()
             img = srgb_to_linear(f.image) if srgb else f.image
-            dsc.fit(img, f.range_m, valid=f.valid, iters=first_iters if k == 0 else iters,
-                    resample_every=50 if k == 0 else 0)
+            if not pooled:
+                dsc.fit(img, f.range_m, valid=f.valid, iters=first_iters if k == 0 else iters,
+                        resample_every=50 if k == 0 else 0)
             res = dsc.correct(img, f.range_m, valid=f.valid)
             save_image(tmp / f"{name}.png", linear_to_srgb(res.J) if srgb else res.J)
             if not res.valid.all():

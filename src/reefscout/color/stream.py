@@ -44,7 +44,10 @@ class StreamCalibration:
     iters : parameter updates per (re)fit
     growth : the next refit comes when ``growth`` times as many frames have been seen
         (> 1; ``None``: fit once on the first frames and freeze, as before issue #26 item 5)
-    keep_frames : frames kept in the reservoir (a uniform sample of all frames seen)
+    keep_frames : frames kept in the reservoir (a uniform sample of all frames seen).  With
+        ``keep_frames >= first_frames`` the first fit sees every first frame whole; with
+        fewer (e.g. ``first_frames`` = a whole recorded sequence, ``growth=None``: one fit on
+        a sample of all of it) it sees the reservoir's subsamples
     pixels_per_frame : valid pixels kept per frame (a uniform random subsample)
     start : a :class:`DeepSeeColor` every fit starts from (copied, left unchanged; its grey
         reference is kept), e.g. saved parameters; None: the defaults of ``config``
@@ -64,9 +67,6 @@ class StreamCalibration:
                               "freeze the model after the first fit")
         self.growth = None if growth is None else float(growth)
         self.keep_frames = positive_int(keep_frames, "keep_frames")
-        if self.keep_frames < self.first_frames:
-            raise ConfigError(f"keep_frames={keep_frames} < first_frames={first_frames}; the "
-                              "reservoir must hold the first fit's frames")
         self.pixels_per_frame = positive_int(pixels_per_frame, "pixels_per_frame")
         self.config = start.config if start is not None else (config or DSCConfig())
         self.start = start
@@ -118,8 +118,8 @@ class StreamCalibration:
         if slot >= self.keep_frames:
             return
         # (copies: the caller may reuse its buffers)
-        sample = ((img.copy(), r.copy(), v.copy()) if self.model is None
-                  else self._subsample(img, r, v))
+        whole = self.model is None and self.first_frames <= self.keep_frames
+        sample = (img.copy(), r.copy(), v.copy()) if whole else self._subsample(img, r, v)
         if slot < len(self._kept):
             self._kept[slot] = sample
         else:
@@ -143,8 +143,9 @@ class StreamCalibration:
             dsc = DeepSeeColor(self.config, rng=self.rng, threads=self.threads)
         dsc.fit([c for c, _, _ in self._kept], [z for _, z, _ in self._kept], iters=self.iters,
                 valid=[m for _, _, m in self._kept])
-        if self.model is None:  # the whole first frames are no longer needed
-            self._kept = [self._subsample(*k) for k in self._kept]
+        if self.model is None:  # whole first frames (if kept so) are no longer needed
+            if self.first_frames <= self.keep_frames:
+                self._kept = [self._subsample(*k) for k in self._kept]
             self.first_model = dsc
         self.model = dsc
         self.n_fits += 1
