@@ -356,3 +356,34 @@ def test_survey_map_starts_its_colour_model_from_given_parameters(tmp_path, fram
     water = json.loads((done / "water.json").read_text())
     np.testing.assert_allclose(water["white_balance"], [1.3, 0.9, 0.8])
     assert water["n_updates"] == 20  # fitted on the survey's first frames, from the start
+
+
+def test_pooled_survey_map_fits_on_the_whole_survey_once_and_resumes(tmp_path, frames):
+    """``survey map --pooled``: one colour fit, before mapping, on a reservoir of every frame
+    (the fit StreamCalibration makes from them), every frame mapped with it; the reader's
+    counts are those of one pass; an interrupted run resumes to the uninterrupted map."""
+    from reefscout.color import DeepSeeColor, StreamCalibration
+    from reefscout.experiments.survey_map import map_survey
+    from reefscout.field import write_bag
+    from reefscout.field.bags import BagSource
+    from reefscout.io import load_semantic_map
+
+    bag = write_bag(frames, tmp_path / "s.bag", format="ros1")
+    kw = dict(calibration_iters=20, sweeps=2, checkpoint_every=5, mcap=False, pooled=True)
+    seen = []
+    whole = map_survey(BagSource(bag), tmp_path / "whole", pooled_progress=lambda d, t:
+                       seen.append((d, t)), **kw)
+    assert seen[-1] == (len(frames), len(frames))
+    cal = StreamCalibration(first_frames=len(frames) + 1, iters=20, growth=None,
+                            rng=np.random.default_rng([0, 1]))
+    for f in BagSource(bag):
+        cal.add(f.image, f.range_m, f.valid)
+    assert cal.finish()
+    assert DeepSeeColor.from_json(whole / "water.json").water() == cal.model.water()
+    meta = json.loads((whole / "meta.json").read_text())
+    assert meta["read"]["frames"] == len(frames) and meta["parameters"]["pooled"]
+    part = map_survey(BagSource(bag), tmp_path / "part", stop_after=13, **kw)
+    assert not (part / "map.npz").exists()
+    done = map_survey(BagSource(bag), tmp_path / "part", **kw)
+    a, b = load_semantic_map(whole / "map"), load_semantic_map(done / "map")
+    assert np.array_equal(a.topic_probs, b.topic_probs)

@@ -164,6 +164,9 @@ def survey_map(
                                    "mapped: first (the first fit all along: the same surface "
                                    "keeps its colour words) or current (the model of the "
                                    "moment). Previews and the MCAP show the current one."),
+    pooled: bool = typer.Option(False, "--pooled", help="Fit the colour model once, on a "
+                                "sample of the whole survey (a first pass over it), and map "
+                                "every frame with that fit."),
     raw: bool = typer.Option(False, "--raw", help="Map the frames as measured (no "
                              "DeepSeeColor)."),
     origin: str | None = typer.Option(None, help="LAT,LON of the local origin, for a survey "
@@ -196,11 +199,15 @@ def survey_map(
         raise InputError("--origin is for surveys navigated in metres; this one has "
                          "latitude/longitude")
     with progress_bar() as prog:
+        colour = (prog.add_task("colour (pooled)", total=len(src)) if pooled and not raw
+                  else None)
         task = prog.add_task("mapping", total=len(src))
         folder = map_survey(src, out, cell_m=cell_m, sweeps=sweeps,
                             calibration_frames=calibration_frames,
                             calibration_growth=calibration_growth or None,
-                            map_colour=map_colour,
+                            map_colour=map_colour, pooled=pooled,
+                            pooled_progress=(None if colour is None else lambda d, t: prog.update(
+                                colour, completed=d, total=t)),
                             color_correct=not raw,
                             seed=seed, mcap=mcap, geo=geo,
                             vocabulary=load_vocabulary(vocab) if vocab else None,

@@ -62,12 +62,13 @@ def _key(source_info: dict[str, Any], params: dict[str, Any]) -> str:
 
 def map_survey(source, out: str | Path, *, cell_m: float = 0.5, calibration_frames: int = 10,
                calibration_iters: int = 300, calibration_growth: float | None = 2.0,
-               map_colour: str = "first", sweeps: int = 8, k_max: int = 8,
+               map_colour: str = "first", pooled: bool = False, sweeps: int = 8, k_max: int = 8,
                color_correct: bool = True, seed: int = 0, checkpoint_every: int = 100,
                mcap: bool = True, geo=None, work_width: int | None = 640, vocabulary=None,
                max_words: int = 2_000_000, encoding: str = "linear",
                color_params: str | Path | None = None,
                progress: Callable[[int, int], None] | None = None,
+               pooled_progress: Callable[[int, int], None] | None = None,
                stop_after: int | None = None) -> Path:
     """Map ``source`` (an :func:`~reefscout.field.open_survey` reader) into ``out``.
 
@@ -78,6 +79,11 @@ def map_survey(source, out: str | Path, *, cell_m: float = 0.5, calibration_fram
     :class:`~reefscout.explore.pipeline.FramePipeline`; the previews, the MCAP and
     ``water.json`` always have the model of the moment; ``geo``: the survey's
     :class:`~reefscout.field.geo.GeoFrame` for the exports (default the reader's);
+    ``pooled``: fit the colour model once, before mapping, on a uniform sample of the whole
+    survey (a first pass over its frames; 32 frames) and map every frame with that fit: a
+    recorded survey can have the one correction that is both consistent and fitted on all
+    of the site, which a robot online cannot (``calibration_frames``, ``calibration_growth``
+    and ``map_colour`` then do not apply);
     ``work_width``: frames wider than this many pixels are downscaled (image by
     area, range by nearest neighbour, intrinsics with them) before colour correction and
     mapping, ``None`` to keep them (the words and the colour fit need no more than ~640 px,
@@ -91,9 +97,9 @@ def map_survey(source, out: str | Path, *, cell_m: float = 0.5, calibration_fram
     before the topic model, the previews and the MCAP (:func:`correct_frame`);
     ``color_params``: DeepSeeColor parameters (``to_json``, e.g. ``color correct --grey-patch
     --save-intermediates``) the calibration starts from, its grey reference kept for the
-    whole survey; ``progress(done, total)`` after each
-    frame; ``stop_after``: stop (with a checkpoint) after this many frames, as an
-    interruption would (for tests).
+    whole survey; ``progress(done, total)`` after each frame mapped, ``pooled_progress(done,
+    total)`` after each frame of the pooled fit's pass; ``stop_after``: stop (with a
+    checkpoint) after this many frames, as an interruption would (for tests).
     """
     from ..color import DeepSeeColor
     from ..color.encoding import ENCODINGS
@@ -123,6 +129,7 @@ def map_survey(source, out: str | Path, *, cell_m: float = 0.5, calibration_fram
     params = {"cell_m": cell_m, "calibration_frames": calibration_frames,
               "calibration_iters": calibration_iters,
               "calibration_growth": calibration_growth, "map_colour": map_colour,
+              "pooled": bool(pooled),
               "sweeps": sweeps, "k_max": k_max,
               "color_correct": color_correct, "seed": seed, "grid": grid.to_dict(),
               "max_words": max_words,
@@ -157,6 +164,9 @@ def map_survey(source, out: str | Path, *, cell_m: float = 0.5, calibration_fram
                                 keep_frames=max(32, calibration_frames), start=start,
                                 rng=np.random.default_rng([seed, 1]))
     total = len(source)
+    if pooled and color_correct and cal.model is None:
+        cal = _pooled_calibration(source, total, calibration_iters, work_width, srgb, start,
+                                  np.random.default_rng([seed, 1]), pooled_progress)
     calib: list[Frame] = []
     track: list[np.ndarray] = []
     previews: list[tuple[np.ndarray, np.ndarray]] = []
@@ -208,11 +218,12 @@ def map_survey(source, out: str | Path, *, cell_m: float = 0.5, calibration_fram
             if f is None:  # resuming: frames already in the checkpointed model (or undecodable)
                 t_read = time.perf_counter()
                 continue
-            if color_correct:
+            if color_correct and not pooled:
                 t_fit = time.perf_counter()
                 with torch_threads(1):
                     cal.add(_linear(f, srgb), f.range_m, f.valid)
                 seconds["color"] += time.perf_counter() - t_fit
+            if color_correct:
                 calib.append(f)
                 if cal.model is not None:  # the frames the first fit waited for, then each
                     for g in calib:
@@ -295,6 +306,31 @@ class _Behind:
         finally:
             self.pending = None
             self.pool.shutdown(wait=True)
+
+
+def _pooled_calibration(source, total: int, iters: int, work_width: int | None, srgb: bool,
+                        start, rng: np.random.Generator, progress):
+    """A first pass over ``source``: every decodable frame offered to a reservoir of 32, one
+    fit on it at the end (:class:`~reefscout.color.StreamCalibration` with ``growth=None``).
+    The reader's report is left as it was (the mapping pass counts what it reads)."""
+    import copy
+
+    from ..color.stream import StreamCalibration
+
+    before = copy.deepcopy(source.report)
+    cal = StreamCalibration(first_frames=max(total, 1) + 1, iters=iters, growth=None,
+                            start=start, rng=rng)
+    for n, _, _, f in _frames(source, 0, work_width):
+        if f is not None:
+            cal.add(_linear(f, srgb), f.range_m, f.valid)
+        if progress:
+            progress(n, total)
+    with torch_threads(1):
+        if not cal.finish():
+            raise InputError(f"no usable frames in {source.info().get('source')} for the "
+                             "colour fit")
+    source.report.__dict__.update(before.__dict__)
+    return cal
 
 
 def _frames(source, done: int, work_width: int | None
