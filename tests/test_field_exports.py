@@ -219,8 +219,9 @@ def test_survey_map_resumes_to_the_uninterrupted_map(tmp_path, frames, monkeypat
     from reefscout.io import load_semantic_map
 
     bag = write_bag(frames, tmp_path / "s.bag", format="ros1")
+    # online (as a robot): fits at 4, 8 and 16 frames, the reservoir in the checkpoint
     kw = dict(calibration_frames=4, calibration_iters=20, sweeps=2, checkpoint_every=5,
-              mcap=False)
+              mcap=False, pooled=False)
     whole = map_survey(BagSource(bag), tmp_path / "whole", **kw)
     part = map_survey(BagSource(bag), tmp_path / "part", stop_after=13, **kw)
     assert (part / ".checkpoint" / "state.json").exists() and not (part / "map.npz").exists()
@@ -278,7 +279,9 @@ def test_survey_map_of_srgb_frames_records_the_encoding_and_restarts_on_a_change
     frame = FrameRecord.frame
     monkeypatch.setattr(FrameRecord, "frame", lambda rec: decoded.append(1) or frame(rec))
     done = map_survey(BagSource(bag), tmp_path / "m", encoding="srgb", **kw)
-    assert len(decoded) == len(frames)  # from the first frame, not from the checkpoint
+    # from the first frame, not from the checkpoint: twice each (the pooled colour fit's
+    # pass, then the mapping's)
+    assert len(decoded) == 2 * len(frames)
     meta = json.loads((done / "meta.json").read_text())
     assert meta["parameters"]["encoding"] == "srgb"
     assert meta["frames"] == len(frames) and meta["read"]["frames"] == len(frames)
@@ -359,9 +362,10 @@ def test_survey_map_starts_its_colour_model_from_given_parameters(tmp_path, fram
 
 
 def test_pooled_survey_map_fits_on_the_whole_survey_once_and_resumes(tmp_path, frames):
-    """``survey map --pooled``: one colour fit, before mapping, on a reservoir of every frame
-    (the fit StreamCalibration makes from them), every frame mapped with it; the reader's
-    counts are those of one pass; an interrupted run resumes to the uninterrupted map."""
+    """``survey map`` (``--pooled``, the default): one colour fit, before mapping, on a
+    reservoir of every frame (the fit StreamCalibration makes from them), every frame mapped
+    with it; the reader's counts are those of one pass; an interrupted run resumes to the
+    uninterrupted map."""
     from reefscout.color import DeepSeeColor, StreamCalibration
     from reefscout.experiments.survey_map import map_survey
     from reefscout.field import write_bag
@@ -369,7 +373,7 @@ def test_pooled_survey_map_fits_on_the_whole_survey_once_and_resumes(tmp_path, f
     from reefscout.io import load_semantic_map
 
     bag = write_bag(frames, tmp_path / "s.bag", format="ros1")
-    kw = dict(calibration_iters=20, sweeps=2, checkpoint_every=5, mcap=False, pooled=True)
+    kw = dict(calibration_iters=20, sweeps=2, checkpoint_every=5, mcap=False)  # pooled
     seen = []
     whole = map_survey(BagSource(bag), tmp_path / "whole", pooled_progress=lambda d, t:
                        seen.append((d, t)), **kw)

@@ -164,9 +164,11 @@ def survey_map(
                                    "mapped: first (the first fit all along: the same surface "
                                    "keeps its colour words) or current (the model of the "
                                    "moment). Previews and the MCAP show the current one."),
-    pooled: bool = typer.Option(False, "--pooled", help="Fit the colour model once, on a "
-                                "sample of the whole survey (a first pass over it), and map "
-                                "every frame with that fit."),
+    pooled: bool = typer.Option(True, "--pooled/--online", help="Fit the colour model once, "
+                                "on a sample of the whole survey (a first pass over it), and "
+                                "map every frame with that fit; --online fits and refits as "
+                                "the frames come, as a robot does (--calibration-frames, "
+                                "--calibration-growth, --map-colour)."),
     raw: bool = typer.Option(False, "--raw", help="Map the frames as measured (no "
                              "DeepSeeColor)."),
     origin: str | None = typer.Option(None, help="LAT,LON of the local origin, for a survey "

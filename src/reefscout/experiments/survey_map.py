@@ -2,10 +2,11 @@
 and the online topic model into a semantic map, with its exports.
 
 The frames stream from the reader (:func:`reefscout.field.open_survey`); the colour model is
-fitted on the first ``calibration_frames`` frames (pooled) and refitted on a uniform sample of
-all frames read each time their number has grown ``calibration_growth`` times
-(:class:`~reefscout.color.stream.StreamCalibration`), as
-:class:`~reefscout.explore.pipeline.FramePipeline` does; every frame is corrected, added to
+fitted once on a uniform sample of the whole survey (a first pass; ``pooled``, the default),
+or, as :class:`~reefscout.explore.pipeline.FramePipeline` does online, on the first
+``calibration_frames`` frames and refitted on a uniform sample of all frames read each time
+their number has grown ``calibration_growth`` times
+(:class:`~reefscout.color.stream.StreamCalibration`); every frame is corrected, added to
 the topic model and refined by ``sweeps`` Gibbs batches (the same map for the same seed on any
 machine).  Every ``checkpoint_every`` frames the state (topic model, colour model, sampler
 state, frames done) is saved under ``OUT/.checkpoint``; a run started again with the same
@@ -62,7 +63,7 @@ def _key(source_info: dict[str, Any], params: dict[str, Any]) -> str:
 
 def map_survey(source, out: str | Path, *, cell_m: float = 0.5, calibration_frames: int = 10,
                calibration_iters: int = 300, calibration_growth: float | None = 2.0,
-               map_colour: str = "first", pooled: bool = False, sweeps: int = 8, k_max: int = 8,
+               map_colour: str = "first", pooled: bool = True, sweeps: int = 8, k_max: int = 8,
                color_correct: bool = True, seed: int = 0, checkpoint_every: int = 100,
                mcap: bool = True, geo=None, work_width: int | None = 640, vocabulary=None,
                max_words: int = 2_000_000, encoding: str = "linear",
@@ -79,11 +80,12 @@ def map_survey(source, out: str | Path, *, cell_m: float = 0.5, calibration_fram
     :class:`~reefscout.explore.pipeline.FramePipeline`; the previews, the MCAP and
     ``water.json`` always have the model of the moment; ``geo``: the survey's
     :class:`~reefscout.field.geo.GeoFrame` for the exports (default the reader's);
-    ``pooled``: fit the colour model once, before mapping, on a uniform sample of the whole
-    survey (a first pass over its frames; 32 frames) and map every frame with that fit: a
-    recorded survey can have the one correction that is both consistent and fitted on all
-    of the site, which a robot online cannot (``calibration_frames``, ``calibration_growth``
-    and ``map_colour`` then do not apply);
+    ``pooled`` (the default): fit the colour model once, before mapping, on a uniform sample
+    of the whole survey (a first pass over its frames; 32 frames) and map every frame with
+    that fit: a recorded survey can have the one correction that is both consistent and
+    fitted on all of the site, which a robot online cannot (``calibration_frames``,
+    ``calibration_growth`` and ``map_colour`` then do not apply; ``pooled=False`` maps as
+    the robot's pipeline does, docs/guide/field.md);
     ``work_width``: frames wider than this many pixels are downscaled (image by
     area, range by nearest neighbour, intrinsics with them) before colour correction and
     mapping, ``None`` to keep them (the words and the colour fit need no more than ~640 px,
