@@ -63,7 +63,7 @@ def main() -> int:
         if self.n_frames % 10 == 1:
             every_tenth.append(frame)
         last[:] = [self]
-        if not self._calibrated:
+        if not self.calibrated:
             return
         for f in pending:  # the frames the calibration waited for, then each new one
             rows.append({"t_s": float(f.timestamp_s), **score_frame(self.dsc, f)})

@@ -339,8 +339,8 @@ def color_stream(
         if pooled:
             from ..color import StreamCalibration
 
-            cal = StreamCalibration(dsc.config, first_frames=len(items), iters=first_iters,
-                                    growth=None, start=dsc)
+            cal = StreamCalibration(first_frames=len(items), iters=first_iters, growth=None,
+                                    start=dsc)  # its settings (and device) are dsc's
             task = prog.add_task("sampling the sequence", total=len(items))
             for _, get in items:
                 f = get()

@@ -68,6 +68,8 @@ class StreamCalibration:
         self.growth = None if growth is None else float(growth)
         self.keep_frames = positive_int(keep_frames, "keep_frames")
         self.pixels_per_frame = positive_int(pixels_per_frame, "pixels_per_frame")
+        # the reservoir can hold every first frame: the first fit sees them whole
+        self._whole_first = self.first_frames <= self.keep_frames
         self.config = start.config if start is not None else (config or DSCConfig())
         self.start = start
         self.rng = rng if rng is not None else np.random.default_rng(0)
@@ -118,7 +120,7 @@ class StreamCalibration:
         if slot >= self.keep_frames:
             return
         # (copies: the caller may reuse its buffers)
-        whole = self.model is None and self.first_frames <= self.keep_frames
+        whole = self.model is None and self._whole_first
         sample = (img.copy(), r.copy(), v.copy()) if whole else self._subsample(img, r, v)
         if slot < len(self._kept):
             self._kept[slot] = sample
@@ -144,7 +146,7 @@ class StreamCalibration:
         dsc.fit([c for c, _, _ in self._kept], [z for _, z, _ in self._kept], iters=self.iters,
                 valid=[m for _, _, m in self._kept])
         if self.model is None:  # whole first frames (if kept so) are no longer needed
-            if self.first_frames <= self.keep_frames:
+            if self._whole_first:
                 self._kept = [self._subsample(*k) for k in self._kept]
             self.first_model = dsc
         self.model = dsc

@@ -116,13 +116,15 @@ def map_survey(source, out: str | Path, *, cell_m: float = 0.5, calibration_fram
         raise InputError(f"encoding={encoding!r}; expected one of {', '.join(ENCODINGS)}")
     if map_colour not in ("first", "current"):
         raise InputError(f"map_colour={map_colour!r}; expected 'first' or 'current'")
-    StreamCalibration(first_frames=calibration_frames, iters=calibration_iters,  # validates
-                      growth=calibration_growth, keep_frames=max(32, calibration_frames))
     start = None
     if color_params is not None:  # read (and refused if corrupt) before any frame
         if not Path(color_params).is_file():
             raise InputError(f"color parameters {color_params} is not a file")
         start = DeepSeeColor.from_json(color_params)
+    # the online calibration (its settings checked before any work); a checkpoint's replaces it
+    cal = StreamCalibration(first_frames=calibration_frames, iters=calibration_iters,
+                            growth=calibration_growth, keep_frames=max(32, calibration_frames),
+                            start=start, rng=np.random.default_rng([seed, 1]))
     srgb = encoding == "srgb"
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
@@ -143,7 +145,7 @@ def map_survey(source, out: str | Path, *, cell_m: float = 0.5, calibration_fram
     info = source.info()
     ck = out / ".checkpoint"
     key = _key(info, params)
-    done, cal, model = 0, None, None
+    done, model = 0, None
     rng = np.random.default_rng(seed)
     if (ck / "state.json").exists():
         state = json.loads((ck / "state.json").read_text())
@@ -160,11 +162,6 @@ def map_survey(source, out: str | Path, *, cell_m: float = 0.5, calibration_fram
 
         model = TopicModel(grid, TopicModelConfig(k_max=k_max, max_words=max_words), rng=rng,
                            extractor=default_extractor(grid, vocabulary))
-    if cal is None:
-        cal = StreamCalibration(first_frames=calibration_frames, iters=calibration_iters,
-                                growth=calibration_growth,
-                                keep_frames=max(32, calibration_frames), start=start,
-                                rng=np.random.default_rng([seed, 1]))
     total = len(source)
     if pooled and color_correct and cal.model is None:
         cal = _pooled_calibration(source, total, calibration_iters, work_width, srgb, start,

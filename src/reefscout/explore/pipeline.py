@@ -119,7 +119,6 @@ class FramePipeline:
         self._queue: list = []  # (cell, frame) waiting for the colour calibration
         self.color_correct = bool(color_correct)
         self.hard = bool(hard)
-        self._calibrated = not self.color_correct  # raw frames need no calibration
         self.refine_s = float(refine_s)
         self.refine_sweeps = None if refine_sweeps is None else int(refine_sweeps)
         self.keep_images = keep_images
@@ -152,10 +151,8 @@ class FramePipeline:
                     self._map_dsc = (self.dsc if self.map_colour == "current"
                                      else self.calibration.first_model)
             self.seconds["color"] += time.perf_counter() - t1
-        if not self._calibrated:
-            if self.calibration.model is None:
-                return
-            self._calibrated = True
+        if not self.calibrated:
+            return
         for c, f in self._queue:
             t1 = time.perf_counter()
             if self.color_correct:
@@ -185,6 +182,12 @@ class FramePipeline:
         self.topics.refine(self.refine_s, max_sweeps=self.refine_sweeps)  # sweeps win if set
         self.seconds["topics"] += time.perf_counter() - t3
         self._dirty = True
+
+    @property
+    def calibrated(self) -> bool:
+        """Whether frames are mapped as they come (raw frames need no colour model; corrected
+        ones wait for the first fit)."""
+        return not self.color_correct or self.calibration.model is not None
 
     def thumbnail(self, cell) -> np.ndarray:
         """``(h, w, 3)`` uint8 (half the frame's size): the kept image of ``cell`` (its JPEG,
