@@ -31,6 +31,59 @@ def test_refits_at_geometric_frame_counts_and_freezes_without_growth():
     assert [n + 1 for n in range(5) if odd.add(*_tagged(n))] == [1, 2, 3, 4, 5]
 
 
+def _frame(i: int, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """A 3 x 4 frame named by its red (i / 1000), some of its pixels invalid."""
+    img = np.full((3, 4, 3), 0.5, np.float32)
+    img[..., 0] = i / 1000
+    return img, np.full((3, 4), 2.0, np.float32), rng.random((3, 4)) > 0.3
+
+
+def _same_calibration(a: StreamCalibration, b: StreamCalibration) -> None:
+    assert a.n_frames == b.n_frames and a.n_fits == b.n_fits
+    assert a.rng.bit_generator.state == b.rng.bit_generator.state
+    assert len(a.kept_frames) == len(b.kept_frames)
+    for x, y in zip(a.kept_frames, b.kept_frames, strict=True):
+        for u, v in zip(x, y, strict=True):
+            np.testing.assert_array_equal(u, v)
+
+
+def test_offer_reads_only_what_the_reservoir_keeps_and_keeps_what_add_keeps():
+    """``offer(load)`` against ``add`` on the same 60 frames (reservoir of 5, subsampled to
+    4 pixels, so the generator draws both places and pixels): the same reservoir, counters
+    and generator state after every frame, and ``load`` called exactly at the frames where
+    ``add`` stored one (a slot's array replaced); then the same fit.  A frame that cannot be
+    read (``load`` returns None) where the reservoir would have kept it leaves the state as
+    ``add`` without that frame does (its draw taken back)."""
+    kw = dict(first_frames=61, iters=3, growth=None, keep_frames=5, pixels_per_frame=4)
+    frames = [_frame(i, np.random.default_rng([i, 5])) for i in range(60)]
+    a = StreamCalibration(**kw, rng=np.random.default_rng(3))
+    b = StreamCalibration(**kw, rng=np.random.default_rng(3))
+    stored, loaded = [], []
+    for i, f in enumerate(frames):
+        before = [id(k[0]) for k in a.kept_frames]
+        a.add(*f)
+        after = [id(k[0]) for k in a.kept_frames]
+        stored.append(len(after) > len(before) or after != before)
+        calls = []
+        b.offer(lambda f=f, calls=calls: calls.append(1) or f)
+        loaded.append(bool(calls))
+        _same_calibration(a, b)
+    assert loaded == stored and 5 < sum(loaded) < 60  # 5 (1 + ln 12) ~ 17 expected
+    assert a.finish() and b.finish()
+    assert a.model.water() == b.model.water() and a.model.exposure == b.model.exposure
+
+    # unreadable where a place was drawn: frame 40 if kept, else the first late one kept
+    late = next(i for i in range(40, 60) if stored[i])
+    c = StreamCalibration(**kw, rng=np.random.default_rng(3))
+    d = StreamCalibration(**kw, rng=np.random.default_rng(3))
+    for i, f in enumerate(frames):
+        if i != late:
+            c.add(*f)
+        d.offer(lambda f=f, i=i: None if i == late else f)
+        if i >= late:
+            _same_calibration(c, d)
+
+
 def test_a_reservoir_smaller_than_the_first_frames_samples_them_for_one_fit():
     """``first_frames`` = a whole sequence, ``growth=None``: one fit, on ``keep_frames``
     subsampled frames drawn uniformly from all of it (``color stream --pooled``)."""

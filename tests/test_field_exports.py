@@ -242,6 +242,54 @@ def test_survey_map_resumes_to_the_uninterrupted_map(tmp_path, frames, monkeypat
         assert (done / name).stat().st_size > 0, name
 
 
+class _FramesOnly:
+    """A reader seen only as an iterable of frames (no ``records()``): every frame decoded."""
+
+    def __init__(self, src) -> None:
+        self._src = src
+
+    def __getattr__(self, name: str):
+        if name == "records":
+            raise AttributeError(name)
+        return getattr(self._src, name)
+
+    def __iter__(self):
+        return iter(self._src)
+
+    def __len__(self) -> int:
+        return len(self._src)
+
+
+def test_the_pooled_pass_decodes_only_the_frames_its_reservoir_keeps(tmp_path, small_world,
+                                                                      monkeypatch):
+    """A 48-frame bag mapped with the pooled colour fit (the default): the first pass decodes
+    the 32 frames the reservoir starts with and the later ones it draws a place for (about
+    32 ln(48 / 32) ~ 13 of 16), not every frame, and the map, the colour model and the MCAP
+    are those of the same bag read as frames, every frame decoded, byte for byte."""
+    from reefscout.camera import CameraIntrinsics
+    from reefscout.experiments.survey_map import map_survey
+    from reefscout.field import write_bag
+    from reefscout.field.bags import BagSource
+    from reefscout.field.records import FrameRecord
+    from reefscout.world import Renderer, survey_trajectory
+
+    r = Renderer(small_world, "coastal", CameraIntrinsics.from_fov(96, 72, 60))
+    tr = survey_trajectory(small_world, 48)
+    g = np.random.default_rng(2)
+    frames = [r.render(tr.pose(i), g, float(tr.t_s[i])) for i in range(len(tr))]
+    bag = write_bag(frames, tmp_path / "s.bag", format="ros1")
+    kw = dict(calibration_iters=20, sweeps=2)
+    whole = map_survey(_FramesOnly(BagSource(bag)), tmp_path / "whole", **kw)
+    decoded = []
+    frame = FrameRecord.frame
+    monkeypatch.setattr(FrameRecord, "frame", lambda rec: decoded.append(1) or frame(rec))
+    lazy = map_survey(BagSource(bag), tmp_path / "lazy", **kw)
+    n = len(frames)
+    assert n + 32 <= len(decoded) < 2 * n
+    for name in ("map.npz", "water.json", "survey.mcap", "map_probs.tif"):
+        assert (whole / name).read_bytes() == (lazy / name).read_bytes(), name
+
+
 def _first_message(ws, cid: int, sub: int, poke=None, tries: int = 100) -> bytes:
     ws.send(json.dumps({"op": "subscribe", "subscriptions": [{"id": sub, "channelId": cid}]}))
     for _ in range(tries):

@@ -1,5 +1,8 @@
 """numba kernel applying fitted parameters to a whole frame (the CPU fast path of
-:meth:`reefscout.color.DeepSeeColor.correct`; its reference is the torch model)."""
+:meth:`reefscout.color.DeepSeeColor.correct`; its reference is the torch model).
+
+The kernels leave the interpreter's lock (``nogil``): a survey corrects the next frame in a
+thread while the topic model maps the one before (``experiments.survey_map``)."""
 
 from __future__ import annotations
 
@@ -20,7 +23,7 @@ def _lut_pos(zij, z0, scale, L):  # pragma: no cover
     return k, f - k
 
 
-@nb.njit(parallel=True, fastmath=True, cache=True)
+@nb.njit(parallel=True, fastmath=True, cache=True, nogil=True)
 def apply_lut(image, z, valid, z0, z1, B_lut, G_lut, max_log_gain):  # pragma: no cover
     """``J = clip((I - B(z)) exp(g(z)), 0, 1)`` with ``B`` and the log-gain ``g = a(z) z``
     (Eq. 4.2.8) interpolated linearly from tables ``(L, 3)`` over ``[z0, z1]``; ``g`` is capped
@@ -51,7 +54,7 @@ def apply_lut(image, z, valid, z0, z1, B_lut, G_lut, max_log_gain):  # pragma: n
     return J, lost
 
 
-@nb.njit(fastmath=True, cache=True)
+@nb.njit(fastmath=True, cache=True, nogil=True)
 def dark_scale(image, z, mask, z0, z1, B_lut, black, share):  # pragma: no cover
     """Per channel, the factor on the subtracted backscatter (tabulated as in
     :func:`apply_lut`) at which at most ``floor(share n)`` of the ``n`` evidence pixels (of
@@ -96,7 +99,7 @@ def dark_scale(image, z, mask, z0, z1, B_lut, black, share):  # pragma: no cover
     return out
 
 
-@nb.njit(fastmath=True, cache=True)
+@nb.njit(fastmath=True, cache=True, nogil=True)
 def bright_scale(image, z, mask, z0, z1, B_lut, G_lut, max_log_gain, q):  # pragma: no cover
     """The factor on the gain at which at most ``1 - q`` of the pixels of ``mask`` none of
     whose channels is lost (direct signal <= 0, or gain at its cap, as :func:`apply_lut`

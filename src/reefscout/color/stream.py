@@ -20,6 +20,7 @@ import copy
 import json
 import math
 import numbers
+from collections.abc import Callable
 from dataclasses import asdict
 from pathlib import Path
 from typing import Any
@@ -106,7 +107,32 @@ class StreamCalibration:
         """Take one frame (``(H, W, 3)`` linear RGB in [0, 1], ``(H, W)`` range in m, optional
         ``(H, W)`` bool mask); (re)fit when it is due.  Returns whether the model changed."""
         img, r, v = _prepare(image, range_m, valid)
-        self._keep(img, r, v)
+        slot = self._slot()
+        if slot < self.keep_frames:
+            self._store(slot, img, r, v)
+        return self._counted()
+
+    def offer(self, load: Callable[[], tuple[Any, Any, Any] | None]) -> bool:
+        """:meth:`add` for a frame that is read only if the reservoir keeps it: ``load()``
+        returns its ``(image, range_m, valid)`` (as :meth:`add` takes them) or None when it
+        cannot be read, and is called only when the reservoir draws a place for it.  A
+        recorded survey's first pass then decodes about ``k (1 + ln(n / k))`` of its ``n``
+        frames (``k = keep_frames``) instead of all of them, with the reservoir, the fits and
+        the generator's draws those of :meth:`add` on the same frames; the one difference: a
+        frame that cannot be read and is passed over is counted, where :meth:`add` never sees
+        it.  Returns whether the model changed."""
+        state = self.rng.bit_generator.state
+        slot = self._slot()
+        if slot < self.keep_frames:
+            got = load()
+            if got is None:  # as if never offered: the draw is taken back
+                self.rng.bit_generator.state = state
+                return False
+            self._store(slot, *_prepare(*got))
+        return self._counted()
+
+    def _counted(self) -> bool:
+        """Count the frame just taken; (re)fit when it is due.  Whether the model changed."""
         self.n_frames += 1
         if self.n_frames < self.next_fit_at or (self.growth is None and self.n_fits):
             return False
@@ -136,15 +162,17 @@ class StreamCalibration:
         self._fit()
         return True
 
-    def _keep(self, img: np.ndarray, r: np.ndarray, v: np.ndarray) -> None:
-        """Algorithm R: the n-th frame (0-based) replaces a random kept one with probability
-        ``keep_frames / (n + 1)``, so the reservoir is a uniform sample of the stream.  Until
-        the first fit the frames are kept whole (that fit is the one a model fitted once on
-        the first frames makes); from then on as subsamples of their valid pixels."""
+    def _slot(self) -> int:
+        """Algorithm R: the place of the n-th frame (0-based) in the reservoir, ``keep_frames``
+        or more for none: it replaces a random kept one with probability ``keep_frames / (n +
+        1)``, so the reservoir is a uniform sample of the stream."""
         n = self.n_frames
-        slot = n if n < self.keep_frames else int(self.rng.integers(0, n + 1))
-        if slot >= self.keep_frames:
-            return
+        return n if n < self.keep_frames else int(self.rng.integers(0, n + 1))
+
+    def _store(self, slot: int, img: np.ndarray, r: np.ndarray, v: np.ndarray) -> None:
+        """Keep a frame at ``slot``: until the first fit whole (that fit is the one a model
+        fitted once on the first frames makes), from then on as a subsample of its valid
+        pixels."""
         # (copies: the caller may reuse its buffers)
         whole = self.model is None and self._whole_first
         sample = (img.copy(), r.copy(), v.copy()) if whole else self._subsample(img, r, v)

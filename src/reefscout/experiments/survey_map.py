@@ -188,9 +188,11 @@ def map_survey(source, out: str | Path, *, cell_m: float = 0.5, calibration_fram
         shutil.rmtree(ck, ignore_errors=True)
         os.replace(tmp, ck)
 
-    def add(f: Frame) -> None:
+    def add(f: Frame, J=None) -> None:
         t1 = time.perf_counter()
-        if color_correct:
+        if J is not None:  # corrected ahead, in its own thread (pooled: one model throughout)
+            shown = J
+        elif color_correct:
             # (pooled: one fit, mapped as shown; online: the first fit all along, or the latest)
             mapped = cal.model if map_colour == "current" or pooled else cal.first_model
             J = correct_frame(mapped, f, srgb=srgb)
@@ -209,9 +211,18 @@ def map_survey(source, out: str | Path, *, cell_m: float = 0.5, calibration_fram
         if len(previews) < 4 and n % max(total // 4, 1) == 0:
             previews.append((f.image[::4, ::4].copy(), shown[::4, ::4].copy()))
 
+    def corrected(f: Frame) -> np.ndarray:
+        t = time.perf_counter()
+        J = correct_frame(cal.model, f, srgb=srgb)
+        seconds["color"] += time.perf_counter() - t  # (the only writer of "color" then)
+        return J
+
+    frames = _frames(source, done, work_width)
+    if pooled and color_correct:  # one model throughout: correct one frame ahead, in a thread
+        frames = _ahead(frames, corrected)
     t_read = time.perf_counter()
     try:
-        for n, pose, ts, f in _frames(source, done, work_width):
+        for n, pose, ts, f, *J in frames:
             seconds["read"] += time.perf_counter() - t_read
             track.append(pose.translation.copy())
             t_last = ts
@@ -223,7 +234,9 @@ def map_survey(source, out: str | Path, *, cell_m: float = 0.5, calibration_fram
                 with torch_threads(1):
                     cal.add(_linear(f, srgb), f.range_m, f.valid)
                 seconds["color"] += time.perf_counter() - t_fit
-            if color_correct:
+            if J:
+                add(f, J[0])
+            elif color_correct:
                 calib.append(f)
                 if cal.model is not None:  # the frames the first fit waited for, then each
                     for g in calib:
@@ -310,21 +323,39 @@ class _Behind:
 
 def _pooled_calibration(source, total: int, iters: int, work_width: int | None, srgb: bool,
                         start, rng: np.random.Generator, progress):
-    """A first pass over ``source``: every decodable frame offered to a reservoir of 32, one
-    fit on it at the end (:class:`~reefscout.color.StreamCalibration` with ``growth=None``).
-    The reader's report is left as it was (the mapping pass counts what it reads)."""
+    """A first pass over ``source``: every frame offered to a reservoir of 32, one fit on it
+    at the end (:class:`~reefscout.color.StreamCalibration` with ``growth=None``).  A reader
+    with ``records()`` is placed frame by frame and only the frames the reservoir keeps are
+    decoded (:meth:`~reefscout.color.StreamCalibration.offer`: ~140 of 1000); other sources
+    are decoded whole.  The reader's report is left as it was (the mapping pass counts what it
+    reads)."""
     import copy
 
     from ..color.stream import StreamCalibration
+    from ..field.records import UndecodableMessage
 
     before = copy.deepcopy(source.report)
     cal = StreamCalibration(first_frames=max(total, 1) + 1, iters=iters, growth=None,
                             start=start, rng=rng)
-    for n, _, _, f in _frames(source, 0, work_width):
-        if f is not None:
-            cal.add(_linear(f, srgb), f.range_m, f.valid)
-        if progress:
-            progress(n, total)
+
+    def load(rec):
+        try:
+            f = _at_width(rec.frame(), work_width)
+        except UndecodableMessage:
+            return None
+        return _linear(f, srgb), f.range_m, f.valid
+
+    if hasattr(source, "records"):
+        for n, rec in enumerate(source.records(), 1):
+            cal.offer(lambda rec=rec: load(rec))
+            if progress:
+                progress(n, total)
+    else:
+        for n, _, _, f in _frames(source, 0, work_width):
+            if f is not None:
+                cal.add(_linear(f, srgb), f.range_m, f.valid)
+            if progress:
+                progress(n, total)
     with torch_threads(1):
         if not cal.finish():
             raise InputError(f"no usable frames in {source.info().get('source')} for the "
@@ -366,6 +397,26 @@ def _frames(source, done: int, work_width: int | None
             ahead = job
         if ahead is not None:
             yield _result(source, *ahead)
+
+
+def _ahead(frames: Iterator[tuple[int, Any, float, Frame | None]],
+           fn: Callable[[Frame], np.ndarray]
+           ) -> Iterator[tuple[int, Any, float, Frame | None, np.ndarray | None]]:
+    """:func:`_frames`' items with ``fn(frame)`` added (None for no frame), ``fn`` run in a
+    thread of its own one frame ahead of the caller (the colour kernels leave the
+    interpreter's lock, so it runs beside the topic model); its errors are raised at the
+    frame they belong to."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    with ThreadPoolExecutor(1, thread_name_prefix="reefscout-colour") as pool:
+        ahead = None  # (item, future)
+        for item in frames:
+            job = (item, None if item[3] is None else pool.submit(fn, item[3]))
+            if ahead is not None:
+                yield (*ahead[0], None if ahead[1] is None else ahead[1].result())
+            ahead = job
+        if ahead is not None:
+            yield (*ahead[0], None if ahead[1] is None else ahead[1].result())
 
 
 def _result(source, n: int, rec, future) -> tuple[int, Any, float, Frame | None]:

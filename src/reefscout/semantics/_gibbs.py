@@ -30,7 +30,7 @@ import numba as nb
 import numpy as np
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, nogil=True)
 def _neigh_counts(c, nbr, nck, out):  # pragma: no cover - compiled
     out[:] = 0
     for m in range(nbr.shape[1]):
@@ -41,7 +41,7 @@ def _neigh_counts(c, nbr, nck, out):  # pragma: no cover - compiled
             out[k] += nck[cc, k]
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, nogil=True)
 def _sample(w, nG, nkw, nk, alpha, beta, gamma, V, u, p, hdp):  # pragma: no cover - compiled
     K = nk.shape[0]
     vb = V * beta
@@ -77,7 +77,7 @@ def _sample(w, nG, nkw, nk, alpha, beta, gamma, V, u, p, hdp):  # pragma: no cov
     return 0
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, nogil=True)
 def add_words(first, last, word, cell, z, nxt, head, nkw, nk, nck, nbr, alpha, beta, gamma,
               V, u, hdp=False):  # pragma: no cover - compiled
     """Give words ``first..last-1`` (already in ``word``/``cell``) an initial topic drawn from
@@ -103,7 +103,7 @@ def add_words(first, last, word, cell, z, nxt, head, nkw, nk, nck, nbr, alpha, b
     return last - first
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, nogil=True)
 def resample_cells(cells, word, z, nxt, head, nkw, nk, nck, nbr, alpha, beta, gamma, V, u,
                    hdp=False):  # pragma: no cover - compiled
     """One Gibbs sweep over every word of each cell in ``cells`` (in list order, words in
@@ -143,7 +143,7 @@ def resample_cells(cells, word, z, nxt, head, nkw, nk, nck, nbr, alpha, beta, ga
     return j
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, nogil=True)
 def words_in_topics(z, n, mask):  # pragma: no cover - compiled
     """Indices ``i < n`` with ``mask[z[i]]`` (int32), in order."""
     count = 0
@@ -159,7 +159,7 @@ def words_in_topics(z, n, mask):  # pragma: no cover - compiled
     return out
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, nogil=True)
 def reassign_words(idx, word, cell, z, nkw, nk, nck, nbr, allowed, alpha, beta, gamma, V, u,
                    hdp=False):  # pragma: no cover - compiled
     """Move each word ``idx[j]`` to a topic drawn from its conditional restricted to the

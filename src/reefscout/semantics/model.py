@@ -65,7 +65,7 @@ def _unique_rows(keys: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return keys[first], inv
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def _add_neighbours(nbr, pairs):  # pragma: no cover - compiled
     """Append ``pairs[i, 1]`` to the neighbour list ``nbr[pairs[i, 0]]`` (first free slot,
     ``-1`` marks free) unless listed already, in order; (2r + 1)^2 slots always suffice."""
@@ -80,7 +80,7 @@ def _add_neighbours(nbr, pairs):  # pragma: no cover - compiled
                 break
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def _frame_perplexity(ids, inv, th, nkw, nk, beta, V):  # pragma: no cover - compiled
     """``exp(-mean log p(w))`` of a frame's words, ``p(w) = sum_k theta_ck phi_kw`` with
     ``theta`` of the word's cell (row ``inv`` of ``th``) and ``phi_kw = (n_kw + beta) /
