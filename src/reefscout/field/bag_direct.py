@@ -15,6 +15,11 @@ Compressed chunks, ROS 2 SQLite storage, several storage files, per-message comp
 ``rosbags`` whose readers are laid out otherwise go through
 :meth:`rosbags.highlevel.AnyReader.messages`.  Both ways yield the same
 ``(connection, timestamp_ns, bytes)`` in the same order (``tests/test_field_records.py``).
+
+With ``lazy=True`` each message comes as a :class:`Payload` instead: on a direct path its
+first bytes (enough for a ``std_msgs/Header``) and where the rest lies in the file, read again
+only by :meth:`Payload.read`; otherwise the bytes rosbags read, wrapped.  Placing a frame
+then reads ~4 kB of a 5 MB image and depth pair.
 """
 
 from __future__ import annotations
@@ -25,7 +30,40 @@ import struct
 from collections.abc import Iterator, Sequence
 from typing import Any
 
-__all__ = ["messages"]
+__all__ = ["Payload", "messages"]
+
+#: bytes of a message read while placing it: a header with a frame_id of up to ~4 kB
+HEAD_BYTES = 4096
+
+
+class Payload:
+    """A serialised message: ``head`` (its first bytes, all of it when short) now, the whole
+    of it from :meth:`read`, which reads ``size`` bytes at ``offset`` of ``path`` again (a
+    file closed meanwhile is reopened) or returns the bytes it was given."""
+
+    __slots__ = ("head", "offset", "path", "size", "_data")
+
+    def __init__(self, head: bytes, *, path: str | None = None, offset: int = 0,
+                 size: int | None = None, data: bytes | None = None) -> None:
+        self.head, self.path, self.offset = head, path, offset
+        self.size = len(head) if size is None else size
+        self._data = data
+
+    @classmethod
+    def of(cls, data: bytes) -> Payload:
+        """The payload of bytes already read."""
+        data = bytes(data)
+        return cls(data[:HEAD_BYTES], size=len(data), data=data)
+
+    def read(self) -> bytes:
+        """The whole message."""
+        if self._data is not None:
+            return self._data
+        if len(self.head) == self.size:
+            return self.head
+        with open(self.path, "rb") as f:
+            data = _read(f, self.offset, self.size)
+        return data
 
 _MCAP_MESSAGE, _MCAP_MESSAGE_INDEX = 0x05, 0x07
 _MCAP_CHUNK_RECORDS = 9 + 40  # opcode, length, 3 x u64 + u32 + the compression's u32 length
@@ -61,19 +99,32 @@ def _plan(reader: Any) -> tuple[str, Any, Any] | None:
         return None
 
 
-def messages(reader: Any, connections: Sequence[Any]) -> Iterator[tuple[Any, int, bytes]]:
+def messages(reader: Any, connections: Sequence[Any], *, lazy: bool = False
+             ) -> Iterator[tuple[Any, int, Any]]:
     """The messages of ``connections`` in an open :class:`~rosbags.highlevel.AnyReader`, in
-    time order, as ``AnyReader.messages(connections=connections)`` yields them."""
+    time order, as ``AnyReader.messages(connections=connections)`` yields them: their bytes,
+    or with ``lazy`` :class:`Payload` s (see the module's docstring)."""
     plan = _plan(reader)
     if plan is None:
-        yield from reader.messages(connections=connections)
+        for conn, t, raw in reader.messages(connections=connections):
+            yield conn, t, Payload.of(raw) if lazy else raw
     elif plan[0] == "ros1":
-        yield from _ros1(plan[1], plan[2], connections)
+        yield from _ros1(plan[1], plan[2], connections, lazy)
     else:
-        yield from _mcap(plan[1], connections)
+        yield from _mcap(plan[1], connections, lazy)
 
 
-def _ros1(bag: Any, r1: Any, connections: Sequence[Any]) -> Iterator[tuple[Any, int, bytes]]:
+def _tail(bio: Any, n: int, lazy: bool) -> Any:
+    """The ``n`` bytes at ``bio``'s position: read, or (``lazy``) a :class:`Payload` of their
+    first :data:`HEAD_BYTES` and where the rest is."""
+    if not lazy:
+        return _read(bio, bio.tell(), n)
+    at = bio.tell()
+    return Payload(_read(bio, at, min(n, HEAD_BYTES)), path=bio.name, offset=at, size=n)
+
+
+def _ros1(bag: Any, r1: Any, connections: Sequence[Any], lazy: bool = False
+          ) -> Iterator[tuple[Any, int, Any]]:
     connmap = {c.id: c for c in bag.connections}
     bio = bag.bio
     for entry in heapq.merge(*(bag.indexes[c.id] for c in connections)):
@@ -86,7 +137,8 @@ def _ros1(bag: Any, r1: Any, connections: Sequence[Any]) -> Iterator[tuple[Any, 
             _ = bio.seek(r1.read_uint32(bio), os.SEEK_CUR)
         if op != r1.RecordType.MSGDATA:
             raise r1.ReaderError("Expected to find message data.")
-        data = r1.read_bytes(bio, r1.read_uint32(bio))
+        n = r1.read_uint32(bio)
+        data = _tail(bio, n, True) if lazy else r1.read_bytes(bio, n)
         yield connmap[header.get_uint32("conn")], entry.time, data
 
 
@@ -98,7 +150,8 @@ def _read(bio: Any, pos: int, n: int) -> bytes:
     return b
 
 
-def _mcap(st: Any, connections: Sequence[Any]) -> Iterator[tuple[Any, int, bytes]]:
+def _mcap(st: Any, connections: Sequence[Any], lazy: bool = False
+          ) -> Iterator[tuple[Any, int, Any]]:
     """rosbags' order: by log time, then by chunk position, then by place in the chunk (its
     per-chunk stable sort by log time, merged across chunks by ``(time, chunk offset)``)."""
     # the storage's channel ids for the bag's connections, matched as rosbags matches them
@@ -128,4 +181,5 @@ def _mcap(st: Any, connections: Sequence[Any]) -> Iterator[tuple[Any, int, bytes
         op, length, cid, _seq, t, _pub = struct.unpack("<BQHIQQ", _read(bio, pos, 31))
         if op != _MCAP_MESSAGE or cid != ch or t != log_time:
             raise OSError(f"no message of channel {ch} at {pos} (corrupt MCAP index?)")
-        yield wanted[ch], log_time, _read(bio, pos + 31, length - 22)
+        _ = bio.seek(pos + 31)
+        yield wanted[ch], log_time, _tail(bio, length - 22, lazy)

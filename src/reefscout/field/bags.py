@@ -156,6 +156,16 @@ def open_bag(path: str | Path) -> Iterator[Any]:
         reader.close()
 
 
+def _header(payload, cdr: bool) -> tuple[float, str]:
+    """:func:`header_of` on a payload's first bytes (on all of it where they are too few)."""
+    try:
+        return header_of(payload.head, cdr)
+    except ValueError:
+        if len(payload.head) == payload.size:
+            raise
+        return header_of(payload.read(), cdr)
+
+
 def _guarded(messages: Iterator, path: Path, report: ReadReport) -> Iterator:
     """``messages`` with a storage error part-way (a truncated recording) turned into a
     :class:`~reefscout.errors.CorruptFileError` that says how far the bag was read."""
@@ -464,10 +474,10 @@ class BagSource:
             depths: list[tuple[float, tuple]] = []
             n_img = 0
             last_t = -np.inf
-            for conn, _, raw in _guarded(direct_messages(reader, conns), self.path,
-                                         self.report):
+            for conn, _, raw in _guarded(direct_messages(reader, conns, lazy=True),
+                                         self.path, self.report):
                 try:
-                    t, fid = header_of(raw, cdr)
+                    t, fid = _header(raw, cdr)
                 except ValueError as exc:  # not even a header: a message no type can read
                     self.report.skip("undecodable messages", f"{conn.topic}: {exc}")
                     continue
@@ -547,8 +557,10 @@ class BagSource:
     def _decode(self, t: float, ts: float, img: tuple, depth: tuple | None, des, pose: Pose,
                 camera: CameraModel | None, altitude: float | None) -> Frame:
         try:
-            msg = des(*img)
-            dmsg = des(*depth) if depth is not None else None
+            msg = des(img[0].read(), img[1])
+            dmsg = des(depth[0].read(), depth[1]) if depth is not None else None
+        except OSError:  # the bag moved or shrank since it was placed: not the message's fault
+            raise
         except Exception as exc:  # a message the type system cannot read
             raise UndecodableMessage(f"{self.image_topic} at {t:.3f} s: {exc}") from None
         rgb = decode_compressed(msg) if hasattr(msg, "format") else decode_image(msg)
