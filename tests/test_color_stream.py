@@ -59,7 +59,7 @@ def test_offer_reads_only_what_the_reservoir_keeps_and_keeps_what_add_keeps():
     a = StreamCalibration(**kw, rng=np.random.default_rng(3))
     b = StreamCalibration(**kw, rng=np.random.default_rng(3))
     stored, loaded = [], []
-    for i, f in enumerate(frames):
+    for f in frames:
         before = [id(k[0]) for k in a.kept_frames]
         a.add(*f)
         after = [id(k[0]) for k in a.kept_frames]

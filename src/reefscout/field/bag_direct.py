@@ -41,7 +41,7 @@ class Payload:
     of it from :meth:`read`, which reads ``size`` bytes at ``offset`` of ``path`` again (a
     file closed meanwhile is reopened) or returns the bytes it was given."""
 
-    __slots__ = ("head", "offset", "path", "size", "_data")
+    __slots__ = ("_data", "head", "offset", "path", "size")
 
     def __init__(self, head: bytes, *, path: str | None = None, offset: int = 0,
                  size: int | None = None, data: bytes | None = None) -> None:
@@ -114,13 +114,10 @@ def messages(reader: Any, connections: Sequence[Any], *, lazy: bool = False
         yield from _mcap(plan[1], connections, lazy)
 
 
-def _tail(bio: Any, n: int, lazy: bool) -> Any:
-    """The ``n`` bytes at ``bio``'s position: read, or (``lazy``) a :class:`Payload` of their
-    first :data:`HEAD_BYTES` and where the rest is."""
-    if not lazy:
-        return _read(bio, bio.tell(), n)
-    at = bio.tell()
-    return Payload(_read(bio, at, min(n, HEAD_BYTES)), path=bio.name, offset=at, size=n)
+def _payload(bio: Any, pos: int, n: int) -> Payload:
+    """A :class:`Payload` for the ``n`` bytes at ``pos`` of the file ``bio``: their first
+    :data:`HEAD_BYTES` read, the rest left where it is."""
+    return Payload(_read(bio, pos, min(n, HEAD_BYTES)), path=bio.name, offset=pos, size=n)
 
 
 def _ros1(bag: Any, r1: Any, connections: Sequence[Any], lazy: bool = False
@@ -138,7 +135,7 @@ def _ros1(bag: Any, r1: Any, connections: Sequence[Any], lazy: bool = False
         if op != r1.RecordType.MSGDATA:
             raise r1.ReaderError("Expected to find message data.")
         n = r1.read_uint32(bio)
-        data = _tail(bio, n, True) if lazy else r1.read_bytes(bio, n)
+        data = _payload(bio, bio.tell(), n) if lazy else r1.read_bytes(bio, n)
         yield connmap[header.get_uint32("conn")], entry.time, data
 
 
@@ -146,7 +143,7 @@ def _read(bio: Any, pos: int, n: int) -> bytes:
     _ = bio.seek(pos)
     b = bio.read(n)
     if len(b) != n:
-        raise OSError(f"the MCAP file ends at {pos + len(b)} inside a record (truncated?)")
+        raise OSError(f"the file ends at {pos + len(b)} inside a record (truncated?)")
     return b
 
 
@@ -181,5 +178,4 @@ def _mcap(st: Any, connections: Sequence[Any], lazy: bool = False
         op, length, cid, _seq, t, _pub = struct.unpack("<BQHIQQ", _read(bio, pos, 31))
         if op != _MCAP_MESSAGE or cid != ch or t != log_time:
             raise OSError(f"no message of channel {ch} at {pos} (corrupt MCAP index?)")
-        _ = bio.seek(pos + 31)
-        yield wanted[ch], log_time, _tail(bio, length - 22, lazy)
+        yield wanted[ch], log_time, (_payload if lazy else _read)(bio, pos + 31, length - 22)

@@ -557,10 +557,14 @@ class BagSource:
     def _decode(self, t: float, ts: float, img: tuple, depth: tuple | None, des, pose: Pose,
                 camera: CameraModel | None, altitude: float | None) -> Frame:
         try:
-            msg = des(img[0].read(), img[1])
-            dmsg = des(depth[0].read(), depth[1]) if depth is not None else None
-        except OSError:  # the bag moved or shrank since it was placed: not the message's fault
-            raise
+            raw = img[0].read(), (depth[0].read() if depth is not None else None)
+        except OSError as exc:  # the bag moved or shrank since it was placed
+            raise CorruptFileError(f"{self.path}: the {self.image_topic} message at {t:.3f} s "
+                                   f"could not be read again ({exc}); was the bag changed "
+                                   "after it was opened?") from None
+        try:
+            msg = des(raw[0], img[1])
+            dmsg = des(raw[1], depth[1]) if depth is not None else None
         except Exception as exc:  # a message the type system cannot read
             raise UndecodableMessage(f"{self.image_topic} at {t:.3f} s: {exc}") from None
         rgb = decode_compressed(msg) if hasattr(msg, "format") else decode_image(msg)
