@@ -35,20 +35,23 @@ def test_the_extending_examples_are_short_and_leave_explore_alone():
 @pytest.mark.slow
 @pytest.mark.timeout(1800)  # 127 s idle; make test-all runs it beside three other workers
 def test_the_demo_page_states_what_the_demo_prints(tmp_path):
-    """docs/guide/demo.md's seed-0 line is the demo's own result (about two minutes)."""
+    """docs/guide/demo.md's seed-0 result is the demo's own (about two minutes): one of the
+    results the page states, each observed on a machine it names (the same code gives
+    another on another processor; a third is a failure until the page records it)."""
     import json
 
     from reefscout.experiments.demo import run_demo
 
     text = (DOCS / "guide" / "demo.md").read_text()
-    m = re.search(r"\*\*(\d+) targets against (\d+) for the survey \(([-+]\d+\.\d) %\)\*\*",
-                  text)
-    assert m, "demo.md has no seed-0 result line"
+    stated = re.findall(
+        r"\*\*(\d+) targets against (\d+) for the survey \(([-+]\d+\.\d) %\)\*\*", text)
+    assert stated, "demo.md has no seed-0 result line"
     run_demo(tmp_path, seed=0)
     log = json.loads((tmp_path / "log.json").read_text())
     found, base = log["found"], log["survey_found"]
-    assert (found, base) == (int(m.group(1)), int(m.group(2)))
-    assert f"{100 * (found - base) / base:+.1f}" == m.group(3)
+    got = (str(found), str(base), f"{100 * (found - base) / base:+.1f}")
+    assert got in stated, (f"the demo gave {got}; demo.md states {stated}: record this "
+                           "machine's result there")
 
 
 def test_the_run_jobs_snippet_runs_as_a_script(tmp_path):
