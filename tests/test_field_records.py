@@ -158,10 +158,10 @@ def test_reading_messages_directly_is_rosbags_own_reading(tmp_path, survey, fmt,
             assert got == want and len(got) > 0
             # lazily: the same messages, of which only a head is held on a direct path
             lazy = list(bag_direct.messages(reader, conns, lazy=True))
-            assert [(c.topic, t, p.read()) for c, t, p in lazy] == want
+            assert [(c.topic, t, bytes(p.read())) for c, t, p in lazy] == want
             for (_, _, d), (_, _, p) in zip(want, lazy, strict=True):
                 n = min(len(d), bag_direct.HEAD_BYTES)
                 assert p.head == d[:n] and p.size == len(d)
                 assert (p._data is None) == direct  # (direct: only the head was read)
     # a payload read after its bag's reader closed opens the file again
-    assert lazy[-1][2].read() == want[-1][2]
+    assert bytes(lazy[-1][2].read()) == want[-1][2]

@@ -218,11 +218,12 @@ def map_survey(source, out: str | Path, *, cell_m: float = 0.5, calibration_fram
         return J
 
     frames = _frames(source, done, work_width)
-    if pooled and color_correct:  # one model throughout: correct one frame ahead, in a thread
-        frames = _ahead(frames, corrected)
+    # pooled: one model throughout, so each frame is corrected one ahead, in a thread
+    frames = (_ahead(frames, corrected) if pooled and color_correct
+              else ((*item, None) for item in frames))
     t_read = time.perf_counter()
     try:
-        for n, pose, ts, f, *J in frames:
+        for n, pose, ts, f, J in frames:
             seconds["read"] += time.perf_counter() - t_read
             track.append(pose.translation.copy())
             t_last = ts
@@ -234,8 +235,8 @@ def map_survey(source, out: str | Path, *, cell_m: float = 0.5, calibration_fram
                 with torch_threads(1):
                     cal.add(_linear(f, srgb), f.range_m, f.valid)
                 seconds["color"] += time.perf_counter() - t_fit
-            if J:
-                add(f, J[0])
+            if J is not None:
+                add(f, J)
             elif color_correct:
                 calib.append(f)
                 if cal.model is not None:  # the frames the first fit waited for, then each
@@ -332,18 +333,14 @@ def _pooled_calibration(source, total: int, iters: int, work_width: int | None, 
     import copy
 
     from ..color.stream import StreamCalibration
-    from ..field.records import UndecodableMessage
 
     before = copy.deepcopy(source.report)
     cal = StreamCalibration(first_frames=max(total, 1) + 1, iters=iters, growth=None,
                             start=start, rng=rng)
 
     def load(rec):
-        try:
-            f = _at_width(rec.frame(), work_width)
-        except UndecodableMessage:
-            return None
-        return _linear(f, srgb), f.range_m, f.valid
+        f = _decoded(rec, work_width)
+        return None if isinstance(f, Exception) else (_linear(f, srgb), f.range_m, f.valid)
 
     if hasattr(source, "records"):
         for n, rec in enumerate(source.records(), 1):
@@ -373,30 +370,14 @@ def _frames(source, done: int, work_width: int | None
     thread, while the caller maps the one before (decoding is OpenCV and NumPy, which leave
     the interpreter's lock).  An undecodable one is counted in ``source.report`` and
     yielded as ``None``.  A source without :meth:`records` is iterated as frames."""
-    from concurrent.futures import ThreadPoolExecutor
-
-    from ..field.records import UndecodableMessage
-
     if not hasattr(source, "records"):
         for n, f in enumerate(source, 1):
             yield n, f.pose, f.timestamp_s, (None if n <= done else _at_width(f, work_width))
         return
-
-    def decode(rec):
-        try:
-            return _at_width(rec.frame(), work_width)
-        except UndecodableMessage as exc:
-            return exc
-
-    with ThreadPoolExecutor(1, thread_name_prefix="reefscout-decode") as pool:
-        ahead = None  # (n, record, future)
-        for n, rec in enumerate(source.records(), 1):
-            job = (n, rec, pool.submit(decode, rec) if n > done else None)
-            if ahead is not None:
-                yield _result(source, *ahead)
-            ahead = job
-        if ahead is not None:
-            yield _result(source, *ahead)
+    items = enumerate(source.records(), 1)
+    for (n, rec), f in _one_ahead(items, lambda it: (lambda: _decoded(it[1], work_width))
+                                  if it[0] > done else None, "reefscout-decode"):
+        yield _result(source, n, rec, f)
 
 
 def _ahead(frames: Iterator[tuple[int, Any, float, Frame | None]],
@@ -406,21 +387,41 @@ def _ahead(frames: Iterator[tuple[int, Any, float, Frame | None]],
     thread of its own one frame ahead of the caller (the colour kernels leave the
     interpreter's lock, so it runs beside the topic model); its errors are raised at the
     frame they belong to."""
+    for item, J in _one_ahead(frames, lambda it: None if it[3] is None else
+                              (lambda: fn(it[3])), "reefscout-colour"):
+        yield (*item, J)
+
+
+def _one_ahead(items: Iterator, job: Callable[[Any], Callable[[], Any] | None], name: str
+               ) -> Iterator[tuple[Any, Any]]:
+    """``(item, result)`` for each of ``items``: ``job(item)`` gives the work to run for it
+    (None: none, result None), run in a thread named ``name`` one item ahead of the caller;
+    the work's errors are raised at the item they belong to."""
     from concurrent.futures import ThreadPoolExecutor
 
-    with ThreadPoolExecutor(1, thread_name_prefix="reefscout-colour") as pool:
+    with ThreadPoolExecutor(1, thread_name_prefix=name) as pool:
         ahead = None  # (item, future)
-        for item in frames:
-            job = (item, None if item[3] is None else pool.submit(fn, item[3]))
+        for item in items:
+            work = job(item)
+            nxt = (item, None if work is None else pool.submit(work))
             if ahead is not None:
-                yield (*ahead[0], None if ahead[1] is None else ahead[1].result())
-            ahead = job
+                yield ahead[0], None if ahead[1] is None else ahead[1].result()
+            ahead = nxt
         if ahead is not None:
-            yield (*ahead[0], None if ahead[1] is None else ahead[1].result())
+            yield ahead[0], None if ahead[1] is None else ahead[1].result()
 
 
-def _result(source, n: int, rec, future) -> tuple[int, Any, float, Frame | None]:
-    f = None if future is None else future.result()
+def _decoded(rec, work_width: int | None):
+    """``rec``'s frame at ``work_width``, or the :class:`UndecodableMessage` it raised."""
+    from ..field.records import UndecodableMessage
+
+    try:
+        return _at_width(rec.frame(), work_width)
+    except UndecodableMessage as exc:
+        return exc
+
+
+def _result(source, n: int, rec, f) -> tuple[int, Any, float, Frame | None]:
     if isinstance(f, Exception):
         source.report.unframe("undecodable messages", str(f))
         f = None

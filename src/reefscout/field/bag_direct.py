@@ -50,12 +50,11 @@ class Payload:
         self._data = data
 
     @classmethod
-    def of(cls, data: bytes) -> Payload:
-        """The payload of bytes already read."""
-        data = bytes(data)
-        return cls(data[:HEAD_BYTES], size=len(data), data=data)
+    def of(cls, data: bytes | memoryview) -> Payload:
+        """The payload of bytes already read (kept as they are: no copy)."""
+        return cls(bytes(memoryview(data)[:HEAD_BYTES]), size=len(data), data=data)
 
-    def read(self) -> bytes:
+    def read(self) -> bytes | memoryview:
         """The whole message."""
         if self._data is not None:
             return self._data
