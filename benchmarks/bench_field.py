@@ -190,6 +190,20 @@ def ours_placed(path: Path) -> tuple[float, int]:
     return time.perf_counter() - t0, n
 
 
+def storage_copies(tmp: Path, n: int) -> dict[str, Path]:
+    """An ``n``-frame full dive bag as ROS 1 and converted by ``rosbags-convert`` to ROS 2
+    SQLite and MCAP storage (uncompressed, the converter's defaults)."""
+    ros1 = write_dive_bag(tmp / f"dive{n}.bag", n)
+    conv = Path(sys.executable).with_name("rosbags-convert")
+    bags = {f"full dive bag, {n} frames, ROS 1": ros1}
+    for storage in ("sqlite3", "mcap"):
+        dst = tmp / f"dive{n}_{storage}"
+        subprocess.run([str(conv), "--src", str(ros1), "--dst", str(dst), "--dst-storage",
+                        storage], check=True, capture_output=True)
+        bags[f"the same as ROS 2 {storage}"] = dst
+    return bags
+
+
 def reading_rows(bags: dict[str, Path], reps: int = 3) -> list[dict]:
     """Frames/s of the two peers and of reefscout's reader, each the median of ``reps``
     interleaved runs over each bag (the VM's speed drifts within a minute)."""
@@ -199,15 +213,15 @@ def reading_rows(bags: dict[str, Path], reps: int = 3) -> list[dict]:
         for _ in range(reps):
             for k, fn in (("generic", generic_loop), ("decoding", generic_decoding),
                           ("placed", ours_placed), ("decoded", ours)):
-                t, n = fn(bag)
+                t, n = fn(bag)  # (n: the bag's images, the same for every reader)
                 runs[k].append(n / t)
         fps = {k: float(np.median(v)) for k, v in runs.items()}
-        rows.append(dict(name=f"read 1000 frames 1280x960, {name}: reefscout frames placed/s "
+        rows.append(dict(name=f"read {n} frames 1280x960, {name}: reefscout frames placed/s "
                               "(posed, depth matched, pixels decoded on demand)",
                          value=fps["placed"], unit="frames/s",
                          baseline=f"rosbags deserialise-everything {fps['generic']:.1f} frames/s",
                          ratio=f"{fps['placed'] / fps['generic']:.2f}x (target >= 3x)"))
-        rows.append(dict(name=f"read 1000 frames 1280x960, {name}: reefscout frames decoded/s "
+        rows.append(dict(name=f"read {n} frames 1280x960, {name}: reefscout frames decoded/s "
                               "(undistorted, posed float RGB-D)",
                          value=fps["decoded"], unit="frames/s",
                          baseline=f"rosbags' loop + JPEG/depth decoding {fps['decoding']:.1f} "
@@ -261,6 +275,7 @@ def main(reading_only: bool = False) -> int:
                       f"({full.stat().st_size / 1e9:.2f} / {lean.stat().st_size / 1e9:.2f} GB)")
         rows += reading_rows({"full dive bag (+ IMU 100 Hz, stereo right)": full,
                               "bag of the needed topics only": lean})
+        rows += reading_rows(storage_copies(tmp, 200))
         if reading_only:
             report(rows, "reefscout field-data benchmarks (reading)", OUT / "reading",
                    {"bags": "FLSea frames at 1280x960, JPEG q90 + 32FC1 + odometry 10 Hz, "

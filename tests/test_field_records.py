@@ -112,14 +112,16 @@ def test_an_image_message_that_cannot_be_deserialised_is_counted_and_skipped(
     assert any("/camera/image" in note for note in src.report.notes)
 
 
-def test_a_record_of_a_bag_that_shrank_since_it_was_placed_says_so(tmp_path, survey):
+@pytest.mark.parametrize("fmt", ["ros1", "ros2-mcap", "ros2-db3"])
+def test_a_record_of_a_bag_that_shrank_since_it_was_placed_says_so(tmp_path, survey, fmt):
     """A record read directly keeps where its messages lie, not their bytes: decoding it after
     the bag was cut short is a clear error naming the bag, not a traceback from the reader."""
     from reefscout.errors import CorruptFileError
 
-    path = write_bag(survey, tmp_path / "s.bag", format="ros1")
-    recs = list(BagSource(path).records())
+    bag = write_bag(survey, tmp_path / ("s.bag" if fmt == "ros1" else "s"), format=fmt)
+    recs = list(BagSource(bag).records())
     recs[0].frame()
+    path = bag if fmt == "ros1" else next(p for p in bag.iterdir() if p.suffix != ".yaml")
     with open(path, "r+b") as f:
         f.truncate(path.stat().st_size // 2)
     with pytest.raises(CorruptFileError, match="could not be read again"):
@@ -127,7 +129,7 @@ def test_a_record_of_a_bag_that_shrank_since_it_was_placed_says_so(tmp_path, sur
 
 
 @pytest.mark.parametrize("fmt, direct", [("ros1", True), ("ros1-bz2", False),
-                                         ("ros2-mcap", True), ("ros2-db3", False)])
+                                         ("ros2-mcap", True), ("ros2-db3", True)])
 def test_reading_messages_directly_is_rosbags_own_reading(tmp_path, survey, fmt, direct):
     """Uncompressed ROS 1 and MCAP chunks are read message by message (bag_direct), the rest
     through rosbags; either way the messages of any set of topics are rosbags' own, in its

@@ -1,4 +1,5 @@
-"""Reading only the messages asked for from a bag's uncompressed chunks (ROS 1, ROS 2 MCAP).
+"""Reading only the messages asked for from a bag's uncompressed chunks (ROS 1, ROS 2 MCAP),
+and only a message's head from a ROS 2 SQLite bag.
 
 ``rosbags`` reads a whole chunk to get one message out of it (ROS 1), or parses every record
 of every chunk that holds one (MCAP).  A vehicle's bag interleaves its topics in every chunk
@@ -11,23 +12,30 @@ default of both formats), each message's place in the file follows from the bag'
 * MCAP: each chunk's ``MessageIndex`` records (one per channel) give every message's log time
   and offset in the chunk's records; the ``Message`` record there is read alone.
 
-Compressed chunks, ROS 2 SQLite storage, several storage files, per-message compression, or a
-``rosbags`` whose readers are laid out otherwise go through
+Compressed chunks, several storage files, per-message compression, or a ``rosbags`` whose
+readers are laid out otherwise go through
 :meth:`rosbags.highlevel.AnyReader.messages`.  Both ways yield the same
 ``(connection, timestamp_ns, bytes)`` in the same order (``tests/test_field_records.py``).
 
 With ``lazy=True`` each message comes as a :class:`Payload` instead: on a direct path its
 first bytes (enough for a ``std_msgs/Header``) and where the rest lies in the file, read again
 only by :meth:`Payload.read`; otherwise the bytes rosbags read, wrapped.  Placing a frame
-then reads ~4 kB of a 5 MB image and depth pair.
+then reads ~4 kB of a 5 MB image and depth pair.  A ROS 2 SQLite bag already reads per topic,
+so it is read directly only lazily: rosbags' own query (same ``WHERE`` and ``ORDER BY``, so
+the same order) selects each message's row id and length instead of its data, the head is read
+through SQLite's incremental BLOB I/O (the blob's first pages only), and :meth:`Payload.read`
+selects the row again from a connection of its own.
 """
 
 from __future__ import annotations
 
 import heapq
 import os
+import sqlite3
 import struct
+import threading
 from collections.abc import Iterator, Sequence
+from pathlib import Path
 from typing import Any
 
 __all__ = ["Payload", "messages"]
@@ -64,6 +72,39 @@ class Payload:
             data = _read(f, self.offset, self.size)
         return data
 
+
+class _RowPayload(Payload):
+    """A :class:`Payload` whose rest is the ``data`` of row ``offset`` of a ROS 2 SQLite
+    bag's ``messages`` table at ``path``, read through a read-only connection of the calling
+    thread's own (the reader's belongs to its thread, and may be closed by now)."""
+
+    __slots__ = ()
+
+    def read(self) -> bytes | memoryview:
+        if len(self.head) == self.size:
+            return self.head
+        try:
+            with _connection(self.path).blobopen("messages", "data", self.offset,
+                                                 readonly=True) as blob:
+                if len(blob) != self.size:
+                    raise OSError(f"message row {self.offset} changed size")
+                return blob.read()
+        except sqlite3.Error as exc:
+            raise OSError(f"SQLite: {exc}") from None
+
+
+_local = threading.local()
+
+
+def _connection(path: str) -> sqlite3.Connection:
+    """This thread's read-only connection to the SQLite file ``path``, opened once."""
+    conns = _local.__dict__.setdefault("conns", {})
+    if path not in conns:
+        conns[path] = sqlite3.connect(f"{Path(path).as_uri()}?mode=ro", uri=True,
+                                      check_same_thread=False)
+    return conns[path]
+
+
 _MCAP_MESSAGE, _MCAP_MESSAGE_INDEX = 0x05, 0x07
 _MCAP_CHUNK_RECORDS = 9 + 40  # opcode, length, 3 x u64 + u32 + the compression's u32 length
 
@@ -83,14 +124,22 @@ def _plan(reader: Any) -> tuple[str, Any, Any] | None:
             r1.Header, r1.RecordType.MSGDATA, r1.read_uint32, r1.read_bytes, r1.ReaderError  # noqa: B018
             return "ros1", bag, r1
         from rosbags.rosbag2 import storage_mcap as sm
+        from rosbags.rosbag2 import storage_sqlite3 as sq
 
         bag = reader.readers[0]
         if bag.compression_mode not in ("", "none", None):
             return None
-        storages = bag.storage.storages
-        if len(storages) != 1 or not isinstance(storages[0], sm.McapReader):
+        storages = getattr(bag.storage, "storages", [bag.storage])
+        if len(storages) != 1:
             return None
         st = storages[0]
+        if isinstance(st, sq.Sqlite3Reader):
+            if st.dbconn is None or not isinstance(st.path, Path):
+                return None
+            st.dbconn.blob_open  # noqa: B018
+            return "sqlite", st, sq
+        if not isinstance(st, sm.McapReader):
+            return None
         if st.bio is None or not st.chunks or any(c.compression for c in st.chunks):
             return None
         return "mcap", st, sm
@@ -104,13 +153,49 @@ def messages(reader: Any, connections: Sequence[Any], *, lazy: bool = False
     time order, as ``AnyReader.messages(connections=connections)`` yields them: their bytes,
     or with ``lazy`` :class:`Payload` s (see the module's docstring)."""
     plan = _plan(reader)
-    if plan is None:
+    if plan is None or (plan[0] == "sqlite" and not lazy):
         for conn, t, raw in reader.messages(connections=connections):
             yield conn, t, Payload.of(raw) if lazy else raw
     elif plan[0] == "ros1":
         yield from _ros1(plan[1], plan[2], connections, lazy)
+    elif plan[0] == "sqlite":
+        yield from _sqlite(plan[1], connections)
     else:
         yield from _mcap(plan[1], connections, lazy)
+
+
+def _matched(storage_connections: Sequence[Any], connections: Sequence[Any]) -> dict[int, Any]:
+    """The storage's connection ids for the bag's ``connections``, matched as rosbags' ROS 2
+    reader matches them."""
+    wanted = {}
+    for x in storage_connections:
+        for y in connections:
+            if y.topic == x.topic and y.msgtype == x.msgtype and y.ext == x.ext and (
+                    not x.digest or not y.digest or y.digest == x.digest):
+                wanted[x.id] = y
+                break
+    return wanted
+
+
+def _sqlite(st: Any, connections: Sequence[Any]) -> Iterator[tuple[Any, int, Payload]]:
+    """rosbags' query (``Sqlite3Reader.messages``) with the row id and length for the data:
+    the same rows in the same order; each message's head read by incremental BLOB I/O."""
+    wanted = _matched(st.connections, connections)
+    if not wanted:
+        return
+    ids = tuple(wanted)
+    db, path = st.dbconn, str(st.path.absolute())
+    cur = db.execute("SELECT messages.id,topics.id,messages.timestamp,length(messages.data) "
+                     "FROM messages JOIN topics ON messages.topic_id=topics.id "
+                     f"WHERE topics.id IN ({','.join('?' for _ in ids)}) ORDER BY timestamp",
+                     ids)
+    for rowid, cid, t, n in cur:
+        blob = db.blob_open("main", "messages", "data", rowid, False)
+        try:
+            head = blob.read(min(n, HEAD_BYTES))
+        finally:
+            blob.close()
+        yield wanted[cid], t, _RowPayload(head, path=path, offset=rowid, size=n)
 
 
 def _payload(bio: Any, pos: int, n: int) -> Payload:
@@ -150,14 +235,7 @@ def _mcap(st: Any, connections: Sequence[Any], lazy: bool = False
           ) -> Iterator[tuple[Any, int, Any]]:
     """rosbags' order: by log time, then by chunk position, then by place in the chunk (its
     per-chunk stable sort by log time, merged across chunks by ``(time, chunk offset)``)."""
-    # the storage's channel ids for the bag's connections, matched as rosbags matches them
-    wanted = {}
-    for x in st.connections:
-        for y in connections:
-            if y.topic == x.topic and y.msgtype == x.msgtype and y.ext == x.ext and (
-                    not x.digest or not y.digest or y.digest == x.digest):
-                wanted[x.id] = y
-                break
+    wanted = _matched(st.connections, connections)
     bio = st.bio
     entries = []  # (log time, chunk start, offset in the chunk's records, channel)
     for c in st.chunks:
