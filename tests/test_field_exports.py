@@ -439,3 +439,34 @@ def test_pooled_survey_map_fits_on_the_whole_survey_once_and_resumes(tmp_path, f
     done = map_survey(BagSource(bag), tmp_path / "part", **kw)
     a, b = load_semantic_map(whole / "map"), load_semantic_map(done / "map")
     assert np.array_equal(a.topic_probs, b.topic_probs)
+
+
+def test_online_mapping_in_its_topic_thread_is_mapping_in_line(tmp_path, frames, monkeypatch):
+    """Online (``pooled=False``) the topic model maps each frame one behind, in a thread of
+    its own, beside the next frame's colour fit: the map, its model, the colour model and the
+    MCAP are byte for byte those of every call made in line, in the caller's thread."""
+    from reefscout.experiments import survey_map
+    from reefscout.field import write_bag
+    from reefscout.field.bags import BagSource
+
+    class InLine:
+        def __init__(self, fn, name="") -> None:
+            self.fn = fn
+
+        def __call__(self, *args) -> None:
+            self.fn(*args)
+
+        def wait(self) -> None:
+            pass
+
+        def close(self, raise_errors: bool = True) -> None:
+            pass
+
+    bag = write_bag(frames, tmp_path / "s.bag", format="ros1")
+    kw = dict(calibration_frames=4, calibration_iters=20, sweeps=2, pooled=False,
+              checkpoint_every=7)
+    threaded = survey_map.map_survey(BagSource(bag), tmp_path / "threaded", **kw)
+    monkeypatch.setattr(survey_map, "_Behind", InLine)
+    in_line = survey_map.map_survey(BagSource(bag), tmp_path / "in-line", **kw)
+    for name in ("map.npz", "map_model.npz", "water.json", "survey.mcap", "map_probs.tif"):
+        assert (threaded / name).read_bytes() == (in_line / name).read_bytes(), name

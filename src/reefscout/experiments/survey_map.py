@@ -176,6 +176,8 @@ def map_survey(source, out: str | Path, *, cell_m: float = 0.5, calibration_fram
     n, t_last = 0, 0.0
 
     def checkpoint() -> None:
+        if topics is not None:
+            topics.wait()
         tmp = out / ".checkpoint.partial"
         shutil.rmtree(tmp, ignore_errors=True)
         tmp.mkdir()
@@ -188,6 +190,17 @@ def map_survey(source, out: str | Path, *, cell_m: float = 0.5, calibration_fram
         shutil.rmtree(ck, ignore_errors=True)
         os.replace(tmp, ck)
 
+    def observe(f: Frame, J: np.ndarray) -> None:
+        t = time.perf_counter()
+        model.observe(Frame(J, f.range_m, f.valid, f.pose, f.intrinsics, f.timestamp_s))
+        model.refine(max_sweeps=sweeps)
+        seconds["topics"] += time.perf_counter() - t  # (the only writer of "topics")
+
+    # online, the topic model maps each frame in its own thread, one frame behind, while the
+    # next is fitted and corrected (pooled: the colour runs one ahead instead, below); the
+    # frames reach it in order, so the map is the one mapping in line gives
+    topics = _Behind(observe, "reefscout-topics") if color_correct and not pooled else None
+
     def add(f: Frame, J=None) -> None:
         t1 = time.perf_counter()
         if J is not None:  # corrected ahead, in its own thread (pooled: one model throughout)
@@ -199,11 +212,8 @@ def map_survey(source, out: str | Path, *, cell_m: float = 0.5, calibration_fram
             shown = J if mapped is cal.model else correct_frame(cal.model, f, srgb=srgb)
         else:
             J = shown = f.image
-        t2 = time.perf_counter()
-        model.observe(Frame(J, f.range_m, f.valid, f.pose, f.intrinsics, f.timestamp_s))
-        model.refine(max_sweeps=sweeps)
-        seconds["color"] += t2 - t1
-        seconds["topics"] += time.perf_counter() - t2
+        seconds["color"] += time.perf_counter() - t1
+        (topics or observe)(f, J)
         if logger is not None:
             t3 = time.perf_counter()
             logger(f, shown if color_correct else None)
@@ -252,6 +262,8 @@ def map_survey(source, out: str | Path, *, cell_m: float = 0.5, calibration_fram
                     checkpoint()
                 if stop_after is not None and n >= stop_after:
                     checkpoint()
+                    if topics is not None:
+                        topics.close()
                     if log is not None:
                         logger.close()
                         log.__exit__(RuntimeError, None, None)
@@ -263,10 +275,14 @@ def map_survey(source, out: str | Path, *, cell_m: float = 0.5, calibration_fram
             for g in calib:
                 add(g)
     except BaseException:
+        if topics is not None:
+            topics.close(raise_errors=False)
         if log is not None:
             logger.close(raise_errors=False)
             log.__exit__(RuntimeError, None, None)
         raise
+    if topics is not None:
+        topics.close()
     if n == 0:
         raise InputError(f"no usable frames in {info.get('source')}: "
                          f"{source.report.summary()}")
@@ -301,16 +317,21 @@ class _Behind:
     """``fn(*args)`` called in a thread of its own, in call order, at most one call behind the
     caller (each call first waits for the one before, and raises what it raised)."""
 
-    def __init__(self, fn: Callable[..., Any]) -> None:
+    def __init__(self, fn: Callable[..., Any], name: str = "reefscout-log") -> None:
         from concurrent.futures import ThreadPoolExecutor
 
         self.fn, self.pending = fn, None
-        self.pool = ThreadPoolExecutor(1, thread_name_prefix="reefscout-log")
+        self.pool = ThreadPoolExecutor(1, thread_name_prefix=name)
 
     def __call__(self, *args: Any) -> None:
-        if self.pending is not None:
-            self.pending.result()
+        self.wait()
         self.pending = self.pool.submit(self.fn, *args)
+
+    def wait(self) -> None:
+        """Wait for the call in flight (raising its error)."""
+        if self.pending is not None:
+            pending, self.pending = self.pending, None
+            pending.result()
 
     def close(self, raise_errors: bool = True) -> None:
         """Wait for the last call (raising its error if ``raise_errors``) and stop the thread."""
