@@ -14,6 +14,7 @@ bags: the full one, and one with only the topics the map reads.
 from __future__ import annotations
 
 import os
+import shutil
 import subprocess
 import sys
 import tempfile
@@ -190,37 +191,41 @@ def ours_placed(path: Path) -> tuple[float, int]:
     return time.perf_counter() - t0, n
 
 
-def storage_copies(tmp: Path, n: int) -> dict[str, Path]:
-    """An ``n``-frame full dive bag as ROS 1 and converted by ``rosbags-convert`` to ROS 2
-    SQLite and MCAP storage (uncompressed, the converter's defaults)."""
-    ros1 = write_dive_bag(tmp / f"dive{n}.bag", n)
+def storage_copies(ros1: Path, tmp: Path) -> dict[str, Path]:
+    """The bag ``ros1`` converted by ``rosbags-convert`` to ROS 2 SQLite and MCAP storage
+    (uncompressed, the converter's defaults)."""
     conv = Path(sys.executable).with_name("rosbags-convert")
-    bags = {f"full dive bag, {n} frames, ROS 1": ros1}
+    bags = {}
     for storage in ("sqlite3", "mcap"):
-        dst = tmp / f"dive{n}_{storage}"
+        dst = tmp / f"{ros1.stem}_{storage}"
         subprocess.run([str(conv), "--src", str(ros1), "--dst", str(dst), "--dst-storage",
                         storage], check=True, capture_output=True)
         bags[f"the same as ROS 2 {storage}"] = dst
     return bags
 
 
-def reading_rows(bags: dict[str, Path], reps: int = 3) -> list[dict]:
+def reading_rows(bags: dict[str, Path], reps: int = 3, decoded: bool = True) -> list[dict]:
     """Frames/s of the two peers and of reefscout's reader, each the median of ``reps``
-    interleaved runs over each bag (the VM's speed drifts within a minute)."""
+    interleaved runs over each bag (the VM's speed drifts within a minute); ``decoded``:
+    also the rows of decoded frames."""
     rows = []
     for name, bag in bags.items():
         runs = {k: [] for k in ("generic", "decoding", "placed", "decoded")}
         for _ in range(reps):
             for k, fn in (("generic", generic_loop), ("decoding", generic_decoding),
                           ("placed", ours_placed), ("decoded", ours)):
+                if k in ("decoding", "decoded") and not decoded:
+                    continue
                 t, n = fn(bag)  # (n: the bag's images, the same for every reader)
                 runs[k].append(n / t)
-        fps = {k: float(np.median(v)) for k, v in runs.items()}
+        fps = {k: float(np.median(v)) for k, v in runs.items() if v}
         rows.append(dict(name=f"read {n} frames 1280x960, {name}: reefscout frames placed/s "
                               "(posed, depth matched, pixels decoded on demand)",
                          value=fps["placed"], unit="frames/s",
                          baseline=f"rosbags deserialise-everything {fps['generic']:.1f} frames/s",
                          ratio=f"{fps['placed'] / fps['generic']:.2f}x (target >= 3x)"))
+        if not decoded:
+            continue
         rows.append(dict(name=f"read {n} frames 1280x960, {name}: reefscout frames decoded/s "
                               "(undistorted, posed float RGB-D)",
                          value=fps["decoded"], unit="frames/s",
@@ -275,7 +280,8 @@ def main(reading_only: bool = False) -> int:
                       f"({full.stat().st_size / 1e9:.2f} / {lean.stat().st_size / 1e9:.2f} GB)")
         rows += reading_rows({"full dive bag (+ IMU 100 Hz, stereo right)": full,
                               "bag of the needed topics only": lean})
-        rows += reading_rows(storage_copies(tmp, 200))
+        # the lean bag in ROS 2's two storages (rosbags' loop is ahead of its ROS 1 speed there)
+        rows += reading_rows(storage_copies(lean, tmp), decoded=False)
         if reading_only:
             report(rows, "reefscout field-data benchmarks (reading)", OUT / "reading",
                    {"bags": "FLSea frames at 1280x960, JPEG q90 + 32FC1 + odometry 10 Hz, "
@@ -291,6 +297,8 @@ def main(reading_only: bool = False) -> int:
                              value=fps, unit="frames/s", baseline="target 10 frames/s",
                              ratio=f"{fps / 10:.2f}x target; peak RSS {r['rss_mb']:.0f} MB"))
         (tmp / "dive1000.bag").unlink()
+        for storage in ("sqlite3", "mcap"):
+            shutil.rmtree(tmp / f"lean1000_{storage}", ignore_errors=True)
         four = write_dive_bag(tmp / "lean4000.bag", 4000, extras=False)
         r4 = survey_map_child(four, tmp / "map4000")
         rows.append(dict(name="survey map peak RSS, 4000 frames", value=r4["rss_mb"], unit="MB",
