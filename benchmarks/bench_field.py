@@ -192,15 +192,20 @@ def ours_placed(path: Path) -> tuple[float, int]:
 
 
 def storage_copies(ros1: Path, tmp: Path) -> dict[str, Path]:
-    """The bag ``ros1`` converted by ``rosbags-convert`` to ROS 2 SQLite and MCAP storage
-    (uncompressed, the converter's defaults)."""
+    """The bag ``ros1`` converted by ``rosbags-convert``: to ROS 2 SQLite and MCAP storage
+    (uncompressed, the converter's defaults), to MCAP with zstd chunks, and to ROS 1 with
+    lz4 chunks (``rosbag record --lz4``)."""
     conv = Path(sys.executable).with_name("rosbags-convert")
     bags = {}
-    for storage in ("sqlite3", "mcap"):
-        dst = tmp / f"{ros1.stem}_{storage}"
-        subprocess.run([str(conv), "--src", str(ros1), "--dst", str(dst), "--dst-storage",
-                        storage], check=True, capture_output=True)
-        bags[f"the same as ROS 2 {storage}"] = dst
+    for name, dst, extra in (
+            ("ROS 2 SQLite", f"{ros1.stem}_sqlite3", ["--dst-storage", "sqlite3"]),
+            ("ROS 2 MCAP", f"{ros1.stem}_mcap", ["--dst-storage", "mcap"]),
+            ("ROS 2 MCAP, zstd chunks", f"{ros1.stem}_zstd",
+             ["--dst-storage", "mcap", "--compress", "zstd", "--compress-mode", "storage"]),
+            ("ROS 1, lz4 chunks", f"{ros1.stem}_lz4.bag", ["--compress", "lz4"])):
+        subprocess.run([str(conv), "--src", str(ros1), "--dst", str(tmp / dst), *extra],
+                       check=True, capture_output=True)
+        bags[f"the same as {name}"] = tmp / dst
     return bags
 
 
@@ -280,7 +285,7 @@ def main(reading_only: bool = False) -> int:
                       f"({full.stat().st_size / 1e9:.2f} / {lean.stat().st_size / 1e9:.2f} GB)")
         rows += reading_rows({"full dive bag (+ IMU 100 Hz, stereo right)": full,
                               "bag of the needed topics only": lean})
-        # the lean bag in ROS 2's two storages (rosbags' loop is ahead of its ROS 1 speed there)
+        # the lean bag in ROS 2's storages and compressed (placed frames only)
         rows += reading_rows(storage_copies(lean, tmp), decoded=False)
         if reading_only:
             report(rows, "reefscout field-data benchmarks (reading)", OUT / "reading",
@@ -297,8 +302,8 @@ def main(reading_only: bool = False) -> int:
                              value=fps, unit="frames/s", baseline="target 10 frames/s",
                              ratio=f"{fps / 10:.2f}x target; peak RSS {r['rss_mb']:.0f} MB"))
         (tmp / "dive1000.bag").unlink()
-        for storage in ("sqlite3", "mcap"):
-            shutil.rmtree(tmp / f"lean1000_{storage}", ignore_errors=True)
+        for copy in tmp.glob("lean1000_*"):
+            shutil.rmtree(copy) if copy.is_dir() else copy.unlink()
         four = write_dive_bag(tmp / "lean4000.bag", 4000, extras=False)
         r4 = survey_map_child(four, tmp / "map4000")
         rows.append(dict(name="survey map peak RSS, 4000 frames", value=r4["rss_mb"], unit="MB",

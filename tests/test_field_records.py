@@ -112,13 +112,16 @@ def test_an_image_message_that_cannot_be_deserialised_is_counted_and_skipped(
     assert any("/camera/image" in note for note in src.report.notes)
 
 
-@pytest.mark.parametrize("fmt", ["ros1", "ros2-mcap", "ros2-db3"])
+@pytest.mark.parametrize("fmt", ["ros1", "ros2-mcap", "ros2-db3", "ros2-mcap-zstd"])
 def test_a_record_of_a_bag_that_shrank_since_it_was_placed_says_so(tmp_path, survey, fmt):
     """A record read directly keeps where its messages lie, not their bytes: decoding it after
     the bag was cut short is a clear error naming the bag, not a traceback from the reader."""
     from reefscout.errors import CorruptFileError
 
-    bag = write_bag(survey, tmp_path / ("s.bag" if fmt == "ros1" else "s"), format=fmt)
+    bag = write_bag(survey, tmp_path / ("s.bag" if fmt == "ros1" else "s"),
+                    format=fmt.removesuffix("-zstd"))
+    if fmt.endswith("-zstd"):
+        bag = _rechunked(bag, tmp_path / "z", "zstd", 60_000)
     recs = list(BagSource(bag).records())
     recs[0].frame()
     path = bag if fmt == "ros1" else next(p for p in bag.iterdir() if p.suffix != ".yaml")
@@ -128,10 +131,56 @@ def test_a_record_of_a_bag_that_shrank_since_it_was_placed_says_so(tmp_path, sur
         recs[-1].frame()
 
 
-@pytest.mark.parametrize("fmt, direct", [("ros1", True), ("ros1-bz2", False),
-                                         ("ros2-mcap", True), ("ros2-db3", True)])
+def _rechunked(bag, out, codec: str, chunk_size: int):
+    """The ROS 2 MCAP bag folder ``bag`` copied to ``out`` with its records re-chunked by the
+    ``mcap`` library: ``codec`` ("zstd", "lz4") chunks of ~``chunk_size`` bytes."""
+    import shutil
+
+    from mcap.reader import make_reader
+    from mcap.writer import CompressionType, Writer
+
+    shutil.copytree(bag, out)
+    src = next(bag.glob("*.mcap"))
+    with open(src, "rb") as f, open(out / src.name, "wb") as g:
+        r = make_reader(f)
+        head, summary = r.get_header(), r.get_summary()
+        w = Writer(g, chunk_size=chunk_size, compression=CompressionType[codec.upper()])
+        w.start(head.profile, head.library)
+        for sid, sc in summary.schemas.items():
+            assert w.register_schema(sc.name, sc.encoding, sc.data) == sid
+        for cid, ch in summary.channels.items():
+            assert w.register_channel(ch.topic, ch.message_encoding, ch.schema_id,
+                                      ch.metadata) == cid
+        for _, ch, m in r.iter_messages(log_time_order=False):
+            w.add_message(ch.id, m.log_time, m.data, m.publish_time, m.sequence)
+        w.finish()
+    return out
+
+
+def _recompressed_ros2(bag, out):
+    """The ROS 2 bag ``bag`` copied to ``out`` with every message zstd-compressed on its own
+    (rosbag2's per-message compression mode, which only rosbags reads)."""
+    from rosbags.rosbag2 import CompressionFormat, CompressionMode, Reader, Writer
+
+    with Reader(bag) as r:
+        w = Writer(out, version=9)
+        w.set_compression(CompressionMode.MESSAGE, CompressionFormat.ZSTD)
+        with w:
+            conns = {c.id: w.add_connection(c.topic, c.msgtype, typestore=None,
+                                            msgdef=c.msgdef.data, rihs01=c.digest)
+                     for c in r.connections}
+            for c, t, raw in r.messages():
+                w.write(conns[c.id], t, raw)
+    return out
+
+
+@pytest.mark.parametrize("fmt, direct", [
+    ("ros1", True), ("ros1-bz2", True), ("ros1-lz4", True), ("ros2-mcap", True),
+    ("ros2-db3", True), ("ros2-mcap-zstd", True), ("ros2-mcap-lz4", True),
+    ("ros2-db3-message", False)])
 def test_reading_messages_directly_is_rosbags_own_reading(tmp_path, survey, fmt, direct):
-    """Uncompressed ROS 1 and MCAP chunks are read message by message (bag_direct), the rest
+    """ROS 1 and MCAP chunks, uncompressed or compressed, are read message by message
+    (bag_direct), and ROS 2 SQLite rows by their ids; the rest (per-message compression)
     through rosbags; either way the messages of any set of topics are rosbags' own, in its
     order."""
     from rosbags.highlevel import AnyReader
@@ -139,12 +188,17 @@ def test_reading_messages_directly_is_rosbags_own_reading(tmp_path, survey, fmt,
 
     from reefscout.field import bag_direct
 
-    bag = write_bag(survey, tmp_path / ("s.bag" if fmt.startswith("ros1") else "s"),
-                    format=fmt.removesuffix("-bz2"))
-    if fmt == "ros1-bz2":
+    base = next(b for b in ("ros1", "ros2-mcap", "ros2-db3") if fmt.startswith(b))
+    codec = fmt[len(base) + 1:]  # "", bz2, lz4, zstd, message
+    bag = write_bag(survey, tmp_path / ("s.bag" if base == "ros1" else "s"), format=base)
+    if base == "ros2-mcap" and codec:  # compressed chunks of a few messages each
+        bag = _rechunked(bag, tmp_path / "z", codec, 60_000)
+    if codec == "message":
+        bag = _recompressed_ros2(bag, tmp_path / "z")
+    if base == "ros1" and codec:
         src, bag = bag, tmp_path / "z.bag"
         w = Writer(bag)
-        w.set_compression(Writer.CompressionFormat.BZ2)
+        w.set_compression(Writer.CompressionFormat[codec.upper()])
         with Reader(src) as r, w:
             conns = {c.id: w.add_connection(c.topic, c.msgtype, msgdef=c.msgdef.data,
                                             md5sum=c.digest) for c in r.connections}

@@ -1,35 +1,42 @@
-"""Reading only the messages asked for from a bag's uncompressed chunks (ROS 1, ROS 2 MCAP),
-and only a message's head from a ROS 2 SQLite bag.
+"""Reading only the messages asked for from a bag's chunks (ROS 1, ROS 2 MCAP), and only a
+message's head from a ROS 2 SQLite bag.
 
 ``rosbags`` reads a whole chunk to get one message out of it (ROS 1), or parses every record
 of every chunk that holds one (MCAP).  A vehicle's bag interleaves its topics in every chunk
 (an IMU at 100 Hz, a second camera, the navigation), so reading the navigation, or one
-camera's images and depth, reads the whole bag.  Where chunks are stored uncompressed (the
-default of both formats), each message's place in the file follows from the bag's index:
+camera's images and depth, reads the whole bag.  Each message's place follows from the bag's
+index:
 
 * ROS 1: the chunk's data position plus the offset its index entry gives; the record there is
-  parsed with ``rosbags``' own ROS 1 record reader;
+  parsed as rosbags' own ROS 1 record reader parses it;
 * MCAP: each chunk's ``MessageIndex`` records (one per channel) give every message's log time
   and offset in the chunk's records; the ``Message`` record there is read alone.
 
-Compressed chunks, several storage files, per-message compression, or a ``rosbags`` whose
-readers are laid out otherwise go through
-:meth:`rosbags.highlevel.AnyReader.messages`.  Both ways yield the same
-``(connection, timestamp_ns, bytes)`` in the same order (``tests/test_field_records.py``).
+In an uncompressed chunk that offset is a place in the file.  A compressed chunk (ROS 1: bz2,
+lz4; MCAP: zstd, lz4) is decompressed as a stream, once per pass and only as far as the last
+message asked of it ends, from only as much of the file as that needs.  A ROS 2 SQLite bag
+already reads per topic, so it is read directly only lazily (below).  Several storage files,
+rosbag2's per-message or per-file compression, other codecs, or a ``rosbags`` whose readers
+are laid out otherwise go through :meth:`rosbags.highlevel.AnyReader.messages`.  Every way
+yields the same ``(connection, timestamp_ns, bytes)`` in the same order
+(``tests/test_field_records.py``).  (rosbags checks an MCAP chunk's CRC over the whole chunk;
+a chunk read in part cannot be, so corruption shows as a decompression or record error.)
 
 With ``lazy=True`` each message comes as a :class:`Payload` instead: on a direct path its
 first bytes (enough for a ``std_msgs/Header``) and where the rest lies in the file, read again
-only by :meth:`Payload.read`; otherwise the bytes rosbags read, wrapped.  Placing a frame
-then reads ~4 kB of a 5 MB image and depth pair.  A ROS 2 SQLite bag already reads per topic,
-so it is read directly only lazily: rosbags' own query (same ``WHERE`` and ``ORDER BY``, so
-the same order) selects each message's row id and length instead of its data, the head is read
-through SQLite's incremental BLOB I/O (the blob's first pages only), and :meth:`Payload.read`
-selects the row again from a connection of its own.
+(and decompressed again) only by :meth:`Payload.read`; otherwise the bytes rosbags read,
+wrapped.  Placing a frame then reads ~4 kB of a 5 MB image and depth pair.  In a SQLite bag,
+rosbags' own query (same ``WHERE`` and ``ORDER BY``, so the same order) selects each message's
+row id and length instead of its data, the head is read through SQLite's incremental BLOB I/O
+(the blob's first pages only), and :meth:`Payload.read` selects the row again from a
+connection of its own.
 """
 
 from __future__ import annotations
 
+import collections
 import heapq
+import io
 import os
 import sqlite3
 import struct
@@ -118,8 +125,7 @@ def _plan(reader: Any) -> tuple[str, Any, Any] | None:
             from rosbags.rosbag1 import reader as r1
 
             bag = reader.readers[0]
-            plain = r1.decompressors[r1.Compression.NONE.value]
-            if bag.bio is None or any(c.decompressor is not plain for c in bag.chunks.values()):
+            if bag.bio is None or any(_ros1_codec(r1, c) is None for c in bag.chunks.values()):
                 return None
             r1.Header, r1.RecordType.MSGDATA, r1.read_uint32, r1.read_bytes, r1.ReaderError  # noqa: B018
             return "ros1", bag, r1
@@ -140,7 +146,8 @@ def _plan(reader: Any) -> tuple[str, Any, Any] | None:
             return "sqlite", st, sq
         if not isinstance(st, sm.McapReader):
             return None
-        if st.bio is None or not st.chunks or any(c.compression for c in st.chunks):
+        if st.bio is None or not st.chunks or any(c.compression not in MCAP_CODECS
+                                                  for c in st.chunks):
             return None
         return "mcap", st, sm
     except (ImportError, AttributeError, KeyError, TypeError):  # another rosbags layout
@@ -204,11 +211,32 @@ def _payload(bio: Any, pos: int, n: int) -> Payload:
     return Payload(_read(bio, pos, min(n, HEAD_BYTES)), path=bio.name, offset=pos, size=n)
 
 
+def _ros1_codec(r1: Any, chunk: Any) -> str | None:
+    """A ROS 1 chunk's compression ("" for none), None for one not read directly."""
+    for codec in ("", "bz2", "lz4"):
+        if chunk.decompressor is r1.decompressors.get(codec or r1.Compression.NONE.value):
+            return codec
+    return None
+
+
 def _ros1(bag: Any, r1: Any, connections: Sequence[Any], lazy: bool = False
           ) -> Iterator[tuple[Any, int, Any]]:
     connmap = {c.id: c for c in bag.connections}
     bio = bag.bio
-    for entry in heapq.merge(*(bag.indexes[c.id] for c in connections)):
+    entries = heapq.merge(*(bag.indexes[c.id] for c in connections))
+    codecs = {pos: _ros1_codec(r1, c) for pos, c in bag.chunks.items()}
+    if any(codecs.values()):  # compressed chunks: each decompressed once, as far as asked
+        entries = list(entries)
+        left = collections.Counter(e.chunk_pos for e in entries)
+    inflated: dict[int, _Inflated] = {}
+    for entry in entries:
+        codec = codecs[entry.chunk_pos]
+        if codec:
+            yield _ros1_inflated(bag, r1, connmap, entry, codec, inflated, lazy)
+            left[entry.chunk_pos] -= 1
+            if not left[entry.chunk_pos]:
+                del inflated[entry.chunk_pos]
+            continue
         _ = bio.seek(bag.chunks[entry.chunk_pos].datapos + entry.offset)
         while True:  # a connection record may precede the message, as rosbags skips it
             header = r1.Header.read(bio)
@@ -223,6 +251,40 @@ def _ros1(bag: Any, r1: Any, connections: Sequence[Any], lazy: bool = False
         yield connmap[header.get_uint32("conn")], entry.time, data
 
 
+def _ros1_inflated(bag: Any, r1: Any, connmap: dict, entry: Any, codec: str,
+                   inflated: dict, lazy: bool) -> tuple[Any, int, Any]:
+    """The message of index ``entry`` in a compressed chunk, parsed as rosbags parses it, from
+    the chunk's records decompressed as far as it ends (or its head, ``lazy``)."""
+    chunk = bag.chunks[entry.chunk_pos]
+    inf = inflated.get(entry.chunk_pos)
+    if inf is None:
+        inf = inflated[entry.chunk_pos] = _Inflated(bag.bio, chunk.datapos, chunk.datasize,
+                                                    codec)
+
+    def read(pos: int, n: int) -> bytes:
+        return bytes(inf.upto(pos + n)[pos:pos + n])
+
+    pos = entry.offset
+    while True:  # a connection record may precede the message, as rosbags skips it
+        (hlen,) = struct.unpack("<I", read(pos, 4))
+        header = r1.Header.read(io.BytesIO(read(pos, 4 + hlen)))
+        (n,) = struct.unpack("<I", read(pos + 4 + hlen, 4))
+        pos += 8 + hlen
+        op = header.get_uint8("op")
+        if op != r1.RecordType.CONNECTION:
+            break
+        pos += n
+    if op != r1.RecordType.MSGDATA:
+        raise r1.ReaderError("Expected to find message data.")
+    if not lazy:
+        data = read(pos, n)
+    else:
+        data = _ChunkPayload(read(pos, min(n, HEAD_BYTES)), path=bag.bio.name,
+                             offset=chunk.datapos, size=n)
+        data.at, data.codec, data.zsize = pos, codec, chunk.datasize
+    return connmap[header.get_uint32("conn")], entry.time, data
+
+
 def _read(bio: Any, pos: int, n: int) -> bytes:
     _ = bio.seek(pos)
     b = bio.read(n)
@@ -234,10 +296,15 @@ def _read(bio: Any, pos: int, n: int) -> bytes:
 def _mcap(st: Any, connections: Sequence[Any], lazy: bool = False
           ) -> Iterator[tuple[Any, int, Any]]:
     """rosbags' order: by log time, then by chunk position, then by place in the chunk (its
-    per-chunk stable sort by log time, merged across chunks by ``(time, chunk offset)``)."""
+    per-chunk stable sort by log time, merged across chunks by ``(time, chunk offset)``).
+
+    A compressed chunk is decompressed once per call, as far as its last message asked for
+    (its first :data:`HEAD_BYTES` with ``lazy``), and the messages taken from it are held
+    until their turn (a chunk spans a short stretch of time, so one or two chunks at once)."""
     wanted = _matched(st.connections, connections)
     bio = st.bio
     entries = []  # (log time, chunk start, offset in the chunk's records, channel)
+    chunks = {c.chunk_start_offset: c for c in st.chunks}
     for c in st.chunks:
         for ch in wanted:
             at = c.message_index_offsets.get(ch)
@@ -250,9 +317,120 @@ def _mcap(st: Any, connections: Sequence[Any], lazy: bool = False
             entries += [(pairs[i], c.chunk_start_offset, pairs[i + 1], ch)
                         for i in range(0, len(pairs), 2)]
     entries.sort()
+    mine: dict[int, list[tuple[int, int, int]]] = {}  # compressed chunk start -> its entries
+    for t, start, off, ch in entries:
+        if chunks[start].compression:
+            mine.setdefault(start, []).append((off, ch, t))
+    inflated: dict[int, dict[int, Any]] = {}  # chunk start -> {offset: message}
     for log_time, start, off, ch in entries:
+        c = chunks[start]
+        if c.compression:
+            if start not in inflated:
+                inflated[start] = _inflate(bio, c, sorted(mine.pop(start)), lazy)
+            held = inflated[start]
+            data = held.pop(off)
+            if not held:
+                del inflated[start]
+            yield wanted[ch], log_time, data
+            continue
         pos = start + _MCAP_CHUNK_RECORDS + off
         op, length, cid, _seq, t, _pub = struct.unpack("<BQHIQQ", _read(bio, pos, 31))
         if op != _MCAP_MESSAGE or cid != ch or t != log_time:
             raise OSError(f"no message of channel {ch} at {pos} (corrupt MCAP index?)")
         yield wanted[ch], log_time, (_payload if lazy else _read)(bio, pos + 31, length - 22)
+
+
+def _decompressor(codec: str) -> Any:
+    """A streaming decompressor (``decompress(data, max_length)``, ``needs_input``, ``eof``)
+    for a chunk compression (MCAP: zstd, lz4; ROS 1: bz2, lz4), from the libraries rosbags
+    reads them with."""
+    if codec == "zstd":
+        try:
+            from compression import zstd  # Python >= 3.14
+        except ImportError:
+            from backports import zstd
+        return zstd.ZstdDecompressor()
+    if codec == "lz4":
+        import lz4.frame
+
+        return lz4.frame.LZ4FrameDecompressor()
+    if codec == "bz2":
+        import bz2
+
+        return bz2.BZ2Decompressor()
+    raise OSError(f"unsupported chunk compression {codec!r}")
+
+
+#: the chunk compressions read directly (others go through rosbags)
+MCAP_CODECS = ("", "zstd", "lz4")
+
+
+class _Inflated:
+    """The records of the compressed chunk of ``size`` bytes at ``pos`` of the file ``bio``,
+    decompressed only as far as :meth:`upto` has asked, from only as much of the file as
+    that needs (read :data:`PIECE` bytes at a time)."""
+
+    PIECE = 1 << 18
+
+    def __init__(self, bio: Any, pos: int, size: int, codec: str) -> None:
+        self._d, self.buf = _decompressor(codec), bytearray()
+        self._bio, self._pos, self._end = bio, pos, pos + size
+
+    def upto(self, n: int) -> bytearray:
+        """The records' first ``n`` bytes (at least), decompressed."""
+        d = self._d
+        while len(self.buf) < n:
+            if d.eof:
+                raise OSError(f"a compressed chunk holds {len(self.buf)} bytes, not {n}")
+            data = b""
+            if d.needs_input:
+                if self._pos >= self._end:
+                    raise OSError("a compressed chunk ends early (truncated?)")
+                k = min(self.PIECE, self._end - self._pos)
+                data = _read(self._bio, self._pos, k)
+                self._pos += k
+            try:
+                self.buf += d.decompress(data, max_length=n - len(self.buf))
+            except Exception as exc:  # zstd.ZstdError, lz4's RuntimeError: corrupt data
+                raise OSError(f"a compressed chunk does not decompress ({exc})") from None
+        return self.buf
+
+
+class _ChunkPayload(Payload):
+    """A :class:`Payload` inside a compressed chunk (MCAP or ROS 1): ``size`` bytes at ``at``
+    of the records that the ``zsize`` compressed bytes at ``offset`` of ``path`` decompress
+    to."""
+
+    __slots__ = ("at", "codec", "zsize")
+
+    def read(self) -> bytes | memoryview:
+        if len(self.head) == self.size:
+            return self.head
+        with open(self.path, "rb") as f:
+            buf = _Inflated(f, self.offset, self.zsize, self.codec).upto(self.at + self.size)
+        return bytes(buf[self.at:self.at + self.size])
+
+
+def _inflate(bio: Any, c: Any, mine: list[tuple[int, int, int]], lazy: bool
+             ) -> dict[int, Any]:
+    """The messages at offsets ``mine`` (``(offset, channel, log time)``, ascending) of the
+    compressed chunk ``c``: their bytes, or with ``lazy`` :class:`_ChunkPayload` s."""
+    pos = c.chunk_start_offset + _MCAP_CHUNK_RECORDS + len(c.compression)
+    inf = _Inflated(bio, pos, c.compressed_size, c.compression)
+    out = {}
+    for off, ch, log_time in mine:
+        buf = inf.upto(off + 31)
+        op, length, cid, _seq, t, _pub = struct.unpack_from("<BQHIQQ", buf, off)
+        if op != _MCAP_MESSAGE or cid != ch or t != log_time:
+            raise OSError(f"no message of channel {ch} at {off} of the chunk at "
+                          f"{c.chunk_start_offset} (corrupt MCAP index?)")
+        n, at = length - 22, off + 31
+        if not lazy:
+            out[off] = bytes(inf.upto(at + n)[at:at + n])
+            continue
+        h = min(n, HEAD_BYTES)
+        head = bytes(inf.upto(at + h)[at:at + h])
+        p = _ChunkPayload(head, path=bio.name, offset=pos, size=n)
+        p.at, p.codec, p.zsize = at, c.compression, c.compressed_size
+        out[off] = p
+    return out
