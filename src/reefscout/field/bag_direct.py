@@ -104,10 +104,12 @@ _local = threading.local()
 
 
 def _connection(path: str) -> sqlite3.Connection:
-    """This thread's read-only connection to the SQLite file ``path``, opened once."""
+    """This thread's read-only connection to the SQLite file ``path``, opened once, as
+    rosbags opens it (``immutable``: the file alone, so the rows it listed, whatever a
+    write-ahead log beside it holds)."""
     conns = _local.__dict__.setdefault("conns", {})
     if path not in conns:
-        conns[path] = sqlite3.connect(f"{Path(path).as_uri()}?mode=ro", uri=True,
+        conns[path] = sqlite3.connect(f"{Path(path).as_uri()}?immutable=1", uri=True,
                                       check_same_thread=False)
     return conns[path]
 
