@@ -127,7 +127,7 @@ def test_a_record_of_a_bag_that_shrank_since_it_was_placed_says_so(tmp_path, sur
     path = bag if fmt == "ros1" else next(p for p in bag.iterdir() if p.suffix != ".yaml")
     with open(path, "r+b") as f:
         f.truncate(path.stat().st_size // 2)
-    with pytest.raises(CorruptFileError, match="could not be read again"):
+    with pytest.raises(CorruptFileError, match="could not be read"):
         recs[-1].frame()
 
 
@@ -221,3 +221,30 @@ def test_reading_messages_directly_is_rosbags_own_reading(tmp_path, survey, fmt,
                 assert (p._data is None) == direct  # (direct: only the head was read)
     # a payload read after its bag's reader closed opens the file again
     assert bytes(lazy[-1][2].read()) == want[-1][2]
+
+
+@pytest.mark.parametrize("codec", ["zstd", "lz4"])
+@pytest.mark.parametrize("where", [0.25, 0.5, 0.75])
+def test_a_corrupt_compressed_chunk_is_a_clear_error_not_wrong_pixels(tmp_path, survey, codec,
+                                                                      where):
+    """A chunk read in part cannot be checked, so every chunk a frame is decoded from is read
+    whole and checked as rosbags checks it (the chunk's CRC, the codec's own checks): 64
+    bytes zeroed in a compressed chunk's data (the chunk ``where`` through the bag) are a
+    clear error, whether the navigation pass, placing or decoding meets them, never frames
+    made of the wrong bytes."""
+    from rosbags.highlevel import AnyReader
+
+    from reefscout.errors import CorruptFileError
+
+    bag = _rechunked(write_bag(survey, tmp_path / "s"), tmp_path / "z", codec, 60_000)
+    with AnyReader([bag]) as reader:
+        chunks = reader.readers[0].storage.storages[0].chunks
+        assert len(chunks) >= 4 and all(c.compression == codec for c in chunks)
+        c = chunks[int(where * len(chunks))]
+        at = c.chunk_start_offset + 9 + 40 + len(c.compression) + c.compressed_size // 2
+    path = next(bag.glob("*.mcap"))
+    data = bytearray(path.read_bytes())
+    data[at:at + 64] = bytes(64)
+    path.write_bytes(bytes(data))
+    with pytest.raises(CorruptFileError, match="corrupt"):
+        list(BagSource(bag))

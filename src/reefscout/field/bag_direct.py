@@ -19,13 +19,15 @@ already reads per topic, so it is read directly only lazily (below).  Several st
 rosbag2's per-message or per-file compression, other codecs, or a ``rosbags`` whose readers
 are laid out otherwise go through :meth:`rosbags.highlevel.AnyReader.messages`.  Every way
 yields the same ``(connection, timestamp_ns, bytes)`` in the same order
-(``tests/test_field_records.py``).  (rosbags checks an MCAP chunk's CRC over the whole chunk;
-a chunk read in part cannot be, so corruption shows as a decompression or record error.)
+(``tests/test_field_records.py``).  rosbags checks an MCAP chunk's CRC over the whole chunk,
+which a chunk read in part cannot be: here placing a frame reads only headers, unchecked, and
+a frame's pixels (:meth:`Payload.read`) come from its chunk read whole and checked (its CRC,
+and the codec's own checks), so a corrupt chunk is an error, never wrong pixels.
 
 With ``lazy=True`` each message comes as a :class:`Payload` instead: on a direct path its
 first bytes (enough for a ``std_msgs/Header``) and where the rest lies in the file, read again
-(and decompressed again) only by :meth:`Payload.read`; otherwise the bytes rosbags read,
-wrapped.  Placing a frame then reads ~4 kB of a 5 MB image and depth pair.  In a SQLite bag,
+(an MCAP or compressed chunk: the chunk, decompressed and checked) only by
+:meth:`Payload.read`; otherwise the bytes rosbags read, wrapped.  Placing a frame then reads ~4 kB of a 5 MB image and depth pair.  In a SQLite bag,
 rosbags' own query (same ``WHERE`` and ``ORDER BY``, so the same order) selects each message's
 row id and length instead of its data, the head is read through SQLite's incremental BLOB I/O
 (the blob's first pages only), and :meth:`Payload.read` selects the row again from a
@@ -41,6 +43,7 @@ import os
 import sqlite3
 import struct
 import threading
+import zlib
 from collections.abc import Iterator, Sequence
 from pathlib import Path
 from typing import Any
@@ -283,7 +286,7 @@ def _ros1_inflated(bag: Any, r1: Any, connmap: dict, entry: Any, codec: str,
     else:
         data = _ChunkPayload(read(pos, min(n, HEAD_BYTES)), path=bag.bio.name,
                              offset=chunk.datapos, size=n)
-        data.at, data.codec, data.zsize = pos, codec, chunk.datasize
+        data.at, data.codec, data.zsize, data.crc = pos, codec, chunk.datasize, 0
     return connmap[header.get_uint32("conn")], entry.time, data
 
 
@@ -339,7 +342,19 @@ def _mcap(st: Any, connections: Sequence[Any], lazy: bool = False
         op, length, cid, _seq, t, _pub = struct.unpack("<BQHIQQ", _read(bio, pos, 31))
         if op != _MCAP_MESSAGE or cid != ch or t != log_time:
             raise OSError(f"no message of channel {ch} at {pos} (corrupt MCAP index?)")
-        yield wanted[ch], log_time, (_payload if lazy else _read)(bio, pos + 31, length - 22)
+        if not lazy:
+            yield wanted[ch], log_time, _read(bio, pos + 31, length - 22)
+            continue
+        n = length - 22
+        p = _ChunkPayload(_read(bio, pos + 31, min(n, HEAD_BYTES)), path=bio.name,
+                          offset=start + _MCAP_CHUNK_RECORDS, size=n)
+        p.at, p.codec, p.zsize, p.crc = off + 31, "", c.compressed_size, _mcap_crc(bio, c)
+        yield wanted[ch], log_time, p
+
+
+def _mcap_crc(bio: Any, c: Any) -> int:
+    """The CRC-32 an MCAP chunk gives for its uncompressed records (0: none)."""
+    return struct.unpack("<I", _read(bio, c.chunk_start_offset + 9 + 24, 4))[0]
 
 
 def _decompressor(codec: str) -> Any:
@@ -399,18 +414,51 @@ class _Inflated:
 
 
 class _ChunkPayload(Payload):
-    """A :class:`Payload` inside a compressed chunk (MCAP or ROS 1): ``size`` bytes at ``at``
-    of the records that the ``zsize`` compressed bytes at ``offset`` of ``path`` decompress
-    to."""
+    """A :class:`Payload` inside a chunk (MCAP, or compressed ROS 1): ``size`` bytes at ``at``
+    of the records that the ``zsize`` bytes at ``offset`` of ``path`` hold (``codec``: as
+    compressed; "" for none).  :meth:`read` takes the whole chunk, checked as rosbags checks
+    it (its ``crc``, where the chunk has one, and the codec's own checks), so no pixel comes
+    from a chunk that fails them; the thread keeps the last chunk it read, as a frame's image
+    and depth usually share one."""
 
-    __slots__ = ("at", "codec", "zsize")
+    __slots__ = ("at", "codec", "crc", "zsize")
 
     def read(self) -> bytes | memoryview:
         if len(self.head) == self.size:
             return self.head
-        with open(self.path, "rb") as f:
-            buf = _Inflated(f, self.offset, self.zsize, self.codec).upto(self.at + self.size)
-        return bytes(buf[self.at:self.at + self.size])
+        recs = _chunk(self.path, self.offset, self.zsize, self.codec, self.crc)
+        if len(recs) < self.at + self.size:
+            raise OSError(f"the chunk at {self.offset} holds {len(recs)} bytes, not "
+                          f"{self.at + self.size}")
+        return memoryview(recs)[self.at:self.at + self.size]
+
+
+def _chunk(path: str, pos: int, zsize: int, codec: str, crc: int) -> bytes:
+    """The records of the chunk of ``zsize`` bytes at ``pos`` of ``path``, decompressed and,
+    with a ``crc``, checked against it (this thread's last one kept)."""
+    try:
+        st = os.stat(path)
+    except OSError as exc:
+        raise OSError(f"the bag's file is gone ({exc})") from None
+    key = (path, pos, zsize, st.st_ino, st.st_size, st.st_mtime_ns)  # (the same file's)
+    last = getattr(_local, "chunk", None)
+    if last is not None and last[0] == key:
+        return last[1]
+    _local.chunk = None
+    with open(path, "rb") as f:
+        data = _read(f, pos, zsize)
+    if codec:
+        d = _decompressor(codec)
+        try:
+            data = d.decompress(data)
+        except Exception as exc:  # zstd.ZstdError, lz4's RuntimeError, bz2's OSError
+            raise OSError(f"the chunk at {pos} does not decompress ({exc})") from None
+        if not d.eof:
+            raise OSError(f"the chunk at {pos} ends early (truncated?)")
+    if crc and zlib.crc32(data) != crc:
+        raise OSError(f"the chunk at {pos} fails its checksum (corrupt)")
+    _local.chunk = (key, data)
+    return data
 
 
 def _inflate(bio: Any, c: Any, mine: list[tuple[int, int, int]], lazy: bool
@@ -419,6 +467,7 @@ def _inflate(bio: Any, c: Any, mine: list[tuple[int, int, int]], lazy: bool
     compressed chunk ``c``: their bytes, or with ``lazy`` :class:`_ChunkPayload` s."""
     pos = c.chunk_start_offset + _MCAP_CHUNK_RECORDS + len(c.compression)
     inf = _Inflated(bio, pos, c.compressed_size, c.compression)
+    crc = _mcap_crc(bio, c) if lazy else 0
     out = {}
     for off, ch, log_time in mine:
         buf = inf.upto(off + 31)
@@ -433,6 +482,6 @@ def _inflate(bio: Any, c: Any, mine: list[tuple[int, int, int]], lazy: bool
         h = min(n, HEAD_BYTES)
         head = bytes(inf.upto(at + h)[at:at + h])
         p = _ChunkPayload(head, path=bio.name, offset=pos, size=n)
-        p.at, p.codec, p.zsize = at, c.compression, c.compressed_size
+        p.at, p.codec, p.zsize, p.crc = at, c.compression, c.compressed_size, crc
         out[off] = p
     return out

@@ -166,9 +166,11 @@ def _header(payload, cdr: bool) -> tuple[float, str]:
         return header_of(payload.read(), cdr)
 
 
-def _guarded(messages: Iterator, path: Path, report: ReadReport) -> Iterator:
-    """``messages`` with a storage error part-way (a truncated recording) turned into a
-    :class:`~reefscout.errors.CorruptFileError` that says how far the bag was read."""
+def _guarded(messages: Iterator, path: Path, report: ReadReport | None = None,
+             what: str = "") -> Iterator:
+    """``messages`` with a storage error part-way (a truncated recording, a chunk that does
+    not decompress) turned into a :class:`~reefscout.errors.CorruptFileError` that says how
+    far the bag was read (``report``'s images) or what was being read (``what``)."""
     it = iter(messages)
     while True:
         try:
@@ -176,9 +178,10 @@ def _guarded(messages: Iterator, path: Path, report: ReadReport) -> Iterator:
         except StopIteration:
             return
         except Exception as exc:
-            raise CorruptFileError(f"bag {path} broke off after {report.images} images "
-                                   f"({exc.__class__.__name__}: {exc}); it is truncated or "
-                                   "corrupt") from None
+            where = (f"broke off after {report.images} images" if report is not None
+                     else f"could not be read ({what})")
+            raise CorruptFileError(f"bag {path} {where} ({exc.__class__.__name__}: {exc}); "
+                                   "it is truncated or corrupt") from None
         yield item
 
 
@@ -264,7 +267,8 @@ class BagSource:
 
     def _first(self, reader, topic: str) -> Any:
         conns = [c for c in reader.connections if c.topic == topic]
-        for conn, _, raw in direct_messages(reader, conns):
+        for conn, _, raw in _guarded(direct_messages(reader, conns), self.path,
+                                     what=f"the first {topic} message"):
             return reader.deserialize(raw, conn.msgtype)
         return None
 
@@ -315,7 +319,8 @@ class BagSource:
         if self.altitude_topic:
             want.add(self.altitude_topic)
         conns = [c for c in reader.connections if c.topic in want]
-        for conn, _, raw in direct_messages(reader, conns):
+        for conn, _, raw in _guarded(direct_messages(reader, conns), self.path,
+                                     what="the navigation: " + ", ".join(sorted(want))):
             msg = reader.deserialize(raw, conn.msgtype)
             if conn.msgtype == TF:
                 for t in msg.transforms:
@@ -558,10 +563,10 @@ class BagSource:
                 camera: CameraModel | None, altitude: float | None) -> Frame:
         try:
             raw = img[0].read(), (depth[0].read() if depth is not None else None)
-        except OSError as exc:  # the bag moved or shrank since it was placed
+        except OSError as exc:  # a chunk that fails its checks, or a bag changed since
             raise CorruptFileError(f"{self.path}: the {self.image_topic} message at {t:.3f} s "
-                                   f"could not be read again ({exc}); was the bag changed "
-                                   "after it was opened?") from None
+                                   f"could not be read ({exc}): the bag is corrupt, or was "
+                                   "changed after it was opened") from None
         try:
             msg = des(raw[0], img[1])
             dmsg = des(raw[1], depth[1]) if depth is not None else None
