@@ -21,17 +21,18 @@ are laid out otherwise go through :meth:`rosbags.highlevel.AnyReader.messages`. 
 yields the same ``(connection, timestamp_ns, bytes)`` in the same order
 (``tests/test_field_records.py``).  rosbags checks an MCAP chunk's CRC over the whole chunk,
 which a chunk read in part cannot be: here placing a frame reads only headers, unchecked, and
-a frame's pixels (:meth:`Payload.read`) come from its chunk read whole and checked (its CRC,
+a frame's pixels (``Payload.read``) come from its chunk read whole and checked (its CRC,
 and the codec's own checks), so a corrupt chunk is an error, never wrong pixels.
 
-With ``lazy=True`` each message comes as a :class:`Payload` instead: on a direct path its
-first bytes (enough for a ``std_msgs/Header``) and where the rest lies in the file, read again
-(an MCAP or compressed chunk: the chunk, decompressed and checked) only by
-:meth:`Payload.read`; otherwise the bytes rosbags read, wrapped.  Placing a frame then reads ~4 kB of a 5 MB image and depth pair.  In a SQLite bag,
-rosbags' own query (same ``WHERE`` and ``ORDER BY``, so the same order) selects each message's
-row id and length instead of its data, the head is read through SQLite's incremental BLOB I/O
-(the blob's first pages only), and :meth:`Payload.read` selects the row again from a
-connection of its own.
+With ``lazy=True`` each message comes as a :class:`~reefscout.field.payload.Payload` instead:
+on a direct path its first bytes (enough for a ``std_msgs/Header``) and where the rest lies
+in the file, read again (an MCAP or compressed chunk: the chunk, decompressed and checked)
+only by :meth:`~reefscout.field.payload.Payload.read`; otherwise the bytes rosbags read,
+wrapped.  Placing a frame then reads ~4 kB of a 5 MB image and depth pair.  In a SQLite bag,
+rosbags' own query (same ``WHERE`` and ``ORDER BY``, so the same order) selects each
+message's row id and length instead of its data, the head is read through SQLite's
+incremental BLOB I/O (the blob's first pages only), and the payload selects the row again
+from a connection of its own.
 """
 
 from __future__ import annotations
@@ -40,82 +41,23 @@ import collections
 import heapq
 import io
 import os
-import sqlite3
 import struct
-import threading
-import zlib
 from collections.abc import Iterator, Sequence
 from pathlib import Path
 from typing import Any
 
-__all__ = ["Payload", "messages"]
+from .payload import (
+    HEAD_BYTES,
+    MCAP_CODECS,
+    ChunkPayload,
+    Inflated,
+    Payload,
+    RowPayload,
+    file_payload,
+    read_exact,
+)
 
-#: bytes of a message read while placing it: a header with a frame_id of up to ~4 kB
-HEAD_BYTES = 4096
-
-
-class Payload:
-    """A serialised message: ``head`` (its first bytes, all of it when short) now, the whole
-    of it from :meth:`read`, which reads ``size`` bytes at ``offset`` of ``path`` again (a
-    file closed meanwhile is reopened) or returns the bytes it was given."""
-
-    __slots__ = ("_data", "head", "offset", "path", "size")
-
-    def __init__(self, head: bytes, *, path: str | None = None, offset: int = 0,
-                 size: int | None = None, data: bytes | None = None) -> None:
-        self.head, self.path, self.offset = head, path, offset
-        self.size = len(head) if size is None else size
-        self._data = data
-
-    @classmethod
-    def of(cls, data: bytes | memoryview) -> Payload:
-        """The payload of bytes already read (kept as they are: no copy)."""
-        return cls(bytes(memoryview(data)[:HEAD_BYTES]), size=len(data), data=data)
-
-    def read(self) -> bytes | memoryview:
-        """The whole message."""
-        if self._data is not None:
-            return self._data
-        if len(self.head) == self.size:
-            return self.head
-        with open(self.path, "rb") as f:
-            data = _read(f, self.offset, self.size)
-        return data
-
-
-class _RowPayload(Payload):
-    """A :class:`Payload` whose rest is the ``data`` of row ``offset`` of a ROS 2 SQLite
-    bag's ``messages`` table at ``path``, read through a read-only connection of the calling
-    thread's own (the reader's belongs to its thread, and may be closed by now)."""
-
-    __slots__ = ()
-
-    def read(self) -> bytes | memoryview:
-        if len(self.head) == self.size:
-            return self.head
-        try:
-            with _connection(self.path).blobopen("messages", "data", self.offset,
-                                                 readonly=True) as blob:
-                if len(blob) != self.size:
-                    raise OSError(f"message row {self.offset} changed size")
-                return blob.read()
-        except sqlite3.Error as exc:
-            raise OSError(f"SQLite: {exc}") from None
-
-
-_local = threading.local()
-
-
-def _connection(path: str) -> sqlite3.Connection:
-    """This thread's read-only connection to the SQLite file ``path``, opened once, as
-    rosbags opens it (``immutable``: the file alone, so the rows it listed, whatever a
-    write-ahead log beside it holds)."""
-    conns = _local.__dict__.setdefault("conns", {})
-    if path not in conns:
-        conns[path] = sqlite3.connect(f"{Path(path).as_uri()}?immutable=1", uri=True,
-                                      check_same_thread=False)
-    return conns[path]
-
+__all__ = ["HEAD_BYTES", "Payload", "messages"]
 
 _MCAP_MESSAGE, _MCAP_MESSAGE_INDEX = 0x05, 0x07
 _MCAP_CHUNK_RECORDS = 9 + 40  # opcode, length, 3 x u64 + u32 + the compression's u32 length
@@ -207,13 +149,7 @@ def _sqlite(st: Any, connections: Sequence[Any]) -> Iterator[tuple[Any, int, Pay
             head = blob.read(min(n, HEAD_BYTES))
         finally:
             blob.close()
-        yield wanted[cid], t, _RowPayload(head, path=path, offset=rowid, size=n)
-
-
-def _payload(bio: Any, pos: int, n: int) -> Payload:
-    """A :class:`Payload` for the ``n`` bytes at ``pos`` of the file ``bio``: their first
-    :data:`HEAD_BYTES` read, the rest left where it is."""
-    return Payload(_read(bio, pos, min(n, HEAD_BYTES)), path=bio.name, offset=pos, size=n)
+        yield wanted[cid], t, RowPayload(head, path=path, offset=rowid, size=n)
 
 
 def _ros1_codec(r1: Any, chunk: Any) -> str | None:
@@ -233,7 +169,7 @@ def _ros1(bag: Any, r1: Any, connections: Sequence[Any], lazy: bool = False
     if any(codecs.values()):  # compressed chunks: each decompressed once, as far as asked
         entries = list(entries)
         left = collections.Counter(e.chunk_pos for e in entries)
-    inflated: dict[int, _Inflated] = {}
+    inflated: dict[int, Inflated] = {}
     for entry in entries:
         codec = codecs[entry.chunk_pos]
         if codec:
@@ -252,7 +188,7 @@ def _ros1(bag: Any, r1: Any, connections: Sequence[Any], lazy: bool = False
         if op != r1.RecordType.MSGDATA:
             raise r1.ReaderError("Expected to find message data.")
         n = r1.read_uint32(bio)
-        data = _payload(bio, bio.tell(), n) if lazy else r1.read_bytes(bio, n)
+        data = file_payload(bio, bio.tell(), n) if lazy else r1.read_bytes(bio, n)
         yield connmap[header.get_uint32("conn")], entry.time, data
 
 
@@ -263,7 +199,7 @@ def _ros1_inflated(bag: Any, r1: Any, connmap: dict, entry: Any, codec: str,
     chunk = bag.chunks[entry.chunk_pos]
     inf = inflated.get(entry.chunk_pos)
     if inf is None:
-        inf = inflated[entry.chunk_pos] = _Inflated(bag.bio, chunk.datapos, chunk.datasize,
+        inf = inflated[entry.chunk_pos] = Inflated(bag.bio, chunk.datapos, chunk.datasize,
                                                     codec)
 
     def read(pos: int, n: int) -> bytes:
@@ -284,18 +220,10 @@ def _ros1_inflated(bag: Any, r1: Any, connmap: dict, entry: Any, codec: str,
     if not lazy:
         data = read(pos, n)
     else:
-        data = _ChunkPayload(read(pos, min(n, HEAD_BYTES)), path=bag.bio.name,
-                             offset=chunk.datapos, size=n)
-        data.at, data.codec, data.zsize, data.crc = pos, codec, chunk.datasize, 0
+        data = ChunkPayload(read(pos, min(n, HEAD_BYTES)), path=bag.bio.name,
+                            offset=chunk.datapos, size=n, at=pos, zsize=chunk.datasize,
+                            codec=codec)  # (ROS 1 chunks have no CRC)
     return connmap[header.get_uint32("conn")], entry.time, data
-
-
-def _read(bio: Any, pos: int, n: int) -> bytes:
-    _ = bio.seek(pos)
-    b = bio.read(n)
-    if len(b) != n:
-        raise OSError(f"the file ends at {pos + len(b)} inside a record (truncated?)")
-    return b
 
 
 def _mcap(st: Any, connections: Sequence[Any], lazy: bool = False
@@ -315,10 +243,10 @@ def _mcap(st: Any, connections: Sequence[Any], lazy: bool = False
             at = c.message_index_offsets.get(ch)
             if at is None or not c.channel_count.get(ch, 0):
                 continue
-            op, _length, cid, size = struct.unpack("<BQHI", _read(bio, at, 15))
+            op, _length, cid, size = struct.unpack("<BQHI", read_exact(bio, at, 15))
             if op != _MCAP_MESSAGE_INDEX or cid != ch:
                 raise OSError(f"no message index for channel {ch} at {at} (corrupt MCAP?)")
-            pairs = struct.unpack(f"<{size // 8}Q", _read(bio, at + 15, size))
+            pairs = struct.unpack(f"<{size // 8}Q", read_exact(bio, at + 15, size))
             entries += [(pairs[i], c.chunk_start_offset, pairs[i + 1], ch)
                         for i in range(0, len(pairs), 2)]
     entries.sort()
@@ -339,134 +267,30 @@ def _mcap(st: Any, connections: Sequence[Any], lazy: bool = False
             yield wanted[ch], log_time, data
             continue
         pos = start + _MCAP_CHUNK_RECORDS + off
-        op, length, cid, _seq, t, _pub = struct.unpack("<BQHIQQ", _read(bio, pos, 31))
+        op, length, cid, _seq, t, _pub = struct.unpack("<BQHIQQ", read_exact(bio, pos, 31))
         if op != _MCAP_MESSAGE or cid != ch or t != log_time:
             raise OSError(f"no message of channel {ch} at {pos} (corrupt MCAP index?)")
         if not lazy:
-            yield wanted[ch], log_time, _read(bio, pos + 31, length - 22)
+            yield wanted[ch], log_time, read_exact(bio, pos + 31, length - 22)
             continue
         n = length - 22
-        p = _ChunkPayload(_read(bio, pos + 31, min(n, HEAD_BYTES)), path=bio.name,
-                          offset=start + _MCAP_CHUNK_RECORDS, size=n)
-        p.at, p.codec, p.zsize, p.crc = off + 31, "", c.compressed_size, _mcap_crc(bio, c)
-        yield wanted[ch], log_time, p
+        yield wanted[ch], log_time, ChunkPayload(
+            read_exact(bio, pos + 31, min(n, HEAD_BYTES)), path=bio.name,
+            offset=start + _MCAP_CHUNK_RECORDS, size=n, at=off + 31, zsize=c.compressed_size,
+            crc=_mcap_crc(bio, c))
 
 
 def _mcap_crc(bio: Any, c: Any) -> int:
     """The CRC-32 an MCAP chunk gives for its uncompressed records (0: none)."""
-    return struct.unpack("<I", _read(bio, c.chunk_start_offset + 9 + 24, 4))[0]
-
-
-def _decompressor(codec: str) -> Any:
-    """A streaming decompressor (``decompress(data, max_length)``, ``needs_input``, ``eof``)
-    for a chunk compression (MCAP: zstd, lz4; ROS 1: bz2, lz4), from the libraries rosbags
-    reads them with."""
-    if codec == "zstd":
-        try:
-            from compression import zstd  # Python >= 3.14
-        except ImportError:
-            from backports import zstd
-        return zstd.ZstdDecompressor()
-    if codec == "lz4":
-        import lz4.frame
-
-        return lz4.frame.LZ4FrameDecompressor()
-    if codec == "bz2":
-        import bz2
-
-        return bz2.BZ2Decompressor()
-    raise OSError(f"unsupported chunk compression {codec!r}")
-
-
-#: the chunk compressions read directly (others go through rosbags)
-MCAP_CODECS = ("", "zstd", "lz4")
-
-
-class _Inflated:
-    """The records of the compressed chunk of ``size`` bytes at ``pos`` of the file ``bio``,
-    decompressed only as far as :meth:`upto` has asked, from only as much of the file as
-    that needs (read :data:`PIECE` bytes at a time)."""
-
-    PIECE = 1 << 18
-
-    def __init__(self, bio: Any, pos: int, size: int, codec: str) -> None:
-        self._d, self.buf = _decompressor(codec), bytearray()
-        self._bio, self._pos, self._end = bio, pos, pos + size
-
-    def upto(self, n: int) -> bytearray:
-        """The records' first ``n`` bytes (at least), decompressed."""
-        d = self._d
-        while len(self.buf) < n:
-            if d.eof:
-                raise OSError(f"a compressed chunk holds {len(self.buf)} bytes, not {n}")
-            data = b""
-            if d.needs_input:
-                if self._pos >= self._end:
-                    raise OSError("a compressed chunk ends early (truncated?)")
-                k = min(self.PIECE, self._end - self._pos)
-                data = _read(self._bio, self._pos, k)
-                self._pos += k
-            try:
-                self.buf += d.decompress(data, max_length=n - len(self.buf))
-            except Exception as exc:  # zstd.ZstdError, lz4's RuntimeError: corrupt data
-                raise OSError(f"a compressed chunk does not decompress ({exc})") from None
-        return self.buf
-
-
-class _ChunkPayload(Payload):
-    """A :class:`Payload` inside a chunk (MCAP, or compressed ROS 1): ``size`` bytes at ``at``
-    of the records that the ``zsize`` bytes at ``offset`` of ``path`` hold (``codec``: as
-    compressed; "" for none).  :meth:`read` takes the whole chunk, checked as rosbags checks
-    it (its ``crc``, where the chunk has one, and the codec's own checks), so no pixel comes
-    from a chunk that fails them; the thread keeps the last chunk it read, as a frame's image
-    and depth usually share one."""
-
-    __slots__ = ("at", "codec", "crc", "zsize")
-
-    def read(self) -> bytes | memoryview:
-        if len(self.head) == self.size:
-            return self.head
-        recs = _chunk(self.path, self.offset, self.zsize, self.codec, self.crc)
-        if len(recs) < self.at + self.size:
-            raise OSError(f"the chunk at {self.offset} holds {len(recs)} bytes, not "
-                          f"{self.at + self.size}")
-        return memoryview(recs)[self.at:self.at + self.size]
-
-
-def _chunk(path: str, pos: int, zsize: int, codec: str, crc: int) -> bytes:
-    """The records of the chunk of ``zsize`` bytes at ``pos`` of ``path``, decompressed and,
-    with a ``crc``, checked against it (this thread's last one kept)."""
-    try:
-        st = os.stat(path)
-    except OSError as exc:
-        raise OSError(f"the bag's file is gone ({exc})") from None
-    key = (path, pos, zsize, st.st_ino, st.st_size, st.st_mtime_ns)  # (the same file's)
-    last = getattr(_local, "chunk", None)
-    if last is not None and last[0] == key:
-        return last[1]
-    _local.chunk = None
-    with open(path, "rb") as f:
-        data = _read(f, pos, zsize)
-    if codec:
-        d = _decompressor(codec)
-        try:
-            data = d.decompress(data)
-        except Exception as exc:  # zstd.ZstdError, lz4's RuntimeError, bz2's OSError
-            raise OSError(f"the chunk at {pos} does not decompress ({exc})") from None
-        if not d.eof:
-            raise OSError(f"the chunk at {pos} ends early (truncated?)")
-    if crc and zlib.crc32(data) != crc:
-        raise OSError(f"the chunk at {pos} fails its checksum (corrupt)")
-    _local.chunk = (key, data)
-    return data
+    return struct.unpack("<I", read_exact(bio, c.chunk_start_offset + 9 + 24, 4))[0]
 
 
 def _inflate(bio: Any, c: Any, mine: list[tuple[int, int, int]], lazy: bool
              ) -> dict[int, Any]:
     """The messages at offsets ``mine`` (``(offset, channel, log time)``, ascending) of the
-    compressed chunk ``c``: their bytes, or with ``lazy`` :class:`_ChunkPayload` s."""
+    compressed chunk ``c``: their bytes, or with ``lazy`` :class:`ChunkPayload` s."""
     pos = c.chunk_start_offset + _MCAP_CHUNK_RECORDS + len(c.compression)
-    inf = _Inflated(bio, pos, c.compressed_size, c.compression)
+    inf = Inflated(bio, pos, c.compressed_size, c.compression)
     crc = _mcap_crc(bio, c) if lazy else 0
     out = {}
     for off, ch, log_time in mine:
@@ -481,7 +305,6 @@ def _inflate(bio: Any, c: Any, mine: list[tuple[int, int, int]], lazy: bool
             continue
         h = min(n, HEAD_BYTES)
         head = bytes(inf.upto(at + h)[at:at + h])
-        p = _ChunkPayload(head, path=bio.name, offset=pos, size=n)
-        p.at, p.codec, p.zsize, p.crc = at, c.compression, c.compressed_size, crc
-        out[off] = p
+        out[off] = ChunkPayload(head, path=bio.name, offset=pos, size=n, at=at,
+                                zsize=c.compressed_size, codec=c.compression, crc=crc)
     return out
