@@ -5,6 +5,8 @@ for byte, the frame iterating the source gives."""
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 from hypothesis import given, settings
@@ -248,3 +250,56 @@ def test_a_corrupt_compressed_chunk_is_a_clear_error_not_wrong_pixels(tmp_path, 
     path.write_bytes(bytes(data))
     with pytest.raises(CorruptFileError, match="corrupt"):
         list(BagSource(bag))
+
+
+@pytest.mark.parametrize("storage", ["mcap", "sqlite3"])
+def test_a_bag_compressed_file_by_file_is_decompressed_once(tmp_path, survey, storage,
+                                                            monkeypatch):
+    """rosbag2's file compression (``dive_0.mcap.zstd``): rosbags decompresses the bag at
+    every opening, a source opens it once per pass; now it is decompressed once per source,
+    reads to the frames of the bag it was made from, and its temporary copy goes with the
+    source and its records."""
+    import gc
+
+    from backports import zstd
+    from rosbags.rosbag2 import CompressionFormat, CompressionMode, Reader, StoragePlugin, Writer
+
+    plain = write_bag(survey, tmp_path / "s", format="ros2-db3" if storage == "sqlite3"
+                      else "ros2-mcap")
+    fz = tmp_path / "fz"
+    with Reader(plain) as r:
+        w = Writer(fz, version=9, storage_plugin=StoragePlugin[storage.upper()])
+        w.set_compression(CompressionMode.FILE, CompressionFormat.ZSTD)
+        with w:
+            conns = {c.id: w.add_connection(c.topic, c.msgtype, typestore=None,
+                                            msgdef=c.msgdef.data, rihs01=c.digest)
+                     for c in r.connections}
+            for c, t, raw in r.messages():
+                w.write(conns[c.id], t, raw)
+    assert [p.suffix for p in fz.iterdir() if p.name != "metadata.yaml"] == [".zstd"]
+    opened = []
+    real_open = zstd.open
+    monkeypatch.setattr(zstd, "open", lambda *a, **k: opened.append(1) or real_open(*a, **k))
+    src = BagSource(fz)
+    recs = list(src.records())
+    got = [r.frame() for r in recs]
+    assert len(list(src.records())) == len(recs)
+    assert len(opened) == 1  # rosbags alone: once per opening, three here
+    want = list(BagSource(plain))
+    assert len(got) == len(want) == len(survey)
+    for a, b in zip(got, want, strict=True):
+        assert np.array_equal(a.image, b.image) and np.array_equal(a.range_m, b.range_m)
+        assert np.array_equal(a.pose.rotation, b.pose.rotation)
+        assert np.array_equal(a.pose.translation, b.pose.translation)
+    unpacked = Path(src._unpacked.name)
+    assert unpacked.is_dir()
+    del src, recs, got
+    gc.collect()
+    assert not unpacked.exists()
+    # cut short, it is a clear error, not a traceback from the decompressor
+    from reefscout.errors import CorruptFileError
+
+    z = next(fz.glob("*.zstd"))
+    z.write_bytes(z.read_bytes()[: z.stat().st_size // 2])
+    with pytest.raises(CorruptFileError, match="could not be decompressed"):
+        BagSource(fz)

@@ -50,6 +50,7 @@ from .ros_images import (
     header_of,
     is_depth_encoding,
 )
+from .unpack import unpacked_bag
 
 __all__ = ["BagSource", "ReadReport", "open_bag"]
 
@@ -224,7 +225,10 @@ class BagSource:
         self.camera_frame = camera_frame
         self.geo = GeoFrame.local()
         self.report = ReadReport()
-        with open_bag(self.path) as reader:
+        # a bag compressed file by file: decompressed once, here, not at every opening
+        self._unpacked = unpacked_bag(self.path)
+        self._bag_path = Path(self._unpacked.name) if self._unpacked else self.path
+        with open_bag(self._bag_path) as reader:
             self.topic_types = {c.topic: c.msgtype for c in reader.connections}
             self.topic_counts = {t: i.msgcount for t, i in reader.topics.items()}
             self.image_topic = self._choose(image_topic, (IMAGE, COMPRESSED), "image",
@@ -418,7 +422,7 @@ class BagSource:
     # -- frames -------------------------------------------------------------------------------
     def info(self) -> dict[str, Any]:
         """Topics, counts, rates and the time span (for ``reefscout survey info``)."""
-        with open_bag(self.path) as reader:
+        with open_bag(self._bag_path) as reader:
             span = (reader.start_time * 1e-9, reader.end_time * 1e-9)
         topics = {}
         for t, ty in sorted(self.topic_types.items()):
@@ -468,7 +472,7 @@ class BagSource:
         decodes them in :meth:`~reefscout.field.records.FrameRecord.frame`.  Only the image
         and depth topics are read, and of each message only its header."""
         self.report = ReadReport(notes=list(self.report.notes))
-        with open_bag(self.path) as reader:
+        with open_bag(self._bag_path) as reader:
             topics = {self.image_topic, self.depth_topic} - {None}
             conns = [c for c in reader.connections if c.topic in topics]
             cdr = bool(reader.is2)
