@@ -303,3 +303,76 @@ def test_a_bag_compressed_file_by_file_is_decompressed_once(tmp_path, survey, st
     z.write_bytes(z.read_bytes()[: z.stat().st_size // 2])
     with pytest.raises(CorruptFileError, match="could not be decompressed"):
         BagSource(fz)
+
+
+def _split_bag(bag, out, storage: str):
+    """The ROS 2 bag ``bag`` rewritten as one bag of two storage files (``ros2 bag record
+    --max-bag-size``): its first messages in the first, the rest in the second, and one
+    ``metadata.yaml`` listing both, as rosbag2 writes it."""
+    from rosbags.rosbag2 import Reader, StoragePlugin, Writer
+    from ruamel.yaml import YAML
+
+    yaml = YAML(typ="safe")
+    with Reader(bag) as r:
+        msgs = list(r.messages())
+        conns = list(r.connections)
+    half = len(msgs) // 2
+    out.mkdir()
+    docs, names = [], []
+    for i, part in enumerate((msgs[:half], msgs[half:])):
+        tmp = out.parent / f"{out.name}.part{i}"
+        w = Writer(tmp, version=9, storage_plugin=StoragePlugin[storage.upper()])
+        with w:
+            ids = {c.id: w.add_connection(c.topic, c.msgtype, typestore=None,
+                                          msgdef=c.msgdef.data, rihs01=c.digest)
+                   for c in conns}
+            for c, t, raw in part:
+                w.write(ids[c.id], t, raw)
+        (f,) = [p for p in tmp.iterdir() if p.name != "metadata.yaml"]
+        names.append(f"{out.name}_{i}{f.suffix}")
+        f.rename(out / names[-1])
+        docs.append(yaml.load((tmp / "metadata.yaml").read_text()))
+    info, second = (d["rosbag2_bagfile_information"] for d in docs)
+    end = max(x["starting_time"]["nanoseconds_since_epoch"] + x["duration"]["nanoseconds"]
+              for x in (info, second))
+    info["duration"]["nanoseconds"] = end - info["starting_time"]["nanoseconds_since_epoch"]
+    info["message_count"] += second["message_count"]
+    info["relative_file_paths"] = names
+    info["files"] = [dict(f, path=n) for f, n in zip(info["files"] + second["files"], names,
+                                                      strict=True)]
+    for a, b in zip(info["topics_with_message_count"], second["topics_with_message_count"],
+                    strict=True):
+        assert a["topic_metadata"]["name"] == b["topic_metadata"]["name"]
+        a["message_count"] += b["message_count"]
+    with open(out / "metadata.yaml", "w") as f:
+        yaml.dump(docs[0], f)
+    return out
+
+
+@pytest.mark.parametrize("storage", ["mcap", "sqlite3"])
+def test_a_bag_split_into_files_is_read_directly_file_after_file(tmp_path, survey, storage):
+    """A long dive is recorded as several storage files (``--max-bag-size``): they are read
+    directly, one after the other as rosbags reads them (its bytes, its order), and the
+    frames are those of the bag in one file."""
+    from rosbags.highlevel import AnyReader
+
+    from reefscout.field import bag_direct
+
+    one = write_bag(survey, tmp_path / "s", format="ros2-db3" if storage == "sqlite3"
+                    else "ros2-mcap")
+    split = _split_bag(one, tmp_path / "split", storage)
+    with AnyReader([split]) as reader:
+        assert len(reader.readers[0].storage.storages) == 2
+        plan = bag_direct._plan(reader)
+        assert plan is not None and len(plan[1]) == 2
+        conns = list(reader.connections)
+        want = [(c.topic, t, bytes(d)) for c, t, d in reader.messages(connections=conns)]
+        for lazy in (False, True):
+            got = [(c.topic, t, bytes(p.read() if lazy else p))
+                   for c, t, p in bag_direct.messages(reader, conns, lazy=lazy)]
+            assert got == want
+    a, b = list(BagSource(split)), list(BagSource(one))
+    assert len(a) == len(b) == len(survey)
+    for x, y in zip(a, b, strict=True):
+        assert np.array_equal(x.image, y.image) and np.array_equal(x.range_m, y.range_m)
+        assert x.timestamp_s == y.timestamp_s

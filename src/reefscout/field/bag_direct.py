@@ -15,9 +15,11 @@ index:
 In an uncompressed chunk that offset is a place in the file.  A compressed chunk (ROS 1: bz2,
 lz4; MCAP: zstd, lz4) is decompressed as a stream, once per pass and only as far as the last
 message asked of it ends, from only as much of the file as that needs.  A ROS 2 SQLite bag
-already reads per topic, so it is read directly only lazily (below).  Several storage files,
-rosbag2's per-message or per-file compression, other codecs, or a ``rosbags`` whose readers
-are laid out otherwise go through :meth:`rosbags.highlevel.AnyReader.messages`.  Every way
+already reads per topic, so it is read directly only lazily (below).  A ROS 2 bag split into
+several storage files is read file after file, as rosbags reads it.  rosbag2's per-message
+compression, other codecs, several bags in one reader, or a ``rosbags`` whose readers are
+laid out otherwise go through :meth:`rosbags.highlevel.AnyReader.messages` (a bag compressed
+file by file is decompressed once beforehand: :mod:`reefscout.field.unpack`).  Every way
 yields the same ``(connection, timestamp_ns, bytes)`` in the same order
 (``tests/test_field_records.py``).  rosbags checks an MCAP chunk's CRC over the whole chunk,
 which a chunk read in part cannot be: here placing a frame reads only headers, unchecked, and
@@ -64,7 +66,9 @@ _MCAP_CHUNK_RECORDS = 9 + 40  # opcode, length, 3 x u64 + u32 + the compression'
 
 
 def _plan(reader: Any) -> tuple[str, Any, Any] | None:
-    """``(kind, storage, module)`` where a direct path applies, else ``None``."""
+    """``(kind, bag or storages, module)`` where a direct path applies, else ``None``; a ROS 2
+    bag's storages are a list (a bag split into several files: rosbags reads them one after
+    the other, each in time order, and so does :func:`messages`)."""
     try:
         if len(reader.readers) != 1:
             return None
@@ -82,21 +86,21 @@ def _plan(reader: Any) -> tuple[str, Any, Any] | None:
         bag = reader.readers[0]
         if bag.compression_mode not in ("", "none", None):
             return None
-        storages = getattr(bag.storage, "storages", [bag.storage])
-        if len(storages) != 1:
+        storages = list(getattr(bag.storage, "storages", [bag.storage]))
+        if not storages:
             return None
-        st = storages[0]
-        if isinstance(st, sq.Sqlite3Reader):
-            if st.dbconn is None or not isinstance(st.path, Path):
+        if all(isinstance(st, sq.Sqlite3Reader) for st in storages):
+            if any(st.dbconn is None or not isinstance(st.path, Path) for st in storages):
                 return None
-            st.dbconn.blob_open  # noqa: B018
-            return "sqlite", st, sq
-        if not isinstance(st, sm.McapReader):
+            for st in storages:
+                st.dbconn.blob_open  # noqa: B018
+            return "sqlite", storages, sq
+        if not all(isinstance(st, sm.McapReader) for st in storages):
             return None
-        if st.bio is None or not st.chunks or any(c.compression not in MCAP_CODECS
-                                                  for c in st.chunks):
+        if any(st.bio is None or not st.chunks or any(c.compression not in MCAP_CODECS
+                                                      for c in st.chunks) for st in storages):
             return None
-        return "mcap", st, sm
+        return "mcap", storages, sm
     except (ImportError, AttributeError, KeyError, TypeError):  # another rosbags layout
         return None
 
@@ -112,10 +116,10 @@ def messages(reader: Any, connections: Sequence[Any], *, lazy: bool = False
             yield conn, t, Payload.of(raw) if lazy else raw
     elif plan[0] == "ros1":
         yield from _ros1(plan[1], plan[2], connections, lazy)
-    elif plan[0] == "sqlite":
-        yield from _sqlite(plan[1], connections)
     else:
-        yield from _mcap(plan[1], connections, lazy)
+        for st in plan[1]:  # one storage file after the other, as rosbags reads them
+            yield from (_sqlite(st, connections) if plan[0] == "sqlite"
+                        else _mcap(st, connections, lazy))
 
 
 def _matched(storage_connections: Sequence[Any], connections: Sequence[Any]) -> dict[int, Any]:
