@@ -259,6 +259,7 @@ def _mcap(st: Any, connections: Sequence[Any], lazy: bool = False
         if chunks[start].compression:
             mine.setdefault(start, []).append((off, ch, t))
     inflated: dict[int, dict[int, Any]] = {}  # chunk start -> {offset: message}
+    crcs: dict[int, int] = {}  # chunk start -> its CRC (lazy, uncompressed chunks)
     for log_time, start, off, ch in entries:
         c = chunks[start]
         if c.compression:
@@ -278,10 +279,12 @@ def _mcap(st: Any, connections: Sequence[Any], lazy: bool = False
             yield wanted[ch], log_time, read_exact(bio, pos + 31, length - 22)
             continue
         n = length - 22
+        if start not in crcs:
+            crcs[start] = _mcap_crc(bio, c)
         yield wanted[ch], log_time, ChunkPayload(
             read_exact(bio, pos + 31, min(n, HEAD_BYTES)), path=bio.name,
             offset=start + _MCAP_CHUNK_RECORDS, size=n, at=off + 31, zsize=c.compressed_size,
-            crc=_mcap_crc(bio, c))
+            crc=crcs[start])
 
 
 def _mcap_crc(bio: Any, c: Any) -> int:
