@@ -376,3 +376,47 @@ def test_a_bag_split_into_files_is_read_directly_file_after_file(tmp_path, surve
     for x, y in zip(a, b, strict=True):
         assert np.array_equal(x.image, y.image) and np.array_equal(x.range_m, y.range_m)
         assert x.timestamp_s == y.timestamp_s
+
+
+def test_a_ros1_recording_split_into_bags_is_one_source(tmp_path, survey):
+    """``rosbag record --split`` leaves ``dive_0.bag``, ``dive_1.bag``, ...: their folder is
+    one survey, read directly bag by bag and merged by time as rosbags' ``AnyReader`` merges
+    them (its bytes, its order), to the frames of the recording in one bag."""
+    from rosbags.highlevel import AnyReader
+    from rosbags.rosbag1 import Reader, Writer
+
+    from reefscout.field import bag_direct
+    from reefscout.field.sources import is_bag, open_survey
+
+    one = write_bag(survey, tmp_path / "one.bag", format="ros1")
+    folder = tmp_path / "dive"
+    folder.mkdir()
+    with Reader(one) as r:
+        msgs = list(r.messages())
+        conns = list(r.connections)
+    half = len(msgs) // 2
+    for i, part in enumerate((msgs[:half], msgs[half:])):
+        w = Writer(folder / f"dive_{i}.bag")
+        with w:
+            ids = {c.id: w.add_connection(c.topic, c.msgtype, msgdef=c.msgdef.data,
+                                          md5sum=c.digest) for c in conns}
+            for c, t, raw in part:
+                w.write(ids[c.id], t, raw)
+    assert is_bag(folder)
+    paths = sorted(folder.glob("*.bag"))
+    with AnyReader(paths) as reader:
+        plan = bag_direct._plan(reader)
+        assert plan is not None and len(plan[1]) == 2
+        topics = sorted({c.topic for c in reader.connections})
+        for chosen in ([topics[0]], topics):
+            cs = [c for c in reader.connections if c.topic in chosen]
+            want = [(c.topic, t, bytes(d)) for c, t, d in reader.messages(connections=cs)]
+            for lazy in (False, True):
+                got = [(c.topic, t, bytes(p.read() if lazy else p))
+                       for c, t, p in bag_direct.messages(reader, cs, lazy=lazy)]
+                assert got == want and len(got) > 0
+    a, b = list(open_survey(folder)), list(BagSource(one))
+    assert len(a) == len(b) == len(survey)
+    for x, y in zip(a, b, strict=True):
+        assert np.array_equal(x.image, y.image) and np.array_equal(x.range_m, y.range_m)
+        assert x.timestamp_s == y.timestamp_s

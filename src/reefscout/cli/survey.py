@@ -14,8 +14,8 @@ from ._common import ENCODING_HELP, console, parse_one, parse_origin, progress_b
 survey_app = typer.Typer(help="Your own survey: ROS 1/2 bags, or an image folder with a "
                          "navigation CSV.", no_args_is_help=True)
 
-SOURCE_HELP = ("A ROS 1 .bag, a ROS 2 bag folder (.db3 or .mcap storage), or an image folder "
-               "(with --nav).")
+SOURCE_HELP = ("A ROS 1 .bag (or the folder of a recording split into several .bag files), a "
+               "ROS 2 bag folder (.db3 or .mcap storage), or an image folder (with --nav).")
 
 
 def _columns(items: list[str] | None) -> dict[str, str] | None:

@@ -42,6 +42,7 @@ from __future__ import annotations
 import collections
 import heapq
 import io
+import itertools
 import os
 import struct
 from collections.abc import Iterator, Sequence
@@ -65,21 +66,24 @@ _MCAP_MESSAGE, _MCAP_MESSAGE_INDEX = 0x05, 0x07
 _MCAP_CHUNK_RECORDS = 9 + 40  # opcode, length, 3 x u64 + u32 + the compression's u32 length
 
 
-def _plan(reader: Any) -> tuple[str, Any, Any] | None:
-    """``(kind, bag or storages, module)`` where a direct path applies, else ``None``; a ROS 2
-    bag's storages are a list (a bag split into several files: rosbags reads them one after
-    the other, each in time order, and so does :func:`messages`)."""
+def _plan(reader: Any) -> tuple[str, list, Any] | None:
+    """``(kind, bags or storages, module)`` where a direct path applies, else ``None``.
+    ROS 1: the reader's bags (several for a split recording: rosbags merges them by time, and
+    so does :func:`messages`); ROS 2: the bag's storage files (a bag split into several:
+    rosbags reads them one after the other, each in time order, and so does
+    :func:`messages`)."""
     try:
-        if len(reader.readers) != 1:
-            return None
         if not reader.is2:
             from rosbags.rosbag1 import reader as r1
 
-            bag = reader.readers[0]
-            if bag.bio is None or any(_ros1_codec(r1, c) is None for c in bag.chunks.values()):
+            if not reader.readers or any(
+                    bag.bio is None or any(_ros1_codec(r1, c) is None for c in bag.chunks.values())
+                    for bag in reader.readers):
                 return None
             r1.Header, r1.RecordType.MSGDATA, r1.read_uint32, r1.read_bytes, r1.ReaderError  # noqa: B018
-            return "ros1", bag, r1
+            return "ros1", list(reader.readers), r1
+        if len(reader.readers) != 1:
+            return None
         from rosbags.rosbag2 import storage_mcap as sm
         from rosbags.rosbag2 import storage_sqlite3 as sq
 
@@ -114,8 +118,11 @@ def messages(reader: Any, connections: Sequence[Any], *, lazy: bool = False
     if plan is None or (plan[0] == "sqlite" and not lazy):
         for conn, t, raw in reader.messages(connections=connections):
             yield conn, t, Payload.of(raw) if lazy else raw
-    elif plan[0] == "ros1":
-        yield from _ros1(plan[1], plan[2], connections, lazy)
+    elif plan[0] == "ros1":  # several bags (a split recording) merged as AnyReader does
+        by_bag = itertools.groupby(sorted(connections, key=lambda c: id(c.owner)),
+                                   key=lambda c: c.owner)
+        yield from heapq.merge(*(_ros1(bag, plan[2], list(conns), lazy)
+                                 for bag, conns in by_bag), key=lambda m: m[1])
     else:
         for st in plan[1]:  # one storage file after the other, as rosbags reads them
             yield from (_sqlite(st, connections) if plan[0] == "sqlite"

@@ -52,7 +52,7 @@ from .ros_images import (
 )
 from .unpack import unpacked_bag
 
-__all__ = ["BagSource", "ReadReport", "open_bag"]
+__all__ = ["BagSource", "ReadReport", "open_bag", "split_bag_files"]
 
 IMAGE = "sensor_msgs/msg/Image"
 COMPRESSED = "sensor_msgs/msg/CompressedImage"
@@ -128,10 +128,22 @@ def _as_pose(pos: np.ndarray, q: np.ndarray) -> Pose:
     return Pose(u @ vt, pos)
 
 
+def split_bag_files(path: str | Path) -> list[Path]:
+    """The ROS 1 ``.bag`` files of a folder that holds a recording split into several
+    (``rosbag record --split``: ``dive_0.bag``, ``dive_1.bag``, ...), in name order; empty for
+    any other path (a ROS 2 bag folder has a ``metadata.yaml``)."""
+    p = Path(path)
+    if not p.is_dir() or (p / "metadata.yaml").exists():
+        return []
+    return sorted(f for f in p.iterdir() if f.suffix.lower() == ".bag" and f.is_file())
+
+
 @contextmanager
 def open_bag(path: str | Path) -> Iterator[Any]:
     """``with open_bag(path) as reader``: an open :class:`rosbags.highlevel.AnyReader`, with
-    clear errors for a missing, truncated or corrupt bag."""
+    clear errors for a missing, truncated or corrupt bag.  ``path``: a ROS 1 ``.bag``, a ROS 2
+    bag folder, or a folder of the ROS 1 bags of one split recording (read as one bag, their
+    messages merged in time order)."""
     from rosbags.highlevel import AnyReader, AnyReaderError
 
     p = Path(path)
@@ -143,9 +155,11 @@ def open_bag(path: str | Path) -> Iterator[Any]:
     if p.is_file() and p.suffix.lower() != ".bag":
         raise InputError(f"{p} is not a ROS 1 .bag file; a ROS 2 bag is the folder holding "
                          "metadata.yaml and the .db3/.mcap storage")
-    if p.is_file() and p.stat().st_size == 0:
-        raise CorruptFileError(f"bag {p} is empty")
-    reader = AnyReader([p])
+    paths = split_bag_files(p) or [p]
+    for f in paths:
+        if f.is_file() and f.stat().st_size == 0:
+            raise CorruptFileError(f"bag {f} is empty")
+    reader = AnyReader(paths)
     try:
         reader.open()
     except (AnyReaderError, Exception) as exc:  # rosbags raises several types for bad files

@@ -7,7 +7,7 @@ from pathlib import Path
 from typing import Any
 
 from ..errors import InputError, MissingFileError
-from .bags import BagSource
+from .bags import BagSource, split_bag_files
 from .navcsv import NavFolderSource
 
 __all__ = ["is_bag", "open_survey"]
@@ -18,9 +18,12 @@ _CSV_OPTIONS = {"ranges", "camera", "columns", "angles"}
 
 
 def is_bag(path: str | Path) -> bool:
+    """Whether ``path`` is a ROS bag: a ROS 1 ``.bag``, a ROS 2 bag folder or one of its
+    storage files, or a folder of the ROS 1 bags of one split recording."""
     p = Path(path)
     return (p.is_file() and p.suffix.lower() == ".bag") or (p / "metadata.yaml").is_file() \
-        or (p.is_file() and (p.parent / "metadata.yaml").is_file())
+        or (p.is_file() and (p.parent / "metadata.yaml").is_file()) \
+        or bool(split_bag_files(p))
 
 
 def open_survey(source: str | Path, *, nav: str | Path | None = None, **options: Any):
@@ -39,8 +42,9 @@ def open_survey(source: str | Path, *, nav: str | Path | None = None, **options:
             raise InputError(f"options {sorted(bad)} are for image folders, not bags")
         return BagSource(p, **opts)
     if not p.is_dir():
-        raise InputError(f"{p} is neither a ROS bag (.bag file, or a folder with metadata.yaml)"
-                         " nor an image folder")
+        raise InputError(f"{p} is neither a ROS bag (a .bag file, a folder of the .bag files of "
+                         "one split recording, or a folder with metadata.yaml) nor an image "
+                         "folder")
     if nav is None:
         csvs = sorted(p.glob("*.csv")) + sorted(p.parent.glob("*.csv"))
         if len(csvs) != 1:
