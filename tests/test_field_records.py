@@ -208,6 +208,8 @@ def test_reading_messages_directly_is_rosbags_own_reading(tmp_path, survey, fmt,
                 w.write(conns[c.id], t, raw)
     with AnyReader([bag]) as reader:
         assert (bag_direct._plan(reader) is not None) == direct
+        said = bag_direct.describe(reader)  # what `survey info` says of it
+        assert said.endswith("; read directly") == direct and (codec or "uncompressed") in said
         topics = sorted({c.topic for c in reader.connections})
         for chosen in ([topics[0]], topics[1:3], topics):
             conns = [c for c in reader.connections if c.topic in chosen]

@@ -126,6 +126,8 @@ def survey_info(
         print(json.dumps(info, indent=1, default=str))
         return
     console.print(f"[bold]{info['source']}[/bold] ({info['kind']})")
+    if info.get("storage"):
+        console.print(f"storage: {info['storage']}")
     if "topics" in info:
         t = Table("topic", "type", "messages", "rate (Hz)")
         for name, d in info["topics"].items():

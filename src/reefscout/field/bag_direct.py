@@ -60,7 +60,7 @@ from .payload import (
     read_exact,
 )
 
-__all__ = ["HEAD_BYTES", "Payload", "messages"]
+__all__ = ["HEAD_BYTES", "Payload", "describe", "messages"]
 
 _MCAP_MESSAGE, _MCAP_MESSAGE_INDEX = 0x05, 0x07
 _MCAP_CHUNK_RECORDS = 9 + 40  # opcode, length, 3 x u64 + u32 + the compression's u32 length
@@ -127,6 +127,42 @@ def messages(reader: Any, connections: Sequence[Any], *, lazy: bool = False
         for st in plan[1]:  # one storage file after the other, as rosbags reads them
             yield from (_sqlite(st, connections) if plan[0] == "sqlite"
                         else _mcap(st, connections, lazy))
+
+
+def describe(reader: Any) -> str:
+    """How an open :class:`~rosbags.highlevel.AnyReader`'s bag is stored and whether it is
+    read directly, in words (``survey info``): e.g. "ROS 2 MCAP, 2 files, zstd chunks; read
+    directly"."""
+    try:
+        if not reader.is2:
+            bags = list(reader.readers)
+            codecs = {_ros1_codec_name(c) for b in bags for c in b.chunks.values()}
+            kind, files = "ROS 1", len(bags)
+        else:
+            bag = reader.readers[0]
+            storages = list(getattr(bag.storage, "storages", [bag.storage]))
+            kind = "ROS 2 SQLite" if all(type(st).__name__ == "Sqlite3Reader"
+                                         for st in storages) else "ROS 2 MCAP"
+            files = len(storages)
+            codecs = {c.compression for st in storages for c in getattr(st, "chunks", [])
+                      } if kind.endswith("MCAP") else {""}
+            if bag.compression_mode not in ("", "none", None):
+                codecs = {f"{bag.compression_format} per {bag.compression_mode}"}
+    except (AttributeError, TypeError):
+        return "a bag laid out as this rosbags version does not say; read through rosbags"
+    what = ", ".join(sorted(f"{c} chunks" if c and " per " not in c else c or "uncompressed"
+                            for c in codecs)) or "no chunks"
+    how = ("read directly" if _plan(reader) is not None
+           else "read through rosbags (slower; each record keeps its messages' bytes)")
+    return f"{kind}, {files} file{'s' * (files != 1)}, {what}; {how}"
+
+
+def _ros1_codec_name(chunk: Any) -> str:
+    """A ROS 1 chunk's compression, by rosbags' name for its decompressor."""
+    from rosbags.rosbag1 import reader as r1
+
+    codec = _ros1_codec(r1, chunk)
+    return "unknown" if codec is None else codec
 
 
 def _matched(storage_connections: Sequence[Any], connections: Sequence[Any]) -> dict[int, Any]:

@@ -38,6 +38,7 @@ import numpy as np
 from ..camera import CameraIntrinsics, Pose
 from ..errors import ConfigError, CorruptFileError, InputError, MissingFileError
 from ..frame import Frame
+from .bag_direct import describe as describe_storage
 from .bag_direct import messages as direct_messages
 from .camera_model import CameraModel, posed_frame
 from .geo import GeoFrame
@@ -438,6 +439,9 @@ class BagSource:
         """Topics, counts, rates and the time span (for ``reefscout survey info``)."""
         with open_bag(self._bag_path) as reader:
             span = (reader.start_time * 1e-9, reader.end_time * 1e-9)
+            storage = describe_storage(reader)
+        if self._unpacked is not None:
+            storage += " (compressed file by file: decompressed once, to a temporary copy)"
         topics = {}
         for t, ty in sorted(self.topic_types.items()):
             n = self.topic_counts.get(t, 0)
@@ -449,7 +453,8 @@ class BagSource:
             lo, hi = nav.positions_m.min(0), nav.positions_m.max(0)
             extent = {"x_m": [float(lo[0]), float(hi[0])], "y_m": [float(lo[1]), float(hi[1])],
                       "z_m": [float(lo[2]), float(hi[2])]}
-        return {"source": str(self.path), "kind": "ROS bag", "start_s": span[0], "end_s": span[1],
+        return {"source": str(self.path), "kind": "ROS bag", "storage": storage,
+                "start_s": span[0], "end_s": span[1],
                 "duration_s": span[1] - span[0], "topics": topics,
                 "chosen": {"image": self.image_topic, "depth": self.depth_topic,
                            "camera_info": self.info_topic, "pose": self.pose_topic,
