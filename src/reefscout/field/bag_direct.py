@@ -135,34 +135,30 @@ def describe(reader: Any) -> str:
     directly"."""
     try:
         if not reader.is2:
+            from rosbags.rosbag1 import reader as r1
+
             bags = list(reader.readers)
-            codecs = {_ros1_codec_name(c) for b in bags for c in b.chunks.values()}
+            codecs = {_ros1_codec(r1, c) for b in bags for c in b.chunks.values()}
+            codecs = {"unknown" if c is None else c for c in codecs}
             kind, files = "ROS 1", len(bags)
         else:
+            from rosbags.rosbag2 import storage_sqlite3 as sq
+
             bag = reader.readers[0]
             storages = list(getattr(bag.storage, "storages", [bag.storage]))
-            kind = "ROS 2 SQLite" if all(type(st).__name__ == "Sqlite3Reader"
-                                         for st in storages) else "ROS 2 MCAP"
-            files = len(storages)
-            codecs = {c.compression for st in storages for c in getattr(st, "chunks", [])
-                      } if kind.endswith("MCAP") else {""}
+            sqlite = all(isinstance(st, sq.Sqlite3Reader) for st in storages)
+            kind, files = ("ROS 2 SQLite" if sqlite else "ROS 2 MCAP"), len(storages)
+            codecs = {""} if sqlite else {c.compression for st in storages
+                                          for c in getattr(st, "chunks", [])}
             if bag.compression_mode not in ("", "none", None):
                 codecs = {f"{bag.compression_format} per {bag.compression_mode}"}
-    except (AttributeError, TypeError):
+    except (ImportError, AttributeError, TypeError):
         return "a bag laid out as this rosbags version does not say; read through rosbags"
     what = ", ".join(sorted(f"{c} chunks" if c and " per " not in c else c or "uncompressed"
                             for c in codecs)) or "no chunks"
     how = ("read directly" if _plan(reader) is not None
            else "read through rosbags (slower; each record keeps its messages' bytes)")
     return f"{kind}, {files} file{'s' * (files != 1)}, {what}; {how}"
-
-
-def _ros1_codec_name(chunk: Any) -> str:
-    """A ROS 1 chunk's compression, by rosbags' name for its decompressor."""
-    from rosbags.rosbag1 import reader as r1
-
-    codec = _ros1_codec(r1, chunk)
-    return "unknown" if codec is None else codec
 
 
 def _matched(storage_connections: Sequence[Any], connections: Sequence[Any]) -> dict[int, Any]:
@@ -249,9 +245,7 @@ def _ros1_inflated(bag: Any, r1: Any, connmap: dict, entry: Any, codec: str,
         inf = inflated[entry.chunk_pos] = Inflated(bag.bio, chunk.datapos, chunk.datasize,
                                                     codec)
 
-    def read(pos: int, n: int) -> bytes:
-        return bytes(inf.upto(pos + n)[pos:pos + n])
-
+    read = inf.take
     pos = entry.offset
     while True:  # a connection record may precede the message, as rosbags skips it
         (hlen,) = struct.unpack("<I", read(pos, 4))
@@ -351,10 +345,9 @@ def _inflate(bio: Any, c: Any, mine: list[tuple[int, int, int]], lazy: bool
                           f"{c.chunk_start_offset} (corrupt MCAP index?)")
         n, at = length - 22, off + 31
         if not lazy:
-            out[off] = bytes(inf.upto(at + n)[at:at + n])
+            out[off] = inf.take(at, n)
             continue
-        h = min(n, HEAD_BYTES)
-        head = bytes(inf.upto(at + h)[at:at + h])
-        out[off] = ChunkPayload(head, path=bio.name, offset=pos, size=n, at=at,
-                                zsize=c.compressed_size, codec=c.compression, crc=crc)
+        out[off] = ChunkPayload(inf.take(at, min(n, HEAD_BYTES)), path=bio.name, offset=pos,
+                                size=n, at=at, zsize=c.compressed_size, codec=c.compression,
+                                crc=crc)
     return out

@@ -132,6 +132,10 @@ class Inflated:
         self._d, self.buf = _decompressor(codec), bytearray()
         self._bio, self._pos, self._end = bio, pos, pos + size
 
+    def take(self, pos: int, n: int) -> bytes:
+        """The ``n`` bytes at ``pos`` of the records, decompressed."""
+        return bytes(self.upto(pos + n)[pos:pos + n])
+
     def upto(self, n: int) -> bytearray:
         """The records' first ``n`` bytes (at least), decompressed."""
         d = self._d
