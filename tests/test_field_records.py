@@ -159,20 +159,39 @@ def _rechunked(bag, out, codec: str, chunk_size: int):
     return out
 
 
-def _recompressed_ros2(bag, out):
-    """The ROS 2 bag ``bag`` copied to ``out`` with every message zstd-compressed on its own
-    (rosbag2's per-message compression mode, which only rosbags reads)."""
-    from rosbags.rosbag2 import CompressionFormat, CompressionMode, Reader, Writer
+def _copied_ros2(bag, out, *, storage: str = "sqlite3", compression: str | None = None,
+                 part: slice = slice(None)):
+    """The messages ``part`` of the ROS 2 bag ``bag`` written by rosbags to a new bag ``out``
+    in ``storage`` ("sqlite3", "mcap"), zstd-compressed per ``compression`` ("message":
+    each message on its own; "file": the whole storage file), or not."""
+    from rosbags.rosbag2 import CompressionFormat, CompressionMode, Reader, StoragePlugin, Writer
 
     with Reader(bag) as r:
-        w = Writer(out, version=9)
-        w.set_compression(CompressionMode.MESSAGE, CompressionFormat.ZSTD)
+        w = Writer(out, version=9, storage_plugin=StoragePlugin[storage.upper()])
+        if compression:
+            w.set_compression(CompressionMode[compression.upper()], CompressionFormat.ZSTD)
         with w:
             conns = {c.id: w.add_connection(c.topic, c.msgtype, typestore=None,
                                             msgdef=c.msgdef.data, rihs01=c.digest)
                      for c in r.connections}
-            for c, t, raw in r.messages():
+            for c, t, raw in list(r.messages())[part]:
                 w.write(conns[c.id], t, raw)
+    return out
+
+
+def _copied_ros1(bag, out, *, codec: str | None = None, part: slice = slice(None)):
+    """The messages ``part`` of the ROS 1 bag ``bag`` written by rosbags to ``out``, its
+    chunks ``codec``-compressed ("bz2", "lz4") or not."""
+    from rosbags.rosbag1 import Reader, Writer
+
+    w = Writer(out)
+    if codec:
+        w.set_compression(Writer.CompressionFormat[codec.upper()])
+    with Reader(bag) as r, w:
+        conns = {c.id: w.add_connection(c.topic, c.msgtype, msgdef=c.msgdef.data,
+                                        md5sum=c.digest) for c in r.connections}
+        for c, t, raw in list(r.messages())[part]:
+            w.write(conns[c.id], t, raw)
     return out
 
 
@@ -186,7 +205,6 @@ def test_reading_messages_directly_is_rosbags_own_reading(tmp_path, survey, fmt,
     through rosbags; either way the messages of any set of topics are rosbags' own, in its
     order."""
     from rosbags.highlevel import AnyReader
-    from rosbags.rosbag1 import Reader, Writer
 
     from reefscout.field import bag_direct
 
@@ -196,16 +214,9 @@ def test_reading_messages_directly_is_rosbags_own_reading(tmp_path, survey, fmt,
     if base == "ros2-mcap" and codec:  # compressed chunks of a few messages each
         bag = _rechunked(bag, tmp_path / "z", codec, 60_000)
     if codec == "message":
-        bag = _recompressed_ros2(bag, tmp_path / "z")
+        bag = _copied_ros2(bag, tmp_path / "z", compression="message")
     if base == "ros1" and codec:
-        src, bag = bag, tmp_path / "z.bag"
-        w = Writer(bag)
-        w.set_compression(Writer.CompressionFormat[codec.upper()])
-        with Reader(src) as r, w:
-            conns = {c.id: w.add_connection(c.topic, c.msgtype, msgdef=c.msgdef.data,
-                                            md5sum=c.digest) for c in r.connections}
-            for c, t, raw in r.messages():
-                w.write(conns[c.id], t, raw)
+        bag = _copied_ros1(bag, tmp_path / "z.bag", codec=codec)
     with AnyReader([bag]) as reader:
         assert (bag_direct._plan(reader) is not None) == direct
         said = bag_direct.describe(reader)  # what `survey info` says of it
@@ -264,20 +275,10 @@ def test_a_bag_compressed_file_by_file_is_decompressed_once(tmp_path, survey, st
     import gc
 
     from backports import zstd
-    from rosbags.rosbag2 import CompressionFormat, CompressionMode, Reader, StoragePlugin, Writer
 
     plain = write_bag(survey, tmp_path / "s", format="ros2-db3" if storage == "sqlite3"
                       else "ros2-mcap")
-    fz = tmp_path / "fz"
-    with Reader(plain) as r:
-        w = Writer(fz, version=9, storage_plugin=StoragePlugin[storage.upper()])
-        w.set_compression(CompressionMode.FILE, CompressionFormat.ZSTD)
-        with w:
-            conns = {c.id: w.add_connection(c.topic, c.msgtype, typestore=None,
-                                            msgdef=c.msgdef.data, rihs01=c.digest)
-                     for c in r.connections}
-            for c, t, raw in r.messages():
-                w.write(conns[c.id], t, raw)
+    fz = _copied_ros2(plain, tmp_path / "fz", storage=storage, compression="file")
     assert [p.suffix for p in fz.iterdir() if p.name != "metadata.yaml"] == [".zstd"]
     opened = []
     real_open = zstd.open
@@ -311,25 +312,16 @@ def _split_bag(bag, out, storage: str):
     """The ROS 2 bag ``bag`` rewritten as one bag of two storage files (``ros2 bag record
     --max-bag-size``): its first messages in the first, the rest in the second, and one
     ``metadata.yaml`` listing both, as rosbag2 writes it."""
-    from rosbags.rosbag2 import Reader, StoragePlugin, Writer
+    from rosbags.rosbag2 import Reader
     from ruamel.yaml import YAML
 
     yaml = YAML(typ="safe")
     with Reader(bag) as r:
-        msgs = list(r.messages())
-        conns = list(r.connections)
-    half = len(msgs) // 2
+        half = r.message_count // 2
     out.mkdir()
     docs, names = [], []
-    for i, part in enumerate((msgs[:half], msgs[half:])):
-        tmp = out.parent / f"{out.name}.part{i}"
-        w = Writer(tmp, version=9, storage_plugin=StoragePlugin[storage.upper()])
-        with w:
-            ids = {c.id: w.add_connection(c.topic, c.msgtype, typestore=None,
-                                          msgdef=c.msgdef.data, rihs01=c.digest)
-                   for c in conns}
-            for c, t, raw in part:
-                w.write(ids[c.id], t, raw)
+    for i, part in enumerate((slice(None, half), slice(half, None))):
+        tmp = _copied_ros2(bag, out.parent / f"{out.name}.part{i}", storage=storage, part=part)
         (f,) = [p for p in tmp.iterdir() if p.name != "metadata.yaml"]
         names.append(f"{out.name}_{i}{f.suffix}")
         f.rename(out / names[-1])
@@ -385,7 +377,7 @@ def test_a_ros1_recording_split_into_bags_is_one_source(tmp_path, survey):
     one survey, read directly bag by bag and merged by time as rosbags' ``AnyReader`` merges
     them (its bytes, its order), to the frames of the recording in one bag."""
     from rosbags.highlevel import AnyReader
-    from rosbags.rosbag1 import Reader, Writer
+    from rosbags.rosbag1 import Reader
 
     from reefscout.field import bag_direct
     from reefscout.field.sources import is_bag, open_survey
@@ -394,16 +386,9 @@ def test_a_ros1_recording_split_into_bags_is_one_source(tmp_path, survey):
     folder = tmp_path / "dive"
     folder.mkdir()
     with Reader(one) as r:
-        msgs = list(r.messages())
-        conns = list(r.connections)
-    half = len(msgs) // 2
-    for i, part in enumerate((msgs[:half], msgs[half:])):
-        w = Writer(folder / f"dive_{i}.bag")
-        with w:
-            ids = {c.id: w.add_connection(c.topic, c.msgtype, msgdef=c.msgdef.data,
-                                          md5sum=c.digest) for c in conns}
-            for c, t, raw in part:
-                w.write(ids[c.id], t, raw)
+        half = r.message_count // 2
+    for i, part in enumerate((slice(None, half), slice(half, None))):
+        _copied_ros1(one, folder / f"dive_{i}.bag", part=part)
     assert is_bag(folder)
     paths = sorted(folder.glob("*.bag"))
     with AnyReader(paths) as reader:
