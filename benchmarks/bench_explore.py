@@ -217,22 +217,24 @@ def _large_map(R: int, C: int, rng) -> tuple[dict, float]:
     seen[tuple(np.array(order[:1500]).T)] = True
     obs = seen.copy()
 
-    def timed(knn) -> float:
-        """Seconds per update of ``knn`` by 5 new cells along the lawnmower."""
+    def timed(knn, repeat: int = 10, q: float = 50) -> float:
+        """Seconds per update of ``knn`` by 5 new cells along the lawnmower: the ``q``-th
+        percentile of ``repeat`` consecutive updates (fewer where the lawnmower ends)."""
         obs[:] = seen
         knn(Z, obs)
-        steps = iter(range(1500, len(order) - 5, 5))
-
-        def grow():
-            i = next(steps)
+        times = []
+        for i in range(1500, len(order) - 5, 5)[:repeat + 1]:  # the first compiles
             obs[tuple(np.array(order[i:i + 5]).T)] = True
-            return knn(Z, obs)
-
-        grow()  # compiled
-        return timeit(grow, 10)
+            t0 = time.perf_counter()
+            knn(Z, obs)
+            times.append(time.perf_counter() - t0)
+        return float(np.percentile(times[1:], q))
 
     t_copy = timed(KNNExtrapolator(3))  # a new array per call
     t_knn = timed(KNNExtrapolator(3, reuse_output=True))  # what a mission uses
+    # 60 updates take the lawnmower to its row's end, where each new cell is the nearest
+    # seen cell of the whole unseen map beside it (up to 80 % of the rows change)
+    t_p90 = timed(KNNExtrapolator(3, reuse_output=True), 60, 90)
     Zt = KNNExtrapolator(3)(Z, seen)
     area = dilate(seen, round(cfg.lengthscale_m / 0.5))
     model = make_reward_model(cfg, 8)
@@ -255,7 +257,8 @@ def _large_map(R: int, C: int, rng) -> tuple[dict, float]:
     decide()
     t_dec = timeit(decide, 3)
     mb = sum(a.nbytes for a in (Z, Zt, Rmap, seen, area)) / 2**20
-    return {"knn": t_knn, "knn_new": t_copy, "plan": t_plan, "dec": t_dec}, mb
+    return {"knn": t_knn, "knn_p90": t_p90, "knn_new": t_copy, "plan": t_plan,
+            "dec": t_dec}, mb
 
 
 def _large_maps(rng, sizes=((90, 120), (250, 250), (500, 500), (1000, 1000))) -> list[dict]:
@@ -263,11 +266,14 @@ def _large_maps(rng, sizes=((90, 120), (250, 250), (500, 500), (1000, 1000))) ->
     1000 x 1000 cells (500 m at 0.5 m), 8 classes, KNN extrapolation.  What a mission has seen
     is what it can fly: a 1500-cell lawnmower (rows 6 cells apart) in one corner, whatever the
     map's size; the area of operations is that grown by r = 3.5 m (Sec. 6.4.4).  Timed: a
-    KNN extrapolation update with 5 new cells, a hotspot plan over the area (horizon 1200
-    cells), and one EBRM query decision (16 samples, the default) with a fresh valuation
-    (:class:`PlanValuation`); memory is the map arrays a mission holds (Z, Zt, R, masks)."""
+    KNN extrapolation update with 5 new cells (median of 10, and the 90th percentile of 60
+    consecutive updates, which reach the lawnmower row's end), a hotspot plan over the area
+    (horizon 1200 cells), and one EBRM query decision (16 samples, the default) with a fresh
+    valuation (:class:`PlanValuation`); memory is the map arrays a mission holds (Z, Zt, R,
+    masks)."""
     rows, first = [], None
     what = {"knn": ("KNN extrapolation update, 5 new cells", 0.010, "ms"),
+            "knn_p90": ("  the same, 90th percentile of 60 updates (a row's end)", 0.010, "ms"),
             "knn_new": ("  the same, a new array each call (reuse_output=False)", 0.010, "ms"),
             "plan": ("hotspot plan, horizon 1200 cells", 0.050, "ms"),
             "dec": ("EBRM query decision (16 samples, fresh valuation)", 1.0, "s")}
