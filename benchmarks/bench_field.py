@@ -193,7 +193,8 @@ def ours_placed(path: Path) -> tuple[float, int]:
 
 def storage_copies(ros1: Path, tmp: Path) -> dict[str, Path]:
     """The bag ``ros1`` converted by ``rosbags-convert``: to ROS 2 SQLite and MCAP storage
-    (uncompressed, the converter's defaults), to MCAP with zstd chunks, and to ROS 1 with
+    (uncompressed, the converter's defaults), to MCAP with zstd chunks, to SQLite with each
+    message zstd-compressed (rosbag2's ``--compression-mode message``), and to ROS 1 with
     lz4 chunks (``rosbag record --lz4``)."""
     conv = Path(sys.executable).with_name("rosbags-convert")
     bags = {}
@@ -202,6 +203,8 @@ def storage_copies(ros1: Path, tmp: Path) -> dict[str, Path]:
             ("ROS 2 MCAP", f"{ros1.stem}_mcap", ["--dst-storage", "mcap"]),
             ("ROS 2 MCAP, zstd chunks", f"{ros1.stem}_zstd",
              ["--dst-storage", "mcap", "--compress", "zstd", "--compress-mode", "storage"]),
+            ("ROS 2 SQLite, zstd per message", f"{ros1.stem}_msgz",
+             ["--dst-storage", "sqlite3", "--compress", "zstd", "--compress-mode", "message"]),
             ("ROS 1, lz4 chunks", f"{ros1.stem}_lz4.bag", ["--compress", "lz4"])):
         subprocess.run([str(conv), "--src", str(ros1), "--dst", str(tmp / dst), *extra],
                        check=True, capture_output=True)

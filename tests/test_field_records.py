@@ -198,12 +198,12 @@ def _copied_ros1(bag, out, *, codec: str | None = None, part: slice = slice(None
 @pytest.mark.parametrize("fmt, direct", [
     ("ros1", True), ("ros1-bz2", True), ("ros1-lz4", True), ("ros2-mcap", True),
     ("ros2-db3", True), ("ros2-mcap-zstd", True), ("ros2-mcap-lz4", True),
-    ("ros2-db3-message", False)])
+    ("ros2-db3-message", True), ("ros2-mcap-message", True)])
 def test_reading_messages_directly_is_rosbags_own_reading(tmp_path, survey, fmt, direct):
     """ROS 1 and MCAP chunks, uncompressed or compressed, are read message by message
-    (bag_direct), and ROS 2 SQLite rows by their ids; the rest (per-message compression)
-    through rosbags; either way the messages of any set of topics are rosbags' own, in its
-    order."""
+    (bag_direct), ROS 2 SQLite rows by their ids, and messages compressed one by one
+    (rosbag2's per-message zstd) decompressed one by one; the messages of any set of topics
+    are rosbags' own, in its order."""
     from rosbags.highlevel import AnyReader
 
     from reefscout.field import bag_direct
@@ -211,10 +211,11 @@ def test_reading_messages_directly_is_rosbags_own_reading(tmp_path, survey, fmt,
     base = next(b for b in ("ros1", "ros2-mcap", "ros2-db3") if fmt.startswith(b))
     codec = fmt[len(base) + 1:]  # "", bz2, lz4, zstd, message
     bag = write_bag(survey, tmp_path / ("s.bag" if base == "ros1" else "s"), format=base)
-    if base == "ros2-mcap" and codec:  # compressed chunks of a few messages each
+    if base == "ros2-mcap" and codec in ("zstd", "lz4"):  # compressed chunks of a few each
         bag = _rechunked(bag, tmp_path / "z", codec, 60_000)
     if codec == "message":
-        bag = _copied_ros2(bag, tmp_path / "z", compression="message")
+        bag = _copied_ros2(bag, tmp_path / "z", compression="message",
+                           storage="mcap" if base == "ros2-mcap" else "sqlite3")
     if base == "ros1" and codec:
         bag = _copied_ros1(bag, tmp_path / "z.bag", codec=codec)
     with AnyReader([bag]) as reader:
@@ -306,6 +307,49 @@ def test_a_bag_compressed_file_by_file_is_decompressed_once(tmp_path, survey, st
     z.write_bytes(z.read_bytes()[: z.stat().st_size // 2])
     with pytest.raises(CorruptFileError, match="could not be decompressed"):
         BagSource(fz)
+
+
+@pytest.mark.parametrize("storage", ["mcap", "sqlite3"])
+def test_a_bag_compressed_message_by_message_reads_to_the_plain_bags_frames(tmp_path, survey,
+                                                                           storage, monkeypatch):
+    """rosbag2's per-message compression (each message a zstd frame), read directly: placing
+    decompresses a message's first bytes only, decoding the whole message; the frames are
+    the plain bag's, and a message cut short (the codec can tell) is a clear error."""
+    import sqlite3
+
+    from reefscout.errors import CorruptFileError
+
+    plain = write_bag(survey, tmp_path / "s", format="ros2-db3" if storage == "sqlite3"
+                      else "ros2-mcap")
+    mz = _copied_ros2(plain, tmp_path / "mz", storage=storage, compression="message")
+    from reefscout.field import payload
+
+    whole = []  # messages decompressed whole by a payload
+    real = payload.zstd_message
+    monkeypatch.setattr(payload, "zstd_message", lambda d: whole.append(1) or real(d))
+    recs = list(BagSource(mz).records())
+    assert not whole  # placing: the heads alone
+    want = list(BagSource(plain))
+    got = [r.frame() for r in recs]
+    assert len(whole) == 2 * len(recs)  # decoding: image and depth
+    assert len(got) == len(want) == len(survey)
+    for a, b in zip(got, want, strict=True):
+        assert np.array_equal(a.image, b.image) and np.array_equal(a.range_m, b.range_m)
+        assert np.array_equal(a.pose.translation, b.pose.translation)
+    if storage != "sqlite3":
+        return
+    import shutil
+
+    cut = shutil.copytree(mz, tmp_path / "cut")  # (a new file: connections cache pages)
+    db = next(cut.glob("*.db3"))
+    with sqlite3.connect(db) as con:  # the last image's frame loses its second half
+        rowid, data = con.execute("SELECT messages.id, data FROM messages JOIN topics ON "
+                                  "topic_id = topics.id WHERE topics.type LIKE '%Image' "
+                                  "ORDER BY timestamp DESC LIMIT 1").fetchone()
+        con.execute("UPDATE messages SET data = ? WHERE id = ?",
+                    (bytes(data[:len(data) // 2]), rowid))
+    with pytest.raises(CorruptFileError, match="does not decompress"):
+        [r.frame() for r in BagSource(cut).records()]
 
 
 def _split_bag(bag, out, storage: str):

@@ -17,8 +17,10 @@ lz4; MCAP: zstd, lz4) is decompressed as a stream, once per pass and only as far
 message asked of it ends, from only as much of the file as that needs.  A ROS 2 SQLite bag
 already reads per topic, so it is read directly only lazily (below).  A ROS 2 bag split into
 several storage files is read file after file, as rosbags reads it.  rosbag2's per-message
-compression, other codecs, several bags in one reader, or a ``rosbags`` whose readers are
-laid out otherwise go through :meth:`rosbags.highlevel.AnyReader.messages` (a bag compressed
+compression (zstd: each message a zstd frame, in either storage) is read the same way, and
+each message decompressed on its own (lazily: its head from the frame's first bytes, the rest
+only by ``read()``).  Other codecs, several bags in one reader, or a ``rosbags`` whose readers
+are laid out otherwise go through :meth:`rosbags.highlevel.AnyReader.messages` (a bag compressed
 file by file is decompressed once beforehand: :mod:`reefscout.field.unpack`).  Every way
 yields the same ``(connection, timestamp_ns, bytes)`` in the same order
 (``tests/test_field_records.py``).  rosbags checks an MCAP chunk's CRC over the whole chunk,
@@ -56,8 +58,10 @@ from .payload import (
     Inflated,
     Payload,
     RowPayload,
+    ZstdPayload,
     file_payload,
     read_exact,
+    zstd_message,
 )
 
 __all__ = ["HEAD_BYTES", "Payload", "describe", "messages"]
@@ -88,7 +92,7 @@ def _plan(reader: Any) -> tuple[str, list, Any] | None:
         from rosbags.rosbag2 import storage_sqlite3 as sq
 
         bag = reader.readers[0]
-        if bag.compression_mode not in ("", "none", None):
+        if _message_codec(bag) is None:
             return None
         storages = list(getattr(bag.storage, "storages", [bag.storage]))
         if not storages:
@@ -109,13 +113,31 @@ def _plan(reader: Any) -> tuple[str, list, Any] | None:
         return None
 
 
+def _message_codec(bag: Any) -> str | None:
+    """A ROS 2 bag's per-message compression: "" for none, "zstd", or None where the
+    messages are not read directly (rosbag2's file compression is undone before: see
+    :mod:`reefscout.field.unpack`)."""
+    mode = (bag.compression_mode or "").lower()
+    if mode in ("", "none"):
+        return ""
+    if mode == "message" and (bag.compression_format or "").lower() == "zstd":
+        return "zstd"
+    return None
+
+
 def messages(reader: Any, connections: Sequence[Any], *, lazy: bool = False
              ) -> Iterator[tuple[Any, int, Any]]:
     """The messages of ``connections`` in an open :class:`~rosbags.highlevel.AnyReader`, in
     time order, as ``AnyReader.messages(connections=connections)`` yields them: their bytes,
     or with ``lazy`` :class:`Payload` s (see the module's docstring)."""
     plan = _plan(reader)
-    if plan is None or (plan[0] == "sqlite" and not lazy):
+    if plan is not None and plan[0] != "ros1" and _message_codec(reader.readers[0]):
+        for conn, t, data in _ros2(plan, connections, lazy):  # each message a zstd frame
+            if lazy:
+                yield conn, t, ZstdPayload(data)
+            else:  # (SQLite rows come as payloads)
+                yield conn, t, zstd_message(data.read() if isinstance(data, Payload) else data)
+    elif plan is None or (plan[0] == "sqlite" and not lazy):
         for conn, t, raw in reader.messages(connections=connections):
             yield conn, t, Payload.of(raw) if lazy else raw
     elif plan[0] == "ros1":  # several bags (a split recording) merged as AnyReader does
@@ -124,9 +146,16 @@ def messages(reader: Any, connections: Sequence[Any], *, lazy: bool = False
         yield from heapq.merge(*(_ros1(bag, plan[2], list(conns), lazy)
                                  for bag, conns in by_bag), key=lambda m: m[1])
     else:
-        for st in plan[1]:  # one storage file after the other, as rosbags reads them
-            yield from (_sqlite(st, connections) if plan[0] == "sqlite"
-                        else _mcap(st, connections, lazy))
+        yield from _ros2(plan, connections, lazy)
+
+
+def _ros2(plan: tuple[str, list, Any], connections: Sequence[Any], lazy: bool
+          ) -> Iterator[tuple[Any, int, Any]]:
+    """A ROS 2 bag's messages as stored, one storage file after the other, as rosbags reads
+    them (SQLite rows: always lazily)."""
+    for st in plan[1]:
+        yield from (_sqlite(st, connections) if plan[0] == "sqlite"
+                    else _mcap(st, connections, lazy))
 
 
 def describe(reader: Any) -> str:

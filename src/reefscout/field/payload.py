@@ -3,13 +3,16 @@
 :class:`Payload` is a message whose first :data:`HEAD_BYTES` are in memory and whose rest is
 read again from the file when asked: at an offset of the file (an uncompressed ROS 1 chunk),
 a row of a ROS 2 SQLite bag (:class:`RowPayload`), or a place in a chunk's records, the chunk
-read whole, decompressed and checked (:class:`ChunkPayload`: MCAP, compressed ROS 1).
+read whole, decompressed and checked (:class:`ChunkPayload`: MCAP, compressed ROS 1); or a
+message compressed on its own, decompressed from another payload (:class:`ZstdPayload`:
+rosbag2's per-message compression).
 :class:`Inflated` decompresses a chunk as a stream, only as far as asked.  Where the messages
 lie in each format is :mod:`reefscout.field.bag_direct`'s.
 """
 
 from __future__ import annotations
 
+import functools
 import os
 import sqlite3
 import threading
@@ -18,7 +21,7 @@ from pathlib import Path
 from typing import Any
 
 __all__ = ["HEAD_BYTES", "MCAP_CODECS", "ChunkPayload", "Inflated", "Payload", "RowPayload",
-           "file_payload", "read_exact"]
+           "ZstdPayload", "file_payload", "read_exact", "zstd_message"]
 
 #: bytes of a message read while placing it: a header with a frame_id of up to ~4 kB
 HEAD_BYTES = 4096
@@ -52,6 +55,17 @@ class Payload:
             data = read_exact(f, self.offset, self.size)
         return data
 
+    def prefix(self, n: int) -> bytes:
+        """The message's first ``n`` bytes (all of it where it is shorter), reading no more of
+        the file than that where the message lies in it as it is."""
+        n = min(n, self.size)
+        if n <= len(self.head):
+            return self.head[:n]
+        if self._data is None and self.path is not None and type(self).read is Payload.read:
+            with open(self.path, "rb") as f:
+                return read_exact(f, self.offset, n)
+        return bytes(memoryview(self.read())[:n])
+
 
 class RowPayload(Payload):
     """A :class:`Payload` whose rest is the ``data`` of row ``offset`` of a ROS 2 SQLite
@@ -69,6 +83,17 @@ class RowPayload(Payload):
                 if len(blob) != self.size:
                     raise OSError(f"message row {self.offset} changed size")
                 return blob.read()
+        except sqlite3.Error as exc:
+            raise OSError(f"SQLite: {exc}") from None
+
+    def prefix(self, n: int) -> bytes:
+        n = min(n, self.size)
+        if n <= len(self.head):
+            return self.head[:n]
+        try:
+            with _connection(self.path).blobopen("messages", "data", self.offset,
+                                                 readonly=True) as blob:
+                return blob.read(n)
         except sqlite3.Error as exc:
             raise OSError(f"SQLite: {exc}") from None
 
@@ -96,16 +121,23 @@ def read_exact(bio: Any, pos: int, n: int) -> bytes:
     return b
 
 
+@functools.cache
+def _zstd() -> Any:
+    """The zstd module rosbags decompresses with (found once: a failed import is not cached,
+    and its search of ``sys.path`` cost more than the decompression)."""
+    try:
+        from compression import zstd  # Python >= 3.14
+    except ImportError:
+        from backports import zstd
+    return zstd
+
+
 def _decompressor(codec: str) -> Any:
     """A streaming decompressor (``decompress(data, max_length)``, ``needs_input``, ``eof``)
     for a chunk compression (MCAP: zstd, lz4; ROS 1: bz2, lz4), from the libraries rosbags
     reads them with."""
     if codec == "zstd":
-        try:
-            from compression import zstd  # Python >= 3.14
-        except ImportError:
-            from backports import zstd
-        return zstd.ZstdDecompressor()
+        return _zstd().ZstdDecompressor()
     if codec == "lz4":
         import lz4.frame
 
@@ -180,6 +212,13 @@ class ChunkPayload(Payload):
                           f"{self.at + self.size}")
         return memoryview(recs)[self.at:self.at + self.size]
 
+    def prefix(self, n: int) -> bytes:
+        n = min(n, self.size)
+        if n <= len(self.head) or self.codec:
+            return super().prefix(n)  # (a compressed chunk: read whole, as by read())
+        with open(self.path, "rb") as f:  # unchecked, as the head is (placing)
+            return read_exact(f, self.offset + self.at, n)
+
 
 def _chunk(path: str, pos: int, zsize: int, codec: str, crc: int) -> bytes:
     """The records of the chunk of ``zsize`` bytes at ``pos`` of ``path``, decompressed and,
@@ -207,6 +246,60 @@ def _chunk(path: str, pos: int, zsize: int, codec: str, crc: int) -> bytes:
         raise OSError(f"the chunk at {pos} fails its checksum (corrupt)")
     _local.chunk = (key, data)
     return data
+
+
+def zstd_message(data: bytes | memoryview) -> bytes:
+    """A message compressed on its own by rosbag2 (zstd), decompressed as rosbags does."""
+    zstd = _zstd()
+    try:
+        return zstd.decompress(data)
+    except zstd.ZstdError as exc:
+        raise OSError(f"a compressed message does not decompress ({exc})") from None
+
+
+class ZstdPayload(Payload):
+    """A message compressed on its own (rosbag2's per-message compression, zstd), whose
+    compressed bytes are the payload ``inner``: ``head`` and ``size`` are the decompressed
+    message's, its head decompressed from as little of ``inner`` as gives it (its first
+    bytes, or 4x more at a time); :meth:`read` decompresses the whole message as rosbags
+    does, and checks its length against the size its frame gives."""
+
+    __slots__ = ("inner",)
+
+    def __init__(self, inner: Payload) -> None:
+        head, size = _zstd_head(inner)
+        inner.head = b""  # (the compressed head is not needed again: half the memory held)
+        self.inner = inner
+        super().__init__(head, size=size)
+
+    def read(self) -> bytes | memoryview:
+        if len(self.head) == self.size:
+            return self.head
+        data = zstd_message(self.inner.read())
+        if len(data) != self.size:
+            raise OSError(f"a compressed message holds {len(data)} bytes, not {self.size} "
+                          "(changed since it was placed?)")
+        return data
+
+
+def _zstd_head(inner: Payload) -> tuple[bytes, int]:
+    """``(head, size)`` of the message that the zstd frame ``inner`` holds."""
+    zstd = _zstd()
+    n = len(inner.head)
+    while True:
+        data = inner.head if n == len(inner.head) else inner.prefix(n)
+        try:
+            size = zstd.get_frame_info(data).decompressed_size
+            out = zstd.ZstdDecompressor().decompress(data, max_length=HEAD_BYTES)
+        except zstd.ZstdError as exc:
+            raise OSError(f"a compressed message does not decompress ({exc})") from None
+        if size is not None and len(out) >= min(size, HEAD_BYTES):
+            return bytes(out[:HEAD_BYTES]), size
+        if n >= inner.size:
+            break
+        n = min(inner.size, 4 * n)
+    whole = zstd_message(inner.read())  # a frame that does not give its size
+    return bytes(whole[:HEAD_BYTES]), len(whole)
 
 
 def file_payload(bio: Any, pos: int, n: int) -> Payload:

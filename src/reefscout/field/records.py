@@ -37,9 +37,10 @@ class FrameRecord:
     name : where it came from (``"topic @ stamp"`` or the image file's name)
 
     A bag's record holds the first bytes of its image and depth messages and where the rest
-    lies, read again by :meth:`frame` (``reefscout.field.payload``), or, where rosbags had to
-    read them (rosbag2's per-message compression), the messages as read (a 1280 x 960 frame
-    with 32FC1 depth: ~5 MB); a folder's holds only its file names.
+    lies, read again (and decompressed) by :meth:`frame` (``reefscout.field.payload``), or,
+    where rosbags had to read them (a bag laid out as ``bag_direct`` does not read), the
+    messages as read (a 1280 x 960 frame with 32FC1 depth: ~5 MB); a folder's holds only its
+    file names.
     """
 
     timestamp_s: float
