@@ -64,6 +64,53 @@ def test_z_depth_and_millimetres_and_jpeg_within_their_error(tmp_path, survey):
         assert np.abs(a.image - b.image).mean() < 0.02  # JPEG quality 95
 
 
+@pytest.mark.parametrize("depth", ["16UC1", "32FC1"])
+def test_compressed_depth_png_reads_back_within_its_quantisation(tmp_path, survey, depth):
+    """``compressed_depth_image_transport``'s PNG: 16UC1 rounds z to 0.5 mm; 32FC1 stores
+    ``v = A / z + B`` truncated, and ``A / (v - B)`` is at most ``z^2 / (A - z)`` above z
+    (A = 100 x 101, the transport's defaults; range = z / cos(ray) scales it)."""
+    p = write_bag(survey, tmp_path / "d", format="ros2-mcap", depth=depth, depth_png=True)
+    src = BagSource(p)
+    assert src.depth_topic == "/camera/depth/compressedDepth"
+    got = list(src)
+    assert len(got) == len(survey) and not src.report.skipped
+    for a, b in zip(survey, got, strict=True):
+        assert np.array_equal(a.valid, b.valid)  # (the survey's ranges: 2.4-4.2 m, below 10)
+        ok = a.valid
+        cos = a.intrinsics.rays()[..., 2][ok]
+        z = a.range_m[ok] * cos
+        err = b.range_m[ok] - a.range_m[ok]
+        if depth == "16UC1":
+            assert np.abs(err).max() <= 0.0005 / cos.min() + 1e-6
+        else:
+            assert (err >= -1e-5 * a.range_m[ok]).all()  # the truncation only raises depth
+            assert (err <= (z**2 / (10100.0 - z)) / cos + 1e-5 * a.range_m[ok]).all()
+            assert err.max() > 0  # (quantised: not the float depth itself)
+
+
+def test_compressed_depth_32fc1_decodes_as_the_transport_does():
+    """``d = A / (v - B)`` in float32, NaN where ``v = 0``; RVL and a short payload refused."""
+    import struct
+
+    from reefscout.field.ros_images import decode_compressed
+
+    a, b = np.float32(10100.0), np.float32(-1009.0)
+    v = np.array([[0, 1, 2], [1000, 19191, 65535]], np.uint16)
+    png = cv2.imencode(".png", v)[1].reshape(-1)
+    data = np.concatenate([np.frombuffer(struct.pack("<iff", 0, a, b), np.uint8), png])
+    out = decode_compressed(_Msg(format="32FC1; compressedDepth png", data=data), depth=True)
+    want = np.full(v.shape, np.nan, np.float32)
+    want[v > 0] = a / (v[v > 0].astype(np.float32) - b)
+    np.testing.assert_array_equal(out, want)
+    assert out.dtype == np.float32 and abs(out[1, 1] - 0.5) < 1e-4  # 10100 / 20200
+    with pytest.raises(UnsupportedFormatError, match="RVL"):
+        decode_compressed(_Msg(format="32FC1; compressedDepth rvl", data=data), depth=True)
+    with pytest.raises(CorruptFileError, match="12-byte header"):
+        decode_compressed(_Msg(format="16UC1; compressedDepth png", data=data[:8]), depth=True)
+    with pytest.raises(UnsupportedFormatError, match="compressed depth format"):
+        decode_compressed(_Msg(format="8UC1; compressedDepth png", data=data), depth=True)
+
+
 def test_image_folder_and_csv_round_trip_local_and_latlon(tmp_path, survey):
     d = write_nav_folder(survey, tmp_path / "local")
     src = NavFolderSource(d / "images", d / "nav.csv", ranges=d / "ranges", hfov_deg=60)

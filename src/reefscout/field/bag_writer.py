@@ -13,6 +13,7 @@ when complete, so an interrupted write never leaves a bag that looks whole.
 from __future__ import annotations
 
 import shutil
+import struct
 from collections.abc import Iterable
 from pathlib import Path
 
@@ -30,12 +31,17 @@ FORMATS = ("ros1", "ros2-db3", "ros2-mcap")
 
 def write_bag(frames: Iterable[Frame], path: str | Path, *, format: str = "ros2-mcap",
               image: str = "rgb8", depth: str = "32FC1", depth_kind: str = "z",
-              pose: str = "odometry", t0_s: float = 1.7e9, jpeg_quality: int = 95) -> Path:
+              pose: str = "odometry", t0_s: float = 1.7e9, jpeg_quality: int = 95,
+              depth_png: bool = False) -> Path:
     """Write ``frames`` (posed, with intrinsics) to a bag at ``path``; returns the path.
 
     format : ``ros1`` (a ``.bag`` file), ``ros2-db3`` or ``ros2-mcap`` (a folder)
     image : ``rgb8``, ``bgr8``, ``mono8`` (raw) or ``jpeg``/``png`` (``CompressedImage``)
     depth : ``32FC1`` (m) or ``16UC1`` (mm); pose : ``odometry``, ``pose`` or ``tf``
+    depth_png : the depth as ``compressed_depth_image_transport`` publishes it (a
+        ``CompressedImage`` on ``/camera/depth/compressedDepth``, format ``"<depth>;
+        compressedDepth png"``; 32FC1 as quantised inverse depth with the transport's default
+        ``depth_max`` 10 m and ``depth_quantization`` 100: depth at or beyond 10 m is lost)
     """
     from rosbags.typesys import Stores, get_typestore
 
@@ -76,7 +82,9 @@ def write_bag(frames: Iterable[Frame], path: str | Path, *, format: str = "ros2-
                              "tf": ("/tf", "tf2_msgs/msg/TFMessage")}[pose]
     with writer:
         c_img = writer.add_connection("/camera/image", img_type, typestore=ts)
-        c_dep = writer.add_connection("/camera/depth", "sensor_msgs/msg/Image", typestore=ts)
+        dep_topic, dep_type = (("/camera/depth/compressedDepth", "sensor_msgs/msg/CompressedImage")
+                               if depth_png else ("/camera/depth", "sensor_msgs/msg/Image"))
+        c_dep = writer.add_connection(dep_topic, dep_type, typestore=ts)
         c_inf = writer.add_connection("/camera/camera_info", "sensor_msgs/msg/CameraInfo",
                                       typestore=ts)
         c_pos = writer.add_connection(pose_topic, pose_type, typestore=ts)
@@ -100,7 +108,8 @@ def write_bag(frames: Iterable[Frame], path: str | Path, *, format: str = "ros2-
             r = np.where(f.valid, f.range_m, 0).astype(np.float32)
             if depth_kind == "z":
                 r = (r * f.intrinsics.rays()[..., 2]).astype(np.float32)
-            writer.write(c_dep, ns, ser(_depth_msg(T, h, r, depth), "sensor_msgs/msg/Image"))
+            writer.write(c_dep, ns, ser(_depth_png_msg(T, h, r, depth) if depth_png
+                                        else _depth_msg(T, h, r, depth), dep_type))
             writer.write(c_inf, ns, ser(_info_msg(T, h, f.intrinsics, ros1),
                                         "sensor_msgs/msg/CameraInfo"))
             writer.write(c_pos, ns, ser(_pose_msg(T, header(t, "map"), f.pose, pose, ros1),
@@ -146,6 +155,30 @@ def _depth_msg(T, h, r: np.ndarray, enc: str):
     return T["sensor_msgs/msg/Image"](header=h, height=hh, width=ww, encoding="32FC1",
                                       is_bigendian=0, step=ww * 4,
                                       data=r.astype("<f4").view(np.uint8).reshape(-1))
+
+
+def _depth_png_msg(T, h, r: np.ndarray, enc: str, depth_max: float = 10.0,
+                   quantization: float = 100.0):
+    """``compressed_depth_image_transport``'s ``compressedDepth`` PNG of the depth ``r``
+    (metres, 0 invalid): its 12-byte header (compression 0 = inverse depth, ``A``, ``B``),
+    then 16-bit millimetres (16UC1) or ``A / d + B`` truncated to 16 bits, 0 where ``d`` is
+    not in ``(0, depth_max)`` (32FC1), as the transport encodes them."""
+    a = np.float32(quantization * (quantization + 1.0))
+    b = np.float32(1.0 - a / np.float32(depth_max))
+    if enc == "16UC1":
+        img = np.clip(np.round(r * 1000.0), 0, 65535).astype(np.uint16)
+    else:
+        r32 = r.astype(np.float32)
+        ok = (r32 > 0) & (r32 < depth_max)
+        img = np.zeros(r.shape, np.uint16)
+        img[ok] = np.minimum(a / r32[ok] + b, 65535).astype(np.uint16)  # (C's truncation)
+    ok, buf = cv2.imencode(".png", img)
+    if not ok:
+        raise ConfigError("OpenCV could not encode the depth as a 16-bit PNG")
+    head = np.frombuffer(struct.pack("<iff", 0, a, b), np.uint8)
+    return T["sensor_msgs/msg/CompressedImage"](
+        header=h, format=f"{enc}; compressedDepth png",
+        data=np.concatenate([head, buf.reshape(-1)]))
 
 
 def _info_msg(T, h, K, ros1: bool):

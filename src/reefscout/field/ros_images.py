@@ -3,7 +3,9 @@
 Colour: ``rgb8``, ``bgr8``, ``rgba8``, ``bgra8``, ``mono8``, ``rgb16``, ``bgr16``, ``mono16``,
 ``bayer_{rggb,bggr,gbrg,grbg}{8,16}`` (demosaiced by OpenCV, as ``cv_bridge`` does), and
 compressed JPEG/PNG.  Depth: ``32FC1`` (metres) and ``16UC1`` (millimetres, REP 118), raw or as
-``compressedDepth`` PNG (16UC1).  Rows may carry padding (``step`` > width x pixel size) and
+``compressedDepth`` PNG (``compressed_depth_image_transport``'s format: a 12-byte header, then a
+16-bit PNG of millimetres, or for 32FC1 of quantised inverse depth, decoded as it decodes it:
+:func:`decode_compressed`).  Rows may carry padding (``step`` > width x pixel size) and
 16-bit data may be big-endian (``is_bigendian``).  Anything else raises
 :class:`~reefscout.errors.UnsupportedFormatError` naming the encoding.
 """
@@ -115,18 +117,41 @@ def decode_depth(msg: Any) -> np.ndarray:
 
 def decode_compressed(msg: Any, *, depth: bool = False) -> np.ndarray:
     """A ``sensor_msgs/CompressedImage``: ``(H, W, 3)`` RGB (uint8/uint16), or with ``depth``
-    ``(H, W)`` float32 metres (``16UC1; compressedDepth png``)."""
+    ``(H, W)`` float32 metres (``16UC1; compressedDepth png`` or ``32FC1; compressedDepth
+    png``).
+
+    ``compressedDepth`` is ``compressed_depth_image_transport``'s: a 12-byte header (the
+    compression's ``int32`` and two ``float32`` quantisation parameters ``A``, ``B``), then a
+    16-bit PNG.  16UC1: millimetres.  32FC1: inverse depth ``v = A / d + B`` quantised, and
+    ``d = A / (v - B)`` in float32 as the transport computes it (``v = 0``: no depth, NaN);
+    its defaults (``depth_max`` 10 m, ``depth_quantization`` 100) resolve ~6 mm at 8 m."""
     fmt = str(msg.format).lower()
     data = np.asarray(msg.data, dtype=np.uint8).reshape(-1)
     if depth:
-        if "compresseddepth" not in fmt or "16uc1" not in fmt:
+        bits = "32fc1" if "32fc1" in fmt else "16uc1" if "16uc1" in fmt else None
+        if "compresseddepth" not in fmt or bits is None:
             raise UnsupportedFormatError(f"compressed depth format {msg.format!r}; expected "
-                                         "'16UC1; compressedDepth png'")
-        img = cv2.imdecode(data[12:], cv2.IMREAD_UNCHANGED)  # 12-byte compressedDepth header
-        if img is None or img.dtype != np.uint16:
+                                         "'16UC1; compressedDepth png' or '32FC1; "
+                                         "compressedDepth png'")
+        if "rvl" in fmt:
+            raise UnsupportedFormatError(f"compressed depth format {msg.format!r}: RVL is not "
+                                         "read; record the depth with the transport's PNG "
+                                         "format, or as a raw Image")
+        if data.size < 12:
+            raise CorruptFileError(f"compressed depth image ({msg.format!r}) holds {data.size} "
+                                   "bytes, less than its 12-byte header")
+        img = cv2.imdecode(data[12:], cv2.IMREAD_UNCHANGED)
+        if img is None or img.dtype != np.uint16 or img.ndim != 2:
             raise CorruptFileError(f"compressed depth image ({msg.format!r}) could not be "
-                                   "decoded as a 16-bit PNG")
-        return img.astype(np.float32) / 1000.0
+                                   "decoded as a 16-bit one-channel PNG")
+        if bits == "16uc1":
+            return img.astype(np.float32) / 1000.0
+        a, b = np.frombuffer(data[4:12].tobytes(), "<f4")
+        out = np.full(img.shape, np.nan, np.float32)
+        ok = img > 0
+        with np.errstate(divide="ignore", invalid="ignore"):
+            out[ok] = a / (img[ok].astype(np.float32) - b)
+        return out
     if not any(k in fmt for k in ("jpeg", "jpg", "png")):
         raise UnsupportedFormatError(f"compressed image format {msg.format!r}; expected JPEG or "
                                      "PNG")
