@@ -224,6 +224,28 @@ def test_bayer_mosaic_of_a_constant_colour_demosaics_to_that_colour():
         assert np.abs(out[2:-2, 2:-2].astype(int) - rgb).max() <= 1, pattern
 
 
+def test_yuv422_of_published_bt601_colours():
+    """4:2:2 camera images (usb_cam's ``yuv422``, i.e. UYVY, and ``yuv422_yuy2``, YUYV): the
+    BT.601 studio-range codes of pure red (Y 81, U 90, V 240), of black (16, 128, 128) and of
+    white (235, 128, 128) decode to those colours, whichever byte order, with row padding."""
+    h, w = 2, 6
+    codes = [((81, 90, 240), (255, 0, 0)), ((16, 128, 128), (0, 0, 0)),
+             ((235, 128, 128), (255, 255, 255))]
+    for (y, u, v), rgb in codes:
+        uyvy = np.tile(np.array([u, y, v, y], np.uint8), (h, w // 2))
+        yuyv = np.tile(np.array([y, u, y, v], np.uint8), (h, w // 2))
+        for enc, row in (("yuv422", uyvy), ("uyvy", uyvy), ("yuv422_yuy2", yuyv),
+                         ("yuyv", yuyv)):
+            data = np.zeros((h, 2 * w + 4), np.uint8)  # 4 bytes of padding a row
+            data[:, :2 * w] = row
+            out = decode_image(_Msg(height=h, width=w, step=2 * w + 4, encoding=enc,
+                                    is_bigendian=0, data=data.reshape(-1)))
+            assert out.shape == (h, w, 3) and out.dtype == np.uint8
+            assert np.abs(out.astype(int) - rgb).max() <= 3, (enc, rgb)
+    with pytest.raises(CorruptFileError, match="odd width"):
+        decode_image(_Msg(height=1, width=3, step=6, encoding="yuv422", data=np.zeros(6)))
+
+
 def test_row_padding_and_big_endian_depth():
     depth = np.array([[1.5, 2.0, 0.0], [np.nan, 3.25, 4.0]], np.float32)
     data = np.zeros((2, 16), np.uint8)  # step 16 bytes for 3 float32 pixels (4 padding)
@@ -235,8 +257,8 @@ def test_row_padding_and_big_endian_depth():
     out = decode_depth(_Msg(height=1, width=2, step=4, encoding="16UC1", is_bigendian=0,
                             data=mm.view(np.uint8).reshape(-1)))
     np.testing.assert_array_equal(out, [[1.5, 0.0]])
-    with pytest.raises(UnsupportedFormatError, match="yuv422"):
-        decode_image(_Msg(height=1, width=1, step=2, encoding="yuv422", data=np.zeros(2)))
+    with pytest.raises(UnsupportedFormatError, match="nv21"):
+        decode_image(_Msg(height=1, width=1, step=2, encoding="nv21", data=np.zeros(2)))
     with pytest.raises(CorruptFileError, match="truncated"):
         decode_image(_Msg(height=4, width=4, step=12, encoding="rgb8", data=np.zeros(10)))
 

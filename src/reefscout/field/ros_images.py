@@ -1,7 +1,8 @@
 """Decoding ``sensor_msgs/Image`` and ``sensor_msgs/CompressedImage`` payloads to arrays.
 
 Colour: ``rgb8``, ``bgr8``, ``rgba8``, ``bgra8``, ``mono8``, ``rgb16``, ``bgr16``, ``mono16``,
-``bayer_{rggb,bggr,gbrg,grbg}{8,16}`` (demosaiced by OpenCV, as ``cv_bridge`` does), and
+``bayer_{rggb,bggr,gbrg,grbg}{8,16}`` (demosaiced by OpenCV, as ``cv_bridge`` does), 4:2:2
+``yuv422`` / ``uyvy`` and ``yuv422_yuy2`` / ``yuyv`` (BT.601, as ``cv_bridge`` converts them), and
 compressed JPEG/PNG.  Depth: ``32FC1`` (metres) and ``16UC1`` (millimetres, REP 118), raw or as
 ``compressedDepth`` PNG (``compressed_depth_image_transport``'s format: a 12-byte header, then a
 16-bit PNG of millimetres, or for 32FC1 of quantised inverse depth, decoded as it decodes it:
@@ -32,6 +33,9 @@ _COLOUR = {
     "rgb16": (3, np.uint16, None), "bgr16": (3, np.uint16, cv2.COLOR_BGR2RGB),
     "mono16": (1, np.uint16, cv2.COLOR_GRAY2RGB),
 }
+# ROS 4:2:2 names -> OpenCV codes (ROS's "yuv422" is UYVY, "yuv422_yuy2" YUYV: cv_bridge's map)
+_YUV422 = {"yuv422": cv2.COLOR_YUV2RGB_UYVY, "uyvy": cv2.COLOR_YUV2RGB_UYVY,
+           "yuv422_yuy2": cv2.COLOR_YUV2RGB_YUY2, "yuyv": cv2.COLOR_YUV2RGB_YUY2}
 # ROS Bayer names -> OpenCV codes (OpenCV names the pattern by the second row: cv_bridge's map)
 _BAYER = {"rggb": cv2.COLOR_BayerBG2RGB, "bggr": cv2.COLOR_BayerRG2RGB,
           "gbrg": cv2.COLOR_BayerGR2RGB, "grbg": cv2.COLOR_BayerGB2RGB}
@@ -93,10 +97,15 @@ def decode_image(msg: Any) -> np.ndarray:
                                          "pattern rggb, bggr, gbrg or grbg with 8 or 16 bits")
         mosaic = _raw(msg, 1, np.uint8 if bits == "8" else np.uint16)[..., 0]
         return cv2.cvtColor(mosaic, _BAYER[pattern])
+    if enc in _YUV422:
+        if int(msg.width) % 2:
+            raise CorruptFileError(f"{msg.encoding} image of odd width {msg.width}: 4:2:2 "
+                                   "pairs its pixels")
+        return cv2.cvtColor(_raw(msg, 2, np.uint8), _YUV422[enc])
     if enc not in _COLOUR:
         raise UnsupportedFormatError(
             f"image encoding {msg.encoding!r} is not a colour encoding reefscout reads; "
-            f"expected one of {', '.join(sorted(_COLOUR))} or bayer_*")
+            f"expected one of {', '.join(sorted([*_COLOUR, *_YUV422]))} or bayer_*")
     ch, dt, conv = _COLOUR[enc]
     arr = _raw(msg, ch, dt)
     if conv is None:
