@@ -413,6 +413,37 @@ def test_images_outside_the_navigation_are_counted_not_guessed(tmp_path, survey)
     assert src.report.skipped == {"images without a pose within tolerance_s": len(survey) - n}
 
 
+def test_csv_times_in_iso_8601_are_the_seconds_they_name(tmp_path, survey):
+    """A vehicle log's time column as ISO 8601 (UTC with ``Z``, an offset, or no zone: UTC)
+    gives the frames and times of the same log in POSIX seconds; a cell that is neither is
+    a clear error naming its line."""
+    import csv
+    import datetime
+
+    d = write_nav_folder(survey, tmp_path / "f")
+    rows = list(csv.reader((d / "nav.csv").open()))
+    ti = rows[0].index("time")
+    utc = datetime.UTC
+    plus2 = datetime.timezone(datetime.timedelta(hours=2))
+    for k, r in enumerate(rows[1:]):
+        t = datetime.datetime.fromtimestamp(float(r[ti]), utc)
+        r[ti] = [t.isoformat().replace("+00:00", "Z"), t.astimezone(plus2).isoformat(),
+                 t.replace(tzinfo=None).isoformat(sep=" ")][k % 3]
+    with (d / "iso.csv").open("w", newline="") as fh:
+        csv.writer(fh).writerows(rows)
+    want = list(NavFolderSource(d / "images", d / "nav.csv", ranges=d / "ranges", hfov_deg=60))
+    got = list(NavFolderSource(d / "images", d / "iso.csv", ranges=d / "ranges", hfov_deg=60))
+    assert len(got) == len(want) == len(survey)
+    for a, b in zip(want, got, strict=True):  # (isoformat keeps microseconds)
+        assert abs(a.timestamp_s - b.timestamp_s) < 2e-6
+        np.testing.assert_allclose(b.pose.as_matrix(), a.pose.as_matrix(), atol=1e-9)
+    rows[2][ti] = "yesterday"
+    with (d / "bad.csv").open("w", newline="") as fh:
+        csv.writer(fh).writerows(rows)
+    with pytest.raises(CorruptFileError, match=r"line 3.*ISO 8601"):
+        NavFolderSource(d / "images", d / "bad.csv", ranges=d / "ranges", hfov_deg=60)
+
+
 def test_csv_problems_name_the_problem(tmp_path, survey):
     d = write_nav_folder(survey[:3], tmp_path / "f")
     text = (d / "nav.csv").read_text().splitlines()

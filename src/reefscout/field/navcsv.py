@@ -8,7 +8,8 @@ or after an underscore is allowed, ``depth_m``, ``Depth (m)``), or named by opti
 ``image``      the image file of the row (``image``, ``file``, ``filename``); without it the
                images are named by their time stamp (``1694000000.250.jpg``) and poses are
                interpolated to it
-``time``       seconds (``t``, ``t_s``, ``time``, ``timestamp``, ``stamp``)
+``time``       seconds (``t``, ``t_s``, ``time``, ``timestamp``, ``stamp``), or ISO 8601 date
+               and time (``2023-06-01T14:03:22.150Z``; without a zone: UTC)
 position       ``x``/``y`` metres (``easting``/``northing``), *or* ``lat``/``lon`` degrees
                (WGS 84; projected to the UTM zone of the data through pyproj and kept for
                export, :class:`~reefscout.field.geo.GeoFrame`)
@@ -27,6 +28,7 @@ calibration file (:func:`~reefscout.field.camera_model.load_camera_file`) or ``h
 from __future__ import annotations
 
 import csv
+import datetime
 import functools
 import math
 import re
@@ -69,6 +71,18 @@ COLUMNS = {
 # vehicle body (NED: x forward, y right, z down) -> camera looking down, image top forward
 _R_BODY_CAM = np.array([[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]])
 _NED_TO_ENU = np.array([[0.0, 1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, -1.0]])
+
+
+def _seconds(v: str) -> float:
+    """A time cell in seconds: a number, or an ISO 8601 date and time (POSIX seconds; a
+    time without a zone is taken as UTC).  Raises ``ValueError`` for neither."""
+    try:
+        return float(v)
+    except ValueError:
+        t = datetime.datetime.fromisoformat(v)
+    if t.tzinfo is None:
+        t = t.replace(tzinfo=datetime.UTC)
+    return t.timestamp()
 
 
 def vehicle_camera_rotation(heading_rad: float, roll_rad: float = 0.0, pitch_rad: float = 0.0
@@ -197,14 +211,17 @@ class NavFolderSource:
             i = col[role]
             if i is None:
                 return np.full(len(body), np.nan if default is None else default)
+            parse = _seconds if role == "time" else float
             out = np.empty(len(body))
             for k, r in enumerate(body):
                 v = r[i].strip()
                 try:
-                    out[k] = float(v) if v else np.nan
+                    out[k] = parse(v) if v else np.nan
                 except ValueError:
+                    what = ("a number of seconds or an ISO 8601 time" if role == "time"
+                            else "a number")
                     raise CorruptFileError(f"{self.nav_path} line {k + 2}, column "
-                                           f"{self.header[i]!r}: {v!r} is not a number"
+                                           f"{self.header[i]!r}: {v!r} is not {what}"
                                            ) from None
             return out
 
