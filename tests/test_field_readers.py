@@ -507,6 +507,42 @@ def _rewrite(src, dst, fn):
     return dst
 
 
+def test_camera_info_of_a_binning_cropping_driver_gives_the_published_images_camera(
+        tmp_path, good_bag, survey):
+    """A driver that bins 2 x 2 and crops (``roi``) publishes the full sensor's ``K``: the
+    frames' camera is the smaller images' (image_geometry's reduction), so the bag reads back
+    to the frames of the bag whose camera_info states that camera directly."""
+    from dataclasses import replace
+
+    K = survey[0].intrinsics
+    ox, oy = 8, 6
+
+    def full_sensor(topic, msg, t):
+        if topic != "/camera/camera_info":
+            return msg, t
+        Kf = np.array([[2 * K.fx, 0, 2 * K.cx + ox], [0, 2 * K.fy, 2 * K.cy + oy], [0, 0, 1]])
+        roi = replace(msg.roi, x_offset=ox, y_offset=oy, width=2 * K.width,
+                      height=2 * K.height)
+        return replace(msg, K=Kf.reshape(-1), width=2 * K.width + 2 * ox,
+                       height=2 * K.height + 2 * oy, binning_x=2, binning_y=2, roi=roi), t
+
+    got = list(BagSource(_rewrite(good_bag, tmp_path / "binned.bag", full_sensor)))
+    want = list(BagSource(good_bag))
+    assert len(got) == len(want) == len(survey)
+    for a, b in zip(want, got, strict=True):
+        assert b.intrinsics.shape == a.intrinsics.shape
+        np.testing.assert_allclose(b.intrinsics.K, a.intrinsics.K, rtol=1e-12)
+        assert np.array_equal(a.image, b.image) and np.array_equal(a.range_m, b.range_m)
+
+    def past_the_sensor(topic, msg, t):
+        if topic != "/camera/camera_info":
+            return msg, t
+        return replace(msg, roi=replace(msg.roi, x_offset=10, width=msg.width)), t
+
+    with pytest.raises(CorruptFileError, match="roi"):
+        list(BagSource(_rewrite(good_bag, tmp_path / "past.bag", past_the_sensor)))
+
+
 def test_bag_navigation_with_nan_and_going_backwards(tmp_path, good_bag, survey):
     n = {"odom": 0}
 

@@ -67,11 +67,28 @@ class CameraModel:
 
     @classmethod
     def from_camera_info(cls, msg: Any) -> CameraModel:
-        """From a ``sensor_msgs/CameraInfo`` message (ROS 1 ``K``/``D`` or ROS 2 ``k``/``d``)."""
-        K = np.asarray(_field(msg, "k", "K"), dtype=np.float64).reshape(3, 3)
+        """From a ``sensor_msgs/CameraInfo`` message (ROS 1 ``K``/``D`` or ROS 2 ``k``/``d``).
+
+        ``K`` is for the full sensor; a driver that bins (``binning_x``, ``binning_y`` > 1)
+        or crops (a non-zero ``roi``) publishes smaller images, whose camera is the one
+        ``image_geometry`` derives: ``fx / b_x``, ``(cx - roi.x_offset) / b_x`` (likewise in
+        y), ``(roi.width or width) // b_x`` pixels wide; the distortion coefficients act on
+        normalised coordinates and stay as they are."""
+        K = np.asarray(_field(msg, "k", "K"), dtype=np.float64).reshape(3, 3).copy()
         D = np.asarray(_field(msg, "d", "D"), dtype=np.float64)
         model = str(getattr(msg, "distortion_model", "") or ("plumb_bob" if D.size else "none"))
-        return cls(_intrinsics(int(msg.width), int(msg.height), K), D, model)
+        bx = max(int(getattr(msg, "binning_x", 0) or 0), 1)
+        by = max(int(getattr(msg, "binning_y", 0) or 0), 1)
+        roi = getattr(msg, "roi", None)
+        ox, oy, rw, rh = ((int(roi.x_offset), int(roi.y_offset), int(roi.width),
+                           int(roi.height)) if roi is not None else (0, 0, 0, 0))
+        w, h = (rw or int(msg.width)), (rh or int(msg.height))
+        if ox + w > int(msg.width) or oy + h > int(msg.height):
+            raise CorruptFileError(f"camera info's roi ({ox}, {oy}, {w} x {h}) reaches past its "
+                                   f"{msg.width} x {msg.height} sensor")
+        K[0, 0], K[0, 2] = K[0, 0] / bx, (K[0, 2] - ox) / bx
+        K[1, 1], K[1, 2] = K[1, 1] / by, (K[1, 2] - oy) / by
+        return cls(_intrinsics(w // bx, h // by, K), D, model)
 
     def undistort(self, image: np.ndarray, *, nearest: bool = False) -> np.ndarray:
         """``image`` (H, W[, C]) resampled onto the undistorted pinhole image (same size and
