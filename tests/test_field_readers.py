@@ -16,7 +16,13 @@ from hypothesis import strategies as st
 from scipy.spatial.transform import Rotation
 
 from reefscout.camera import CameraIntrinsics, Pose
-from reefscout.errors import CorruptFileError, InputError, UnsupportedFormatError, ValueRangeError
+from reefscout.errors import (
+    ConfigError,
+    CorruptFileError,
+    InputError,
+    UnsupportedFormatError,
+    ValueRangeError,
+)
 from reefscout.field import BagSource, GeoFrame, PoseTrack, write_bag
 from reefscout.field.camera_model import CameraModel, load_camera_file
 from reefscout.field.navcsv import NavFolderSource, vehicle_camera_rotation, write_nav_folder
@@ -496,6 +502,11 @@ def _rewrite(src, dst, fn):
     from rosbags.typesys import Stores, get_typestore
 
     ts = get_typestore(Stores.ROS1_NOETIC)
+    if "tf2_msgs/msg/TFMessage" not in ts.types:  # (as write_bag registers it)
+        from rosbags.typesys import get_types_from_msg
+
+        ts.register(get_types_from_msg("geometry_msgs/TransformStamped[] transforms",
+                                       "tf2_msgs/msg/TFMessage"))
     with Reader(src) as r, Writer(dst) as w:
         conns = {c.id: w.add_connection(c.topic, c.msgtype, msgdef=c.msgdef.data,
                                         md5sum=c.digest) for c in r.connections}
@@ -541,6 +552,66 @@ def test_camera_info_of_a_binning_cropping_driver_gives_the_published_images_cam
 
     with pytest.raises(CorruptFileError, match="roi"):
         list(BagSource(_rewrite(good_bag, tmp_path / "past.bag", past_the_sensor)))
+
+
+@pytest.mark.parametrize("case", ["odometry", "odometry-body-down", "tf"])
+def test_poses_in_a_ned_world_read_as_the_enu_bags(tmp_path, survey, case):
+    """A vehicle's navigation in NED (REP 103's ``_ned`` frames; a NED world's body FRD):
+    the same survey written in NED reads back to the ENU bag's camera poses, with the
+    frame's name alone or with ``world_frame="ned"`` when the frame does not say it."""
+    from dataclasses import replace
+
+    from reefscout.field.bags import R_BODY_CAM_DOWN
+
+    M = np.array([[0.0, 1, 0], [1, 0, 0], [0, 0, -1]])  # ENU <-> NED (its own inverse)
+    F = np.diag([1.0, -1, -1])  # FLU <-> FRD
+    kind = "tf" if case == "tf" else "odometry"
+    enu = write_bag(survey, tmp_path / "enu.bag", format="ros1", pose=kind)
+    down = case == "odometry-body-down"
+
+    def to_ned(pose):
+        R = Rotation.from_quat([pose.orientation.x, pose.orientation.y, pose.orientation.z,
+                                pose.orientation.w]).as_matrix()
+        p = np.array([pose.position.x, pose.position.y, pose.position.z])
+        if down:  # the camera's pose -> its FLU body's, then FRD in NED
+            R = R @ R_BODY_CAM_DOWN.T
+        Rn = M @ R @ (F if down else np.eye(3))
+        q = Rotation.from_matrix(Rn).as_quat()
+        pn = M @ p
+        return (replace(pose.position, x=pn[0], y=pn[1], z=pn[2]),
+                replace(pose.orientation, x=q[0], y=q[1], z=q[2], w=q[3]))
+
+    def rewrite(frame):
+        def fn(topic, msg, t):
+            if topic == "/odom":
+                pos, ori = to_ned(msg.pose.pose)
+                pp = replace(msg.pose, pose=replace(msg.pose.pose, position=pos,
+                                                    orientation=ori))
+                return replace(msg, header=replace(msg.header, frame_id=frame), pose=pp), t
+            if topic == "/tf":
+                out = []
+                for tr in msg.transforms:
+                    tf = tr.transform
+                    pos, ori = to_ned(type("P", (), {"position": tf.translation,
+                                                     "orientation": tf.rotation})())
+                    out.append(replace(tr, header=replace(tr.header, frame_id=frame),
+                                       transform=replace(tf, translation=pos, rotation=ori)))
+                return replace(msg, transforms=out), t
+            return msg, t
+        return fn
+
+    want = list(BagSource(enu))
+    mount = "down" if down else "optical"
+    for frame, opts in (("world_ned", {}), ("map", {"world_frame": "ned"})):
+        ned = _rewrite(enu, tmp_path / f"ned_{frame}.bag", rewrite(frame))
+        src = BagSource(ned, mount=mount, **opts)
+        got = list(src)
+        assert len(got) == len(want) == len(survey)
+        assert any("NED" in n for n in src.report.notes)
+        for a, b in zip(want, got, strict=True):
+            np.testing.assert_allclose(b.pose.as_matrix(), a.pose.as_matrix(), atol=1e-9)
+    with pytest.raises(ConfigError, match="world_frame"):
+        BagSource(enu, world_frame="nwu")
 
 
 def test_bag_navigation_with_nan_and_going_backwards(tmp_path, good_bag, survey):
@@ -590,13 +661,13 @@ def test_duplicate_and_backward_image_stamps_are_counted(tmp_path, good_bag, sur
 
 
 def test_unknown_image_encoding_names_it(tmp_path, good_bag):
-    def yuv(topic, msg, t):
+    def nv21(topic, msg, t):
         if topic == "/camera/image":
-            msg.encoding = "yuv422"
+            msg.encoding = "nv21"
         return msg, t
 
-    with pytest.raises(UnsupportedFormatError, match="yuv422"):
-        list(BagSource(_rewrite(good_bag, tmp_path / "yuv.bag", yuv)))
+    with pytest.raises(UnsupportedFormatError, match="nv21"):
+        list(BagSource(_rewrite(good_bag, tmp_path / "nv21.bag", nv21)))
 
 
 def test_missing_depth_topic_without_altitude(tmp_path, good_bag):

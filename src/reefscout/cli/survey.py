@@ -42,7 +42,8 @@ def _open(source: Path, r: dict):
         info_topic=r["info_topic"], pose_topic=r["pose_topic"],
         altitude_topic=r["altitude_topic"], camera_frame=r["camera_frame"],
         depth_kind=r["depth_kind"] or ("z" if bag else "range"),
-        mount=r["mount"] if bag else None, tolerance_s=r["tolerance"], stride=r["stride"],
+        mount=r["mount"] if bag else None, world_frame=r["world_frame"],
+        tolerance_s=r["tolerance"], stride=r["stride"],
         max_frames=r["max_frames"], columns=_columns(r["column"]))
 
 
@@ -67,6 +68,9 @@ def _opts():
                                 "(along each ray; the folder default)."),
         mount=typer.Option("optical", help="Bag: the pose is the camera's (optical) or a "
                            "REP 103 body's with a camera looking down (down)."),
+        world_frame=typer.Option(None, help="Bag: the poses' world, enu (REP 103) or ned "
+                                 "(turned into ENU; the body then FRD); default: ned where "
+                                 "the poses' frame ends in _ned."),
         tolerance=typer.Option(0.1, help="Largest gap (s) to a navigation sample for an "
                                "interpolated pose; images beyond it are skipped and counted."),
         stride=typer.Option(1, help="Use every N-th image."),
@@ -79,6 +83,7 @@ _TYPES = {"nav": Path | None, "ranges": Path | None, "camera": Path | None,
           "hfov": float | None, "image_topic": str | None, "depth_topic": str | None,
           "info_topic": str | None, "pose_topic": str | None, "altitude_topic": str | None,
           "camera_frame": str | None, "depth_kind": str | None, "mount": str,
+          "world_frame": str | None,
           "tolerance": float, "stride": int, "max_frames": int | None,
           "column": list[str] | None}
 

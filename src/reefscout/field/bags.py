@@ -17,6 +17,11 @@ option; an error lists what the bag holds):
   pose is the camera's optical frame) or ``"down"`` (a REP 103 body, x forward, y left, z up,
   with the camera looking straight down, image top forward).
 
+Poses in a NED world (``world_frame="ned"``, or by default when the pose messages' frame, or
+the TF tree's root, ends in ``_ned`` as REP 103 names such frames) are turned into ENU
+(``x_e = y_n``, ``y_e = x_n``, ``z_e = -z_n``), and a NED world's body is taken as FRD (x
+forward, y right, z down) for ``mount="down"``.
+
 Poses are interpolated to each image's header stamp (:class:`~reefscout.field.poses.PoseTrack`)
 within ``tolerance_s``.  Images without a pose or a depth match are counted in
 :attr:`BagSource.report` and skipped, never used with a guess.  The bag is streamed: one pass
@@ -67,6 +72,20 @@ POSE_TYPES = (ODOM, POSE, POSE_COV)
 
 # body (REP 103: x forward, y left, z up) -> camera looking down, image top forward
 R_BODY_CAM_DOWN = np.array([[0.0, -1.0, 0.0], [-1.0, 0.0, 0.0], [0.0, 0.0, -1.0]])
+# NED -> ENU (a rotation: x and y swapped, z flipped), and FLU -> FRD body axes
+_NED_ENU = np.array([[0.0, 1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, -1.0]])
+_FLU_FRD = np.diag([1.0, -1.0, -1.0])
+
+
+def _ned_to_enu_quat(q: np.ndarray) -> np.ndarray:
+    """``(x, y, z, w)`` of a body's orientation in a NED world -> in ENU (the world side
+    only: the body's own axes are kept)."""
+    from scipy.spatial.transform import Rotation
+
+    n = float(np.linalg.norm(q))
+    if not np.isfinite(n) or n == 0.0:
+        return q  # (not a rotation: the pose track drops and counts it)
+    return Rotation.from_matrix(_NED_ENU @ Rotation.from_quat(q / n).as_matrix()).as_quat()
 
 
 @dataclass
@@ -225,10 +244,14 @@ class BagSource:
                  camera_frame: str | None = None, hfov_deg: float | None = None,
                  depth_kind: str = "z", mount: str = "optical", tolerance_s: float = 0.1,
                  sync_s: float = 0.02, stride: int = 1, max_frames: int | None = None,
-                 resample: str | None = None) -> None:
+                 resample: str | None = None, world_frame: str | None = None) -> None:
         self.path = Path(path)
         if depth_kind not in ("z", "range"):
             raise ConfigError(f"depth_kind={depth_kind!r}; expected 'z' or 'range'")
+        if world_frame not in (None, "enu", "ned"):
+            raise ConfigError(f"world_frame={world_frame!r}; expected 'enu' or 'ned' (or None: "
+                              "NED where the poses' frame ends in _ned, else ENU)")
+        self.world_frame = world_frame
         if mount not in ("optical", "down"):
             raise ConfigError(f"mount={mount!r}; expected 'optical' or 'down'")
         if int(stride) < 1:
@@ -334,6 +357,7 @@ class BagSource:
         samples: list[tuple[float, np.ndarray, np.ndarray]] = []
         alt: list[tuple[float, float]] = []
         self._body_frame = None
+        world = None  # the pose messages' frame
         want = {self.pose_topic, "/tf_static"} | ({"/tf"} if self.pose_topic == "/tf" else set())
         if self.altitude_topic:
             want.add(self.altitude_topic)
@@ -355,15 +379,27 @@ class BagSource:
                 p = msg.pose.pose if conn.msgtype in (ODOM, POSE_COV) else msg.pose
                 pos, q = _pose_of(p)
                 samples.append((_stamp(msg), pos, q))
+                world = world or msg.header.frame_id.strip("/")
                 if conn.msgtype == ODOM and msg.child_frame_id:
                     self._body_frame = msg.child_frame_id.strip("/")
         self._static = static
         self._tf_tracks = {c: (par, self._track(v, f"/tf {par} -> {c}"))
                            for c, (par, v) in dyn.items()}
+        if self.pose_topic == "/tf":  # the tree's roots: parents that are no one's child
+            kids = set(static) | set(self._tf_tracks)
+            roots = {par for par, _ in [*static.values(), *self._tf_tracks.values()]} - kids
+            world = next(iter(sorted(roots)), None)
+        self._ned = self.world_frame == "ned" or (
+            self.world_frame is None and bool(world) and world.lower().endswith("_ned"))
+        if self._ned:
+            self.report.notes.append(f"poses in a NED world ({world or 'world_frame=ned'}): "
+                                     "turned into ENU, the body taken as FRD")
         self._track_nav = None
         if self.pose_topic != "/tf":
             if not samples:
                 raise InputError(f"pose topic {self.pose_topic} has no messages")
+            if self._ned:
+                samples = [(t, _NED_ENU @ pos, _ned_to_enu_quat(q)) for t, pos, q in samples]
             self._track_nav = self._track(samples, self.pose_topic)
         self._alt = None
         if self.altitude_topic:
@@ -424,14 +460,16 @@ class BagSource:
                 known = sorted(set(self._static) | set(self._tf_tracks))
                 raise InputError(f"the TF tree has no frame {camera_frame!r} (the images' "
                                  f"frame_id); frames: {known}; choose one with --camera-frame")
-            return self._chain(camera_frame, t)
+            T = self._chain(camera_frame, t)
+            return Pose(_NED_ENU, np.zeros(3)) @ T if self._ned and T is not None else T
         body = self._track_nav.at(t)
         if body is None:
             return None
         if self._body_frame and camera_frame and self._links(camera_frame, self._body_frame):
             return body @ self._chain(camera_frame, t, stop=self._body_frame)
-        if self.mount == "down":
-            return body @ Pose(R_BODY_CAM_DOWN, np.zeros(3))
+        if self.mount == "down":  # (a NED world's body is FRD: y and z flipped)
+            R = _FLU_FRD @ R_BODY_CAM_DOWN if self._ned else R_BODY_CAM_DOWN
+            return body @ Pose(R, np.zeros(3))
         return body
 
     # -- frames -------------------------------------------------------------------------------
