@@ -35,7 +35,7 @@ def test_survey_info_lists_topics_and_choices(bag):
     info = json.loads(res.output)
     assert info["chosen"] == {"image": "/camera/image", "depth": "/camera/depth",
                               "camera_info": "/camera/camera_info", "pose": "/odom",
-                              "altitude": None}
+                              "altitude": None, "fix": None}
     assert info["topics"]["/camera/image"]["messages"] == 12
     res = runner.invoke(app, ["survey", "info", str(bag), "--image-topic", "/nope"])
     # an InputError: `reefscout` prints it as one line and exits 2 (test_cli_surprises)

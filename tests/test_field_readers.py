@@ -614,6 +614,69 @@ def test_poses_in_a_ned_world_read_as_the_enu_bags(tmp_path, survey, case):
         BagSource(enu, world_frame="nwu")
 
 
+def _with_fixes(src, dst, fix_of):
+    """Copy ROS 1 bag ``src`` to ``dst`` with a ``/gps/fix`` NavSatFix beside each odometry
+    message: ``fix_of(x, y) -> (lat, lon, status)``."""
+    from rosbags.rosbag1 import Reader, Writer
+    from rosbags.typesys import Stores, get_typestore
+
+    ts = get_typestore(Stores.ROS1_NOETIC)
+    T = ts.types
+    with Reader(src) as r, Writer(dst) as w:
+        conns = {c.id: w.add_connection(c.topic, c.msgtype, msgdef=c.msgdef.data,
+                                        md5sum=c.digest) for c in r.connections}
+        fix = w.add_connection("/gps/fix", "sensor_msgs/msg/NavSatFix", typestore=ts)
+        for c, t, raw in r.messages():
+            w.write(conns[c.id], t, raw)
+            if c.topic != "/odom":
+                continue
+            odom = ts.deserialize_ros1(raw, c.msgtype)
+            lat, lon, status = fix_of(odom.pose.pose.position.x, odom.pose.pose.position.y)
+            msg = T["sensor_msgs/msg/NavSatFix"](
+                header=odom.header, status=T["sensor_msgs/msg/NavSatStatus"](
+                    status=status, service=1),
+                latitude=lat, longitude=lon, altitude=0.0, position_covariance=np.zeros(9),
+                position_covariance_type=0)
+            w.write(fix, t, ts.serialize_ros1(msg, "sensor_msgs/msg/NavSatFix"))
+    return dst
+
+
+def test_gnss_fixes_place_a_bag_navigated_in_metres_on_the_globe(tmp_path, good_bag, survey):
+    """NavSatFix fixes beside odometry in local metres: the survey's frame is the UTM zone's,
+    shifted so that each position lands on its fix (within 1 cm through pyproj), fixes
+    marked 'no fix' ignored; a navigation rotated from east/north is not placed, and said
+    so."""
+    from reefscout.field.geo import GeoFrame
+
+    truth = GeoFrame.at_origin(17.7510, -64.7080)  # St. Croix, UTM zone 20 N
+    k = {"n": 0}
+
+    def fix_of(x, y):
+        k["n"] += 1
+        if k["n"] % 4 == 0:  # every fourth: no fix, and a wild position
+            return 0.0, 0.0, -1
+        lat, lon = truth.to_latlon([[x, y]])[0]
+        return float(lat), float(lon), 0
+
+    src = BagSource(_with_fixes(good_bag, tmp_path / "fix.bag", fix_of))
+    assert src.fix_topic == "/gps/fix" and src.geo.crs == "EPSG:32620"
+    assert any(n.startswith("georeferenced from /gps/fix") for n in src.report.notes)
+    for f in src:
+        xy = f.pose.translation[:2]
+        e1 = truth.to_projected(xy)
+        e2 = src.geo.to_projected(xy)
+        assert np.abs(e1 - e2).max() < 0.01
+        np.testing.assert_allclose(src.geo.to_latlon(xy), truth.to_latlon(xy), atol=1e-7)
+
+    def rotated(x, y):  # fixes that no shift fits: the frame turned 90 degrees (and x50)
+        lat, lon = truth.to_latlon([[-50.0 * y, 50.0 * x]])[0]
+        return float(lat), float(lon), 0
+
+    src = BagSource(_with_fixes(good_bag, tmp_path / "rot.bag", rotated))
+    assert not src.geo.is_geographic
+    assert any("not georeferenced" in n for n in src.report.notes)
+
+
 def test_bag_navigation_with_nan_and_going_backwards(tmp_path, good_bag, survey):
     n = {"odom": 0}
 

@@ -40,7 +40,8 @@ def _open(source: Path, r: dict):
         source, nav=r["nav"], ranges=r["ranges"], camera=r["camera"], hfov_deg=r["hfov"],
         image_topic=r["image_topic"], depth_topic=r["depth_topic"],
         info_topic=r["info_topic"], pose_topic=r["pose_topic"],
-        altitude_topic=r["altitude_topic"], camera_frame=r["camera_frame"],
+        altitude_topic=r["altitude_topic"], fix_topic=r["fix_topic"],
+        camera_frame=r["camera_frame"],
         depth_kind=r["depth_kind"] or ("z" if bag else "range"),
         mount=r["mount"] if bag else None, world_frame=r["world_frame"],
         tolerance_s=r["tolerance"], stride=r["stride"],
@@ -63,6 +64,8 @@ def _opts():
         pose_topic=typer.Option(None, help="Bag: Odometry/PoseStamped topic, or /tf."),
         altitude_topic=typer.Option(None, help="Bag: sensor_msgs/Range altitude (flat "
                                     "floor) when there is no depth."),
+        fix_topic=typer.Option(None, help="Bag: sensor_msgs/NavSatFix fixes that place the "
+                               "survey on the globe (auto when only one)."),
         camera_frame=typer.Option(None, help="Bag: the camera's TF frame."),
         depth_kind=typer.Option(None, help="z (REP 118 depth; the bag default) or range "
                                 "(along each ray; the folder default)."),
@@ -82,6 +85,7 @@ def _opts():
 _TYPES = {"nav": Path | None, "ranges": Path | None, "camera": Path | None,
           "hfov": float | None, "image_topic": str | None, "depth_topic": str | None,
           "info_topic": str | None, "pose_topic": str | None, "altitude_topic": str | None,
+          "fix_topic": str | None,
           "camera_frame": str | None, "depth_kind": str | None, "mount": str,
           "world_frame": str | None,
           "tolerance": float, "stride": int, "max_frames": int | None,
@@ -205,8 +209,9 @@ def survey_map(
     src = _open(source, reader)
     geo = parse_origin(origin)
     if geo is not None and src.geo.is_geographic:
-        raise InputError("--origin is for surveys navigated in metres; this one has "
-                         "latitude/longitude")
+        raise InputError("--origin is for surveys navigated in metres; this one is already "
+                         f"placed on the globe ({src.geo.crs}: latitude/longitude navigation "
+                         "or GNSS fixes)")
     with progress_bar() as prog:
         colour = (prog.add_task("colour (pooled)", total=len(src)) if pooled and not raw
                   else None)

@@ -69,6 +69,8 @@ POSE = "geometry_msgs/msg/PoseStamped"
 POSE_COV = "geometry_msgs/msg/PoseWithCovarianceStamped"
 TF = "tf2_msgs/msg/TFMessage"
 POSE_TYPES = (ODOM, POSE, POSE_COV)
+NAVSAT = "sensor_msgs/msg/NavSatFix"
+FIX_RMS_M = 10.0  # largest RMS misfit (m) of the navigation to the fixes up to a shift
 
 # body (REP 103: x forward, y left, z up) -> camera looking down, image top forward
 R_BODY_CAM_DOWN = np.array([[0.0, -1.0, 0.0], [-1.0, 0.0, 0.0], [0.0, 0.0, -1.0]])
@@ -244,7 +246,8 @@ class BagSource:
                  camera_frame: str | None = None, hfov_deg: float | None = None,
                  depth_kind: str = "z", mount: str = "optical", tolerance_s: float = 0.1,
                  sync_s: float = 0.02, stride: int = 1, max_frames: int | None = None,
-                 resample: str | None = None, world_frame: str | None = None) -> None:
+                 resample: str | None = None, world_frame: str | None = None,
+                 fix_topic: str | None = None) -> None:
         self.path = Path(path)
         if depth_kind not in ("z", "range"):
             raise ConfigError(f"depth_kind={depth_kind!r}; expected 'z' or 'range'")
@@ -280,6 +283,7 @@ class BagSource:
                 pose_topic = "/tf"
             self.pose_topic = pose_topic if pose_topic == "/tf" else self._choose(
                 pose_topic, POSE_TYPES, "pose", reader)
+            self.fix_topic = self._choose(fix_topic, (NAVSAT,), "fix", reader, required=False)
             self.altitude_topic = None
             if self.depth_topic is None:
                 self.altitude_topic = self._choose(altitude_topic, (RANGE,), "altitude", reader,
@@ -359,8 +363,10 @@ class BagSource:
         self._body_frame = None
         world = None  # the pose messages' frame
         want = {self.pose_topic, "/tf_static"} | ({"/tf"} if self.pose_topic == "/tf" else set())
-        if self.altitude_topic:
-            want.add(self.altitude_topic)
+        fixes: list[tuple[float, float, float]] = []
+        for extra in (self.altitude_topic, self.fix_topic):
+            if extra:
+                want.add(extra)
         conns = [c for c in reader.connections if c.topic in want]
         for conn, _, raw in _guarded(direct_messages(reader, conns), self.path,
                                      what="the navigation: " + ", ".join(sorted(want))):
@@ -375,6 +381,9 @@ class BagSource:
                         dyn.setdefault(child, (parent, []))[1].append((_stamp(t), pos, q))
             elif conn.topic == self.altitude_topic:
                 alt.append((_stamp(msg), float(msg.range)))
+            elif conn.topic == self.fix_topic:  # (status -1: no fix)
+                if msg.status.status >= 0 and np.isfinite([msg.latitude, msg.longitude]).all():
+                    fixes.append((_stamp(msg), float(msg.latitude), float(msg.longitude)))
             else:
                 p = msg.pose.pose if conn.msgtype in (ODOM, POSE_COV) else msg.pose
                 pos, q = _pose_of(p)
@@ -408,6 +417,39 @@ class BagSource:
             a = np.array(alt)
             order = np.argsort(a[:, 0], kind="stable")
             self._alt = a[order]
+        if self.fix_topic:
+            self._georeference(fixes)
+
+    def _georeference(self, fixes: list[tuple[float, float, float]]) -> None:
+        """The survey's geographic frame from its GNSS fixes (``fix_topic``: a vehicle's fixes
+        at the surface, or a USBL's): each fix paired with the navigation's position at its
+        stamp, the local frame placed by their median offset
+        (:meth:`~reefscout.field.geo.GeoFrame.from_fixes`).  Not used, and said so in the
+        report, when no fix pairs with the navigation or the misfit's RMS exceeds
+        :data:`FIX_RMS_M` (a navigation frame rotated from east/north, or drifting)."""
+        name = self.fix_topic
+        if self._track_nav is None:
+            self.report.notes.append(f"{name}: fixes are used with a pose topic, not /tf; "
+                                     "not georeferenced (give --origin)")
+            return
+        pairs = [(la, lo, p.translation[:2]) for t, la, lo in fixes
+                 if (p := self._track_nav.at(t)) is not None]
+        if not pairs:
+            self.report.notes.append(f"{name}: no fix ({len(fixes)} usable) within "
+                                     f"{self.tolerance_s} s of the navigation; not "
+                                     "georeferenced (give --origin)")
+            return
+        geo, rms = GeoFrame.from_fixes([p[0] for p in pairs], [p[1] for p in pairs],
+                                       np.stack([p[2] for p in pairs]))
+        if rms > FIX_RMS_M:
+            self.report.notes.append(
+                f"{name}: the navigation fits its {len(pairs)} fixes only to {rms:.1f} m RMS "
+                "up to a shift (a frame not aligned east/north, or drifting); not "
+                "georeferenced (give --origin)")
+            return
+        self.geo = geo
+        self.report.notes.append(f"georeferenced from {name}: {len(pairs)} fixes, misfit "
+                                 f"{rms:.2f} m RMS, {geo.crs}")
 
     def _track(self, samples: list, name: str) -> PoseTrack:
         t = np.array([s[0] for s in samples])
@@ -496,7 +538,7 @@ class BagSource:
                 "duration_s": span[1] - span[0], "topics": topics,
                 "chosen": {"image": self.image_topic, "depth": self.depth_topic,
                            "camera_info": self.info_topic, "pose": self.pose_topic,
-                           "altitude": self.altitude_topic},
+                           "altitude": self.altitude_topic, "fix": self.fix_topic},
                 "extent": extent, "notes": list(self.report.notes)}
 
     def positions_m(self) -> np.ndarray:

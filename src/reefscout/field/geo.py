@@ -69,6 +69,24 @@ class GeoFrame:
         e, n = zone._to_proj(np.array([lat_deg]), np.array([lon_deg]))
         return cls(zone.crs, (float(e[0]), float(n[0])))
 
+    @classmethod
+    def from_fixes(cls, lat_deg: Any, lon_deg: Any, xy_m: Any) -> tuple[GeoFrame, float]:
+        """``(frame, rms_m)``: the UTM frame in which local positions ``xy_m (N, 2)`` (an
+        east/north-aligned frame, metres) lie at the fixes ``lat_deg``, ``lon_deg`` (N,), the
+        origin their median offset (robust to a few bad fixes), and the RMS of what is left
+        (m): small when the local frame is the fixes' up to a shift, large when it is rotated
+        or drifts."""
+        lat, lon = check_latlon(lat_deg, lon_deg)
+        xy = np.asarray(xy_m, dtype=np.float64).reshape(-1, 2)
+        if len(xy) != len(lat):
+            raise ValueRangeError(f"{len(lat)} fixes for {len(xy)} positions; expected one each")
+        zone = cls.for_latlon(lat, lon)
+        e, n = zone._to_proj(lat, lon)
+        d = np.stack([e, n], axis=-1) - xy
+        off = np.median(d, axis=0)
+        rms = float(np.sqrt(np.mean(np.sum((d - off) ** 2, axis=-1))))
+        return cls(zone.crs, (float(off[0]), float(off[1]))), rms
+
     def _to_proj(self, lat: np.ndarray, lon: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         from pyproj import Transformer
 

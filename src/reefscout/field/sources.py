@@ -13,7 +13,7 @@ from .navcsv import NavFolderSource
 __all__ = ["is_bag", "open_survey"]
 
 _BAG_OPTIONS = {"image_topic", "depth_topic", "info_topic", "pose_topic", "altitude_topic",
-                "camera_frame", "mount", "sync_s", "world_frame"}
+                "camera_frame", "mount", "sync_s", "world_frame", "fix_topic"}
 _CSV_OPTIONS = {"ranges", "camera", "columns", "angles"}
 
 
