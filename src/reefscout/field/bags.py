@@ -12,15 +12,10 @@ option; an error lists what the bag holds):
 * ``sensor_msgs/CameraInfo`` for intrinsics and distortion (undistorted with OpenCV), or
   ``hfov_deg`` for an ideal pinhole;
 * poses: ``nav_msgs/Odometry``, ``geometry_msgs/PoseStamped`` or ``PoseWithCovarianceStamped``,
-  or the ``/tf`` + ``/tf_static`` tree to the image's frame.  The body -> camera transform comes
-  from ``/tf_static`` when it links the two frames, else from ``mount``: ``"optical"`` (the
-  pose is the camera's optical frame) or ``"down"`` (a REP 103 body, x forward, y left, z up,
-  with the camera looking straight down, image top forward).
-
-Poses in a NED world (``world_frame="ned"``, or by default when the pose messages' frame, or
-the TF tree's root, ends in ``_ned`` as REP 103 names such frames) are turned into ENU
-(``x_e = y_n``, ``y_e = x_n``, ``z_e = -z_n``), and a NED world's body is taken as FRD (x
-forward, y right, z down) for ``mount="down"``.
+  or the ``/tf`` + ``/tf_static`` tree to the image's frame, ENU or NED, with the body ->
+  camera transform from ``/tf_static`` or ``mount``; optional ``sensor_msgs/NavSatFix`` fixes
+  that place a survey navigated in metres on the globe
+  (:mod:`reefscout.field.bag_navigation`).
 
 Poses are interpolated to each image's header stamp (:class:`~reefscout.field.poses.PoseTrack`)
 within ``tolerance_s``.  Images without a pose or a depth match are counted in
@@ -45,9 +40,9 @@ from ..errors import ConfigError, CorruptFileError, InputError, MissingFileError
 from ..frame import Frame
 from .bag_direct import describe as describe_storage
 from .bag_direct import messages as direct_messages
+from .bag_navigation import NAVSAT, POSE_TYPES, R_BODY_CAM_DOWN, TF, BagNavigation
 from .camera_model import CameraModel, posed_frame
 from .geo import GeoFrame
-from .poses import PoseTrack
 from .records import FrameRecord, UndecodableMessage
 from .ros_images import (
     decode_compressed,
@@ -58,36 +53,12 @@ from .ros_images import (
 )
 from .unpack import unpacked_bag
 
-__all__ = ["BagSource", "ReadReport", "open_bag", "split_bag_files"]
+__all__ = ["R_BODY_CAM_DOWN", "BagSource", "ReadReport", "open_bag", "split_bag_files"]
 
 IMAGE = "sensor_msgs/msg/Image"
 COMPRESSED = "sensor_msgs/msg/CompressedImage"
 INFO = "sensor_msgs/msg/CameraInfo"
 RANGE = "sensor_msgs/msg/Range"
-ODOM = "nav_msgs/msg/Odometry"
-POSE = "geometry_msgs/msg/PoseStamped"
-POSE_COV = "geometry_msgs/msg/PoseWithCovarianceStamped"
-TF = "tf2_msgs/msg/TFMessage"
-POSE_TYPES = (ODOM, POSE, POSE_COV)
-NAVSAT = "sensor_msgs/msg/NavSatFix"
-FIX_RMS_M = 10.0  # largest RMS misfit (m) of the navigation to the fixes up to a shift
-
-# body (REP 103: x forward, y left, z up) -> camera looking down, image top forward
-R_BODY_CAM_DOWN = np.array([[0.0, -1.0, 0.0], [-1.0, 0.0, 0.0], [0.0, 0.0, -1.0]])
-# NED -> ENU (a rotation: x and y swapped, z flipped), and FLU -> FRD body axes
-_NED_ENU = np.array([[0.0, 1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, -1.0]])
-_FLU_FRD = np.diag([1.0, -1.0, -1.0])
-
-
-def _ned_to_enu_quat(q: np.ndarray) -> np.ndarray:
-    """``(x, y, z, w)`` of a body's orientation in a NED world -> in ENU (the world side
-    only: the body's own axes are kept)."""
-    from scipy.spatial.transform import Rotation
-
-    n = float(np.linalg.norm(q))
-    if not np.isfinite(n) or n == 0.0:
-        return q  # (not a rotation: the pose track drops and counts it)
-    return Rotation.from_matrix(_NED_ENU @ Rotation.from_quat(q / n).as_matrix()).as_quat()
 
 
 @dataclass
@@ -120,34 +91,6 @@ class ReadReport:
     def to_dict(self) -> dict[str, Any]:
         return {"images": self.images, "frames": self.frames, "skipped": dict(self.skipped),
                 "notes": list(self.notes), "t0_s": self.t0_s}
-
-
-def _stamp(msg: Any) -> float:
-    st = msg.header.stamp
-    return float(st.sec) + 1e-9 * float(st.nanosec)
-
-
-def _pose_of(p: Any) -> tuple[np.ndarray, np.ndarray]:
-    return (np.array([p.position.x, p.position.y, p.position.z], dtype=np.float64),
-            np.array([p.orientation.x, p.orientation.y, p.orientation.z, p.orientation.w],
-                     dtype=np.float64))
-
-
-def _tf_of(t: Any) -> tuple[np.ndarray, np.ndarray]:
-    tr, q = t.transform.translation, t.transform.rotation
-    return (np.array([tr.x, tr.y, tr.z], dtype=np.float64),
-            np.array([q.x, q.y, q.z, q.w], dtype=np.float64))
-
-
-def _as_pose(pos: np.ndarray, q: np.ndarray) -> Pose:
-    from scipy.spatial.transform import Rotation
-
-    n = np.linalg.norm(q)
-    if not np.isfinite(n) or n < 1e-9 or not np.all(np.isfinite(pos)):
-        raise CorruptFileError("a static transform has NaN or a zero quaternion")
-    R = Rotation.from_quat(q / n).as_matrix()
-    u, _, vt = np.linalg.svd(R)
-    return Pose(u @ vt, pos)
 
 
 def split_bag_files(path: str | Path) -> list[Path]:
@@ -355,164 +298,22 @@ class BagSource:
 
     # -- navigation ---------------------------------------------------------------------------
     def _read_navigation(self, reader) -> None:
-        """Read the pose (and altitude) topics once: they are small beside the images."""
-        static: dict[str, tuple[str, Pose]] = {}
-        dyn: dict[str, tuple[str, list]] = {}
-        samples: list[tuple[float, np.ndarray, np.ndarray]] = []
-        alt: list[tuple[float, float]] = []
-        self._body_frame = None
-        world = None  # the pose messages' frame
+        """Read the pose (and altitude, and fix) topics once: they are small beside the
+        images (:class:`~reefscout.field.bag_navigation.BagNavigation`)."""
         want = {self.pose_topic, "/tf_static"} | ({"/tf"} if self.pose_topic == "/tf" else set())
-        fixes: list[tuple[float, float, float]] = []
-        for extra in (self.altitude_topic, self.fix_topic):
-            if extra:
-                want.add(extra)
+        want |= {t for t in (self.altitude_topic, self.fix_topic) if t}
         conns = [c for c in reader.connections if c.topic in want]
-        for conn, _, raw in _guarded(direct_messages(reader, conns), self.path,
-                                     what="the navigation: " + ", ".join(sorted(want))):
-            msg = reader.deserialize(raw, conn.msgtype)
-            if conn.msgtype == TF:
-                for t in msg.transforms:
-                    pos, q = _tf_of(t)
-                    child, parent = t.child_frame_id.strip("/"), t.header.frame_id.strip("/")
-                    if conn.topic == "/tf_static":
-                        static[child] = (parent, _as_pose(pos, q))
-                    elif conn.topic == "/tf":
-                        dyn.setdefault(child, (parent, []))[1].append((_stamp(t), pos, q))
-            elif conn.topic == self.altitude_topic:
-                alt.append((_stamp(msg), float(msg.range)))
-            elif conn.topic == self.fix_topic:  # (status -1: no fix)
-                if msg.status.status >= 0 and np.isfinite([msg.latitude, msg.longitude]).all():
-                    fixes.append((_stamp(msg), float(msg.latitude), float(msg.longitude)))
-            else:
-                p = msg.pose.pose if conn.msgtype in (ODOM, POSE_COV) else msg.pose
-                pos, q = _pose_of(p)
-                samples.append((_stamp(msg), pos, q))
-                world = world or msg.header.frame_id.strip("/")
-                if conn.msgtype == ODOM and msg.child_frame_id:
-                    self._body_frame = msg.child_frame_id.strip("/")
-        self._static = static
-        self._tf_tracks = {c: (par, self._track(v, f"/tf {par} -> {c}"))
-                           for c, (par, v) in dyn.items()}
-        if self.pose_topic == "/tf":  # the tree's roots: parents that are no one's child
-            kids = set(static) | set(self._tf_tracks)
-            roots = {par for par, _ in [*static.values(), *self._tf_tracks.values()]} - kids
-            world = next(iter(sorted(roots)), None)
-        self._ned = self.world_frame == "ned" or (
-            self.world_frame is None and bool(world) and world.lower().endswith("_ned"))
-        if self._ned:
-            self.report.notes.append(f"poses in a NED world ({world or 'world_frame=ned'}): "
-                                     "turned into ENU, the body taken as FRD")
-        self._track_nav = None
-        if self.pose_topic != "/tf":
-            if not samples:
-                raise InputError(f"pose topic {self.pose_topic} has no messages")
-            if self._ned:
-                samples = [(t, _NED_ENU @ pos, _ned_to_enu_quat(q)) for t, pos, q in samples]
-            self._track_nav = self._track(samples, self.pose_topic)
-        self._alt = None
-        if self.altitude_topic:
-            if not alt:
-                raise InputError(f"altitude topic {self.altitude_topic} has no messages")
-            a = np.array(alt)
-            order = np.argsort(a[:, 0], kind="stable")
-            self._alt = a[order]
-        if self.fix_topic:
-            self._georeference(fixes)
-
-    def _georeference(self, fixes: list[tuple[float, float, float]]) -> None:
-        """The survey's geographic frame from its GNSS fixes (``fix_topic``: a vehicle's fixes
-        at the surface, or a USBL's): each fix paired with the navigation's position at its
-        stamp, the local frame placed by their median offset
-        (:meth:`~reefscout.field.geo.GeoFrame.from_fixes`).  Not used, and said so in the
-        report, when no fix pairs with the navigation or the misfit's RMS exceeds
-        :data:`FIX_RMS_M` (a navigation frame rotated from east/north, or drifting)."""
-        name = self.fix_topic
-        if self._track_nav is None:
-            self.report.notes.append(f"{name}: fixes are used with a pose topic, not /tf; "
-                                     "not georeferenced (give --origin)")
-            return
-        pairs = [(la, lo, p.translation[:2]) for t, la, lo in fixes
-                 if (p := self._track_nav.at(t)) is not None]
-        if not pairs:
-            self.report.notes.append(f"{name}: no fix ({len(fixes)} usable) within "
-                                     f"{self.tolerance_s} s of the navigation; not "
-                                     "georeferenced (give --origin)")
-            return
-        geo, rms = GeoFrame.from_fixes([p[0] for p in pairs], [p[1] for p in pairs],
-                                       np.stack([p[2] for p in pairs]))
-        if rms > FIX_RMS_M:
-            self.report.notes.append(
-                f"{name}: the navigation fits its {len(pairs)} fixes only to {rms:.1f} m RMS "
-                "up to a shift (a frame not aligned east/north, or drifting); not "
-                "georeferenced (give --origin)")
-            return
-        self.geo = geo
-        self.report.notes.append(f"georeferenced from {name}: {len(pairs)} fixes, misfit "
-                                 f"{rms:.2f} m RMS, {geo.crs}")
-
-    def _track(self, samples: list, name: str) -> PoseTrack:
-        t = np.array([s[0] for s in samples])
-        tr = PoseTrack(t, np.stack([s[1] for s in samples]), np.stack([s[2] for s in samples]),
-                       tolerance_s=self.tolerance_s, name=name)
-        if tr.report.duplicates:
-            self.report.notes.append(f"{name}: {tr.report.duplicates} samples with a duplicate "
-                                     "stamp dropped (the first kept)")
-        if tr.report.non_finite:
-            self.report.notes.append(f"{name}: {tr.report.non_finite} samples with NaN/inf "
-                                     "dropped")
-        return tr
-
-    def _chain(self, frame: str, t: float, stop: str | None = None) -> Pose | None:
-        """Transform ``frame`` -> root of the TF tree (or -> ``stop``) at ``t``; ``None`` if a
-        dynamic link has no sample near ``t``."""
-        T = Pose()
-        seen = set()
-        while frame != stop and frame not in seen:
-            seen.add(frame)
-            if frame in self._static:
-                parent, P = self._static[frame]
-            elif frame in self._tf_tracks:
-                parent, tr = self._tf_tracks[frame]
-                P = tr.at(t)
-                if P is None:
-                    return None
-            else:
-                break
-            T = P @ T
-            frame = parent
-        if stop is not None and frame != stop:
-            return None
-        return T
-
-    def _links(self, child: str, parent: str) -> bool:
-        """Whether ``/tf_static`` links ``child`` up to ``parent``."""
-        f, seen = child, set()
-        while f in self._static and f not in seen:
-            seen.add(f)
-            f = self._static[f][0]
-            if f == parent:
-                return True
-        return False
+        self._nav = BagNavigation(
+            _guarded(direct_messages(reader, conns), self.path,
+                     what="the navigation: " + ", ".join(sorted(want))),
+            reader.deserialize, pose_topic=self.pose_topic, altitude_topic=self.altitude_topic,
+            fix_topic=self.fix_topic, world_frame=self.world_frame, mount=self.mount,
+            tolerance_s=self.tolerance_s, notes=self.report.notes)
+        self.geo = self._nav.geo
 
     def camera_pose(self, t: float, camera_frame: str) -> Pose | None:
         """Camera -> world at ``t``, or ``None`` outside the navigation's tolerance."""
-        if self.pose_topic == "/tf":
-            if camera_frame not in self._static and camera_frame not in self._tf_tracks:
-                known = sorted(set(self._static) | set(self._tf_tracks))
-                raise InputError(f"the TF tree has no frame {camera_frame!r} (the images' "
-                                 f"frame_id); frames: {known}; choose one with --camera-frame")
-            T = self._chain(camera_frame, t)
-            return Pose(_NED_ENU, np.zeros(3)) @ T if self._ned and T is not None else T
-        body = self._track_nav.at(t)
-        if body is None:
-            return None
-        if self._body_frame and camera_frame and self._links(camera_frame, self._body_frame):
-            return body @ self._chain(camera_frame, t, stop=self._body_frame)
-        if self.mount == "down":  # (a NED world's body is FRD: y and z flipped)
-            R = _FLU_FRD @ R_BODY_CAM_DOWN if self._ned else R_BODY_CAM_DOWN
-            return body @ Pose(R, np.zeros(3))
-        return body
+        return self._nav.camera_pose(t, camera_frame)
 
     # -- frames -------------------------------------------------------------------------------
     def info(self) -> dict[str, Any]:
@@ -527,7 +328,7 @@ class BagSource:
             n = self.topic_counts.get(t, 0)
             dur = max(span[1] - span[0], 1e-9)
             topics[t] = {"type": ty, "messages": n, "rate_hz": round(n / dur, 3)}
-        nav = self._track_nav
+        nav = self._nav.track
         extent = None
         if nav is not None:
             lo, hi = nav.positions_m.min(0), nav.positions_m.max(0)
@@ -543,13 +344,10 @@ class BagSource:
 
     def positions_m(self) -> np.ndarray:
         """``(N, 3)`` navigation positions (m), for the survey's extent."""
-        if self._track_nav is not None:
-            return self._track_nav.positions_m
-        tracks = [tr.positions_m for _, tr in self._tf_tracks.values()]
-        if not tracks:
-            raise InputError(f"{self.path}: the TF tree has no moving frame; expected the "
-                             "vehicle's pose on /tf")
-        return np.concatenate(tracks)
+        try:
+            return self._nav.positions_m()
+        except InputError as exc:
+            raise InputError(f"{self.path}: {exc}") from None
 
     def __len__(self) -> int:
         """Images on the image topic after ``stride`` (an upper bound on the frames)."""
@@ -649,7 +447,7 @@ class BagSource:
             return None
         altitude = None
         if depth is None:
-            altitude = self._altitude_at(t)
+            altitude = self._nav.altitude_at(t)
             if altitude is None:
                 self.report.skip("images without an altitude within tolerance_s")
                 return None
@@ -692,18 +490,3 @@ class BagSource:
                                  "--resample nearest)")
         return posed_frame(camera, rgb, d, pose, ts, depth_kind=self.depth_kind,
                            resample=self.resample, altitude_m=altitude)
-
-    def _altitude_at(self, t: float) -> float | None:
-        """The altitude (m) interpolated to ``t``, or ``None`` without a sample within
-        ``tolerance_s`` (or a non-positive one)."""
-        a = self._alt
-        if t < a[0, 0] - self.tolerance_s or t > a[-1, 0] + self.tolerance_s:
-            return None
-        i = int(np.searchsorted(a[:, 0], t))
-        near = min(abs(a[min(i, len(a) - 1), 0] - t), abs(a[max(i - 1, 0), 0] - t))
-        if near > self.tolerance_s:
-            return None
-        h = float(np.interp(t, a[:, 0], a[:, 1]))
-        if not np.isfinite(h) or h <= 0:
-            return None
-        return h
