@@ -677,6 +677,29 @@ def test_gnss_fixes_place_a_bag_navigated_in_metres_on_the_globe(tmp_path, good_
     assert any("not georeferenced" in n for n in src.report.notes)
 
 
+def test_messages_without_header_stamps_take_their_recording_time(tmp_path, good_bag):
+    """A driver that leaves ``header.stamp`` at 0 (images, depth, odometry): the bag's
+    recording time stands in, the report says so per topic, and the frames are those of the
+    stamped bag (recorded at their stamps)."""
+    from dataclasses import replace
+
+    def unstamped(topic, msg, t):
+        zero = replace(msg.header.stamp, sec=0, nanosec=0)
+        return replace(msg, header=replace(msg.header, stamp=zero)), t
+
+    src = BagSource(_rewrite(good_bag, tmp_path / "nostamp.bag", unstamped))
+    got = list(src)
+    want = list(BagSource(good_bag))
+    assert len(got) == len(want) > 0
+    for a, b in zip(want, got, strict=True):
+        assert np.array_equal(a.image, b.image) and np.array_equal(a.range_m, b.range_m)
+        np.testing.assert_allclose(b.pose.as_matrix(), a.pose.as_matrix(), atol=1e-6)
+        assert abs(a.timestamp_s - b.timestamp_s) < 1e-6
+    said = " ".join(src.report.notes)
+    for topic in ("/odom", "/camera/image", "/camera/depth"):
+        assert f"{topic}: " in said and "no header stamp" in said
+
+
 def test_bag_navigation_with_nan_and_going_backwards(tmp_path, good_bag, survey):
     n = {"odom": 0}
 

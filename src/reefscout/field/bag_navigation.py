@@ -28,7 +28,7 @@ from ..errors import CorruptFileError, InputError
 from .geo import GeoFrame
 from .poses import PoseTrack
 
-__all__ = ["FIX_RMS_M", "R_BODY_CAM_DOWN", "BagNavigation"]
+__all__ = ["FIX_RMS_M", "R_BODY_CAM_DOWN", "BagNavigation", "stamp_of", "unstamped_note"]
 
 ODOM = "nav_msgs/msg/Odometry"
 POSE = "geometry_msgs/msg/PoseStamped"
@@ -50,6 +50,12 @@ def stamp_of(msg: Any) -> float:
     """A message's ``header.stamp`` in seconds."""
     st = msg.header.stamp
     return float(st.sec) + 1e-9 * float(st.nanosec)
+
+
+def unstamped_note(topic: str, n: int) -> str:
+    """The report's note on ``n`` messages of ``topic`` whose header stamp was zero."""
+    return (f"{topic}: {n} messages with no header stamp (0); their recording time used "
+            "instead")
 
 
 def _pose_of(p: Any) -> tuple[np.ndarray, np.ndarray]:
@@ -115,7 +121,16 @@ class BagNavigation:
         fixes: list[tuple[float, float, float]] = []
         self._body_frame = None
         world = None  # the pose messages' frame
-        for conn, _, raw in messages:
+        unstamped: dict[str, int] = {}
+
+        def stamp(m: Any, topic: str, t_ns: int) -> float:  # (0: the recording time)
+            s = stamp_of(m)
+            if s == 0.0:
+                unstamped[topic] = unstamped.get(topic, 0) + 1
+                return t_ns * 1e-9
+            return s
+
+        for conn, t_ns, raw in messages:
             msg = deserialize(raw, conn.msgtype)
             if conn.msgtype == TF:
                 for t in msg.transforms:
@@ -124,19 +139,22 @@ class BagNavigation:
                     if conn.topic == "/tf_static":
                         static[child] = (parent, _as_pose(pos, q))
                     elif conn.topic == "/tf":
-                        dyn.setdefault(child, (parent, []))[1].append((stamp_of(t), pos, q))
+                        dyn.setdefault(child, (parent, []))[1].append(
+                            (stamp(t, "/tf", t_ns), pos, q))
             elif conn.topic == altitude_topic:
-                alt.append((stamp_of(msg), float(msg.range)))
+                alt.append((stamp(msg, conn.topic, t_ns), float(msg.range)))
             elif conn.topic == fix_topic:  # (status -1: no fix)
                 if msg.status.status >= 0 and np.isfinite([msg.latitude, msg.longitude]).all():
-                    fixes.append((stamp_of(msg), float(msg.latitude), float(msg.longitude)))
+                    fixes.append((stamp(msg, conn.topic, t_ns), float(msg.latitude),
+                                  float(msg.longitude)))
             else:
                 p = msg.pose.pose if conn.msgtype in (ODOM, POSE_COV) else msg.pose
                 pos, q = _pose_of(p)
-                samples.append((stamp_of(msg), pos, q))
+                samples.append((stamp(msg, conn.topic, t_ns), pos, q))
                 world = world or msg.header.frame_id.strip("/")
                 if conn.msgtype == ODOM and msg.child_frame_id:
                     self._body_frame = msg.child_frame_id.strip("/")
+        self.notes.extend(unstamped_note(t, n) for t, n in sorted(unstamped.items()))
         self._static = static
         self._tf_tracks = {c: (par, self._track(v, f"/tf {par} -> {c}"))
                            for c, (par, v) in dyn.items()}

@@ -40,7 +40,14 @@ from ..errors import ConfigError, CorruptFileError, InputError, MissingFileError
 from ..frame import Frame
 from .bag_direct import describe as describe_storage
 from .bag_direct import messages as direct_messages
-from .bag_navigation import NAVSAT, POSE_TYPES, R_BODY_CAM_DOWN, TF, BagNavigation
+from .bag_navigation import (
+    NAVSAT,
+    POSE_TYPES,
+    R_BODY_CAM_DOWN,
+    TF,
+    BagNavigation,
+    unstamped_note,
+)
 from .camera_model import CameraModel, posed_frame
 from .geo import GeoFrame
 from .records import FrameRecord, UndecodableMessage
@@ -376,40 +383,53 @@ class BagSource:
             # the bag's own type store (a closed reader empties its own): records decode later
             store = reader.typestore
             des = store.deserialize_cdr if cdr else store.deserialize_ros1
-            pending: list[tuple[float, tuple, str]] = []  # images waiting for their depth
-            depths: list[tuple[float, tuple]] = []
-            n_img = 0
-            last_t = -np.inf
-            for conn, _, raw in _guarded(direct_messages(reader, conns, lazy=True),
-                                         self.path, self.report):
-                try:
-                    t, fid = _header(raw, cdr)
-                except ValueError as exc:  # not even a header: a message no type can read
-                    self.report.skip("undecodable messages", f"{conn.topic}: {exc}")
+            unstamped: dict[str, int] = {}  # topic -> messages with a zero header stamp
+            try:
+                yield from self._placed(reader, conns, cdr, des, unstamped)
+            finally:
+                for topic, n in sorted(unstamped.items()):
+                    self.report.notes.append(unstamped_note(topic, n))
+
+    def _placed(self, reader, conns, cdr: bool, des, unstamped: dict[str, int]
+                ) -> Iterator[FrameRecord]:
+        """:meth:`records`' pass over the image and depth topics."""
+        pending: list[tuple[float, tuple, str]] = []  # images waiting for their depth
+        depths: list[tuple[float, tuple]] = []
+        n_img = 0
+        last_t = -np.inf
+        for conn, t_ns, raw in _guarded(direct_messages(reader, conns, lazy=True),
+                                        self.path, self.report):
+            try:
+                t, fid = _header(raw, cdr)
+            except ValueError as exc:  # not even a header: a message no type can read
+                self.report.skip("undecodable messages", f"{conn.topic}: {exc}")
+                continue
+            if t == 0.0:  # a driver that does not stamp: the recording time instead
+                t = t_ns * 1e-9
+                unstamped[conn.topic] = unstamped.get(conn.topic, 0) + 1
+            if conn.topic == self.depth_topic:
+                depths.append((t, (raw, conn.msgtype)))
+            else:
+                self.report.images += 1
+                n_img += 1
+                if (n_img - 1) % self.stride:
                     continue
-                if conn.topic == self.depth_topic:
-                    depths.append((t, (raw, conn.msgtype)))
-                else:
-                    self.report.images += 1
-                    n_img += 1
-                    if (n_img - 1) % self.stride:
-                        continue
-                    if t < last_t:
-                        self.report.skip("images stamped before the previous one")
-                        continue
-                    if t == last_t:
-                        self.report.skip("images with a duplicate stamp")
-                        continue
-                    last_t = t
-                    pending.append((t, (raw, conn.msgtype), fid.strip("/")))
-                for out in self._ready(pending, depths, des, final=False):
-                    yield out
-                    if self.max_frames is not None and self.report.frames >= self.max_frames:
-                        return
-            for out in self._ready(pending, depths, des, final=True):
+                if t < last_t:
+                    self.report.skip("images stamped before the previous one")
+                    continue
+                if t == last_t:
+                    self.report.skip("images with a duplicate stamp")
+                    continue
+                last_t = t
+                pending.append((t, (raw, conn.msgtype), fid.strip("/")))
+            for out in self._ready(pending, depths, des, final=False):
                 yield out
                 if self.max_frames is not None and self.report.frames >= self.max_frames:
                     return
+        for out in self._ready(pending, depths, des, final=True):
+            yield out
+            if self.max_frames is not None and self.report.frames >= self.max_frames:
+                return
 
     def _ready(self, pending: list, depths: list, des, *, final: bool
                ) -> Iterator[FrameRecord]:
