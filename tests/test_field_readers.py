@@ -655,12 +655,17 @@ def test_gnss_fixes_place_a_bag_navigated_in_metres_on_the_globe(tmp_path, good_
         k["n"] += 1
         if k["n"] % 4 == 0:  # every fourth: no fix, and a wild position
             return 0.0, 0.0, -1
+        if k["n"] == 3:  # a fix off the globe, and one without numbers
+            return 123.0, 400.0, 0
+        if k["n"] == 5:
+            return float("nan"), 1.0, 0
         lat, lon = truth.to_latlon([[x, y]])[0]
         return float(lat), float(lon), 0
 
     src = BagSource(_with_fixes(good_bag, tmp_path / "fix.bag", fix_of))
     assert src.fix_topic == "/gps/fix" and src.geo.crs == "EPSG:32620"
-    assert any(n.startswith("georeferenced from /gps/fix") for n in src.report.notes)
+    assert any(n.startswith("georeferenced from /gps/fix: 6 fixes")  # (of 10: 4 unusable)
+               for n in src.report.notes), src.report.notes
     for f in src:
         xy = f.pose.translation[:2]
         e1 = truth.to_projected(xy)

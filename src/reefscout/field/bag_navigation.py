@@ -144,9 +144,9 @@ class BagNavigation:
             elif conn.topic == altitude_topic:
                 alt.append((stamp(msg, conn.topic, t_ns), float(msg.range)))
             elif conn.topic == fix_topic:  # (status -1: no fix)
-                if msg.status.status >= 0 and np.isfinite([msg.latitude, msg.longitude]).all():
-                    fixes.append((stamp(msg, conn.topic, t_ns), float(msg.latitude),
-                                  float(msg.longitude)))
+                la, lo = float(msg.latitude), float(msg.longitude)
+                if msg.status.status >= 0 and abs(la) <= 90.0 and abs(lo) <= 180.0:
+                    fixes.append((stamp(msg, conn.topic, t_ns), la, lo))  # (NaN fails too)
             else:
                 p = msg.pose.pose if conn.msgtype in (ODOM, POSE_COV) else msg.pose
                 pos, q = _pose_of(p)
