@@ -109,8 +109,8 @@ class BagNavigation:
                  altitude_topic: str | None = None, fix_topic: str | None = None,
                  world_frame: str | None = None, mount: str = "optical",
                  tolerance_s: float = 0.1, notes: list[str] | None = None) -> None:
-        self.pose_topic, self.altitude_topic, self.fix_topic = pose_topic, altitude_topic, \
-            fix_topic
+        self.pose_topic, self.altitude_topic = pose_topic, altitude_topic
+        self.fix_topic = fix_topic
         self.mount, self.tolerance_s = mount, float(tolerance_s)
         self.notes = [] if notes is None else notes
         self.geo = GeoFrame.local()

@@ -61,7 +61,7 @@ class Payload:
         n = min(n, self.size)
         if n <= len(self.head):
             return self.head[:n]
-        if self._data is None and self.path is not None and type(self).read is Payload.read:
+        if self._data is None and self.path is not None:
             with open(self.path, "rb") as f:
                 return read_exact(f, self.offset, n)
         return bytes(memoryview(self.read())[:n])
@@ -75,24 +75,19 @@ class RowPayload(Payload):
     __slots__ = ()
 
     def read(self) -> bytes | memoryview:
-        if len(self.head) == self.size:
-            return self.head
+        return self.head if len(self.head) == self.size else self._blob(self.size)
+
+    def prefix(self, n: int) -> bytes:
+        n = min(n, self.size)
+        return self.head[:n] if n <= len(self.head) else self._blob(n)
+
+    def _blob(self, n: int) -> bytes:
+        """The row's first ``n`` bytes (its size checked against the one placed)."""
         try:
             with _connection(self.path).blobopen("messages", "data", self.offset,
                                                  readonly=True) as blob:
                 if len(blob) != self.size:
                     raise OSError(f"message row {self.offset} changed size")
-                return blob.read()
-        except sqlite3.Error as exc:
-            raise OSError(f"SQLite: {exc}") from None
-
-    def prefix(self, n: int) -> bytes:
-        n = min(n, self.size)
-        if n <= len(self.head):
-            return self.head[:n]
-        try:
-            with _connection(self.path).blobopen("messages", "data", self.offset,
-                                                 readonly=True) as blob:
                 return blob.read(n)
         except sqlite3.Error as exc:
             raise OSError(f"SQLite: {exc}") from None
@@ -214,8 +209,10 @@ class ChunkPayload(Payload):
 
     def prefix(self, n: int) -> bytes:
         n = min(n, self.size)
-        if n <= len(self.head) or self.codec:
-            return super().prefix(n)  # (a compressed chunk: read whole, as by read())
+        if n <= len(self.head):
+            return self.head[:n]
+        if self.codec:  # a compressed chunk: read whole, as by read()
+            return bytes(memoryview(self.read())[:n])
         with open(self.path, "rb") as f:  # unchecked, as the head is (placing)
             return read_exact(f, self.offset + self.at, n)
 

@@ -137,8 +137,8 @@ def decode_compressed(msg: Any, *, depth: bool = False) -> np.ndarray:
     fmt = str(msg.format).lower()
     data = np.asarray(msg.data, dtype=np.uint8).reshape(-1)
     if depth:
-        bits = "32fc1" if "32fc1" in fmt else "16uc1" if "16uc1" in fmt else None
-        if "compresseddepth" not in fmt or bits is None:
+        enc = "32fc1" if "32fc1" in fmt else "16uc1" if "16uc1" in fmt else None
+        if "compresseddepth" not in fmt or enc is None:
             raise UnsupportedFormatError(f"compressed depth format {msg.format!r}; expected "
                                          "'16UC1; compressedDepth png' or '32FC1; "
                                          "compressedDepth png'")
@@ -153,7 +153,7 @@ def decode_compressed(msg: Any, *, depth: bool = False) -> np.ndarray:
         if img is None or img.dtype != np.uint16 or img.ndim != 2:
             raise CorruptFileError(f"compressed depth image ({msg.format!r}) could not be "
                                    "decoded as a 16-bit one-channel PNG")
-        if bits == "16uc1":
+        if enc == "16uc1":
             return img.astype(np.float32) / 1000.0
         a, b = np.frombuffer(data[4:12].tobytes(), "<f4")
         out = np.full(img.shape, np.nan, np.float32)
