@@ -234,7 +234,8 @@ def test_reading_messages_directly_is_rosbags_own_reading(tmp_path, survey, fmt,
             for (_, _, d), (_, _, p) in zip(want, lazy, strict=True):
                 n = min(len(d), bag_direct.HEAD_BYTES)
                 assert p.head == d[:n] and p.size == len(d)
-                assert (p._data is None) == direct  # (direct: only the head was read)
+                # (direct: only the head was read; a compressed message: of its frame)
+                assert (getattr(p, "inner", p)._data is None) == direct
     # a payload read after its bag's reader closed opens the file again
     assert bytes(lazy[-1][2].read()) == want[-1][2]
 
