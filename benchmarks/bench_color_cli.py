@@ -1,12 +1,16 @@
 """`reefscout color correct` on a 1.1 MP frame against the library call it wraps (issue #29:
 wall time within 1.5x, on an idle machine and beside two CPU-bound processes).
 
-The library side does what the command does: load the frame, fit 800 iterations (the
-command's default) with one torch thread, correct, save; once as a user's script (a fresh
-interpreter: the comparison the target is about) and once in this warm process (no imports:
-torch costs ~1.3 s to import; its optimisers would add ~1.3-3 s more by importing
-torch._dynamo, which DeepSeeColor's own Adam, ``color/adam.py``, avoids).  The command adds
-argument and range-map checks and its messages.
+The library side does what a user's code does: load the frame, fit 800 iterations (the
+command's default) with one torch thread, correct (the default numba tables), save; once as
+a user's script (a fresh interpreter) and once in this warm process (no imports, the kernels
+already loaded: the comparison the target is about).  A fresh process pays ~0.8 s to import
+torch; the command avoids the rest of a fresh process's costs: numba's one-time load (~0.5 s;
+its single frame is corrected by the torch model instead, ``DeepSeeColor.correct(lut=False)``),
+the interpreter's last garbage collection over torch's modules (~0.4 s; ``gc.freeze`` at
+exit, ``reefscout.cli.main``) and torch's optimisers' import of torch._dynamo (~1.3-3 s;
+DeepSeeColor has its own Adam, ``color/adam.py``).  It adds argument and range-map checks and
+its messages.
 """
 
 from __future__ import annotations
@@ -109,7 +113,7 @@ def main() -> int:
                              ratio=f"{cmd / scr:.2f}x (target <= 1.5x)"))
             rows.append(dict(name=f"  the same against the call in a warm process, {load}",
                              value=cmd, unit="s", baseline=f"library call {lib:.2f} s",
-                             ratio=f"{cmd / lib:.2f}x (imports: torch ~1.3 s)"))
+                             ratio=f"{cmd / lib:.2f}x (target <= 1.5x; torch import ~0.8 s)"))
     report(rows, "color correct: the command against the library call",
            Path("bench-results/color_cli"), {"iters": ITERS, "seed": SEED, "pixels": J.shape},
            console)

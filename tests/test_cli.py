@@ -149,6 +149,40 @@ def test_color_commands(tmp_path, rng):
     assert got == cal.model.water()
 
 
+def test_color_correct_in_a_fresh_process_needs_no_numba(tmp_path, rng):
+    """One frame is corrected by the torch model at every pixel, not by the numba tables,
+    whose one-time load (~0.5 s) would cost more than the frame (issue #29's wall time): in a
+    fresh process the command writes the same image as the tabulated library call (up to
+    8-bit rounding) without importing numba, and exits normally (its output complete)."""
+    import cv2
+
+    from reefscout.color import DeepSeeColor
+    from reefscout.color.scenes import make_scene
+    from reefscout.io import load_frame, load_image, save_range
+    from reefscout.world.fields import smooth_colour_image
+
+    sc = make_scene(smooth_colour_image((90, 120), rng), "hard", rng)
+    cv2.imwrite(str(tmp_path / "i.png"), (sc.image[..., ::-1] * 255).round().astype(np.uint8))
+    save_range(tmp_path / "r.tif", sc.range_m)
+    argv = ["reefscout", "color", "correct", str(tmp_path / "i.png"), str(tmp_path / "r.tif"),
+            "-o", str(tmp_path / "o.png"), "--iters", "30"]
+    code = ("import atexit, sys\n"
+            "atexit.register(lambda: print('numba loaded:', 'numba' in sys.modules))\n"
+            f"sys.argv = {argv!r}\n"
+            "from reefscout.cli import main\n"
+            "main()\n")
+    p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                       timeout=300)
+    assert p.returncode == 0, p.stderr
+    assert p.stdout.strip().endswith("numba loaded: False"), p.stdout
+    f = load_frame(tmp_path / "i.png", tmp_path / "r.tif")
+    dsc = DeepSeeColor(rng=np.random.default_rng(0), threads=1)  # the command's --seed 0
+    dsc.fit(f.image, f.range_m, valid=f.valid, iters=30)
+    want = np.round(dsc.correct(f.image, f.range_m, valid=f.valid).J * 255)
+    got = np.round(load_image(tmp_path / "o.png") * 255)
+    assert np.abs(got - want).max() <= 1
+
+
 def test_progress_in_a_log_file_is_lines_with_counts_and_time_left(monkeypatch):
     """Where stderr is no terminal (nohup, a log file) rich draws only the final bar; the
     commands' progress then also prints lines, at most one per interval, and a count

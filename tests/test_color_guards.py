@@ -129,6 +129,10 @@ def test_the_tabulated_and_torch_paths_agree_with_both_guards(rng):
     assert a.exposure_scale == pytest.approx(b.exposure_scale, rel=1e-5)
     np.testing.assert_allclose(a.J, b.J, atol=1e-5)
     np.testing.assert_array_equal(a.lost, b.lost)
+    c = dsc.correct(img, z, lut=False)  # the torch path without asking for its intermediates
+    np.testing.assert_array_equal(c.J, b.J)
+    np.testing.assert_array_equal(c.lost, b.lost)
+    assert (c.exposure_scale, c.backscatter_scale) == (b.exposure_scale, b.backscatter_scale)
 
 
 @settings(max_examples=30, deadline=None)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import gc
 import logging
 import sys
 
@@ -94,7 +95,12 @@ app.command()(serve)
 
 def main() -> None:
     """Entry point: turns :class:`InputError` and file-system errors (a missing file, a file
-    where a folder was expected, no permission) into a one-line message and exit code 2."""
+    where a folder was expected, no permission) into a one-line message and exit code 2.
+
+    The command's objects are frozen out of the garbage collector before the interpreter
+    exits (:func:`gc.freeze`): its last collection would otherwise walk torch's and numba's
+    module graphs for ~0.4 s after every command that imported them, with nothing left to
+    write.  The exit is the normal one otherwise (``atexit`` handlers, flushed streams)."""
     logging.basicConfig(level=logging.WARNING)
     try:
         app()
@@ -106,4 +112,6 @@ def main() -> None:
         console.print(f"[red]error:[/red] {escape(where + (exc.strerror or str(exc)))}",
                       soft_wrap=True)
         sys.exit(2)
+    finally:
+        gc.freeze()
 

@@ -212,7 +212,10 @@ def color_correct(
         gains = dsc.set_ambient_depth(site_depth)
         console.print(f"balanced for daylight through {site_depth:g} m of water: gains "
                       + ", ".join(f"{g:.3f}" for g in gains) + " (R, G, B)")
-    res = dsc.correct(img, frame.range_m, valid=frame.valid, intermediates=save_intermediates)
+    # one frame: the torch model at every pixel, not the numba tables (whose one-time load in
+    # this fresh process would cost more than the whole frame; DeepSeeColor.correct)
+    res = dsc.correct(img, frame.range_m, valid=frame.valid, intermediates=save_intermediates,
+                      lut=False)
     corrected = linear_to_srgb(res.J) if srgb else res.J
     if save_intermediates:  # direct signal and backscatter stay linear intensities
         with written_atomically(out, folder=True) as tmp:

@@ -34,7 +34,6 @@ from ..frame import Frame, range_validity
 from ..io.files import read_json, write_json
 from ..io.images import to_float_image
 from ..water import WaterType
-from ._kernels import apply_lut, bright_scale, dark_scale
 from .adam import Adam
 from .losses import (
     backscatter_loss,
@@ -573,27 +572,34 @@ class DeepSeeColor:
 
     @torch.no_grad()
     def correct(self, image: Any, range_m: Any, *, valid: Any | None = None,
-                intermediates: bool = False, fill_invalid: bool = True) -> Correction:
+                intermediates: bool = False, fill_invalid: bool = True,
+                lut: bool = True) -> Correction:
         """Apply the current parameters to a whole frame: ``J = (I - B(z)) exp(a(z) z)``
         (Eq. 4.2.8), clipped to [0, 1]; see :class:`Correction`.
 
-        On the CPU, ``B`` and ``a(z) z`` are tabulated at :attr:`LUT_SIZE` ranges over the frame's
-        range span and interpolated by a numba kernel (error < 1e-6, far below 8-bit
-        quantisation); ``intermediates=True`` (or a GPU device) evaluates the torch model per
-        pixel and also returns ``D``, ``B`` and the gain.  ``fill_invalid``: see
-        :class:`Correction`.
+        On the CPU (``lut=True``, the default), ``B`` and ``a(z) z`` are tabulated at
+        :attr:`LUT_SIZE` ranges over the frame's range span and interpolated by a numba kernel
+        (error < 1e-6, far below 8-bit quantisation): the fast path for a stream (0.035 s on
+        1.1 MP here, against 0.09 s for the torch model).  ``lut=False``, ``intermediates=True``
+        or a GPU device evaluate the torch model at every pixel instead, which needs no numba:
+        its first call in a process loads numba and the kernels (~0.5 s), more than the torch
+        model's whole frame, so a single frame in a fresh process (``color correct``) is
+        faster without it.  ``intermediates=True`` also returns ``D``, ``B`` and the gain.
+        ``fill_invalid``: see :class:`Correction`.
         """
         return self._correct(*_prepare(image, range_m, valid), intermediates=intermediates,
-                             fill_invalid=fill_invalid)
+                             fill_invalid=fill_invalid, lut=lut)
 
     def _correct(self, img: np.ndarray, r: np.ndarray, v: np.ndarray, *,
-                 intermediates: bool, fill_invalid: bool = True) -> Correction:
+                 intermediates: bool, fill_invalid: bool = True, lut: bool = True
+                 ) -> Correction:
         """:meth:`correct` on arrays already validated by :func:`_prepare`."""
+        lut = lut and not intermediates
         with torch_threads(self.threads):
             if not fill_invalid or v.all():
-                return self._correct_pinned(img, r, v, intermediates=intermediates)
+                return self._correct_pinned(img, r, v, lut=lut)
             res = self._correct_pinned(img, smooth_valid_range(r, v), np.ones_like(v),
-                                       intermediates=intermediates, evidence=v)
+                                       lut=lut, evidence=v)
             return replace(res, valid=v)
 
     #: a pixel whose every channel is at or below this (8-bit black) says nothing of the
@@ -651,14 +657,16 @@ class DeepSeeColor:
 
     @torch.no_grad()
     def _correct_pinned(self, img: np.ndarray, r: np.ndarray, v: np.ndarray, *,
-                        intermediates: bool, evidence: np.ndarray | None = None
-                        ) -> Correction:
-        """``evidence``: the pixels whose darkness bounds the backscatter (``v`` if None;
-        :attr:`dark_quantile`)."""
+                        lut: bool, evidence: np.ndarray | None = None) -> Correction:
+        """``lut``: the numba kernels on tables (CPU only), else the torch model at every pixel,
+        with the intermediates; ``evidence``: the pixels whose darkness bounds the backscatter
+        (``v`` if None; :attr:`dark_quantile`)."""
         # the cap bounds the gain before the exposure (log-additive, the same on every channel)
         cap = float(np.log(self.config.max_gain)) + math.log(self.exposure)
         ev = v if evidence is None else evidence
-        if self.device.type == "cpu" and not intermediates:
+        if self.device.type == "cpu" and lut:
+            from ._kernels import apply_lut, bright_scale, dark_scale  # numba: loaded on use
+
             zv = r[v]
             z0, z1 = float(zv.min()), float(zv.max())
             zt = torch.linspace(z0, max(z1, z0 + 1e-3), self.LUT_SIZE)[:, None]
