@@ -282,3 +282,51 @@ def test_color_correct_balances_on_a_grey_patch_and_refuses_a_bad_one_before_the
                               str(tmp_path / "missing.json")])
     assert isinstance(res.exception, InputError) and "--params" in str(res.exception)
     assert not (tmp_path / "s2").exists()
+
+
+def test_every_seed_option_refuses_a_negative_seed_before_any_work(tmp_path):
+    """numpy refuses a negative seed deep inside ``default_rng``; every command's ``--seed``
+    (and ``--world-seed``) is an integer >= 0 checked as the command line is parsed, and the
+    library's world generator names it too."""
+    import typer.main
+
+    from reefscout.errors import ConfigError
+    from reefscout.world import generate_world
+
+    seeds = []
+
+    def walk(cmd, path):
+        if hasattr(cmd, "commands"):  # a group
+            for name, sub in cmd.commands.items():
+                walk(sub, [*path, name])
+        else:
+            seeds.extend((path, p) for p in cmd.params if p.name in ("seed", "world_seed"))
+
+    walk(typer.main.get_command(app), [])
+    assert len(seeds) >= 20, seeds  # every command that draws anything takes a seed
+    for path, p in seeds:
+        assert p.min == 0, (path, p.name)  # what typer checks as it parses
+    res = runner.invoke(app, ["world", "generate", "--preset", "small", "--seed", "-1",
+                              "--out", str(tmp_path / "w")])
+    assert res.exit_code == 2 and "--seed" in res.output and not (tmp_path / "w").exists()
+    with pytest.raises(ConfigError, match="seed=-1"):
+        generate_world("small", -1)
+
+
+def test_an_unusable_torch_device_is_refused_before_the_fit(tmp_path):
+    from reefscout.color import DeepSeeColor
+    from reefscout.errors import ConfigError
+
+    with pytest.raises(ConfigError, match="'tpu' is not a torch device"):
+        DeepSeeColor(device="tpu")
+    with pytest.raises(ConfigError, match="expected 'cpu' or 'cuda'"):
+        DeepSeeColor(device="meta")
+    import torch
+
+    if not torch.cuda.is_available():
+        with pytest.raises(ConfigError, match="no CUDA device"):
+            DeepSeeColor(device="cuda")
+    res = runner.invoke(app, ["color", "correct", str(tmp_path / "no.png"),
+                              str(tmp_path / "no.tif"), "-o", str(tmp_path / "o.png"),
+                              "--device", "tpu"])
+    assert isinstance(res.exception, ConfigError) and "tpu" in str(res.exception)

@@ -169,7 +169,7 @@ def color_correct(
     device: str = typer.Option("cpu", help="torch device: cpu or cuda."),
     threads: int = typer.Option(1, help="torch CPU threads (1: measured fastest beside other "
                                 "work; more only on an idle many-core machine)."),
-    seed: int = typer.Option(0),
+    seed: int = typer.Option(0, min=0),
 ) -> None:
     """Correct one image with DeepSeeColor.
 
@@ -413,7 +413,7 @@ def color_reproduce(
     name: str = typer.Argument("all", help="timing, quality, real or all."),
     out: Path = typer.Option(Path("results/color"), "--out", "-o"),
     quick: bool = typer.Option(False, help="Small sizes for a smoke run."),
-    seed: int = typer.Option(0),
+    seed: int = typer.Option(0, min=0),
 ) -> None:
     """Reproduce the colour experiments (timing, quality on known true colour, real frames).
 

@@ -24,14 +24,14 @@ SPLIT_HELP = ("Robot i flies the i-th strip of the coarse survey (and of the bas
 @fleet_app.command("run")
 def fleet_run(
     world: str = typer.Option("tektite", help="World preset or a folder from `world generate`."),
-    world_seed: int = typer.Option(2023, help="Seed for a preset world."),
+    world_seed: int = typer.Option(2023, min=0, help="Seed for a preset world."),
     robots: int = typer.Option(3, help="Number of robots."),
     sharing: str = typer.Option("all", help=SHARING_HELP),
     duration_s: float = typer.Option(1500.0, help="Mission duration T in seconds."),
     selector: str = typer.Option("ebrm", help="ebrm, recent or diversity."),
     bandwidth_kbps: float = typer.Option(3.3, help="The whole acoustic channel, kbit/s."),
     predictor: str = typer.Option("knn", help="knn or oracle."),
-    seed: int = typer.Option(0, help="Seed (start cells, query candidates)."),
+    seed: int = typer.Option(0, min=0, help="Seed (start cells, query candidates)."),
     claims: bool = typer.Option(True, help=CLAIMS_HELP),
     split_survey: bool = typer.Option(True, help=SPLIT_HELP),
     semantic_map: Path | None = typer.Option(None, help=SEMANTIC_MAP_HELP),
@@ -78,7 +78,7 @@ def fleet_reproduce(
                                 "pipeline (each robot's own perception pipeline, topics fused "
                                 "by CLEAR; ~20 s of CPU per robot-mission), pipeline-unfused "
                                 "(robot topic numbers at face value)."),
-    seed: int = typer.Option(0, help="Base seed."),
+    seed: int = typer.Option(0, min=0, help="Base seed."),
     claims: bool = typer.Option(True, help=CLAIMS_HELP),
     split_survey: bool = typer.Option(True, help=SPLIT_HELP),
     cluster: str | None = typer.Option(None, help="Dask scheduler address."),

@@ -68,7 +68,7 @@ def fuse_reproduce(
     frames: int | None = typer.Option(None, help="Frames per robot (thesis: 250)."),
     width: int | None = typer.Option(None, help="Frame width in pixels (default 640; 320 "
                                      "with --quick); the height is 3/4 of it."),
-    seed: int = typer.Option(0),
+    seed: int = typer.Option(0, min=0),
     environments: str = typer.Option("1,2", help="Which environments (1, 2 or 1,2)."),
     k_max: int | None = typer.Option(None, help="Topic cap of every robot's model, the "
                                      "single robot's too (default 8, the thesis' Sunshine "

@@ -28,7 +28,7 @@ def map_build(
                                       "same seed on any machine."),
     vocab: Path | None = typer.Option(None, help="ORB vocabulary (`reefscout vocab build`; "
                                       "default the shipped one)."),
-    seed: int = typer.Option(0),
+    seed: int = typer.Option(0, min=0),
 ) -> None:
     """Build a semantic map online from a world survey or a frame folder.
 
@@ -102,7 +102,7 @@ def map_segment(
     cell_m: float = typer.Option(0.08, help="Cell size (m) of the assumed 2 m, 60 degree view."),
     vocab: Path | None = typer.Option(None, help="ORB vocabulary (`reefscout vocab build`; "
                                       "default the shipped one)."),
-    seed: int = typer.Option(0),
+    seed: int = typer.Option(0, min=0),
 ) -> None:
     """Score the topic model on your own photos: each photo mapped alone (a 60 degree camera 2 m
     above a flat floor), an overlay per photo beside k-means (CIELAB) and LDA on the same
@@ -162,7 +162,7 @@ def map_segment(
 def map_reproduce(
     out: Path = typer.Option(Path("results/semantics/mapping"), "--out", "-o"),
     quick: bool = typer.Option(False),
-    seed: int = typer.Option(0),
+    seed: int = typer.Option(0, min=0),
     cluster: str | None = typer.Option(None, help="Dask scheduler address, e.g. "
                                        "tcp://host:8786."),
     sampler_seeds: int | None = typer.Option(None, help="Sampler (and baseline) seeds per "

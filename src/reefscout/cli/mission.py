@@ -34,13 +34,13 @@ mission_app = typer.Typer(help="Adaptive exploration missions with a simulated s
 @mission_app.command("run")
 def mission_run(
     world: str = typer.Option("tektite", help="World preset or a folder from `world generate`."),
-    world_seed: int = typer.Option(2023, help="Seed for a preset world."),
+    world_seed: int = typer.Option(2023, min=0, help="Seed for a preset world."),
     mission: str = typer.Option("search", help="search or sample."),
     duration_s: float = typer.Option(1500.0, help="Mission duration T in seconds."),
     selector: str = typer.Option("ebrm", help="ebrm, recent, diversity or every."),
     bandwidth_kbps: float = typer.Option(3.3, help="Acoustic link bandwidth in kbit/s."),
     predictor: str = typer.Option("knn", help="knn or oracle."),
-    seed: int = typer.Option(0, help="Mission seed (start cell, query candidates)."),
+    seed: int = typer.Option(0, min=0, help="Mission seed (start cell, query candidates)."),
     reward: str = typer.Option("hier", help=REWARD_HELP),
     prior: str | None = typer.Option(None, help=PRIOR_HELP),
     image_targets: str | None = typer.Option(None, help=IMAGE_TARGETS_HELP),
@@ -151,10 +151,10 @@ def mission_reproduce(
     map_colour: str = typer.Option("first", help="pipeline only: the colour model whose "
                                    "corrections are mapped, 'first' (the first fit all along) "
                                    "or 'current' (refitted along the stream)."),
-    seed: int = typer.Option(0, help="Base seed (pipeline: the first mission seed)."),
+    seed: int = typer.Option(0, min=0, help="Base seed (pipeline: the first mission seed)."),
     reward: str = typer.Option("beta", help=REWARD_HELP + " (tables, pipeline)"),
     prior: str | None = typer.Option(None, help=PRIOR_HELP),
-    world_seed: int | None = typer.Option(None, help="Seed of the synthetic worlds "
+    world_seed: int | None = typer.Option(None, min=0, help="Seed of the synthetic worlds "
                                           "(default 2023, the thesis' survey year)."),
     n_worlds: int = typer.Option(1, help="Fly each cell's missions over this many worlds "
                                  "(seeds world-seed, world-seed + 1, ...) instead of one."),

@@ -20,7 +20,7 @@ def olp_reproduce(
     out: Path = typer.Option(Path("results/olp"), "--out", "-o"),
     trials: int | None = typer.Option(None, help="Trials (default: the thesis' count)."),
     quick: bool = typer.Option(False, help="Few trials (and shorter sweeps) for a smoke run."),
-    seed: int = typer.Option(0),
+    seed: int = typer.Option(0, min=0),
     cluster: str | None = typer.Option(None, help="Dask scheduler address."),
 ) -> None:
     """Reproduce a table or figure of thesis ch. 5 (EBRM and baselines) with 95 % intervals.

@@ -15,7 +15,7 @@ from ._common import console, progress_bar
 
 def demo(
     out: Path = typer.Option(Path("demo-output"), "--out", "-o"),
-    seed: int = typer.Option(0, help="Mission seed."),
+    seed: int = typer.Option(0, min=0, help="Mission seed."),
     world: str = typer.Option("booby", help="World preset, or 'photo' (the TagLab 2014 "
                               "orthomosaic in ../shared/data as a photo-textured site)."),
     duration_s: float = typer.Option(1500.0, help="Mission duration T (s)."),

@@ -192,7 +192,7 @@ def survey_map(
     color_params: Path | None = typer.Option(None, help="DeepSeeColor parameters to start "
                                              "from (JSON, e.g. from `color correct "
                                              "--grey-patch`: its grey reference is kept)."),
-    seed: int = typer.Option(0),
+    seed: int = typer.Option(0, min=0),
 ) -> None:
     """Map a survey: DeepSeeColor and the online topic model over every frame; writes the
     semantic map, GeoTIFFs (QGIS), a GeoJSON track, an MCAP for Foxglove and previews.

@@ -24,7 +24,7 @@ def vocab_build(
     width: int = typer.Option(640, help="Images are resized to this width first (the scale "
                               "the words are extracted at)."),
     per_image: int = typer.Option(500, help="ORB features per image."),
-    seed: int = typer.Option(0),
+    seed: int = typer.Option(0, min=0),
 ) -> None:
     """Build an ORB vocabulary by Hamming k-medians over the images' descriptors; use it with
     --vocab on `map build`, `map segment` and `survey map`.

@@ -20,7 +20,7 @@ world_app = typer.Typer(help="Synthetic reef worlds: generate, render frames.",
 def world_generate(
     out: Path = typer.Option(..., "--out", "-o", help="Folder to write the world into."),
     preset: str = typer.Option("tektite", help="booby (32x30 m), tektite (60x45 m) or small."),
-    seed: int = typer.Option(1, help="Random seed."),
+    seed: int = typer.Option(1, min=0, help="Random seed."),
     concentration_variation: float = typer.Option(
         0.0, help="s of theta_k(c) = theta_k exp(s g - s^2/2): targets vary across the site."),
     previews: bool = typer.Option(True, help="Write PNG previews."),
@@ -52,7 +52,7 @@ def world_from_labels_cmd(
     pixel_m: float = typer.Option(..., help="Metres per label pixel in the world (rescales)."),
     project: Path | None = typer.Option(None, help="The TagLab project (.json) the labels were "
                                         "exported from: names the classes by their colours."),
-    seed: int = typer.Option(1),
+    seed: int = typer.Option(1, min=0),
     concentrations: str = typer.Option(
         "", help="Target concentration per class: comma-separated values in label order, or "
         "NAME=VALUE pairs (the others 0.02), e.g. 'Pocillopora=0.3'."),
@@ -102,7 +102,8 @@ def world_from_mosaic_cmd(
                                         "classes by their colours."),
     cell_fraction: float = typer.Option(0.05, help="A cell is a target where the class covers "
                                         "at least this fraction of it."),
-    seed: int = typer.Option(1, help="Seed of the relief (the bathymetry under the mosaic)."),
+    seed: int = typer.Option(1, min=0,
+                             help="Seed of the relief (the bathymetry under the mosaic)."),
 ) -> None:
     """A photo-textured world: the sea floor's colour is a real orthomosaic (the water model on
     top), its habitats and targets the human labels, so that missions see real reef texture.
@@ -183,7 +184,7 @@ def world_from_map_cmd(
     concentrations: str = typer.Option(
         "", help="Target concentration per topic: comma-separated values in topic order, or "
         "NAME=VALUE pairs (the others 0.02), e.g. 'topic3=0.25'."),
-    seed: int = typer.Option(1),
+    seed: int = typer.Option(1, min=0),
 ) -> None:
     """A world whose habitats are a surveyed map's topics, on the map's own grid, so that
     `mission run --world OUT --semantic-map MAP` simulates adaptive missions on your site.
@@ -289,7 +290,7 @@ def world_render(
     width: int = typer.Option(640),
     height: int = typer.Option(480),
     hfov: float = typer.Option(60.0, help="Horizontal field of view (degrees)."),
-    seed: int = typer.Option(0, help="Seed of the sensor noise."),
+    seed: int = typer.Option(0, min=0, help="Seed of the sensor noise."),
 ) -> None:
     """Render camera frames along a lawnmower path, with ground truth, into a frame folder.
 

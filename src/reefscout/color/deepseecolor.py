@@ -234,7 +234,7 @@ class DeepSeeColor:
         if config is None and init is not None and varies_with_range(init.v, init.y):
             config = DSCConfig(attenuation="range")
         self.config = config or DSCConfig()
-        self.device = torch.device(device)
+        self.device = _torch_device(device)
         self.rng = rng if rng is not None else np.random.default_rng(0)
         self.bs = BackscatterModel().to(self.device)
         self.ac = AttenuationModel(constant=self.config.attenuation == "constant"
@@ -716,6 +716,23 @@ class DeepSeeColor:
                           direct=D.cpu().numpy(), backscatter=B.cpu().numpy(),
                           gain=gain.cpu().numpy(), backscatter_scale=tuple(s.tolist()),
                           exposure_scale=e)
+
+
+def _torch_device(device: str | torch.device) -> torch.device:
+    """``device`` as a :class:`torch.device` this torch build can use, or a
+    :class:`ConfigError` naming it (a device string torch does not know, or CUDA without a
+    CUDA build or GPU)."""
+    try:
+        dev = torch.device(device)
+    except (RuntimeError, TypeError) as exc:
+        raise ConfigError(f"device={device!r} is not a torch device; expected 'cpu' or "
+                          "'cuda' (or 'cuda:N')") from exc
+    if dev.type == "cuda" and not torch.cuda.is_available():
+        raise ConfigError(f"device={device!r}: this torch has no CUDA device (the CPU wheel, or "
+                          "no GPU visible); use 'cpu'")
+    if dev.type not in ("cpu", "cuda"):
+        raise ConfigError(f"device={device!r}; expected 'cpu' or 'cuda' (or 'cuda:N')")
+    return dev
 
 
 def smooth_valid_range(range_m: np.ndarray, valid: np.ndarray) -> np.ndarray:

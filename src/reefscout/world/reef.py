@@ -24,7 +24,7 @@ from typing import Any
 import cv2
 import numpy as np
 
-from .._validate import as_array, check_ndim, positive_float
+from .._validate import as_array, check_ndim, positive_float, positive_int
 from ..errors import ConfigError, ShapeError
 from ..grid import GridSpec
 from .habitat import HabitatClass, class_fractions, layer_habitats, smooth_field, validate_classes
@@ -199,7 +199,7 @@ def generate_world(config: WorldConfig | str, rng: np.random.Generator | int,
     """Generate a world from a configuration (or preset name) and a Generator (or int seed)."""
     if isinstance(config, str):
         config = preset(config)
-    seed = int(rng) if isinstance(rng, int | np.integer) else None
+    seed = positive_int(rng, "seed", allow_zero=True) if isinstance(rng, int | np.integer) else None
     rng = np.random.default_rng(rng) if seed is not None else rng
     if not isinstance(rng, np.random.Generator):
         raise ConfigError(f"rng={rng!r}; expected a numpy.random.Generator or an int seed")
@@ -246,7 +246,7 @@ def world_from_labels(labels: Any, pixel_m: float, classes: Sequence[HabitatClas
     col = np.clip(np.floor(xy[..., 0] / pixel_m).astype(np.int64), 0, lab.shape[1] - 1)
     row = np.clip(np.floor(xy[..., 1] / pixel_m).astype(np.int64), 0, lab.shape[0] - 1)
     fine_labels = lab[row, col].astype(np.uint8)  # nearest neighbour, exact scale
-    seed = int(rng) if isinstance(rng, int | np.integer) else None
+    seed = positive_int(rng, "seed", allow_zero=True) if isinstance(rng, int | np.integer) else None
     rng = np.random.default_rng(rng) if seed is not None else rng
     return _complete_world(config, fine_labels, rng, seed=seed)
 
