@@ -330,3 +330,50 @@ def test_an_unusable_torch_device_is_refused_before_the_fit(tmp_path):
                               str(tmp_path / "no.tif"), "-o", str(tmp_path / "o.png"),
                               "--device", "tpu"])
     assert isinstance(res.exception, ConfigError) and "tpu" in str(res.exception)
+
+
+def test_options_found_by_a_fuzz_are_refused_before_any_work(tmp_path):
+    """Values a fuzz of every option (-1, 0, NaN, 1e12, '', 'zzz') found to end in a
+    traceback, to run anyway or to be read as the default: each is refused with an error that
+    names the option, before any output is written."""
+    from reefscout.cli._common import check_cluster
+    from reefscout.errors import ConfigError
+    from reefscout.experiments.fusion import MAX_WIDTH, fusion_settings
+    from reefscout.field.foxglove_out import FoxgloveLog
+
+    for address in ("", "zzz", "1,2,x", "tcp://host", "tcp://:8786", "host:0"):
+        res = runner.invoke(app, ["olp", "reproduce", "table-5.11", "--cluster", address,
+                                  "--out", str(tmp_path / "o")])
+        assert res.exit_code == 2 and "Dask scheduler address" in res.output, (address,
+                                                                                 res.output)
+    for address in ("tcp://10.0.0.5:8786", "10.0.0.5:8786", "localhost:8786", None):
+        assert check_cluster(address) == address
+    for kw, match in (({"repeats": 0}, "repeats=0"), ({"frames": -1}, "frames=-1"),
+                      ({"width": MAX_WIDTH + 1}, "expected 16 to"),
+                      ({"width": 8}, "expected 16 to"), ({"k_max": 10**8}, "at most 1024")):
+        with pytest.raises(ConfigError, match=match):
+            fusion_settings(**kw)
+    assert fusion_settings(quick=True) == (1, 25, 320, (1, 2), 8)
+    res = runner.invoke(app, ["fuse", "reproduce", "--k-max", "99999999", "--out",
+                              str(tmp_path / "f")])
+    assert isinstance(res.exception, ConfigError) and not (tmp_path / "f").exists()
+    res = runner.invoke(app, ["demo", "--duration-s", "nan", "--out", str(tmp_path / "d")])
+    assert isinstance(res.exception, InputError) and "--duration-s" in str(res.exception)
+    assert not (tmp_path / "d").exists()
+    res = runner.invoke(app, ["mission", "run", "--world", "small", "--foxglove", "70000",
+                              "--out", str(tmp_path / "m")])
+    assert isinstance(res.exception, InputError) and "--foxglove" in str(res.exception)
+    assert not (tmp_path / "m").exists()
+    with pytest.raises(ConfigError, match="not a TCP port"):
+        FoxgloveLog(None, port=-1)
+
+
+def test_map_segment_leaves_no_folder_when_a_photo_fails(tmp_path, rng):
+    ok = tmp_path / "ok.png"
+    cv2.imwrite(str(ok), rng.integers(0, 255, (60, 80, 3), dtype=np.uint8))
+    (tmp_path / "empty.png").write_bytes(b"")
+    res = runner.invoke(app, ["map", "segment", str(ok), str(tmp_path / "empty.png"),
+                              "-o", str(tmp_path / "seg")])
+    assert isinstance(res.exception, InputError) and "empty.png" in str(res.exception)
+    assert not (tmp_path / "seg").exists()
+    assert not [p for p in tmp_path.iterdir() if "partial" in p.name]

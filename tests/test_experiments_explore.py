@@ -291,11 +291,25 @@ def test_mission_reproduce_cli_checks_its_worlds_and_bandwidths(tmp_path):
     for args, match in ((["--bandwidths-kbps", "3.3,1.65"], "exactly one"),
                         (["--worlds", "booby,tektite"], "exactly one"),
                         (["--sources", "sonar"], "sources"),
-                        (["--n-worlds", "4"], "--n-worlds applies to tables"),
+                        (["--n-worlds", "4"], "--n-worlds is not read by `mission "
+                                                  "reproduce pipeline`"),
                         (["--map-colour", "latest"], "--map-colour")):
         bad = runner.invoke(app, ["mission", "reproduce", "pipeline", "--missions", "2",
                                   "-o", str(tmp_path / "x"), *args])
         assert isinstance(bad.exception, InputError) and match in str(bad.exception)
+    # an option another target reads is refused, not ignored (--textures real was flown as
+    # procedural tables); --missions 0 is refused, not read as the default 1500
+    for what, args, match in (("tables", ["--textures", "real"], "--textures is not read"),
+                              ("runtime", ["--missions", "2", "--fresh"],
+                               "--fresh, --missions are not read"),
+                              ("labels", ["--reward", "beta"], "--reward is not read")):
+        bad = runner.invoke(app, ["mission", "reproduce", what, "-o", str(tmp_path / "t"),
+                                  *args])
+        assert isinstance(bad.exception, InputError), (what, bad.output)
+        assert match in str(bad.exception)
+    bad = runner.invoke(app, ["mission", "reproduce", "tables", "--missions", "0",
+                              "-o", str(tmp_path / "t")])
+    assert bad.exit_code == 2 and "--missions" in bad.output
     for kbps in ("3.3,x", "0", "-1.65", "nan"):
         bad = runner.invoke(app, ["mission", "reproduce", "tables", "--missions", "2",
                                   "--bandwidths-kbps", kbps, "-o", str(tmp_path / "t")])

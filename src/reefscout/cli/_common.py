@@ -9,6 +9,7 @@ from contextlib import contextmanager
 from datetime import timedelta
 
 import numpy as np
+import typer
 from rich.console import Console
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
 
@@ -255,3 +256,39 @@ def parse_origin(text: str | None):
     except ValueError:
         raise InputError(f"--origin {text!r}; expected LAT,LON in decimal degrees") from None
     return GeoFrame.at_origin(lat, lon)
+
+
+CLUSTER_HELP = ("Dask scheduler address (tcp://HOST:PORT or HOST:PORT): run the jobs on its "
+                "workers.")
+
+
+def check_cluster(address: str | None) -> str | None:
+    """``--cluster``: a Dask scheduler address, its form checked as the command line is parsed
+    (``distributed`` refused a malformed one only when the run connected, with a traceback);
+    whether a scheduler answers there is known only when the run connects."""
+    if address is None:
+        return None
+    from distributed.comm import parse_address, parse_host_port
+
+    try:
+        scheme, location = parse_address(address)
+        if scheme in ("tcp", "tls", "ws", "wss"):
+            host, port = parse_host_port(location)
+            if not host or not 0 < int(port) < 65536:
+                raise ValueError("no host" if not host else f"port {port}")
+    except (ValueError, TypeError) as exc:
+        raise typer.BadParameter(f"{address!r} is not a Dask scheduler address ({exc}); "
+                                 "expected tcp://HOST:PORT, e.g. tcp://10.0.0.5:8786"
+                                 ) from None
+    return address
+
+
+def given(ctx: typer.Context, names) -> list[str]:
+    """Which of the parameters ``names`` the user set (on the command line or through the
+    environment), as their option names."""
+    out = []
+    for name in names:
+        src = ctx.get_parameter_source(name)
+        if src is not None and src.name in ("COMMANDLINE", "ENVIRONMENT"):
+            out.append("--" + name.replace("_", "-"))
+    return out

@@ -7,7 +7,16 @@ from pathlib import Path
 import numpy as np
 import typer
 
-from ._common import SEMANTIC_MAP_HELP, console, mission_map, parse_floats, parse_list, reporting
+from ._common import (
+    CLUSTER_HELP,
+    SEMANTIC_MAP_HELP,
+    check_cluster,
+    console,
+    mission_map,
+    parse_floats,
+    parse_list,
+    reporting,
+)
 
 fleet_app = typer.Typer(help="Several robots sharing labels, a map and the link to one "
                              "supervisor.", no_args_is_help=True)
@@ -81,7 +90,7 @@ def fleet_reproduce(
     seed: int = typer.Option(0, min=0, help="Base seed."),
     claims: bool = typer.Option(True, help=CLAIMS_HELP),
     split_survey: bool = typer.Option(True, help=SPLIT_HELP),
-    cluster: str | None = typer.Option(None, help="Dask scheduler address."),
+    cluster: str | None = typer.Option(None, callback=check_cluster, help=CLUSTER_HELP),
     fresh: bool = typer.Option(False, "--fresh", help="Discard the finished missions kept "
                                "in OUT/jobs.sqlite and start again."),
 ) -> None:

@@ -7,7 +7,7 @@ from pathlib import Path
 import numpy as np
 import typer
 
-from ._common import console, parse_list, reporting
+from ._common import CLUSTER_HELP, check_cluster, console, parse_list, reporting
 
 fuse_app = typer.Typer(help="Fuse several robots' topic maps (CLEAR, thesis ch. 3).",
                        no_args_is_help=True)
@@ -73,7 +73,7 @@ def fuse_reproduce(
     k_max: int | None = typer.Option(None, help="Topic cap of every robot's model, the "
                                      "single robot's too (default 8, the thesis' Sunshine "
                                      "maps: K = 8)."),
-    cluster: str | None = typer.Option(None, help="Dask scheduler address."),
+    cluster: str | None = typer.Option(None, callback=check_cluster, help=CLUSTER_HELP),
     fresh: bool = typer.Option(False, "--fresh", help="Discard the robot maps kept in "
                                "OUT/jobs.sqlite (an interrupted run resumes from them) and "
                                "start again."),
@@ -82,9 +82,11 @@ def fuse_reproduce(
 
     Example: reefscout fuse reproduce --quick
     """
-    from ..experiments.fusion import run_fusion
+    from ..experiments.fusion import fusion_settings, run_fusion
 
     envs = tuple(int(e) for e in parse_list(environments, ("1", "2"), "environments"))
+    fusion_settings(quick=quick, repeats=repeats, frames=frames, width=width,  # before any work
+                    environments=envs, **({} if k_max is None else {"k_max": k_max}))
     with reporting("mapping and fusing") as say:
         folder = run_fusion(out, seed=seed, quick=quick, repeats=repeats, frames=frames,
                             width=width, environments=envs, cluster=cluster, fresh=fresh,

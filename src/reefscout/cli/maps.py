@@ -8,7 +8,14 @@ import numpy as np
 import typer
 
 from ..errors import InputError
-from ._common import console, progress_bar, reporting
+from ._common import (
+    CLUSTER_HELP,
+    check_cluster,
+    console,
+    progress_bar,
+    reporting,
+    written_atomically,
+)
 
 map_app = typer.Typer(help="Unsupervised semantic maps (online spatiotemporal topic model).",
                       no_args_is_help=True)
@@ -111,9 +118,7 @@ def map_segment(
     Example: reefscout map segment photos/*.jpg --labels masks/ -o results/segment
     """
     from .._validate import positive_float, positive_int
-    from ..experiments.output import ExperimentOutput, mean_half
-    from ..experiments.segment import overlay_figure, segment_image
-    from ..io import load_image, load_label_raster
+    from ..experiments.output import ExperimentOutput
     from ..io.images import IMAGE_SUFFIXES
     from ..io.pairing import pair_by_name
     from ..semantics.vocabulary import load_vocabulary
@@ -129,9 +134,21 @@ def map_segment(
         files = [f for p in labels for f in (sorted(p.iterdir()) if p.is_dir() else [p])
                  if f.suffix.lower() in IMAGE_SUFFIXES]
         masks = dict(pair_by_name(list(images), files, what="label mask", every_image=False))
-    exp = ExperimentOutput(out, "map-segment", seed, {"width": width, "cell_m": cell_m,
-                                                      "images": [str(p) for p in images],
-                                                      "vocab": vocab and str(vocab)})
+    with written_atomically(out, folder=True) as tmp:  # a photo that fails leaves no folder
+        _segment_all(ExperimentOutput(tmp, "map-segment", seed, {
+            "width": width, "cell_m": cell_m, "images": [str(p) for p in images],
+            "vocab": vocab and str(vocab)}), images, masks, seed=seed, width=width,
+            cell_m=cell_m, vocabulary=vocabulary)
+    console.print((out / "table.md").read_text())
+
+
+def _segment_all(exp, images, masks, *, seed, width, cell_m, vocabulary) -> None:
+    """:func:`map_segment`'s work, into ``exp``: each photo segmented, its overlay and row, the
+    table with the mean AMI of each method over the labelled photos."""
+    from ..experiments.output import mean_half
+    from ..experiments.segment import overlay_figure, segment_image
+    from ..io import load_image, load_label_raster
+
     with progress_bar() as prog:
         task = prog.add_task("segmenting", total=len(images))
         for p in images:
@@ -154,8 +171,7 @@ def map_segment(
             summary.append(f"{k} {m:.3f}" + (f" +- {half:.3f}" if len(vals) > 1 else ""))
         notes += (f" Mean AMI over {len(vals)} labelled photos (+- the 95 % interval): "
                   + "; ".join(summary) + ".")
-    folder = exp.save("Segmentation of photos", notes=notes)
-    console.print((folder / "table.md").read_text())
+    exp.save("Segmentation of photos", notes=notes)
 
 
 @map_app.command("reproduce")
@@ -163,8 +179,7 @@ def map_reproduce(
     out: Path = typer.Option(Path("results/semantics/mapping"), "--out", "-o"),
     quick: bool = typer.Option(False),
     seed: int = typer.Option(0, min=0),
-    cluster: str | None = typer.Option(None, help="Dask scheduler address, e.g. "
-                                       "tcp://host:8786."),
+    cluster: str | None = typer.Option(None, callback=check_cluster, help=CLUSTER_HELP),
     sampler_seeds: int | None = typer.Option(None, help="Sampler (and baseline) seeds per "
                                              "world, averaged (default 3; 1 with --quick)."),
 ) -> None:

@@ -9,12 +9,15 @@ import typer
 
 from ..errors import InputError
 from ._common import (
+    CLUSTER_HELP,
     FEATURES_HELP,
     IMAGE_TARGETS_HELP,
     PRIOR_HELP,
     REWARD_HELP,
     SEMANTIC_MAP_HELP,
+    check_cluster,
     console,
+    given,
     mission_map,
     parse_floats,
     parse_list,
@@ -72,6 +75,8 @@ def mission_run(
     from ..world.files import open_world
 
     reward, prior_ab = parse_reward(reward, prior)
+    if foxglove is not None and not 0 <= foxglove < 65536:
+        raise InputError(f"--foxglove: {foxglove} is not a TCP port (0-65535; 0 picks one)")
     w = open_world(world, world_seed)
     Z = mission_map(semantic_map, w)
     cfg = MissionConfig(mission=mission, duration_s=duration_s, selector=selector,
@@ -117,13 +122,14 @@ def mission_run(
 
 @mission_app.command("reproduce")
 def mission_reproduce(
+    ctx: typer.Context,
     what: str = typer.Argument("tables", help="tables (Tables 6.1-6.2), runtime (Figs. "
                                "6.12-6.13), pipeline (full-pipeline missions over seeds "
                                "against ground-truth semantics) or labels (each selector and "
                                "reward model against the robot without labels, over a family "
                                "of worlds)."),
     out: Path = typer.Option(Path("results/explore"), "--out", "-o"),
-    missions: int | None = typer.Option(None, help="Missions per table cell (thesis: 1500); "
+    missions: int | None = typer.Option(None, min=1, help="Missions per table cell (thesis: 1500); "
                                         "for pipeline the number of seeds (default 20)."),
     quick: bool = typer.Option(False, help="8 missions per cell on a subset of cells "
                                "(pipeline: 2 seeds)."),
@@ -156,7 +162,7 @@ def mission_reproduce(
     prior: str | None = typer.Option(None, help=PRIOR_HELP),
     world_seed: int | None = typer.Option(None, min=0, help="Seed of the synthetic worlds "
                                           "(default 2023, the thesis' survey year)."),
-    n_worlds: int = typer.Option(1, help="Fly each cell's missions over this many worlds "
+    n_worlds: int = typer.Option(1, min=1, help="Fly each cell's missions over this many worlds "
                                  "(seeds world-seed, world-seed + 1, ...) instead of one."),
     image_targets: str | None = typer.Option(None, help=IMAGE_TARGETS_HELP),
     image_features: bool | None = typer.Option(
@@ -176,7 +182,7 @@ def mission_reproduce(
     concentrations: str | None = typer.Option(
         None, help="labels only: NAME=VALUE,... target concentrations replacing the family's "
         "for those classes (e.g. reef=0.05,rock=0.25: a family whose rich class is another)."),
-    cluster: str | None = typer.Option(None, help="Dask scheduler address."),
+    cluster: str | None = typer.Option(None, callback=check_cluster, help=CLUSTER_HELP),
     fresh: bool = typer.Option(False, "--fresh", help="tables: discard the finished "
                                "missions kept in OUT/tables/jobs.sqlite (an interrupted run "
                                "resumes from them) and start again."),
@@ -195,6 +201,12 @@ def mission_reproduce(
     from ..experiments.explore import MISSIONS, WORLD_SEED, run_runtime, run_tables, table_cells
     from ..explore.config import MissionConfig
 
+    what = parse_one(what, tuple(_REPRODUCE_OPTIONS), "target")
+    unused = given(ctx, sorted(_ALL_REPRODUCE_OPTIONS - _REPRODUCE_OPTIONS[what]))
+    if unused:  # a pipeline-only option given to tables was silently ignored
+        raise InputError(f"{', '.join(unused)} {'is' if len(unused) == 1 else 'are'} not read "
+                         f"by `mission reproduce {what}` (each option's help says which "
+                         "targets read it)")
     ws = WORLD_SEED if world_seed is None else world_seed
     rw, prior_ab = parse_reward(reward, prior)  # refused before any work
     if what == "runtime":
@@ -228,9 +240,6 @@ def mission_reproduce(
             kbps = float(kbps)
         except ValueError:
             raise InputError(f"bandwidth {kbps!r} is not a number (kbit/s)") from None
-        if n_worlds != 1:
-            raise InputError("--n-worlds applies to tables; the pipeline missions fly one "
-                             "world (pick it with --world-seed)")
         mission = {"reward": rw, "prior": prior_ab, "image_features":
                    MissionConfig.thesis().image_features if image_features is None
                    else image_features}
@@ -284,8 +293,25 @@ def mission_reproduce(
                                 missions_per_world=missions or (1 if quick else 2),
                                 arms=arms, seed=seed, mission=mission, cluster=cluster,
                                 concentrations=conc, progress=say)
-    else:
-        raise InputError(f"unknown target {what!r}; expected 'tables', 'runtime', 'labels' or "
-                         "'pipeline'")
     console.print((folder / "table.md").read_text())
+
+
+#: the options each ``mission reproduce`` target reads (any other given is refused)
+_COMMON_REPRODUCE = {"out", "seed"}
+_REPRODUCE_OPTIONS = {
+    "runtime": _COMMON_REPRODUCE,
+    "tables": _COMMON_REPRODUCE | {
+        "quick", "missions", "worlds", "predictors", "kinds", "selectors", "bandwidths_kbps",
+        "every", "reward", "prior", "world_seed", "n_worlds", "image_targets", "image_features",
+        "cluster", "fresh"},
+    "pipeline": _COMMON_REPRODUCE | {
+        "quick", "missions", "worlds", "selectors", "bandwidths_kbps", "sources", "hard",
+        "textures", "map_colour", "reward", "prior", "world_seed", "image_targets",
+        "image_features", "cluster"},
+    "labels": _COMMON_REPRODUCE | {
+        "quick", "missions", "worlds", "selectors", "bandwidths_kbps", "prior", "image_targets",
+        "image_features", "family_seeds", "rewards", "answer_likelihood", "variation",
+        "concentrations", "cluster"},
+}
+_ALL_REPRODUCE_OPTIONS = set().union(*_REPRODUCE_OPTIONS.values())
 

@@ -7,7 +7,7 @@ from pathlib import Path
 import typer
 
 from ..errors import InputError
-from ._common import console, reporting
+from ._common import CLUSTER_HELP, check_cluster, console, reporting
 
 olp_app = typer.Typer(help="Online-learning library experiments (thesis ch. 5).",
                       no_args_is_help=True)
@@ -21,7 +21,7 @@ def olp_reproduce(
     trials: int | None = typer.Option(None, help="Trials (default: the thesis' count)."),
     quick: bool = typer.Option(False, help="Few trials (and shorter sweeps) for a smoke run."),
     seed: int = typer.Option(0, min=0),
-    cluster: str | None = typer.Option(None, help="Dask scheduler address."),
+    cluster: str | None = typer.Option(None, callback=check_cluster, help=CLUSTER_HELP),
 ) -> None:
     """Reproduce a table or figure of thesis ch. 5 (EBRM and baselines) with 95 % intervals.
 

@@ -28,8 +28,12 @@ def demo(
 
     Example: reefscout demo --out demo-output
     """
+    from .._validate import positive_float
     from ..experiments.demo import run_demo
 
+    # refused before the bar starts (a NaN duration was its total, and crashed it)
+    duration_s = positive_float(duration_s, "--duration-s")
+    bandwidth_kbps = positive_float(bandwidth_kbps, "--bandwidth-kbps")
     with progress_bar() as prog:
         task = prog.add_task("mission time (s)", total=duration_s)
         summary = run_demo(out, seed=seed, world=world, duration_s=duration_s,

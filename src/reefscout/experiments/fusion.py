@@ -179,6 +179,30 @@ def _robot_job(params, rng):
     return out
 
 
+#: the widest frame ``run_fusion`` renders (px): 8192 x 6144 is 150 MP a frame already
+MAX_WIDTH = 8192
+
+
+def fusion_settings(*, quick: bool = False, repeats: int | None = None,
+                    frames: int | None = None, width: int | None = None,
+                    environments: tuple[int, ...] = (1, 2), k_max: int = 8) -> tuple:
+    """:func:`run_fusion`'s settings checked, defaults filled in (``None``: the default; 0 is
+    refused, not read as the default): ``(repeats, frames, width, environments, k_max)``."""
+    from ..semantics.model import TopicModelConfig
+
+    k_max = TopicModelConfig(k_max=k_max).k_max  # its own checks (an integer, not too many)
+    environments = tuple(sorted(set(environments)))
+    if not environments or not set(environments) <= {1, 2}:
+        raise ConfigError(f"environments={environments!r}; expected a non-empty subset of "
+                          "(1, 2)")
+    repeats = positive_int(repeats, "repeats") if repeats is not None else (1 if quick else 24)
+    frames = positive_int(frames, "frames") if frames is not None else (25 if quick else 250)
+    width = positive_int(width, "width") if width is not None else (320 if quick else 640)
+    if not 16 <= width <= MAX_WIDTH:
+        raise ConfigError(f"width={width} px; expected 16 to {MAX_WIDTH}")
+    return repeats, frames, width, environments, k_max
+
+
 def run_fusion(out: Path, *, seed: int = 0, quick: bool = False, repeats: int | None = None,
                frames: int | None = None, width: int | None = None, subsets: int = 5,
                environments: tuple[int, ...] = (1, 2), k_max: int = 8,
@@ -191,19 +215,12 @@ def run_fusion(out: Path, *, seed: int = 0, quick: bool = False, repeats: int | 
 
     Each robot's map is kept in ``out/jobs.sqlite`` as it finishes, so the same call after an
     interruption maps only the robots still missing (``fresh=True`` deletes the file first)."""
-    k_max = positive_int(k_max, "k_max")
-    environments = tuple(sorted(set(environments)))
-    if not environments or not set(environments) <= {1, 2}:
-        raise ConfigError(f"environments={environments!r}; expected a non-empty subset of "
-                          "(1, 2)")
+    repeats, frames, width, environments, k_max = fusion_settings(
+        quick=quick, repeats=repeats, frames=frames, width=width, environments=environments,
+        k_max=k_max)
     from ..fusion import shared_bytes
     from ..fusion.fuse import ORDINAL_SIGMA
 
-    repeats = repeats or (1 if quick else 24)
-    frames = frames or (25 if quick else 250)
-    width = positive_int(width, "width") if width is not None else (320 if quick else 640)
-    if width < 16:
-        raise ConfigError(f"width={width} px; expected at least 16")
     n_robots = GRID[0] * GRID[1]
     areas = [(r, c) for r in range(GRID[0]) for c in range(GRID[1])]
     # Fig. 3.7: the whole team's fused map after each tenth of its frames

@@ -30,6 +30,7 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from ..camera import Pose
+from ..errors import ConfigError
 from ..grid import GridSpec
 
 __all__ = ["TOPICS", "FoxgloveLog"]
@@ -55,6 +56,10 @@ class FoxgloveLog:
     def __init__(self, path: str | Path | None = None, *, port: int | None = None,
                  host: str = "127.0.0.1", t0_s: float = 0.0, name: str = "reefscout",
                  image_width: int | None = 640, jpeg_quality: int = 85) -> None:
+        if port is not None and (isinstance(port, bool) or not isinstance(port, int)
+                                 or not 0 <= port < 65536):
+            raise ConfigError(f"port={port!r} is not a TCP port; expected 0-65535 (0: any "
+                              "free one)")
         import foxglove
         from foxglove import channels as ch
 

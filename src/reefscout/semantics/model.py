@@ -101,6 +101,10 @@ def _frame_perplexity(ids, inv, th, nkw, nk, beta, V):  # pragma: no cover - com
     return np.exp(-total / max(len(ids), 1))
 
 
+#: the most topics a model may have (:attr:`TopicConfig.k_max`)
+MAX_TOPICS = 1024
+
+
 @dataclass(frozen=True)
 class TopicModelConfig:
     """Hyper-parameters (the thesis' maps use Sunshine with K = 8, alpha = 0.01, beta = 1,
@@ -144,7 +148,9 @@ class TopicModelConfig:
         positive_float(self.alpha, "alpha")
         positive_float(self.beta, "beta")
         positive_float(self.gamma, "gamma", allow_zero=True)
-        positive_int(self.k_max, "k_max")
+        if positive_int(self.k_max, "k_max") > MAX_TOPICS:
+            raise ConfigError(f"k_max={self.k_max}; expected at most {MAX_TOPICS} topics (the "
+                              "model keeps counts per cell and per word for every topic)")
         positive_int(self.radius, "radius", allow_zero=True)
         positive_float(self.time_bin_s, "time_bin_s", allow_zero=True)
         positive_float(self.z_bin_m, "z_bin_m", allow_zero=True)
