@@ -377,3 +377,38 @@ def test_map_segment_leaves_no_folder_when_a_photo_fails(tmp_path, rng):
     assert isinstance(res.exception, InputError) and "empty.png" in str(res.exception)
     assert not (tmp_path / "seg").exists()
     assert not [p for p in tmp_path.iterdir() if "partial" in p.name]
+
+
+def test_numbers_a_second_fuzz_found_unchecked(tmp_path, rng):
+    """The commands that need inputs, fuzzed the same way: a NaN refinement budget never
+    ended (``t >= nan`` is never true), torch crashed creating 10^8 threads, huge widths and
+    altitudes ran out of memory or rendered nothing; each is now refused by name."""
+    from reefscout.color import DeepSeeColor
+    from reefscout.errors import ConfigError
+    from reefscout.grid import GridSpec
+    from reefscout.semantics import TopicModel
+
+    model = TopicModel(GridSpec.from_extent(4.0, 4.0, 0.5))
+    for bad in (float("nan"), -1.0):
+        with pytest.raises(ConfigError, match="budget_s"):
+            model.refine(bad)
+    with pytest.raises(ConfigError, match="max_sweeps"):
+        model.refine(max_sweeps=-1)
+    with pytest.raises(ConfigError, match="cores"):
+        DeepSeeColor(threads=10**8)
+    ok = tmp_path / "ok.png"
+    cv2.imwrite(str(ok), rng.integers(0, 255, (60, 80, 3), dtype=np.uint8))
+    for args, match in ((["map", "segment", str(ok), "--width", "99999999"], "--width"),
+                        (["vocab", "build", str(ok), "--per-image", "-1"], "--per-image"),
+                        (["vocab", "build", str(ok), "--width", "8"], "--width"),
+                        (["map", "build", "--frames", str(tmp_path), "--budget", "nan"],
+                         "--budget"),
+                        (["world", "render", str(tmp_path), "--altitude", "1e12"],
+                         "--altitude")):
+        res = runner.invoke(app, [*args, "-o", str(tmp_path / "out.npz")])
+        assert isinstance(res.exception, InputError), (args, res.output)
+        assert match in str(res.exception)
+    res = runner.invoke(app, ["world", "render", str(tmp_path), "--width", "99999",
+                              "-o", str(tmp_path / "out")])
+    assert res.exit_code == 2 and "--width" in res.output
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["ok.png"]

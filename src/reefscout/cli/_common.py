@@ -292,3 +292,17 @@ def given(ctx: typer.Context, names) -> list[str]:
         if src is not None and src.name in ("COMMANDLINE", "ENVIRONMENT"):
             out.append("--" + name.replace("_", "-"))
     return out
+
+
+#: the widest image a command resizes photos to (px)
+MAX_WIDTH = 8192
+
+
+def check_width(width: int, option: str = "--width") -> int:
+    """A resize width in pixels, 16 to :data:`MAX_WIDTH` (a huge one ran out of memory deep in
+    OpenCV or torch)."""
+    from .._validate import positive_int
+
+    if not 16 <= positive_int(width, option) <= MAX_WIDTH:
+        raise InputError(f"{option}={width}; expected 16 to {MAX_WIDTH} pixels")
+    return width

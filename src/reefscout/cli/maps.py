@@ -11,6 +11,7 @@ from ..errors import InputError
 from ._common import (
     CLUSTER_HELP,
     check_cluster,
+    check_width,
     console,
     progress_bar,
     reporting,
@@ -41,6 +42,7 @@ def map_build(
 
     Example: reefscout map build --world worlds/booby1 --out maps/booby1
     """
+    from .._validate import positive_float, positive_int
     from ..grid import GridSpec
     from ..io import FrameFolder, save_semantic_map
     from ..semantics import TopicModel
@@ -48,6 +50,10 @@ def map_build(
 
     if (world is None) == (frames is None):
         raise InputError("give exactly one of --world DIR or --frames DIR")
+    positive_float(budget, "--budget", allow_zero=True)
+    positive_int(n_frames, "--n-frames")
+    if sweeps is not None:
+        positive_int(sweeps, "--sweeps")
     truth = names = None
     if world is not None:
         w = load_world(world)
@@ -117,13 +123,13 @@ def map_segment(
 
     Example: reefscout map segment photos/*.jpg --labels masks/ -o results/segment
     """
-    from .._validate import positive_float, positive_int
+    from .._validate import positive_float
     from ..experiments.output import ExperimentOutput
     from ..io.images import IMAGE_SUFFIXES
     from ..io.pairing import pair_by_name
     from ..semantics.vocabulary import load_vocabulary
 
-    positive_int(width, "--width")
+    check_width(width)
     vocabulary = load_vocabulary(vocab)
     positive_float(cell_m, "--cell-m")
     for p in images:

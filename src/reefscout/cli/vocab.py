@@ -9,7 +9,7 @@ import numpy as np
 import typer
 
 from ..errors import InputError
-from ._common import console, progress_bar
+from ._common import check_width, console, progress_bar
 
 vocab_app = typer.Typer(help="Visual vocabularies for the topic model's ORB words.",
                         no_args_is_help=True)
@@ -38,7 +38,8 @@ def vocab_build(
     from ..semantics.vocabulary import build_vocabulary, image_descriptors
 
     words = positive_int(words, "--words")
-    positive_int(width, "--width")
+    positive_int(per_image, "--per-image")
+    check_width(width)
     files = []
     for p in images:
         if p.is_dir():
@@ -69,3 +70,4 @@ def vocab_build(
         "per_image": per_image, "descriptors": len(d)}))
     console.print(f"wrote {out} ({words} words from {len(d)} descriptors of {len(files)} "
                   f"images) and {out.with_suffix('.json')}")
+

@@ -279,6 +279,10 @@ def _print_world(world, out: Path, files: list[Path]) -> None:
                   + ", ".join(str(f) for f in files))
 
 
+#: the highest camera ``world render`` flies (m above the sea floor)
+MAX_ALTITUDE_M = 100.0
+
+
 @world_app.command("render")
 def world_render(
     world_dir: Path = typer.Argument(..., help="A folder written by `world generate`."),
@@ -287,8 +291,8 @@ def world_render(
     water: str = typer.Option("coastal", help="clear, coastal, hard or turbid."),
     altitude: float = typer.Option(2.5, help="Camera altitude above the sea floor (m)."),
     spacing: float = typer.Option(2.0, help="Distance between survey legs (m)."),
-    width: int = typer.Option(640),
-    height: int = typer.Option(480),
+    width: int = typer.Option(640, min=16, max=8192, help="Frame width (px)."),
+    height: int = typer.Option(480, min=16, max=8192, help="Frame height (px)."),
     hfov: float = typer.Option(60.0, help="Horizontal field of view (degrees)."),
     seed: int = typer.Option(0, min=0, help="Seed of the sensor noise."),
 ) -> None:
@@ -296,11 +300,17 @@ def world_render(
 
     Example: reefscout world render worlds/tektite1 --frames 100 --out frames/tektite1
     """
+    from .._validate import positive_float, positive_int
     from ..camera import CameraIntrinsics
     from ..io import FrameWriter, write_json
     from ..runinfo import run_metadata
     from ..world import Renderer, load_world, survey_trajectory
 
+    positive_int(frames, "--frames")
+    positive_float(spacing, "--spacing")
+    if not (np.isfinite(altitude) and 0 < altitude <= MAX_ALTITUDE_M):
+        raise InputError(f"--altitude {altitude}; expected 0 to {MAX_ALTITUDE_M:g} m above the "
+                         "sea floor (a camera sees nothing of it from much higher)")
     world = load_world(world_dir)
     intr = CameraIntrinsics.from_fov(width, height, hfov)
     renderer = Renderer(world, water, intr)

@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import logging
 import math
+import os
 import time
 from collections.abc import Sequence
 from dataclasses import asdict, dataclass, replace
@@ -230,6 +231,10 @@ class DeepSeeColor:
                  threads: int | None = 1) -> None:
         if threads is not None and (not isinstance(threads, int | np.integer) or threads < 1):
             raise ConfigError(f"threads must be a positive integer or None, got {threads!r}")
+        cores = os.cpu_count() or 1
+        if threads is not None and threads > 4 * cores:  # torch crashes creating millions
+            raise ConfigError(f"threads={threads}; this machine has {cores} cores (more "
+                              "threads than cores only spin against each other)")
         self.threads = None if threads is None else int(threads)
         if config is None and init is not None and varies_with_range(init.v, init.y):
             config = DSCConfig(attenuation="range")

@@ -434,6 +434,9 @@ class TopicModel:
         last sighting), as ROST's online refinement does.  ``max_sweeps`` bounds the number of
         batches (for reproducible tests) instead of the clock.
         """
+        budget_s = positive_float(budget_s, "budget_s", allow_zero=True)  # NaN: never ended
+        if max_sweeps is not None:
+            max_sweeps = positive_int(max_sweeps, "max_sweeps", allow_zero=True)
         if self.n_cells == 0:
             return 0
         c = self.config
