@@ -109,3 +109,15 @@ def test_survey_info_on_an_image_folder_with_navigation(tmp_path, small_world):
     info = json.loads(res.output)
     assert info["images"] == 4 and info["crs"] == "EPSG:32620"
     assert info["columns"]["lat"] == "lat" and info["columns"]["heading"] == "heading_deg"
+
+
+def test_survey_map_refuses_bad_numbers_before_making_its_folder(tmp_path, bag):
+    """A cell size, refinement count or topic cap that cannot work is refused before the
+    output folder exists (the folder was made first, and the error came from deep inside)."""
+    from reefscout.errors import ConfigError
+
+    for args, match in ((["--cell-m", "-1"], "cell_m"), (["--cell-m", "nan"], "cell_m"),
+                        (["--sweeps", "-2"], "sweeps")):
+        res = runner.invoke(app, ["survey", "map", str(bag), "-o", str(tmp_path / "m"), *args])
+        assert isinstance(res.exception, ConfigError), (args, res.output)
+        assert match in str(res.exception) and not (tmp_path / "m").exists()

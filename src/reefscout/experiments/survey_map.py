@@ -33,6 +33,7 @@ from typing import Any
 import numpy as np
 
 from .._threads import torch_threads
+from .._validate import positive_float, positive_int
 from ..errors import InputError
 from ..frame import Frame
 from ..grid import GridSpec
@@ -125,6 +126,13 @@ def map_survey(source, out: str | Path, *, cell_m: float = 0.5, calibration_fram
     cal = StreamCalibration(first_frames=calibration_frames, iters=calibration_iters,
                             growth=calibration_growth, keep_frames=max(32, calibration_frames),
                             start=start, rng=np.random.default_rng([seed, 1]))
+    # the numbers too, before the output folder is made
+    positive_float(cell_m, "cell_m")
+    positive_int(sweeps, "sweeps", allow_zero=True)
+    positive_int(checkpoint_every, "checkpoint_every")
+    if work_width is not None and positive_int(work_width, "work_width") < 16:
+        raise InputError(f"work_width={work_width}; expected at least 16 pixels (or None)")
+    TopicModelConfig(k_max=k_max, max_words=max_words)  # its own checks
     srgb = encoding == "srgb"
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
