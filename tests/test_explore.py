@@ -942,3 +942,23 @@ def test_ebrm_scores_and_candidate_pools(monkeypatch):
         EBRMSelector(candidates="all")
     with pytest.raises(ConfigError, match="ebrm_candidates"):
         MissionConfig(ebrm_candidates="all")
+
+
+def test_a_users_fixed_map_is_checked_before_the_mission_starts():
+    """A semantic map given as an array must be (rows, cols, K) on the world's grid with
+    finite non-negative class fractions: a 1-D one failed inside scipy, a NaN one only at
+    the first query, deep in the reward model."""
+    from reefscout.errors import ValueRangeError
+
+    world = generate_world("small", 1)
+    R, C = world.grid.rows, world.grid.cols
+    cfg = MissionConfig(duration_s=60.0)
+    for Z, err, match in ((np.ones(5), ShapeError, r"shape \(5,\)"),
+                          (np.ones((R, C + 1, 2)), ShapeError, "world grid"),
+                          (np.full((R, C, 3), np.nan), ValueRangeError, "NaN"),
+                          (-np.ones((R, C, 2)), ValueRangeError, "negative"),
+                          (np.ones((R, C, 2), complex), ValueRangeError, "dtype")):
+        with pytest.raises(err, match=match):
+            run_mission(world, cfg, np.random.default_rng(0), semantic_map=Z)
+    ok = run_mission(world, cfg, np.random.default_rng(0), semantic_map=world.fractions)
+    assert ok.found == run_mission(world, cfg, np.random.default_rng(0)).found

@@ -37,6 +37,8 @@ def semantic_source(world, cfg: MissionConfig, semantic_map, rng: np.random.Gene
     if hasattr(semantic_map, "current"):
         return semantic_map
     Z = np.asarray(world.fractions if semantic_map is None else semantic_map)
+    if semantic_map is not None:  # a user's map, checked before the mission starts
+        _check_map(Z, world.grid)
     if cfg.shuffle_classes:  # drawn after the start cell: baselines keep their start
         Z = Z[..., rng.permutation(Z.shape[-1])]
     if cfg.image_features and cfg.image_targets is not None:
@@ -44,6 +46,22 @@ def semantic_source(world, cfg: MissionConfig, semantic_map, rng: np.random.Gene
 
         Z = footprint_mean(Z, footprint_cells(cfg.image_targets, world.grid.cell_m))
     return StaticSemantics(Z)
+
+
+def _check_map(Z: np.ndarray, grid) -> None:
+    """A fixed semantic map is ``(rows, cols, K)`` on the world's grid, each cell's class
+    distribution finite and non-negative (a NaN map failed at the first query, deep in the
+    reward model)."""
+    from ..errors import ShapeError, ValueRangeError
+
+    if Z.ndim != 3 or Z.shape[:2] != (grid.rows, grid.cols) or Z.shape[2] < 1:
+        raise ShapeError(f"semantic map of shape {Z.shape}; expected (rows, cols, classes) "
+                         f"on the world grid, ({grid.rows}, {grid.cols}, K)")
+    if not np.issubdtype(Z.dtype, np.number) or np.issubdtype(Z.dtype, np.complexfloating):
+        raise ValueRangeError(f"semantic map of dtype {Z.dtype}; expected class fractions")
+    if not np.isfinite(Z).all() or (Z < 0).any():
+        raise ValueRangeError("semantic map holds NaN, infinite or negative class fractions; "
+                              "expected each cell's distribution over the classes")
 
 
 def load_mission_map(path: str | Path, world) -> tuple[np.ndarray, float]:
