@@ -378,3 +378,31 @@ def test_fuse_matches_topics_seen_under_shifted_light_only_with_the_blur():
     assert blurred.descriptors.shape == (3, V)
     with pytest.raises(ShapeError, match="ordinal"):
         fuse([maps[0], RobotMap(topics2, labels2, seen2)])
+
+
+def test_bad_descriptors_and_graphs_are_named_not_failed_in_numpy(rng):
+    """Descriptors of different vocabularies, NaN descriptors or adjacencies and a threshold
+    that is not a number failed inside numpy (a concatenation, an eigensolver) or float()."""
+    from reefscout.errors import ValueRangeError
+    from reefscout.fusion import association_graph, clear, fuse
+    from reefscout.fusion.fuse import RobotMap
+
+    D = [rng.random((4, 8)), rng.random((3, 7))]
+    with pytest.raises(ShapeError, match=r"\[7, 8\] words"):
+        association_graph(D)
+    with pytest.raises(ValueRangeError, match="NaN"):
+        association_graph([np.full((4, 8), np.nan), rng.random((3, 8))])
+    with pytest.raises(ValueRangeError, match="'auto'"):
+        association_graph([rng.random((4, 8)), rng.random((3, 8))], threshold="zzz")
+    with pytest.raises(ValueRangeError, match="NaN"):
+        clear(np.full((3, 3), np.nan), np.array([0, 1, 1]))
+    with pytest.raises(ValueRangeError, match="descriptors hold NaN"):
+        RobotMap(np.full((3, 8), np.nan), np.zeros((5, 5), int), np.zeros((5, 5)))
+
+    def robot(words):
+        return RobotMap(rng.random((3, words)), rng.integers(0, 3, (5, 5)), rng.random((5, 5)))
+
+    with pytest.raises(ShapeError, match="one vocabulary"):
+        fuse([robot(8), robot(9)])
+    A, owner, _ = association_graph([rng.random((4, 8)), rng.random((3, 8))])
+    assert A.shape == (7, 7) and list(owner) == [0] * 4 + [1] * 3

@@ -296,3 +296,16 @@ def test_the_beta_quantile_is_scipy_stats_betas_floats(rng):
         np.testing.assert_array_equal(beta_ppf(q, a, b), beta.ppf(q, a, b))
     q = rng.random(3000)
     np.testing.assert_array_equal(beta_ppf(q, a, b), beta.ppf(q, a, b))
+
+
+def test_run_trials_names_a_wrong_policies_argument_and_nan_means():
+    """A dict of policies failed as "'str' object is not callable" deep in the loop."""
+    from reefscout.errors import ConfigError, ValueRangeError
+
+    p = BernoulliBandit(k=3)
+    for bad in ({"ts": ThompsonSampling}, [], ["ts"]):
+        with pytest.raises(ConfigError, match="list of policy classes"):
+            run_trials(p, bad, 10, 5, np.random.default_rng(0))
+    with pytest.raises(ValueRangeError, match="NaN"):
+        run_trials(p, [ThompsonSampling], 10, 5, np.random.default_rng(0),
+                   means=np.array([np.nan, 0.5, 0.5]))

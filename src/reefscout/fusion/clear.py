@@ -13,7 +13,7 @@ from scipy import sparse
 from scipy.optimize import linear_sum_assignment
 from scipy.sparse.csgraph import connected_components
 
-from ..errors import ShapeError
+from ..errors import ShapeError, ValueRangeError
 from .similarity import distance
 
 __all__ = ["clear", "hungarian_matching", "id_matching", "n_global_labels"]
@@ -81,6 +81,8 @@ def clear(A: np.ndarray, owner: np.ndarray) -> np.ndarray:
     owner = np.asarray(owner, int)
     if A.shape != (len(owner), len(owner)):
         raise ShapeError(f"adjacency {A.shape} does not match {len(owner)} topic owners")
+    if not np.isfinite(A).all():
+        raise ValueRangeError("adjacency holds NaN or infinite values; expected 0/1 edges")
     if not len(owner):
         return np.zeros(0, int)
     A = np.where(owner[:, None] == owner[None, :], 0.0, np.maximum(A, A.T))  # no within-robot

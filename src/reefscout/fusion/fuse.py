@@ -13,7 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..errors import ShapeError
+from ..errors import ShapeError, ValueRangeError
 from .clear import clear, hungarian_matching, id_matching
 from .similarity import association_graph, smooth_ordinal
 
@@ -59,6 +59,12 @@ class RobotMap:
         self.last_seen = np.asarray(self.last_seen, np.float64)
         self.ordinal_blocks = tuple((int(a), int(b), bool(c)) for a, b, c in
                                     self.ordinal_blocks)
+        if self.descriptors.ndim != 2:
+            raise ShapeError(f"descriptors of shape {self.descriptors.shape}; expected (topics, "
+                             "words)")
+        if not np.isfinite(self.descriptors).all() or (self.descriptors < 0).any():
+            raise ValueRangeError("topic descriptors hold NaN, infinite or negative values; "
+                                  "expected each topic's word distribution")
         if self.labels.shape != self.last_seen.shape:
             raise ShapeError(f"labels {self.labels.shape} and last_seen {self.last_seen.shape}"
                              " differ")
@@ -98,6 +104,12 @@ def fuse(maps: list[RobotMap], *, method: str = "clear", similarity: str = "cosi
     for every method alike; the fused descriptors are the unblurred ones."""
     if not maps:
         raise ShapeError("no robot maps to fuse")
+    if not (np.isfinite(ordinal_sigma) and ordinal_sigma >= 0):
+        raise ValueRangeError(f"ordinal sigma {ordinal_sigma}; expected bins >= 0 (0: off)")
+    words = {m.descriptors.shape[1] for m in maps if len(m.descriptors)}
+    if len(words) > 1:
+        raise ShapeError(f"robot maps' descriptors have {sorted(words)} words; expected one "
+                         "vocabulary for all (the same word extractor)")
     shape = maps[0].labels.shape
     if any(m.labels.shape != shape for m in maps):
         raise ShapeError("all robot maps must share one grid")

@@ -143,6 +143,18 @@ def association_graph(descriptors: list, kind: str = "cosine", threshold: float 
     """
     descs = [np.asarray(d, np.float64).reshape(-1, np.shape(d)[-1] if np.size(d) else 0)
              for d in descriptors]
+    words = {d.shape[1] for d in descs if len(d)}
+    if len(words) > 1:
+        raise ShapeError(f"descriptors have {sorted(words)} words; expected one vocabulary "
+                         "for every robot")
+    if any(not np.isfinite(d).all() for d in descs):
+        raise ValueRangeError("descriptors hold NaN or infinite values")
+    if threshold != "auto":
+        try:
+            threshold = float(threshold)
+        except (TypeError, ValueError):
+            raise ValueRangeError(f"threshold {threshold!r}; expected a value in (0, 1) or "
+                                  "'auto'") from None
     owner = np.concatenate([np.full(len(d), i) for i, d in enumerate(descs)]) if descs else \
         np.zeros(0, int)
     if not len(owner):

@@ -10,7 +10,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .._validate import positive_int
-from ..errors import ShapeError
+from ..errors import ConfigError, ShapeError, ValueRangeError
 
 __all__ = ["RegretSummary", "draw_trials", "run_trials"]
 
@@ -92,6 +92,8 @@ def draw_trials(problem, horizon: int, n_trials: int, rng: np.random.Generator, 
         means = np.asarray(means, np.float64)
         if means.shape != (problem.k,):
             raise ShapeError(f"means has shape {means.shape}; expected ({problem.k},)")
+        if not np.isfinite(means).all():
+            raise ValueRangeError("means hold NaN or infinite values")
         mu = np.broadcast_to(means, (n_trials, problem.k)).copy()
     return mu, problem.sample_outcomes(mu, horizon, g_x), g_pol
 
@@ -108,6 +110,9 @@ def run_trials(problem, policies, horizon: int, n_trials: int, rng: np.random.Ge
     regret.  ``progress(done, total)``: told of the turns played over all policies (about a
     hundred times in all).
     """
+    if isinstance(policies, dict) or not len(policies) or not all(map(callable, policies)):
+        raise ConfigError(f"policies={policies!r}; expected a non-empty list of policy classes "
+                          "(e.g. [ThompsonSampling, UCB1])")
     mu, x, g_pol = draw_trials(problem, horizon, n_trials, rng, means=means)
     best = mu.max(1)
     rows = np.arange(n_trials)
