@@ -61,3 +61,19 @@ def test_vocab_build_refuses_too_few_descriptors(tmp_path):
                                    str(tmp_path / "v.npz")])
     assert isinstance(res.exception, InputError) and "descriptors" in str(res.exception)
     assert not (tmp_path / "v.npz").exists()
+
+
+def test_a_corrupt_vocabulary_file_is_named(tmp_path):
+    """A file that is not a zip (a truncated download) raised zipfile's BadZipFile."""
+    import pytest
+
+    from reefscout.errors import CorruptFileError
+    from reefscout.semantics.vocabulary import load_vocabulary
+
+    for name, data in (("junk.npz", b"PK\x03\x04junkjunk"), ("text.npz", b"not a zip at all")):
+        (tmp_path / name).write_bytes(data)
+        with pytest.raises(CorruptFileError, match="is not a vocabulary file"):
+            load_vocabulary(tmp_path / name)
+    np.savez(tmp_path / "other.npz", a=np.ones(3))
+    with pytest.raises(CorruptFileError, match="centres"):
+        load_vocabulary(tmp_path / "other.npz")

@@ -9,6 +9,7 @@ from synthetic worlds (``scripts/build_vocabulary.py`` regenerates the shipped f
 
 from __future__ import annotations
 
+import zipfile
 from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
@@ -69,10 +70,11 @@ class BinaryVocabulary:
 
         p = check_file(path, "vocabulary")
         try:
-            with np.load(p) as z:
+            with np.load(p, allow_pickle=False) as z:
                 return cls(z["centres"])
-        except (KeyError, ValueError, OSError) as exc:
-            raise CorruptFileError(f"{p} is not a vocabulary file ({exc})") from None
+        except (KeyError, ValueError, OSError, zipfile.BadZipFile, EOFError) as exc:
+            raise CorruptFileError(f"{p} is not a vocabulary file ({type(exc).__name__}: "
+                                   f"{exc})") from None
 
 
 def build_vocabulary(descriptors: np.ndarray, k: int, rng: np.random.Generator, *,
