@@ -131,3 +131,16 @@ def test_point_just_below_far_edge_is_in_last_cell():
     assert y < g.extent_xy[3]
     assert tuple(g.world_to_cell([0.0, y])) == (64, 0)
     assert not g.contains_xy([0.0, g.extent_xy[3]])
+
+
+def test_a_grid_too_large_to_hold_is_refused_by_name():
+    """A label map given 10^12 m per pixel asked numpy for an array 'too big' (the world's
+    grid came from its extent); a grid beyond 10^8 cells is refused where it is made."""
+    from reefscout.errors import ConfigError
+    from reefscout.grid import MAX_CELLS, GridSpec
+
+    with pytest.raises(ConfigError, match="another unit"):
+        GridSpec.from_extent(1e12, 1e12, 0.5)
+    with pytest.raises(ConfigError, match="cells"):
+        GridSpec((MAX_CELLS // 1000 + 1, 1000), 0.5)
+    assert GridSpec((MAX_CELLS // 1000, 1000), 0.5).shape == (MAX_CELLS // 1000, 1000)

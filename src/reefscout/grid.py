@@ -20,6 +20,11 @@ from .errors import ConfigError, ShapeError
 __all__ = ["GridSpec"]
 
 
+#: the most cells a grid may have (10^8: a 5 x 5 km site at 0.5 m; each map holds arrays per
+#: cell, and beyond this they would not fit in memory)
+MAX_CELLS = 10**8
+
+
 @dataclass(frozen=True)
 class GridSpec:
     """A rectangular grid of square cells.
@@ -44,6 +49,10 @@ class GridSpec:
             raise ConfigError(f"GridSpec.shape={self.shape!r}; expected (rows, cols)")
         rows = positive_int(shape[0], "GridSpec.shape[0] (rows)")
         cols = positive_int(shape[1], "GridSpec.shape[1] (cols)")
+        if rows * cols > MAX_CELLS:  # every map on it holds arrays per cell
+            raise ConfigError(f"a grid of {rows} x {cols} cells; expected at most {MAX_CELLS:.0e}"
+                              " cells (larger cells, or a smaller extent: is a size in metres "
+                              "given in another unit?)")
         object.__setattr__(self, "shape", (rows, cols))
         object.__setattr__(self, "cell_m", positive_float(self.cell_m, "GridSpec.cell_m"))
         origin = tuple(float(v) for v in self.origin_xy)
