@@ -306,3 +306,18 @@ def check_width(width: int, option: str = "--width") -> int:
     if not 16 <= positive_int(width, option) <= MAX_WIDTH:
         raise InputError(f"{option}={width}; expected 16 to {MAX_WIDTH} pixels")
     return width
+
+
+def print_results(folder, *, tail: int | None = None) -> None:
+    """An experiment's result: its ``table.md`` on stdout (the progress and messages are on
+    stderr, so ``> table.md`` keeps just the table; ``tail``: only its last characters), then
+    what it wrote, on stderr."""
+    from pathlib import Path
+
+    folder = Path(folder)
+    table = (folder / "table.md").read_text()
+    print(table if tail is None else table[-tail:])
+    figs = sorted((folder / "figures").glob("*.png"))
+    files = sorted(f.name for f in folder.iterdir() if f.is_file() and not f.name.startswith("."))
+    console.print(f"wrote {folder}/: {', '.join(files)}"
+                  + (f"; figures/ ({', '.join(f.name for f in figs)})" if figs else ""))

@@ -9,7 +9,7 @@ import numpy as np
 import typer
 
 from ..errors import InputError
-from ._common import ENCODING_HELP, console, parse_one, progress_bar, reporting
+from ._common import ENCODING_HELP, console, parse_one, print_results, progress_bar, reporting
 
 color_app = typer.Typer(help="Underwater colour correction (DeepSeeColor, thesis ch. 4).",
                         no_args_is_help=True)
@@ -427,7 +427,4 @@ def color_reproduce(
         with reporting(f"color {n}") as say:
             folder = EXPERIMENTS[n](out / n, seed=seed, quick=quick,
                                     progress=lambda msg, n=n, say=say: say(f"color {n}: {msg}"))
-        print((folder / "table.md").read_text())  # the result, on stdout (progress on stderr)
-        figs = sorted((folder / "figures").glob("*.png"))
-        console.print(f"wrote {folder}/: table.md, results.csv, meta.json"
-                      + (f", figures/ ({', '.join(f.name for f in figs)})" if figs else ""))
+        print_results(folder)

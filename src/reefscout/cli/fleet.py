@@ -15,6 +15,7 @@ from ._common import (
     mission_map,
     parse_floats,
     parse_list,
+    print_results,
     reporting,
 )
 
@@ -118,6 +119,5 @@ def fleet_reproduce(
     with reporting("fleets") as say:
         folder = run_fleet_experiment(out, cells=cells, missions=n, seed=seed,
                                       cluster=cluster, fresh=fresh, progress=say)
-    console.print((folder / "table.md").read_text())
-    console.print(f"results in {folder}")
+    print_results(folder)
 

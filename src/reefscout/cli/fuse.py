@@ -7,7 +7,7 @@ from pathlib import Path
 import numpy as np
 import typer
 
-from ._common import CLUSTER_HELP, check_cluster, console, parse_list, reporting
+from ._common import CLUSTER_HELP, check_cluster, console, parse_list, print_results, reporting
 
 fuse_app = typer.Typer(help="Fuse several robots' topic maps (CLEAR, thesis ch. 3).",
                        no_args_is_help=True)
@@ -91,4 +91,4 @@ def fuse_reproduce(
         folder = run_fusion(out, seed=seed, quick=quick, repeats=repeats, frames=frames,
                             width=width, environments=envs, cluster=cluster, fresh=fresh,
                             **({} if k_max is None else {"k_max": k_max}), progress=say)
-    console.print((folder / "table.md").read_text()[-3000:])
+    print_results(folder, tail=3000)

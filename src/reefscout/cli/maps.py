@@ -13,6 +13,7 @@ from ._common import (
     check_cluster,
     check_width,
     console,
+    print_results,
     progress_bar,
     reporting,
     written_atomically,
@@ -145,7 +146,7 @@ def map_segment(
             "width": width, "cell_m": cell_m, "images": [str(p) for p in images],
             "vocab": vocab and str(vocab)}), images, masks, seed=seed, width=width,
             cell_m=cell_m, vocabulary=vocabulary)
-    console.print((out / "table.md").read_text())
+    print_results(out)
 
 
 def _segment_all(exp, images, masks, *, seed, width, cell_m, vocabulary) -> None:
@@ -198,7 +199,7 @@ def map_reproduce(
     with reporting("mapping surveys") as say:
         folder = run_mapping(out, seed=seed, quick=quick, cluster=cluster,
                              sampler_seeds=sampler_seeds, progress=lambda m: say(f"mapping: {m}"))
-        console.print((folder / "table.md").read_text())
         say("segmenting the real frames in ../shared/data")
         real = segment_real_frames(out.parent / "real_frames", seed=seed)
-    console.print((real / "table.md").read_text())
+    print_results(folder)
+    print_results(real)

@@ -27,6 +27,7 @@ from ._common import (
     parse_prior,
     parse_reward,
     parse_targets,
+    print_results,
     reporting,
 )
 
@@ -293,7 +294,7 @@ def mission_reproduce(
                                 missions_per_world=missions or (1 if quick else 2),
                                 arms=arms, seed=seed, mission=mission, cluster=cluster,
                                 concentrations=conc, progress=say)
-    console.print((folder / "table.md").read_text())
+    print_results(folder)
 
 
 #: the options each ``mission reproduce`` target reads (any other given is refused)

@@ -7,7 +7,7 @@ from pathlib import Path
 import typer
 
 from ..errors import InputError
-from ._common import CLUSTER_HELP, check_cluster, console, reporting
+from ._common import CLUSTER_HELP, check_cluster, print_results, reporting
 
 olp_app = typer.Typer(help="Online-learning library experiments (thesis ch. 5).",
                       no_args_is_help=True)
@@ -37,7 +37,4 @@ def olp_reproduce(
     with reporting(f"olp {name}") as say:
         folder = run_experiment(name, out / name, seed=seed, trials=trials, quick=quick,
                                 cluster=cluster, progress=say)
-    print((folder / "table.md").read_text())  # the result, on stdout (progress is on stderr)
-    figs = sorted((folder / "figures").glob("*.png"))
-    console.print(f"wrote {folder}/: table.md, results.csv, meta.json"
-                  + (f", figures/ ({', '.join(f.name for f in figs)})" if figs else ""))
+    print_results(folder)
