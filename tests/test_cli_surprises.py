@@ -336,9 +336,10 @@ def test_options_found_by_a_fuzz_are_refused_before_any_work(tmp_path):
     """Values a fuzz of every option (-1, 0, NaN, 1e12, '', 'zzz') found to end in a
     traceback, to run anyway or to be read as the default: each is refused with an error that
     names the option, before any output is written."""
+    from reefscout._validate import MAX_IMAGE_WIDTH as MAX_WIDTH
     from reefscout.cli._common import check_cluster
     from reefscout.errors import ConfigError
-    from reefscout.experiments.fusion import MAX_WIDTH, fusion_settings
+    from reefscout.experiments.fusion import fusion_settings
     from reefscout.field.foxglove_out import FoxgloveLog
 
     for address in ("", "zzz", "1,2,x", "tcp://host", "tcp://:8786", "host:0"):

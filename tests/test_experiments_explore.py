@@ -307,6 +307,13 @@ def test_mission_reproduce_cli_checks_its_worlds_and_bandwidths(tmp_path):
                                   *args])
         assert isinstance(bad.exception, InputError), (what, bad.output)
         assert match in str(bad.exception)
+    # every option belongs to some target, so none escapes the check
+    import typer.main
+
+    from reefscout.cli.mission import _ALL_REPRODUCE_OPTIONS
+
+    cmd = typer.main.get_command(app).commands["mission"].commands["reproduce"]
+    assert {p.name for p in cmd.params} - {"what"} == _ALL_REPRODUCE_OPTIONS
     bad = runner.invoke(app, ["mission", "reproduce", "tables", "--missions", "0",
                               "-o", str(tmp_path / "t")])
     assert bad.exit_code == 2 and "--missions" in bad.output

@@ -302,7 +302,7 @@ def test_fusion_experiment_one_environment(tmp_path):
     assert (out / "results.csv").read_text() == first
     with pytest.raises(ConfigError, match="environments"):
         run_fusion(tmp_path / "y", quick=True, environments=(3,))
-    with pytest.raises(ConfigError, match="width=8 px"):
+    with pytest.raises(ConfigError, match="width=8; expected 16 to"):
         run_fusion(tmp_path / "y", quick=True, width=8)
 
 

@@ -92,3 +92,16 @@ def fraction(value: Any, name: str, *, none: str | None = None) -> float | None:
         alt = f", or None {none}" if none is not None else ""
         raise ConfigError(f"{name}={value!r}; expected a fraction in (0, 1]{alt}")
     return float(value)
+
+
+#: the widest image reefscout renders or resizes to (px): 8192 x 6144 is 50 MP a frame
+MAX_IMAGE_WIDTH = 8192
+
+
+def image_width(value: Any, name: str) -> int:
+    """``value`` as a width in pixels, 16 to :data:`MAX_IMAGE_WIDTH` (a huge one ran out of
+    memory deep in OpenCV or torch), else :class:`ConfigError`."""
+    v = positive_int(value, name)
+    if not 16 <= v <= MAX_IMAGE_WIDTH:
+        raise ConfigError(f"{name}={v}; expected 16 to {MAX_IMAGE_WIDTH} pixels")
+    return v

@@ -294,18 +294,12 @@ def given(ctx: typer.Context, names) -> list[str]:
     return out
 
 
-#: the widest image a command resizes photos to (px)
-MAX_WIDTH = 8192
-
-
 def check_width(width: int, option: str = "--width") -> int:
-    """A resize width in pixels, 16 to :data:`MAX_WIDTH` (a huge one ran out of memory deep in
-    OpenCV or torch)."""
-    from .._validate import positive_int
+    """A resize width in pixels, 16 to ``MAX_IMAGE_WIDTH`` (:func:`~reefscout._validate.
+    image_width`), as an :class:`InputError` naming the option."""
+    from .._validate import image_width
 
-    if not 16 <= positive_int(width, option) <= MAX_WIDTH:
-        raise InputError(f"{option}={width}; expected 16 to {MAX_WIDTH} pixels")
-    return width
+    return image_width(width, option)
 
 
 def print_results(folder, *, tail: int | None = None) -> None:

@@ -9,6 +9,7 @@ import typer
 from rich.console import Console
 from rich.table import Table
 
+from .._validate import MAX_IMAGE_WIDTH
 from ..errors import InputError
 from ._common import console, parse_name_values, progress_bar
 
@@ -291,8 +292,8 @@ def world_render(
     water: str = typer.Option("coastal", help="clear, coastal, hard or turbid."),
     altitude: float = typer.Option(2.5, help="Camera altitude above the sea floor (m)."),
     spacing: float = typer.Option(2.0, help="Distance between survey legs (m)."),
-    width: int = typer.Option(640, min=16, max=8192, help="Frame width (px)."),
-    height: int = typer.Option(480, min=16, max=8192, help="Frame height (px)."),
+    width: int = typer.Option(640, min=16, max=MAX_IMAGE_WIDTH, help="Frame width (px)."),
+    height: int = typer.Option(480, min=16, max=MAX_IMAGE_WIDTH, help="Frame height (px)."),
     hfov: float = typer.Option(60.0, help="Horizontal field of view (degrees)."),
     seed: int = typer.Option(0, min=0, help="Seed of the sensor noise."),
 ) -> None:

@@ -20,7 +20,7 @@ from pathlib import Path
 import numpy as np
 
 from .._plot import pyplot
-from .._validate import positive_int
+from .._validate import image_width, positive_int
 from ..errors import ConfigError
 from ..parallel import run_jobs
 from ..semantics.metrics import ami
@@ -179,10 +179,6 @@ def _robot_job(params, rng):
     return out
 
 
-#: the widest frame ``run_fusion`` renders (px): 8192 x 6144 is 150 MP a frame already
-MAX_WIDTH = 8192
-
-
 def fusion_settings(*, quick: bool = False, repeats: int | None = None,
                     frames: int | None = None, width: int | None = None,
                     environments: tuple[int, ...] = (1, 2), k_max: int = 8) -> tuple:
@@ -197,9 +193,7 @@ def fusion_settings(*, quick: bool = False, repeats: int | None = None,
                           "(1, 2)")
     repeats = positive_int(repeats, "repeats") if repeats is not None else (1 if quick else 24)
     frames = positive_int(frames, "frames") if frames is not None else (25 if quick else 250)
-    width = positive_int(width, "width") if width is not None else (320 if quick else 640)
-    if not 16 <= width <= MAX_WIDTH:
-        raise ConfigError(f"width={width} px; expected 16 to {MAX_WIDTH}")
+    width = image_width(width, "width") if width is not None else (320 if quick else 640)
     return repeats, frames, width, environments, k_max
 
 
