@@ -413,3 +413,35 @@ def test_numbers_a_second_fuzz_found_unchecked(tmp_path, rng):
                               "-o", str(tmp_path / "out")])
     assert res.exit_code == 2 and "--width" in res.output
     assert sorted(p.name for p in tmp_path.iterdir()) == ["ok.png"]
+
+
+_HELP_SCRIPT = """
+import re, sys
+import typer.main
+from typer.testing import CliRunner
+from reefscout.cli import app
+
+cut = []
+def walk(cmd, path):
+    if hasattr(cmd, "commands"):
+        for name, sub in cmd.commands.items():
+            walk(sub, [*path, name])
+    res = CliRunner().invoke(app, [*path, "--help"], terminal_width=int(sys.argv[1]))
+    assert res.exit_code == 0, (path, res.output)
+    cut.extend((" ".join(path), m) for m in re.findall(r"--[a-z-]*\\u2026", res.output))
+walk(typer.main.get_command(app), [])
+print(len(cut), cut)
+"""
+
+
+@pytest.mark.parametrize("columns", [80, 110])
+def test_help_at_80_columns_and_wider_cuts_no_option_name(columns):
+    """Rich's panels give names, ``--no-`` forms, types and help a column each; at 80 columns
+    they cut long names ("--save-intermed…").  Below 110 columns the help is click's plain
+    layout, which wraps the help under whole names; from 110 the panels fit."""
+    import os
+
+    p = subprocess.run([sys.executable, "-c", _HELP_SCRIPT, str(columns)], capture_output=True,
+                       text=True, timeout=300, env={**os.environ, "COLUMNS": str(columns)})
+    assert p.returncode == 0, p.stderr
+    assert p.stdout.startswith("0 "), p.stdout

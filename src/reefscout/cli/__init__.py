@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import gc
 import logging
+import shutil
 import sys
 
 import numpy as np
@@ -91,6 +92,24 @@ def info() -> None:
 
 app.command()(demo)
 app.command()(serve)
+
+#: below this many columns ``--help`` is click's plain layout: rich's panels give the option
+#: names, their ``--no-`` forms, types and help a column each, and at 80 columns cut the long
+#: names ("--save-intermed…"); the plain layout wraps the help under whole names
+RICH_HELP_COLUMNS = 110
+
+
+def _plain_help_if_narrow(typer_app: typer.Typer, columns: int) -> None:
+    """Every command's help in click's plain layout where the terminal (or ``COLUMNS``) is
+    narrower than :data:`RICH_HELP_COLUMNS`, or is no terminal (help piped to a file)."""
+    if columns >= RICH_HELP_COLUMNS:
+        return
+    typer_app.rich_markup_mode = None
+    for group in typer_app.registered_groups:
+        _plain_help_if_narrow(group.typer_instance, columns)
+
+
+_plain_help_if_narrow(app, shutil.get_terminal_size((80, 24)).columns)
 
 
 def main() -> None:
