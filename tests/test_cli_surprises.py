@@ -445,3 +445,20 @@ def test_help_at_80_columns_and_wider_cuts_no_option_name(columns):
                        text=True, timeout=300, env={**os.environ, "COLUMNS": str(columns)})
     assert p.returncode == 0, p.stderr
     assert p.stdout.startswith("0 "), p.stdout
+
+
+def test_serve_refuses_a_host_or_port_it_cannot_listen_on_before_making_its_database(tmp_path):
+    """The web server found an unresolvable --host or a taken --port only when it started,
+    after the database was made and the token printed."""
+    import socket
+
+    db = tmp_path / "sup.sqlite"
+    res = runner.invoke(app, ["serve", "--host", "no-such-host.invalid", "--db", str(db)])
+    assert isinstance(res.exception, InputError) and "does not resolve" in str(res.exception)
+    with socket.socket() as taken:
+        taken.bind(("127.0.0.1", 0))
+        taken.listen()
+        port = taken.getsockname()[1]
+        res = runner.invoke(app, ["serve", "--port", str(port), "--db", str(db)])
+    assert isinstance(res.exception, InputError) and f":{port}" in str(res.exception)
+    assert not db.exists() and "token" not in res.output

@@ -127,6 +127,7 @@ def serve(
     if not checkpoint_s >= 0 or checkpoint_s == float("inf"):
         raise InputError(f"--checkpoint-s: {checkpoint_s}; expected wall seconds >= 0 (0: no "
                          "checkpoints)")
+    _check_bind(host, port)
 
     world_dir = None
     if world not in PRESETS:
@@ -207,3 +208,24 @@ def serve(
         sup.shutdown()
         if fox is not None:
             fox.close()
+
+
+def _check_bind(host: str, port: int) -> None:
+    """Refuse a host that does not resolve or a port already taken before the database is made
+    and the token printed (the web server found either only when it started, after both)."""
+    import socket
+
+    try:
+        infos = socket.getaddrinfo(host, port, type=socket.SOCK_STREAM)
+    except socket.gaierror as exc:
+        raise InputError(f"--host {host!r} does not resolve ({exc.strerror}); expected an "
+                         "address of this machine, e.g. 127.0.0.1") from None
+    family, kind, proto, _, addr = infos[0]
+    with socket.socket(family, kind, proto) as sock:
+        sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)  # as the server binds
+        try:
+            sock.bind(addr)
+        except OSError as exc:
+            raise InputError(f"cannot listen on {host}:{port} ({exc.strerror}): another server "
+                             "there, or not an address of this machine; pick another --port "
+                             "or --host") from None
