@@ -294,14 +294,6 @@ def given(ctx: typer.Context, names) -> list[str]:
     return out
 
 
-def check_width(width: int, option: str = "--width") -> int:
-    """A resize width in pixels, 16 to ``MAX_IMAGE_WIDTH`` (:func:`~reefscout._validate.
-    image_width`), as an :class:`InputError` naming the option."""
-    from .._validate import image_width
-
-    return image_width(width, option)
-
-
 def print_results(folder, *, tail: int | None = None) -> None:
     """An experiment's result: its ``table.md`` on stdout (the progress and messages are on
     stderr, so ``> table.md`` keeps just the table; ``tail``: only its last characters), then

@@ -85,10 +85,10 @@ def fuse_reproduce(
     from ..experiments.fusion import fusion_settings, run_fusion
 
     envs = tuple(int(e) for e in parse_list(environments, ("1", "2"), "environments"))
-    fusion_settings(quick=quick, repeats=repeats, frames=frames, width=width,  # before any work
+    settings = dict(quick=quick, repeats=repeats, frames=frames, width=width,
                     environments=envs, **({} if k_max is None else {"k_max": k_max}))
+    fusion_settings(**settings)  # checked before any work
     with reporting("mapping and fusing") as say:
-        folder = run_fusion(out, seed=seed, quick=quick, repeats=repeats, frames=frames,
-                            width=width, environments=envs, cluster=cluster, fresh=fresh,
-                            **({} if k_max is None else {"k_max": k_max}), progress=say)
+        folder = run_fusion(out, seed=seed, cluster=cluster, fresh=fresh, progress=say,
+                            **settings)
     print_results(folder, tail=3000)

@@ -11,7 +11,6 @@ from ..errors import InputError
 from ._common import (
     CLUSTER_HELP,
     check_cluster,
-    check_width,
     console,
     print_results,
     progress_bar,
@@ -124,13 +123,13 @@ def map_segment(
 
     Example: reefscout map segment photos/*.jpg --labels masks/ -o results/segment
     """
-    from .._validate import positive_float
+    from .._validate import image_width, positive_float
     from ..experiments.output import ExperimentOutput
     from ..io.images import IMAGE_SUFFIXES
     from ..io.pairing import pair_by_name
     from ..semantics.vocabulary import load_vocabulary
 
-    check_width(width)
+    image_width(width, "--width")
     vocabulary = load_vocabulary(vocab)
     positive_float(cell_m, "--cell-m")
     for p in images:

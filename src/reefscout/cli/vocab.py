@@ -9,7 +9,7 @@ import numpy as np
 import typer
 
 from ..errors import InputError
-from ._common import check_width, console, progress_bar
+from ._common import console, progress_bar
 
 vocab_app = typer.Typer(help="Visual vocabularies for the topic model's ORB words.",
                         no_args_is_help=True)
@@ -31,7 +31,7 @@ def vocab_build(
 
     Example: reefscout vocab build dives/*/images -o vocab/myreef.npz
     """
-    from .._validate import positive_int
+    from .._validate import image_width, positive_int
     from ..io import load_image, write_json
     from ..io.images import IMAGE_SUFFIXES
     from ..runinfo import run_metadata
@@ -39,7 +39,7 @@ def vocab_build(
 
     words = positive_int(words, "--words")
     positive_int(per_image, "--per-image")
-    check_width(width)
+    image_width(width, "--width")
     files = []
     for p in images:
         if p.is_dir():
@@ -70,4 +70,3 @@ def vocab_build(
         "per_image": per_image, "descriptors": len(d)}))
     console.print(f"wrote {out} ({words} words from {len(d)} descriptors of {len(files)} "
                   f"images) and {out.with_suffix('.json')}")
-

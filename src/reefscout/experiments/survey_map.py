@@ -132,7 +132,7 @@ def map_survey(source, out: str | Path, *, cell_m: float = 0.5, calibration_fram
     positive_int(checkpoint_every, "checkpoint_every")
     if work_width is not None and positive_int(work_width, "work_width") < 16:
         raise InputError(f"work_width={work_width}; expected at least 16 pixels (or None)")
-    TopicModelConfig(k_max=k_max, max_words=max_words)  # its own checks
+    topic_config = TopicModelConfig(k_max=k_max, max_words=max_words)  # checked here
     srgb = encoding == "srgb"
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
@@ -168,7 +168,7 @@ def map_survey(source, out: str | Path, *, cell_m: float = 0.5, calibration_fram
     if model is None:
         from ..semantics.model import default_extractor
 
-        model = TopicModel(grid, TopicModelConfig(k_max=k_max, max_words=max_words), rng=rng,
+        model = TopicModel(grid, topic_config, rng=rng,
                            extractor=default_extractor(grid, vocabulary))
     total = len(source)
     if pooled and color_correct and cal.model is None:
