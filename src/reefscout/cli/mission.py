@@ -76,8 +76,10 @@ def mission_run(
     from ..world.files import open_world
 
     reward, prior_ab = parse_reward(reward, prior)
-    if foxglove is not None and not 0 <= foxglove < 65536:
-        raise InputError(f"--foxglove: {foxglove} is not a TCP port (0-65535; 0 picks one)")
+    if foxglove is not None:
+        from ..field.foxglove_out import check_port
+
+        check_port(foxglove, "--foxglove")
     w = open_world(world, world_seed)
     Z = mission_map(semantic_map, w)
     cfg = MissionConfig(mission=mission, duration_s=duration_s, selector=selector,

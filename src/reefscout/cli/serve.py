@@ -156,8 +156,10 @@ def serve(
 
         load_mission_map(semantic_map, load_world(world_dir) if world_dir is not None
                          else generate_world(world, spec.world_seed))
-    if foxglove is not None and not 0 <= foxglove < 65536:
-        raise InputError(f"--foxglove: {foxglove} is not a TCP port (0-65535)")
+    if foxglove is not None:
+        from ..field.foxglove_out import check_port
+
+        check_port(foxglove, "--foxglove")
     fox = None
     if foxglove is not None:
         from ..field.foxglove_out import FoxgloveLog

@@ -43,6 +43,15 @@ def _ns(t_s: float) -> int:
     return round(float(t_s) * 1e9)
 
 
+def check_port(port: Any, name: str = "port") -> int:
+    """``port`` as a WebSocket port for :class:`FoxgloveLog` (0: any free one), else a
+    :class:`ConfigError` naming ``name``."""
+    if isinstance(port, bool) or not isinstance(port, int) or not 0 <= port < 65536:
+        raise ConfigError(f"{name} {port!r} is not a TCP port; expected 0-65535 (0: any free "
+                          "one)")
+    return port
+
+
 class FoxgloveLog:
     """Log frames, maps and missions for Foxglove (use as a context manager).
 
@@ -56,10 +65,8 @@ class FoxgloveLog:
     def __init__(self, path: str | Path | None = None, *, port: int | None = None,
                  host: str = "127.0.0.1", t0_s: float = 0.0, name: str = "reefscout",
                  image_width: int | None = 640, jpeg_quality: int = 85) -> None:
-        if port is not None and (isinstance(port, bool) or not isinstance(port, int)
-                                 or not 0 <= port < 65536):
-            raise ConfigError(f"port={port!r} is not a TCP port; expected 0-65535 (0: any "
-                              "free one)")
+        if port is not None:
+            check_port(port)
         import foxglove
         from foxglove import channels as ch
 
