@@ -58,3 +58,32 @@ def test_map_segment_command_pairs_masks_by_name(tmp_path, rng):
     res = runner.invoke(app, ["map", "segment", str(tmp_path / "a.png"), "--labels",
                               str(tmp_path / "m"), "-o", str(tmp_path / "o2")])
     assert isinstance(res.exception, InputError) and "c_label.png" in str(res.exception)
+
+
+def test_scene_masks_paint_their_polygons_in_order_over_the_fill():
+    """The hand annotation's masks: the frame's size, the fill where no polygon is, each
+    polygon's class inside it (later polygons over earlier), and the two splits disjoint
+    and fixed (five held-out frames, three for development)."""
+    from matplotlib.path import Path
+
+    from reefscout.experiments.scene_labels import scene_annotations, scene_classes, scene_mask
+
+    names = scene_classes()
+    ann = scene_annotations()
+    assert sorted(scene_annotations("heldout")) == ["fl0000", "fl0006", "fl0010", "st3374",
+                                                    "st4856"]
+    assert sorted(scene_annotations("dev")) == ["fl0002", "fl0008", "st3390"]
+    with pytest.raises(InputError, match="split"):
+        scene_annotations("test")
+    for fid, a in ann.items():
+        m = scene_mask(a)
+        assert m.shape == (a["size"][1], a["size"][0]), fid
+        # an independent rasteriser: matplotlib's point-in-polygon at each pixel centre
+        yy, xx = np.mgrid[: m.shape[0], : m.shape[1]]
+        centres = np.column_stack([xx.ravel(), yy.ravel()])
+        painted = np.full(m.size, names.index(a["fill"]))
+        for name, pts in a["polygons"]:
+            painted[Path(pts).contains_points(centres)] = names.index(name)
+        # the two rasterisers differ only along edges
+        assert (painted.reshape(m.shape) == m).mean() > 0.99, fid
+        assert len(np.unique(m)) >= 2, fid

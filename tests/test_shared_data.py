@@ -137,3 +137,33 @@ def test_the_chart_annotation_hits_the_neutral_rows(shared_data):
             assert rgb.shape == (6, 3) and np.isfinite(rgb).all()
             L = rgb.mean(1)
             assert np.all(np.diff(L) < 0.02) and L[0] - L[-1] > 0.2, (a["images"], c["name"], L)
+
+
+def test_the_scene_annotation_lines_up_with_its_frames(shared_data):
+    """Each annotated frame has the annotation's size, and its classes describe the image:
+    in every frame that shows water, the water is the bluest class (blue's share of the mean
+    colour; measured 0.49-0.63 against <= 0.52 for any other) and the smoothest (mean 9 x 9
+    standard deviation of the grey level; measured <= 0.015 against >= 0.0085)."""
+    import cv2
+
+    from reefscout.experiments.scene_labels import (
+        scene_annotations,
+        scene_classes,
+        scene_image,
+        scene_mask,
+    )
+
+    water = scene_classes().index("water")
+    for fid, a in scene_annotations().items():
+        img, mask = scene_image(shared_data, a), scene_mask(a)
+        assert mask.shape == img.shape[:2], fid
+        if not (mask == water).any():
+            continue
+        g = img.mean(-1)
+        mu = cv2.blur(g, (9, 9))
+        sd = np.sqrt(np.maximum(cv2.blur(g * g, (9, 9)) - mu * mu, 0))
+        blue = {c: img[mask == c][:, 2].mean() / img[mask == c].mean()
+                for c in np.unique(mask)}
+        smooth = {c: sd[mask == c].mean() for c in np.unique(mask)}
+        assert max(blue, key=blue.get) == water, (fid, blue)
+        assert min(smooth, key=smooth.get) == water, (fid, smooth)
