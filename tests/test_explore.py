@@ -962,3 +962,29 @@ def test_a_users_fixed_map_is_checked_before_the_mission_starts():
             run_mission(world, cfg, np.random.default_rng(0), semantic_map=Z)
     ok = run_mission(world, cfg, np.random.default_rng(0), semantic_map=world.fractions)
     assert ok.found == run_mission(world, cfg, np.random.default_rng(0)).found
+
+
+def test_exemplar_ties_first_recent_and_random():
+    """Among observations equally pure in a class (one-hot maps: many), the exemplar is the
+    first seen, the most recent, or one drawn uniformly from the tied ones: over 600 draws
+    among 4 tied images each is drawn 150 times in expectation (binomial sd 10.6; all within
+    [100, 200]), and never an image that is not tied."""
+    from reefscout.errors import ConfigError
+    from reefscout.explore.query import _exemplars
+
+    z = np.zeros((10, 2))
+    z[[1, 4, 6, 8], 0] = 1.0  # class 0: four tied pure images
+    z[[0, 2, 3, 5, 7, 9], 1] = 1.0
+    z[2] = (0.5, 0.5)  # a mixed one, tied with nothing
+    ctx = QueryContext(0.0, z, np.ones(10, bool), BetaConcentration(2))
+    assert _exemplars(ctx, "first") == [1, 0]
+    assert _exemplars(ctx, "recent") == [8, 9]
+    rng = np.random.default_rng(0)
+    draws = np.array([_exemplars(ctx, "random", rng)[0] for _ in range(600)])
+    counts = np.bincount(draws, minlength=10)
+    assert set(np.flatnonzero(counts)) == {1, 4, 6, 8}
+    assert ((counts[[1, 4, 6, 8]] > 100) & (counts[[1, 4, 6, 8]] < 200)).all(), counts
+    assert EBRMSelector(ties="random").candidates(ctx, np.random.default_rng(1))[0] in {1, 4,
+                                                                                        6, 8}
+    with pytest.raises(ConfigError, match="ties"):
+        EBRMSelector(ties="middle")

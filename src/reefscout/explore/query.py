@@ -67,18 +67,22 @@ def _p_yes(model, z) -> float:
     return float(answer(z)) if answer is not None else float(model.predict(z))
 
 
-def _exemplars(ctx: QueryContext, ties: str = "first") -> list[int]:
+def _exemplars(ctx: QueryContext, ties: str = "first",
+               rng: np.random.Generator | None = None) -> list[int]:
     """Per class, the available observation with the largest share of that class; among
-    equal shares (common: one-hot maps) the first seen (``ties="first"``) or the most recent
-    (``"recent"``)."""
+    equal shares (common: one-hot maps) the first seen (``ties="first"``), the most recent
+    (``"recent"``) or one drawn uniformly from ``rng`` (``"random"``)."""
     idx = np.flatnonzero(ctx.available)
     out: list[int] = []
     if not len(idx):
         return out
     for k in np.flatnonzero(ctx.z.max(0) > 0.05):  # classes in use
         col = ctx.z[idx, k]
-        j = int(idx[np.argmax(col)] if ties == "first"
-                else idx[len(col) - 1 - np.argmax(col[::-1])])
+        if ties == "random":
+            j = int(rng.choice(idx[col == col.max()]))
+        else:
+            j = int(idx[np.argmax(col)] if ties == "first"
+                    else idx[len(col) - 1 - np.argmax(col[::-1])])
         if ctx.z[j, k] > 0 and j not in out:
             out.append(j)
     return out
@@ -149,6 +153,8 @@ class EBRMSelector:
     #: recent, ``kappa - 1`` random) or ``"random"`` (the most recent and ``2 kappa - 1``
     #: random ones: as many, without the exemplars)
     CANDIDATES = ("thesis", "random")
+    #: how an exemplar is chosen among equally pure observations (:func:`_exemplars`)
+    TIES = ("first", "recent", "random")
 
     def __init__(self, n_samples: int = 16, min_value: float = 0.0, ties: str = "first",
                  score: str = "max", candidates: str = "thesis"):
@@ -156,8 +162,8 @@ class EBRMSelector:
 
         self.n_samples = int(n_samples)
         self.min_value = float(min_value)
-        if ties not in ("first", "recent"):
-            raise ConfigError(f"ties={ties!r}; expected 'first' or 'recent'")
+        if ties not in self.TIES:
+            raise ConfigError(f"ties={ties!r}; expected one of {self.TIES}")
         if score not in self.SCORES:
             raise ConfigError(f"score={score!r}; expected one of {self.SCORES}")
         if candidates not in self.CANDIDATES:
@@ -168,7 +174,7 @@ class EBRMSelector:
         """kappa exemplars, the most recent, kappa - 1 random (Sec. 6.5.1); with
         ``candidates="random"`` the most recent and 2 kappa - 1 random."""
         kappa = max(int((ctx.z.max(0) > 0.05).sum()), 1)  # classes in use
-        cands = _exemplars(ctx, self.ties) if self.pool == "thesis" else []
+        cands = _exemplars(ctx, self.ties, rng) if self.pool == "thesis" else []
         recent = _most_recent(ctx)
         if recent is not None and recent not in cands:
             cands.append(recent)
