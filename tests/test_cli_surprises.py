@@ -462,3 +462,96 @@ def test_serve_refuses_a_host_or_port_it_cannot_listen_on_before_making_its_data
         res = runner.invoke(app, ["serve", "--port", str(port), "--db", str(db)])
     assert isinstance(res.exception, InputError) and f":{port}" in str(res.exception)
     assert not db.exists() and "token" not in res.output
+
+
+def test_a_zero_count_is_refused_not_read_as_the_default(tmp_path):
+    """``fleet reproduce --missions 0`` flew the default 100 missions per cell (``missions or
+    100``), and ``map reproduce --sampler-seeds 0`` was refused only after its progress bar
+    had started; both are now refused as the command line is parsed, before any folder."""
+    for args in (["fleet", "reproduce", "--missions", "0"],
+                 ["map", "reproduce", "--sampler-seeds", "0"]):
+        res = runner.invoke(app, [*args, "--out", str(tmp_path / "o")])
+        assert res.exit_code == 2 and args[2] in res.output, (args, res.output)
+        assert not (tmp_path / "o").exists()
+
+
+#: commands whose positional inputs the walk below cannot make cheaply (saved topic models,
+#: bags, a semantic-map raster); their numeric options are covered by their own tests
+_WALK_SKIPS = {"fuse maps", "survey info", "survey map", "world from-map", "info"}
+
+
+def test_every_numeric_option_of_every_command_refuses_nan_negative_and_infinite(tmp_path):
+    """A walk over every integer and float option of every command (with valid inputs for
+    its arguments), given ``nan``, ``-1`` and ``inf``: each is refused, as a one-line error
+    (a ReefscoutError or click's usage error), within 20 s, and leaves no output folder.
+    (No option here has a meaning for a negative or infinite value: counts, sizes, seeds,
+    times, rates, ports and lengths.)  New options are walked too."""
+    import signal
+
+    import tifffile
+    import typer.main
+
+    from reefscout.errors import ReefscoutError
+
+    rng = np.random.default_rng(0)
+    img = (rng.random((60, 80, 3)) * 255).astype(np.uint8)
+    lab = np.zeros((60, 80, 3), np.uint8)
+    lab[:, 40:] = (0, 0, 255)
+    cv2.imwrite(str(tmp_path / "a.png"), img)
+    cv2.imwrite(str(tmp_path / "lab.png"), lab)
+    tifffile.imwrite(tmp_path / "a_range.tif", np.full((60, 80), 2.0, np.float32))
+    for sub in ("imgs", "rngs"):
+        (tmp_path / sub).mkdir()
+    for i in range(2):
+        cv2.imwrite(str(tmp_path / "imgs" / f"{i}.png"), img)
+        tifffile.imwrite(tmp_path / "rngs" / f"{i}.tif", np.full((60, 80), 2.0, np.float32))
+    res = runner.invoke(app, ["world", "generate", "--preset", "small", "--seed", "1",
+                              "--out", str(tmp_path / "w")])
+    assert res.exit_code == 0, res.output
+    inputs = {"world from-labels": [tmp_path / "lab.png"],
+              "world from-mosaic": [tmp_path / "a.png", tmp_path / "lab.png"],
+              "world render": [tmp_path / "w"],
+              "color correct": [tmp_path / "a.png", tmp_path / "a_range.tif"],
+              "color stream": [tmp_path / "imgs", "--ranges", tmp_path / "rngs"],
+              "color reproduce": ["table-4.1"], "olp reproduce": ["table-5.11"],
+              "map segment": [tmp_path / "a.png"], "mission reproduce": ["tables"],
+              "vocab build": [tmp_path / "a.png"]}
+    cases = []
+
+    def walk(cmd, path):
+        if hasattr(cmd, "commands"):
+            for name, sub in cmd.commands.items():
+                walk(sub, [*path, name])
+        elif " ".join(path) not in _WALK_SKIPS:
+            out = next((o for p in cmd.params if p.name == "out" for o in p.opts), None)
+            cases.extend((path, out, p.opts[0]) for p in cmd.params
+                         if type(p).__name__ == "TyperOption" and not p.is_flag
+                         and str(p.bare_type()) in ("int", "float"))
+
+    walk(typer.main.get_command(app), [])
+    assert len(cases) >= 60, len(cases)
+
+    def late(*_):
+        raise TimeoutError
+
+    old = signal.signal(signal.SIGALRM, late)
+    bad = []
+    try:
+        for path, out_opt, opt in cases:
+            for value in ("nan", "-1", "inf"):
+                out = tmp_path / "out" / "-".join([*path, opt, value])
+                args = [*path, *map(str, inputs.get(" ".join(path), [])), opt, value]
+                args += [out_opt, str(out)] if out_opt else []
+                signal.alarm(20)
+                try:
+                    res = runner.invoke(app, args)
+                finally:
+                    signal.alarm(0)
+                e = res.exception
+                if (res.exit_code == 0 or isinstance(e, TimeoutError)
+                        or not (e is None or isinstance(e, (SystemExit, ReefscoutError)))
+                        or out.exists()):
+                    bad.append((" ".join(args[:len(path)]), opt, value, res.exit_code, repr(e)))
+    finally:
+        signal.signal(signal.SIGALRM, old)
+    assert not bad, bad

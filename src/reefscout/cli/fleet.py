@@ -76,7 +76,7 @@ def fleet_run(
 @fleet_app.command("reproduce")
 def fleet_reproduce(
     out: Path = typer.Option(Path("results/fleet"), "--out", "-o"),
-    missions: int | None = typer.Option(None, help="Missions per cell (default 100)."),
+    missions: int | None = typer.Option(None, min=1, help="Missions per cell (default 100)."),
     quick: bool = typer.Option(False, help="6 missions per cell, fleets of 1 and 2."),
     robots: str = typer.Option("1,2,4", help="Fleet sizes."),
     sharing: str = typer.Option("none,labels,all", help=SHARING_HELP),

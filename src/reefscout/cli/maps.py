@@ -186,7 +186,7 @@ def map_reproduce(
     quick: bool = typer.Option(False),
     seed: int = typer.Option(0, min=0),
     cluster: str | None = typer.Option(None, callback=check_cluster, help=CLUSTER_HELP),
-    sampler_seeds: int | None = typer.Option(None, help="Sampler (and baseline) seeds per "
+    sampler_seeds: int | None = typer.Option(None, min=1, help="Sampler (and baseline) seeds per "
                                              "world, averaged (default 3; 1 with --quick)."),
 ) -> None:
     """AMI of online maps vs LDA / k-means, raw vs DeepSeeColor-corrected frames.
@@ -199,6 +199,6 @@ def map_reproduce(
         folder = run_mapping(out, seed=seed, quick=quick, cluster=cluster,
                              sampler_seeds=sampler_seeds, progress=lambda m: say(f"mapping: {m}"))
         say("segmenting the real frames in ../shared/data")
-        real = segment_real_frames(out.parent / "real_frames", seed=seed)
+        real = segment_real_frames(out / "real_frames", seed=seed)
     print_results(folder)
     print_results(real)
