@@ -6,6 +6,11 @@ split (``dev`` for choosing, ``heldout`` for reporting) and sampler seeds.
 
     python scripts/segment_real_scenes.py --split heldout          # ~1 min
     python scripts/segment_real_scenes.py --split dev --words colour=absolute
+    python scripts/segment_real_scenes.py --split all --correct   # DeepSeeColor first, ~3 min
+
+``--correct``: each frame is first corrected by DeepSeeColor (its defaults, 800 iterations,
+seed 0) fitted on the frame and its range map from ../shared/data, as the perception
+pipeline would before mapping; the protocol then runs on the corrected image.
 """
 
 from __future__ import annotations
@@ -34,11 +39,23 @@ def _words(items: list[str]) -> dict:
     return out
 
 
+def _corrected(data_dir, annotation) -> np.ndarray:
+    from reefscout.color import DeepSeeColor
+    from reefscout.io import load_frame
+
+    f = load_frame(data_dir / annotation["file"], data_dir / annotation["range"],
+                   resample="nearest")
+    dsc = DeepSeeColor(rng=np.random.default_rng(0)).fit(f.image, f.range_m, iters=800,
+                                                         valid=f.valid)
+    return dsc.correct(f.image, f.range_m, valid=f.valid).J
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--split", choices=("dev", "heldout", "all"), default="heldout")
     ap.add_argument("--seeds", default="0,1,2", help="sampler seeds, comma separated")
     ap.add_argument("--words", nargs="*", default=[], help="WordExtractor settings K=V")
+    ap.add_argument("--correct", action="store_true", help="DeepSeeColor each frame first")
     args = ap.parse_args()
     d = shared_data_dir()
     if d is None:
@@ -47,12 +64,15 @@ def main() -> int:
     seeds = [int(s) for s in args.seeds.split(",")]
     words = _words(args.words) or None
     ann = scene_annotations(None if args.split == "all" else args.split)
-    print(f"split {args.split}, seeds {seeds}, words {words or 'defaults'}")
+    print(f"split {args.split}, seeds {seeds}, words {words or 'defaults'}, "
+          f"{'DeepSeeColor-corrected' if args.correct else 'raw'} frames")
     print("| frame | " + " | ".join(METHODS) + " | topics |")
     print("|---" * (len(METHODS) + 2) + "|")
     per = {m: [] for m in METHODS}
     for fid, a in ann.items():
         img, mask = scene_image(d, a), scene_mask(a)
+        if args.correct:
+            img = _corrected(d, a)
         rows = [segment_image(img, mask, seed=s, words=words) for s in seeds]
         means = {m: float(np.mean([r.ami[m] for r in rows])) for m in METHODS}
         for m in METHODS:
