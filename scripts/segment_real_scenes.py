@@ -66,7 +66,7 @@ def main() -> int:
     ann = scene_annotations(None if args.split == "all" else args.split)
     print(f"split {args.split}, seeds {seeds}, words {words or 'defaults'}, "
           f"{'DeepSeeColor-corrected' if args.correct else 'raw'} frames")
-    print("| frame | " + " | ".join(METHODS) + " | topics |")
+    print("| frame | " + " | ".join(METHODS) + " | topics in the map |")
     print("|---" * (len(METHODS) + 2) + "|")
     per = {m: [] for m in METHODS}
     for fid, a in ann.items():
@@ -77,7 +77,8 @@ def main() -> int:
         means = {m: float(np.mean([r.ami[m] for r in rows])) for m in METHODS}
         for m in METHODS:
             per[m].append(means[m])
-        k = np.mean([r.n_topics for r in rows])
+        # topics in the map: the clusters k-means and LDA are given (the model holds more)
+        k = np.mean([len(np.unique(r.topics[r.topics >= 0])) for r in rows])
         print(f"| {fid} | " + " | ".join(f"{means[m]:.3f}" for m in METHODS) + f" | {k:.1f} |",
               flush=True)
     print(f"| **mean of {len(ann)}** | "
