@@ -167,3 +167,24 @@ def test_the_scene_annotation_lines_up_with_its_frames(shared_data):
         smooth = {c: sd[mask == c].mean() for c in np.unique(mask)}
         assert max(blue, key=blue.get) == water, (fid, blue)
         assert min(smooth, key=smooth.get) == water, (fid, smooth)
+
+
+@pytest.mark.slow
+def test_the_topic_model_beats_colour_kmeans_and_lda_on_the_held_out_real_scenes(shared_data):
+    """Issue #26's target on our held-out hand-labelled real scenes (five frames, sampler
+    seeds 0-2, ``map segment``'s protocol): the topic model's mean AMI above both baselines'
+    (measured 0.429 against 0.345 and 0.351; the paired 95 % interval over frames
+    +0.030..+0.138 against k-means).  A change of the default words that loses to a colour
+    clustering on real photos fails here."""
+    from reefscout.experiments.scene_labels import scene_annotations, scene_image, scene_mask
+    from reefscout.experiments.segment import segment_image
+
+    scores = {"topic model": [], "k-means (CIELAB)": [], "LDA": []}
+    for a in scene_annotations("heldout").values():
+        img, mask = scene_image(shared_data, a), scene_mask(a)
+        rows = [segment_image(img, mask, seed=s).ami for s in range(3)]
+        for m in scores:
+            scores[m].append(np.mean([r[m] for r in rows]))
+    mean = {m: float(np.mean(v)) for m, v in scores.items()}
+    assert mean["topic model"] > mean["k-means (CIELAB)"], mean
+    assert mean["topic model"] > mean["LDA"], mean
