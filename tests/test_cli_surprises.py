@@ -555,3 +555,24 @@ def test_every_numeric_option_of_every_command_refuses_nan_negative_and_infinite
     finally:
         signal.signal(signal.SIGALRM, old)
     assert not bad, bad
+
+
+def test_labels_smaller_than_one_cell_are_refused_with_the_pixel_size(tmp_path):
+    """``world from-labels --pixel-m 1e-12`` made a 1 x 1-cell world of 0 targets (every
+    class in one cell): a raster less than one cell across is refused, naming pixel_m; one
+    exactly a cell across (5 px at 0.1 m, the 0.5 m cell) is still a world."""
+    from reefscout.errors import ConfigError
+    from reefscout.world import HabitatClass, world_from_labels
+
+    classes = (HabitatClass("sand", 0, 6.0, 0, 0, "sand"),
+               HabitatClass("reef", 0.4, 3.0, 0.5, 0.2, "reef"))
+    lab = np.zeros((5, 5), np.int32)
+    lab[:, 3:] = 1
+    assert world_from_labels(lab, 0.1, classes, 0).grid.shape == (1, 1)
+    with pytest.raises(ConfigError, match=r"pixel_m=0\.09.*less than one 0\.5 m cell"):
+        world_from_labels(lab, 0.09, classes, 0)
+    cv2.imwrite(str(tmp_path / "lab.png"), np.repeat(lab[..., None] * 255, 3, -1).astype(np.uint8))
+    res = runner.invoke(app, ["world", "from-labels", str(tmp_path / "lab.png"), "--pixel-m",
+                              "1e-12", "--out", str(tmp_path / "w")])
+    assert isinstance(res.exception, ConfigError) and "pixel_m=1e-12" in str(res.exception)
+    assert not (tmp_path / "w").exists()

@@ -236,6 +236,11 @@ def world_from_labels(labels: Any, pixel_m: float, classes: Sequence[HabitatClas
     pixel_m = positive_float(pixel_m, "pixel_m")
     width, height = lab.shape[1] * pixel_m, lab.shape[0] * pixel_m
     cell_m = float(config_fields.get("cell_m", WorldConfig.cell_m))
+    if min(width, height) < cell_m:  # every class would fall in one row or column of cells
+        raise ConfigError(f"labels of {lab.shape[1]} x {lab.shape[0]} px at pixel_m={pixel_m:g} "
+                          f"cover {width:.3g} x {height:.3g} m, less than one {cell_m:g} m cell "
+                          "across; pixel_m is metres per label pixel (a reef plot mapped at "
+                          "1 mm/px is 0.001)")
     # whole cells covering the raster; the last partial row/column repeats the raster's edge
     width_c = np.ceil(width / cell_m - 1e-9) * cell_m
     height_c = np.ceil(height / cell_m - 1e-9) * cell_m
