@@ -36,8 +36,9 @@ def scene_classes() -> list[str]:
 
 
 def scene_annotations(split: str | None = None) -> dict[str, dict]:
-    """``{frame id: {"file", "size": [W, H], "split", "fill", "polygons"}}``, all frames or
-    one split's (``"dev"`` or ``"heldout"``)."""
+    """``{frame id: {"file", "range", "size": [W, H], "split", "fill", "polygons"}}`` (the
+    image and its range map relative to ``../shared/data``), all frames or one split's
+    (``"dev"`` or ``"heldout"``)."""
     images = _load()["images"]
     if split is None:
         return images
