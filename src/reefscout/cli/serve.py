@@ -156,15 +156,11 @@ def serve(
 
         load_mission_map(semantic_map, load_world(world_dir) if world_dir is not None
                          else generate_world(world, spec.world_seed))
-    if foxglove is not None:
-        from ..field.foxglove_out import check_port
-
-        check_port(foxglove, "--foxglove")
     fox = None
-    if foxglove is not None:
-        from ..field.foxglove_out import FoxgloveLog
+    if foxglove is not None:  # before the database: Supervisor makes it below
+        from ..field.foxglove_out import FoxgloveLog, check_port
 
-        fox = FoxgloveLog(port=foxglove, host=host)
+        fox = FoxgloveLog(port=check_port(foxglove, "--foxglove"), host=host)
         console.print(f"Foxglove: ws://{host}:{fox.port} (Open connection -> Foxglove "
                       "WebSocket)")
     # how each mission resumed (from its checkpoint, or re-flown from its answers) is logged

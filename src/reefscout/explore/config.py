@@ -73,7 +73,8 @@ class MissionConfig:
     #: EBRM's candidate images: "thesis" (Sec. 6.5.1) or "random"
     #: (:attr:`~.query.EBRMSelector.CANDIDATES`)
     ebrm_candidates: str = "thesis"
-    #: EBRM's class exemplars among equal shares: the first seen, the most recent or a random one
+    #: EBRM's class exemplars among equal shares: the first seen, the most recent or a random
+    #: one (:attr:`~.query.EBRMSelector.TIES`)
     exemplar_ties: str = "first"
     #: value a query's label from the time it will arrive (Sec. 6.5.1: a 50 kB image takes 30 s
     #: to 8 min), where the robot will be by then, instead of from the time it is sent
@@ -136,16 +137,14 @@ class MissionConfig:
         from .query import EBRMSelector
 
         for name, allowed in (("ebrm_score", EBRMSelector.SCORES),
-                              ("ebrm_candidates", EBRMSelector.CANDIDATES)):
+                              ("ebrm_candidates", EBRMSelector.CANDIDATES),
+                              ("exemplar_ties", EBRMSelector.TIES)):
             if getattr(self, name) not in allowed:
                 raise ConfigError(f"{name}={getattr(self, name)!r}; expected one of "
                                   f"{list(allowed)}")
         if self.first_query not in ("asap", "survey"):
             raise ConfigError(f"first_query={self.first_query!r}; expected 'asap' or "
                               "'survey'")
-        if self.exemplar_ties not in ("first", "recent", "random"):
-            raise ConfigError(f"exemplar_ties={self.exemplar_ties!r}; expected 'first', "
-                              "'recent' or 'random'")
         for name in ("duration_s", "speed_mps", "bandwidth_bps", "query_bits",
                      "lengthscale_m", "resample_s", "baseline_sample_period_s"):
             positive_float(getattr(self, name), name)
