@@ -7,6 +7,7 @@ split (``dev`` for choosing, ``heldout`` for reporting) and sampler seeds.
     python scripts/segment_real_scenes.py --split heldout          # ~1 min
     python scripts/segment_real_scenes.py --split dev --words colour=absolute
     python scripts/segment_real_scenes.py --split all --correct   # DeepSeeColor first, ~3 min
+    python scripts/segment_real_scenes.py --split dev --model alpha=0.3   # TopicModelConfig
 
 ``--correct``: each frame is first corrected by DeepSeeColor (its defaults, 800 iterations,
 seed 0) fitted on the frame and its range map from ../shared/data, as the perception
@@ -24,6 +25,7 @@ import numpy as np
 from reefscout.data import shared_data_dir
 from reefscout.experiments.scene_labels import scene_annotations, scene_image, scene_mask
 from reefscout.experiments.segment import segment_image
+from reefscout.semantics import TopicModelConfig
 
 METHODS = ("topic model", "k-means (CIELAB)", "LDA")
 
@@ -55,6 +57,7 @@ def main() -> int:
     ap.add_argument("--split", choices=("dev", "heldout", "all"), default="heldout")
     ap.add_argument("--seeds", default="0,1,2", help="sampler seeds, comma separated")
     ap.add_argument("--words", nargs="*", default=[], help="WordExtractor settings K=V")
+    ap.add_argument("--model", nargs="*", default=[], help="TopicModelConfig settings K=V")
     ap.add_argument("--correct", action="store_true", help="DeepSeeColor each frame first")
     args = ap.parse_args()
     d = shared_data_dir()
@@ -63,8 +66,11 @@ def main() -> int:
         return 1
     seeds = [int(s) for s in args.seeds.split(",")]
     words = _words(args.words) or None
+    model = _words(args.model)
+    config = TopicModelConfig(**model) if model else None
     ann = scene_annotations(None if args.split == "all" else args.split)
     print(f"split {args.split}, seeds {seeds}, words {words or 'defaults'}, "
+          f"topic model {model or 'defaults'}, "
           f"{'DeepSeeColor-corrected' if args.correct else 'raw'} frames")
     print("| frame | " + " | ".join(METHODS) + " | topics in the map |")
     print("|---" * (len(METHODS) + 2) + "|")
@@ -73,7 +79,7 @@ def main() -> int:
         img, mask = scene_image(d, a), scene_mask(a)
         if args.correct:
             img = _corrected(d, a)
-        rows = [segment_image(img, mask, seed=s, words=words) for s in seeds]
+        rows = [segment_image(img, mask, seed=s, words=words, config=config) for s in seeds]
         means = {m: float(np.mean([r.ami[m] for r in rows])) for m in METHODS}
         for m in METHODS:
             per[m].append(means[m])

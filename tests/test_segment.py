@@ -11,6 +11,7 @@ from typer.testing import CliRunner
 from reefscout.cli import app
 from reefscout.errors import InputError
 from reefscout.experiments.segment import segment_image
+from reefscout.semantics import TopicModelConfig
 from reefscout.semantics.metrics import ami
 
 
@@ -38,6 +39,16 @@ def test_scores_are_the_ami_of_the_maps_returned_and_colour_finds_two_colours(rn
     # cells straddling the boundary mix the two colours: k-means is near-perfect, not exact
     assert res.ami["k-means (CIELAB)"] > 0.8
     assert segment_image(img, None, width=160, cell_m=0.24).ami["topic model"] is None
+
+
+def test_the_topic_model_config_given_is_the_one_that_maps(rng):
+    """``gamma = 0`` never opens a second topic (Eq. of TopicModelConfig): one topic in the
+    map, so the baselines get the protocol's floor of two clusters."""
+    img, mask = _two_colour_photo(rng)
+    one = segment_image(img, mask, seed=0, width=160, config=TopicModelConfig(gamma=0.0))
+    assert one.n_topics == 1 and set(np.unique(one.topics)) <= {-1, 0}
+    assert one.ami["topic model"] == pytest.approx(0.0, abs=1e-9)
+    assert len(np.unique(one.kmeans[one.kmeans >= 0])) == 2
 
 
 def test_map_segment_command_pairs_masks_by_name(tmp_path, rng):

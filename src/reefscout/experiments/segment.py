@@ -53,12 +53,14 @@ def _resize_labels(labels: np.ndarray, shape: tuple[int, int]) -> np.ndarray:
 def segment_image(image: np.ndarray, mask: np.ndarray | None = None, *, seed: int = 0,
                   width: int = 480, altitude_m: float = 2.0, hfov_deg: float = 60.0,
                   cell_m: float = 0.08, refine_sweeps: int = 20, sweeps: int = 30,
-                  vocabulary=None, words: dict | None = None) -> SegmentResult:
+                  vocabulary=None, words: dict | None = None,
+                  config=None) -> SegmentResult:
     """Segment one photo ``image (H, W, 3)`` float [0, 1] by the protocol above; ``mask (H, W)``
     int human classes of the same photo (any size: resized by nearest neighbour);
     ``vocabulary``: the ORB vocabulary (:func:`~reefscout.semantics.vocabulary.load_vocabulary`;
     default the shipped one); ``words``: :class:`~reefscout.semantics.words.WordExtractor`
-    settings instead of the defaults (e.g. ``{"colour": "hue", "texture": False}``)."""
+    settings instead of the defaults (e.g. ``{"colour": "hue", "texture": False}``);
+    ``config``: a :class:`~reefscout.semantics.TopicModelConfig` instead of the defaults."""
     from sklearn.cluster import KMeans
     from sklearn.decomposition import LatentDirichletAllocation
 
@@ -82,7 +84,7 @@ def segment_image(image: np.ndarray, mask: np.ndarray | None = None, *, seed: in
     grid = GridSpec.from_extent(*(hi - lo), cell_m, tuple(lo))
     from ..semantics.model import default_extractor
 
-    model = TopicModel(grid, rng=np.random.default_rng(seed),
+    model = TopicModel(grid, config, rng=np.random.default_rng(seed),
                        extractor=default_extractor(grid, vocabulary, **(words or {})))
     model.observe(frame)
     model.refine(max_sweeps=refine_sweeps)
