@@ -3,13 +3,15 @@ whose classes are two flat colours (k-means on cell colour must find them)."""
 
 from __future__ import annotations
 
+import re
+
 import cv2
 import numpy as np
 import pytest
 from typer.testing import CliRunner
 
 from reefscout.cli import app
-from reefscout.errors import InputError
+from reefscout.errors import ConfigError, DTypeError, InputError, ShapeError, ValueRangeError
 from reefscout.experiments.segment import segment_image
 from reefscout.semantics import TopicModelConfig
 from reefscout.semantics.metrics import ami
@@ -49,6 +51,51 @@ def test_the_topic_model_config_given_is_the_one_that_maps(rng):
     assert one.n_topics == 1 and set(np.unique(one.topics)) <= {-1, 0}
     assert one.ami["topic model"] == pytest.approx(0.0, abs=1e-9)
     assert len(np.unique(one.kmeans[one.kmeans >= 0])) == 2
+
+
+def test_an_8_bit_photo_is_the_same_photo_and_bad_inputs_are_refused_by_name(rng):
+    img, mask = _two_colour_photo(rng)
+    q = np.round(img * 255).astype(np.uint8)
+    a = segment_image(q, mask, seed=0, width=160)
+    b = segment_image(q.astype(np.float32) / 255, mask, seed=0, width=160)
+    assert np.array_equal(a.topics, b.topics) and a.ami == b.ami
+    # a mask at half the photo's size is the same labels, resized
+    half = segment_image(img, mask[::2, ::2], seed=0, width=160)
+    assert half.ami["k-means (CIELAB)"] > 0.8
+    bad = [((np.where(rng.random(img.shape) < 0.01, np.nan, img), mask), {}, ValueRangeError,
+            "NaN"),
+           ((img, mask.T), {}, ShapeError, "aspect"),
+           ((img, mask[:, :100]), {}, ShapeError, "aspect"),
+           ((img, mask.astype(float)), {}, DTypeError, "integer class"),
+           ((img, np.dstack([mask] * 3)), {}, ShapeError, "(H, W) class"),
+           ((img, mask[:0]), {}, ShapeError, "non-empty"),
+           ((img, mask), {"width": 0}, ConfigError, "width"),
+           ((img, mask), {"hfov_deg": 180}, ConfigError, "hfov_deg"),
+           ((img, mask), {"cell_m": float("nan")}, ConfigError, "cell_m"),
+           ((img, mask), {"sweeps": -1}, ConfigError, "sweeps")]
+    for args, kw, err, text in bad:
+        with pytest.raises(err, match=re.escape(text)):
+            segment_image(*args, **({"width": 160} | kw))
+
+
+def test_map_segment_refuses_a_mask_of_another_shape_before_segmenting(tmp_path, rng,
+                                                                       monkeypatch):
+    import reefscout.experiments.segment as seg
+
+    img, mask = _two_colour_photo(rng)
+    for name in ("a", "b"):
+        cv2.imwrite(str(tmp_path / f"{name}.png"), (img[..., ::-1] * 255).astype(np.uint8))
+    (tmp_path / "m").mkdir()
+    cv2.imwrite(str(tmp_path / "m" / "a_label.png"), mask.astype(np.uint8))
+    cv2.imwrite(str(tmp_path / "m" / "b_label.png"), mask.T.astype(np.uint8))  # rotated
+    calls = []
+    monkeypatch.setattr(seg, "segment_image", lambda *a, **k: calls.append(a))
+    res = CliRunner().invoke(app, ["map", "segment", str(tmp_path / "a.png"),
+                                   str(tmp_path / "b.png"), "--labels", str(tmp_path / "m"),
+                                   "-o", str(tmp_path / "out")])
+    assert isinstance(res.exception, ShapeError)
+    assert "b_label.png of b.png" in str(res.exception) and "240 x 320" in str(res.exception)
+    assert calls == [] and not (tmp_path / "out").exists()
 
 
 def test_map_segment_command_pairs_masks_by_name(tmp_path, rng):

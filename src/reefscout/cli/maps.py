@@ -140,6 +140,8 @@ def map_segment(
         files = [f for p in labels for f in (sorted(p.iterdir()) if p.is_dir() else [p])
                  if f.suffix.lower() in IMAGE_SUFFIXES]
         masks = dict(pair_by_name(list(images), files, what="label mask", every_image=False))
+        for photo, mask in masks.items():  # a mask of another photo's shape: refused before
+            _check_mask_size(photo, mask)  # any photo is segmented
     with written_atomically(out, folder=True) as tmp:  # a photo that fails leaves no folder
         _segment_all(ExperimentOutput(tmp, "map-segment", seed, {
             "width": width, "cell_m": cell_m, "images": [str(p) for p in images],
@@ -148,18 +150,37 @@ def map_segment(
     print_results(out)
 
 
+def _check_mask_size(photo: Path, mask: Path) -> None:
+    """Refuse (``ShapeError``) a label mask whose size cannot be its photo's, from the two
+    files' headers; files whose header Pillow cannot read are checked when they are loaded."""
+    from PIL import Image, UnidentifiedImageError
+
+    from ..experiments.segment import check_mask_shape
+
+    try:
+        with Image.open(photo) as a, Image.open(mask) as b:
+            (w, h), (mw, mh) = a.size, b.size
+    except (OSError, UnidentifiedImageError, ValueError):
+        return
+    check_mask_shape((mh, mw), (h, w), f"label mask {mask.name} of {photo.name}")
+
+
 def _segment_all(exp, images, masks, *, seed, width, cell_m, vocabulary) -> None:
     """:func:`map_segment`'s work, into ``exp``: each photo segmented, its overlay and row, the
     table with the mean AMI of each method over the labelled photos."""
     from ..experiments.output import mean_half
-    from ..experiments.segment import overlay_figure, segment_image
+    from ..experiments.segment import check_mask, overlay_figure, segment_image
     from ..io import load_image, load_label_raster
 
     with progress_bar() as prog:
         task = prog.add_task("segmenting", total=len(images))
         for p in images:
-            mask = load_label_raster(masks[p]).labels if p in masks else None
-            res = segment_image(load_image(p), mask, seed=seed, width=width, cell_m=cell_m,
+            image = load_image(p)
+            mask = None
+            if p in masks:
+                mask = check_mask(load_label_raster(masks[p]).labels, image.shape[:2],
+                                  name=f"label mask {masks[p].name} of {p.name}")
+            res = segment_image(image, mask, seed=seed, width=width, cell_m=cell_m,
                                 vocabulary=vocabulary)
             overlay_figure(p.name, res, exp.figure_path(f"{p.stem}_overlay.png"))
             exp.add(image=p.name, topics=len(np.unique(res.topics[res.topics >= 0])),

@@ -27,7 +27,14 @@ from typing import Any
 import cv2
 import numpy as np
 
-__all__ = ["SegmentResult", "segment_image"]
+from .._validate import as_array, image_width, positive_float, positive_int
+from ..errors import ConfigError, DTypeError, ShapeError
+
+__all__ = ["SegmentResult", "check_mask", "check_mask_shape", "segment_image"]
+
+#: how far a label mask's aspect ratio may differ from its photo's (relative): a mask saved at
+#: another resolution is resized, one of another shape is another photo's
+ASPECT_TOLERANCE = 0.02
 
 
 @dataclass
@@ -45,6 +52,38 @@ class SegmentResult:
     n_words: int
 
 
+def check_mask_shape(mask_shape: tuple[int, int], image_shape: tuple[int, int],
+                     name: str = "label mask") -> None:
+    """Refuse (:class:`~reefscout.errors.ShapeError`, naming both sizes) a mask of
+    ``mask_shape (H', W')`` that cannot be the labels of a photo of ``image_shape (H, W)``:
+    empty, or of another aspect ratio (beyond :data:`ASPECT_TOLERANCE`)."""
+    (mh, mw), (h, w) = ((int(a), int(b)) for a, b in (mask_shape, image_shape))
+    if mh == 0 or mw == 0:
+        raise ShapeError(f"{name} has shape {(mh, mw)}; expected a non-empty mask")
+    aspect, photo = mw / mh, w / h
+    if abs(aspect / photo - 1) > ASPECT_TOLERANCE:
+        raise ShapeError(f"{name} is {mw} x {mh} px (aspect {aspect:.3f}) but the photo is "
+                         f"{w} x {h} (aspect {photo:.3f}); expected the mask of this photo, at "
+                         "its size or another of the same shape")
+
+
+def check_mask(mask: Any, image_shape: tuple[int, int], name: str = "label mask"
+               ) -> np.ndarray:
+    """``mask (H', W')`` of integer (or boolean) class indices, as an int array, if it can be
+    the human labels of a photo of ``image_shape (H, W)``: the same size, or another size of
+    the same aspect ratio (within :data:`ASPECT_TOLERANCE`; resized by nearest neighbour
+    later); else :class:`~reefscout.errors.ShapeError` / :class:`~reefscout.errors.DTypeError`
+    naming both shapes."""
+    arr = as_array(mask, name)
+    if arr.ndim != 2:
+        raise ShapeError(f"{name} has shape {arr.shape}; expected (H, W) class indices (a "
+                         "colour-coded mask is read by reefscout.io.load_label_raster)")
+    if arr.dtype.kind not in "iub":
+        raise DTypeError(f"{name} has dtype {arr.dtype}; expected integer class indices")
+    check_mask_shape(arr.shape, image_shape, name)
+    return arr.astype(np.int32)
+
+
 def _resize_labels(labels: np.ndarray, shape: tuple[int, int]) -> np.ndarray:
     return cv2.resize(labels.astype(np.int32), (shape[1], shape[0]),
                       interpolation=cv2.INTER_NEAREST)
@@ -55,8 +94,9 @@ def segment_image(image: np.ndarray, mask: np.ndarray | None = None, *, seed: in
                   cell_m: float = 0.08, refine_sweeps: int = 20, sweeps: int = 30,
                   vocabulary=None, words: dict | None = None,
                   config=None) -> SegmentResult:
-    """Segment one photo ``image (H, W, 3)`` float [0, 1] by the protocol above; ``mask (H, W)``
-    int human classes of the same photo (any size: resized by nearest neighbour);
+    """Segment one photo ``image (H, W, 3)`` (float in [0, 1], uint8 or uint16) by the protocol
+    above; ``mask (H, W)`` integer human classes of the same photo (:func:`check_mask`: its size,
+    or another of the same aspect ratio, resized by nearest neighbour);
     ``vocabulary``: the ORB vocabulary (:func:`~reefscout.semantics.vocabulary.load_vocabulary`;
     default the shipped one); ``words``: :class:`~reefscout.semantics.words.WordExtractor`
     settings instead of the defaults (e.g. ``{"colour": "hue", "texture": False}``);
@@ -65,15 +105,24 @@ def segment_image(image: np.ndarray, mask: np.ndarray | None = None, *, seed: in
     from sklearn.decomposition import LatentDirichletAllocation
 
     from ..camera import CameraIntrinsics, Pose
-    from ..errors import ShapeError
     from ..frame import Frame
     from ..grid import GridSpec
+    from ..pixels import to_float_image
     from ..semantics import TopicModel
+
+    img = to_float_image(image, rgb=True)
+    width = image_width(width, "width")
+    altitude_m = positive_float(altitude_m, "altitude_m")
+    cell_m = positive_float(cell_m, "cell_m")
+    if not 0 < positive_float(hfov_deg, "hfov_deg") < 180:
+        raise ConfigError(f"hfov_deg={hfov_deg}; expected a pinhole's field of view, 0 to 180 "
+                          "degrees")
+    refine_sweeps = positive_int(refine_sweeps, "refine_sweeps", allow_zero=True)
+    sweeps = positive_int(sweeps, "sweeps", allow_zero=True)
+    if mask is not None:
+        mask = check_mask(mask, img.shape[:2])
     from ..semantics.metrics import ami
 
-    img = np.asarray(image, np.float32)
-    if img.ndim != 3 or img.shape[2] != 3:
-        raise ShapeError(f"image has shape {img.shape}; expected (H, W, 3)")
     h = max(8, round(img.shape[0] * width / img.shape[1]))
     img = np.clip(cv2.resize(img, (width, h), interpolation=cv2.INTER_AREA), 0, 1)
     K = CameraIntrinsics.from_fov(width, h, hfov_deg)
@@ -120,7 +169,7 @@ def segment_image(image: np.ndarray, mask: np.ndarray | None = None, *, seed: in
     cell_lda = lda_model.fit_transform(counts[cells]).argmax(1)
     lda = np.full((h, width), -1, np.int64)
     lda[v, u] = cell_lda[pos]
-    m = None if mask is None else _resize_labels(np.asarray(mask), (h, width))
+    m = None if mask is None else _resize_labels(mask, (h, width))
     scores: dict[str, float | None] = {"topic model": None, "k-means (CIELAB)": None,
                                        "LDA": None}
     if m is not None:
