@@ -1,5 +1,7 @@
 """Class texture banks quilted from real labelled imagery (issue #26, `--textures real`)."""
 
+import re
+
 import numpy as np
 import pytest
 from typer.testing import CliRunner
@@ -48,6 +50,16 @@ def test_classes_take_real_classes_by_area_and_targets_the_rarest():
                            texture_m=0.005, patch_px=80, purity=1.0)
     with pytest.raises(InputError, match="expected"):
         real_texture_tiles(rgb, lab[:50], 0.005, np.ones(2), np.random.default_rng(0))
+    nan = rgb.copy()
+    nan[0, 0, 0] = np.nan
+    for args, text in [((nan, lab, 0.005, np.ones(2)), "NaN"),
+                       ((rgb, lab.astype(float), 0.005, np.ones(2)), "integer class"),
+                       ((rgb, lab - 1, 0.005, np.ones(2)), "-1"),
+                       ((rgb, lab, 0.005, np.array([1.0, np.nan])), "class_area"),
+                       # 10 m per pixel: a 1 km mosaic, 200000 texture pixels a side
+                       ((rgb, lab, 10.0, np.ones(2)), "mosaic_px_m=10")]:
+        with pytest.raises(InputError, match=re.escape(text)):
+            real_texture_tiles(*args, np.random.default_rng(0))
 
 
 def test_the_renderer_takes_tiles_and_checks_them():

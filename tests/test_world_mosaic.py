@@ -84,3 +84,28 @@ def test_the_taglab_photo_world_of_the_shared_data(shared_data):
     assert w.grid.shape == (60, 60) and w.meta["target_class"] == 1
     # the label map's class 1 covers 5.3 % of the crop (counted from the PNG)
     assert abs(w.fractions[..., 1].mean() - 0.0526) < 0.002
+
+
+def test_world_from_mosaic_takes_8_bit_mosaics_and_refuses_bad_arrays_by_name(tmp_path):
+    """In Python: a uint8 mosaic is the same floor as its float [0, 1] copy (it was read as
+    0-255 floats and every albedo pixel clipped white); NaN, float or negative labels, a
+    label/mosaic swap and too few class names are refused, naming the problem."""
+    import pytest
+
+    from reefscout.errors import DTypeError, InputError, ValueRangeError
+    from reefscout.world.mosaic import world_from_mosaic
+
+    rgb, lab = _mosaic(tmp_path)
+    a = world_from_mosaic(rgb, lab, 0.02, 1)
+    b = world_from_mosaic(rgb.astype(np.float32) / 255, lab, 0.02, 1)
+    assert np.array_equal(a.albedo, b.albedo)
+    assert tuple(a.albedo[0, 0]) == RED and tuple(a.albedo[0, -1]) == BLUE
+    nan = rgb.astype(np.float32) / 255
+    nan[5, 5] = np.nan
+    for args, kw, err, text in [((nan, lab), {}, ValueRangeError, "NaN"),
+                                ((rgb, lab.astype(float)), {}, DTypeError, "integer class"),
+                                ((rgb, lab.astype(int) - 1), {}, ValueRangeError, "-1"),
+                                ((lab.astype(np.int32), rgb), {}, DTypeError, "mosaic"),
+                                ((rgb, lab), {"names": ["sand"]}, InputError, "a name for each")]:
+        with pytest.raises(err, match=text):
+            world_from_mosaic(*args, 0.02, 1, **kw)

@@ -9,8 +9,9 @@ from collections.abc import Sequence
 import cv2
 import numpy as np
 
-from .._validate import positive_float, probability
-from ..errors import InputError
+from .._validate import as_array, check_ndim, positive_float, probability
+from ..errors import DTypeError, InputError, ValueRangeError
+from ..pixels import to_float_image
 from .habitat import HabitatClass
 from .reef import ReefWorld, world_from_labels
 
@@ -23,15 +24,21 @@ _TEXTURES = ("sand", "reef", "rock", "seagrass", "anomaly")
 def world_from_mosaic(rgb: np.ndarray, labels: np.ndarray, pixel_m: float, target_class: int,
                       *, names: Sequence[str] | None = None, seed: int = 1,
                       cell_fraction: float = 0.05, name: str = "mosaic") -> ReefWorld:
-    """A world whose sea floor is ``rgb (H, W, 3)`` float [0, 1] (row 0 at the top, north, as
-    an image file) at ``pixel_m`` metres per pixel, habitats ``labels (H, W)`` int of the same
-    extent (resized by nearest neighbour to the mosaic if its size differs), and targets the
-    cells where class ``target_class`` covers at least ``cell_fraction``.  ``seed`` draws the
-    relief under the mosaic."""
-    rgb = np.asarray(rgb, np.float32)
-    lab = np.asarray(labels)
-    if rgb.ndim != 3 or rgb.shape[2] != 3:
-        raise InputError(f"mosaic has shape {rgb.shape}; expected (H, W, 3)")
+    """A world whose sea floor is ``rgb (H, W, 3)`` float [0, 1] or uint8 / uint16 (row 0 at the
+    top, north, as an image file) at ``pixel_m`` metres per pixel, habitats ``labels (H, W)``
+    integer class indices of the same extent (resized by nearest neighbour to the mosaic if
+    its size differs), and targets the cells where class ``target_class`` covers at least
+    ``cell_fraction``.  ``names``: one per class (default ``class0, class1, ...``).  ``seed``
+    draws the relief under the mosaic."""
+    rgb = to_float_image(rgb, rgb=True, name="mosaic", copy=False)
+    lab = as_array(labels, "labels")
+    check_ndim(lab, "labels", (2,), "a 2-D (H, W) label raster")
+    if lab.dtype.kind not in "iub":
+        raise DTypeError(f"labels have dtype {lab.dtype}; expected integer class indices")
+    if lab.size == 0 or int(lab.min()) < 0:
+        raise ValueRangeError(f"labels of shape {lab.shape} with smallest value "
+                              f"{lab.min() if lab.size else None}; expected class indices "
+                              "0, 1, 2, ...")
     if lab.shape != rgb.shape[:2]:
         ra, rb = lab.shape[1] / lab.shape[0], rgb.shape[1] / rgb.shape[0]
         if abs(ra / rb - 1) > 0.01:
@@ -43,6 +50,9 @@ def world_from_mosaic(rgb: np.ndarray, labels: np.ndarray, pixel_m: float, targe
     cell_fraction = probability(cell_fraction, "cell_fraction")
     k = int(lab.max()) + 1
     names = list(names or [f"class{i}" for i in range(k)])
+    if len(names) < k:
+        raise InputError(f"{len(names)} class names {names} for labels holding classes "
+                         f"0..{k - 1}; expected a name for each")
     if not 0 <= int(target_class) < k:
         raise InputError(f"target class {target_class}; the labels hold classes 0..{k - 1}")
     tc = int(target_class)

@@ -18,8 +18,9 @@ from __future__ import annotations
 import cv2
 import numpy as np
 
-from .._validate import positive_float, positive_int, probability
-from ..errors import InputError
+from .._validate import as_array, positive_float, positive_int, probability
+from ..errors import ConfigError, DTypeError, InputError, ValueRangeError
+from ..pixels import to_float_image
 
 __all__ = ["quilt_tile", "real_texture_tiles", "taglab_data_dir", "taglab_texture_tiles"]
 
@@ -74,6 +75,11 @@ def quilt_tile(image: np.ndarray, corners: np.ndarray, rng: np.random.Generator,
     return acc / np.maximum(wsum, 1e-6)
 
 
+#: the largest side (texture pixels) a mosaic is resampled to: 16384 px of 5 mm is 82 m, and
+#: 16384^2 float RGB pixels are 3 GB
+MAX_RESAMPLED_PX = 16384
+
+
 def real_texture_tiles(rgb: np.ndarray, labels: np.ndarray, mosaic_px_m: float,
                        class_area: np.ndarray, rng: np.random.Generator, *,
                        texture_m: float = 0.005, tile_px: int = 512, patch_px: int = 24,
@@ -83,11 +89,20 @@ def real_texture_tiles(rgb: np.ndarray, labels: np.ndarray, mosaic_px_m: float,
     targets, quilted from the real mosaic ``rgb (H, W, 3)`` float [0, 1] at ``mosaic_px_m``
     metres per pixel with human classes ``labels (H, W)`` int (see the module docstring).
     Real classes with no window of ``purity`` are skipped (an error if none has one)."""
-    rgb = np.asarray(rgb, np.float32)
-    labels = np.asarray(labels)
-    if rgb.ndim != 3 or rgb.shape[2] != 3 or labels.shape != rgb.shape[:2]:
+    rgb = to_float_image(rgb, rgb=True, name="mosaic", copy=False)
+    labels = as_array(labels, "labels")
+    if labels.shape != rgb.shape[:2]:
         raise InputError(f"mosaic {rgb.shape} and labels {labels.shape}: expected (H, W, 3) "
                          "and (H, W)")
+    if labels.dtype.kind not in "iub":
+        raise DTypeError(f"labels have dtype {labels.dtype}; expected integer class indices")
+    if int(labels.min()) < 0:
+        raise ValueRangeError(f"labels' smallest value is {labels.min()}; expected class "
+                              "indices 0, 1, 2, ...")
+    area = as_array(class_area, "class_area").astype(float)
+    if area.ndim != 1 or not len(area) or not np.all(np.isfinite(area)) or area.min() < 0:
+        raise ValueRangeError(f"class_area {area.tolist()}; expected one finite area >= 0 per "
+                              "world class")
     mosaic_px_m = positive_float(mosaic_px_m, "mosaic_px_m")
     texture_m = positive_float(texture_m, "texture_m")
     patch_px = positive_int(patch_px, "patch_px")
@@ -99,6 +114,12 @@ def real_texture_tiles(rgb: np.ndarray, labels: np.ndarray, mosaic_px_m: float,
     if min(h, w) < patch_px:
         raise InputError(f"the mosaic is {rgb.shape[1] * mosaic_px_m:.2f} m wide: smaller than "
                          f"one {patch_px * texture_m:.2f} m patch")
+    if max(h, w) > MAX_RESAMPLED_PX:
+        raise ConfigError(f"the mosaic ({rgb.shape[1]} x {rgb.shape[0]} px at mosaic_px_m="
+                          f"{mosaic_px_m:g}, {rgb.shape[1] * mosaic_px_m:.4g} m wide) resampled "
+                          f"to the {texture_m:g} m texture pixel would be {w} x {h} px; expected "
+                          f"at most {MAX_RESAMPLED_PX} a side (is mosaic_px_m metres per "
+                          "pixel? crop the mosaic for a larger one)")
     img = cv2.resize(rgb, (w, h), interpolation=cv2.INTER_AREA if s < 1 else cv2.INTER_LINEAR)
     lab = cv2.resize(labels.astype(np.int32), (w, h), interpolation=cv2.INTER_NEAREST)
     real = np.argsort(-np.bincount(lab.ravel()), kind="stable")
@@ -110,7 +131,7 @@ def real_texture_tiles(rgb: np.ndarray, labels: np.ndarray, mosaic_px_m: float,
     if not usable:
         raise InputError(f"no {patch_px * texture_m:.2f} m window of the mosaic is "
                          f"{purity:.0%} one class")
-    order = np.argsort(-np.asarray(class_area, float), kind="stable")
+    order = np.argsort(-area, kind="stable")
     pick = [None] * len(order)
     for rank, k in enumerate(order):
         pick[k] = usable[rank % len(usable)]
