@@ -216,6 +216,10 @@ def test_frame_validates_its_arrays():
             Frame(one, r, v)
     with pytest.raises(ShapeError):
         Frame(np.zeros((4, 5), np.float32), r, v)
+    for bad in (np.nan, np.inf, "noon"):  # a stamp that orders nothing
+        with pytest.raises(ValueRangeError, match="timestamp_s"):
+            Frame(img, r, v, timestamp_s=bad)
+    assert Frame(img, r, v, timestamp_s=-2.5).timestamp_s == -2.5  # before the start: fine
 
 
 def test_label_raster_merges_edge_colours(tmp_path):

@@ -10,7 +10,7 @@ from hypothesis import strategies as st
 from sklearn.metrics import adjusted_mutual_info_score as ami
 
 from reefscout.camera import CameraIntrinsics
-from reefscout.errors import InputError, ShapeError, ValueRangeError
+from reefscout.errors import ConfigError, InputError, ShapeError, ValueRangeError
 from reefscout.frame import Frame, range_validity
 from reefscout.semantics import (
     BinaryVocabulary,
@@ -363,6 +363,8 @@ def test_bad_frames_raise_clear_errors(small_world, rng):
         m.observe("not a frame")
     with pytest.raises(ShapeError, match="8x8"):
         WordExtractor()(np.zeros((4, 4, 3), np.float32))
+    with pytest.raises(ConfigError, match="n=-2"):
+        m.sweep(-2)
     # a featureless (black) frame gives only thumbnail words, and no crash
     rep = m.observe(Frame(np.zeros_like(f.image), f.range_m, f.valid, f.pose, f.intrinsics))
     assert rep.n_words > 0

@@ -83,6 +83,13 @@ class Frame:
         if r.dtype != np.float32 or v.dtype != np.bool_:
             raise DTypeError(f"range_m dtype {r.dtype} / valid dtype {v.dtype}; expected "
                              "float32 and bool (use reefscout.frame.range_validity)")
+        try:
+            ts = float(self.timestamp_s)
+        except (TypeError, ValueError):
+            ts = float("nan")
+        if not np.isfinite(ts):
+            raise ValueRangeError(f"timestamp_s={self.timestamp_s}; expected finite seconds "
+                                  "since the mission's start")
         if self.intrinsics is not None and self.intrinsics.shape != img.shape[:2]:
             raise ShapeError(f"intrinsics are for {self.intrinsics.shape} images but the image "
                              f"is {img.shape[:2]}; expected matching sizes")

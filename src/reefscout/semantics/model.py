@@ -472,7 +472,9 @@ class TopicModel:
         return done
 
     def sweep(self, n: int = 1) -> int:
-        """``n`` full Gibbs sweeps over every cell (offline refinement)."""
+        """``n`` full Gibbs sweeps over every cell (offline refinement); returns the words
+        resampled."""
+        n = positive_int(n, "n", allow_zero=True)
         done = 0
         c = self.config
         for _ in range(n):
