@@ -145,3 +145,22 @@ def test_scene_masks_paint_their_polygons_in_order_over_the_fill():
         # the two rasterisers differ only along edges
         assert (painted.reshape(m.shape) == m).mean() > 0.99, fid
         assert len(np.unique(m)) >= 2, fid
+
+
+def test_map_segment_takes_folders_of_photos(tmp_path, rng):
+    img, mask = _two_colour_photo(rng, 120, 160)
+    (tmp_path / "photos").mkdir()
+    (tmp_path / "none").mkdir()
+    for name in ("b", "a"):
+        cv2.imwrite(str(tmp_path / "photos" / f"{name}.png"),
+                    (img[..., ::-1] * 255).astype(np.uint8))
+    (tmp_path / "photos" / "notes.txt").write_text("not a photo")
+    runner = CliRunner()
+    res = runner.invoke(app, ["map", "segment", str(tmp_path / "photos"), "--width", "80",
+                              "--cell-m", "0.24", "-o", str(tmp_path / "out")])
+    assert res.exit_code == 0, res.output
+    rows = (tmp_path / "out" / "results.csv").read_text().splitlines()
+    assert [r.split(",")[0] for r in rows[1:]] == ["a.png", "b.png"]  # name order, no .txt
+    res = runner.invoke(app, ["map", "segment", str(tmp_path / "none"), "-o",
+                              str(tmp_path / "o2")])
+    assert isinstance(res.exception, InputError) and "no photos" in str(res.exception)

@@ -106,7 +106,7 @@ def map_build(
 
 @map_app.command("segment")
 def map_segment(
-    images: list[Path] = typer.Argument(..., help="Photos (PNG/JPEG/TIFF)."),
+    images: list[Path] = typer.Argument(..., help="Photos (PNG/JPEG/TIFF) or folders of them."),
     out: Path = typer.Option(..., "--out", "-o", help="Output folder."),
     labels: list[Path] | None = typer.Option(None, "--labels", help="Human label masks, paired "
                                              "with the photos by name (grey class indices or "
@@ -125,21 +125,18 @@ def map_segment(
     """
     from .._validate import image_width, positive_float
     from ..experiments.output import ExperimentOutput
-    from ..io.images import IMAGE_SUFFIXES
+    from ..io.images import image_files
     from ..io.pairing import pair_by_name
     from ..semantics.vocabulary import load_vocabulary
 
     image_width(width, "--width")
     vocabulary = load_vocabulary(vocab)
     positive_float(cell_m, "--cell-m")
-    for p in images:
-        if not p.is_file():
-            raise InputError(f"{p} is not an image file")
+    images = image_files(images, "photos")
     masks: dict = {}
     if labels:
-        files = [f for p in labels for f in (sorted(p.iterdir()) if p.is_dir() else [p])
-                 if f.suffix.lower() in IMAGE_SUFFIXES]
-        masks = dict(pair_by_name(list(images), files, what="label mask", every_image=False))
+        files = image_files(labels, "label masks")
+        masks = dict(pair_by_name(images, files, what="label mask", every_image=False))
         for photo, mask in masks.items():  # a mask of another photo's shape: refused before
             _check_mask_size(photo, mask)  # any photo is segmented
     with written_atomically(out, folder=True) as tmp:  # a photo that fails leaves no folder

@@ -33,23 +33,14 @@ def vocab_build(
     """
     from .._validate import image_width, positive_int
     from ..io import load_image, write_json
-    from ..io.images import IMAGE_SUFFIXES
+    from ..io.images import image_files
     from ..runinfo import run_metadata
     from ..semantics.vocabulary import build_vocabulary, image_descriptors
 
     words = positive_int(words, "--words")
     positive_int(per_image, "--per-image")
     image_width(width, "--width")
-    files = []
-    for p in images:
-        if p.is_dir():
-            files += sorted(f for f in p.iterdir() if f.suffix.lower() in IMAGE_SUFFIXES)
-        elif p.is_file():
-            files.append(p)
-        else:
-            raise InputError(f"{p} does not exist")
-    if not files:
-        raise InputError("no images given (PNG/JPEG/TIFF files or folders of them)")
+    files = image_files(images)
     if out.suffix.lower() != ".npz":
         raise InputError(f"--out {out}: expected a .npz file")
     descs = []

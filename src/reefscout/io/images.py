@@ -17,18 +17,37 @@ import numpy as np
 
 from ..errors import (
     CorruptFileError,
+    InputError,
     UnsupportedFormatError,
     ValueRangeError,
 )
 from ..pixels import to_float_image
 from .files import check_file
 
-__all__ = ["IMAGE_SUFFIXES", "RAW_SUFFIXES", "load_image", "save_image", "to_float_image"]
+__all__ = ["IMAGE_SUFFIXES", "RAW_SUFFIXES", "image_files", "load_image", "save_image",
+           "to_float_image"]
 
 IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".tif", ".tiff")
 RAW_SUFFIXES = (".dng", ".cr2", ".cr3", ".nef", ".arw", ".raf", ".orf", ".rw2", ".pef", ".srw")
 
 
+
+
+def image_files(paths: list[Path], what: str = "images") -> list[Path]:
+    """The image files among ``paths``: each file as given, each folder's files with an
+    :data:`IMAGE_SUFFIXES` suffix in name order; a path that does not exist, or none at all,
+    raises :class:`~reefscout.errors.InputError` naming ``what`` was looked for."""
+    files: list[Path] = []
+    for p in map(Path, paths):
+        if p.is_dir():
+            files += sorted(f for f in p.iterdir() if f.suffix.lower() in IMAGE_SUFFIXES)
+        elif p.is_file():
+            files.append(p)
+        else:
+            raise InputError(f"{p} does not exist")
+    if not files:
+        raise InputError(f"no {what} given (PNG/JPEG/TIFF files or folders of them)")
+    return files
 
 
 def load_image(path: str | Path, *, rgb: bool = True) -> np.ndarray:
