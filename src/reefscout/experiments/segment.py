@@ -22,13 +22,16 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import cv2
 import numpy as np
 
 from .._validate import as_array, image_width, positive_float, positive_int
 from ..errors import ConfigError, DTypeError, ShapeError
+
+if TYPE_CHECKING:
+    from ..semantics import TopicModelConfig
 
 __all__ = ["SegmentResult", "check_mask", "check_mask_shape", "segment_image"]
 
@@ -93,7 +96,7 @@ def segment_image(image: np.ndarray, mask: np.ndarray | None = None, *, seed: in
                   width: int = 480, altitude_m: float = 2.0, hfov_deg: float = 60.0,
                   cell_m: float = 0.08, refine_sweeps: int = 20, sweeps: int = 30,
                   vocabulary=None, words: dict | None = None,
-                  config=None) -> SegmentResult:
+                  config: TopicModelConfig | None = None) -> SegmentResult:
     """Segment one photo ``image (H, W, 3)`` (float in [0, 1], uint8 or uint16) by the protocol
     above; ``mask (H, W)`` integer human classes of the same photo (:func:`check_mask`: its size,
     or another of the same aspect ratio, resized by nearest neighbour);
@@ -109,6 +112,7 @@ def segment_image(image: np.ndarray, mask: np.ndarray | None = None, *, seed: in
     from ..grid import GridSpec
     from ..pixels import to_float_image
     from ..semantics import TopicModel
+    from ..semantics.metrics import ami
 
     img = to_float_image(image, rgb=True)
     width = image_width(width, "width")
@@ -121,8 +125,6 @@ def segment_image(image: np.ndarray, mask: np.ndarray | None = None, *, seed: in
     sweeps = positive_int(sweeps, "sweeps", allow_zero=True)
     if mask is not None:
         mask = check_mask(mask, img.shape[:2])
-    from ..semantics.metrics import ami
-
     h = max(8, round(img.shape[0] * width / img.shape[1]))
     img = np.clip(cv2.resize(img, (width, h), interpolation=cv2.INTER_AREA), 0, 1)
     K = CameraIntrinsics.from_fov(width, h, hfov_deg)

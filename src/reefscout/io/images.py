@@ -31,8 +31,6 @@ IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".tif", ".tiff")
 RAW_SUFFIXES = (".dng", ".cr2", ".cr3", ".nef", ".arw", ".raf", ".orf", ".rw2", ".pef", ".srw")
 
 
-
-
 def image_files(paths: list[Path], what: str = "images") -> list[Path]:
     """The image files among ``paths``: each file as given, each folder's files with an
     :data:`IMAGE_SUFFIXES` suffix in name order; a path that does not exist, or none at all,
