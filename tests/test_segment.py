@@ -148,7 +148,7 @@ def test_scene_masks_paint_their_polygons_in_order_over_the_fill():
 
 
 def test_map_segment_takes_folders_of_photos(tmp_path, rng):
-    img, mask = _two_colour_photo(rng, 120, 160)
+    img, _ = _two_colour_photo(rng, 120, 160)
     (tmp_path / "photos").mkdir()
     (tmp_path / "none").mkdir()
     for name in ("b", "a"):
@@ -164,3 +164,19 @@ def test_map_segment_takes_folders_of_photos(tmp_path, rng):
     res = runner.invoke(app, ["map", "segment", str(tmp_path / "none"), "-o",
                               str(tmp_path / "o2")])
     assert isinstance(res.exception, InputError) and "no photos" in str(res.exception)
+
+
+def test_a_mask_of_one_class_is_not_scored(tmp_path, rng):
+    """AMI against a constant labelling is 0 / 0 (sklearn calls it 1 for a one-topic map and
+    0 for k-means' two clusters): no score, and the command says why."""
+    img, mask = _two_colour_photo(rng, 120, 160)
+    res = segment_image(img, np.zeros_like(mask), seed=0, width=80, cell_m=0.24)
+    assert res.mask is not None and set(res.ami.values()) == {None}
+    cv2.imwrite(str(tmp_path / "a.png"), (img[..., ::-1] * 255).astype(np.uint8))
+    cv2.imwrite(str(tmp_path / "a_label.png"), np.zeros_like(mask, np.uint8))
+    out = CliRunner().invoke(app, ["map", "segment", str(tmp_path / "a.png"), "--labels",
+                                   str(tmp_path / "a_label.png"), "--width", "80",
+                                   "--cell-m", "0.24", "-o", str(tmp_path / "out")])
+    assert out.exit_code == 0, out.output
+    assert "has one class" in out.output
+    assert "Mean AMI" not in (tmp_path / "out" / "table.md").read_text()

@@ -179,21 +179,22 @@ def _segment_all(exp, images, masks, *, seed, width, cell_m, vocabulary) -> None
                                   name=f"label mask {masks[p].name} of {p.name}")
             res = segment_image(image, mask, seed=seed, width=width, cell_m=cell_m,
                                 vocabulary=vocabulary)
+            if res.mask is not None and res.ami["topic model"] is None:
+                console.print(f"[yellow]warning:[/] label mask {masks[p].name} of {p.name} "
+                              "has one class: nothing to score, the photo is segmented only")
             overlay_figure(p.name, res, exp.figure_path(f"{p.stem}_overlay.png"))
             exp.add(image=p.name, topics=len(np.unique(res.topics[res.topics >= 0])),
                     words=res.n_words, **{f"AMI {k}": v for k, v in res.ami.items()})
             prog.advance(task)
     rows = exp.rows
     notes = "One fresh topic model per photo (issue #26's protocol); baselines on its cells."
-    if masks and rows:
+    scored = [r for r in rows if r["AMI topic model"] is not None]
+    if scored:
         summary = []
         for k in ("topic model", "k-means (CIELAB)", "LDA"):
-            vals = [r[f"AMI {k}"] for r in rows if r[f"AMI {k}"] is not None]
-            if not vals:
-                continue
-            m, half = mean_half(vals)
-            summary.append(f"{k} {m:.3f}" + (f" +- {half:.3f}" if len(vals) > 1 else ""))
-        notes += (f" Mean AMI over {len(vals)} labelled photos (+- the 95 % interval): "
+            m, half = mean_half([r[f"AMI {k}"] for r in scored if r[f"AMI {k}"] is not None])
+            summary.append(f"{k} {m:.3f}" + (f" +- {half:.3f}" if len(scored) > 1 else ""))
+        notes += (f" Mean AMI over {len(scored)} labelled photos (+- the 95 % interval): "
                   + "; ".join(summary) + ".")
     exp.save("Segmentation of photos", notes=notes)
 

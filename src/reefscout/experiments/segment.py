@@ -43,7 +43,8 @@ ASPECT_TOLERANCE = 0.02
 @dataclass
 class SegmentResult:
     """Pixel label maps ``(H, W)`` int (-1 where a method gives none) of the resized image,
-    AMI against the mask (None without one), and the model's size."""
+    AMI against the mask (None without one, or with one of a single class: the adjusted
+    mutual information of a constant labelling is 0 / 0), and the model's size."""
 
     image: np.ndarray
     topics: np.ndarray
@@ -174,7 +175,7 @@ def segment_image(image: np.ndarray, mask: np.ndarray | None = None, *, seed: in
     m = None if mask is None else _resize_labels(mask, (h, width))
     scores: dict[str, float | None] = {"topic model": None, "k-means (CIELAB)": None,
                                        "LDA": None}
-    if m is not None:
+    if m is not None and len(np.unique(m)) > 1:  # one class: AMI is 0 / 0, nothing to score
         for name, pred in (("topic model", topics), ("k-means (CIELAB)", kmeans), ("LDA", lda)):
             ok = pred >= 0
             scores[name] = float(ami(m[ok], pred[ok])) if ok.any() else None
