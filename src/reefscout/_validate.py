@@ -105,3 +105,20 @@ def image_width(value: Any, name: str) -> int:
     if not 16 <= v <= MAX_IMAGE_WIDTH:
         raise ConfigError(f"{name}={v}; expected 16 to {MAX_IMAGE_WIDTH} pixels")
     return v
+
+
+def class_indices(value: Any, name: str, *, what: str = "a 2-D (H, W) label raster",
+                  negative: bool = False) -> np.ndarray:
+    """``value`` as a non-empty 2-D array of integer (or boolean) class indices, else
+    :class:`ShapeError` / :class:`DTypeError` / :class:`ValueRangeError` naming ``name``;
+    negative indices are refused unless ``negative``."""
+    arr = as_array(value, name)
+    check_ndim(arr, name, (2,), what)
+    if arr.dtype.kind not in "iub":
+        raise DTypeError(f"{name} has dtype {arr.dtype}; expected integer class indices")
+    if arr.size == 0:
+        raise ShapeError(f"{name} has shape {arr.shape}; expected a non-empty raster")
+    if not negative and int(arr.min()) < 0:
+        raise ValueRangeError(f"{name}' smallest value is {int(arr.min())}; expected class "
+                              "indices 0, 1, 2, ...")
+    return arr

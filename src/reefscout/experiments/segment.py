@@ -27,8 +27,8 @@ from typing import TYPE_CHECKING, Any
 import cv2
 import numpy as np
 
-from .._validate import as_array, image_width, positive_float, positive_int
-from ..errors import ConfigError, DTypeError, ShapeError
+from .._validate import class_indices, image_width, positive_float, positive_int
+from ..errors import ConfigError, ShapeError
 
 if TYPE_CHECKING:
     from ..semantics import TopicModelConfig
@@ -78,12 +78,8 @@ def check_mask(mask: Any, image_shape: tuple[int, int], name: str = "label mask"
     the same aspect ratio (within :data:`ASPECT_TOLERANCE`; resized by nearest neighbour
     later); else :class:`~reefscout.errors.ShapeError` / :class:`~reefscout.errors.DTypeError`
     naming both shapes."""
-    arr = as_array(mask, name)
-    if arr.ndim != 2:
-        raise ShapeError(f"{name} has shape {arr.shape}; expected (H, W) class indices (a "
-                         "colour-coded mask is read by reefscout.io.load_label_raster)")
-    if arr.dtype.kind not in "iub":
-        raise DTypeError(f"{name} has dtype {arr.dtype}; expected integer class indices")
+    arr = class_indices(mask, name, negative=True, what="(H, W) class indices (a colour-coded "
+                        "mask is read by reefscout.io.load_label_raster)")
     check_mask_shape(arr.shape, image_shape, name)
     return arr.astype(np.int32)
 

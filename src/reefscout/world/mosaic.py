@@ -9,8 +9,8 @@ from collections.abc import Sequence
 import cv2
 import numpy as np
 
-from .._validate import as_array, check_ndim, positive_float, probability
-from ..errors import DTypeError, InputError, ValueRangeError
+from .._validate import class_indices, positive_float, probability
+from ..errors import InputError
 from ..pixels import to_float_image
 from .habitat import HabitatClass
 from .reef import ReefWorld, world_from_labels
@@ -31,14 +31,7 @@ def world_from_mosaic(rgb: np.ndarray, labels: np.ndarray, pixel_m: float, targe
     ``cell_fraction``.  ``names``: one per class (default ``class0, class1, ...``).  ``seed``
     draws the relief under the mosaic."""
     rgb = to_float_image(rgb, rgb=True, name="mosaic", copy=False)
-    lab = as_array(labels, "labels")
-    check_ndim(lab, "labels", (2,), "a 2-D (H, W) label raster")
-    if lab.dtype.kind not in "iub":
-        raise DTypeError(f"labels have dtype {lab.dtype}; expected integer class indices")
-    if lab.size == 0 or int(lab.min()) < 0:
-        raise ValueRangeError(f"labels of shape {lab.shape} with smallest value "
-                              f"{lab.min() if lab.size else None}; expected class indices "
-                              "0, 1, 2, ...")
+    lab = class_indices(labels, "labels")
     if lab.shape != rgb.shape[:2]:
         ra, rb = lab.shape[1] / lab.shape[0], rgb.shape[1] / rgb.shape[0]
         if abs(ra / rb - 1) > 0.01:

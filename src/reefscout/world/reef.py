@@ -24,8 +24,8 @@ from typing import Any
 import cv2
 import numpy as np
 
-from .._validate import as_array, check_ndim, positive_float, positive_int
-from ..errors import ConfigError, ShapeError
+from .._validate import class_indices, positive_float, positive_int
+from ..errors import ConfigError
 from ..grid import GridSpec
 from .habitat import HabitatClass, class_fractions, layer_habitats, smooth_field, validate_classes
 
@@ -223,13 +223,8 @@ def world_from_labels(labels: Any, pixel_m: float, classes: Sequence[HabitatClas
     The raster is resampled to the fine raster by nearest neighbour at exactly ``pixel_m``; the
     world is rounded up to whole cells, the extra strip repeating the raster's edge.
     """
-    lab = as_array(labels, "labels")
-    check_ndim(lab, "labels", (2,), "a 2-D (H, W) label raster")
-    if lab.dtype.kind not in "iub":
-        raise ShapeError(f"labels have dtype {lab.dtype}; expected integer class indices")
+    lab = class_indices(labels, "labels", negative=True)  # negatives: the error below
     classes = tuple(classes)
-    if lab.size == 0:
-        raise ShapeError("labels are empty; expected a non-empty raster")
     if lab.min() < 0 or lab.max() >= len(classes):
         raise ConfigError(f"labels take values {int(lab.min())}..{int(lab.max())} but "
                           f"{len(classes)} classes were given; expected one class per value")

@@ -18,8 +18,8 @@ from __future__ import annotations
 import cv2
 import numpy as np
 
-from .._validate import as_array, positive_float, positive_int, probability
-from ..errors import ConfigError, DTypeError, InputError, ValueRangeError
+from .._validate import as_array, class_indices, positive_float, positive_int, probability
+from ..errors import ConfigError, InputError, ValueRangeError
 from ..pixels import to_float_image
 
 __all__ = ["quilt_tile", "real_texture_tiles", "taglab_data_dir", "taglab_texture_tiles"]
@@ -90,15 +90,10 @@ def real_texture_tiles(rgb: np.ndarray, labels: np.ndarray, mosaic_px_m: float,
     metres per pixel with human classes ``labels (H, W)`` int (see the module docstring).
     Real classes with no window of ``purity`` are skipped (an error if none has one)."""
     rgb = to_float_image(rgb, rgb=True, name="mosaic", copy=False)
-    labels = as_array(labels, "labels")
+    labels = class_indices(labels, "labels")
     if labels.shape != rgb.shape[:2]:
         raise InputError(f"mosaic {rgb.shape} and labels {labels.shape}: expected (H, W, 3) "
                          "and (H, W)")
-    if labels.dtype.kind not in "iub":
-        raise DTypeError(f"labels have dtype {labels.dtype}; expected integer class indices")
-    if int(labels.min()) < 0:
-        raise ValueRangeError(f"labels' smallest value is {labels.min()}; expected class "
-                              "indices 0, 1, 2, ...")
     area = as_array(class_area, "class_area").astype(float)
     if area.ndim != 1 or not len(area) or not np.all(np.isfinite(area)) or area.min() < 0:
         raise ValueRangeError(f"class_area {area.tolist()}; expected one finite area >= 0 per "
