@@ -30,15 +30,18 @@ CHUNK = 25
 
 
 def _chunk(params, rng):
-    """Missions ``i0 .. i0 + n - 1`` of one arm: (targets found, survey's targets found)."""
-    preset, world_seed, seed, arm, i0, n = params
+    """Missions ``i0 .. i0 + n - 1``, each flown by every arm from the same generator:
+    ``[(survey's targets found, {arm: targets found}), ...]``."""
+    preset, world_seed, seed, arms, i0, n = params
     world = generate_world(preset, world_seed)
-    cfg = MissionConfig(**arm)
+    cfgs = {name: MissionConfig(**arm) for name, arm in arms.items()}
     out = []
     for i in range(i0, i0 + n):
         def g(i=i):
             return np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(i,)))
-        out.append((run_mission(world, cfg, g()).found, survey_baseline(world, cfg, g()).found))
+        survey = survey_baseline(world, next(iter(cfgs.values())), g()).found
+        out.append((survey, {name: run_mission(world, c, g()).found
+                             for name, c in cfgs.items()}))
     return out
 
 
@@ -71,14 +74,12 @@ def main(argv: list[str]) -> int:
         arms[f"ebrm@{b:g}"] = {"selector": "ebrm", "bandwidth_bps": b * 1000}
         arms[f"ebrm+variant@{b:g}"] = {"selector": "ebrm", "bandwidth_bps": b * 1000, **variant}
         arms[f"recent@{b:g}"] = {"selector": "recent", "bandwidth_bps": b * 1000}
-    jobs = [(a.preset, a.world_seed, a.seed, arm, i0, min(CHUNK, a.missions - i0))
-            for arm in arms.values() for i0 in range(0, a.missions, CHUNK)]
+    jobs = [(a.preset, a.world_seed, a.seed, arms, i0, min(CHUNK, a.missions - i0))
+            for i0 in range(0, a.missions, CHUNK)]
     res = run_jobs(_chunk, jobs, seed=a.seed,
                    progress=lambda d, t: print(f"{d}/{t} chunks", file=sys.stderr, flush=True))
-    found: dict[str, list] = {name: [] for name in arms}
-    names = [name for name in arms for _ in range(0, a.missions, CHUNK)]
-    for name, r in zip(names, res, strict=True):
-        found[name] += r
+    missions = [m for chunk in res for m in chunk]
+    found = {name: [(m[1][name], m[0]) for m in missions] for name in arms}
     a.out.mkdir(parents=True, exist_ok=True)
     with open(a.out / "missions.csv", "w", newline="") as fh:
         w = csv.writer(fh)
