@@ -13,11 +13,17 @@ The held-out sets were fixed before any measurement:
 
     python scripts/words_compare.py --split held-out          # ~15 min on 2 cores
     python scripts/words_compare.py --split dev --no-synthetic
+    python scripts/words_compare.py --split dev --synthetic-seed 11 --words "texture_scale=(2,1)"
+
+``--words K=V ...`` scores that one setting of ``WordExtractor`` instead of the table's
+variants; ``--synthetic-seed 11`` draws the synthetic worlds from ``SeedSequence(11)``, the
+development worlds of later choices (7 holds the held-out ones).
 """
 
 from __future__ import annotations
 
 import argparse
+import ast
 import json
 import sys
 import time
@@ -57,14 +63,21 @@ def real_scores(words: dict, images, seeds=(0, 1, 2)) -> dict[str, tuple[float, 
     return res
 
 
-def synthetic_scores(words: dict, n_worlds: int = 4) -> float:
+def synthetic_scores(words: dict, n_worlds: int = 4, seed: int = 7) -> float:
     from reefscout.experiments.semantics import survey_job
 
-    seeds = [int(s.generate_state(1)[0]) for s in np.random.SeedSequence(7).spawn(n_worlds)]
+    seeds = [int(s.generate_state(1)[0]) for s in np.random.SeedSequence(seed).spawn(n_worlds)]
     params = {"preset": "booby", "water": "coastal", "frames": 150, "sweeps": 8, "every": 150,
               "corrected": False, "words": words}
     return float(np.mean([survey_job({**params, "world_seed": ws}, None)["ami_topic_model"]
                           for ws in seeds]))
+
+
+def _literal(v: str):
+    try:
+        return ast.literal_eval(v)
+    except (ValueError, SyntaxError):
+        return v
 
 
 def main() -> int:
@@ -72,22 +85,32 @@ def main() -> int:
     ap.add_argument("--split", choices=sorted(QUADRANTS), default="held-out")
     ap.add_argument("--no-synthetic", action="store_true")
     ap.add_argument("--json", help="also write the rows here")
+    ap.add_argument("--words", nargs="+", metavar="K=V",
+                    help="score this WordExtractor setting only (values as Python literals)")
+    ap.add_argument("--synthetic-seed", type=int, default=7,
+                    help="SeedSequence of the synthetic worlds (7: held out; 11: development)")
     a = ap.parse_args()
     if shared_data_dir() is None:
         print("needs ../shared/data (the TagLab crop and its labels)")
         return 1
     images = taglab_quadrants(QUADRANTS[a.split])
     rows = []
-    for name, words in VARIANTS.items():
+    variants = VARIANTS
+    if a.words:
+        kv = [w.partition("=") for w in a.words]
+        variants = {" ".join(a.words): {k: _literal(v) for k, _, v in kv}}
+    for name, words in variants.items():
         t0 = time.perf_counter()
         r = real_scores(words, images)
         if not a.no_synthetic:
-            r["synthetic booby (topic model)"] = synthetic_scores(words)
+            r["synthetic booby (topic model)"] = synthetic_scores(words,
+                                                                  seed=a.synthetic_seed)
         rows.append({"words": name, **r, "seconds": time.perf_counter() - t0})
         print(f"{name:38s} " + "  ".join(f"{k} {v:.3f}" for k, v in r.items()), flush=True)
     if a.json:
         with open(a.json, "w") as fh:
-            json.dump({"split": a.split, "rows": rows}, fh, indent=1)
+            json.dump({"split": a.split, "synthetic_seed": a.synthetic_seed, "rows": rows},
+                      fh, indent=1)
     return 0
 
 

@@ -79,6 +79,41 @@ def test_metric_patches_follow_the_range():
             WordExtractor(**bad)
 
 
+def test_each_texture_scale_is_the_single_scale_extractors_words(tmp_path):
+    """``texture_scale=(2, 1, 0.5)``: one block per scale, each holding exactly the texture
+    words (ids and places) a single-scale extractor at that scale gives, shifted to its own
+    offset; the first block keeps the single-scale layout; a model saved with several scales
+    loads with them."""
+    img = np.random.default_rng(3).random((37, 300, 3)).astype(np.float32)
+    multi = WordExtractor(patch_m=0.02, texture_scale=(2, 1, 0.5))
+    w = multi(img, metres_per_px=0.01)
+    assert list(multi.sizes)[-3:] == ["texture", "texture@1", "texture@0.5"]
+    assert multi.V == WordExtractor(patch_m=0.02).V + 2 * N_LBP * multi.n_contrast
+    for name, s in (("texture", 2), ("texture@1", 1), ("texture@0.5", 0.5)):
+        one = WordExtractor(patch_m=0.02, texture_scale=s)
+        w1 = one(img, metres_per_px=0.01)
+        keep1 = w1.ids >= one.offsets["texture"]
+        o = multi.offsets[name]
+        keep = (w.ids >= o) & (w.ids < o + multi.sizes[name])
+        np.testing.assert_array_equal(w.ids[keep] - o, w1.ids[keep1] - one.offsets["texture"])
+        np.testing.assert_array_equal(w.uv[keep], w1.uv[keep1])
+    # colour thumbnail 150 x 18 (1.5 m / 0.02 m): the 0.5 scale is 75 x 9 pixels
+    assert np.sum(w.ids >= multi.offsets["texture@0.5"]) == 75 * 9
+    for bad in (0, -1.0, (2, 2), (), "2", True, float("nan")):
+        with pytest.raises(InputError, match="texture_scale"):
+            WordExtractor(texture_scale=bad)
+    from reefscout.camera import CameraIntrinsics, Pose
+    from reefscout.frame import Frame
+
+    grid = GridSpec((20, 20), 0.1, (-1.0, -1.0))
+    m = TopicModel(grid, extractor=default_extractor(grid, texture_scale=(2, 1, 0.5)))
+    K = CameraIntrinsics.from_fov(64, 37, 60)
+    m.observe(Frame(img[:, :64], K.z_to_range(np.full((37, 64), 1.0, np.float32)),
+                    np.ones((37, 64), bool), Pose.look_down(0.0, 0.0, 0.0), K, 0.0))
+    back = TopicModel.load(m.save(tmp_path / "multi"))
+    assert back.extractor.texture_scale == (2, 1, 0.5) and back.V == m.V
+
+
 def test_models_saved_with_the_first_words_load_with_them(tmp_path):
     from reefscout.camera import CameraIntrinsics, Pose
     from reefscout.frame import Frame

@@ -13,7 +13,9 @@ Word types share one vocabulary space of size ``V``, each block at an offset
 * ``texture`` (``texture=True``): the rotation-invariant uniform local binary pattern (LBP,
   Ojala et al. 2002: 8 neighbours at one thumbnail pixel, 10 codes) of each thumbnail pixel's
   grey level, times ``len(CONTRAST_EDGES) + 1`` bins of its Weber contrast (the standard
-  deviation of its 3 x 3 neighbourhood over their mean).
+  deviation of its 3 x 3 neighbourhood over their mean); one block per scale of
+  ``texture_scale`` (the first named ``texture``, the others ``texture@S``), so that the same
+  pattern at another size is another word.
 
 Chroma, not hue: a dark or grey patch has a*, b* near 0 and falls in the centre bins, where
 hue would be noise; after DeepSeeColor the same surface keeps its chroma bin under another
@@ -54,6 +56,27 @@ N_LBP = 10  # rotation-invariant uniform patterns of 8 neighbours: 0-8 ones, and
 CONTRAST_EDGES = (0.04, 0.10, 0.17)
 _CONTRAST_BINS = {1: (), 2: CONTRAST_EDGES[1:2], 4: CONTRAST_EDGES}  # none, median, quartiles
 _MAX_THUMB = 2048
+
+
+def _scales(texture_scale) -> tuple[float, ...]:
+    """``texture_scale`` (a number or a sequence of them) as a tuple of distinct positive
+    floats (ints kept as ints, so that a block's name reads ``texture@1``, not ``@1.0``)."""
+    seq = (texture_scale if isinstance(texture_scale, (list, tuple, np.ndarray))
+           else (texture_scale,))
+    out = []
+    for s in seq:
+        if isinstance(s, (bool, np.bool_)) or not isinstance(s, (int, float, np.integer,
+                                                                  np.floating)):
+            raise ConfigError(f"texture_scale={texture_scale!r}; expected a number > 0 or a "
+                              "sequence of them")
+        if not np.isfinite(s) or s <= 0:
+            raise ValueRangeError(f"texture_scale={texture_scale!r}; every scale must be "
+                                  "finite and > 0")
+        out.append(int(s) if float(s).is_integer() else float(s))
+    if not out or len(set(out)) != len(out):
+        raise ValueRangeError(f"texture_scale={texture_scale!r}; expected at least one "
+                              "scale, each once")
+    return tuple(out)
 
 
 def _riu2_table() -> np.ndarray:
@@ -116,6 +139,9 @@ class WordExtractor:
     texture : add LBP texture words; ``n_contrast`` Weber-contrast bins each (1, 2 or 4), on a
         thumbnail ``texture_scale`` times finer than the colour words' (patches of
         ``patch_m / texture_scale``; ``texture_scale ** 2`` texture words per colour word)
+    texture_scale : one scale (> 0; 2: twice as fine as the colour thumbnail) or a sequence
+        of distinct scales, each its own block of texture words (e.g. ``(2, 1, 0.5)``: LBP
+        patches of ``patch_m / 2``, ``patch_m`` and ``2 * patch_m``)
     min_saturation : ``colour="hue"`` only: OpenCV saturation (0-255) below which a thumbnail
         pixel gets no hue word (0: every pixel).  Colour-corrected frames have grey sand
         whose hue is noise; on development worlds (booby, 3 x 2 sampler seeds,
@@ -131,7 +157,7 @@ class WordExtractor:
                  thumb_width: int = 32, patch_m: float | None = None, colour: str = "lab",
                  n_chroma: int = 12, chroma_max: float = 48.0, n_lightness: int = 16,
                  relative_chroma: bool = True, texture: bool = True, n_contrast: int = 4,
-                 texture_scale: int = 2,
+                 texture_scale: float | tuple[float, ...] = 2,
                  use_orb: bool = True,
                  use_hue: bool = True, use_intensity: bool = True,
                  min_saturation: int = 64) -> None:
@@ -151,7 +177,7 @@ class WordExtractor:
             raise ValueRangeError(f"n_contrast={n_contrast}; expected 1 (no contrast bins), 2 "
                                   "(the median) or 4 (the quartiles)")
         self.n_contrast = int(n_contrast)
-        self.texture_scale = positive_int(texture_scale, "texture_scale")
+        self.texture_scale = _scales(texture_scale)
         # use_hue / use_intensity switch the two colour blocks of either colour space
         self.use = (use_orb, use_hue, use_intensity)
         self.min_saturation = positive_int(min_saturation, "min_saturation", allow_zero=True)
@@ -164,7 +190,8 @@ class WordExtractor:
         else:
             sizes.update(chroma=self.n_chroma ** 2, lightness=self.n_lightness)
         if self.texture:
-            sizes["texture"] = N_LBP * self.n_contrast
+            for name in self._texture_blocks():
+                sizes[name] = N_LBP * self.n_contrast
         self.offsets, v = {}, 0
         for name, size in sizes.items():
             self.offsets[name] = v
@@ -188,9 +215,14 @@ class WordExtractor:
                 "chroma_max": self.chroma_max, "n_lightness": self.n_lightness,
                 "relative_chroma": self.relative_chroma,
                 "texture": self.texture, "n_contrast": self.n_contrast,
-                "texture_scale": self.texture_scale,
+                "texture_scale": (self.texture_scale[0] if len(self.texture_scale) == 1
+                                  else list(self.texture_scale)),
                 "use_orb": self.use[0], "use_hue": self.use[1], "use_intensity": self.use[2],
                 "min_saturation": self.min_saturation}
+
+    def _texture_blocks(self) -> list[str]:
+        return ["texture" if i == 0 else f"texture@{s:g}"
+                for i, s in enumerate(self.texture_scale)]
 
     #: the settings of the words before colour="lab" and texture words (files that lack them)
     LEGACY: ClassVar[Mapping[str, object]] = MappingProxyType(
@@ -268,14 +300,15 @@ class WordExtractor:
                 ids.append(L + o["lightness"])
                 uvs.append(uv)
         if self.texture:
-            s = self.texture_scale
-            tw2, th2 = min(w, tw * s), min(h, th * s)
-            grey_f = cv2.resize(cv2.cvtColor(img, cv2.COLOR_RGB2GRAY), (tw2, th2),
-                                interpolation=cv2.INTER_AREA)
-            ys, xs = np.mgrid[0:th2, 0:tw2]
-            ids.append(lbp_words(grey_f, self.n_contrast).ravel() + o["texture"])
-            uvs.append(np.stack([(xs.ravel() + 0.5) * w / tw2 - 0.5,
-                                 (ys.ravel() + 0.5) * h / th2 - 0.5], -1).astype(np.float32))
+            grey = cv2.cvtColor(img, cv2.COLOR_RGB2GRAY)
+            for name, s in zip(self._texture_blocks(), self.texture_scale, strict=True):
+                tw2 = min(w, max(1, round(tw * s)))
+                th2 = min(h, max(1, round(th * s)))
+                grey_f = cv2.resize(grey, (tw2, th2), interpolation=cv2.INTER_AREA)
+                ys, xs = np.mgrid[0:th2, 0:tw2]
+                ids.append(lbp_words(grey_f, self.n_contrast).ravel() + o[name])
+                uvs.append(np.stack([(xs.ravel() + 0.5) * w / tw2 - 0.5,
+                                     (ys.ravel() + 0.5) * h / th2 - 0.5], -1).astype(np.float32))
         if not ids:
             return Words(np.zeros(0, np.int32), np.zeros((0, 2), np.float32))
         return Words(np.concatenate(ids).astype(np.int32), np.concatenate(uvs))
