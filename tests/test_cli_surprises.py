@@ -57,6 +57,29 @@ def test_pairing_is_by_name_not_by_order(tmp_path):
         pair_by_name(imgs, rngs[1:])
     with pytest.raises(InputError, match="both match"):
         pair_by_name(imgs, [*rngs, tmp_path / "range_0001.tif"])
+    with pytest.raises(InputError, match=r"have no image \(mask\.png\)\. Name each label "
+                       r"mask after its image: 3047\.png with .*3047_label\.png"):
+        pair_by_name(imgs[:1], [tmp_path / "3047_label.png", tmp_path / "mask.png"],
+                     what="label mask")
+
+
+def test_fuse_maps_checks_its_options_and_files_before_reading_a_map(tmp_path):
+    """Every option of ``fuse maps`` is refused, naming it, before any model is read (the
+    models given here do not exist, so reading one first would say that instead); a file that
+    is not a saved model is named as such."""
+    model = str(tmp_path / "r1_model.npz")
+    for args, why in ((["--threshold", "abc"], "threshold 'abc'"),
+                      (["--threshold", "1.5"], "threshold '1.5'"),
+                      (["--method", "hungarian-l3"], "method 'hungarian-l3'"),
+                      (["--similarity", "dot"], "similarity 'dot'"),
+                      (["--ordinal-sigma", "-1"], "ordinal sigma -1.0")):
+        res = runner.invoke(app, ["fuse", "maps", model, *args, "-o", str(tmp_path / "f")])
+        assert isinstance(res.exception, InputError), (args, res.output, res.exception)
+        assert why in str(res.exception)
+    res = runner.invoke(app, ["fuse", "maps", str(tmp_path / "photo.png"), "-o",
+                              str(tmp_path / "f")])
+    assert isinstance(res.exception, InputError) and "map build" in str(res.exception)
+    assert not (tmp_path / "f").exists()
 
 
 def test_written_atomically_leaves_nothing_on_failure(tmp_path):

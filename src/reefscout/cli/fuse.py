@@ -28,13 +28,18 @@ def fuse_maps(
 
     Example: reefscout fuse maps r1.npz r2.npz r3.npz --threshold auto -o fused/
     """
+    from ..errors import InputError
     from ..fusion import RobotMap, fuse, shared_bytes
-    from ..fusion.fuse import ORDINAL_SIGMA
+    from ..fusion.fuse import ORDINAL_SIGMA, check_fuse_options
     from ..io.files import write_json
     from ..semantics import TopicModel
 
-    thr: float | str = threshold if threshold == "auto" else float(threshold)
     ordinal_sigma = ORDINAL_SIGMA if ordinal_sigma is None else ordinal_sigma
+    thr = check_fuse_options(method, similarity, threshold, ordinal_sigma)
+    for m in models:  # before any is read
+        if m.suffix not in (".npz", ".json"):
+            raise InputError(f"{m}: expected a topic model saved by `reefscout map build` or "
+                             "TopicModel.save (NAME_model.npz with NAME_model.json beside it)")
     robots = [RobotMap.from_topic_model(TopicModel.load(m)) for m in models]
     res = fuse(robots, method=method, similarity=similarity, threshold=thr,
                ordinal_sigma=ordinal_sigma)

@@ -13,11 +13,15 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..errors import ShapeError, ValueRangeError
+from ..errors import ConfigError, ShapeError, ValueRangeError
 from .clear import clear, hungarian_matching, id_matching
-from .similarity import association_graph, smooth_ordinal
+from .similarity import SIMILARITIES, association_graph, smooth_ordinal
 
-__all__ = ["ORDINAL_SIGMA", "FusionResult", "RobotMap", "fuse", "shared_bytes"]
+__all__ = ["METHODS", "ORDINAL_SIGMA", "FusionResult", "RobotMap", "check_fuse_options", "fuse",
+           "shared_bytes"]
+
+#: the topic-matching methods of :func:`fuse`
+METHODS = ("clear", "hungarian-l1", "hungarian-l2", "hungarian-cosine", "id")
 
 #: default blur (bins) of hue/intensity words before topics are compared; see ``fuse``
 ORDINAL_SIGMA = 2.0
@@ -96,6 +100,34 @@ class FusionResult:
     threshold: float
 
 
+def check_fuse_options(method: str = "clear", similarity: str = "cosine",
+                       threshold: float | str = 0.75, ordinal_sigma: float = ORDINAL_SIGMA
+                       ) -> float | str:
+    """Validate :func:`fuse`'s options before any map is read; returns the threshold as a
+    float in (0, 1) or ``"auto"``."""
+    if method not in METHODS:
+        raise ConfigError(f"method {method!r}; expected one of {', '.join(METHODS)}")
+    if similarity not in SIMILARITIES:
+        raise ConfigError(f"similarity {similarity!r}; expected one of "
+                          f"{', '.join(SIMILARITIES)}")
+    if threshold != "auto":
+        given = threshold
+        try:
+            threshold = float(threshold)
+        except (TypeError, ValueError):
+            threshold = float("nan")
+        if not 0 < threshold < 1:  # NaN fails too
+            raise ValueRangeError(f"threshold {given!r}; expected a similarity in (0, 1) or "
+                                  "'auto'")
+    try:
+        sigma = float(ordinal_sigma)
+    except (TypeError, ValueError):
+        sigma = float("nan")
+    if not (np.isfinite(sigma) and sigma >= 0):
+        raise ValueRangeError(f"ordinal sigma {ordinal_sigma}; expected bins >= 0 (0: off)")
+    return threshold
+
+
 def fuse(maps: list[RobotMap], *, method: str = "clear", similarity: str = "cosine",
          threshold: float | str = 0.75, ordinal_sigma: float = ORDINAL_SIGMA) -> FusionResult:
     """Match the robots' topics and fuse their maps.  ``method``: ``clear``, ``hungarian-l1``,
@@ -104,8 +136,7 @@ def fuse(maps: list[RobotMap], *, method: str = "clear", similarity: str = "cosi
     for every method alike; the fused descriptors are the unblurred ones."""
     if not maps:
         raise ShapeError("no robot maps to fuse")
-    if not (np.isfinite(ordinal_sigma) and ordinal_sigma >= 0):
-        raise ValueRangeError(f"ordinal sigma {ordinal_sigma}; expected bins >= 0 (0: off)")
+    threshold = check_fuse_options(method, similarity, threshold, ordinal_sigma)
     words = {m.descriptors.shape[1] for m in maps if len(m.descriptors)}
     if len(words) > 1:
         raise ShapeError(f"robot maps' descriptors have {sorted(words)} words; expected one "
@@ -127,13 +158,8 @@ def fuse(maps: list[RobotMap], *, method: str = "clear", similarity: str = "cosi
         glob = clear(A, owner)
     elif method.startswith("hungarian-"):
         glob = hungarian_matching(match, method.split("-", 1)[1])
-    elif method == "id":
+    else:  # "id", the one left by check_fuse_options
         glob = id_matching(sizes)
-    else:
-        from ..errors import ConfigError
-
-        raise ConfigError(f"method {method!r}; expected clear, hungarian-l1, hungarian-l2, "
-                          "hungarian-cosine or id")
     splits = np.cumsum(sizes)[:-1]
     corr = np.split(glob, splits)
     G = int(glob.max()) + 1 if len(glob) else 0

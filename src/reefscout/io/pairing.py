@@ -24,6 +24,12 @@ def pair_key(stem: str) -> str:
     return s
 
 
+def _example(what: str) -> str:
+    word = "label" if ("label" in what or "mask" in what) else "range"
+    return (f"3047.png with 3047.tif, 3047_{word}.png or {word}_3047.png (the words "
+            f"{', '.join(_SIDE_WORDS)} at either end are ignored)")
+
+
 def pair_by_name(images: list, ranges: list, *, what: str = "range map",
                  every_image: bool = True) -> list[tuple]:
     """Each image file with the range map (or other ``what``) of the same name: the same
@@ -52,5 +58,6 @@ def pair_by_name(images: list, ranges: list, *, what: str = "range map",
                             if lonely else "")
                          + ("; " if lonely and spare else "")
                          + (f"{len(spare)} {what}s have no image ({show(spare, rg)})"
-                            if spare else ""))
+                            if spare else "")
+                         + f". Name each {what} after its image: {_example(what)}")
     return [(p, rg[pair_key(p.stem)]) for p in sorted(images) if pair_key(p.stem) in rg]
