@@ -599,3 +599,10 @@ def test_labels_smaller_than_one_cell_are_refused_with_the_pixel_size(tmp_path):
                               "1e-12", "--out", str(tmp_path / "w")])
     assert isinstance(res.exception, ConfigError) and "pixel_m=1e-12" in str(res.exception)
     assert not (tmp_path / "w").exists()
+
+
+def test_demo_refuses_an_unknown_world_before_its_progress_bar(tmp_path):
+    res = runner.invoke(app, ["demo", "--world", "bobby", "-o", str(tmp_path / "d")])
+    assert isinstance(res.exception, InputError) and "'bobby'" in str(res.exception)
+    assert "booby" in str(res.exception) and "mission time" not in res.output
+    assert not (tmp_path / "d").exists()

@@ -34,6 +34,12 @@ def demo(
     # refused before the bar starts (a NaN duration was its total, and crashed it)
     duration_s = positive_float(duration_s, "--duration-s")
     bandwidth_kbps = positive_float(bandwidth_kbps, "--bandwidth-kbps")
+    from ..errors import ConfigError
+    from ..world import PRESETS
+
+    if world != "photo" and world not in PRESETS:
+        raise ConfigError(f"--world {world!r}; expected 'photo' or a preset: "
+                          f"{', '.join(sorted(PRESETS))}")
     with progress_bar() as prog:
         task = prog.add_task("mission time (s)", total=duration_s)
         summary = run_demo(out, seed=seed, world=world, duration_s=duration_s,
