@@ -76,6 +76,23 @@ def test_corrupt_map_files(tmp_path, rng):
         load_semantic_map(tmp_path / "t")
 
 
+def test_a_dot_in_a_name_is_part_of_it_and_a_foreign_file_is_named(tmp_path, rng):
+    """Two maps saved as ``robot.1`` and ``robot.2`` are two files (``with_suffix`` once made
+    both ``robot.npz``, the second overwriting the first); ``.npz`` / ``.json`` name the same
+    pair as the bare name; an image given where a map is expected is named as such."""
+    a, b = _map(rng), _map(rng)
+    save_semantic_map(tmp_path / "robot.1", a)
+    save_semantic_map(tmp_path / "robot.2", b)
+    assert sorted(p.name for p in tmp_path.iterdir()) == [
+        "robot.1.json", "robot.1.npz", "robot.2.json", "robot.2.npz"]
+    for name, m in (("robot.1", a), ("robot.1.npz", a), ("robot.2.json", b)):
+        np.testing.assert_array_equal(load_semantic_map(tmp_path / name).topic_probs,
+                                      m.topic_probs)
+    (tmp_path / "photo.png").write_bytes(b"\x89PNG not a map")
+    with pytest.raises(CorruptFileError, match="photo.png is not a semantic_map file"):
+        load_semantic_map(tmp_path / "photo.png")
+
+
 @pytest.mark.parametrize("suffix", [".csv", ""])
 def test_trajectory_round_trip(tmp_path, rng, suffix):
     n = 25

@@ -48,39 +48,50 @@ def read_json(path: str | Path, what: str) -> dict[str, Any]:
     return data
 
 
-def save_npz(path: str | Path, arrays: dict[str, np.ndarray], meta: dict[str, Any],
-             kind: str) -> tuple[Path, Path]:
-    """Write ``path.npz`` (compressed arrays) and ``path.json`` (metadata incl. ``kind``,
-    format version and the shape/dtype of every array, checked on load)."""
+def _pair(path: str | Path) -> tuple[Path, Path]:
+    """The ``(NAME.npz, NAME.json)`` of ``path`` given as ``NAME``, ``NAME.npz`` or
+    ``NAME.json``; any other dot stays in the name (``robot.1`` -> ``robot.1.npz``: with
+    ``with_suffix`` two robots ``robot.1`` and ``robot.2`` overwrote one ``robot.npz``)."""
     p = Path(path)
     if p.suffix in (".npz", ".json"):
         p = p.with_suffix("")
-    p.parent.mkdir(parents=True, exist_ok=True)
-    npz = p.with_suffix(".npz")
-    tmp = p.with_suffix(".tmp.npz")
+    return p.parent / f"{p.name}.npz", p.parent / f"{p.name}.json"
+
+
+def save_npz(path: str | Path, arrays: dict[str, np.ndarray], meta: dict[str, Any],
+             kind: str) -> tuple[Path, Path]:
+    """Write ``path.npz`` (compressed arrays) and ``path.json`` (metadata incl. ``kind``,
+    format version and the shape/dtype of every array, checked on load); ``path`` may end in
+    ``.npz`` or ``.json``, any other suffix is part of the name."""
+    npz, json_path = _pair(path)
+    npz.parent.mkdir(parents=True, exist_ok=True)
+    tmp = npz.with_name(npz.name[:-len(".npz")] + ".tmp.npz")
     np.savez_compressed(tmp, **arrays)
     tmp.replace(npz)
     sidecar = dict(meta)
     sidecar.update(kind=kind, format_version=FORMAT_VERSION,
                    arrays={k: {"shape": list(v.shape), "dtype": str(v.dtype)}
                            for k, v in arrays.items()})
-    js = write_json(p.with_suffix(".json"), sidecar)
+    js = write_json(json_path, sidecar)
     return npz, js
 
 
 def load_npz(path: str | Path, kind: str) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
     """Read a pair written by :func:`save_npz`, checking kind, version and array shapes."""
     p = Path(path)
-    if p.suffix in (".npz", ".json"):
-        p = p.with_suffix("")
-    meta = read_json(p.with_suffix(".json"), f"{kind} sidecar")
+    npz, json_path = _pair(p)
+    if p.suffix not in ("", ".npz", ".json") and p.is_file() and not json_path.exists():
+        raise CorruptFileError(f"{p} is not a {kind} file: reefscout saves one as NAME.npz "
+                               "with NAME.json beside it")
+    meta = read_json(json_path, f"{kind} sidecar")
     if meta.get("kind") != kind:
-        raise CorruptFileError(f"{p.with_suffix('.json')} describes a {meta.get('kind')!r}; "
+        raise CorruptFileError(f"{json_path} describes a {meta.get('kind')!r}; "
                                f"expected a {kind!r}")
     if meta.get("format_version", 0) > FORMAT_VERSION:
-        raise CorruptFileError(f"{p} has format version {meta.get('format_version')}; this "
-                               f"reefscout reads up to {FORMAT_VERSION} (upgrade reefscout)")
-    npz = check_file(p.with_suffix(".npz"), f"{kind} arrays")
+        raise CorruptFileError(f"{json_path} has format version {meta.get('format_version')}; "
+                               f"this reefscout reads up to {FORMAT_VERSION} (upgrade "
+                               "reefscout)")
+    npz = check_file(npz, f"{kind} arrays")
     try:
         with np.load(npz, allow_pickle=False) as z:
             arrays = {k: z[k] for k in z.files}
