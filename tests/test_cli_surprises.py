@@ -397,7 +397,7 @@ def test_map_segment_leaves_no_folder_when_a_photo_fails(tmp_path, rng):
     cv2.imwrite(str(ok), rng.integers(0, 255, (60, 80, 3), dtype=np.uint8))
     (tmp_path / "empty.png").write_bytes(b"")
     res = runner.invoke(app, ["map", "segment", str(ok), str(tmp_path / "empty.png"),
-                              "-o", str(tmp_path / "seg")])
+                              "--width", "80", "--no-lda", "-o", str(tmp_path / "seg")])
     assert isinstance(res.exception, InputError) and "empty.png" in str(res.exception)
     assert not (tmp_path / "seg").exists()
     assert not [p for p in tmp_path.iterdir() if "partial" in p.name]

@@ -89,7 +89,7 @@ def test_a_dot_in_a_name_is_part_of_it_and_a_foreign_file_is_named(tmp_path, rng
         np.testing.assert_array_equal(load_semantic_map(tmp_path / name).topic_probs,
                                       m.topic_probs)
     (tmp_path / "photo.png").write_bytes(b"\x89PNG not a map")
-    with pytest.raises(CorruptFileError, match="photo.png is not a semantic_map file"):
+    with pytest.raises(CorruptFileError, match=r"photo\.png is not a semantic_map file"):
         load_semantic_map(tmp_path / "photo.png")
 
 

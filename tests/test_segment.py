@@ -40,14 +40,15 @@ def test_scores_are_the_ami_of_the_maps_returned_and_colour_finds_two_colours(rn
         assert res.ami[name] == pytest.approx(ami(res.mask[ok], pred[ok]))
     # cells straddling the boundary mix the two colours: k-means is near-perfect, not exact
     assert res.ami["k-means (CIELAB)"] > 0.8
-    assert segment_image(img, None, width=160, cell_m=0.24).ami["topic model"] is None
+    assert segment_image(img, None, width=160, cell_m=0.24, lda=False).ami["topic model"] is None
 
 
 def test_the_topic_model_config_given_is_the_one_that_maps(rng):
     """``gamma = 0`` never opens a second topic (Eq. of TopicModelConfig): one topic in the
     map, so the baselines get the protocol's floor of two clusters."""
     img, mask = _two_colour_photo(rng)
-    one = segment_image(img, mask, seed=0, width=160, config=TopicModelConfig(gamma=0.0))
+    one = segment_image(img, mask, seed=0, width=160, config=TopicModelConfig(gamma=0.0),
+                        lda=False)
     assert one.n_topics == 1 and set(np.unique(one.topics)) <= {-1, 0}
     assert one.ami["topic model"] == pytest.approx(0.0, abs=1e-9)
     assert len(np.unique(one.kmeans[one.kmeans >= 0])) == 2
@@ -56,11 +57,12 @@ def test_the_topic_model_config_given_is_the_one_that_maps(rng):
 def test_an_8_bit_photo_is_the_same_photo_and_bad_inputs_are_refused_by_name(rng):
     img, mask = _two_colour_photo(rng)
     q = np.round(img * 255).astype(np.uint8)
-    a = segment_image(q, mask, seed=0, width=160)
-    b = segment_image(q.astype(np.float32) / 255, mask, seed=0, width=160)
+    a = segment_image(q, mask, seed=0, width=160, lda=False)  # LDA: 90 % of the time
+    b = segment_image(q.astype(np.float32) / 255, mask, seed=0, width=160, lda=False)
     assert np.array_equal(a.topics, b.topics) and a.ami == b.ami
+    assert a.lda is None and a.ami["LDA"] is None and a.ami["k-means (CIELAB)"] > 0.8
     # a mask at half the photo's size is the same labels, resized
-    half = segment_image(img, mask[::2, ::2], seed=0, width=160)
+    half = segment_image(img, mask[::2, ::2], seed=0, width=160, lda=False)
     assert half.ami["k-means (CIELAB)"] > 0.8
     bad = [((np.where(rng.random(img.shape) < 0.01, np.nan, img), mask), {}, ValueRangeError,
             "NaN"),
@@ -157,10 +159,11 @@ def test_map_segment_takes_folders_of_photos(tmp_path, rng):
     (tmp_path / "photos" / "notes.txt").write_text("not a photo")
     runner = CliRunner()
     res = runner.invoke(app, ["map", "segment", str(tmp_path / "photos"), "--width", "80",
-                              "--cell-m", "0.24", "-o", str(tmp_path / "out")])
+                              "--cell-m", "0.24", "--no-lda", "-o", str(tmp_path / "out")])
     assert res.exit_code == 0, res.output
     rows = (tmp_path / "out" / "results.csv").read_text().splitlines()
     assert [r.split(",")[0] for r in rows[1:]] == ["a.png", "b.png"]  # name order, no .txt
+    assert '"lda": false' in (tmp_path / "out" / "meta.json").read_text()
     res = runner.invoke(app, ["map", "segment", str(tmp_path / "none"), "-o",
                               str(tmp_path / "o2")])
     assert isinstance(res.exception, InputError) and "no photos" in str(res.exception)
@@ -171,12 +174,12 @@ def test_a_mask_of_one_class_is_not_scored(tmp_path, rng):
     0 for k-means' two clusters): no score, and the command says why."""
     img, mask = _two_colour_photo(rng, 120, 160)
     res = segment_image(img, np.zeros_like(mask), seed=0, width=80, cell_m=0.24)
-    assert res.mask is not None and set(res.ami.values()) == {None}
+    assert res.mask is not None and set(res.ami.values()) == {None} and res.lda is not None
     cv2.imwrite(str(tmp_path / "a.png"), (img[..., ::-1] * 255).astype(np.uint8))
     cv2.imwrite(str(tmp_path / "a_label.png"), np.zeros_like(mask, np.uint8))
     out = CliRunner().invoke(app, ["map", "segment", str(tmp_path / "a.png"), "--labels",
                                    str(tmp_path / "a_label.png"), "--width", "80",
-                                   "--cell-m", "0.24", "-o", str(tmp_path / "out")])
+                                   "--cell-m", "0.24", "--no-lda", "-o", str(tmp_path / "out")])
     assert out.exit_code == 0, out.output
     assert "has one class" in out.output
     assert "Mean AMI" not in (tmp_path / "out" / "table.md").read_text()

@@ -116,6 +116,8 @@ def map_segment(
     vocab: Path | None = typer.Option(None, help="ORB vocabulary (`reefscout vocab build`; "
                                       "default the shipped one)."),
     seed: int = typer.Option(0, min=0),
+    lda: bool = typer.Option(True, "--lda/--no-lda", help="Also fit the LDA baseline "
+                             "(~90 % of the time per photo)."),
 ) -> None:
     """Score the topic model on your own photos: each photo mapped alone (a 60 degree camera 2 m
     above a flat floor), an overlay per photo beside k-means (CIELAB) and LDA on the same
@@ -142,8 +144,8 @@ def map_segment(
     with written_atomically(out, folder=True) as tmp:  # a photo that fails leaves no folder
         _segment_all(ExperimentOutput(tmp, "map-segment", seed, {
             "width": width, "cell_m": cell_m, "images": [str(p) for p in images],
-            "vocab": vocab and str(vocab)}), images, masks, seed=seed, width=width,
-            cell_m=cell_m, vocabulary=vocabulary)
+            "vocab": vocab and str(vocab), "lda": lda}), images, masks, seed=seed,
+            width=width, cell_m=cell_m, vocabulary=vocabulary, lda=lda)
     print_results(out)
 
 
@@ -162,7 +164,7 @@ def _check_mask_size(photo: Path, mask: Path) -> None:
     check_mask_shape((mh, mw), (h, w), f"label mask {mask.name} of {photo.name}")
 
 
-def _segment_all(exp, images, masks, *, seed, width, cell_m, vocabulary) -> None:
+def _segment_all(exp, images, masks, *, seed, width, cell_m, vocabulary, lda=True) -> None:
     """:func:`map_segment`'s work, into ``exp``: each photo segmented, its overlay and row, the
     table with the mean AMI of each method over the labelled photos."""
     from ..experiments.output import mean_half
@@ -178,7 +180,7 @@ def _segment_all(exp, images, masks, *, seed, width, cell_m, vocabulary) -> None
                 mask = check_mask(load_label_raster(masks[p]).labels, image.shape[:2],
                                   name=f"label mask {masks[p].name} of {p.name}")
             res = segment_image(image, mask, seed=seed, width=width, cell_m=cell_m,
-                                vocabulary=vocabulary)
+                                vocabulary=vocabulary, lda=lda)
             if res.mask is not None and res.ami["topic model"] is None:
                 console.print(f"[yellow]warning:[/] label mask {masks[p].name} of {p.name} "
                               "has one class: nothing to score, the photo is segmented only")
@@ -192,7 +194,10 @@ def _segment_all(exp, images, masks, *, seed, width, cell_m, vocabulary) -> None
     if scored:
         summary = []
         for k in ("topic model", "k-means (CIELAB)", "LDA"):
-            m, half = mean_half([r[f"AMI {k}"] for r in scored if r[f"AMI {k}"] is not None])
+            vals = [r[f"AMI {k}"] for r in scored if r[f"AMI {k}"] is not None]
+            if not vals:  # --no-lda
+                continue
+            m, half = mean_half(vals)
             summary.append(f"{k} {m:.3f}" + (f" +- {half:.3f}" if len(scored) > 1 else ""))
         notes += (f" Mean AMI over {len(scored)} labelled photos (+- the 95 % interval): "
                   + "; ".join(summary) + ".")

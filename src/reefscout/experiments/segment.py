@@ -49,7 +49,7 @@ class SegmentResult:
     image: np.ndarray
     topics: np.ndarray
     kmeans: np.ndarray
-    lda: np.ndarray
+    lda: np.ndarray | None  # None: segmented with lda=False
     mask: np.ndarray | None
     ami: dict[str, float | None]
     n_topics: int
@@ -93,14 +93,17 @@ def segment_image(image: np.ndarray, mask: np.ndarray | None = None, *, seed: in
                   width: int = 480, altitude_m: float = 2.0, hfov_deg: float = 60.0,
                   cell_m: float = 0.08, refine_sweeps: int = 20, sweeps: int = 30,
                   vocabulary=None, words: dict | None = None,
-                  config: TopicModelConfig | None = None) -> SegmentResult:
+                  config: TopicModelConfig | None = None, lda: bool = True) -> SegmentResult:
     """Segment one photo ``image (H, W, 3)`` (float in [0, 1], uint8 or uint16) by the protocol
     above; ``mask (H, W)`` integer human classes of the same photo (:func:`check_mask`: its size,
     or another of the same aspect ratio, resized by nearest neighbour);
     ``vocabulary``: the ORB vocabulary (:func:`~reefscout.semantics.vocabulary.load_vocabulary`;
     default the shipped one); ``words``: :class:`~reefscout.semantics.words.WordExtractor`
     settings instead of the defaults (e.g. ``{"colour": "hue", "texture": False}``);
-    ``config``: a :class:`~reefscout.semantics.TopicModelConfig` instead of the defaults."""
+    ``config``: a :class:`~reefscout.semantics.TopicModelConfig` instead of the defaults;
+    ``lda=False`` leaves the LDA baseline out (``lda`` and its AMI None): scikit-learn's
+    variational LDA is ~90 % of the time on a photo (~4 s at 160 px wide, the topic model
+    0.2 s)."""
     from sklearn.cluster import KMeans
     from sklearn.decomposition import LatentDirichletAllocation
 
@@ -161,21 +164,26 @@ def segment_image(image: np.ndarray, mask: np.ndarray | None = None, *, seed: in
     v, u = uv[used, 1], uv[used, 0]
     kmeans[v, u] = km.labels_[pos]
     n = model.n_words
-    counts = np.zeros((model.n_cells, model.V))
-    np.add.at(counts, (model.cell[:n], model.word[:n]), 1.0)
-    lda_model = LatentDirichletAllocation(n_components=k, random_state=seed,
-                                          learning_method="batch", max_iter=50)
-    cell_lda = lda_model.fit_transform(counts[cells]).argmax(1)
-    lda = np.full((h, width), -1, np.int64)
-    lda[v, u] = cell_lda[pos]
+    lda_map = None
+    if lda:
+        counts = np.zeros((model.n_cells, model.V))
+        np.add.at(counts, (model.cell[:n], model.word[:n]), 1.0)
+        lda_model = LatentDirichletAllocation(n_components=k, random_state=seed,
+                                              learning_method="batch", max_iter=50)
+        cell_lda = lda_model.fit_transform(counts[cells]).argmax(1)
+        lda_map = np.full((h, width), -1, np.int64)
+        lda_map[v, u] = cell_lda[pos]
     m = None if mask is None else _resize_labels(mask, (h, width))
     scores: dict[str, float | None] = {"topic model": None, "k-means (CIELAB)": None,
                                        "LDA": None}
     if m is not None and len(np.unique(m)) > 1:  # one class: AMI is 0 / 0, nothing to score
-        for name, pred in (("topic model", topics), ("k-means (CIELAB)", kmeans), ("LDA", lda)):
+        for name, pred in (("topic model", topics), ("k-means (CIELAB)", kmeans),
+                           ("LDA", lda_map)):
+            if pred is None:
+                continue
             ok = pred >= 0
             scores[name] = float(ami(m[ok], pred[ok])) if ok.any() else None
-    return SegmentResult(img, topics, kmeans, lda, m, scores, model.n_topics, n)
+    return SegmentResult(img, topics, kmeans, lda_map, m, scores, model.n_topics, n)
 
 
 def overlay_figure(name: str, res: SegmentResult, path: Path) -> Path:
@@ -186,6 +194,8 @@ def overlay_figure(name: str, res: SegmentResult, path: Path) -> Path:
     panels: list[tuple[str, Any]] = [("photo", res.image)]
     for title, lab in (("topic model", res.topics), ("k-means (CIELAB)", res.kmeans),
                        ("LDA", res.lda)):
+        if lab is None:
+            continue
         s = res.ami.get(title)
         panels.append((title + (f"  AMI {s:.3f}" if s is not None else ""), lab))
     if res.mask is not None:
