@@ -123,12 +123,32 @@ def test_stream_refuses_a_bad_range_map_before_any_frame_and_writes_nothing(tmp_
 
 
 def test_millimetres_given_as_metres_are_flagged(tmp_path, rng):
+    """The command says it once per file as it loads it (and the library's own warning is not
+    repeated after it); the library warns a caller of ``fit`` itself, once per fit."""
+    import warnings
+
+    from reefscout.color import DeepSeeColor
+    from reefscout.errors import ImplausibleRangeWarning
+
     _scene(tmp_path, rng, 1, ranges=lambda k, r: r * 1000)
-    res = runner.invoke(app, ["color", "stream", str(tmp_path / "imgs"), "--ranges",
-                              str(tmp_path / "rngs"), "-o", str(tmp_path / "s"),
-                              "--first-iters", "5"])
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        res = runner.invoke(app, ["color", "stream", str(tmp_path / "imgs"), "--ranges",
+                                  str(tmp_path / "rngs"), "-o", str(tmp_path / "s"),
+                                  "--first-iters", "5"])
     assert res.exit_code == 0, res.output
-    assert "millimetres read as metres" in res.output.replace("\n", " ")
+    assert res.output.replace("\n", " ").count("millimetres read as metres") == 1
+    assert not [w for w in caught if issubclass(w.category, ImplausibleRangeWarning)]
+    img = rng.random((24, 32, 3)).astype(np.float32)
+    good, mm = np.full((24, 32), 3.0, np.float32), np.full((24, 32), 3000.0, np.float32)
+    with pytest.warns(ImplausibleRangeWarning, match="reaches 3000 m"):
+        DeepSeeColor().fit(img, mm, iters=1)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        DeepSeeColor().fit([img] * 3, [good, mm, mm], iters=1)
+        DeepSeeColor().fit(img, good, iters=1)  # a plausible map: nothing
+    assert [str(w.message)[:50] for w in caught] == [
+        "2 of the batch's 3 range maps look implausible; th"]
     assert (tmp_path / "s" / "0.png").exists() and (tmp_path / "s" / "parameters.json").exists()
     assert not list(tmp_path.glob(".s.partial*"))
 

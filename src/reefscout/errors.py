@@ -17,6 +17,7 @@ __all__ = [
     "CorruptFileError",
     "DTypeError",
     "EmptyFileError",
+    "ImplausibleRangeWarning",
     "InputError",
     "MissingFileError",
     "ReefscoutError",
@@ -64,3 +65,9 @@ class CorruptFileError(InputError):
 
 class MissingFileError(InputError, FileNotFoundError):
     """A path that should name a file names nothing (or a directory)."""
+
+
+class ImplausibleRangeWarning(UserWarning):
+    """A range map that is valid but unlikely to be in metres (beyond the range light travels
+    through water, below 5 cm everywhere) or valid on few of its pixels; a warning, not an
+    error, because such a map may still be what the caller meant."""

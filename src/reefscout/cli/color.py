@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 from dataclasses import replace
 from pathlib import Path
 
@@ -25,6 +26,19 @@ def _check_dir(path: Path, what: str) -> None:
         raise InputError(f"{what} {path} does not exist")
     if not path.is_dir():
         raise InputError(f"{what} {path} is a file; expected a folder")
+
+
+@contextlib.contextmanager
+def _range_warnings_printed():
+    """The library's :class:`~reefscout.errors.ImplausibleRangeWarning` silenced: the commands
+    print the same plausibility warnings themselves, once per file, as they load it."""
+    import warnings
+
+    from ..errors import ImplausibleRangeWarning
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", ImplausibleRangeWarning)
+        yield
 
 
 def _range(range_map: Path, *, depth_kind: str, hfov: float, warn: bool = True):
@@ -200,7 +214,7 @@ def color_correct(
     frame = _frame(image, range_map, resample=resample, depth_kind=depth_kind, hfov=hfov)
     img = srgb_to_linear(frame.image) if srgb else frame.image
     region = _patch_mask(patch, frame.valid) if patch is not None else None
-    with progress_bar() as prog:
+    with progress_bar() as prog, _range_warnings_printed():
         task = prog.add_task("fitting", total=iters)
         dsc.fit(img, frame.range_m, valid=frame.valid, iters=iters,
                 progress=lambda done, total: prog.update(task, completed=done))
@@ -365,7 +379,8 @@ def color_stream(
                                                    depth_kind=depth_kind, hfov=hfov,
                                                    warn=False))) for i, r in pairs]
     n_marked = 0
-    with written_atomically(out, folder=True) as tmp, progress_bar() as prog:
+    with written_atomically(out, folder=True) as tmp, progress_bar() as prog, \
+            _range_warnings_printed():
         if pooled:
             from ..color import StreamCalibration
 

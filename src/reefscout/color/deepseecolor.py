@@ -19,6 +19,7 @@ import logging
 import math
 import os
 import time
+import warnings
 from collections.abc import Sequence
 from dataclasses import asdict, dataclass, replace
 from pathlib import Path
@@ -30,7 +31,13 @@ import torch
 
 from .._threads import torch_threads
 from .._validate import fraction, positive_float, positive_int
-from ..errors import ConfigError, CorruptFileError, ShapeError, ValueRangeError
+from ..errors import (
+    ConfigError,
+    CorruptFileError,
+    ImplausibleRangeWarning,
+    ShapeError,
+    ValueRangeError,
+)
 from ..frame import Frame, range_validity
 from ..io.files import read_json, write_json
 from ..io.images import to_float_image
@@ -427,9 +434,24 @@ class DeepSeeColor:
     def fit(self, image: Any, range_m: Any, iters: int = 500, *, valid: Any | None = None,
             resample_every: int = 50, progress: Any | None = None) -> DeepSeeColor:
         """Run ``iters`` updates on one frame, or on several: ``image`` and ``range_m`` may be
-        sequences, whose pixels are pooled (a batch of frames in the same water)."""
+        sequences, whose pixels are pooled (a batch of frames in the same water).
+
+        A range map that is valid but implausible as metres (beyond
+        :data:`~reefscout.pixels.MAX_PLAUSIBLE_RANGE_M`: millimetres given as metres?; below 5
+        cm everywhere; under 10 % valid) gets an :class:`~reefscout.errors.
+        ImplausibleRangeWarning` naming it; the fit goes on."""
+        from ..pixels import range_warnings
+
         iters = positive_int(iters, "iters")
-        return self._fit(self._frames(image, range_m, valid), iters, resample_every, progress)
+        frames = self._frames(image, range_m, valid)
+        found = [(i, w) for i, (_, r, v) in enumerate(frames) for w in range_warnings(r, v)]
+        if found:  # one warning per fit, however many frames of a batch are odd
+            i, w = found[0]
+            n = len({j for j, _ in found})
+            warnings.warn(w if len(frames) == 1 else
+                          f"{n} of the batch's {len(frames)} range maps look implausible; "
+                          f"the first (index {i}): {w}", ImplausibleRangeWarning, stacklevel=2)
+        return self._fit(frames, iters, resample_every, progress)
 
     def _fit(self, frames: list[tuple[np.ndarray, ...]], iters: int, resample_every: int,
              progress: Any | None) -> DeepSeeColor:
