@@ -116,8 +116,12 @@ def test_survey_map_refuses_bad_numbers_before_making_its_folder(tmp_path, bag):
     output folder exists (the folder was made first, and the error came from deep inside)."""
     from reefscout.errors import ConfigError
 
-    for args, match in ((["--cell-m", "-1"], "cell_m"), (["--cell-m", "nan"], "cell_m"),
-                        (["--sweeps", "-2"], "sweeps")):
+    for args, match in ((["--cell-m", "-1"], "cell-m"), (["--cell-m", "nan"], "cell-m"),
+                        (["--sweeps", "-2"], "sweeps"), (["--hfov", "200"], "--hfov=200"),
+                        (["--hfov", "nan"], "--hfov"),
+                        (["--calibration-growth", "0.5"], "--calibration-growth=0.5"),
+                        (["--calibration-frames", "0"], "--calibration-frames")):
         res = runner.invoke(app, ["survey", "map", str(bag), "-o", str(tmp_path / "m"), *args])
         assert isinstance(res.exception, ConfigError), (args, res.output)
         assert match in str(res.exception) and not (tmp_path / "m").exists()
+        assert "mapping" not in res.output  # before the progress bars

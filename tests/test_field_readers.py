@@ -334,7 +334,7 @@ def test_latlon_round_trip_within_a_centimetre():
     assert np.abs(back[:, 0] - lat).max() < 9e-8 and np.abs(back[:, 1] - lon).max() < 9e-8
     # 0.002 degrees of latitude is ~221 m north (WGS 84 meridian arc at 17.75 N: 110.7 km/deg)
     assert abs((xy[-1, 1] - xy[0, 1]) - 0.002 * 110_700) < 5.0
-    with pytest.raises(ValueRangeError, match="swapped"):
+    with pytest.raises(ValueRangeError, match=r"latitude -164.7 is outside .* look swapped"):
         GeoFrame.for_latlon(lon * 0 - 164.7, lat)
 
 

@@ -33,8 +33,13 @@ def _columns(items: list[str] | None) -> dict[str, str] | None:
 
 def _open(source: Path, r: dict):
     """The reader for ``source`` with the shared reader options ``r`` (:func:`reader_options`)."""
+    from .._validate import positive_float
+    from ..errors import ConfigError
     from ..field.sources import is_bag, open_survey
 
+    if r["hfov"] is not None and not 0 < positive_float(r["hfov"], "--hfov") < 180:
+        raise ConfigError(f"--hfov={r['hfov']}; expected a pinhole's field of view, 0 to 180 "
+                          "degrees")
     bag = is_bag(source)
     return open_survey(
         source, nav=r["nav"], ranges=r["ranges"], camera=r["camera"], hfov_deg=r["hfov"],
@@ -200,10 +205,20 @@ def survey_map(
 
     Example: reefscout survey map dive.bag -o maps/dive
     """
+    from .._validate import positive_float, positive_int
     from ..color.encoding import ENCODINGS
+    from ..errors import ConfigError
     from ..experiments.survey_map import map_survey
     from ..semantics.vocabulary import load_vocabulary
 
+    # every option refused before the survey is opened (they were checked at the first frame)
+    positive_float(cell_m, "--cell-m")
+    positive_int(sweeps, "--sweeps", allow_zero=True)
+    positive_int(calibration_frames, "--calibration-frames")
+    if calibration_growth != 0 and not (positive_float(calibration_growth,
+                                                       "--calibration-growth") > 1):
+        raise ConfigError(f"--calibration-growth={calibration_growth}; expected a factor > 1, "
+                          "or 0 to fit once and freeze")
     encoding = parse_one(encoding, ENCODINGS, "--encoding")
     map_colour = parse_one(map_colour, ("first", "current"), "--map-colour")
     src = _open(source, reader)

@@ -144,10 +144,11 @@ def check_latlon(lat_deg: Any, lon_deg: Any) -> tuple[np.ndarray, np.ndarray]:
     if np.any(np.abs(lat) > 90):
         swapped = np.all(np.abs(lon) <= 90)
         raise ValueRangeError(
-            f"latitude {lat[np.abs(lat) > 90][0]!r} is outside [-90, 90] degrees"
+            f"latitude {float(lat[np.abs(lat) > 90][0]):g} is outside [-90, 90] degrees"
             + ("; the latitude and longitude columns look swapped" if swapped else
                "; expected decimal degrees"))
     if np.any(np.abs(lon) > 180):
-        raise ValueRangeError(f"longitude {lon[np.abs(lon) > 180][0]!r} is outside [-180, 180] "
+        raise ValueRangeError(f"longitude {float(lon[np.abs(lon) > 180][0]):g} is outside "
+                              "[-180, 180] "
                               "degrees; expected decimal degrees")
     return lat, lon
