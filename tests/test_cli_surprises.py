@@ -80,6 +80,24 @@ def test_fuse_maps_checks_its_options_and_files_before_reading_a_map(tmp_path):
                               str(tmp_path / "f")])
     assert isinstance(res.exception, InputError) and "map build" in str(res.exception)
     assert not (tmp_path / "f").exists()
+    # a saved model named bare, with .npz, or with a dot of its own in the name
+    from reefscout.camera import CameraIntrinsics, Pose
+    from reefscout.frame import Frame
+    from reefscout.grid import GridSpec
+    from reefscout.semantics import TopicModel
+
+    K = CameraIntrinsics.from_fov(64, 48, 60)
+    img = np.random.default_rng(0).random((48, 64, 3)).astype(np.float32)
+    m = TopicModel(GridSpec((20, 20), 0.1, (-1.0, -1.0)), rng=np.random.default_rng(0))
+    m.observe(Frame(img, K.z_to_range(np.full((48, 64), 1.0, np.float32)),
+                    np.ones((48, 64), bool), Pose.look_down(0.0, 0.0, 0.0), K, 0.0))
+    m.refine(max_sweeps=2)
+    for name in ("r1", "robot.2"):
+        m.save(tmp_path / name)
+    res = runner.invoke(app, ["fuse", "maps", str(tmp_path / "r1"),
+                              str(tmp_path / "robot.2.npz"), "-o", str(tmp_path / "f")])
+    assert res.exit_code == 0, (res.output, res.exception)
+    assert (tmp_path / "f" / "fused.npz").exists()
 
 
 def test_written_atomically_leaves_nothing_on_failure(tmp_path):

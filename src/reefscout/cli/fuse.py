@@ -31,15 +31,16 @@ def fuse_maps(
     from ..errors import InputError
     from ..fusion import RobotMap, fuse, shared_bytes
     from ..fusion.fuse import ORDINAL_SIGMA, check_fuse_options
-    from ..io.files import write_json
+    from ..io.files import npz_pair, write_json
     from ..semantics import TopicModel
 
     ordinal_sigma = ORDINAL_SIGMA if ordinal_sigma is None else ordinal_sigma
     thr = check_fuse_options(method, similarity, threshold, ordinal_sigma)
-    for m in models:  # before any is read
-        if m.suffix not in (".npz", ".json"):
+    for m in models:  # every file checked before any is read
+        npz, sidecar = npz_pair(m)
+        if not (npz.is_file() and sidecar.is_file()):
             raise InputError(f"{m}: expected a topic model saved by `reefscout map build` or "
-                             "TopicModel.save (NAME_model.npz with NAME_model.json beside it)")
+                             f"TopicModel.save ({npz.name} with {sidecar.name} beside it)")
     robots = [RobotMap.from_topic_model(TopicModel.load(m)) for m in models]
     res = fuse(robots, method=method, similarity=similarity, threshold=thr,
                ordinal_sigma=ordinal_sigma)

@@ -10,7 +10,7 @@ import numpy as np
 
 from ..errors import CorruptFileError, EmptyFileError, MissingFileError
 
-__all__ = ["check_file", "load_npz", "read_json", "save_npz", "write_json"]
+__all__ = ["check_file", "load_npz", "npz_pair", "read_json", "save_npz", "write_json"]
 
 FORMAT_VERSION = 1
 
@@ -48,7 +48,7 @@ def read_json(path: str | Path, what: str) -> dict[str, Any]:
     return data
 
 
-def _pair(path: str | Path) -> tuple[Path, Path]:
+def npz_pair(path: str | Path) -> tuple[Path, Path]:
     """The ``(NAME.npz, NAME.json)`` of ``path`` given as ``NAME``, ``NAME.npz`` or
     ``NAME.json``; any other dot stays in the name (``robot.1`` -> ``robot.1.npz``: with
     ``with_suffix`` two robots ``robot.1`` and ``robot.2`` overwrote one ``robot.npz``)."""
@@ -63,7 +63,7 @@ def save_npz(path: str | Path, arrays: dict[str, np.ndarray], meta: dict[str, An
     """Write ``path.npz`` (compressed arrays) and ``path.json`` (metadata incl. ``kind``,
     format version and the shape/dtype of every array, checked on load); ``path`` may end in
     ``.npz`` or ``.json``, any other suffix is part of the name."""
-    npz, json_path = _pair(path)
+    npz, json_path = npz_pair(path)
     npz.parent.mkdir(parents=True, exist_ok=True)
     tmp = npz.with_name(npz.name[:-len(".npz")] + ".tmp.npz")
     np.savez_compressed(tmp, **arrays)
@@ -79,7 +79,7 @@ def save_npz(path: str | Path, arrays: dict[str, np.ndarray], meta: dict[str, An
 def load_npz(path: str | Path, kind: str) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
     """Read a pair written by :func:`save_npz`, checking kind, version and array shapes."""
     p = Path(path)
-    npz, json_path = _pair(p)
+    npz, json_path = npz_pair(p)
     if p.suffix not in ("", ".npz", ".json") and p.is_file() and not json_path.exists():
         raise CorruptFileError(f"{p} is not a {kind} file: reefscout saves one as NAME.npz "
                                "with NAME.json beside it")
