@@ -38,7 +38,8 @@ def fleet_run(
     robots: int = typer.Option(3, help="Number of robots."),
     sharing: str = typer.Option("all", help=SHARING_HELP),
     duration_s: float = typer.Option(1500.0, help="Mission duration T in seconds."),
-    selector: str = typer.Option("ebrm", help="ebrm, recent or diversity."),
+    selector: str = typer.Option("ebrm", help="ebrm, recent, diversity, every or none (a "
+                                 "fleet without labels)."),
     bandwidth_kbps: float = typer.Option(3.3, help="The whole acoustic channel, kbit/s."),
     predictor: str = typer.Option("knn", help="knn or oracle."),
     seed: int = typer.Option(0, min=0, help="Seed (start cells, query candidates)."),

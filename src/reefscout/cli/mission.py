@@ -41,7 +41,8 @@ def mission_run(
     world_seed: int = typer.Option(2023, min=0, help="Seed for a preset world."),
     mission: str = typer.Option("search", help="search or sample."),
     duration_s: float = typer.Option(1500.0, help="Mission duration T in seconds."),
-    selector: str = typer.Option("ebrm", help="ebrm, recent, diversity or every."),
+    selector: str = typer.Option("ebrm", help="ebrm, recent, diversity, every or none (a "
+                                 "robot without labels)."),
     bandwidth_kbps: float = typer.Option(3.3, help="Acoustic link bandwidth in kbit/s."),
     predictor: str = typer.Option("knn", help="knn or oracle."),
     seed: int = typer.Option(0, min=0, help="Mission seed (start cell, query candidates)."),
