@@ -309,3 +309,20 @@ def test_run_trials_names_a_wrong_policies_argument_and_nan_means():
     with pytest.raises(ValueRangeError, match="NaN"):
         run_trials(p, [ThompsonSampling], 10, 5, np.random.default_rng(0),
                    means=np.array([np.nan, 0.5, 0.5]))
+
+
+@pytest.mark.parametrize("policy", [UCB1, Greedy, ThompsonSampling, MOSS, AnyMOSS])
+def test_a_policy_refuses_impossible_trials_horizons_and_seeds(policy):
+    """Zero trials, a negative horizon or a seed where a Generator belongs is refused by name
+    at construction (a NaN trial count was a TypeError from numpy; an int seed failed at the
+    first tie)."""
+    from reefscout.errors import ConfigError
+    from reefscout.olp import DynamicPricing, PricingEBRM
+
+    g = np.random.default_rng(0)
+    for args, name in (((0, 10, g), "n_trials"), ((float("nan"), 10, g), "n_trials"),
+                       ((4, -1, g), "horizon"), ((4, 10, 3), "rng")):
+        with pytest.raises(ConfigError, match=name):
+            policy(BernoulliBandit(3), *args)
+    with pytest.raises(ConfigError, match="rng"):
+        PricingEBRM(DynamicPricing(), 4, 10, np.random.RandomState(0))

@@ -76,6 +76,15 @@ def positive_int(value: Any, name: str, *, allow_zero: bool = False) -> int:
     return v
 
 
+def generator(value: Any, name: str = "rng") -> np.random.Generator:
+    """Return ``value`` if it is a :class:`numpy.random.Generator`, else raise
+    :class:`ConfigError` (a seed or the legacy ``RandomState`` would fail later, deep inside)."""
+    if not isinstance(value, np.random.Generator):
+        raise ConfigError(f"{name}={value!r}; expected a numpy.random.Generator, e.g. "
+                          "numpy.random.default_rng(seed)")
+    return value
+
+
 def probability(value: Any, name: str) -> float:
     v = positive_float(value, name, allow_zero=True)
     if v > 1:

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from .._validate import generator, positive_int
 from .bandit_risks import BanditBelief
 from .bandits import BernoulliBandit, GaussianBandit
 from .beta import bernoulli_kg
@@ -22,9 +23,10 @@ class Policy:
     name = "policy"
 
     def __init__(self, problem, n_trials: int, horizon: int, rng: np.random.Generator):
+        n_trials = positive_int(n_trials, "n_trials")
         self.problem = problem
-        self.horizon = horizon
-        self.rng = rng
+        self.horizon = positive_int(horizon, "horizon")
+        self.rng = generator(rng)
         self.n = np.zeros((n_trials, problem.k))
         self.s = np.zeros((n_trials, problem.k))
 

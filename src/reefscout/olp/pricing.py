@@ -90,9 +90,12 @@ class _PricingPolicy:
 
     def __init__(self, problem: DynamicPricing, n_trials: int, horizon: int,
                  rng: np.random.Generator):
+        from .._validate import generator, positive_int
+
+        n_trials = positive_int(n_trials, "n_trials")
         self.problem = problem
-        self.horizon = horizon
-        self.rng = rng
+        self.horizon = positive_int(horizon, "horizon")
+        self.rng = generator(rng)
         self.m, self.cov = problem.prior(n_trials)
         self._L = problem.loss
         self._h = problem.sale
