@@ -644,3 +644,30 @@ def test_demo_refuses_an_unknown_world_before_its_progress_bar(tmp_path):
     assert isinstance(res.exception, InputError) and "'bobby'" in str(res.exception)
     assert "booby" in str(res.exception) and "mission time" not in res.output
     assert not (tmp_path / "d").exists()
+
+
+def test_library_entry_points_name_a_bad_seed_count_or_shape():
+    """Found by calling the public functions with what a user might pass: an int seed where a
+    Generator belongs (``'int' object has no attribute 'integers'`` deep in the start-cell
+    draw), a NaN frame count (silently one frame), two labellings of different lengths
+    (scikit-learn's ValueError); each is now an InputError naming the argument."""
+    from reefscout.explore import MissionConfig
+    from reefscout.explore.simulate import run_mission
+    from reefscout.fleet import FleetConfig, run_fleet
+    from reefscout.semantics.metrics import ami
+    from reefscout.world import generate_world, survey_trajectory
+
+    w = generate_world("small", 1)
+    cfg = MissionConfig(duration_s=50.0)
+    for fn in (lambda: run_mission(w, cfg, 3), lambda: run_fleet(w, cfg, FleetConfig(2), 3)):
+        with pytest.raises(InputError, match=r"rng=3; expected a numpy\.random\.Generator"):
+            fn()
+    with pytest.raises(InputError, match="n_frames=nan"):
+        survey_trajectory(w, float("nan"))
+    assert len(survey_trajectory(w, 5.0)) == 5
+    with pytest.raises(InputError, match=r"\(3,\) and labels \(4,\)"):
+        ami(np.zeros(3), np.zeros(4))
+    a = np.array([[0, 0, 1], [1, 2, 2]])
+    assert ami(a, a + 5) == pytest.approx(1.0) == ami(a.ravel(), (a + 5).ravel())
+    with pytest.raises(InputError, match="shape"):
+        ami(a, a.reshape(3, 2))

@@ -116,6 +116,9 @@ class Mission:
     def __init__(self, world, cfg: MissionConfig, rng: np.random.Generator, *,
                  semantic_map=None, supervisor=None, observer=None, selector=None,
                  planner=None, extrapolator=None, reward_model=None) -> None:
+        from .._validate import generator
+
+        rng = generator(rng)
         start = random_start(world, rng)
         g_sel = rng.spawn(1)[0]
         source = semantic_source(world, cfg, semantic_map, rng)

@@ -109,6 +109,9 @@ class Explorer(Mission):
     def __init__(self, grid, cfg: MissionConfig | None = None, *, rng: np.random.Generator,
                  start_xy, semantics=None, observer=None, name: str = "site", selector=None,
                  planner=None, extrapolator=None, reward_model=None) -> None:
+        from .._validate import generator
+
+        rng = generator(rng)
         cfg = cfg or MissionConfig()
         if cfg.mission != "search":
             raise ConfigError(f"mission={cfg.mission!r}: the onboard explorer flies target "

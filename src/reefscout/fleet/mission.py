@@ -164,6 +164,9 @@ class Fleet:
     def __init__(self, world, cfg: MissionConfig, fleet: FleetConfig,
                  rng: np.random.Generator, *, semantic_map=None, supervisor=None,
                  observer=None, selector=None, planner=None, reward_model=None) -> None:
+        from .._validate import generator
+
+        rng = generator(rng)
         if cfg.mission != "search":
             raise ConfigError(f"mission={cfg.mission!r}: a fleet flies target search only "
                               "('search')")

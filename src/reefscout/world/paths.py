@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .._validate import positive_float
+from .._validate import positive_float, positive_int
 from ..errors import ConfigError
 from ..trajectory import Trajectory
 from .reef import ReefWorld
@@ -63,8 +63,7 @@ def survey_trajectory(world: ReefWorld, n_frames: int, *, altitude_m: float = 2.
     """A lawnmower over the whole world with ``n_frames`` camera positions equally spaced from
     its start to its end, at ``altitude_m`` above the (local) sea floor, timed at
     ``speed_mps``."""
-    if n_frames < 1:
-        raise ConfigError(f"n_frames={n_frames}; expected at least 1")
+    n_frames = positive_int(n_frames, "n_frames")
     altitude_m = positive_float(altitude_m, "altitude_m")
     speed_mps = positive_float(speed_mps, "speed_mps")
     v = _lawnmower_vertices(world.grid.extent_xy, spacing_m, margin_m)
