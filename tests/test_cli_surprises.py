@@ -659,7 +659,13 @@ def test_library_entry_points_name_a_bad_seed_count_or_shape():
 
     w = generate_world("small", 1)
     cfg = MissionConfig(duration_s=50.0)
-    for fn in (lambda: run_mission(w, cfg, 3), lambda: run_fleet(w, cfg, FleetConfig(2), 3)):
+    from reefscout.camera import Pose
+    from reefscout.explore.pipeline import PerceptionPipeline
+    from reefscout.world import Renderer
+
+    for fn in (lambda: run_mission(w, cfg, 3), lambda: run_fleet(w, cfg, FleetConfig(2), 3),
+               lambda: Renderer(w, "clear").render(Pose.look_down(1.0, 1.0, 2.0), 3),
+               lambda: PerceptionPipeline(w, rng=3)):
         with pytest.raises(InputError, match=r"rng=3; expected a numpy\.random\.Generator"):
             fn()
     with pytest.raises(InputError, match="n_frames=nan"):

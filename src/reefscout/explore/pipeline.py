@@ -93,7 +93,9 @@ class FramePipeline:
         from ..semantics import TopicModel, TopicModelConfig
 
         self.grid = grid
-        self.rng = rng or np.random.default_rng(0)
+        from .._validate import generator
+
+        self.rng = np.random.default_rng(0) if rng is None else generator(rng)
         self._g_noise, g_topics = self.rng.spawn(2)
         if isinstance(color, dict):
             try:

@@ -21,7 +21,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from .._validate import positive_float
+from .._validate import generator, positive_float
 from ..camera import CameraIntrinsics, Pose
 from ..errors import ConfigError, ShapeError, ValueRangeError
 from ..frame import Frame, FrameTruth
@@ -158,6 +158,7 @@ class Renderer:
     # ------------------------------------------------------------------------------------------
     def render(self, pose: Pose, rng: np.random.Generator, timestamp_s: float = 0.0) -> Frame:
         """Render one frame from camera ``pose``; ``rng`` draws the sensor noise."""
+        rng = generator(rng)
         J, rng_m, valid, labels, fan = self.true_scene(pose)
         nz = self.noise
         seed = np.uint64(rng.integers(0, 2**63))
