@@ -120,7 +120,9 @@ def test_survey_map_refuses_bad_numbers_before_making_its_folder(tmp_path, bag):
                         (["--sweeps", "-2"], "sweeps"), (["--hfov", "200"], "--hfov=200"),
                         (["--hfov", "nan"], "--hfov"),
                         (["--calibration-growth", "0.5"], "--calibration-growth=0.5"),
-                        (["--calibration-frames", "0"], "--calibration-frames")):
+                        (["--calibration-frames", "0"], "--calibration-frames"),
+                        (["--max-frames", "0"], "max_frames=0"),  # it mapped one frame
+                        (["--stride", "0"], "stride=0")):
         res = runner.invoke(app, ["survey", "map", str(bag), "-o", str(tmp_path / "m"), *args])
         assert isinstance(res.exception, ConfigError), (args, res.output)
         assert match in str(res.exception) and not (tmp_path / "m").exists()

@@ -207,11 +207,14 @@ class BagSource:
         self.world_frame = world_frame
         if mount not in ("optical", "down"):
             raise ConfigError(f"mount={mount!r}; expected 'optical' or 'down'")
-        if int(stride) < 1:
-            raise ConfigError(f"stride={stride}; expected an integer >= 1")
+        from .._validate import positive_int
+
+        stride = positive_int(stride, "stride")
+        if max_frames is not None:
+            max_frames = positive_int(max_frames, "max_frames")
         self.depth_kind, self.mount = depth_kind, mount
         self.tolerance_s, self.sync_s = float(tolerance_s), float(sync_s)
-        self.stride, self.max_frames = int(stride), max_frames
+        self.stride, self.max_frames = stride, max_frames
         self.hfov_deg, self.resample = hfov_deg, resample
         self.camera_frame = camera_frame
         self.geo = GeoFrame.local()

@@ -134,9 +134,11 @@ class NavFolderSource:
         self.camera = load_camera_file(camera) if camera is not None else None
         self.hfov_deg, self.angles, self.depth_kind = hfov_deg, angles, depth_kind
         self.tolerance_s = float(tolerance_s)
-        self.stride, self.max_frames, self.resample = int(stride), max_frames, resample
-        if self.stride < 1:
-            raise ConfigError(f"stride={stride}; expected an integer >= 1")
+        from .._validate import positive_int
+
+        self.stride = positive_int(stride, "stride")
+        self.max_frames = None if max_frames is None else positive_int(max_frames, "max_frames")
+        self.resample = resample
         self.report = ReadReport()
         self.nav_path = check_file(nav_csv, "navigation CSV")
         self._read_csv(columns or {})
