@@ -677,3 +677,25 @@ def test_library_entry_points_name_a_bad_seed_count_or_shape():
     assert ami(a, a + 5) == pytest.approx(1.0) == ami(a.ravel(), (a + 5).ravel())
     with pytest.raises(InputError, match="shape"):
         ami(a, a.reshape(3, 2))
+
+
+def test_family_seeds_must_be_first_and_count(tmp_path, monkeypatch):
+    """``--family-seeds 5`` was a ValueError from tuple unpacking, ``1.5,3`` silently flew
+    seeds 1-3, and ``0,3`` (world seed 0) was refused as not positive."""
+    import reefscout.experiments.labels as labels
+
+    for bad in ("5", "1.5,3", "-1,3", "0,0", "a,b", "1,2,3"):
+        res = runner.invoke(app, ["mission", "reproduce", "labels", "--family-seeds", bad,
+                                  "--out", str(tmp_path / "l")])
+        assert isinstance(res.exception, InputError), (bad, res.output, res.exception)
+        assert "FIRST,COUNT" in str(res.exception) and not (tmp_path / "l").exists()
+    seen = {}
+
+    def fake(out, **kw):
+        seen.update(kw)
+        raise KeyboardInterrupt  # stop before any mission
+
+    monkeypatch.setattr(labels, "run_labels", fake)
+    runner.invoke(app, ["mission", "reproduce", "labels", "--family-seeds", "0,3", "--out",
+                        str(tmp_path / "l")])
+    assert tuple(seen["seeds"]) == (0, 1, 2)

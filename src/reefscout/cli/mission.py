@@ -269,8 +269,16 @@ def mission_reproduce(
         if family_seeds in ("dev", "heldout"):
             ws_list = DEV_SEEDS if family_seeds == "dev" else HELDOUT_SEEDS
         else:
-            first, count = parse_floats(family_seeds, "--family-seeds FIRST,COUNT")
-            ws_list = tuple(range(int(first), int(first) + int(count)))
+            parts = family_seeds.split(",")
+            try:
+                first, count = (int(p) for p in parts) if len(parts) == 2 else (-1, 0)
+            except ValueError:
+                first, count = -1, 0
+            if first < 0 or count < 1:
+                raise InputError(f"--family-seeds {family_seeds!r}; expected 'dev', 'heldout' "
+                                 "or FIRST,COUNT: the first world seed (>= 0) and how many "
+                                 "worlds (>= 1), e.g. 9300,128")
+            ws_list = tuple(range(first, first + count))
         if not 0 <= variation <= 3:
             raise InputError(f"--variation {variation}; expected 0 .. 3")
         conc = (parse_name_values(concentrations, "--concentrations") if concentrations
