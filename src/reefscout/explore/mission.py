@@ -24,6 +24,7 @@ from dataclasses import asdict, dataclass
 import numpy as np
 from scipy import ndimage
 
+from .._validate import generator
 from ..errors import ConfigError, ShapeError
 from .baseline import survey_baseline, survey_from
 from .components import make_extrapolator, make_planner, make_reward_model, make_selector
@@ -116,8 +117,6 @@ class Mission:
     def __init__(self, world, cfg: MissionConfig, rng: np.random.Generator, *,
                  semantic_map=None, supervisor=None, observer=None, selector=None,
                  planner=None, extrapolator=None, reward_model=None) -> None:
-        from .._validate import generator
-
         rng = generator(rng)
         start = random_start(world, rng)
         g_sel = rng.spawn(1)[0]

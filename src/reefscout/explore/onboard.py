@@ -39,6 +39,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .._validate import generator
 from ..errors import ConfigError, InputError, ValueRangeError
 from .mission import Mission, MissionConfig, SharedState
 from .pipeline import FramePipeline
@@ -109,8 +110,6 @@ class Explorer(Mission):
     def __init__(self, grid, cfg: MissionConfig | None = None, *, rng: np.random.Generator,
                  start_xy, semantics=None, observer=None, name: str = "site", selector=None,
                  planner=None, extrapolator=None, reward_model=None) -> None:
-        from .._validate import generator
-
         rng = generator(rng)
         cfg = cfg or MissionConfig()
         if cfg.mission != "search":

@@ -19,6 +19,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from .._threads import torch_threads
+from .._validate import generator
 from ..camera import CameraIntrinsics, Pose
 from ..errors import ConfigError, InputError
 from ..frame import Frame
@@ -93,8 +94,6 @@ class FramePipeline:
         from ..semantics import TopicModel, TopicModelConfig
 
         self.grid = grid
-        from .._validate import generator
-
         self.rng = np.random.default_rng(0) if rng is None else generator(rng)
         self._g_noise, g_topics = self.rng.spawn(2)
         if isinstance(color, dict):

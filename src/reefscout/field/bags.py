@@ -35,6 +35,7 @@ from typing import Any
 
 import numpy as np
 
+from .._validate import positive_int
 from ..camera import CameraIntrinsics, Pose
 from ..errors import ConfigError, CorruptFileError, InputError, MissingFileError
 from ..frame import Frame
@@ -207,8 +208,6 @@ class BagSource:
         self.world_frame = world_frame
         if mount not in ("optical", "down"):
             raise ConfigError(f"mount={mount!r}; expected 'optical' or 'down'")
-        from .._validate import positive_int
-
         stride = positive_int(stride, "stride")
         if max_frames is not None:
             max_frames = positive_int(max_frames, "max_frames")

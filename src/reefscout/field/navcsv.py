@@ -39,6 +39,7 @@ from typing import Any
 import numpy as np
 from scipy.spatial.transform import Rotation
 
+from .._validate import positive_int
 from ..camera import CameraIntrinsics, Pose
 from ..errors import ConfigError, CorruptFileError, InputError, MissingFileError
 from ..frame import Frame
@@ -134,8 +135,6 @@ class NavFolderSource:
         self.camera = load_camera_file(camera) if camera is not None else None
         self.hfov_deg, self.angles, self.depth_kind = hfov_deg, angles, depth_kind
         self.tolerance_s = float(tolerance_s)
-        from .._validate import positive_int
-
         self.stride = positive_int(stride, "stride")
         self.max_frames = None if max_frames is None else positive_int(max_frames, "max_frames")
         self.resample = resample

@@ -34,6 +34,7 @@ from dataclasses import asdict, dataclass, field, replace
 import numpy as np
 from scipy import ndimage
 
+from .._validate import generator
 from ..errors import ConfigError
 from ..explore.components import make_reward_model
 from ..explore.link import AcousticLink
@@ -164,8 +165,6 @@ class Fleet:
     def __init__(self, world, cfg: MissionConfig, fleet: FleetConfig,
                  rng: np.random.Generator, *, semantic_map=None, supervisor=None,
                  observer=None, selector=None, planner=None, reward_model=None) -> None:
-        from .._validate import generator
-
         rng = generator(rng)
         if cfg.mission != "search":
             raise ConfigError(f"mission={cfg.mission!r}: a fleet flies target search only "

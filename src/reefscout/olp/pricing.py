@@ -22,7 +22,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .._validate import positive_float, positive_int
+from .._validate import generator, positive_float, positive_int
 
 __all__ = ["BPMTS", "DynamicPricing", "PricingEBRM", "project_simplex", "run_pricing_trials"]
 
@@ -90,8 +90,6 @@ class _PricingPolicy:
 
     def __init__(self, problem: DynamicPricing, n_trials: int, horizon: int,
                  rng: np.random.Generator):
-        from .._validate import generator, positive_int
-
         n_trials = positive_int(n_trials, "n_trials")
         self.problem = problem
         self.horizon = positive_int(horizon, "horizon")
