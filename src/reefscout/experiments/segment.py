@@ -102,8 +102,8 @@ def segment_image(image: np.ndarray, mask: np.ndarray | None = None, *, seed: in
     settings instead of the defaults (e.g. ``{"colour": "hue", "texture": False}``);
     ``config``: a :class:`~reefscout.semantics.TopicModelConfig` instead of the defaults;
     ``lda=False`` leaves the LDA baseline out (``lda`` and its AMI None): scikit-learn's
-    variational LDA is ~90 % of the time on a photo (~4 s at 160 px wide, the topic model
-    0.2 s)."""
+    variational LDA is ~90 % of the time on a photo (a 480 px real frame: 3.7 s with it,
+    0.3 s without)."""
     from sklearn.cluster import KMeans
     from sklearn.decomposition import LatentDirichletAllocation
 
