@@ -458,6 +458,9 @@ def test_csv_problems_name_the_problem(tmp_path, survey):
                                         for i, r in enumerate(text[1:])]))
     with pytest.raises(ValueRangeError, match="swapped"):
         NavFolderSource(d / "images", d / "swapped.csv", ranges=d / "ranges", hfov_deg=60)
+    for bad in (200, 0, float("nan")):  # refused when opened, not at the first frame
+        with pytest.raises(InputError, match="hfov_deg"):
+            NavFolderSource(d / "images", d / "nav.csv", ranges=d / "ranges", hfov_deg=bad)
     (d / "other.csv").write_text("image,time,x,y,depth\nzz1.png,0,0,0,1\nzz2.png,1,0,0,1\n")
     with pytest.raises(InputError, match="does not match the images"):
         NavFolderSource(d / "images", d / "other.csv", ranges=d / "ranges", hfov_deg=60)

@@ -85,6 +85,15 @@ def generator(value: Any, name: str = "rng") -> np.random.Generator:
     return value
 
 
+def field_of_view(value: Any, name: str = "hfov_deg") -> float:
+    """A pinhole camera's horizontal field of view in degrees, strictly between 0 and 180,
+    else :class:`ConfigError` naming ``name``."""
+    v = positive_float(value, name)
+    if v >= 180:
+        raise ConfigError(f"{name}={v}; expected a pinhole's field of view, 0 to 180 degrees")
+    return v
+
+
 def probability(value: Any, name: str) -> float:
     v = positive_float(value, name, allow_zero=True)
     if v > 1:

@@ -26,7 +26,7 @@ from typing import Any
 
 import numpy as np
 
-from ._validate import as_array, check_finite, positive_float, positive_int
+from ._validate import as_array, check_finite, field_of_view, positive_float, positive_int
 from .errors import ConfigError, ShapeError
 
 __all__ = ["CameraIntrinsics", "Pose"]
@@ -64,9 +64,7 @@ class CameraIntrinsics:
     def from_fov(cls, width: int = 640, height: int = 480, hfov_deg: float = 60.0
                  ) -> CameraIntrinsics:
         """Square pixels, centred principal point, horizontal field of view ``hfov_deg``."""
-        hfov = positive_float(hfov_deg, "hfov_deg")
-        if hfov >= 180:
-            raise ConfigError(f"hfov_deg={hfov}; expected a field of view below 180 degrees")
+        hfov = field_of_view(hfov_deg)
         width = positive_int(width, "width")
         height = positive_int(height, "height")
         f = 0.5 * width / math.tan(math.radians(hfov) / 2)

@@ -33,13 +33,11 @@ def _columns(items: list[str] | None) -> dict[str, str] | None:
 
 def _open(source: Path, r: dict):
     """The reader for ``source`` with the shared reader options ``r`` (:func:`reader_options`)."""
-    from .._validate import positive_float
-    from ..errors import ConfigError
+    from .._validate import field_of_view
     from ..field.sources import is_bag, open_survey
 
-    if r["hfov"] is not None and not 0 < positive_float(r["hfov"], "--hfov") < 180:
-        raise ConfigError(f"--hfov={r['hfov']}; expected a pinhole's field of view, 0 to 180 "
-                          "degrees")
+    if r["hfov"] is not None:
+        field_of_view(r["hfov"], "--hfov")
     bag = is_bag(source)
     return open_survey(
         source, nav=r["nav"], ranges=r["ranges"], camera=r["camera"], hfov_deg=r["hfov"],

@@ -27,8 +27,8 @@ from typing import TYPE_CHECKING, Any
 import cv2
 import numpy as np
 
-from .._validate import class_indices, image_width, positive_float, positive_int
-from ..errors import ConfigError, ShapeError
+from .._validate import class_indices, field_of_view, image_width, positive_float, positive_int
+from ..errors import ShapeError
 
 if TYPE_CHECKING:
     from ..semantics import TopicModelConfig
@@ -118,9 +118,7 @@ def segment_image(image: np.ndarray, mask: np.ndarray | None = None, *, seed: in
     width = image_width(width, "width")
     altitude_m = positive_float(altitude_m, "altitude_m")
     cell_m = positive_float(cell_m, "cell_m")
-    if not 0 < positive_float(hfov_deg, "hfov_deg") < 180:
-        raise ConfigError(f"hfov_deg={hfov_deg}; expected a pinhole's field of view, 0 to 180 "
-                          "degrees")
+    field_of_view(hfov_deg)
     refine_sweeps = positive_int(refine_sweeps, "refine_sweeps", allow_zero=True)
     sweeps = positive_int(sweeps, "sweeps", allow_zero=True)
     if mask is not None:

@@ -35,7 +35,7 @@ from typing import Any
 
 import numpy as np
 
-from .._validate import positive_int
+from .._validate import field_of_view, positive_int
 from ..camera import CameraIntrinsics, Pose
 from ..errors import ConfigError, CorruptFileError, InputError, MissingFileError
 from ..frame import Frame
@@ -214,6 +214,8 @@ class BagSource:
         self.depth_kind, self.mount = depth_kind, mount
         self.tolerance_s, self.sync_s = float(tolerance_s), float(sync_s)
         self.stride, self.max_frames = stride, max_frames
+        if hfov_deg is not None:  # checked now, not at the first frame's intrinsics
+            hfov_deg = field_of_view(hfov_deg)
         self.hfov_deg, self.resample = hfov_deg, resample
         self.camera_frame = camera_frame
         self.geo = GeoFrame.local()

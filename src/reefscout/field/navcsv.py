@@ -39,7 +39,7 @@ from typing import Any
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from .._validate import positive_int
+from .._validate import field_of_view, positive_int
 from ..camera import CameraIntrinsics, Pose
 from ..errors import ConfigError, CorruptFileError, InputError, MissingFileError
 from ..frame import Frame
@@ -133,6 +133,8 @@ class NavFolderSource:
             raise InputError("no camera calibration file and no hfov_deg; expected one of them "
                              "for the intrinsics (--camera FILE or --hfov DEG)")
         self.camera = load_camera_file(camera) if camera is not None else None
+        if hfov_deg is not None:  # checked now, not at the first frame's intrinsics
+            hfov_deg = field_of_view(hfov_deg)
         self.hfov_deg, self.angles, self.depth_kind = hfov_deg, angles, depth_kind
         self.tolerance_s = float(tolerance_s)
         self.stride = positive_int(stride, "stride")
