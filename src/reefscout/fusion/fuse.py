@@ -15,7 +15,7 @@ import numpy as np
 
 from ..errors import ConfigError, ShapeError, ValueRangeError
 from .clear import clear, hungarian_matching, id_matching
-from .similarity import SIMILARITIES, association_graph, smooth_ordinal
+from .similarity import SIMILARITIES, association_graph, check_threshold, smooth_ordinal
 
 __all__ = ["METHODS", "ORDINAL_SIGMA", "FusionResult", "RobotMap", "check_fuse_options", "fuse",
            "shared_bytes"]
@@ -110,15 +110,7 @@ def check_fuse_options(method: str = "clear", similarity: str = "cosine",
     if similarity not in SIMILARITIES:
         raise ConfigError(f"similarity {similarity!r}; expected one of "
                           f"{', '.join(SIMILARITIES)}")
-    if threshold != "auto":
-        given = threshold
-        try:
-            threshold = float(threshold)
-        except (TypeError, ValueError):
-            threshold = float("nan")
-        if not 0 < threshold < 1:  # NaN fails too
-            raise ValueRangeError(f"threshold {given!r}; expected a similarity in (0, 1) or "
-                                  "'auto'")
+    threshold = check_threshold(threshold)
     try:
         sigma = float(ordinal_sigma)
     except (TypeError, ValueError):

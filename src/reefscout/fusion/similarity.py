@@ -10,8 +10,8 @@ from scipy.ndimage import gaussian_filter1d
 
 from ..errors import ConfigError, ShapeError, ValueRangeError
 
-__all__ = ["SIMILARITIES", "association_graph", "auto_threshold", "cosine_similarity",
-           "distance", "similarity", "smooth_ordinal", "topic_overlap"]
+__all__ = ["SIMILARITIES", "association_graph", "auto_threshold", "check_threshold",
+           "cosine_similarity", "distance", "similarity", "smooth_ordinal", "topic_overlap"]
 
 
 def _desc(phi) -> np.ndarray:
@@ -132,6 +132,21 @@ def auto_threshold(scores, *, lo: float = 0.05, hi: float = 0.99) -> float:
     return float(grid[np.argmin(np.abs(d))])
 
 
+def check_threshold(threshold: float | str) -> float | str:
+    """The association threshold sigma as a float in (0, 1), or ``"auto"``; anything else
+    raises :class:`ValueRangeError` naming it."""
+    if threshold == "auto":
+        return threshold
+    try:
+        sig = float(threshold)
+    except (TypeError, ValueError):
+        sig = float("nan")
+    if not 0 < sig < 1:  # NaN fails too
+        raise ValueRangeError(f"threshold {threshold!r}; expected a similarity in (0, 1) or "
+                              "'auto'")
+    return sig
+
+
 def association_graph(descriptors: list, kind: str = "cosine", threshold: float | str = 0.75
                       ) -> tuple[np.ndarray, np.ndarray, float]:
     """The noisy association graph (Eq. 3.3.3) over all robots' topics.
@@ -149,12 +164,7 @@ def association_graph(descriptors: list, kind: str = "cosine", threshold: float 
                          "for every robot")
     if any(not np.isfinite(d).all() for d in descs):
         raise ValueRangeError("descriptors hold NaN or infinite values")
-    if threshold != "auto":
-        try:
-            threshold = float(threshold)
-        except (TypeError, ValueError):
-            raise ValueRangeError(f"threshold {threshold!r}; expected a value in (0, 1) or "
-                                  "'auto'") from None
+    threshold = check_threshold(threshold)
     owner = np.concatenate([np.full(len(d), i) for i, d in enumerate(descs)]) if descs else \
         np.zeros(0, int)
     if not len(owner):
@@ -166,7 +176,5 @@ def association_graph(descriptors: list, kind: str = "cosine", threshold: float 
         iu = np.triu_indices(len(owner), 1)
         sig = auto_threshold(S[iu][between[iu]]) if between[iu].sum() >= 4 else 0.75
     else:
-        sig = float(threshold)
-        if not 0 < sig < 1:
-            raise ValueRangeError(f"threshold {sig}; expected a value in (0, 1) or 'auto'")
+        sig = threshold
     return (S >= sig) & between, owner, sig
