@@ -137,6 +137,6 @@ def class_indices(value: Any, name: str, *, what: str = "a 2-D (H, W) label rast
     if arr.size == 0:
         raise ShapeError(f"{name} has shape {arr.shape}; expected a non-empty raster")
     if not negative and int(arr.min()) < 0:
-        raise ValueRangeError(f"{name}' smallest value is {int(arr.min())}; expected class "
+        raise ValueRangeError(f"{name} has smallest value {int(arr.min())}; expected class "
                               "indices 0, 1, 2, ...")
     return arr

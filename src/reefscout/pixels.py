@@ -112,9 +112,9 @@ def range_warnings(range_m: np.ndarray, valid: np.ndarray, name: str = "range ma
     if not valid.any():
         return [f"{name} has no valid pixel"]
     r = range_m[valid]
-    hi, med = float(r.max()), float(np.median(r))
-    if hi > MAX_PLAUSIBLE_RANGE_M:
-        out.append(f"{name} reaches {hi:.4g} m (median {med:.4g} m), beyond the "
+    hi = float(r.max())
+    if hi > MAX_PLAUSIBLE_RANGE_M:  # the median only for the message (DeepSeeColor.fit's path)
+        out.append(f"{name} reaches {hi:.4g} m (median {float(np.median(r)):.4g} m), beyond the "
                    f"{MAX_PLAUSIBLE_RANGE_M:g} m light travels through water: millimetres "
                    "read as metres? (16-bit PNGs are read as mm; other formats as m)")
     elif hi < 0.05:

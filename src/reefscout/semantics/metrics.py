@@ -5,6 +5,8 @@ from __future__ import annotations
 import numpy as np
 from sklearn.metrics import adjusted_mutual_info_score
 
+from ..errors import ShapeError
+
 __all__ = ["ami"]
 
 
@@ -12,8 +14,6 @@ def ami(truth: np.ndarray, labels: np.ndarray) -> float:
     """Adjusted mutual information of two labellings of the same cells or pixels (integer
     arrays of one shape: 1-D of equal length, or two (H, W) maps), Eq. (3.4.3), with the
     "max" normalisation: 1 for identical partitions, about 0 for independent ones."""
-    from ..errors import ShapeError
-
     if np.shape(truth) != np.shape(labels):
         raise ShapeError(f"truth has shape {np.shape(truth)} and labels {np.shape(labels)}; "
                          "expected two labellings of the same cells")
