@@ -646,6 +646,19 @@ def test_demo_refuses_an_unknown_world_before_its_progress_bar(tmp_path):
     assert not (tmp_path / "d").exists()
 
 
+def test_demo_world_photo_without_the_mosaic_is_refused_before_its_progress_bar(tmp_path,
+                                                                               monkeypatch):
+    """Found by running the installed wheel outside the checkout: the missing ../shared/data
+    was reported after the bar had been drawn at 0/1500."""
+    from reefscout.errors import MissingFileError
+
+    monkeypatch.setenv("REEFSCOUT_DATA", str(tmp_path / "no-such-folder"))
+    res = runner.invoke(app, ["demo", "--world", "photo", "-o", str(tmp_path / "d")])
+    assert isinstance(res.exception, MissingFileError)
+    assert "REEFSCOUT_DATA" in str(res.exception) and "mission time" not in res.output
+    assert not (tmp_path / "d").exists()
+
+
 def test_library_entry_points_name_a_bad_seed_count_or_shape():
     """Found by calling the public functions with what a user might pass: an int seed where a
     Generator belongs (``'int' object has no attribute 'integers'`` deep in the start-cell

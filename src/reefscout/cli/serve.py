@@ -29,7 +29,7 @@ def demo(
     Example: reefscout demo --out demo-output
     """
     from .._validate import positive_float
-    from ..experiments.demo import run_demo
+    from ..experiments.demo import photo_data_dir, run_demo
 
     # refused before the bar starts (a NaN duration was its total, and crashed it)
     duration_s = positive_float(duration_s, "--duration-s")
@@ -40,6 +40,8 @@ def demo(
     if world != "photo" and world not in PRESETS:
         raise ConfigError(f"--world {world!r}; expected 'photo' or a preset: "
                           f"{', '.join(sorted(PRESETS))}")
+    if world == "photo":
+        photo_data_dir()  # its data, before the bar
     with progress_bar() as prog:
         task = prog.add_task("mission time (s)", total=duration_s)
         summary = run_demo(out, seed=seed, world=world, duration_s=duration_s,

@@ -38,21 +38,29 @@ class _Progress:
         return self.pipe.current()
 
 
-def demo_world(name: str):
-    """A preset (seed 2023), or ``"photo"``: the TagLab 2014 plot's orthomosaic and labels in
-    ../shared/data as a 30 m photo-textured site (:mod:`reefscout.world.mosaic`)."""
-    if name != "photo":
-        return generate_world(name, 2023)
+def photo_data_dir() -> Path:
+    """The folder ``--world photo`` reads the TagLab mosaic from (``../shared/data`` or
+    ``$REEFSCOUT_DATA``); ``MissingFileError`` naming both where there is none, so that the
+    command can refuse before any work."""
     from ..data import shared_data_dir
     from ..errors import MissingFileError
-    from ..world.mosaic import taglab_2014_photo_world
 
     d = shared_data_dir()
     if d is None:
         raise MissingFileError("--world photo needs the TagLab mosaic in ../shared/data (or "
                                "$REEFSCOUT_DATA); make your own with `reefscout world "
                                "from-mosaic`")
-    return taglab_2014_photo_world(d)
+    return d
+
+
+def demo_world(name: str):
+    """A preset (seed 2023), or ``"photo"``: the TagLab 2014 plot's orthomosaic and labels in
+    ../shared/data as a 30 m photo-textured site (:mod:`reefscout.world.mosaic`)."""
+    if name != "photo":
+        return generate_world(name, 2023)
+    from ..world.mosaic import taglab_2014_photo_world
+
+    return taglab_2014_photo_world(photo_data_dir())
 
 
 def run_demo(out: Path, *, seed: int = 0, world: str = "booby", duration_s: float = 1500.0,
