@@ -356,3 +356,16 @@ def test_results_are_stamped_with_the_code_that_started_them(tmp_path, monkeypat
     meta = json.loads((tmp_path / "e" / "meta.json").read_text())
     assert (meta["git_revision"], meta["source_sha256"]) == ("a" * 40, "b" * 64)
     assert meta["status"] == "complete" and "finished_utc" in meta
+
+
+def test_mission_report_names_the_classes_it_flew_on():
+    """The report's legends and reward bars say what a class is: the world's habitat names
+    where the mission flew on them, ``topic i`` on a learned map (they were bare indices)."""
+    from reefscout.experiments.mission_report import _class_names
+    from reefscout.world import generate_world
+
+    w = generate_world("small", 1)
+    k = len(w.class_names)
+    assert _class_names(w, None, k) == list(w.class_names)
+    learned = np.zeros((*w.grid.shape, k + 2))
+    assert _class_names(w, learned, k + 2) == [f"topic {i}" for i in range(k + 2)]

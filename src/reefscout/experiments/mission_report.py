@@ -31,6 +31,14 @@ def _final_maps(world, res, semantic_map):
     return Z, Zt, R
 
 
+def _class_names(world, semantic_map, k: int) -> list[str]:
+    """What the mission's classes are called: the world's habitats where it flew on them,
+    ``topic i`` where it flew on a learned map."""
+    if semantic_map is None and len(world.class_names) == k:
+        return list(world.class_names)
+    return [f"topic {i}" for i in range(k)]
+
+
 def write_mission_report(out: Path, world, cfg, res, base, *, seed: int,
                          semantic_map: np.ndarray | None = None, title: str = "Mission",
                          extra_md: str = "", inputs: dict | None = None) -> Path:
@@ -55,7 +63,12 @@ def write_mission_report(out: Path, world, cfg, res, base, *, seed: int,
     ax.legend(handles=[*handles, *ax.get_legend_handles_labels()[0]], fontsize=7,
               loc="upper right", framealpha=0.8)
     ax.set_title("ground truth: habitats and targets")
-    axes[0, 1].imshow(Zt.argmax(-1), cmap="tab10", vmin=0, vmax=9, **ext)
+    names = _class_names(world, semantic_map, Zt.shape[-1])
+    shown = Zt.argmax(-1)
+    axes[0, 1].imshow(shown, cmap="tab10", vmin=0, vmax=9, **ext)
+    axes[0, 1].legend(handles=[Patch(color=cmap(i % 10), label=names[i])
+                               for i in np.unique(shown)], fontsize=7, loc="upper right",
+                      framealpha=0.8)
     axes[0, 1].set_title("robot's semantic map (observed + KNN extrapolation)")
     for a in axes[0]:
         a.set(xlabel="x (m)", ylabel="y (m)")
@@ -79,7 +92,7 @@ def write_mission_report(out: Path, world, cfg, res, base, *, seed: int,
             if m.any():
                 ax.scatter(q[m, 1], q[m, 0], s=30, c=c, edgecolors="k", zorder=3, label=name)
     ax.set_title("trajectories and queries")
-    ax.legend(fontsize=7, loc="upper right")
+    ax.legend(fontsize=7, loc="best", framealpha=0.8)  # not over a corner's queries
     ax = axes[1, 1]
     for r, name, c in ((res, "adaptive", "C3"), (base, "survey", "0.5")):
         ax.step(np.r_[0, r.found_t], np.arange(len(r.found_t) + 1), where="post", color=c,
@@ -87,6 +100,7 @@ def write_mission_report(out: Path, world, cfg, res, base, *, seed: int,
     for qq in res.queries:
         if qq["label"] is not None:
             ax.axvline(qq["arrival_s"], color="gold", lw=0.5, alpha=0.6)
+    ax.set_xlim(0, cfg.duration_s)
     ax.set_xlabel("time (s)")
     ax.set_ylabel("targets found")
     ax.set_title("targets found over time (gold: labels arrive)")
@@ -95,13 +109,12 @@ def write_mission_report(out: Path, world, cfg, res, base, *, seed: int,
     lo, hi = res.model.interval()
     k = np.arange(res.model.k)
     ax.bar(k, res.model.mean, yerr=[res.model.mean - lo, hi - res.model.mean], capsize=3)
-    ax.set_xticks(k, [str(i) for i in k])
-    ax.set_xlabel("semantic class")
+    ax.set_xticks(k, [names[i] if i < len(names) else str(i) for i in k],
+                  rotation=30 if res.model.k > 4 else 0, ha="right" if res.model.k > 4 else
+                  "center", fontsize=8)
+    ax.set_xlabel("semantic class" if semantic_map is None else "topic of the robot's map")
     ax.set_ylabel("target concentration rho_k (95 % interval)")
     ax.set_title("learned reward model (Eqs. 6.4.4-6.4.6)")
-    for a in axes.flat[:4]:
-        a.set_xticks([])
-        a.set_yticks([])
     gain = 100 * (res.found - base.found) / max(base.found, 1)
     fig.suptitle(f"{title}: {res.found} targets vs {base.found} for the survey ({gain:+.1f} %), "
                  f"{len(res.queries)} queries at {cfg.bandwidth_bps / 1000:g} kbit/s")
