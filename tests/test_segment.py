@@ -120,6 +120,39 @@ def test_map_segment_command_pairs_masks_by_name(tmp_path, rng):
     assert isinstance(res.exception, InputError) and "c_label.png" in str(res.exception)
 
 
+def test_map_segment_takes_photos_and_masks_from_one_folder(tmp_path, rng):
+    """Photos and their masks side by side (``map segment ph/ --labels ph/``, or a photo
+    given with its own folder as --labels): each file is a photo or a mask by the label word
+    in its name.  Before, the photo matched itself as a mask ("plot.png and plot_label.png
+    both match the name 'plot'")."""
+    from reefscout.io.pairing import split_masks
+
+    img, mask = _two_colour_photo(rng)
+    ph = tmp_path / "ph"
+    ph.mkdir()
+    cv2.imwrite(str(ph / "a.png"), (img[..., ::-1] * 255).astype(np.uint8))
+    cv2.imwrite(str(ph / "a_label.png"), mask.astype(np.uint8))
+    cv2.imwrite(str(ph / "mask_b.png"), mask.astype(np.uint8))
+    files = sorted(ph.iterdir())
+    assert split_masks(files, files) == ([ph / "a.png"], [ph / "a_label.png", ph / "mask_b.png"])
+    # a file given in one list only stays there, whatever its name
+    assert split_masks([ph / "a_label.png"], [ph / "a.png"]) == ([ph / "a_label.png"],
+                                                                 [ph / "a.png"])
+    (ph / "mask_b.png").unlink()  # a mask without its photo is refused (the test above)
+    runner = CliRunner()
+    for photos in ([str(ph / "a.png")], [str(ph)]):
+        out = tmp_path / f"out{len(photos[0])}"
+        res = runner.invoke(app, ["map", "segment", *photos, "--labels", str(ph), "--width",
+                                  "120", "--cell-m", "0.24", "--no-lda", "-o", str(out)])
+        assert res.exit_code == 0, res.output
+        table = (out / "table.md").read_text()
+        assert "Mean AMI over 1 labelled" in table and "a_label.png" not in table
+        assert "| - |" in table  # LDA not run: a dash, not "None"
+    res = runner.invoke(app, ["map", "segment", str(ph / "a_label.png"), "--labels", str(ph),
+                              "-o", str(tmp_path / "o3")])
+    assert isinstance(res.exception, InputError) and "label mask" in str(res.exception)
+
+
 def test_scene_masks_paint_their_polygons_in_order_over_the_fill():
     """The hand annotation's masks: the frame's size, the fill where no polygon is, each
     polygon's class inside it (later polygons over earlier), and the two splits disjoint

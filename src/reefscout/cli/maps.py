@@ -128,7 +128,7 @@ def map_segment(
     from .._validate import image_width, positive_float
     from ..experiments.output import ExperimentOutput
     from ..io.images import image_files
-    from ..io.pairing import pair_by_name
+    from ..io.pairing import pair_by_name, split_masks
     from ..semantics.vocabulary import load_vocabulary
 
     image_width(width, "--width")
@@ -137,7 +137,11 @@ def map_segment(
     images = image_files(images, "photos")
     masks: dict = {}
     if labels:
-        files = image_files(labels, "label masks")
+        # photos and masks may share a folder: plot.png and plot_label.png
+        images, files = split_masks(images, image_files(labels, "label masks"))
+        if not images:
+            raise InputError("every file given as a photo is a label mask (a label word, "
+                             "e.g. _label or mask_, in its name); give the photos too")
         masks = dict(pair_by_name(images, files, what="label mask", every_image=False))
         for photo, mask in masks.items():  # a mask of another photo's shape: refused before
             _check_mask_size(photo, mask)  # any photo is segmented

@@ -31,8 +31,8 @@ def markdown_table(rows: Sequence[dict[str, Any]], columns: Sequence[str] | None
         return "(no rows)\n"
     cols = list(columns or rows[0].keys())
 
-    def fmt(v: Any) -> str:
-        return format(v, floatfmt) if isinstance(v, float) else str(v)
+    def fmt(v: Any) -> str:  # None: not measured (e.g. map segment --no-lda's LDA)
+        return "-" if v is None else format(v, floatfmt) if isinstance(v, float) else str(v)
 
     lines = ["| " + " | ".join(cols) + " |", "|" + "---|" * len(cols)]
     lines += ["| " + " | ".join(fmt(r.get(c, "")) for c in cols) + " |" for r in rows]

@@ -4,10 +4,11 @@
 from __future__ import annotations
 
 import re
+from pathlib import Path
 
 from ..errors import InputError
 
-__all__ = ["pair_by_name", "pair_key"]
+__all__ = ["pair_by_name", "pair_key", "split_masks"]
 
 
 _SIDE_WORDS = ("range", "depth", "dist", "distance", "image", "img", "rgb", "color", "colour",
@@ -22,6 +23,25 @@ def pair_key(stem: str) -> str:
         for w in _SIDE_WORDS:
             s = re.sub(rf"^{w}[_\-. ]+|[_\-. ]+{w}$", "", s)
     return s
+
+
+_MASK_WORDS = ("label", "labels", "mask", "masks", "gt")
+
+
+def split_masks(images: list, masks: list) -> tuple[list, list]:
+    """Photos and label masks listed from the same files (``map segment ph/ --labels ph/``,
+    or a photo given again among its masks): a file in both lists is a mask where its stem
+    has a label word at either end (``plot_label.png``, ``mask_plot.png``), else a photo.
+    Files in one list only stay where they are.  Returns ``(photos, masks)`` in order."""
+    both = {Path(p).resolve() for p in images} & {Path(p).resolve() for p in masks}
+
+    def is_mask(p) -> bool:
+        s = Path(p).stem.lower()
+        return any(re.match(rf"^{w}[_\-. ]+|.*[_\-. ]+{w}$", s) for w in _MASK_WORDS)
+
+    photos = [p for p in images if Path(p).resolve() not in both or not is_mask(p)]
+    kept = [p for p in masks if Path(p).resolve() not in both or is_mask(p)]
+    return photos, kept
 
 
 def _example(what: str) -> str:
