@@ -76,6 +76,59 @@ def test_from_mosaic_refuses_mismatched_extents_and_unknown_classes(tmp_path):
     assert isinstance(res.exception, InputError) and "--pixel-m" in str(res.exception)
 
 
+def _geotiff(path, arr, x0, y0, px, crs="EPSG:32617"):
+    """``arr`` (H, W) or (H, W, 3) as a GeoTIFF whose top-left corner is (x0, y0) m."""
+    import rasterio
+    from rasterio.transform import from_origin
+
+    bands = arr[None] if arr.ndim == 2 else np.moveaxis(arr, -1, 0)
+    with rasterio.open(path, "w", driver="GTiff", height=arr.shape[0], width=arr.shape[1],
+                       count=len(bands), dtype=arr.dtype, crs=crs,
+                       transform=from_origin(x0, y0, px, px)) as dst:
+        dst.write(bands)
+
+
+def test_labels_of_a_larger_extent_are_cut_to_the_mosaic(tmp_path):
+    """Labels that cover more than the mosaic (a whole plot's map beside a crop of its
+    orthomosaic, as in ../shared/data): two GeoTIFFs in one CRS are aligned by their
+    transforms, other files by --labels-window; the world's habitats are the labels under the
+    mosaic, pixel for pixel.  Labels that do not cover it, another CRS and bad windows are
+    refused.  (Before, labels of the same aspect ratio were stretched over the mosaic.)"""
+    from reefscout.errors import InputError
+
+    rgb, lab = _mosaic(tmp_path)  # 600 x 400 px at 2 cm, class 1 the east half
+    big = np.full((800, 1000), 2, np.uint8)  # class 2 around the mosaic's place
+    big[100:500, 150:750] = lab  # the mosaic shows x 150-750, y 100-500 of the big map
+    cv2.imwrite(str(tmp_path / "big.png"), big)
+    _geotiff(tmp_path / "m.tif", rgb, 500_000.0, 4_000_000.0, 0.02)
+    _geotiff(tmp_path / "big.tif", big, 500_000.0 - 150 * 0.02, 4_000_000.0 + 100 * 0.02, 0.02)
+    runner = CliRunner()
+    for args in ([str(tmp_path / "m.tif"), str(tmp_path / "big.tif")],
+                 [str(tmp_path / "m.png"), str(tmp_path / "big.png"), "--pixel-m", "0.02",
+                  "--labels-window", "150,100,750,500"]):
+        out = tmp_path / f"w{len(args)}"
+        res = runner.invoke(app, ["world", "from-mosaic", *args, "--target-class", "1", "-o",
+                                  str(out)])
+        assert res.exit_code == 0, res.output
+        w = load_world(out)
+        assert w.albedo_m == 0.02 and w.grid.shape == (16, 24)
+        assert w.targets[:, 12:].all() and not w.targets[:, :12].any()
+        assert w.fractions.shape[-1] == 2  # class 2, the map around the mosaic, is not in it
+    _geotiff(tmp_path / "utm18.tif", big, 500_000.0, 4_000_000.0, 0.02, crs="EPSG:32618")
+    _geotiff(tmp_path / "off.tif", big, 500_010.0, 4_000_000.0, 0.02)  # 10 m east: no cover
+    for labels, extra, match in (("utm18.tif", [], "one CRS"),
+                                 ("off.tif", [], "do not cover the mosaic"),
+                                 ("big.png", ["--labels-window", "150,100,1750,500"],
+                                  "do not cover the mosaic"),
+                                 ("big.png", ["--labels-window", "750,100,150,500"], "X0 < X1"),
+                                 ("big.png", ["--labels-window", "1,2,3"], "X0,Y0,X1,Y1")):
+        res = runner.invoke(app, ["world", "from-mosaic", str(tmp_path / "m.tif"),
+                                  str(tmp_path / labels), *extra, "--target-class", "1", "-o",
+                                  str(tmp_path / "bad")])
+        assert isinstance(res.exception, InputError), (labels, extra, res.output)
+        assert match in str(res.exception) and not (tmp_path / "bad").exists()
+
+
 def test_the_taglab_photo_world_of_the_shared_data(shared_data):
     from reefscout.experiments.demo import demo_world
 

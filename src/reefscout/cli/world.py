@@ -92,9 +92,14 @@ def world_from_labels_cmd(
 def world_from_mosaic_cmd(
     mosaic: Path = typer.Argument(..., help="The orthomosaic (PNG/JPEG/TIFF, or a GeoTIFF "
                                   "whose transform gives the pixel size)."),
-    labels: Path = typer.Argument(..., help="Its label raster, the same extent (grey class "
-                                  "indices, colour-coded, or a GeoTIFF)."),
+    labels: Path = typer.Argument(..., help="Its label raster (grey class indices, "
+                                  "colour-coded, or a GeoTIFF): the mosaic's extent, or a "
+                                  "larger one with --labels-window or georeferencing."),
     out: Path = typer.Option(..., "--out", "-o"),
+    labels_window: str | None = typer.Option(
+        None, help="X0,Y0,X1,Y1: the label raster's pixels the mosaic shows (a crop of a "
+        "larger map; e.g. 64,32,2064,2032 for the TagLab 2014 crop in ../shared/data).  Two "
+        "GeoTIFFs in one CRS are aligned by their transforms without it."),
     pixel_m: float | None = typer.Option(None, help="Metres per mosaic pixel in the world "
                                          "(rescales; default: the GeoTIFF's)."),
     target_class: str = typer.Option(..., help="The label class that is the target (name, "
@@ -109,8 +114,8 @@ def world_from_mosaic_cmd(
     """A photo-textured world: the sea floor's colour is a real orthomosaic (the water model on
     top), its habitats and targets the human labels, so that missions see real reef texture.
 
-    Example: reefscout world from-mosaic 2014_RGB_cropped_2.png 2014_crop_label.png
-    --pixel-m 0.03 --target-class 1 -o worlds/plot2014
+    Example: reefscout world from-mosaic 2014_RGB_cropped_2.png 2014_label.png
+    --labels-window 64,32,2064,2032 --pixel-m 0.03 --target-class 1 -o worlds/plot2014
     """
     from ..io import load_image, load_label_raster, taglab_class_names, write_json
     from ..runinfo import run_metadata
@@ -118,12 +123,17 @@ def world_from_mosaic_cmd(
     from ..world.mosaic import world_from_mosaic
     from ..world.preview import save_previews
 
-    rgb, geo_px = _read_mosaic(mosaic, load_image)
-    raster = _read_labels(labels, load_label_raster)
+    window = _parse_window(labels_window)
+    rgb, mgeo = _read_mosaic(mosaic, load_image)
+    raster, lgeo = _read_labels(labels, load_label_raster)
+    if window is None and mgeo is not None and lgeo is not None:
+        window = _geo_window(mosaic, mgeo, rgb.shape[:2], labels, lgeo, raster.labels.shape)
+    if window is not None:
+        raster = _crop_labels(raster, window, labels)
     if pixel_m is None:
-        if geo_px is None:
+        if mgeo is None:
             raise InputError(f"{mosaic} carries no pixel size; give --pixel-m")
-        pixel_m = geo_px
+        pixel_m = abs(float(mgeo[0].a))
     k = raster.n_classes
     names = (taglab_class_names(project, raster) if project is not None
              else [f"class{i}" for i in range(k)])
@@ -144,9 +154,53 @@ def world_from_mosaic_cmd(
     _print_world(world, out, save_previews(world, out / "previews"))
 
 
+def _parse_window(text: str | None) -> tuple[int, int, int, int] | None:
+    """``--labels-window X0,Y0,X1,Y1`` as four ints with ``X0 < X1``, ``Y0 < Y1``, ``>= 0``."""
+    if text is None:
+        return None
+    try:
+        x0, y0, x1, y1 = (int(v) for v in text.split(","))
+    except ValueError:
+        raise InputError(f"--labels-window {text!r}; expected X0,Y0,X1,Y1 in pixels of the "
+                         "label raster, e.g. 64,32,2064,2032") from None
+    if min(x0, y0) < 0 or x1 <= x0 or y1 <= y0:
+        raise InputError(f"--labels-window {text!r}; expected 0 <= X0 < X1 and 0 <= Y0 < Y1")
+    return x0, y0, x1, y1
+
+
+def _geo_window(mosaic: Path, mgeo, mshape, labels: Path, lgeo, lshape):
+    """The label raster's pixel window ``(X0, Y0, X1, Y1)`` under the mosaic's bounds, for two
+    GeoTIFFs; refuses other CRSs, or labels that do not cover the mosaic."""
+    from rasterio.transform import array_bounds
+    from rasterio.windows import from_bounds
+
+    (mt, mcrs), (lt, lcrs) = mgeo, lgeo
+    if mcrs != lcrs:
+        raise InputError(f"{mosaic.name} is in {mcrs} and {labels.name} in {lcrs}; expected "
+                         "one CRS (reproject one, e.g. with gdalwarp)")
+    win = from_bounds(*array_bounds(*mshape, mt), transform=lt)
+    x0, y0 = round(win.col_off), round(win.row_off)
+    x1, y1 = round(win.col_off + win.width), round(win.row_off + win.height)
+    if x0 == 0 and y0 == 0 and (y1, x1) == tuple(lshape):
+        return None  # the same extent
+    return x0, y0, x1, y1
+
+
+def _crop_labels(raster, window, labels: Path):
+    """``raster`` cut to ``window`` (its pixels), refused where the window leaves it."""
+    import dataclasses
+
+    x0, y0, x1, y1 = window
+    h, w = raster.labels.shape
+    if x0 < 0 or y0 < 0 or x1 > w or y1 > h:
+        raise InputError(f"the mosaic covers pixels x {x0}-{x1}, y {y0}-{y1} of {labels.name}, "
+                         f"which is {w} x {h}: the labels do not cover the mosaic")
+    return dataclasses.replace(raster, labels=raster.labels[y0:y1, x0:x1])
+
+
 def _read_mosaic(path: Path, load_image):
-    """``(rgb float (H, W, 3), pixel size in m or None)``: a GeoTIFF through rasterio (its
-    transform gives the size), anything else as an image."""
+    """``(rgb float (H, W, 3), (transform, crs) or None)``: a GeoTIFF through rasterio (its
+    transform gives the pixel size and place), anything else as an image."""
     if path.suffix.lower() in (".tif", ".tiff"):
         import rasterio
 
@@ -156,7 +210,7 @@ def _read_mosaic(path: Path, load_image):
                     arr = np.moveaxis(src.read([1, 2, 3]), 0, -1)
                     scale = 255.0 if arr.dtype == np.uint8 else float(np.iinfo(arr.dtype).max) \
                         if arr.dtype.kind == "u" else 1.0
-                    return (arr / scale).astype(np.float32), abs(float(src.transform.a))
+                    return (arr / scale).astype(np.float32), (src.transform, src.crs)
         except rasterio.errors.RasterioIOError:
             pass
     return load_image(path), None
@@ -171,10 +225,11 @@ def _read_labels(path: Path, load_label_raster):
         try:
             with rasterio.open(path) as src:
                 if src.crs is not None:
-                    return LabelRaster(src.read(1).astype(np.int32), None)
+                    return (LabelRaster(src.read(1).astype(np.int32), None),
+                            (src.transform, src.crs))
         except rasterio.errors.RasterioIOError:
             pass
-    return load_label_raster(path)
+    return load_label_raster(path), None
 
 
 @world_app.command("from-map")
@@ -269,11 +324,13 @@ def _concentrations(text: str, names: list[str]) -> list[float]:
 
 def _print_world(world, out: Path, files: list[Path]) -> None:
     t = Table(title=f"world {world.config.name} -> {out}")
-    for c in ("class", "area", "target concentration"):
+    tc = world.meta.get("target_class")  # a mosaic's: the targets are a class, not drawn
+    for c in ("class", "area", "target concentration" if tc is None else "targets"):
         t.add_column(c)
     frac = world.fractions.reshape(-1, world.n_classes).mean(axis=0)
     for i, c in enumerate(world.config.classes):
-        t.add_row(c.name, f"{frac[i]:.1%}", f"{c.target_concentration:g}")
+        t.add_row(c.name, f"{frac[i]:.1%}", f"{c.target_concentration:g}" if tc is None
+                  else "the target class" if i == tc else "")
     Console().print(t)
     console.print(f"{world.grid.rows} x {world.grid.cols} cells of {world.grid.cell_m} m, "
                   f"{int(world.targets.sum())} targets; previews: "
