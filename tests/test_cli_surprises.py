@@ -712,3 +712,20 @@ def test_family_seeds_must_be_first_and_count(tmp_path, monkeypatch):
     runner.invoke(app, ["mission", "reproduce", "labels", "--family-seeds", "0,3", "--out",
                         str(tmp_path / "l")])
     assert tuple(seen["seeds"]) == (0, 1, 2)
+
+
+def test_survey_on_a_reefscout_frame_folder_names_the_command_that_maps_it(tmp_path):
+    """Found trying `survey info` on `world render`'s output, as a newcomer would: the
+    reader asked for a camera calibration the folder already holds."""
+    res = runner.invoke(app, ["world", "generate", "--preset", "small", "--seed", "1", "--out",
+                              str(tmp_path / "w")])
+    assert res.exit_code == 0, res.output
+    res = runner.invoke(app, ["world", "render", str(tmp_path / "w"), "--frames", "2",
+                              "--width", "64", "--height", "48", "-o", str(tmp_path / "f")])
+    assert res.exit_code == 0, res.output
+    for cmd in (["survey", "info", str(tmp_path / "f")],
+                ["survey", "map", str(tmp_path / "f"), "-o", str(tmp_path / "m")]):
+        res = runner.invoke(app, cmd)
+        assert isinstance(res.exception, InputError), res.output
+        assert "map build --frames" in str(res.exception)
+    assert not (tmp_path / "m").exists()

@@ -26,6 +26,16 @@ def is_bag(path: str | Path) -> bool:
         or bool(split_bag_files(p))
 
 
+def _is_frame_folder(p: Path) -> bool:
+    """A folder :class:`reefscout.io.frames.FrameWriter` wrote (its ``folder.json`` says so)."""
+    import json
+
+    try:
+        return json.loads((p / "folder.json").read_text()).get("kind") == "frames"
+    except (OSError, ValueError, AttributeError):
+        return False
+
+
 def open_survey(source: str | Path, *, nav: str | Path | None = None, **options: Any):
     """A :class:`~reefscout.field.bags.BagSource` or
     :class:`~reefscout.field.navcsv.NavFolderSource` for ``source``; ``options`` are passed
@@ -45,6 +55,10 @@ def open_survey(source: str | Path, *, nav: str | Path | None = None, **options:
         raise InputError(f"{p} is neither a ROS bag (a .bag file, a folder of the .bag files of "
                          "one split recording, or a folder with metadata.yaml) nor an image "
                          "folder")
+    if _is_frame_folder(p):
+        raise InputError(f"{p} is a reefscout frame folder (posed, calibrated frames from "
+                         f"`world render`): map it with `reefscout map build --frames {p}`; "
+                         "`survey` reads ROS bags and image folders with a navigation CSV")
     if nav is None:
         csvs = sorted(p.glob("*.csv")) + sorted(p.parent.glob("*.csv"))
         if len(csvs) != 1:
