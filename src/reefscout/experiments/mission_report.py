@@ -109,9 +109,11 @@ def write_mission_report(out: Path, world, cfg, res, base, *, seed: int,
     lo, hi = res.model.interval()
     k = np.arange(res.model.k)
     ax.bar(k, res.model.mean, yerr=[res.model.mean - lo, hi - res.model.mean], capsize=3)
-    ax.set_xticks(k, [names[i] if i < len(names) else str(i) for i in k],
-                  rotation=30 if res.model.k > 4 else 0, ha="right" if res.model.k > 4 else
-                  "center", fontsize=8)
+    many = res.model.k > 8  # numbers only, at most 16 of them: names would overlap
+    kt = k[::-(-res.model.k // 16)] if many else k
+    ax.set_xticks(kt, [str(i) if many or i >= len(names) else names[i] for i in kt],
+                  rotation=30 if 4 < res.model.k <= 8 else 0,
+                  ha="right" if 4 < res.model.k <= 8 else "center", fontsize=8)
     ax.set_xlabel("semantic class" if semantic_map is None else "topic of the robot's map")
     ax.set_ylabel("target concentration rho_k (95 % interval)")
     ax.set_title("learned reward model (Eqs. 6.4.4-6.4.6)")
