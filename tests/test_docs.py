@@ -25,6 +25,16 @@ def test_the_code_on_the_page_runs(page, capsys):
     assert "targets" in out
 
 
+@pytest.mark.slow  # ~40 s: 2000 trials of a 10-arm bandit, as the page shows
+def test_the_olp_guide_runs_as_pasted():
+    """Every block of the online-learning guide, pasted in order into a fresh interpreter (they
+    used ``np`` without importing it)."""
+    ns: dict = {"__name__": "__docs__"}
+    for i, code in enumerate(_blocks(DOCS / "guide" / "olp.md")):
+        exec(compile(code, f"olp.md[block {i}]", "exec"), ns)
+    assert np.isfinite(ns["res"][0].mean) and ns["table"].regret > 0
+
+
 def test_the_extending_examples_are_short_and_leave_explore_alone():
     """The issue's promise: a query selector in under 50 lines, by following the page."""
     selector = next(b for b in _blocks(DOCS / "extending.md") if "class MostUncertain" in b)
