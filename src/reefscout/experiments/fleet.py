@@ -242,7 +242,10 @@ def write_fleet_report(out: Path, world, cfg: MissionConfig, fcfg: FleetConfig, 
             ax.plot(*grid.cell_to_world(np.asarray(q["cell"])), "x",
                     color=colours(q["robot"] % 10), ms=6)
         ax.set(title=f"{title}: {run.found} targets (grey)", xlabel="x (m)", ylabel="y (m)")
-        ax.legend(fontsize=7, loc="upper right")
+        ax.plot([], [], "o", color="0.3", ms=5, label="start")  # what the markers are
+        if run.queries:
+            ax.plot([], [], "x", color="0.3", ms=6, label="query sent")
+        ax.legend(fontsize=7, loc="upper right", framealpha=0.8)
     for run, label in ((res, f"fleet ({fcfg.sharing})"), (base, "survey")):
         t = np.asarray(run.found_t, float)
         axes[2].step(np.concatenate([[0.0], t, [cfg.duration_s]]),
