@@ -110,7 +110,8 @@ def test_a_fleet_of_learned_robots_updates_one_belief_per_class(world):
     belief: per global topic, the model's alpha + beta grew by exactly the answers given on
     cells of that topic, and every answered cell's topic is its class's."""
     cfg = MissionConfig(duration_s=500.0, bandwidth_bps=13_200.0, selector="ebrm",
-                        reward="beta")  # the thesis' per-class update, checked below
+                        reward="beta", image_features=False)  # the thesis' per-class update
+    # of one-hot cells, checked below (image features would mix a footprint's topics)
     fused = FusedSemantics([Learned(world, p, i) for i, p in enumerate(_perms())], every=5)
     f = Fleet(world, cfg, FleetConfig(3, "all"), np.random.default_rng(2), semantic_map=fused)
     while f.step():

@@ -33,11 +33,12 @@ from .link import AcousticLink
 from .planner import connect
 from .protocols import RewardModel
 from .query import QueryContext
-from .sources import StaticSemantics, semantic_source
+from .sources import StaticSemantics, observed_footprint_mean, semantic_source
 from .survey import SURVEYS, random_start, survey_path, survey_spec
 from .truth import (
     GroundTruthSupervisor,
     as_supervisor,
+    footprint_cells,
     image_answer_rule,
     image_scale_targets,
     mission_targets,
@@ -168,6 +169,11 @@ class Mission:
             self.model.answer_rule = image_answer_rule(world, cfg)
         #: the source's map never changes (``static``; a source without it is learned)
         self.static_source = bool(getattr(source, "static", False))
+        #: a learned map's features are its footprint means, as a fixed map's are
+        #: (:func:`~.sources.semantic_source`); None: the cell's own row
+        self._footprint = (footprint_cells(cfg.image_targets, self.cell_m)
+                           if cfg.image_features and cfg.image_targets is not None
+                           and not self.static_source else None)
         self._relabels = cfg.relabel and not self.static_source
         self.selector = make_selector(cfg) if selector is None else selector
         self.link = shared.link
@@ -214,12 +220,19 @@ class Mission:
         self.source.visit(cell, t_now)
         if not self.visited[cell]:
             self.visited[cell] = True
-            self.Z_obs[cell] = self.source.current()[cell]
+            self.Z_obs[cell] = self._features()[cell]
             n = len(self.obs_cells)
             self._cell_rc[n], self._avail[n] = cell, True
             self.obs_cells.append(cell)
             self.shared.n_seen += 1
             self._score_seen(cell, t_now)
+
+    def _features(self) -> np.ndarray:
+        """``(R, C, k)``: what the robot observes of each cell from its source now: the
+        learned map's footprint means under ``cfg.image_features`` (what the supervisor's
+        answer is about), else the map itself."""
+        Z = self.source.current()
+        return Z if self._footprint is None else observed_footprint_mean(Z, self._footprint)
 
     def _score_seen(self, cell, t_now) -> None:
         """The simulator's score: a target search finds a target cell by entering it first."""
@@ -229,7 +242,7 @@ class Mission:
     def _refresh(self) -> None:
         """Re-read the semantic map at the visited cells (a learned map keeps changing)."""
         if not self.static_source:
-            self.Z_obs[self.visited] = self.source.current()[self.visited]
+            self.Z_obs[self.visited] = self._features()[self.visited]
         if self._relabels:
             self.model = self.model.prior()
             for q in self.queries:
