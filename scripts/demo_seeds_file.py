@@ -2,7 +2,7 @@
 from the folder of the command it names:
 
     reefscout mission reproduce pipeline --missions 20 --sources pipeline --seed 0 \
-        --reward hier -o OUT
+        --reward hier --image-features -o OUT
     python scripts/demo_seeds_file.py OUT/pipeline     # writes the package file, prints it
 """
 
@@ -29,10 +29,12 @@ def main(folder: str) -> int:
     out = {"config": {"world": p["world"], "world_seed": p["world_seed"],
                       "bandwidth_kbps": p["bandwidth_kbps"], "selector": p["selector"],
                       "duration_s": p["duration_s"], "source": "pipeline",
-                      "reward": p["mission"]["reward"]},
+                      "reward": p["mission"]["reward"],
+                      "image_features": p["mission"]["image_features"]},
            "command": f"reefscout mission reproduce pipeline --missions {len(rows)} "
                       f"--sources pipeline --seed {p['first_seed']} "
-                      f"--reward {p['mission']['reward']}",
+                      f"--reward {p['mission']['reward']} --"
+                      f"{'image' if p['mission']['image_features'] else 'cell'}-features",
            "commit": commit, "created_utc": datetime.now(UTC).isoformat(
                timespec="seconds"), "rows": rows}
     DEST.write_text(json.dumps(out, indent=1) + "\n")

@@ -10,7 +10,7 @@ from reefscout.explore.config import MissionConfig
 
 def test_the_demo_reads_its_draw_against_the_seed_distribution(tmp_path):
     ref = {"config": {"world": "booby", "bandwidth_kbps": 3.3, "selector": "ebrm",
-                      "duration_s": 1500.0, "reward": "hier"},
+                      "duration_s": 1500.0, "reward": "hier", "image_features": True},
            "command": "reefscout mission reproduce pipeline ...", "commit": "abc1234",
            "rows": [{"seed": 0, "found": 110, "survey_found": 100},
                     {"seed": 1, "found": 90, "survey_found": 100},
@@ -29,3 +29,7 @@ def test_the_demo_reads_its_draw_against_the_seed_distribution(tmp_path):
     thesis = MissionConfig.thesis(duration_s=1500.0, bandwidth_bps=3300.0, selector="ebrm")
     md = seed_distribution(tmp_path, thesis, "booby", 7, 115, 100, tmp_path / "ref.json")
     assert "No distribution" in md and "--reward beta" in md
+    # nor is one flown on cell features (a learned map's features differ since 2026-12-25)
+    cells = MissionConfig(duration_s=1500.0, bandwidth_bps=3300.0, image_features=False)
+    md = seed_distribution(tmp_path, cells, "booby", 7, 115, 100, tmp_path / "ref.json")
+    assert "No distribution" in md and "--cell-features" in md

@@ -988,3 +988,56 @@ def test_exemplar_ties_first_recent_and_random():
                                                                                         6, 8}
     with pytest.raises(ConfigError, match="ties"):
         EBRMSelector(ties="middle")
+
+
+def test_observed_footprint_mean_is_the_mean_over_the_seen_cells_of_each_window(rng):
+    """A learned map's image features (``MissionConfig.image_features``): each cell's mean
+    over the seen cells of its footprint window, by brute force; on a fully seen map the
+    fixed map's ``footprint_mean``; rows are distributions where the window saw anything."""
+    from reefscout.explore.sources import observed_footprint_mean
+    from reefscout.explore.truth import footprint_mean
+
+    Z = rng.dirichlet(np.ones(4), size=(9, 11))
+    np.testing.assert_allclose(observed_footprint_mean(Z, (5, 3)), footprint_mean(Z, (5, 3)),
+                               atol=1e-12)
+    seen = rng.random((9, 11)) < 0.3
+    Zs = np.where(seen[..., None], Z, 0.0)
+    got = observed_footprint_mean(Zs, (5, 3))
+    for r in range(9):
+        for c in range(11):
+            win = seen[max(r - 2, 0):r + 3, max(c - 1, 0):c + 2]
+            cells = Z[max(r - 2, 0):r + 3, max(c - 1, 0):c + 2][win]
+            want = cells.mean(0) if len(cells) else np.zeros(4)
+            np.testing.assert_allclose(got[r, c], want, atol=1e-12)
+    assert np.allclose(got.sum(-1)[got.sum(-1) > 0], 1.0)
+
+
+def test_a_learned_map_is_observed_at_image_scale_as_a_fixed_one_is():
+    """Under ``image_features`` a mission observes a learned source's footprint means, the
+    same features it takes from the same map given as a fixed one (before, a learned map was
+    read at the cell alone, so the pipeline flew on cell features while ground truth flew on
+    image features); without ``image_features`` both are the cell's own row."""
+    from reefscout.explore.simulate import run_mission
+    from reefscout.world import generate_world
+
+    world = generate_world("small", 3)
+
+    class Learned:  # the world's classes, as a learned source that says it may change
+        static = False
+        k = world.fractions.shape[-1]
+
+        def visit(self, cell, t):
+            pass
+
+        def current(self):
+            return np.asarray(world.fractions, np.float64)
+
+    for image_features in (True, False):
+        cfg = MissionConfig(duration_s=200.0, bandwidth_bps=13_200.0, shuffle_classes=False,
+                            image_features=image_features)
+        a = run_mission(world, cfg, np.random.default_rng(1), semantic_map=Learned())
+        b = run_mission(world, cfg, np.random.default_rng(1))
+        np.testing.assert_array_equal(a.path, b.path)
+        assert [q["cell"] for q in a.queries] == [q["cell"] for q in b.queries]
+        np.testing.assert_allclose([q["z"] for q in a.queries], [q["z"] for q in b.queries],
+                                   atol=1e-12)

@@ -120,12 +120,14 @@ def seed_distribution(out: Path, cfg, world: str, seed: int, found: int, survey_
                                / DEMO_SEEDS) as p:
             ref = json.loads(p.read_text()) if p.exists() else None
     want = {"world": world, "bandwidth_kbps": round(cfg.bandwidth_bps / 1000, 6),
-            "selector": cfg.selector, "duration_s": cfg.duration_s, "reward": cfg.reward}
+            "selector": cfg.selector, "duration_s": cfg.duration_s, "reward": cfg.reward,
+            "image_features": cfg.image_features}
     if ref is None or {k: ref["config"].get(k) for k in want} != want:
         return (f"{one}  No distribution over seeds is shipped for this configuration; "
                 f"`reefscout mission reproduce pipeline --missions 20 --sources pipeline "
                 f"--worlds {world} --bandwidths-kbps {want['bandwidth_kbps']:g} --selectors "
-                f"{cfg.selector} --reward {cfg.reward}` makes one.")
+                f"{cfg.selector} --reward {cfg.reward} "
+                f"--{'image' if cfg.image_features else 'cell'}-features` makes one.")
     gains = np.array([100 * (r["found"] - r["survey_found"]) / max(r["survey_found"], 1)
                       for r in ref["rows"]])
     gain = 100 * (found - survey_found) / max(survey_found, 1)

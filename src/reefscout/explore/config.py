@@ -93,12 +93,13 @@ class MissionConfig:
     #: by the fraction and the target's size; :func:`~.truth.image_answer_rule`,
     #: docs/labels.md)
     answer_likelihood: str = "bernoulli"
-    #: with a fixed semantic map and the image rule: the robot observes at each cell the class
-    #: distribution of the image footprint centred on it (what its camera sees and what the
-    #: answer is about), not of the cell alone, so that a label and the observation it updates
-    #: describe the same image (docs/labels.md); a learned source's map is made from the
-    #: images already and is never smoothed.  False: the cell's own distribution, the
-    #: thesis' (and the reproductions of its tables)
+    #: with the image rule: the robot observes at each cell the class distribution of the
+    #: image footprint centred on it (what its camera sees and what the answer is about),
+    #: not of the cell alone, so that a label and the observation it updates describe the
+    #: same image (docs/labels.md); on a learned map, the mean over the footprint's mapped
+    #: cells (:func:`~.sources.observed_footprint_mean`; until 2026-12-25 a learned map was
+    #: read at the cell).  False: the cell's own distribution, the thesis' (and the
+    #: reproductions of its tables)
     image_features: bool = True
     #: a fixed map (ground truth) is shown to the robot with its classes in a random order per
     #: mission, as a learned topic model would number them: the presets list sand first, and
