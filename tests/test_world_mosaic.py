@@ -79,12 +79,12 @@ def test_from_mosaic_refuses_mismatched_extents_and_unknown_classes(tmp_path):
 def _geotiff(path, arr, x0, y0, px, crs="EPSG:32617"):
     """``arr`` (H, W) or (H, W, 3) as a GeoTIFF whose top-left corner is (x0, y0) m."""
     import rasterio
-    from rasterio.transform import from_origin
+    from affine import Affine
 
     bands = arr[None] if arr.ndim == 2 else np.moveaxis(arr, -1, 0)
     with rasterio.open(path, "w", driver="GTiff", height=arr.shape[0], width=arr.shape[1],
                        count=len(bands), dtype=arr.dtype, crs=crs,
-                       transform=from_origin(x0, y0, px, px)) as dst:
+                       transform=Affine(px, 0.0, x0, 0.0, -px, y0)) as dst:
         dst.write(bands)
 
 
