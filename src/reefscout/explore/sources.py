@@ -6,6 +6,7 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
+from scipy import ndimage
 
 from .config import MissionConfig
 
@@ -55,15 +56,13 @@ def observed_footprint_mean(Z: np.ndarray, size: tuple[int, int]) -> np.ndarray:
     not count), so each mean is again a distribution; 0 where the window saw nothing.  For a
     fully observed map this is :func:`~.truth.footprint_mean`, what a fixed map's features
     are (``MissionConfig.image_features``)."""
-    from scipy import ndimage
-
     Z = np.asarray(Z, np.float64)
     seen = (Z.sum(-1) > 0.5).astype(np.float64)
     num = ndimage.uniform_filter(Z, (*size, 1), mode="constant")
     den = ndimage.uniform_filter(seen, size, mode="constant")
     ok = den > 0.5 / (size[0] * size[1])  # at least one seen cell (not a rounding residue)
-    out = np.where(ok[..., None], np.maximum(num, 0.0) / np.where(ok, den, 1.0)[..., None], 0)
-    return out
+    return np.where(ok[..., None], np.maximum(num, 0.0) / np.where(ok, den, 1.0)[..., None],
+                    0.0)
 
 
 def _check_map(Z: np.ndarray, grid) -> None:
