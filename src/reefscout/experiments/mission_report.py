@@ -110,7 +110,7 @@ def write_mission_report(out: Path, world, cfg, res, base, *, seed: int,
     k = np.arange(res.model.k)
     ax.bar(k, res.model.mean, yerr=[res.model.mean - lo, hi - res.model.mean], capsize=3)
     many = res.model.k > 8  # numbers only, at most 16 of them: names would overlap
-    kt = k[::-(-res.model.k // 16)] if many else k
+    kt = k[::int(np.ceil(res.model.k / 16))] if many else k
     ax.set_xticks(kt, [str(i) if many or i >= len(names) else names[i] for i in kt],
                   rotation=30 if 4 < res.model.k <= 8 else 0,
                   ha="right" if 4 < res.model.k <= 8 else "center", fontsize=8)
