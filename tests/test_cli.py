@@ -54,6 +54,14 @@ def test_from_labels(tmp_path):
     w = load_world(tmp_path / "w")
     assert w.grid.shape == (16, 20)
     assert w.fractions[..., 1].mean() == np.float32(40 * 40 / (80 * 100))
+    assert "enters at most" not in res.output
+    # the same labels at 1 m a pixel: 160 x 200 cells of 0.5 m, of which a 1500 s mission
+    # at 0.5 m/s enters at most 1500 (4.7 %): said, not refused
+    res = runner.invoke(app, ["world", "from-labels", str(tmp_path / "l.png"), "--pixel-m",
+                              "1", "--out", str(tmp_path / "big")])
+    assert res.exit_code == 0, res.output
+    assert load_world(tmp_path / "big").grid.shape == (160, 200)
+    assert "enters at most 1500 of these 32000 cells (4.7 %)" in " ".join(res.output.split())
 
 
 def test_bad_input_gives_a_message_and_exit_code_2(tmp_path):

@@ -335,6 +335,22 @@ def _print_world(world, out: Path, files: list[Path]) -> None:
     console.print(f"{world.grid.rows} x {world.grid.cols} cells of {world.grid.cell_m} m, "
                   f"{int(world.targets.sum())} targets; previews: "
                   + ", ".join(str(f) for f in files))
+    _note_mission_reach(world.grid)
+
+
+def _note_mission_reach(grid) -> None:
+    """Say so when a default mission can enter under 5 % of the site's cells (its path
+    length over the cell size, one cell per step): a label map at too large a --pixel-m
+    makes a site that a mission barely enters (the presets: 14-39 %)."""
+    from ..explore.config import MissionConfig
+
+    cfg = MissionConfig()
+    reach, n = int(cfg.duration_s * cfg.speed_mps / grid.cell_m), grid.rows * grid.cols
+    if reach < 0.05 * n:
+        console.print(f"[yellow]note:[/] a default mission ({cfg.duration_s:g} s at "
+                      f"{cfg.speed_mps:g} m/s) enters at most {reach} of these {n} cells "
+                      f"({100 * reach / n:.1f} %); a smaller --pixel-m, a crop of the map or "
+                      "a longer mission (--duration-s) covers more of it")
 
 
 #: the highest camera ``world render`` flies (m above the sea floor)
