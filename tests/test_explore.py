@@ -990,19 +990,19 @@ def test_exemplar_ties_first_recent_and_random():
         EBRMSelector(ties="middle")
 
 
-def test_observed_footprint_mean_is_the_mean_over_the_seen_cells_of_each_window(rng):
+def test_footprint_mean_over_seen_cells_is_the_mean_over_the_seen_cells_of_each_window(rng):
     """A learned map's image features (``MissionConfig.image_features``): each cell's mean
-    over the seen cells of its footprint window, by brute force; on a fully seen map the
-    fixed map's ``footprint_mean``; rows are distributions where the window saw anything."""
-    from reefscout.explore.sources import observed_footprint_mean
+    over the seen cells of its footprint window, by brute force; with every cell seen, the
+    fixed map's footprint mean bit for bit; rows are distributions where the window saw
+    anything."""
     from reefscout.explore.truth import footprint_mean
 
     Z = rng.dirichlet(np.ones(4), size=(9, 11))
-    np.testing.assert_allclose(observed_footprint_mean(Z, (5, 3)), footprint_mean(Z, (5, 3)),
-                               atol=1e-12)
+    np.testing.assert_array_equal(footprint_mean(Z, (5, 3), seen=np.ones((9, 11), bool)),
+                                  footprint_mean(Z, (5, 3)))
     seen = rng.random((9, 11)) < 0.3
     Zs = np.where(seen[..., None], Z, 0.0)
-    got = observed_footprint_mean(Zs, (5, 3))
+    got = footprint_mean(Zs, (5, 3), seen=seen)
     for r in range(9):
         for c in range(11):
             win = seen[max(r - 2, 0):r + 3, max(c - 1, 0):c + 2]

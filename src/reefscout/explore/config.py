@@ -97,7 +97,7 @@ class MissionConfig:
     #: image footprint centred on it (what its camera sees and what the answer is about),
     #: not of the cell alone, so that a label and the observation it updates describe the
     #: same image (docs/labels.md); on a learned map, the mean over the footprint's mapped
-    #: cells (:func:`~.sources.observed_footprint_mean`; until 2026-12-25 a learned map was
+    #: cells (:func:`~.truth.footprint_mean` with ``seen``; until 2026-12-25 a learned map was
     #: read at the cell).  False: the cell's own distribution, the thesis' (and the
     #: reproductions of its tables)
     image_features: bool = True

@@ -33,12 +33,13 @@ from .link import AcousticLink
 from .planner import connect
 from .protocols import RewardModel
 from .query import QueryContext
-from .sources import StaticSemantics, observed_footprint_mean, semantic_source
+from .sources import StaticSemantics, semantic_source
 from .survey import SURVEYS, random_start, survey_path, survey_spec
 from .truth import (
     GroundTruthSupervisor,
     as_supervisor,
     footprint_cells,
+    footprint_mean,
     image_answer_rule,
     image_scale_targets,
     mission_targets,
@@ -169,8 +170,8 @@ class Mission:
             self.model.answer_rule = image_answer_rule(world, cfg)
         #: the source's map never changes (``static``; a source without it is learned)
         self.static_source = bool(getattr(source, "static", False))
-        #: a learned map's features are its footprint means, as a fixed map's are
-        #: (:func:`~.sources.semantic_source`); None: the cell's own row
+        #: a learned map's features are its footprint means over the mapped cells, as a
+        #: fixed map's are (:func:`~.sources.semantic_source`); None: the cell's own row
         self._footprint = (footprint_cells(cfg.image_targets, self.cell_m)
                            if cfg.image_features and cfg.image_targets is not None
                            and not self.static_source else None)
@@ -232,7 +233,9 @@ class Mission:
         learned map's footprint means under ``cfg.image_features`` (what the supervisor's
         answer is about), else the map itself."""
         Z = self.source.current()
-        return Z if self._footprint is None else observed_footprint_mean(Z, self._footprint)
+        if self._footprint is None:
+            return Z
+        return footprint_mean(Z, self._footprint, seen=Z.sum(-1) > 0.5)  # unmapped rows are 0
 
     def _score_seen(self, cell, t_now) -> None:
         """The simulator's score: a target search finds a target cell by entering it first."""

@@ -6,11 +6,10 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
-from scipy import ndimage
 
 from .config import MissionConfig
 
-__all__ = ["StaticSemantics", "load_mission_map", "observed_footprint_mean", "semantic_source"]
+__all__ = ["StaticSemantics", "load_mission_map", "semantic_source"]
 
 
 class StaticSemantics:
@@ -47,22 +46,6 @@ def semantic_source(world, cfg: MissionConfig, semantic_map, rng: np.random.Gene
 
         Z = footprint_mean(Z, footprint_cells(cfg.image_targets, world.grid.cell_m))
     return StaticSemantics(Z)
-
-
-def observed_footprint_mean(Z: np.ndarray, size: tuple[int, int]) -> np.ndarray:
-    """A learned map's image features: the mean of ``Z (R, C, k)`` over the footprint window
-    ``size`` (odd ``(rows, cols)``, :func:`~.truth.footprint_cells`) centred on each cell, over
-    the window's *observed* cells (rows of ``Z`` that sum to 1; unobserved ones are 0 and do
-    not count), so each mean is again a distribution; 0 where the window saw nothing.  For a
-    fully observed map this is :func:`~.truth.footprint_mean`, what a fixed map's features
-    are (``MissionConfig.image_features``)."""
-    Z = np.asarray(Z, np.float64)
-    seen = (Z.sum(-1) > 0.5).astype(np.float64)
-    num = ndimage.uniform_filter(Z, (*size, 1), mode="constant")
-    den = ndimage.uniform_filter(seen, size, mode="constant")
-    ok = den > 0.5 / (size[0] * size[1])  # at least one seen cell (not a rounding residue)
-    return np.where(ok[..., None], np.maximum(num, 0.0) / np.where(ok, den, 1.0)[..., None],
-                    0.0)
 
 
 def _check_map(Z: np.ndarray, grid) -> None:

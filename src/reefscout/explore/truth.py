@@ -21,13 +21,21 @@ def footprint_cells(footprint_m: tuple[float, float], cell_m: float) -> tuple[in
     return tuple(2 * max(0, round((v / cell_m - 1) / 2)) + 1 for v in (h, w))
 
 
-def footprint_mean(A: np.ndarray, size: tuple[int, int]) -> np.ndarray:
+def footprint_mean(A: np.ndarray, size: tuple[int, int], seen: np.ndarray | None = None
+                   ) -> np.ndarray:
     """The mean of ``A (R, C, ...)`` over the footprint window ``size`` centred on each cell,
-    clipped to the site (the window's part outside it does not count)."""
+    clipped to the site (the window's part outside it does not count).  ``seen (R, C)``
+    bool: over the window's seen cells only, 0 where it holds none (a learned map's image
+    features, whose unseen rows are 0; with every cell seen, the same values bit for bit)."""
     A = np.asarray(A, np.float64)
     full = size + (1,) * (A.ndim - 2)
     num = ndimage.uniform_filter(A, full, mode="constant")
-    den = ndimage.uniform_filter(np.ones(A.shape[:2]), size, mode="constant")
+    den = ndimage.uniform_filter(np.ones(A.shape[:2]) if seen is None
+                                 else np.asarray(seen, np.float64), size, mode="constant")
+    if seen is not None:  # a window of no seen cell holds only a rounding residue
+        ok = den > 0.5 / (size[0] * size[1])
+        num = np.where(ok.reshape(ok.shape + (1,) * (A.ndim - 2)), num, 0.0)
+        den = np.where(ok, den, 1.0)
     out = num / den.reshape(den.shape + (1,) * (A.ndim - 2))
     # the filter's running sums leave rounding residues of either sign: a mean of
     # non-negative values is non-negative
