@@ -11,21 +11,25 @@ from ..errors import InputError
 __all__ = ["pair_by_name", "pair_key", "split_masks"]
 
 
+_MASK_WORDS = ("label", "labels", "mask", "masks", "gt")
 _SIDE_WORDS = ("range", "depth", "dist", "distance", "image", "img", "rgb", "color", "colour",
-               "label", "labels", "mask", "masks", "gt")
+               *_MASK_WORDS)
+
+
+def _strip_words(stem: str, words: tuple[str, ...]) -> str:
+    """``stem`` lower-cased without any of ``words`` at either end (twice over, so
+    ``depth_3047_range`` loses both)."""
+    s = stem.lower()
+    for _ in range(2):
+        for w in words:
+            s = re.sub(rf"^{w}[_\-. ]+|[_\-. ]+{w}$", "", s)
+    return s
 
 
 def pair_key(stem: str) -> str:
     """A file stem without a range/depth/image word at either end (``depth_3047`` ->
     ``3047``, ``3047_range`` -> ``3047``)."""
-    s = stem.lower()
-    for _ in range(2):
-        for w in _SIDE_WORDS:
-            s = re.sub(rf"^{w}[_\-. ]+|[_\-. ]+{w}$", "", s)
-    return s
-
-
-_MASK_WORDS = ("label", "labels", "mask", "masks", "gt")
+    return _strip_words(stem, _SIDE_WORDS)
 
 
 def split_masks(images: list, masks: list) -> tuple[list, list]:
@@ -36,8 +40,7 @@ def split_masks(images: list, masks: list) -> tuple[list, list]:
     both = {Path(p).resolve() for p in images} & {Path(p).resolve() for p in masks}
 
     def is_mask(p) -> bool:
-        s = Path(p).stem.lower()
-        return any(re.match(rf"^{w}[_\-. ]+|.*[_\-. ]+{w}$", s) for w in _MASK_WORDS)
+        return _strip_words(Path(p).stem, _MASK_WORDS) != Path(p).stem.lower()
 
     photos = [p for p in images if Path(p).resolve() not in both or not is_mask(p)]
     kept = [p for p in masks if Path(p).resolve() not in both or is_mask(p)]
