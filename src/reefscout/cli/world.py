@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 from pathlib import Path
 
 import numpy as np
@@ -188,8 +189,6 @@ def _geo_window(mosaic: Path, mgeo, mshape, labels: Path, lgeo, lshape):
 
 def _crop_labels(raster, window, labels: Path):
     """``raster`` cut to ``window`` (its pixels), refused where the window leaves it."""
-    import dataclasses
-
     x0, y0, x1, y1 = window
     h, w = raster.labels.shape
     if x0 < 0 or y0 < 0 or x1 > w or y1 > h:
@@ -249,7 +248,6 @@ def world_from_map_cmd(
 
     Example: reefscout world from-map maps/dive/map --concentrations topic2=0.3 -o worlds/dive
     """
-    import dataclasses
     import json
 
     from scipy import ndimage
